@@ -1,0 +1,1 @@
+"""The `scripts/ltl-coord` command-line interface (runs inside the set-up environment)."""

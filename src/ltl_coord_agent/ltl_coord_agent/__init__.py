@@ -1,0 +1,1 @@
+"""ltl-coord agent: plan synthesis (LTL), control law and hybrid switching."""

@@ -1,0 +1,20 @@
+# One agent's control input u_i answering one simulation step, published by the agent node
+# (`/agent_<id>/control`). Held constant by the simulator over [t_k, t_k + control_period).
+
+uint8 MODE_PASSIVE=0
+uint8 MODE_ACTIVE=1
+# Value of event_turn when no goal-reached event was emitted at this step.
+int64 NO_EVENT=-1
+
+# stamp: simulation time t_k of the step answered [s].
+std_msgs/Header header
+# Id of the commanding agent.
+uint32 agent_id
+# Control step index k this command answers.
+uint64 step
+# Control input u_i [N].
+geometry_msgs/Vector3 force
+# Mode md_i used to compute u_i: MODE_PASSIVE or MODE_ACTIVE.
+uint8 mode
+# Turn number of the goal-reached event the agent emitted at this step, or NO_EVENT.
+int64 event_turn

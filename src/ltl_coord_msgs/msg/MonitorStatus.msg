@@ -1,0 +1,25 @@
+# The simulator's invariant monitor over every integration sub-step up to `step`
+# (published on `/monitor`).
+
+# stamp: simulation time [s].
+std_msgs/Header header
+# Control step index k.
+uint64 step
+# Smallest clearance ||x_i - x_j|| - (r_i + r_j) since start [m] (negative = overlap).
+float64 min_clearance
+# Agent ids of the pair with the smallest clearance.
+uint32[2] min_clearance_pair
+# Largest ratio ||x_i - x_j|| / min(d_con,i, d_con,j) over the initial edges since start [1].
+float64 max_edge_ratio
+# Agent ids of the initial edge with the largest ratio.
+uint32[2] max_edge_pair
+# Number of collision violations recorded since start.
+uint32 collisions
+# Number of connectivity breaks of initial edges recorded since start.
+uint32 connectivity_breaks
+# Number of sub-steps with a non-finite (NaN/Inf) state since start.
+uint32 nonfinite
+# Commands that arrived after their step was integrated (realtime mode) since start.
+uint32 late_commands
+# Steps integrated with a missing command held from before (realtime mode) since start.
+uint32 missing_commands

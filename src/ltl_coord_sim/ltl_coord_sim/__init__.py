@@ -1,0 +1,1 @@
+"""ltl-coord simulator: uncertain 2nd-order dynamics, integration, invariant monitors."""

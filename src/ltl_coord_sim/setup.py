@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = "ltl_coord_sim"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="ltl-coord developers",
+    maintainer_email="ltl-coord@example.org",
+    description="Uncertain 2nd-order dynamics, integration, invariant monitors and the simulator node.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "simulator_node = ltl_coord_sim.simulator_node:main",
+        ],
+    },
+)

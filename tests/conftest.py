@@ -1,0 +1,58 @@
+"""Session-wide test environment: localhost-only DDS discovery and a ROS_DOMAIN_ID of our own.
+
+Every test session leases a free domain id (see ltl_coord_cli.domain_lease), so two suites on one
+host never cross-talk. Slow tests (marked `slow`) run only with --run-slow.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+for extra in (ROOT / "scripts", ROOT / "tests"):
+    if str(extra) not in sys.path:
+        sys.path.insert(0, str(extra))
+
+from ltl_coord_cli.domain_lease import acquire_domain_id  # noqa: E402
+
+_LEASE = None
+
+
+def pytest_addoption(parser):
+    parser.addoption("--run-slow", action="store_true", default=False,
+                     help="also run tests marked slow (full paper runs, long campaigns)")
+
+
+def pytest_configure(config):
+    global _LEASE
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.pop("ROS_STATIC_PEERS", None)
+    if _LEASE is None:
+        _LEASE = acquire_domain_id()
+    os.environ["ROS_DOMAIN_ID"] = str(_LEASE.domain_id)
+
+
+def pytest_report_header(config):
+    return (f"ltl-coord: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
+            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')} "
+            f"RMW_IMPLEMENTATION={os.environ.get('RMW_IMPLEMENTATION', 'default')}")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--run-slow"):
+        return
+    skip_slow = pytest.mark.skip(reason="slow (opt-in): run with scripts/test --run-slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip_slow)
+
+
+def pytest_unconfigure(config):
+    global _LEASE
+    if _LEASE is not None:
+        _LEASE.release()
+        _LEASE = None
