@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,9 +21,11 @@ from numpy.typing import ArrayLike, NDArray
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DynamicsParams:
-    """Team constants of eq. (1): inertia (N, 3, 3) [kg], gravity (N, 3) [N], uncertainty."""
+    """Team constants of eq. (1): inertia (N, 3, 3) [kg], gravity (N, 3) [N], uncertainty.
+
+    Read-only arrays; compared by identity (``eq=False``: array fields have no scalar ``==``)."""
 
     inertia: FloatArray  # B_i, (N, 3, 3) symmetric positive definite [kg]
     gravity: FloatArray  # g_i, (N, 3) [N]
@@ -61,13 +64,13 @@ class DynamicsParams:
         return self.inertia.shape[0]
 
     @classmethod
-    def from_agents(cls, agents: Sequence[object]) -> DynamicsParams:
-        """From scenario ``AgentSpec`` objects (fields ``inertia``, ``gravity``, ``alpha``, ``w1``, ``w2``)."""
-        return cls(inertia=np.array([np.asarray(a.inertia, dtype=float) for a in agents]),  # type: ignore[attr-defined]
-                   gravity=np.array([np.asarray(a.gravity, dtype=float) for a in agents]),  # type: ignore[attr-defined]
-                   alpha=np.array([float(a.alpha) for a in agents]),  # type: ignore[attr-defined]
-                   w1=np.array([float(a.w1) for a in agents]),  # type: ignore[attr-defined]
-                   w2=np.array([float(a.w2) for a in agents]))  # type: ignore[attr-defined]
+    def from_agents(cls, agents: Sequence[Any]) -> DynamicsParams:
+        """From scenario ``AgentSpec`` objects (fields inertia, gravity, alpha, w1, w2)."""
+        return cls(inertia=np.array([np.asarray(a.inertia, dtype=float) for a in agents]),
+                   gravity=np.array([np.asarray(a.gravity, dtype=float) for a in agents]),
+                   alpha=np.array([float(a.alpha) for a in agents]),
+                   w1=np.array([float(a.w1) for a in agents]),
+                   w2=np.array([float(a.w2) for a in agents]))
 
 
 def uncertainty(t: float, x: FloatArray, v: FloatArray, params: DynamicsParams) -> FloatArray:

@@ -139,7 +139,8 @@ def run_inprocess(
     state[0] = np.array([a.initial_position for a in agents])
     # N0(i): what agent i senses at t0 within its own d_con,i, each agent on its own
     x0 = state[0]
-    dist2_0 = np.einsum("ijk,ijk->ij", x0[:, None, :] - x0[None, :, :], x0[:, None, :] - x0[None, :, :])
+    diff0 = x0[:, None, :] - x0[None, :, :]
+    dist2_0 = np.einsum("ijk,ijk->ij", diff0, diff0)  # ||x_i - x_j||^2 at t0 [m^2]
     n0_rows: list[np.ndarray] = []
     for r in range(n):
         seen = _sensed(dist2_0[r].copy(), d_con2[r], r)
@@ -148,9 +149,6 @@ def run_inprocess(
         member[[ids.index(j) for j in n0]] = True
         n0_rows.append(member)
     initial_edges = [(r, c) for r in range(n) for c in range(r + 1, n) if n0_rows[r][c] and n0_rows[c][r]]
-    pair_i, pair_j = np.triu_indices(n, 1)
-    edge_i = np.array([e[0] for e in initial_edges], dtype=np.intp)
-    edge_j = np.array([e[1] for e in initial_edges], dtype=np.intp)
     monitor = InvariantMonitor(ids, radii, d_con, initial_edges)
     monitor.observe(0.0, state)
 
@@ -159,11 +157,9 @@ def run_inprocess(
     rec_v = np.full((rows, n, 3), np.nan)
     rec_u = np.full((rows, n, 3), np.nan)
     rec_a = np.full((rows, n), np.nan)
-    rec_mode = np.zeros((rows, n), dtype=np.int8)
-    rec_kappa = np.zeros((rows, n), dtype=np.int32)
-    rec_s = np.zeros((rows, n), dtype=np.int32)
-    rec_gd = np.full((rows, n), np.nan)
-    rec_d2 = np.full((rows, len(pair_i)), np.nan)
+    # hybrid state changes only at events: (first step, kappa per agent, s per agent)
+    segments: list[tuple[int, list[int], list[int]]] = [
+        (0, [h.kappa for h in hybrid], [h.s for h in hybrid])]
 
     a_hat = [float(sim.a_hat0)] * n
     u = np.zeros((n, 3))
@@ -174,21 +170,18 @@ def run_inprocess(
     recorded = 0
     k = 0
     goal_pos = team_goal_positions(hybrid)
+    modes = [h.active for h in hybrid]
+    not_self = ~np.eye(n, dtype=bool)
+    # per agent: sensed-set bytes -> (rows, radii, d_con, in N0) of those neighbours
+    nb_cache: list[dict[bytes, tuple[np.ndarray, ...]]] = [{} for _ in range(n)]
+    d_con2_col = d_con2[:, None]
     while True:
         t = k * period
         x = state[0]
         v = state[1]
-        diff = x[:, None, :] - x[None, :, :]
-        dist2 = np.einsum("ijk,ijk->ij", diff, diff)  # ||x_i - x_j||^2 [m^2]
-        modes = [h.active for h in hybrid]
         rec_x[k] = x
         rec_v[k] = v
         rec_a[k] = a_hat
-        rec_mode[k] = modes
-        rec_kappa[k] = [h.kappa for h in hybrid]
-        rec_s[k] = [h.s for h in hybrid]
-        rec_d2[k] = dist2[pair_i, pair_j]
-        rec_gd[k] = [math.dist(x[r], goal_pos[r]) for r in range(n)]
         recorded = k + 1
         if k == steps or stop_reason:
             break
@@ -197,42 +190,53 @@ def run_inprocess(
                 "active_count", t, tuple(ids[r] for r in range(n) if modes[r]), float(sum(modes))))
             stop_reason = f"{sum(modes)} agents active at t = {t:g} s (exactly one expected)"
             break
+        diff = x[:, None, :] - x[None, :, :]
+        # agent i senses j iff ||x_i - x_j|| <= d_con,i
+        sensed = (np.einsum("ijk,ijk->ij", diff, diff) <= d_con2_col) & not_self
         step_events: list[GoalEvent] = []
         for r in range(n):
-            h = hybrid[r]
-            nb = _sensed(dist2[r], d_con2[r], r)
+            row = sensed[r]
+            key = row.tobytes()
+            known = nb_cache[r].get(key)
+            if known is None:
+                nb = row.nonzero()[0]
+                known = nb_cache[r][key] = (nb, radii[nb], d_con[nb], n0_rows[r][nb])
+            nb, nb_radii, nb_d_con, nb_initial = known
             xr = x[r]
             vr = v[r]
             # eq. (4): u_i(c_{i s_i}, md_i) from own state and the agents sensed at t_k
             u[r] = control_input(params[r], xr, vr, a_hat[r], goal_pos[r], modes[r], x[nb],
-                                 radii[nb], d_con[nb], n0_rows[r][nb])
-            if modes[r] and h.goal_reached(xr):
-                step_events.append(h.make_event(t, xr))
+                                 nb_radii, nb_d_con, nb_initial)
+            if modes[r] and hybrid[r].goal_reached(xr):
+                step_events.append(hybrid[r].make_event(t, xr))
             # eq. (5), once per control period from the state sampled at t_k
             a_hat[r] = adapt(a_hat[r], mu_a, params[r].fbar_scale, xr, vr, period)
         rec_u[k] = u
-        if not np.isfinite(u).all():
+        if not math.isfinite(float(u.sum())):
             bad = tuple(ids[r] for r in range(n) if not np.isfinite(u[r]).all())
             monitor.non_finite.append(Violation("non_finite", t, bad, float("nan")))
             stop_reason = f"non-finite control input at t = {t:g} s"
             break
         state = integrator.advance(t, state, u, monitor.observe)
-        for ev in step_events:
-            events.append(ev)
-            for r in range(n):
-                result = hybrid[r].apply_event(ev)
-                if result is not ApplyResult.APPLIED:
-                    hybrid_violations.append(
-                        Violation("hybrid_conflict", t, (ids[r], ev.agent), float(ev.turn)))
-                    stop_reason = f"agent {ids[r]} could not apply the event of turn {ev.turn}: {result.value}"
-        if step_events:
-            goal_pos = team_goal_positions(hybrid)
         k += 1
+        if step_events:
+            for ev in step_events:
+                events.append(ev)
+                for r in range(n):
+                    result = hybrid[r].apply_event(ev)
+                    if result is not ApplyResult.APPLIED:
+                        hybrid_violations.append(
+                            Violation("hybrid_conflict", t, (ids[r], ev.agent), float(ev.turn)))
+                        stop_reason = (f"agent {ids[r]} could not apply the event of turn "
+                                       f"{ev.turn}: {result.value}")
+            goal_pos = team_goal_positions(hybrid)
+            modes = [h.active for h in hybrid]
+            segments.append((k, [h.kappa for h in hybrid], [h.s for h in hybrid]))
         if not monitor.ok:
             first = min(monitor.collisions + monitor.connectivity_breaks + monitor.non_finite,
                         key=lambda viol: viol.time)
             stop_reason = f"{first.kind.replace('_', ' ')} at t = {first.time:g} s"
-        if progress is not None:
+        if progress is not None and k % 100 == 0:
             now = wallclock.perf_counter()
             if now - last_report >= progress_interval:
                 last_report = now
@@ -241,29 +245,9 @@ def run_inprocess(
 
     sim_time = (recorded - 1) * period
     wall_time = wallclock.perf_counter() - wall0
-    d_min_pairs = np.minimum(d_con[pair_i], d_con[pair_j])
-    d_min_edges = np.minimum(d_con[edge_i], d_con[edge_j])
-    edge_pair_cols = [int(np.flatnonzero((pair_i == a) & (pair_j == b))[0]) for a, b in initial_edges]
-    with np.errstate(invalid="ignore"):
-        trajectory = {
-            "time": np.arange(recorded) * period,
-            "agent_ids": np.array(ids),
-            "x": rec_x[:recorded],
-            "v": rec_v[:recorded],
-            "u": rec_u[:recorded],
-            "a_hat": rec_a[:recorded],
-            "mode": rec_mode[:recorded],
-            "kappa": rec_kappa[:recorded],
-            "plan_index": rec_s[:recorded],
-            "goal_distance": rec_gd[:recorded],
-            "pairs": np.array([(ids[a], ids[b]) for a, b in zip(pair_i, pair_j)], dtype=np.int64).reshape(-1, 2),
-            "beta_col": beta_col(rec_d2[:recorded], radii[pair_i] + radii[pair_j], d_min_pairs,
-                                 scenario.gains.beta_col_bar),
-            "initial_edges": np.array([(ids[a], ids[b]) for a, b in initial_edges],
-                                      dtype=np.int64).reshape(-1, 2),
-            "beta_con": beta_con(rec_d2[:recorded][:, edge_pair_cols], d_min_edges,
-                                 scenario.gains.beta_con_bar),
-        }
+    trajectory = _trajectory_arrays(scenario, hybrid, rec_x[:recorded], rec_v[:recorded],
+                                    rec_u[:recorded], rec_a[:recorded], segments, initial_edges,
+                                    period)
     violations = monitor.collisions + monitor.connectivity_breaks + monitor.non_finite + hybrid_violations
     violations.sort(key=lambda v: v.time)
     ok = not violations and not stop_reason
@@ -306,7 +290,7 @@ def run_inprocess(
         **monitor.summary(),
         "hybrid_violations": [v.to_dict() for v in hybrid_violations],
         "a_hat_final": {str(i): a for i, a in zip(ids, a_hat)},
-        "a_hat_max": float(np.nanmax(rec_a[:recorded])) if recorded else None,
+        "a_hat_max": float(np.nanmax(trajectory["a_hat"])),
     }
     out_path = Path(out_dir) if out_dir is not None else None
     if out_path is not None:
@@ -314,6 +298,57 @@ def run_inprocess(
         rundir.write_events(out_path, [e.to_json() for e in events])
         rundir.write_summary(out_path, summary)
     return RunResult(ok, summary, events, violations, out_path, trajectory)
+
+
+def _trajectory_arrays(scenario: Scenario, hybrid: Sequence[HybridAgent], x: np.ndarray,
+                       v: np.ndarray, u: np.ndarray, a_hat: np.ndarray,
+                       segments: Sequence[tuple[int, list[int], list[int]]],
+                       initial_edges: Sequence[tuple[int, int]], period: float) -> dict[str, np.ndarray]:
+    """The `trajectory.npz` arrays (see `rundir`); hybrid columns expanded from their segments."""
+    agents = scenario.agents
+    rows, n = x.shape[0], x.shape[1]
+    ids = [a.id for a in agents]
+    radii = np.array([a.radius for a in agents])
+    d_con = np.array([a.d_con for a in agents])
+    priority = np.array([a.priority for a in agents])
+    kappa = np.zeros((rows, n), dtype=np.int32)
+    plan_index = np.zeros((rows, n), dtype=np.int32)
+    goal = np.zeros((rows, n, 3))
+    for q, (first, kap, s) in enumerate(segments):
+        last = segments[q + 1][0] if q + 1 < len(segments) else rows
+        kappa[first:last] = kap
+        plan_index[first:last] = s
+        goal[first:last] = [hybrid[r].plan_steps[s[r]].position for r in range(n)]
+    pair_i, pair_j = np.triu_indices(n, 1)
+    diff = x[:, pair_i] - x[:, pair_j]
+    dist2 = np.einsum("kmj,kmj->km", diff, diff)  # ||x_i - x_j||^2 [m^2]
+    edge_cols = [int(np.flatnonzero((pair_i == a) & (pair_j == b))[0]) for a, b in initial_edges]
+    edge_i = np.array([e[0] for e in initial_edges], dtype=np.intp)
+    edge_j = np.array([e[1] for e in initial_edges], dtype=np.intp)
+    with np.errstate(invalid="ignore"):
+        beta_col_values = beta_col(dist2, radii[pair_i] + radii[pair_j],
+                                   np.minimum(d_con[pair_i], d_con[pair_j]),
+                                   scenario.gains.beta_col_bar)
+        beta_con_values = beta_con(dist2[:, edge_cols], np.minimum(d_con[edge_i], d_con[edge_j]),
+                                   scenario.gains.beta_con_bar)
+    return {
+        "time": np.arange(rows) * period,
+        "agent_ids": np.array(ids, dtype=np.int64),
+        "x": x,
+        "v": v,
+        "u": u,
+        "a_hat": a_hat,
+        "mode": (kappa == priority).astype(np.int8),
+        "kappa": kappa,
+        "plan_index": plan_index,
+        "goal_distance": np.linalg.norm(x - goal, axis=2),
+        "pairs": np.array([(ids[a], ids[b]) for a, b in zip(pair_i, pair_j)],
+                          dtype=np.int64).reshape(-1, 2),
+        "beta_col": beta_col_values,
+        "initial_edges": np.array([(ids[a], ids[b]) for a, b in initial_edges],
+                                  dtype=np.int64).reshape(-1, 2),
+        "beta_con": beta_con_values,
+    }
 
 
 def team_goal_positions(hybrid: Sequence[HybridAgent]) -> list[np.ndarray]:

@@ -62,6 +62,10 @@ class HeldInputIntegrator:
         self.substeps = substeps_per_period(self.control_period, float(integration_step))
         self.step = self.control_period / self.substeps  # h [s]
         self._rhs = rhs
+        # stage-time offsets m h/2, m = 0..2 substeps, and alpha_i (b_i^-1 for B_i = b_i I_3)
+        self._stage_offsets = 0.5 * self.step * np.arange(2 * self.substeps + 1)
+        binv = params._scalar_inv
+        self._alpha_scaled = params.alpha * binv[:, 0] if binv is not None else params.alpha
 
     def advance(self, t0: float, state: FloatArray, u: FloatArray,
                 observer: Observer | None = None) -> FloatArray:
@@ -70,12 +74,65 @@ class HeldInputIntegrator:
         ``observer(t, state)`` (e.g. the invariant monitor) is called after every sub-step with its
         end time and state (do not keep a reference to ``state`` without copying it).
         """
+        if self._rhs is dynamics:
+            return self._advance_eq1(t0, state, u, observer)
         h = self.step
         params = self.params
         rhs = self._rhs
         for s in range(self.substeps):
             t = t0 + s * h
             state = rk4_step(t, state, u, h, params, rhs)
+            if observer is not None:
+                observer(t0 + (s + 1) * h, state)
+        return state
+
+    def _advance_eq1(self, t0: float, state: FloatArray, u: FloatArray,
+                     observer: Observer | None) -> FloatArray:
+        """:func:`rk4_step` with :func:`dynamics`, specialised to eq. (1) with a held input.
+
+        ``dv/dt = c - s(t) ||x|| B^-1 v`` with ``c = B^-1 (u - g)`` constant over the period and
+        ``s_i(t) = alpha_i sin(w1_i t + w2_i)`` evaluated once per period for every stage time.
+        Classical RK4 on (x, v) is, stage by stage (identical arithmetic up to rounding):
+        ``v2 = v + h/2 a1``, ``v3 = v + h/2 a2``, ``v4 = v + h a3``, ``x2 = x + h/2 v``,
+        ``x3 = x + h/2 v2``, ``x4 = x + h v3``; ``x+ = x + h/6 (v + 2 v2 + 2 v3 + v4)``,
+        ``v+ = v + h/6 (a1 + 2 a2 + 2 a3 + a4)``.
+        """
+        p = self.params
+        h = self.step
+        n_sub = self.substeps
+        half = 0.5 * h
+        sixth = h / 6.0
+        binv = p._scalar_inv  # (N, 1) for B_i = b_i I_3, else None (matrix products)
+        rhs = u - p.gravity
+        # c = B^-1 (u - g), constant over the period
+        c = rhs * binv if binv is not None else np.einsum("nij,nj->ni", p.inertia_inv, rhs)
+        # stage times t0 + m h/2, m = 0..2 n_sub: s(t) = alpha sin(w1 t + w2) (times b^-1), (M, N)
+        times = t0 + self._stage_offsets
+        s_all = self._alpha_scaled * np.sin(np.multiply.outer(times, p.w1) + p.w2)
+        x = state[0]
+        v = state[1]
+        shape = (2,) + x.shape
+
+        def accel(m: int, xs: FloatArray, vs: FloatArray) -> FloatArray:
+            # eq. (1): dv/dt = B^-1 (u - g - alpha ||x|| sin(w1 t + w2) v)
+            k = (np.sqrt(np.vecdot(xs, xs)) * s_all[m])[:, None]  # (N, 1)
+            if binv is None:
+                return c - k * np.einsum("nij,nj->ni", p.inertia_inv, vs)
+            return c - k * vs
+
+        for s in range(n_sub):
+            m = 2 * s
+            a1 = accel(m, x, v)
+            v2 = v + half * a1
+            a2 = accel(m + 1, x + half * v, v2)
+            v3 = v + half * a2
+            a3 = accel(m + 1, x + half * v2, v3)
+            v4 = v + h * a3
+            a4 = accel(m + 2, x + h * v3, v4)
+            # RK4: y + h/6 (k1 + 2 k2 + 2 k3 + k4), k = (v, a)
+            state = np.empty(shape)
+            x = np.add(x, sixth * (v + 2.0 * (v2 + v3) + v4), out=state[0])
+            v = np.add(v, sixth * (a1 + 2.0 * (a2 + a3) + a4), out=state[1])
             if observer is not None:
                 observer(t0 + (s + 1) * h, state)
         return state

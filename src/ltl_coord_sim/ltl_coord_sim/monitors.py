@@ -14,6 +14,7 @@ has been fine in between. Agent ids are those passed in, rows in the state's age
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -68,9 +69,17 @@ class InvariantMonitor:
                 raise ValueError(f"InvariantMonitor: initial edge {(a, b)} is not a pair of rows 0..{n - 1}")
             edges.append(pair_index[key])
         self._edge = np.array(sorted(set(edges)), dtype=np.intp)
-        self._edge_dmin = np.minimum(d[self._i[self._edge]], d[self._j[self._edge]])
+        self._inv_edge_dmin = 1.0 / np.minimum(d[self._i[self._edge]], d[self._j[self._edge]])
+        self._has_edges = len(self._edge) > 0
+        self._has_pairs = len(self._i) > 0
+        # selection matrix: (S x)_p = x_i - x_j for pair p = (i, j)
+        self._select = np.zeros((len(self._i), n))
+        self._select[np.arange(len(self._i)), self._i] = 1.0
+        self._select[np.arange(len(self._i)), self._j] = -1.0
         self._colliding = np.zeros(len(self._i), dtype=bool)
         self._broken = np.zeros(len(self._edge), dtype=bool)
+        self._in_collision = False
+        self._in_break = False
         self._non_finite = False
         self.min_clearance = np.inf  # [m]
         self.min_clearance_pair: tuple[int, int] | None = None
@@ -89,8 +98,8 @@ class InvariantMonitor:
         """Check ``state`` (2, N, 3) (or positions (N, 3)) at time ``t`` [s]."""
         state = np.asarray(state)
         x = state[0] if state.ndim == 3 else state
-        finite = bool(np.isfinite(state).all())
-        if not finite:
+        # a NaN/Inf anywhere makes the sum non-finite (a Python-level check: cheap for small N)
+        if not math.isfinite(float(np.add.reduce(state, axis=None))):
             if not self._non_finite:
                 rows = ~np.isfinite(state.reshape(-1, len(self.agent_ids), 3)).all(axis=(0, 2))
                 agents = tuple(a for a, bad in zip(self.agent_ids, rows) if bad)
@@ -98,34 +107,39 @@ class InvariantMonitor:
             self._non_finite = True
             return
         self._non_finite = False
-        diff = x[self._i] - x[self._j]
-        dist = np.sqrt(np.einsum("mk,mk->m", diff, diff))  # [m]
-        clearance = dist - self._rsum  # [m]
-        k = int(np.argmin(clearance))
-        if clearance[k] < self.min_clearance:
-            self.min_clearance = float(clearance[k])
+        if not self._has_pairs:
+            return
+        diff = self._select @ x  # x_i - x_j for every pair (M, 3) [m]
+        dist = np.sqrt(np.vecdot(diff, diff))  # [m]
+        clearance = (dist - self._rsum).tolist()  # [m]
+        c_min = min(clearance)
+        if c_min < self.min_clearance:
+            k = clearance.index(c_min)
+            self.min_clearance = c_min
             self.min_clearance_pair = self._ids(k)
             self.min_clearance_time = float(t)
-        colliding = clearance <= 0.0
-        if colliding.any() or self._colliding.any():
+        if c_min <= 0.0 or self._in_collision:
+            colliding = np.array(clearance) <= 0.0
             for p in np.flatnonzero(colliding & ~self._colliding):
                 self.collisions.append(Violation("collision", float(t), self._ids(int(p)),
-                                                 float(clearance[p])))
+                                                 clearance[p]))
             self._colliding = colliding
-        if len(self._edge):
-            ratio = dist[self._edge] / self._edge_dmin
-            e = int(np.argmax(ratio))
-            if ratio[e] > self.max_edge_ratio:
-                self.max_edge_ratio = float(ratio[e])
+            self._in_collision = bool(colliding.any())
+        if self._has_edges:
+            ratio = (dist[self._edge] * self._inv_edge_dmin).tolist()
+            r_max = max(ratio)
+            if r_max > self.max_edge_ratio:
+                e = ratio.index(r_max)
+                self.max_edge_ratio = r_max
                 self.max_edge_ratio_edge = self._ids(int(self._edge[e]))
                 self.max_edge_ratio_time = float(t)
-            broken = ratio >= 1.0
-            if broken.any() or self._broken.any():
+            if r_max >= 1.0 or self._in_break:
+                broken = np.array(ratio) >= 1.0
                 for q in np.flatnonzero(broken & ~self._broken):
                     self.connectivity_breaks.append(Violation(
-                        "connectivity_break", float(t), self._ids(int(self._edge[q])),
-                        float(ratio[q])))
+                        "connectivity_break", float(t), self._ids(int(self._edge[q])), ratio[q]))
                 self._broken = broken
+                self._in_break = bool(broken.any())
 
     @property
     def ok(self) -> bool:

@@ -1,0 +1,84 @@
+"""Summary of an MCAP bag (topics, types, counts, duration), as `ros2 bag info` prints it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+class BagError(ValueError):
+    """The file is missing or not a readable MCAP file."""
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    name: str
+    type: str
+    count: int
+    encoding: str
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    path: Path
+    size: int  # [bytes]
+    start_ns: int
+    end_ns: int
+    messages: int
+    topics: tuple[TopicInfo, ...]
+
+    @property
+    def duration(self) -> float:
+        """[s] from the first to the last message (log time)."""
+        return max(0, self.end_ns - self.start_ns) / 1e9
+
+
+def read_bag_info(path: str | Path) -> BagInfo:
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    if path.is_dir():
+        raise BagError(f"{path} is a directory; give the .mcap file (e.g. RUN_DIR/run.mcap)")
+    if not path.is_file():
+        raise BagError(f"{path} does not exist")
+    try:
+        with open(path, "rb") as stream:
+            summary = make_reader(stream).get_summary()
+    except (McapError, ValueError, OSError, EOFError) as exc:
+        raise BagError(f"{path} is not a readable MCAP file ({exc})") from None
+    if summary is None or summary.statistics is None:
+        raise BagError(f"{path} has no MCAP summary section (was the recording finished?)")
+    stats = summary.statistics
+    topics = []
+    for cid, channel in sorted(summary.channels.items(), key=lambda kv: kv[1].topic):
+        schema = summary.schemas.get(channel.schema_id)
+        topics.append(TopicInfo(channel.topic, schema.name if schema else "",
+                                stats.channel_message_counts.get(cid, 0), channel.message_encoding))
+    return BagInfo(path, path.stat().st_size, stats.message_start_time, stats.message_end_time,
+                   stats.message_count, tuple(topics))
+
+
+def format_bag_info(info: BagInfo) -> str:
+    from datetime import datetime, timezone
+
+    def stamp(ns: int) -> str:
+        when = datetime.fromtimestamp(ns / 1e9, tz=timezone.utc)
+        return f"{when:%b %d %Y %H:%M:%S.%f} UTC ({ns / 1e9:.9f})"
+
+    lines = [
+        f"Files:             {info.path.name}",
+        f"Bag size:          {info.size / 1024 / 1024:.2f} MiB",
+        "Storage id:        mcap",
+        f"Duration:          {info.duration:.3f}s",
+        f"Start:             {stamp(info.start_ns)}" if info.messages else "Start:             -",
+        f"End:               {stamp(info.end_ns)}" if info.messages else "End:               -",
+        f"Messages:          {info.messages}",
+        "Topic information:",
+    ]
+    width_t = max((len(t.name) for t in info.topics), default=0)
+    width_y = max((len(t.type) for t in info.topics), default=0)
+    for t in info.topics:
+        lines.append(f"  Topic: {t.name:<{width_t}} | Type: {t.type:<{width_y}} | Count: {t.count:>7} | "
+                     f"Serialization Format: {t.encoding}")
+    return "\n".join(lines)

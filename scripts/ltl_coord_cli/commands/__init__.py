@@ -1,0 +1,17 @@
+"""Subcommands of `ltl-coord`; each module defines `add_parser(subparsers)`.
+
+The order of COMMANDS is the order of `ltl-coord --help`.
+"""
+
+COMMANDS = (
+    "env",
+    "buchi",
+    "plan",
+    "bench",
+    "run",
+    "check",
+    "plot",
+    "topic",
+    "node",
+    "bag",
+)

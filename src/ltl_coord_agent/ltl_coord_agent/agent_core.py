@@ -1,0 +1,274 @@
+"""One agent's step logic behind the agent node, without ROS: input checks, the lockstep barrier,
+the control law, adaptation and Algorithm 1 — the functions of the control core, called exactly as
+the in-process reference run calls them (`ltl_coord_sim.inprocess`).
+
+Step/event timing contract (team brief): u_i(k) is computed only when the agent holds
+- the state x_i(t_k), v_i(t_k) and the sensing of step k (they arrive on two topics, in any order);
+- every goal event emitted at steps < k, and it has applied those and no event of step >= k.
+The simulator's `turns_completed` in the state of step k says how many events were emitted at
+steps < k (lockstep), so the agent knows when it holds all of them; events may arrive before or
+after the state (both are buffered). An event is applied at most once (idempotent by turn,
+`HybridAgent.apply_event`); the agent's own event is queued at once and its echo from the event
+topic is recognised as the same event (same step, turn, agent, point, services and plan index;
+`position` differs: the agent's own event carries its position x_i(t_k), the GoalReached message
+the point's position).
+
+`latest_only` (realtime mode): when several steps are ready, only the newest one is answered;
+older ones are skipped (a real robot answers the newest measurement).
+
+Bad input raises :class:`InvalidInput` (the node counts it and warns); it never reaches the
+control law.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ltl_coord_agent.control.adaptation import adapt
+from ltl_coord_agent.control.barrier import beta_col, beta_con
+from ltl_coord_agent.control.control_law import (ControlParams, control_input, initial_mask,
+                                                  initial_neighbours)
+from ltl_coord_agent.control.hybrid import ApplyResult, GoalEvent, HybridAgent
+
+FloatArray = NDArray[np.float64]
+
+
+class InvalidInput(ValueError):
+    """An incoming sample that must not be used; `kind` is the counter it goes to."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
+
+
+@dataclass(frozen=True)
+class StateSample:
+    """The agent's own state at step k (AgentState)."""
+
+    agent_id: int
+    step: int
+    x: FloatArray  # (3,) [m]
+    v: FloatArray  # (3,) [m/s]
+    turns_completed: int
+
+
+@dataclass(frozen=True)
+class SensingSample:
+    """What the agent senses at step k (SensedNeighbors): parallel arrays, one row per neighbour."""
+
+    agent_id: int
+    step: int
+    ids: tuple[int, ...]
+    positions: FloatArray  # (k, 3) [m]
+    radii: FloatArray  # (k,) [m]
+    d_con: FloatArray  # (k,) [m]
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """Everything the node publishes for one answered step (ControlInput, AgentStatus, event)."""
+
+    step: int
+    time: float  # t_k [s]
+    u: FloatArray  # (3,) [N]
+    active: bool
+    event: GoalEvent | None
+    a_hat: float  # a_hat_i(t_k), the value u(k) used
+    kappa: int
+    plan_index: int
+    turns_applied: int
+    goal_point: str
+    goal_position: tuple[float, float, float]  # [m]
+    goal_distance: float  # [m]
+    min_beta_col: float
+    min_beta_con: float
+    missing_initial: frozenset[int]  # initial neighbours not sensed at this step
+
+
+@dataclass
+class AgentCore:
+    """Per-agent state between messages; see the module doc."""
+
+    agent_id: int
+    params: ControlParams
+    hybrid: HybridAgent
+    known_ids: frozenset[int]
+    control_period: float  # T [s]
+    a_hat: float
+    mu_a: float
+    latest_only: bool = False
+    n0: frozenset[int] | None = None
+    last_step: int = -1
+    conflicts: list[str] = field(default_factory=list)
+    _states: dict[int, StateSample] = field(default_factory=dict, repr=False)
+    _sensing: dict[int, SensingSample] = field(default_factory=dict, repr=False)
+    _events: dict[int, tuple[int, GoalEvent]] = field(default_factory=dict, repr=False)
+    _fed: set[int] = field(default_factory=set, repr=False)
+
+    @classmethod
+    def from_scenario(cls, scenario, agent_id: int, plan, latest_only: bool = False) -> AgentCore:
+        spec = next((a for a in scenario.agents if a.id == agent_id), None)
+        if spec is None:
+            known = ", ".join(str(a.id) for a in scenario.agents)
+            raise ValueError(f"agent id {agent_id} is not in the scenario (ids: {known})")
+        n = len(scenario.agents)
+        priorities = {a.id: a.priority for a in scenario.agents}
+        hybrid = HybridAgent.from_plan(spec.id, spec.priority, n, spec.radius, plan, priorities)
+        return cls(agent_id=spec.id, params=ControlParams.from_spec(spec, scenario.gains),
+                   hybrid=hybrid, known_ids=frozenset(a.id for a in scenario.agents),
+                   control_period=scenario.simulation.control_period,
+                   a_hat=float(scenario.simulation.a_hat0), mu_a=float(scenario.gains.mu_a),
+                   latest_only=latest_only)
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def offer_state(self, sample: StateSample) -> list[StepOutput]:
+        if sample.agent_id != self.agent_id:
+            raise InvalidInput("wrong_id", f"state for agent {sample.agent_id}, I am {self.agent_id}")
+        self._check_step(sample.step, "state")
+        if sample.x.shape != (3,) or sample.v.shape != (3,):
+            raise InvalidInput("wrong_size", "state position/velocity must have 3 components")
+        if not (np.isfinite(sample.x).all() and np.isfinite(sample.v).all()):
+            raise InvalidInput("non_finite", f"non-finite state at step {sample.step}")
+        if sample.turns_completed < 0:
+            raise InvalidInput("invalid", f"negative turns_completed {sample.turns_completed}")
+        self._states[sample.step] = sample
+        return self._advance()
+
+    def offer_sensing(self, sample: SensingSample) -> list[StepOutput]:
+        if sample.agent_id != self.agent_id:
+            raise InvalidInput("wrong_id", f"sensing of agent {sample.agent_id}, I am {self.agent_id}")
+        self._check_step(sample.step, "sensing")
+        k = len(sample.ids)
+        if sample.positions.shape != (k, 3) or sample.radii.shape != (k,) or sample.d_con.shape != (k,):
+            raise InvalidInput("wrong_size", f"sensing arrays of step {sample.step} differ in length "
+                                             f"({k} ids, positions {sample.positions.shape}, radii "
+                                             f"{sample.radii.shape}, sensing radii {sample.d_con.shape})")
+        if not (np.isfinite(sample.positions).all() and np.isfinite(sample.radii).all()
+                and np.isfinite(sample.d_con).all()):
+            raise InvalidInput("non_finite", f"non-finite sensing at step {sample.step}")
+        if len(set(sample.ids)) != k or self.agent_id in sample.ids or not set(sample.ids) <= self.known_ids:
+            raise InvalidInput("invalid", f"sensing of step {sample.step} lists ids {list(sample.ids)} "
+                                          f"(duplicates, myself or unknown agents)")
+        if k and not (sample.radii.min() > 0 and sample.d_con.min() > 0):
+            raise InvalidInput("invalid", f"sensing of step {sample.step} has non-positive radii")
+        self._sensing[sample.step] = sample
+        return self._advance()
+
+    def offer_event(self, event: GoalEvent, step: int) -> list[StepOutput]:
+        """A goal event from the event topic (emitted at control step `step`)."""
+        if event.agent not in self.known_ids:
+            raise InvalidInput("invalid", f"event of turn {event.turn} from unknown agent {event.agent}")
+        if event.turn < 0 or step < 0 or event.plan_index < 0:
+            raise InvalidInput("invalid", f"event with negative turn/step/plan index ({event.turn}, "
+                                          f"{step}, {event.plan_index})")
+        if not (all(math.isfinite(c) for c in event.position) and math.isfinite(event.time)):
+            raise InvalidInput("non_finite", f"non-finite event of turn {event.turn}")
+        seen = self._events.get(event.turn)
+        if seen is not None:
+            if _identity(*seen) != _identity(step, event):
+                self.conflicts.append(f"turn {event.turn}: {event} differs from {seen[1]} (step {seen[0]})")
+            return []
+        self._events[event.turn] = (step, event)
+        return self._advance()
+
+    def _check_step(self, step: int, what: str) -> None:
+        if step < 0:
+            raise InvalidInput("invalid", f"{what} with negative step {step}")
+        if step <= self.last_step:
+            raise InvalidInput("stale", f"{what} of step {step} arrived after step {self.last_step} was answered")
+
+    # -- stepping ----------------------------------------------------------------------------
+
+    def _feed_events_before(self, step: int) -> None:
+        """Hand every buffered event emitted at a step < `step` to Algorithm 1 (once each)."""
+        for turn in sorted(self._events):
+            if turn in self._fed:
+                continue
+            ev_step, event = self._events[turn]
+            if ev_step >= step:
+                continue
+            self._fed.add(turn)
+            result = self.hybrid.apply_event(event)
+            if result is ApplyResult.CONFLICT:
+                self.conflicts.append(self.hybrid.conflicts[-1].reason)
+
+    def _advance(self) -> list[StepOutput]:
+        outputs: list[StepOutput] = []
+        while True:
+            ready = sorted(set(self._states) & set(self._sensing))
+            if not ready:
+                return outputs
+            if self.latest_only:
+                chosen = None
+                for k in reversed(ready):
+                    self._feed_events_before(k)
+                    if self.hybrid.turn >= self._states[k].turns_completed:
+                        chosen = k
+                        break
+                if chosen is None:
+                    return outputs
+            else:
+                chosen = ready[0]
+                self._feed_events_before(chosen)
+                if self.hybrid.turn < self._states[chosen].turns_completed:
+                    return outputs
+            outputs.append(self._compute(self._states[chosen], self._sensing[chosen]))
+            for table in (self._states, self._sensing):
+                for k in [k for k in table if k <= chosen]:
+                    del table[k]
+
+    def _compute(self, state: StateSample, sensing: SensingSample) -> StepOutput:
+        k = state.step
+        t = k * self.control_period  # t_k [s], as in the in-process run
+        x = state.x
+        v = state.v
+        ids = sensing.ids
+        if self.n0 is None:
+            # N0(i): what the agent senses in its first sensing message
+            self.n0 = initial_neighbours(x, self.params.d_con, ids, sensing.positions, sensing.d_con)
+        h = self.hybrid
+        active = h.active
+        step = h.goal
+        goal = np.asarray(step.position, dtype=float)
+        mask = initial_mask(self.n0, ids)
+        a_hat = self.a_hat
+        # eq. (4): u_i(c_{i s_i}, md_i) from own state and the agents sensed at t_k
+        u = control_input(self.params, x, v, a_hat, goal, active, sensing.positions, sensing.radii,
+                          sensing.d_con, mask)
+        event = h.make_event(t, x) if active and h.goal_reached(x) else None
+        if event is not None:
+            self._events[event.turn] = (k, event)
+        elapsed = self.control_period if self.last_step < 0 else (k - self.last_step) * self.control_period
+        # eq. (5), once per control period from the state sampled at t_k
+        self.a_hat = adapt(a_hat, self.mu_a, self.params.fbar_scale, x, v, elapsed)
+        self.last_step = k
+        col, con = self._barrier_minima(x, sensing, mask)
+        return StepOutput(step=k, time=t, u=u, active=active, event=event, a_hat=a_hat,
+                          kappa=h.kappa, plan_index=h.s, turns_applied=h.turn, goal_point=step.point,
+                          goal_position=(float(goal[0]), float(goal[1]), float(goal[2])),
+                          goal_distance=math.dist(x, goal),
+                          min_beta_col=col, min_beta_con=con,
+                          missing_initial=self.n0 - frozenset(ids))
+
+    def _barrier_minima(self, x: FloatArray, sensing: SensingSample,
+                        mask: NDArray[np.bool_]) -> tuple[float, float]:
+        p = self.params
+        if not len(sensing.ids):
+            return p.beta_col_bar, p.beta_con_bar
+        diff = sensing.positions - x
+        dist2 = np.einsum("mk,mk->m", diff, diff)
+        d_min = np.minimum(sensing.d_con, p.d_con)
+        col = float(np.min(beta_col(dist2, sensing.radii + p.radius, d_min, p.beta_col_bar)))
+        con = float(np.min(beta_con(dist2[mask], d_min[mask], p.beta_con_bar))) if mask.any() else p.beta_con_bar
+        return col, con
+
+
+
+def _identity(step: int, event: GoalEvent) -> tuple:
+    """What two copies of one event must share (not `position`, see the module doc)."""
+    return (step, event.turn, event.agent, event.point, event.services, event.plan_index)

@@ -1,0 +1,1 @@
+"""LTL layer: syntax trees, parser, semantics, Büchi translation and output formats."""

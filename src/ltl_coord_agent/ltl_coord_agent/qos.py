@@ -1,0 +1,69 @@
+"""Every QoS profile of the ltl-coord topics, in one place (agent node, simulator node, orchestrator).
+
+- commands and state (`control`, `state`, `sensing`, `status`): reliable, volatile. In lockstep mode
+  the simulator waits for every command, so a lost sample would stall the run; depth 100 leaves room
+  for a slow subscriber in realtime mode without blocking the publisher (KEEP_LAST never blocks).
+- goal events (`/events`): reliable + transient-local with KEEP_ALL history, so an agent (or an
+  observer) that joins late still receives every event of the run, in order; KEEP_ALL on both
+  sides also means no event is ever replaced by a newer one. Resource limits are the DDS defaults
+  (unlimited samples) — a run has at most a few hundred events.
+- plans (`plan`): reliable + transient-local, depth 1 (one plan per agent, published once).
+- observers and visualisation (`/team/poses`, `/team/markers`, `/monitor`): best-effort, depth 1 —
+  RViz and progress displays want the newest sample and must never slow the run down.
+- `/clock`: best-effort depth 1, the profile rclpy's TimeSource subscribes with (rclpy 7,
+  `time_source.py`); a reliable publisher would match it too, but costs acknowledgements per step.
+- markers of the static scene (points of interest, initial edges): reliable + transient-local so
+  an RViz started later still shows them.
+"""
+
+from __future__ import annotations
+
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+COMMAND = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+STATUS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+EVENTS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+PLAN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+OBSERVER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                   reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+SCENE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# No QoS event handlers on the per-step topics: rclpy adds every handler to the wait set of every
+# executor wake-up, which was the largest CPU cost of a lockstep step (profiled: ~40 % of the
+# simulator's and agents' CPU). All endpoints of the project use the profiles above, so the
+# "incompatible QoS" warnings these handlers would give cannot occur between our nodes.
+NO_PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
+NO_SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
+
+# Topic names. Agent topics are relative: they resolve in the node's namespace `/agent_<id>`.
+STATE_TOPIC = "state"
+SENSING_TOPIC = "sensing"
+CONTROL_TOPIC = "control"
+STATUS_TOPIC = "status"
+PLAN_TOPIC = "plan"
+EVENTS_TOPIC = "/events"
+CLOCK_TOPIC = "/clock"
+MONITOR_TOPIC = "/monitor"
+POSES_TOPIC = "/team/poses"
+MARKERS_TOPIC = "/team/markers"
+START_SERVICE = "/simulator/start"
+
+
+def agent_namespace(agent_id: int) -> str:
+    """The namespace of agent `agent_id`'s node and topics."""
+    return f"/agent_{int(agent_id)}"
+
+
+def agent_topic(agent_id: int, name: str) -> str:
+    """Absolute name of agent topic `name` (e.g. `/agent_3/control`), for the simulator."""
+    return f"{agent_namespace(agent_id)}/{name}"

@@ -1,0 +1,61 @@
+"""Smoke tests of the ROS benchmarks: the messaging floor runs end to end through the CLI and
+writes JSON of the documented shape; Fast DDS lets 20 processes on this host discover each other.
+No timing assertions: figures are only checked to be present and positive."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.integration
+
+
+def _cli(*args: str, timeout: float) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT / "scripts"), env.get("PYTHONPATH")]))
+    return subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", *args], capture_output=True,
+                          text=True, timeout=timeout, env=env, cwd=ROOT)
+
+
+def test_messaging_floor_writes_positive_figures(tmp_path):
+    out = tmp_path / "floor.json"
+    proc = _cli("bench", "messaging", "--quick", "--agents", "3", "--steps", "300",
+                "--executor", "single", "--executor", "events", "--out", str(out), timeout=55)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    record = json.loads(out.read_text())
+    assert record["kind"] == "messaging"
+    assert record["machine"]["cores"] >= 1
+    floors = record["floors"]
+    assert [f["executor"] for f in floors] == ["single", "events"]
+    for f in floors:
+        assert f["ok"] is True
+        assert f["agents"] == 3 and f["steps"] == 300
+        for key in ("steps_per_second", "wall_s", "discovery_s", "sim_cpu_us_per_step"):
+            assert f[key] > 0, key
+        assert f["steps_per_second"] == pytest.approx(300 / f["wall_s"])
+    assert "steps/s" in proc.stdout and "events" in proc.stdout
+
+
+def test_twenty_processes_discover_each_other():
+    from ltl_coord_cli.bench.mesh import mesh_discovery
+
+    result = mesh_discovery(20, timeout=45.0)
+    assert result["reported"] == 20, result
+    assert result["complete"], result
+    assert result["min_publishers_matched"] == 19
+    assert result["min_subscribers_matched"] == 19
+
+
+def test_bends_marks_first_worse_than_linear_drop():
+    from ltl_coord_cli.bench.scaling import bends
+
+    # 2 -> 5: 100 -> 40 is exactly 1/N (not a bend); 5 -> 10: 40 -> 15 falls faster than 1/N
+    assert bends([2, 5, 10], [100.0, 40.0, 15.0]) == 10
+    assert bends([2, 5, 10], [100.0, 50.0, 30.0]) is None
+    assert bends([2, 5], [100.0, None]) is None

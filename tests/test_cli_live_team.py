@@ -1,0 +1,196 @@
+"""Inspection, recording, checker and plots against a live distributed team (issue 6 acceptance):
+`ltl-coord run` (lockstep, the paper scenario, shortened) in the background, recorded from the
+start by `ltl-coord bag record`; `node list`, `topic list/info/echo/hz` while it runs; then the bag
+is compared with the run's own trajectory and events, and `check`/`plot` run on its directory."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+DURATION = 30.0  # [s] of sim time: the team stays up (~1 min wall) while the inspections run
+AGENTS = (1, 2, 3, 4, 5)
+
+pytestmark = pytest.mark.integration
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "scripts"), env.get("PYTHONPATH", "")])
+    return env
+
+
+def cli(*argv: str, timeout: float = 90.0):
+    return subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", *argv], capture_output=True,
+                          text=True, env=_env(), timeout=timeout)
+
+
+def cli_until(ok, *argv: str, attempts: int = 3):
+    """`cli(*argv)` again (at most `attempts` times) until `ok(result)`: graph discovery on a
+    loaded host is eventually complete, not at a fixed time."""
+    for _ in range(attempts):
+        result = cli(*argv)
+        if ok(result):
+            break
+    return result
+
+
+@pytest.fixture(scope="module")
+def team(tmp_path_factory):
+    base = tmp_path_factory.mktemp("live")
+    out, bag = base / "run", base / "team.mcap"
+    recorder = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "bag", "record", str(bag)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    time.sleep(1.0)
+    log = open(base / "run.log", "w")
+    run = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", "--duration",
+                            str(DURATION), "--out", str(out), "--quiet"],
+                           stdout=log, stderr=subprocess.STDOUT, env=_env())
+    try:
+        started = cli("topic", "echo", "/clock", "--once", "--wait", "60", "--timeout", "60", timeout=150)
+        assert started.returncode == 0, started.stderr + (base / "run.log").read_text()
+        yield {"out": out, "bag": bag, "run": run, "recorder": recorder, "log": base / "run.log"}
+    finally:
+        for proc in (run, recorder):
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=60)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+        log.close()
+
+
+@pytest.fixture(scope="module")
+def finished(team):
+    """The run waited to its end, then the recorder stopped (the bag finished)."""
+    code = team["run"].wait(timeout=600)
+    assert code == 0, team["log"].read_text()
+    team["recorder"].send_signal(signal.SIGINT)
+    out, err = team["recorder"].communicate(timeout=60)
+    assert team["recorder"].returncode == 0, err
+    return team
+
+
+def test_node_list_shows_the_simulator_and_every_agent(team):
+    expected = {"/simulator"} | {f"/agent_{a}/agent" for a in AGENTS}
+    r = cli_until(lambda r: expected <= set(r.stdout.split()), "node", "list")
+    assert r.returncode == 0, r.stderr
+    assert expected <= set(r.stdout.split()), r.stdout
+
+
+def test_topic_list_shows_every_team_topic_with_its_type(team):
+    expected = {"/clock [rosgraph_msgs/msg/Clock]", "/events [ltl_coord_msgs/msg/GoalReached]",
+                "/team/poses [geometry_msgs/msg/PoseArray]",
+                "/team/markers [visualization_msgs/msg/MarkerArray]",
+                "/monitor [ltl_coord_msgs/msg/MonitorStatus]"}
+    types = {"state": "AgentState", "sensing": "SensedNeighbors", "control": "ControlInput",
+             "status": "AgentStatus", "plan": "Plan"}
+    expected |= {f"/agent_{a}/{t} [ltl_coord_msgs/msg/{ty}]" for a in AGENTS for t, ty in types.items()}
+    r = cli_until(lambda r: expected <= set(r.stdout.splitlines()), "topic", "list", "-t")
+    assert r.returncode == 0, r.stderr
+    assert expected <= set(r.stdout.splitlines()), expected - set(r.stdout.splitlines())
+
+
+def test_topic_info_of_the_event_and_control_topics(team):
+    r = cli_until(lambda r: "Publisher count: 5" in r.stdout, "topic", "info", "/events")
+    assert r.returncode == 0, r.stderr
+    text = r.stdout
+    assert "Type: ltl_coord_msgs/msg/GoalReached" in text and "Publisher count: 5" in text
+    pubs = text.split("Publisher count: 5")[1].split("Subscription count:")[0]
+    for a in AGENTS:
+        assert f"/agent_{a}/agent  QoS: RELIABLE, TRANSIENT_LOCAL" in pubs
+    subs = text.split("Subscription count:")[1]
+    assert "/simulator  QoS: RELIABLE, TRANSIENT_LOCAL" in subs
+    r = cli_until(lambda r: "/simulator  QoS" in r.stdout and "Publisher count: 1" in r.stdout,
+                  "topic", "info", "/agent_2/control")
+    lines = r.stdout.splitlines()
+    assert "Publisher count: 1" in lines  # the simulator subscribes, and so does the recorder
+    assert any(l.startswith("  /agent_2/agent  QoS: RELIABLE, VOLATILE") for l in lines)
+    assert any(l.startswith("  /simulator  QoS: RELIABLE, VOLATILE") for l in lines)
+
+
+def test_echo_shows_the_latched_plan_and_live_poses(team):
+    from ltl_coord_agent.scenario import default_scenario_path, load_scenario
+
+    formula = load_scenario(default_scenario_path()).agent(3).formula
+    r = cli("topic", "echo", "/agent_3/plan", "--once", "--timeout", "30")
+    assert r.returncode == 0, r.stderr
+    plan = yaml.safe_load(r.stdout.split("---")[0])
+    assert plan["agent_id"] == 3 and plan["formula"] == formula and plan["suffix"]
+    r = cli("topic", "echo", "/team/poses", "--once", "--timeout", "30")
+    assert r.returncode == 0, r.stderr
+    poses = yaml.safe_load(r.stdout.split("---")[0])
+    assert len(poses["poses"]) == len(AGENTS)
+
+
+def test_echo_csv_of_an_agent_state(team):
+    r = cli("topic", "echo", "/agent_1/state", "--csv", "--count", "3", "--timeout", "30")
+    assert r.returncode == 0, r.stderr
+    header, *rows = r.stdout.splitlines()
+    names = header.split(",")
+    steps = [int(dict(zip(names, row.split(",")))["step"]) for row in rows]
+    assert len(rows) == 3 and steps == sorted(steps)
+    assert all(dict(zip(names, row.split(",")))["agent_id"] == "1" for row in rows)
+
+
+def test_hz_of_the_clock(team):
+    r = cli("topic", "hz", "/clock", "--duration", "2")
+    assert r.returncode == 0, r.stderr
+    rate = float(r.stdout.split("final: average rate: ")[1].split()[0])
+    assert rate > 5.0  # lockstep: as fast as the agents answer (tens of steps/s here)
+
+
+def test_bag_matches_the_runs_own_log(finished):
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+
+    from ltl_coord_cli.message_dict import get_message_class
+
+    out = finished["out"]
+    summary = json.loads((out / "summary.json").read_text())
+    events = [l for l in (out / "events.jsonl").read_text().splitlines() if l.strip()]
+    with np.load(out / "trajectory.npz") as data:
+        x, ids = data["x"], list(data["agent_ids"])
+    states: dict[int, dict[int, tuple[float, float, float]]] = {a: {} for a in AGENTS}
+    counts: dict[str, int] = {}
+    with open(finished["bag"], "rb") as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic.endswith("/state"):
+                m = deserialize_message(message.data, get_message_class(schema.name))
+                states[m.agent_id][m.step] = (m.position.x, m.position.y, m.position.z)
+    assert counts.get("/events", 0) == len(events)
+    for a in AGENTS:
+        assert counts.get(f"/agent_{a}/plan") == 1, counts
+        recorded = states[a]
+        steps = sorted(recorded)
+        # without gaps up to the run's last step (reliable topic); an external recorder joins
+        # the graph while the nodes start, so it may miss the first steps, never most of them
+        gaps = sorted(set(range(steps[0], summary["steps"] + 1)) - set(steps))
+        assert not gaps, f"agent {a}: {len(gaps)} states lost, first at step {gaps[0]}"
+        assert steps[-1] == summary["steps"], f"agent {a}: last state recorded {steps[-1]}"
+        assert steps[0] <= summary["steps"] // 2, f"agent {a}: recording began at step {steps[0]}"
+        col = ids.index(a)
+        for k in steps:
+            assert recorded[k] == tuple(x[k, col]), (a, k)
+
+
+def test_check_and_plot_on_the_distributed_run(finished, tmp_path):
+    r = cli("check", str(finished["out"]))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.splitlines()[-1] == "verdict: PASS (7/7 checks passed)"
+    r = cli("plot", str(finished["out"]), "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert len(r.stdout.split()) == 5

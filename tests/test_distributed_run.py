@@ -1,0 +1,346 @@
+"""The distributed run: the simulator node and one OS process per agent (6 processes for the paper
+scenario), started and supervised by `ltl_coord_cli.orchestrate` / `ltl-coord run`.
+
+Reference: the in-process run (`ltl_coord_sim.inprocess`, written independently of the ROS nodes)
+of the same scenario and seed. Lockstep mode must reproduce it: same goal events (agents, points,
+services, turns; times within one control period) and positions within 1e-6 m.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import psutil
+import pytest
+
+from ltl_coord_agent.scenario import default_scenario_path, load_scenario
+from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_sim import rundir
+from ltl_coord_sim.inprocess import run_inprocess
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parent.parent
+# The paper run's first goal event is at t = 44.48 s (agent 1 at c2); 46 s also covers the
+# hand-over to agent 2 (active from 44.49 s on) in about 150 steps.
+SHORT_DURATION = 46.0  # [s]
+
+
+def _own_topics_only(ns: str, names: set[str]) -> set[str]:
+    """Topics outside namespace `ns` other than the team's event topic and the clock."""
+    return {t for t in names if not t.startswith(ns + "/") and t not in ("/events", "/clock")}
+
+
+class GraphProbe:
+    """Reads each agent node's subscriptions and publications from the ROS graph while the run is on."""
+
+    def __init__(self, agent_ids) -> None:
+        self.agent_ids = tuple(agent_ids)
+        self.subscriptions: dict[int, set[str]] = {}
+        self.publications: dict[int, set[str]] = {}
+        self.observed: dict[str, object] = {}
+
+    def __call__(self, children) -> None:
+        import rclpy
+        from rclpy._rclpy_pybind11 import NodeNameNonExistentError
+
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+        node = rclpy.create_node("graph_probe", context=ctx)
+        try:
+            deadline = time.monotonic() + 20.0
+            for aid in self.agent_ids:
+                ns = f"/agent_{aid}"
+                while True:
+                    try:
+                        subs = {t for t, _ in node.get_subscriber_names_and_types_by_node("agent", ns)}
+                        pubs = {t for t, _ in node.get_publisher_names_and_types_by_node("agent", ns)}
+                    except NodeNameNonExistentError:  # not discovered by this new node yet
+                        subs, pubs = set(), set()
+                    if {f"{ns}/state", f"{ns}/sensing", "/events", "/clock"} <= subs or time.monotonic() > deadline:
+                        break
+                    time.sleep(0.1)
+                self.subscriptions[aid] = subs
+                self.publications[aid] = pubs
+            self._observe(node, ctx)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+
+
+    def _observe(self, node, ctx) -> None:
+        """One message of each observer topic (best-effort, as RViz would subscribe)."""
+        import rclpy
+        from geometry_msgs.msg import PoseArray
+        from ltl_coord_agent import qos
+        from ltl_coord_msgs.msg import MonitorStatus
+        from visualization_msgs.msg import MarkerArray
+
+        for topic, kind in (("/team/poses", PoseArray), ("/team/markers", MarkerArray),
+                            ("/monitor", MonitorStatus)):
+            node.create_subscription(kind, topic, lambda m, t=topic: self.observed.setdefault(t, m),
+                                     qos.OBSERVER)
+        executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        deadline = time.monotonic() + 20.0
+        while len(self.observed) < 3 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        executor.shutdown()
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(default_scenario_path())
+
+
+@pytest.fixture(scope="module")
+def short_run(scenario, tmp_path_factory):
+    out = tmp_path_factory.mktemp("distributed") / "run"
+    probe = GraphProbe(a.id for a in scenario.agents)
+    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=probe.agent_ids, out_dir=out,
+                         duration=SHORT_DURATION, mode="lockstep", progress=False)
+    outcome = run_distributed(options, on_started=probe)
+    return outcome, probe, out
+
+
+@pytest.fixture(scope="module")
+def short_reference(scenario):
+    return run_inprocess(scenario, duration=SHORT_DURATION)
+
+
+def _check_against_reference(out: Path, reference, period: float) -> None:
+    events = rundir.read_events(out)
+    assert reference.events, "the reference run must contain a goal event"
+    got = [(e["turn"], e["agent"], e["point"], sorted(e["services"]), e["plan_index"]) for e in events]
+    want = [(e.turn, e.agent, e.point, sorted(e.services), e.plan_index) for e in reference.events]
+    assert got == want
+    for e, r in zip(events, reference.events):
+        assert abs(e["time"] - r.time) <= period + 1e-12
+    traj = rundir.read_trajectory(out)
+    ref = reference.trajectory
+    assert traj["x"].shape == ref["x"].shape
+    assert float(np.max(np.abs(traj["x"] - ref["x"]))) <= 1e-6  # [m]
+    np.testing.assert_array_equal(traj["mode"], ref["mode"])
+    np.testing.assert_array_equal(traj["agent_ids"], ref["agent_ids"])
+
+
+def _check_invariants(out: Path) -> dict:
+    summary = rundir.read_summary(out)
+    assert summary["backend"] == "ros"
+    assert summary["collisions"] == [] and summary["connectivity_breaks"] == []
+    assert summary["non_finite"] == [] and summary["hybrid_violations"] == []
+    assert summary["min_clearance"] > 0 and summary["max_edge_ratio"] < 1
+    return summary
+
+
+def test_lockstep_run_reproduces_the_inprocess_run(short_run, short_reference, scenario):
+    outcome, _, out = short_run
+    assert outcome.exit_code == 0 and not outcome.cause, outcome.cause
+    _check_against_reference(out, short_reference, scenario.simulation.control_period)
+    summary = _check_invariants(out)
+    assert summary["ok"] and summary["mode"] == "lockstep"
+    assert summary["steps"] == round(SHORT_DURATION / scenario.simulation.control_period)
+    assert summary["goals_reached"] >= 1
+    # one OS process per node, one log file each
+    assert sorted(c.name for c in outcome.children) == ["agent_1", "agent_2", "agent_3", "agent_4",
+                                                        "agent_5", "simulator"]
+    assert len({c.popen.pid for c in outcome.children}) == 6
+    for c in outcome.children:
+        assert c.log_path.parent == out and c.log_path.stat().st_size > 0
+
+
+def test_exactly_one_agent_is_active_at_every_step(short_run):
+    _, _, out = short_run
+    modes = rundir.read_trajectory(out)["mode"]
+    assert np.all(modes.sum(axis=1) == 1)
+    # the hand-over happened: agent 1 first, agent 2 after the first event
+    assert modes[0, 0] == 1 and modes[-1, 1] == 1
+
+
+def test_agents_subscribe_only_to_their_namespace_the_events_and_the_clock(short_run):
+    _, probe, _ = short_run
+    for aid in probe.agent_ids:
+        ns = f"/agent_{aid}"
+        subs = probe.subscriptions[aid]
+        # rclpy nodes publish /rosout and /parameter_events; they subscribe to /parameter_events
+        # only when a parameter event handler is used (we use none) — allowed explicitly here so
+        # the test states exactly what it tolerates.
+        assert _own_topics_only(ns, subs) - {"/parameter_events"} == set(), (aid, subs)
+        assert {f"{ns}/state", f"{ns}/sensing", "/events", "/clock"} <= subs, (aid, subs)
+        pubs = probe.publications[aid]
+        assert {f"{ns}/control", f"{ns}/status", f"{ns}/plan", "/events"} <= pubs, (aid, pubs)
+        assert _own_topics_only(ns, pubs) - {"/rosout", "/parameter_events"} == set(), (aid, pubs)
+
+
+def test_observer_topics_show_the_team(short_run, scenario):
+    _, probe, _ = short_run
+    poses = probe.observed["/team/poses"]
+    assert len(poses.poses) == len(scenario.agents) and poses.header.frame_id == "world"
+    markers = probe.observed["/team/markers"].markers
+    spheres = [m for m in markers if m.ns == "agents"]
+    assert sorted(m.id for m in spheres) == [a.id for a in scenario.agents]
+    assert all(m.scale.x == pytest.approx(2.0) for m in spheres)  # diameter 2 r_i, r_i = 1 m
+    labels = {m.text.split()[0] for m in markers if m.ns == "point_labels"}
+    assert labels == set(scenario.points)
+    assert len([m for m in markers if m.ns == "initial_edges"]) == 5  # E(x(0)) of the paper scenario
+    monitor = probe.observed["/monitor"]
+    assert 0 < monitor.min_clearance and 0 < monitor.max_edge_ratio < 1 and monitor.collisions == 0
+
+
+def _cli(*args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_start(cli: subprocess.Popen, out: Path, timeout: float = 90.0) -> list[psutil.Process]:
+    """The orchestrator's 6 children once the simulator logged that time started."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert cli.poll() is None, cli.communicate()
+        log = out / "simulator.log"
+        if log.exists() and "time starts" in log.read_text(errors="replace"):
+            children = psutil.Process(cli.pid).children(recursive=True)
+            if len(children) >= 6:
+                return children
+        time.sleep(0.2)
+    raise AssertionError("the distributed run did not start")
+
+
+def _agent_process(children: list[psutil.Process], agent_id: int) -> psutil.Process:
+    for p in children:
+        if f"agent_id:={agent_id}" in p.cmdline():
+            return p
+    raise AssertionError(f"no process for agent {agent_id}")
+
+
+def _assert_gone(processes: list[psutil.Process]) -> None:
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        alive = [p for p in processes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+        if not alive:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"orphan processes left: {[(p.pid, p.cmdline()) for p in alive]}")
+
+
+def test_a_bad_scenario_is_reported_before_anything_starts(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text((ROOT / "scenarios" / "paper.yaml").read_text().replace("d_con: 4.0", "d_con: 1.5"))
+    out = tmp_path / "run"
+    cli = _cli(str(bad), "--out", str(out))
+    _, stderr = cli.communicate(timeout=60)
+    assert cli.returncode == 2
+    assert "d_con" in stderr and "Traceback" not in stderr, stderr
+    assert not out.exists()  # nothing was started, no run directory
+
+
+def test_a_killed_agent_stops_the_run_naming_it_and_leaves_no_orphans(tmp_path):
+    out = tmp_path / "run"
+    cli = _cli("--duration", "1000", "--out", str(out))
+    try:
+        children = _wait_for_start(cli, out)
+        _agent_process(children, 3).kill()
+        _, stderr = cli.communicate(timeout=60)
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+    assert cli.returncode != 0
+    assert "agent_3" in stderr and "killed by signal 9" in stderr, stderr
+    _assert_gone(children)
+    assert (out / "agent_3.log").exists() and (out / "simulator.log").exists()
+
+
+def test_ctrl_c_stops_every_child_and_keeps_the_partial_run_directory(tmp_path):
+    out = tmp_path / "run"
+    cli = _cli("--duration", "1000", "--out", str(out))
+    try:
+        children = _wait_for_start(cli, out)
+        time.sleep(1.0)
+        cli.send_signal(signal.SIGINT)  # what Ctrl-C in the terminal sends to the orchestrator
+        _, stderr = cli.communicate(timeout=60)
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+    assert cli.returncode == 130, stderr
+    assert "interrupted" in stderr
+    _assert_gone(children)
+    summary = rundir.read_summary(out)
+    assert summary["stop_reason"] == "interrupted" and 0 < summary["sim_time"] < 1000
+
+
+def test_an_agent_that_stops_answering_is_named_by_the_lockstep_timeout(tmp_path):
+    out = tmp_path / "run"
+    cli = _cli("--duration", "1000", "--out", str(out), "--step-timeout", "2")
+    try:
+        children = _wait_for_start(cli, out)
+        _agent_process(children, 4).suspend()
+        _, stderr = cli.communicate(timeout=60)
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+    assert cli.returncode != 0
+    assert "agent_4 did not answer" in stderr, stderr
+    _assert_gone(children)
+    summary = rundir.read_summary(out)
+    assert summary["timed_out_agents"] == [4] and not summary["ok"]
+
+
+# Realtime mode runs at half the wall-clock rate: on this 2-core machine, shared with other work,
+# the six Python processes answered most steps of a rate-1 run too late (71 % of the commands were
+# held from the step before) and the one-step delay let the tight initial edge (1, 5) break at
+# 22-32 s. At rate 0.5 the same run keeps every invariant (the CLI default stays rate 1).
+REALTIME_RATE = "0.5"
+
+
+def _realtime_run(tmp_path, duration: float) -> dict:
+    out = tmp_path / "run"
+    t0 = time.monotonic()
+    cli = _cli("--mode", "realtime", "--rate", REALTIME_RATE, "--duration", str(duration), "--out", str(out))
+    _, stderr = cli.communicate(timeout=60 + 3 * duration / float(REALTIME_RATE))
+    wall = time.monotonic() - t0
+    assert cli.returncode == 0, stderr
+    summary = _check_invariants(out)
+    assert summary["mode"] == "realtime" and summary["steps"] == round(duration / 0.01)
+    modes = rundir.read_trajectory(out)["mode"]
+    assert np.all(modes.sum(axis=1) <= 1)  # 0 only while an event is in flight (hand-over)
+    assert summary["real_time_factor"] == pytest.approx(float(REALTIME_RATE), rel=0.1)
+    print(f"realtime {duration:g} s at rate {REALTIME_RATE}: wall {wall:.1f} s, late "
+          f"{summary['late_commands']}, missing {summary['missing_commands']}, hand-over steps "
+          f"{summary['handover_steps']}")
+    return summary
+
+
+def test_realtime_run_keeps_the_invariants(tmp_path):
+    _realtime_run(tmp_path, 15.0)
+
+
+@pytest.mark.slow  # 120 s of wall time at rate 0.5
+def test_realtime_run_of_60_s_keeps_the_invariants(tmp_path):
+    summary = _realtime_run(tmp_path, 60.0)
+    assert summary["goals_reached"] >= 1  # the first goal (44.48 s in lockstep) within 60 s
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(5400)  # about 20 min of wall time on this machine (real-time factor ~0.8)
+def test_full_paper_run_in_lockstep_reproduces_the_inprocess_run(scenario, tmp_path):
+    out = tmp_path / "run"
+    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
+                         out_dir=out, duration=scenario.simulation.duration, mode="lockstep",
+                         progress=True)
+    t0 = time.monotonic()
+    outcome = run_distributed(options)
+    wall = time.monotonic() - t0
+    assert outcome.exit_code == 0 and not outcome.cause, outcome.cause
+    reference = run_inprocess(scenario)
+    _check_against_reference(out, reference, scenario.simulation.control_period)
+    summary = _check_invariants(out)
+    modes = rundir.read_trajectory(out)["mode"]
+    assert np.all(modes.sum(axis=1) == 1)
+    print(f"full paper run: wall {wall:.1f} s, real-time factor {summary['real_time_factor']:.2f}, "
+          f"goals {summary['goal_times']}")

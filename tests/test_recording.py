@@ -1,0 +1,134 @@
+"""Bag recording (issue 6, "Recording"): record a live stand-in team to MCAP, read it back with
+two independent decoders (mcap_ros2 from the stored schema text; rclpy from the installed type),
+compare counts and values with what the publisher sent; rosbag2-style channel metadata; `bag info`."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ltl_coord_cli.main import main
+
+ROOT = Path(__file__).resolve().parent.parent
+PUBLISHER = ROOT / "tests" / "team_publisher.py"
+STATES = 150  # state messages the stand-in sends
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    from ltl_coord_cli.recording import Recorder
+
+    out = tmp_path_factory.mktemp("bag") / "run.mcap"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "scripts"), env.get("PYTHONPATH", "")])
+    recorder = Recorder(out, domain=int(os.environ["ROS_DOMAIN_ID"]))
+    recorder.start()
+    proc = subprocess.Popen([sys.executable, str(PUBLISHER), "--gate", "--count", str(STATES)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env)
+    try:
+        assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
+        assert recorder.wait_for_topics(["/events", "/agent_1/plan", "/agent_1/state", "/monitor",
+                                         "/clock"], timeout=30)
+        line = proc.stdout.readline()
+        assert line.startswith("sent "), line + proc.stderr.read()
+        sent = json.loads(line[len("sent "):])
+    finally:
+        counts = recorder.stop()
+        proc.stdin.close()
+        proc.wait(timeout=10)
+    return out, sent, counts
+
+
+def test_counts_match_what_was_sent(recorded):
+    _, sent, counts = recorded
+    for topic, n in sent.items():
+        assert counts[topic] == n, topic
+
+
+def test_read_back_with_two_decoders(recorded):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.serialization import deserialize_message
+
+    from ltl_coord_cli.message_dict import get_message_class, message_to_dict
+
+    out, sent, _ = recorded
+    per_topic: dict[str, list] = {}
+    with open(out, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            typed = deserialize_message(message.data, get_message_class(schema.name))
+            per_topic.setdefault(channel.topic, []).append((decoded, message_to_dict(typed), message))
+    assert {t: len(v) for t, v in per_topic.items() if v} == sent
+    states = per_topic["/agent_1/state"]
+    assert [typed["step"] for _, typed, _ in states] == list(range(STATES))
+    for decoded, typed, message in states:
+        # the schema-text decoder and the compiled type agree field by field
+        assert decoded.step == typed["step"] and decoded.header.frame_id == "world"
+        assert decoded.position.x == typed["position"]["x"] == pytest.approx(0.01 * typed["step"])
+        assert message.publish_time <= message.log_time
+    events = [typed for _, typed, _ in per_topic["/events"]]
+    assert [(e["turn"], e["point"], e["services"]) for e in events] == [
+        (0, "c2", ["b1"]), (1, "c4", ["m2"]), (2, "c4", ["m3"])]
+    (plan,) = [decoded for decoded, _, _ in per_topic["/agent_1/plan"]]
+    assert plan.suffix[0].point == "c2" and list(plan.suffix[0].services) == ["b1"]
+
+
+def test_file_follows_the_ros2_profile_with_rosbag2_metadata(recorded):
+    from mcap.reader import make_reader
+
+    out, _, _ = recorded
+    with open(out, "rb") as stream:
+        reader = make_reader(stream)
+        header = reader.get_header()
+        summary = reader.get_summary()
+    assert header.profile == "ros2"
+    channels = {c.topic: c for c in summary.channels.values()}
+    qos = {t: yaml.safe_load(c.metadata["offered_qos_profiles"]) for t, c in channels.items()
+           if t in ("/events", "/monitor", "/agent_1/state")}
+    assert (qos["/events"][0]["reliability"], qos["/events"][0]["durability"]) == (
+        "reliable", "transient_local")
+    assert qos["/monitor"][0]["reliability"] == "best_effort"
+    assert qos["/agent_1/state"][0]["durability"] == "volatile"
+    assert set(qos["/events"][0]) == {
+        "history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
+        "liveliness_lease_duration", "avoid_ros_namespace_conventions"}
+    schema = summary.schemas[channels["/events"].schema_id]
+    text = schema.data.decode()
+    assert schema.name == "ltl_coord_msgs/msg/GoalReached"
+    assert text.startswith("# \"Goal reached\" event")
+    for dep in ("std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/Point"):
+        assert f"\n{'=' * 80}\nMSG: {dep}\n" in text
+
+
+def test_bag_info_prints_topics_types_counts_duration(recorded, capsys):
+    out, sent, _ = recorded
+    assert main(["bag", "info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"Messages:          {sum(sent.values())}" in text
+    lines = {line.split("|")[0].split("Topic:")[1].strip(): line for line in text.splitlines()
+             if line.strip().startswith("Topic:")}
+    assert "Type: ltl_coord_msgs/msg/AgentState" in lines["/agent_1/state"]
+    assert f"Count: {STATES:>7}" in lines["/agent_1/state"]
+    duration = float(text.split("Duration:")[1].split("s")[0])
+    # 150 states at 50 Hz span about 3 s
+    assert 2.5 < duration < 10.0
+
+
+def test_bag_info_of_a_bad_file_is_a_clean_error(tmp_path, capsys):
+    bad = tmp_path / "x.mcap"
+    bad.write_bytes(b"not an mcap file")
+    assert main(["bag", "info", str(bad)]) == 2
+    assert "not a readable MCAP file" in capsys.readouterr().err
+    assert main(["bag", "info", str(tmp_path / "missing.mcap")]) == 2
+    assert "does not exist" in capsys.readouterr().err
