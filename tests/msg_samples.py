@@ -35,7 +35,8 @@ def sample_messages() -> dict[str, object]:
             radii=[1.0, 0.75, 1.5], sensing_radii=[4.0, 3.5, 5.0]),
         "ControlInput": m.ControlInput(
             header=_header(13), agent_id=4, step=123456, force=Vector3(x=3.5, y=-4.25, z=5.125),
-            mode=m.ControlInput.MODE_ACTIVE, event_turn=42),
+            mode=m.ControlInput.MODE_ACTIVE, event_turn=42, a_hat=0.375, kappa=3, plan_index=2,
+            goal_distance=1.625),
         "GoalReached": m.GoalReached(
             header=_header(14), agent_id=5, turn=8, step=77_001, plan_index=3, point="c4",
             position=Point(x=0.0, y=-6.0, z=2.0), services=["m5", "ünïcødé_service"]),

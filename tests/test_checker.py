@@ -174,3 +174,53 @@ def test_the_checker_imports_no_control_or_simulator_code():
     names += [a.name for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.Import)
               for a in n.names]
     assert not [m for m in names if m.startswith(("ltl_coord_sim", "ltl_coord_agent.control"))]
+
+
+def _as_realtime(run_dir: Path) -> None:
+    summary = json.loads((run_dir / "summary.json").read_text())
+    summary["mode"] = "realtime"
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+
+
+def test_no_active_agent_is_a_violation_in_lockstep_but_a_handover_in_realtime(capsys, copy):
+    def nobody(a):
+        a["mode"][1:3, :] = 0  # no command held yet at t = 0.01, 0.02 s
+
+    _edit_trajectory(copy, nobody)
+    code, out, _ = _check(capsys, copy)
+    assert code == 1
+    assert "0 agents active at t = 0.01 s (agents []); exactly one expected (2 samples)" in out
+    _as_realtime(copy)
+    code, out, _ = _check(capsys, copy)
+    assert code == 0, out
+    assert "realtime: 2 handover samples with no active agent" in out
+
+
+def test_two_active_agents_are_caught_in_realtime_too(capsys, copy):
+    def both(a):
+        a["mode"][500:510, 4] = 1
+
+    _edit_trajectory(copy, both)
+    _as_realtime(copy)
+    code, out, _ = _check(capsys, copy)
+    assert code == 1
+    assert "2 agents active at t = 5.00 s (agents [1, 5])" in out
+
+
+def test_a_late_handover_in_realtime_allows_only_the_previous_agent(capsys, copy):
+    events = _events(copy)
+    step = int(round(events[0]["time"] / 0.01)) + 1  # first sample after turn 0 was applied
+
+    def lagging(a):
+        a["mode"][step:step + 3, :] = 0
+        a["mode"][step:step + 3, 0] = 1  # agent 1 (turn 0's agent) still held active
+    _edit_trajectory(copy, lagging)
+    _as_realtime(copy)
+    assert _check(capsys, copy)[0] == 0
+
+    def wrong(a):
+        a["mode"][step:step + 3, :] = 0
+        a["mode"][step:step + 3, 3] = 1  # agent 4: neither the new nor the previous turn's agent
+    _edit_trajectory(copy, wrong)
+    code, out, _ = _check(capsys, copy)
+    assert code == 1 and "agent 4 active at" in out

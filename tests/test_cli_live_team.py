@@ -1,6 +1,6 @@
 """Inspection, recording, checker and plots against a live distributed team (issue 6 acceptance):
-`ltl-coord run` (lockstep, the paper scenario, shortened) in the background, recorded from the
-start by `ltl-coord bag record`; `node list`, `topic list/info/echo/hz` while it runs; then the bag
+`ltl-coord run` (realtime mode, the paper scenario, shortened) in the background, recorded by
+`ltl-coord bag record` started before it; `node list`, `topic list/info/echo/hz` while it runs; then the bag
 is compared with the run's own trajectory and events, and `check`/`plot` run on its directory."""
 
 from __future__ import annotations
@@ -18,7 +18,10 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
-DURATION = 30.0  # [s] of sim time: the team stays up (~1 min wall) while the inspections run
+# realtime mode, half speed: the team is up for DURATION / RATE = 60 s of wall time however fast
+# or loaded the host is, long enough for the inspections
+DURATION = 30.0  # [s] of sim time
+RATE = 0.5  # sim seconds per wall second
 AGENTS = (1, 2, 3, 4, 5)
 
 pytestmark = pytest.mark.integration
@@ -53,8 +56,9 @@ def team(tmp_path_factory):
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
     time.sleep(1.0)
     log = open(base / "run.log", "w")
-    run = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", "--duration",
-                            str(DURATION), "--out", str(out), "--quiet"],
+    run = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", "--mode", "realtime",
+                            "--rate", str(RATE), "--duration", str(DURATION), "--out", str(out),
+                            "--quiet"],
                            stdout=log, stderr=subprocess.STDOUT, env=_env())
     try:
         started = cli("topic", "echo", "/clock", "--once", "--wait", "60", "--timeout", "60", timeout=150)
@@ -149,7 +153,7 @@ def test_hz_of_the_clock(team):
     r = cli("topic", "hz", "/clock", "--duration", "2")
     assert r.returncode == 0, r.stderr
     rate = float(r.stdout.split("final: average rate: ")[1].split()[0])
-    assert rate > 5.0  # lockstep: as fast as the agents answer (tens of steps/s here)
+    assert rate > 1.0  # realtime: /clock after each catch-up batch of steps
 
 
 def test_bag_matches_the_runs_own_log(finished):
@@ -163,28 +167,27 @@ def test_bag_matches_the_runs_own_log(finished):
     events = [l for l in (out / "events.jsonl").read_text().splitlines() if l.strip()]
     with np.load(out / "trajectory.npz") as data:
         x, ids = data["x"], list(data["agent_ids"])
-    states: dict[int, dict[int, tuple[float, float, float]]] = {a: {} for a in AGENTS}
+    states: dict[int, list[tuple[int, tuple[float, float, float]]]] = {a: [] for a in AGENTS}
     counts: dict[str, int] = {}
     with open(finished["bag"], "rb") as stream:
-        for schema, channel, message in make_reader(stream).iter_messages():
+        for schema, channel, message in make_reader(stream).iter_messages(log_time_order=False):
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic.endswith("/state"):
                 m = deserialize_message(message.data, get_message_class(schema.name))
-                states[m.agent_id][m.step] = (m.position.x, m.position.y, m.position.z)
+                states[m.agent_id].append((m.step, (m.position.x, m.position.y, m.position.z)))
+    # transient-local topics: the whole history, whenever the recorder joined
     assert counts.get("/events", 0) == len(events)
     for a in AGENTS:
         assert counts.get(f"/agent_{a}/plan") == 1, counts
-        recorded = states[a]
-        steps = sorted(recorded)
-        # without gaps up to the run's last step (reliable topic); an external recorder joins
-        # the graph while the nodes start, so it may miss the first steps, never most of them
-        gaps = sorted(set(range(steps[0], summary["steps"] + 1)) - set(steps))
-        assert not gaps, f"agent {a}: {len(gaps)} states lost, first at step {gaps[0]}"
-        assert steps[-1] == summary["steps"], f"agent {a}: last state recorded {steps[-1]}"
-        assert steps[0] <= summary["steps"] // 2, f"agent {a}: recording began at step {steps[0]}"
+    for a in AGENTS:
+        # realtime mode publishes the state after each catch-up batch of steps: a subset of the
+        # steps, in order, each exactly the run's own trajectory sample
+        steps = [k for k, _ in states[a]]
+        assert len(steps) >= 100, f"agent {a}: only {len(steps)} states recorded"
+        assert steps == sorted(set(steps)) and steps[-1] <= summary["steps"]
         col = ids.index(a)
-        for k in steps:
-            assert recorded[k] == tuple(x[k, col]), (a, k)
+        for k, position in states[a]:
+            assert position == tuple(x[k, col]), (a, k)
 
 
 def test_check_and_plot_on_the_distributed_run(finished, tmp_path):

@@ -1,4 +1,4 @@
-"""Per-agent control law (paper eq. (4)), vector form (eq. (6)), adaptation (eq. (5)), Lyapunov V."""
+"""Per-agent control law (paper eq. (3)), vector form (eq. (5)), adaptation (eq. (4)), Lyapunov V."""
 
 from __future__ import annotations
 
@@ -143,7 +143,7 @@ def incidence(edges: list[tuple[int, int]], n: int) -> np.ndarray:
 
 
 def vector_form(params, x, v, a_hat, goals, active, edges0, edges_bar):
-    """Paper eq. (6): (D(G0) x I) mu_con beta_con + (D(Gbar) x I) mu_col beta_col - gamma_md + g - h v."""
+    """Paper eq. (5): (D(G0) x I) mu_con beta_con + (D(Gbar) x I) mu_col beta_col - gamma_md + g - h v."""
     n = len(x)
     p0 = params[0]
     beta_con = []
@@ -192,7 +192,7 @@ def test_sum_of_per_agent_laws_equals_vector_form(seed: int) -> None:
     goals = rng.normal(scale=10, size=(n, 3))
     active = seed % n
     edges0 = sorted({(min(i, j), max(i, j)) for i in range(n) for j in n0[i]})
-    # orient some edges head-first: eq. (6) must not depend on the arbitrary tail/head choice
+    # orient some edges head-first: eq. (5) must not depend on the arbitrary tail/head choice
     edges0 = [(b, a) if m % 2 else (a, b) for m, (a, b) in enumerate(edges0)]
     edges_bar = edges0 + [e for e in itertools.combinations(range(n), 2)
                           if e not in edges0 and e[::-1] not in edges0]
@@ -246,7 +246,7 @@ def test_params_reject_bad_values() -> None:
 def test_adaptation_step() -> None:
     x = np.array([3.0, 0.0, 4.0])  # ||x|| = 5
     v = np.array([1.0, 2.0, 2.0])  # ||v||^2 = 9
-    # eq. (5): mu_a fbar(x) ||v||^2 = 0.1 * (2 * 5) * 9
+    # eq. (4): mu_a fbar(x) ||v||^2 = 0.1 * (2 * 5) * 9
     assert adaptation_rate(0.1, 2.0, x, v) == pytest.approx(9.0)
     assert adapt(0.25, 0.1, 2.0, x, v, 0.01) == pytest.approx(0.25 + 0.09)
 

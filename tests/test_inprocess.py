@@ -55,7 +55,9 @@ def short_run(paper, plans, tmp_path_factory):
 
 def test_run_directory_has_the_documented_files_and_keys(short_run):
     result, out = short_run
-    assert sorted(p.name for p in out.iterdir()) == ["events.jsonl", "summary.json", "trajectory.npz"]
+    assert sorted(p.name for p in out.iterdir()) == ["events.jsonl", "scenario.yaml", "summary.json",
+                                                     "trajectory.npz"]
+    assert (out / "scenario.yaml").read_bytes() == default_scenario_path().read_bytes()
     events = rundir.read_events(out)
     assert events and all(list(e) == list(rundir.EVENT_KEYS) for e in events)
     traj = rundir.read_trajectory(out)

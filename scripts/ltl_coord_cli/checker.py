@@ -11,7 +11,8 @@ for "the plan word satisfies the formula". Checks:
 - turns: numbered 0, 1, 2, ... without gaps, times non-decreasing, turn t taken by the agent of
   priority (t mod N) + 1 (Algorithm 1: kappa cycles through the priorities);
 - active agent: exactly one agent in mode 1 at every sample, the one whose priority is next after
-  the events applied so far (an event of step k is applied before step k + 1);
+  the events applied so far (an event of step k is applied before step k + 1); in a realtime run
+  (held commands) at most one, and possibly still the previous turn's agent during a handover;
 - goals: at each event the agent's centre is within r_i of the event's point (Definition 1);
 - services: each agent's provided-services word (its events in order) is a prefix of its plan word
   (same points, same services, same plan indices), and matches `summary.behaviours`;
@@ -155,7 +156,12 @@ def check_active_agent(run: RunFiles) -> CheckResult:
     column_of_priority = {a.priority: c for c, a in enumerate(run.agents)}
     violations = []
     counts = (mode != 0).sum(axis=1)
-    wrong_count = np.flatnonzero(counts != 1)
+    # Realtime runs record the mode of the command the simulator held at each sample: before an
+    # agent's first command and while a goal event propagates, that may be nobody (a handover),
+    # or still the agent whose turn just ended. Two agents active at once is never allowed.
+    realtime = run.summary.get("mode") == "realtime"
+    handovers = int(np.sum(counts == 0)) if realtime else 0
+    wrong_count = np.flatnonzero(counts > 1 if realtime else counts != 1)
     if wrong_count.size:
         k = int(wrong_count[0])
         active = [ids[c] for c in np.flatnonzero(mode[k])]
@@ -169,14 +175,20 @@ def check_active_agent(run: RunFiles) -> CheckResult:
     expected = np.array([column_of_priority[int(a) % n + 1] for a in applied])
     single = counts == 1
     actual = np.where(single, np.argmax(mode != 0, axis=1), -1)
-    wrong_agent = np.flatnonzero(single & (actual != expected))
+    wrong = actual != expected
+    if realtime:
+        previous = np.array([column_of_priority[(int(a) - 1) % n + 1] for a in applied])
+        wrong &= actual != previous
+    wrong_agent = np.flatnonzero(single & wrong)
     if wrong_agent.size:
         k = int(wrong_agent[0])
         violations.append(f"agent {ids[actual[k]]} active at t = {time[k]:.2f} s, but after "
                           f"{applied[k]} turns agent {ids[expected[k]]} should be "
                           f"({wrong_agent.size} samples)")
-    return CheckResult("one active agent", not violations,
-                       f"{len(time)} samples, {len(run.events)} switches", tuple(violations))
+    detail = f"{len(time)} samples, {len(run.events)} switches"
+    if realtime:
+        detail += f", realtime: {handovers} handover samples with no active agent"
+    return CheckResult("one active agent", not violations, detail, tuple(violations))
 
 
 def check_goals_reached(run: RunFiles) -> CheckResult:

@@ -40,6 +40,7 @@ class RunOptions:
     step_timeout: float = 10.0  # [s] wall, lockstep
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
+    record: bool = False  # write every topic of the run to RUN_DIR/run.mcap
 
 
 @dataclass
@@ -238,6 +239,7 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
                     on_started: Callable[[list[Child]], None] | None = None) -> RunOutcome:
     """Start, supervise and stop the distributed run; see the module doc."""
     from ltl_coord_cli.domain_lease import acquire_domain_id
+    from ltl_coord_cli.shm_cleanup import cleanup as shm_cleanup
 
     out_dir = options.out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -257,7 +259,10 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
     outcome = RunOutcome(EXIT_FAILURE, "", out_dir, children)
     duration = options.duration
     progress = _Progress(stream, duration if duration is not None else float("nan"), options.progress)
+    recorder = None
     try:
+        # Fast DDS shared-memory segments left by processes killed earlier (kill -9, crashes).
+        shm_cleanup()
         children.append(_spawn("simulator", simulator_command(options), env, out_dir))
         for aid in options.agent_ids:
             children.append(_spawn(f"agent_{aid}", agent_command(aid, options.scenario, options.mode),
@@ -283,6 +288,14 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
                     f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1]))
                 observer.spin(0.1)
                 continue
+            if options.record and recorder is None:
+                from ltl_coord_cli.recording import start_run_recording
+                try:
+                    recorder = start_run_recording(out_dir / "run.mcap", domain_id, options.agent_ids,
+                                                   timeout=options.startup_timeout)
+                except RuntimeError as exc:
+                    outcome.cause = str(exc)
+                    return outcome
             started, message = observer.request_start(timeout=5.0)
             if started:
                 break
@@ -317,9 +330,12 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
         progress.end()
         # the simulator first (SIGINT makes it write the run directory), then the agents
         stop_children(children)
+        if recorder is not None:
+            recorder.stop()
         if outcome.sim_code is None and children:
             outcome.sim_code = children[0].popen.returncode
         if observer is not None:
             observer.close()
+        shm_cleanup()
         if lease is not None:
             lease.release()

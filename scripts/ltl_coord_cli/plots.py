@@ -1,10 +1,10 @@
 """PNG figures of a finished run (matplotlib, Agg): the paper's Figures 1-4 and a 3D view.
 
 - `distance_errors.png` (Fig. 1): ||md_i gamma_i|| = md_i mu_c ||x_i - c_i|| [N] per agent
-  (gamma_i = mu_c (x_i - c_i), eq. (4); zero while the agent is passive);
+  (gamma_i = mu_c (x_i - c_i), eq. (3); zero while the agent is passive);
 - `beta_con.png` (Fig. 2): beta_con,m for the initial edges E(x(0)) [1];
 - `beta_col.png` (Fig. 3): beta_col,m for all pairs [1];
-- `a_hat.png` (Fig. 4): the adaptation estimates a_hat_i [N s/m^2] (eq. (5));
+- `a_hat.png` (Fig. 4): the adaptation estimates a_hat_i [N s/m^2] (eq. (4));
 - `trajectories_3d.png`: the agents' paths with start/end, the points of interest and the goal
   events (numbered by turn).
 Vertical dotted lines in the time plots mark the goal events, coloured by agent.
@@ -73,7 +73,7 @@ def _plot_distance_errors(plt, run: RunFiles, out: Path) -> Path:
     traj = run.trajectory
     t = np.asarray(traj["time"])
     step = _stride(len(t))
-    # Fig. 1: ||md_i gamma_i|| with gamma_i = mu_c (x_i - c_i), eq. (4) [N]
+    # Fig. 1: ||md_i gamma_i|| with gamma_i = mu_c (x_i - c_i), eq. (3) [N]
     values = np.asarray(traj["mode"], dtype=float) * run.mu_c * np.asarray(traj["goal_distance"])
     fig, ax = _time_figure(plt, run, "Distance errors of the active agents (paper Fig. 1)",
                            r"$\|md_i\,\gamma_i\| = md_i\,\mu_c\,\|x_i - c_i\|$ [N]")

@@ -28,8 +28,9 @@ class ToolResult:
     states: int | None = None
     edges: int | None = None
     acc_sets: int | None = None
-    seconds: float | None = None
+    seconds: float | None = None  # wall time [s]
     detail: str = ""
+    cpu_seconds: float | None = None  # process CPU time [s] (our in-process translator only)
 
 
 def ensure_tools(install: bool, log) -> dict[str, str | None]:

@@ -84,15 +84,18 @@ def breakdown(scenario, trajectory) -> dict[str, float]:
 
 
 def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
-    """CPU microseconds per step of the run loop alone: control law, integrator and adaptation
-    replaced by no-ops for a short run (the monitor still observes the unchanged state)."""
+    """CPU microseconds per step of the message loop alone (TeamStepper + AgentCore plumbing:
+    sensing, samples, validation, event barrier, Algorithm 1, records): control law, integrator
+    and adaptation replaced by no-ops for a short run (the monitor still observes the state)."""
+    import ltl_coord_agent.agent_core as agent_core
     import ltl_coord_sim.inprocess as inprocess
+    from ltl_coord_sim.integrator import HeldInputIntegrator
 
     zero = np.zeros(3)
-    saved = (inprocess.control_input, inprocess.adapt, inprocess.HeldInputIntegrator.advance)
-    inprocess.control_input = lambda *a: zero
-    inprocess.adapt = lambda a_hat, *rest: a_hat
-    inprocess.HeldInputIntegrator.advance = lambda self, t, state, u, observer=None: state
+    saved = (agent_core.control_input_and_barriers, agent_core.adapt, HeldInputIntegrator.advance)
+    agent_core.control_input_and_barriers = lambda *a: (zero, 1.0, 1.0)
+    agent_core.adapt = lambda a_hat, *rest: a_hat
+    HeldInputIntegrator.advance = lambda self, t, state, u, observer=None: state
     try:
         best = math.inf
         for _ in range(3):
@@ -100,7 +103,7 @@ def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
             result = inprocess.run_inprocess(scenario, duration=duration, plans=plans)
             best = min(best, (time.process_time() - cpu0) / result.summary["steps"])
     finally:
-        inprocess.control_input, inprocess.adapt, inprocess.HeldInputIntegrator.advance = saved
+        agent_core.control_input_and_barriers, agent_core.adapt, HeldInputIntegrator.advance = saved
     return best * 1e6
 
 

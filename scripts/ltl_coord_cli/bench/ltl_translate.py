@@ -60,6 +60,7 @@ def _ours(f: s.Formula, timeout: float) -> ToolResult:
     from ltl_coord_agent.ltl.translate import translate
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     try:
         with time_limit(timeout):
             automaton = translate(f)
@@ -68,7 +69,9 @@ def _ours(f: s.Formula, timeout: float) -> ToolResult:
     except (ValueError, RecursionError) as exc:
         return ToolResult("error", detail=str(exc)[:200])
     seconds = time.perf_counter() - t0
-    return ToolResult("ok", automaton.num_states, len(automaton.edges), automaton.num_acc, seconds)
+    cpu = time.process_time() - c0
+    return ToolResult("ok", automaton.num_states, len(automaton.edges), automaton.num_acc, seconds,
+                      cpu_seconds=cpu)
 
 
 def _has_next(f: s.Formula) -> bool:
@@ -95,6 +98,7 @@ def _row_record(family: str, label: str, text: str, results: dict) -> dict:
         rec[tool] = None if r is None else {
             "status": r.status, "states": r.states, "edges": r.edges, "acc_sets": r.acc_sets,
             "time_ms": None if r.seconds is None else round(r.seconds * 1e3, 3),
+            "cpu_ms": None if r.cpu_seconds is None else round(r.cpu_seconds * 1e3, 3),
             **({"detail": r.detail} if r.detail else {}),
         }
     return rec
@@ -158,6 +162,9 @@ def _summary(rows: list[dict], gf_max: int) -> dict:
         ok = [r for r in gf if _ok(r, "ours")]
         out["GF-conjunction max time ours [ms]"] = (
             round(max(r["ours"]["time_ms"] for r in ok), 2) if ok else None)
+        # On a shared machine wall time includes other jobs' load; CPU time is this process's own.
+        out["GF-conjunction max CPU time ours [ms]"] = (
+            round(max(r["ours"]["cpu_ms"] for r in ok), 2) if ok else None)
         out["GF-conjunction states ours (n=1..)"] = [
             r["ours"]["states"] if _ok(r, "ours") else r["ours"]["status"] for r in gf]
         out["GF-conjunction target met (< 500 ms, <= n+1 states)"] = len(ok) == len(gf) and all(
@@ -174,6 +181,7 @@ def _summary(rows: list[dict], gf_max: int) -> dict:
         out["patterns+negations formulas"] = len(pats)
         out["patterns+negations ours failed"] = len(pats) - len(ok)
         out["patterns+negations total time ours [ms]"] = round(total, 1)
+        out["patterns+negations total CPU time ours [ms]"] = round(sum(r["ours"]["cpu_ms"] for r in ok), 1)
         out["patterns+negations target met (< 2000 ms total)"] = len(ok) == len(pats) and total < 2000
         for tool in ("spin", "lbt"):
             timed = [r for r in pats if _ok(r, tool)]

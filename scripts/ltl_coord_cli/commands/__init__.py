@@ -14,4 +14,5 @@ COMMANDS = (
     "topic",
     "node",
     "bag",
+    "campaign",
 )

@@ -46,6 +46,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="lockstep mode: wall time an agent may take to answer a step before the "
                    "run stops naming it (default 10 s)")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--record", action="store_true",
+                   help="ros backend: record every topic of the run to RUN_DIR/run.mcap (ROS 2 bag, MCAP)")
+    p.add_argument("--no-plot", action="store_true",
+                   help="do not write the PNG figures (RUN_DIR/plots/) at the end of the run")
     p.set_defaults(func=run)
 
 
@@ -103,6 +107,12 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
           f"hybrid violations: {len(summary['hybrid_violations'])}")
 
 
+def _plot(args: argparse.Namespace, out_dir: Path) -> None:
+    if not args.no_plot:
+        from ltl_coord_cli.plots import plot_after_run
+        plot_after_run(out_dir)
+
+
 def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
@@ -125,6 +135,7 @@ def run(args: argparse.Namespace) -> int:
     result = run_inprocess(scenario, duration=args.duration, out_dir=out_dir, plans=plans,
                            progress=progress)
     _print_summary(result.summary, out_dir)
+    _plot(args, out_dir)
     if not result.ok:
         reason = result.message or result.summary.get("stop_reason") or "invariant violated"
         raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=1)
@@ -144,7 +155,8 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
                          out_dir=out_dir.resolve(),
                          duration=args.duration if args.duration is not None else scenario.simulation.duration,
                          mode=args.mode, rate=args.rate,
-                         step_timeout=args.step_timeout, progress=not args.quiet)
+                         step_timeout=args.step_timeout, progress=not args.quiet,
+                         record=args.record)
     outcome = run_distributed(options)
     summary_path = out_dir / rundir.SUMMARY_FILE
     summary = rundir.read_summary(out_dir) if summary_path.exists() else None
@@ -154,6 +166,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
               + (f"{summary['real_time_factor']:.2f}" if summary.get("real_time_factor") else "n/a")
               + f", late commands {summary.get('late_commands')}, missing commands "
               f"{summary.get('missing_commands')}; logs: {out_dir}/*.log")
+        _plot(args, out_dir)
     if outcome.cause:
         raise CliError(f"distributed run failed: {outcome.cause}"
                        + (f"; partial run directory {out_dir}" if summary is not None else ""),

@@ -1,6 +1,6 @@
 """One agent's step logic behind the agent node, without ROS: input checks, the lockstep barrier,
-the control law, adaptation and Algorithm 1 — the functions of the control core, called exactly as
-the in-process reference run calls them (`ltl_coord_sim.inprocess`).
+the control law, adaptation and Algorithm 1 — the functions of the control core. The agent node
+and the in-process reference run (`ltl_coord_sim.inprocess`) both drive these objects.
 
 Step/event timing contract (team brief): u_i(k) is computed only when the agent holds
 - the state x_i(t_k), v_i(t_k) and the sensing of step k (they arrive on two topics, in any order);
@@ -24,14 +24,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ltl_coord_agent.control.adaptation import adapt
-from ltl_coord_agent.control.barrier import beta_col, beta_con
-from ltl_coord_agent.control.control_law import (ControlParams, control_input, initial_mask,
-                                                  initial_neighbours)
+from ltl_coord_agent.control.control_law import (ControlParams, control_input_and_barriers,
+                                                  initial_mask, initial_neighbours)
 from ltl_coord_agent.control.hybrid import ApplyResult, GoalEvent, HybridAgent
 
 FloatArray = NDArray[np.float64]
@@ -45,9 +45,9 @@ class InvalidInput(ValueError):
         self.kind = kind
 
 
-@dataclass(frozen=True)
-class StateSample:
-    """The agent's own state at step k (AgentState)."""
+class StateSample(NamedTuple):
+    """The agent's own state at step k (AgentState). Immutable values (NamedTuple: one per agent
+    per step, cheaper to build than a frozen dataclass)."""
 
     agent_id: int
     step: int
@@ -56,8 +56,7 @@ class StateSample:
     turns_completed: int
 
 
-@dataclass(frozen=True)
-class SensingSample:
+class SensingSample(NamedTuple):
     """What the agent senses at step k (SensedNeighbors): parallel arrays, one row per neighbour."""
 
     agent_id: int
@@ -68,8 +67,7 @@ class SensingSample:
     d_con: FloatArray  # (k,) [m]
 
 
-@dataclass(frozen=True)
-class StepOutput:
+class StepOutput(NamedTuple):
     """Everything the node publishes for one answered step (ControlInput, AgentStatus, event)."""
 
     step: int
@@ -108,6 +106,11 @@ class AgentCore:
     _sensing: dict[int, SensingSample] = field(default_factory=dict, repr=False)
     _events: dict[int, tuple[int, GoalEvent]] = field(default_factory=dict, repr=False)
     _fed: set[int] = field(default_factory=set, repr=False)
+    # sensed ids -> N0(i) mask over them (N0 is fixed once found)
+    _masks: dict[tuple[int, ...], NDArray[np.bool_]] = field(default_factory=dict, repr=False)
+    # plan index -> c as (3,) array [m], list and tuple
+    _goals: dict[int, tuple[FloatArray, list[float], tuple[float, float, float]]] = field(
+        default_factory=dict, repr=False)
 
     @classmethod
     def from_scenario(cls, scenario, agent_id: int, plan, latest_only: bool = False) -> AgentCore:
@@ -132,7 +135,7 @@ class AgentCore:
         self._check_step(sample.step, "state")
         if sample.x.shape != (3,) or sample.v.shape != (3,):
             raise InvalidInput("wrong_size", "state position/velocity must have 3 components")
-        if not (np.isfinite(sample.x).all() and np.isfinite(sample.v).all()):
+        if not _all_finite(sample.x.tolist() + sample.v.tolist()):
             raise InvalidInput("non_finite", f"non-finite state at step {sample.step}")
         if sample.turns_completed < 0:
             raise InvalidInput("invalid", f"negative turns_completed {sample.turns_completed}")
@@ -148,13 +151,15 @@ class AgentCore:
             raise InvalidInput("wrong_size", f"sensing arrays of step {sample.step} differ in length "
                                              f"({k} ids, positions {sample.positions.shape}, radii "
                                              f"{sample.radii.shape}, sensing radii {sample.d_con.shape})")
-        if not (np.isfinite(sample.positions).all() and np.isfinite(sample.radii).all()
-                and np.isfinite(sample.d_con).all()):
+        radii = sample.radii.tolist()
+        d_con = sample.d_con.tolist()
+        if not _all_finite(sample.positions.ravel().tolist() + radii + d_con):
             raise InvalidInput("non_finite", f"non-finite sensing at step {sample.step}")
-        if len(set(sample.ids)) != k or self.agent_id in sample.ids or not set(sample.ids) <= self.known_ids:
+        ids = set(sample.ids)
+        if len(ids) != k or self.agent_id in ids or not ids <= self.known_ids:
             raise InvalidInput("invalid", f"sensing of step {sample.step} lists ids {list(sample.ids)} "
                                           f"(duplicates, myself or unknown agents)")
-        if k and not (sample.radii.min() > 0 and sample.d_con.min() > 0):
+        if k and not (min(radii) > 0 and min(d_con) > 0):
             raise InvalidInput("invalid", f"sensing of step {sample.step} has non-positive radii")
         self._sensing[sample.step] = sample
         return self._advance()
@@ -181,11 +186,17 @@ class AgentCore:
             raise InvalidInput("invalid", f"{what} with negative step {step}")
         if step <= self.last_step:
             raise InvalidInput("stale", f"{what} of step {step} arrived after step {self.last_step} was answered")
+        # Lockstep: the simulator sends step k + 1 only after every answer to step k, so once
+        # step k is answered nothing beyond k + 1 can be genuine.
+        if not self.latest_only and self.last_step >= 0 and step > self.last_step + 1:
+            raise InvalidInput("future", f"{what} of step {step} arrived, step {self.last_step + 1} is next")
 
     # -- stepping ----------------------------------------------------------------------------
 
     def _feed_events_before(self, step: int) -> None:
         """Hand every buffered event emitted at a step < `step` to Algorithm 1 (once each)."""
+        if len(self._fed) == len(self._events):
+            return
         for turn in sorted(self._events):
             if turn in self._fed:
                 continue
@@ -200,7 +211,9 @@ class AgentCore:
     def _advance(self) -> list[StepOutput]:
         outputs: list[StepOutput] = []
         while True:
-            ready = sorted(set(self._states) & set(self._sensing))
+            if not (self._states and self._sensing):
+                return outputs
+            ready = sorted(self._states.keys() & self._sensing.keys())
             if not ready:
                 return outputs
             if self.latest_only:
@@ -219,8 +232,11 @@ class AgentCore:
                     return outputs
             outputs.append(self._compute(self._states[chosen], self._sensing[chosen]))
             for table in (self._states, self._sensing):
-                for k in [k for k in table if k <= chosen]:
-                    del table[k]
+                if len(table) == 1:  # the usual case: only the step just answered
+                    table.clear()
+                else:
+                    for k in [k for k in table if k <= chosen]:
+                        del table[k]
 
     def _compute(self, state: StateSample, sensing: SensingSample) -> StepOutput:
         k = state.step
@@ -234,39 +250,36 @@ class AgentCore:
         h = self.hybrid
         active = h.active
         step = h.goal
-        goal = np.asarray(step.position, dtype=float)
-        mask = initial_mask(self.n0, ids)
+        known = self._goals.get(h.s)
+        if known is None:
+            c = np.asarray(step.position, dtype=float)
+            known = self._goals[h.s] = (c, c.tolist(), tuple(c.tolist()))
+        goal, goal_list, goal_tuple = known
+        mask = self._masks.get(ids)
+        if mask is None:
+            mask = self._masks[ids] = initial_mask(self.n0, ids)
         a_hat = self.a_hat
-        # eq. (4): u_i(c_{i s_i}, md_i) from own state and the agents sensed at t_k
-        u = control_input(self.params, x, v, a_hat, goal, active, sensing.positions, sensing.radii,
-                          sensing.d_con, mask)
+        # eq. (3): u_i(c_{i s_i}, md_i) from own state and the agents sensed at t_k
+        u, col, con = control_input_and_barriers(self.params, x, v, a_hat, goal, active,
+                                                 sensing.positions, sensing.radii, sensing.d_con, mask)
         event = h.make_event(t, x) if active and h.goal_reached(x) else None
         if event is not None:
             self._events[event.turn] = (k, event)
         elapsed = self.control_period if self.last_step < 0 else (k - self.last_step) * self.control_period
-        # eq. (5), once per control period from the state sampled at t_k
-        self.a_hat = adapt(a_hat, self.mu_a, self.params.fbar_scale, x, v, elapsed)
+        # eq. (4), once per control period from the state sampled at t_k
+        xl = x.tolist()
+        self.a_hat = adapt(a_hat, self.mu_a, self.params.fbar_scale, xl, v.tolist(), elapsed)
         self.last_step = k
-        col, con = self._barrier_minima(x, sensing, mask)
-        return StepOutput(step=k, time=t, u=u, active=active, event=event, a_hat=a_hat,
-                          kappa=h.kappa, plan_index=h.s, turns_applied=h.turn, goal_point=step.point,
-                          goal_position=(float(goal[0]), float(goal[1]), float(goal[2])),
-                          goal_distance=math.dist(x, goal),
-                          min_beta_col=col, min_beta_con=con,
-                          missing_initial=self.n0 - frozenset(ids))
+        # positional, in field order (step, time, u, active, event, a_hat, kappa, plan_index,
+        # turns_applied, goal_point, goal_position, goal_distance, min_beta_col, min_beta_con,
+        # missing_initial)
+        return StepOutput(k, t, u, active, event, a_hat, h.kappa, h.s, h.turn, step.point, goal_tuple,
+                          math.dist(xl, goal_list), col, con, self.n0.difference(ids))
 
-    def _barrier_minima(self, x: FloatArray, sensing: SensingSample,
-                        mask: NDArray[np.bool_]) -> tuple[float, float]:
-        p = self.params
-        if not len(sensing.ids):
-            return p.beta_col_bar, p.beta_con_bar
-        diff = sensing.positions - x
-        dist2 = np.einsum("mk,mk->m", diff, diff)
-        d_min = np.minimum(sensing.d_con, p.d_con)
-        col = float(np.min(beta_col(dist2, sensing.radii + p.radius, d_min, p.beta_col_bar)))
-        con = float(np.min(beta_con(dist2[mask], d_min[mask], p.beta_con_bar))) if mask.any() else p.beta_con_bar
-        return col, con
 
+def _all_finite(values: list[float]) -> bool:
+    """No NaN/inf among `values` (plain floats: cheaper than numpy for a handful)."""
+    return all(map(math.isfinite, values))
 
 
 def _identity(step: int, event: GoalEvent) -> tuple:

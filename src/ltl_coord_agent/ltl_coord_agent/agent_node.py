@@ -5,9 +5,11 @@ functions). Topics (relative names, resolved in the namespace):
 
 - subscribes ONLY to `state` (AgentState), `sensing` (SensedNeighbors), `/events` (GoalReached) and
   `/clock` (rclpy's TimeSource, use_sim_time);
-- publishes `control` (ControlInput, stamped with the step it answers, mode, event_turn), `status`
-  (AgentStatus), `plan` (Plan, transient-local, once at start) and, when active and at its goal,
-  one GoalReached on `/events`.
+- publishes `control` (ControlInput, stamped with the step it answers, mode, event_turn and the
+  controller state the simulator records: a_hat, kappa, plan index, goal distance), `status`
+  (AgentStatus, every `STATUS_EVERY` steps and at every change of mode, goal or turn), `plan`
+  (Plan, transient-local, once at start) and, when active and at its goal, one GoalReached on
+  `/events`.
 
 Run by hand (the simulator publishes the state this node answers):
 
@@ -25,7 +27,7 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from ltl_coord_agent import qos
@@ -33,11 +35,16 @@ from ltl_coord_agent.agent_core import AgentCore, InvalidInput, SensingSample, S
 from ltl_coord_agent.control.hybrid import GoalEvent
 from ltl_coord_agent.ltl.planner import NoPlanError, plan_for_formula
 from ltl_coord_agent.scenario import load_scenario
+from ltl_coord_agent.spinning import spin_until_done
 from ltl_coord_msgs.msg import (AgentState, AgentStatus, ControlInput, GoalReached, Plan,
                                 PlanStep, SensedNeighbors)
 
 MODES = ("lockstep", "realtime")
 WARN_THROTTLE = 5.0  # [s] of wall time between two warnings of the same kind
+# Steps between two status messages when nothing changes (a status is also sent at every change of
+# mode, kappa, plan index or turns applied): the simulator records every step from ControlInput,
+# and a status per agent per step was a measurable share of a lockstep step.
+STATUS_EVERY = 10
 
 
 @dataclass(frozen=True)
@@ -66,9 +73,10 @@ def declare_parameters(node: Node) -> AgentParameters:
                            mode=node.get_parameter("mode").value)
 
 
-def _stamp(t: float) -> TimeMsg:
+def _set_stamp(stamp: TimeMsg, t: float) -> None:
+    """Write sim time `t` [s] into `stamp` in place."""
     ns = int(round(t * 1e9))
-    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
 def _plan_steps(steps) -> list[PlanStep]:
@@ -111,7 +119,12 @@ class AgentNode(Node):
         self.priority = spec.priority
         self.period = scenario.simulation.control_period
         self.dropped: dict[str, int] = {}
+        self.dropped_total = 0
         self.conflicts_logged = 0
+        # messages reused every step (filled in place; publish serialises them at once)
+        self.cmd = ControlInput(agent_id=p.agent_id)
+        self.status = AgentStatus(agent_id=p.agent_id, priority=spec.priority)
+        self.last_status_key: tuple | None = None
 
         pub_events, sub_events = qos.NO_PUB_EVENTS, qos.NO_SUB_EVENTS
         self.control_pub = self.create_publisher(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND,
@@ -144,7 +157,8 @@ class AgentNode(Node):
 
     def _drop(self, exc: InvalidInput) -> None:
         self.dropped[exc.kind] = self.dropped.get(exc.kind, 0) + 1
-        self.get_logger().warn(f"dropped input ({exc.kind}, {sum(self.dropped.values())} so far): {exc}",
+        self.dropped_total += 1
+        self.get_logger().warn(f"dropped input ({exc.kind}, {self.dropped_total} so far): {exc}",
                                throttle_duration_sec=WARN_THROTTLE)
 
     def _on_state(self, m: AgentState) -> None:
@@ -191,38 +205,55 @@ class AgentNode(Node):
             self.get_logger().error(f"event conflict: {self.core.conflicts[self.conflicts_logged]}")
             self.conflicts_logged += 1
         for out in outputs:
-            stamp = _stamp(out.time)
             mode = ControlInput.MODE_ACTIVE if out.active else ControlInput.MODE_PASSIVE
             if out.event is not None:
                 ev = out.event
                 msg = GoalReached(agent_id=aid, turn=ev.turn, step=out.step, plan_index=ev.plan_index,
                                   point=ev.point, services=sorted(ev.services))
-                msg.header.stamp = stamp
+                _set_stamp(msg.header.stamp, out.time)
                 msg.header.frame_id = "world"
                 msg.position.x, msg.position.y, msg.position.z = out.goal_position
                 self.events_pub.publish(msg)
                 self.get_logger().info(
                     f"t = {out.time:.2f} s: reached {ev.point} (plan step {ev.plan_index}), provided "
                     f"services {{{', '.join(sorted(ev.services))}}}, turn {ev.turn}")
-            status = AgentStatus(agent_id=aid, step=out.step, priority=self.priority, kappa=out.kappa,
-                                 plan_index=out.plan_index, turns_applied=out.turns_applied, mode=mode,
-                                 goal_point=out.goal_point, goal_distance=out.goal_distance,
-                                 a_hat=out.a_hat, min_beta_col=out.min_beta_col,
-                                 min_beta_con=out.min_beta_con,
-                                 dropped_messages=min(sum(self.dropped.values()), 2**32 - 1))
-            status.header.stamp = stamp
-            status.goal_position.x, status.goal_position.y, status.goal_position.z = out.goal_position
-            self.status_pub.publish(status)
+            key = (mode, out.kappa, out.plan_index, out.turns_applied, self.dropped_total)
+            if out.step % STATUS_EVERY == 0 or key != self.last_status_key or out.event is not None:
+                self.last_status_key = key
+                self._publish_status(out, mode)
             if out.missing_initial:
                 self.get_logger().warn(
                     f"initial neighbours {sorted(out.missing_initial)} not sensed at t = {out.time:.2f} s",
                     throttle_duration_sec=WARN_THROTTLE)
-            cmd = ControlInput(agent_id=aid, step=out.step, mode=mode,
-                               event_turn=out.event.turn if out.event is not None else ControlInput.NO_EVENT)
-            cmd.header.stamp = stamp
+            cmd = self.cmd
+            cmd.step = out.step
+            cmd.mode = mode
+            cmd.event_turn = out.event.turn if out.event is not None else ControlInput.NO_EVENT
+            _set_stamp(cmd.header.stamp, out.time)
             u = out.u.tolist()
             cmd.force.x, cmd.force.y, cmd.force.z = u[0], u[1], u[2]
+            cmd.a_hat = out.a_hat
+            cmd.kappa = out.kappa
+            cmd.plan_index = out.plan_index
+            cmd.goal_distance = out.goal_distance
             self.control_pub.publish(cmd)
+
+    def _publish_status(self, out: StepOutput, mode: int) -> None:
+        status = self.status
+        status.step = out.step
+        status.kappa = out.kappa
+        status.plan_index = out.plan_index
+        status.turns_applied = out.turns_applied
+        status.mode = mode
+        status.goal_point = out.goal_point
+        status.goal_distance = out.goal_distance
+        status.a_hat = out.a_hat
+        status.min_beta_col = out.min_beta_col
+        status.min_beta_con = out.min_beta_con
+        status.dropped_messages = min(self.dropped_total, 2**32 - 1)
+        _set_stamp(status.header.stamp, out.time)
+        status.goal_position.x, status.goal_position.y, status.goal_position.z = out.goal_position
+        self.status_pub.publish(status)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -231,11 +262,7 @@ def main(args: list[str] | None = None) -> int:
     code = 0
     try:
         node = AgentNode()
-        # SingleThreadedExecutor: rclpy 7's experimental EventsExecutor busy-waits here (~50 % of a
-        # core per idle node, measured) and ignores SIGINT, so it is not used.
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        spin_until_done(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError, NoPlanError) as exc:

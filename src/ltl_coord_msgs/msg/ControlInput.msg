@@ -18,3 +18,12 @@ geometry_msgs/Vector3 force
 uint8 mode
 # Turn number of the goal-reached event the agent emitted at this step, or NO_EVENT.
 int64 event_turn
+# The controller state behind u_i, for the simulator's record (AgentStatus carries the same at a
+# lower rate): adaptation estimate a_hat_i(t_k) [N*s/m^2 for fbar in m] ...
+float64 a_hat
+# ... cycle counter kappa_i (1..N) ...
+uint32 kappa
+# ... plan index s_i of the goal (0-based over prefix then suffix steps) ...
+uint32 plan_index
+# ... and distance from the agent's centre to that goal point [m].
+float64 goal_distance

@@ -1,53 +1,36 @@
-"""In-process reference run: the whole team in one process, with exactly the agents' functions.
+"""In-process reference run: the whole team in one process, through the distributed run's objects.
 
-Every agent is simulated as the distributed node will be: it plans its own task
-(`plan_for_formula`), finds its initial neighbours N0(i) from what it senses at t0 within its
-own d_con,i, and at each control step computes `control_input` (eq. (4)) from its own state, its
-adaptation estimate and the agents it senses, with mode and goal from its own Algorithm 1 state
-(`HybridAgent`). Step/event timing contract (team brief), for step k at t_k = k T:
-
-1. every agent has applied the goal events emitted at steps < k;
-2. it takes md_i and c = plan step s_i from its hybrid state;
-3. it computes u_i(k) from x_i(t_k), v_i(t_k), a_hat_i(t_k) and the neighbours sensed at t_k;
-4. if active and ||x_i(t_k) - c|| < r_i it emits one goal event (time t_k);
-then a_hat_i(t_{k+1}) = adapt(a_hat_i(t_k), x_i(t_k), v_i(t_k)) (eq. (5)), the simulator holds
-every u_i(k) over [t_k, t_{k+1}) with RK4 sub-steps (the invariant monitor observes each
-sub-step), and every agent applies the events of step k before step k + 1.
+One :class:`~ltl_coord_sim.stepper.TeamStepper` (the simulator node's state, sensing, integration,
+invariant monitor, record and run directory) and one :class:`~ltl_coord_agent.agent_core.AgentCore`
+per agent (the agent node's validation, event barrier, control law, adaptation and Algorithm 1).
+This module is only the message loop a lockstep distributed run performs over DDS: at step k
+every agent is offered its `StateSample` and `SensingSample` of step k (the AgentState and
+SensedNeighbors messages) and answers with its `StepOutput`; the simulator records the answers and
+holds every u_i(k) over [t_k, t_{k+1}); each goal event of step k is then offered to every agent
+(the event topic, the emitter's echo included) before step k + 1. So both backends compute every
+number with the same functions (step/event timing contract: team brief and `agent_core`).
 
 The run stops early at the first invariant violation (collision, connectivity break, non-finite
 state or input, not exactly one active agent, hybrid conflict); the run directory is still
-written and `RunResult.ok` is False.
-
-`summary.json` keys: backend, scenario, scenario_name, seed, duration, control_period,
-integration_step, substeps, steps, sim_time [s], wall_time [s], steps_per_second, ok,
-stop_reason, goals_reached, goal_times (list of {turn, time, agent, point}), first_goal_times
-(agent -> time or null), first_goal_order (agent ids in the order of their first goals),
-behaviours (agent -> list of provided-service sets, one per goal event), plans (agent ->
-{prefix, suffix: [{point, services}]}), initial_edges, min_clearance [m] (+ pair, time),
-max_edge_ratio (+ edge, time), collisions, connectivity_breaks, non_finite, hybrid_violations
-(lists of {kind, time, agents, value}), a_hat_final, a_hat_max.
+written and `RunResult.ok` is False. `summary.json` keys: `TeamStepper.summary` (backend
+"inprocess").
 """
 
 from __future__ import annotations
 
-import math
 import time as wallclock
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ltl_coord_agent.control.adaptation import adapt
-from ltl_coord_agent.control.barrier import beta_col, beta_con
-from ltl_coord_agent.control.control_law import ControlParams, control_input, initial_neighbours
-from ltl_coord_agent.control.hybrid import ApplyResult, GoalEvent, HybridAgent
+from ltl_coord_agent.agent_core import AgentCore, SensingSample, StateSample, StepOutput
+from ltl_coord_agent.control.hybrid import GoalEvent
 from ltl_coord_agent.scenario import Scenario
-from ltl_coord_sim import rundir
-from ltl_coord_sim.dynamics import DynamicsParams
-from ltl_coord_sim.integrator import HeldInputIntegrator
-from ltl_coord_sim.monitors import InvariantMonitor, Violation
+from ltl_coord_sim.monitors import Violation
+from ltl_coord_sim.stepper import TeamStepper
 
 ProgressFn = Callable[["Progress"], None]
 
@@ -96,11 +79,16 @@ def plan_team(scenario: Scenario) -> dict[int, Any]:
     return plans
 
 
-def _sensed(dist2_row: np.ndarray, d_con2: float, own: int) -> np.ndarray:
-    """Rows of the agents this agent senses: ||x_i - x_j|| <= d_con,i, itself excluded."""
-    mask = dist2_row <= d_con2
-    mask[own] = False
-    return np.flatnonzero(mask)
+def _answer(core: AgentCore, sim: TeamStepper, r: int) -> StepOutput:
+    """Deliver row r's AgentState and SensedNeighbors of step k; return its answer to step k."""
+    k = sim.k
+    aid = sim.ids[r]
+    s = sim.sensed(r)
+    core.offer_state(StateSample(aid, k, sim.state[0][r], sim.state[1][r], sim.events_emitted))
+    outputs = core.offer_sensing(SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con))
+    if len(outputs) != 1 or outputs[0].step != k:
+        raise RuntimeError(f"agent {aid} answered steps {[o.step for o in outputs]} for step {k}")
+    return outputs[0]
 
 
 def run_inprocess(
@@ -113,244 +101,50 @@ def run_inprocess(
 ) -> RunResult:
     """Simulate `scenario` for `duration` [s] (default: the scenario's) and write `out_dir`."""
     wall0 = wallclock.perf_counter()
-    agents = scenario.agents
-    sim = scenario.simulation
-    n = len(agents)
-    ids = [a.id for a in agents]
-    period = sim.control_period
-    horizon = sim.duration if duration is None else float(duration)
-    if not (math.isfinite(horizon) and horizon > 0):
-        raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
-    steps = int(math.floor(horizon / period + 1e-9))
+    sim = TeamStepper(scenario, duration=duration)
     if plans is None:
         plans = plan_team(scenario)
-    priorities = {a.id: a.priority for a in agents}
-    hybrid = [HybridAgent.from_plan(a.id, a.priority, n, a.radius, plans[a.id], priorities)
-              for a in agents]
-    params = [ControlParams.from_spec(a, scenario.gains) for a in agents]
-    dyn = DynamicsParams.from_agents(agents)
-    integrator = HeldInputIntegrator(dyn, period, sim.integration_step)
-    radii = np.array([a.radius for a in agents])
-    d_con = np.array([a.d_con for a in agents])
-    d_con2 = d_con * d_con
-    mu_a = scenario.gains.mu_a
-
-    state = np.zeros((2, n, 3))
-    state[0] = np.array([a.initial_position for a in agents])
-    # N0(i): what agent i senses at t0 within its own d_con,i, each agent on its own
-    x0 = state[0]
-    diff0 = x0[:, None, :] - x0[None, :, :]
-    dist2_0 = np.einsum("ijk,ijk->ij", diff0, diff0)  # ||x_i - x_j||^2 at t0 [m^2]
-    n0_rows: list[np.ndarray] = []
-    for r in range(n):
-        seen = _sensed(dist2_0[r].copy(), d_con2[r], r)
-        n0 = initial_neighbours(x0[r], d_con[r], [ids[j] for j in seen], x0[seen], d_con[seen])
-        member = np.zeros(n, dtype=bool)
-        member[[ids.index(j) for j in n0]] = True
-        n0_rows.append(member)
-    initial_edges = [(r, c) for r in range(n) for c in range(r + 1, n) if n0_rows[r][c] and n0_rows[c][r]]
-    monitor = InvariantMonitor(ids, radii, d_con, initial_edges)
-    monitor.observe(0.0, state)
-
-    rows = steps + 1
-    rec_x = np.full((rows, n, 3), np.nan)
-    rec_v = np.full((rows, n, 3), np.nan)
-    rec_u = np.full((rows, n, 3), np.nan)
-    rec_a = np.full((rows, n), np.nan)
-    # hybrid state changes only at events: (first step, kappa per agent, s per agent)
-    segments: list[tuple[int, list[int], list[int]]] = [
-        (0, [h.kappa for h in hybrid], [h.s for h in hybrid])]
-
-    a_hat = [float(sim.a_hat0)] * n
-    u = np.zeros((n, 3))
-    events: list[GoalEvent] = []
-    hybrid_violations: list[Violation] = []
-    stop_reason = ""
+    cores = [AgentCore.from_scenario(scenario, aid, plans[aid]) for aid in sim.ids]
     last_report = wall0
-    recorded = 0
-    k = 0
-    goal_pos = team_goal_positions(hybrid)
-    modes = [h.active for h in hybrid]
-    not_self = ~np.eye(n, dtype=bool)
-    # per agent: sensed-set bytes -> (rows, radii, d_con, in N0) of those neighbours
-    nb_cache: list[dict[bytes, tuple[np.ndarray, ...]]] = [{} for _ in range(n)]
-    d_con2_col = d_con2[:, None]
+    last_event: GoalEvent | None = None
     while True:
-        t = k * period
-        x = state[0]
-        v = state[1]
-        rec_x[k] = x
-        rec_v[k] = v
-        rec_a[k] = a_hat
-        recorded = k + 1
-        if k == steps or stop_reason:
+        k = sim.k
+        answers = [_answer(core, sim, r) for r, core in enumerate(cores)]
+        for r, o in enumerate(answers):
+            sim.record_status(r, k, int(o.active), o.a_hat, o.kappa, o.plan_index, o.goal_distance)
+        if sim.finished:
             break
-        if sum(modes) != 1:
-            hybrid_violations.append(Violation(
-                "active_count", t, tuple(ids[r] for r in range(n) if modes[r]), float(sum(modes))))
-            stop_reason = f"{sum(modes)} agents active at t = {t:g} s (exactly one expected)"
+        step_events = [o.event for o in answers if o.event is not None]
+        sim.advance(np.array([o.u for o in answers]), np.array([int(o.active) for o in answers]),
+                    len(step_events))
+        if sim.k == k:  # stopped before integrating (no single active agent, non-finite input)
             break
-        diff = x[:, None, :] - x[None, :, :]
-        # agent i senses j iff ||x_i - x_j|| <= d_con,i
-        sensed = (np.einsum("ijk,ijk->ij", diff, diff) <= d_con2_col) & not_self
-        step_events: list[GoalEvent] = []
-        for r in range(n):
-            row = sensed[r]
-            key = row.tobytes()
-            known = nb_cache[r].get(key)
-            if known is None:
-                nb = row.nonzero()[0]
-                known = nb_cache[r][key] = (nb, radii[nb], d_con[nb], n0_rows[r][nb])
-            nb, nb_radii, nb_d_con, nb_initial = known
-            xr = x[r]
-            vr = v[r]
-            # eq. (4): u_i(c_{i s_i}, md_i) from own state and the agents sensed at t_k
-            u[r] = control_input(params[r], xr, vr, a_hat[r], goal_pos[r], modes[r], x[nb],
-                                 nb_radii, nb_d_con, nb_initial)
-            if modes[r] and hybrid[r].goal_reached(xr):
-                step_events.append(hybrid[r].make_event(t, xr))
-            # eq. (5), once per control period from the state sampled at t_k
-            a_hat[r] = adapt(a_hat[r], mu_a, params[r].fbar_scale, xr, vr, period)
-        rec_u[k] = u
-        if not math.isfinite(float(u.sum())):
-            bad = tuple(ids[r] for r in range(n) if not np.isfinite(u[r]).all())
-            monitor.non_finite.append(Violation("non_finite", t, bad, float("nan")))
-            stop_reason = f"non-finite control input at t = {t:g} s"
-            break
-        state = integrator.advance(t, state, u, monitor.observe)
-        k += 1
-        if step_events:
-            for ev in step_events:
-                events.append(ev)
-                for r in range(n):
-                    result = hybrid[r].apply_event(ev)
-                    if result is not ApplyResult.APPLIED:
-                        hybrid_violations.append(
-                            Violation("hybrid_conflict", t, (ids[r], ev.agent), float(ev.turn)))
-                        stop_reason = (f"agent {ids[r]} could not apply the event of turn "
-                                       f"{ev.turn}: {result.value}")
-            goal_pos = team_goal_positions(hybrid)
-            modes = [h.active for h in hybrid]
-            segments.append((k, [h.kappa for h in hybrid], [h.s for h in hybrid]))
-        if not monitor.ok:
-            first = min(monitor.collisions + monitor.connectivity_breaks + monitor.non_finite,
-                        key=lambda viol: viol.time)
-            stop_reason = f"{first.kind.replace('_', ' ')} at t = {first.time:g} s"
-        if progress is not None and k % 100 == 0:
+        for event in step_events:
+            sim.record_event(event, k)
+            last_event = event
+            for r, core in enumerate(cores):
+                before = len(core.conflicts)
+                core.offer_event(event, k)
+                if len(core.conflicts) > before:
+                    sim.hybrid_violations.append(Violation("hybrid_conflict", event.time,
+                                                           (sim.ids[r], event.agent), float(event.turn)))
+                    sim.stop(f"agent {sim.ids[r]} could not apply the event of turn {event.turn}: "
+                             f"{core.conflicts[-1]}")
+        if progress is not None and sim.k % 100 == 0:
             now = wallclock.perf_counter()
             if now - last_report >= progress_interval:
                 last_report = now
-                progress(Progress(k * period, horizon, len(events), events[-1] if events else None,
-                                  now - wall0))
+                progress(Progress(sim.time, sim.duration, len(sim.events), last_event, now - wall0))
 
-    sim_time = (recorded - 1) * period
     wall_time = wallclock.perf_counter() - wall0
-    trajectory = _trajectory_arrays(scenario, hybrid, rec_x[:recorded], rec_v[:recorded],
-                                    rec_u[:recorded], rec_a[:recorded], segments, initial_edges,
-                                    period)
-    violations = monitor.collisions + monitor.connectivity_breaks + monitor.non_finite + hybrid_violations
-    violations.sort(key=lambda v: v.time)
-    ok = not violations and not stop_reason
-    first_goal: dict[int, float | None] = {i: None for i in ids}
-    order: list[int] = []
-    for ev in events:
-        if first_goal[ev.agent] is None:
-            first_goal[ev.agent] = ev.time
-            order.append(ev.agent)
-    summary: dict[str, Any] = {
-        "backend": "inprocess",
-        "scenario": str(scenario.path) if scenario.path is not None else None,
-        "scenario_name": scenario.name,
-        "seed": sim.seed,
-        "duration": horizon,
-        "control_period": period,
-        "integration_step": integrator.step,
-        "substeps": integrator.substeps,
-        "steps": recorded - 1,
-        "sim_time": sim_time,
-        "wall_time": wall_time,
-        "steps_per_second": (recorded - 1) / wall_time if wall_time > 0 else None,
-        "ok": ok,
-        "stop_reason": stop_reason or None,
-        "goals_reached": len(events),
-        "goal_times": [{"turn": e.turn, "time": e.time, "agent": e.agent, "point": e.point}
-                       for e in events],
-        "first_goal_times": {str(i): first_goal[i] for i in ids},
-        "first_goal_order": order,
-        "behaviours": {str(i): [sorted(e.services) for e in events if e.agent == i] for i in ids},
-        "plans": {
-            str(a.id): {
-                part: [{"point": s.point, "services": sorted(s.services)}
-                       for s in getattr(plans[a.id], part)]
-                for part in ("prefix", "suffix")
-            }
-            for a in agents
-        },
-        "initial_edges": [[ids[a], ids[b]] for a, b in initial_edges],
-        **monitor.summary(),
-        "hybrid_violations": [v.to_dict() for v in hybrid_violations],
-        "a_hat_final": {str(i): a for i, a in zip(ids, a_hat)},
-        "a_hat_max": float(np.nanmax(trajectory["a_hat"])),
-    }
+    trajectory = sim.trajectory()
+    extra = {"backend": "inprocess"}
     out_path = Path(out_dir) if out_dir is not None else None
     if out_path is not None:
-        rundir.write_trajectory(out_path, trajectory)
-        rundir.write_events(out_path, [e.to_json() for e in events])
-        rundir.write_summary(out_path, summary)
-    return RunResult(ok, summary, events, violations, out_path, trajectory)
-
-
-def _trajectory_arrays(scenario: Scenario, hybrid: Sequence[HybridAgent], x: np.ndarray,
-                       v: np.ndarray, u: np.ndarray, a_hat: np.ndarray,
-                       segments: Sequence[tuple[int, list[int], list[int]]],
-                       initial_edges: Sequence[tuple[int, int]], period: float) -> dict[str, np.ndarray]:
-    """The `trajectory.npz` arrays (see `rundir`); hybrid columns expanded from their segments."""
-    agents = scenario.agents
-    rows, n = x.shape[0], x.shape[1]
-    ids = [a.id for a in agents]
-    radii = np.array([a.radius for a in agents])
-    d_con = np.array([a.d_con for a in agents])
-    priority = np.array([a.priority for a in agents])
-    kappa = np.zeros((rows, n), dtype=np.int32)
-    plan_index = np.zeros((rows, n), dtype=np.int32)
-    goal = np.zeros((rows, n, 3))
-    for q, (first, kap, s) in enumerate(segments):
-        last = segments[q + 1][0] if q + 1 < len(segments) else rows
-        kappa[first:last] = kap
-        plan_index[first:last] = s
-        goal[first:last] = [hybrid[r].plan_steps[s[r]].position for r in range(n)]
-    pair_i, pair_j = np.triu_indices(n, 1)
-    diff = x[:, pair_i] - x[:, pair_j]
-    dist2 = np.einsum("kmj,kmj->km", diff, diff)  # ||x_i - x_j||^2 [m^2]
-    edge_cols = [int(np.flatnonzero((pair_i == a) & (pair_j == b))[0]) for a, b in initial_edges]
-    edge_i = np.array([e[0] for e in initial_edges], dtype=np.intp)
-    edge_j = np.array([e[1] for e in initial_edges], dtype=np.intp)
-    with np.errstate(invalid="ignore"):
-        beta_col_values = beta_col(dist2, radii[pair_i] + radii[pair_j],
-                                   np.minimum(d_con[pair_i], d_con[pair_j]),
-                                   scenario.gains.beta_col_bar)
-        beta_con_values = beta_con(dist2[:, edge_cols], np.minimum(d_con[edge_i], d_con[edge_j]),
-                                   scenario.gains.beta_con_bar)
-    return {
-        "time": np.arange(rows) * period,
-        "agent_ids": np.array(ids, dtype=np.int64),
-        "x": x,
-        "v": v,
-        "u": u,
-        "a_hat": a_hat,
-        "mode": (kappa == priority).astype(np.int8),
-        "kappa": kappa,
-        "plan_index": plan_index,
-        "goal_distance": np.linalg.norm(x - goal, axis=2),
-        "pairs": np.array([(ids[a], ids[b]) for a, b in zip(pair_i, pair_j)],
-                          dtype=np.int64).reshape(-1, 2),
-        "beta_col": beta_col_values,
-        "initial_edges": np.array([(ids[a], ids[b]) for a, b in initial_edges],
-                                  dtype=np.int64).reshape(-1, 2),
-        "beta_con": beta_con_values,
-    }
-
-
-def team_goal_positions(hybrid: Sequence[HybridAgent]) -> list[np.ndarray]:
-    """Current goal c_{i s_i} of each agent, (3,) arrays [m]."""
-    return [np.asarray(h.goal.position, dtype=float) for h in hybrid]
+        summary = sim.write(out_path, wall_time, plans, extra, trajectory=trajectory)
+    else:
+        summary = sim.summary(wall_time, plans, extra)
+    mon = sim.monitor
+    violations = mon.collisions + mon.connectivity_breaks + mon.non_finite + sim.hybrid_violations
+    violations.sort(key=lambda v: v.time)
+    return RunResult(bool(summary["ok"]), summary, sim.event_list(), violations, out_path, trajectory)

@@ -66,6 +66,10 @@ class HeldInputIntegrator:
         self._stage_offsets = 0.5 * self.step * np.arange(2 * self.substeps + 1)
         binv = params._scalar_inv
         self._alpha_scaled = params.alpha * binv[:, 0] if binv is not None else params.alpha
+        # per agent, as floats: (b_i^-1, alpha_i b_i^-1, w1_i, w2_i, g_i) for B_i = b_i I_3
+        self._agents = (list(zip(binv[:, 0].tolist(), self._alpha_scaled.tolist(), params.w1.tolist(),
+                                 params.w2.tolist(), params.gravity.tolist()))
+                        if binv is not None else None)
 
     def advance(self, t0: float, state: FloatArray, u: FloatArray,
                 observer: Observer | None = None) -> FloatArray:
@@ -75,6 +79,8 @@ class HeldInputIntegrator:
         end time and state (do not keep a reference to ``state`` without copying it).
         """
         if self._rhs is dynamics:
+            if self.params._scalar_inv is not None:
+                return self._advance_eq1_scalar(t0, state, u, observer)
             return self._advance_eq1(t0, state, u, observer)
         h = self.step
         params = self.params
@@ -84,6 +90,65 @@ class HeldInputIntegrator:
             state = rk4_step(t, state, u, h, params, rhs)
             if observer is not None:
                 observer(t0 + (s + 1) * h, state)
+        return state
+
+    def _advance_eq1_scalar(self, t0: float, state: FloatArray, u: FloatArray,
+                            observer: Observer | None) -> FloatArray:
+        """:meth:`_advance_eq1` for B_i = b_i I_3, agent by agent on plain floats.
+
+        A handful of agents: a few hundred float operations are cheaper than ~60 tiny numpy
+        calls; the operations are the same element-wise ones, in the same order.
+        """
+        h = self.step
+        half = 0.5 * h
+        sixth = h / 6.0
+        xs, vs = state.tolist()
+        us = u.tolist()
+        for sub in range(self.substeps):
+            t = t0 + sub * h
+            new_x = []
+            new_v = []
+            for (x0, x1, x2), (v0, v1, v2), (u0, u1, u2), (binv, a_s, w1, w2, (g0, g1, g2)) in zip(
+                    xs, vs, us, self._agents):
+                # c = B^-1 (u - g), constant over the period
+                c0 = (u0 - g0) * binv
+                c1 = (u1 - g1) * binv
+                c2 = (u2 - g2) * binv
+                # s(t) = alpha sin(w1 t + w2) b^-1 at the 3 stage times t, t + h/2, t + h
+                s1 = a_s * math.sin(w1 * t + w2)
+                s2 = a_s * math.sin(w1 * (t + half) + w2)
+                s3 = a_s * math.sin(w1 * (t + h) + w2)
+                # eq. (1), stage 1: dv/dt = c - s(t) ||x|| v
+                k = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) * s1
+                a10, a11, a12 = c0 - k * v0, c1 - k * v1, c2 - k * v2
+                # stage 2 at (x + h/2 v, v2 = v + h/2 a1)
+                p0, p1, p2 = v0 + half * a10, v1 + half * a11, v2 + half * a12
+                y0, y1, y2 = x0 + half * v0, x1 + half * v1, x2 + half * v2
+                k = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2) * s2
+                a20, a21, a22 = c0 - k * p0, c1 - k * p1, c2 - k * p2
+                # stage 3 at (x + h/2 v2, v3 = v + h/2 a2)
+                q0, q1, q2 = v0 + half * a20, v1 + half * a21, v2 + half * a22
+                y0, y1, y2 = x0 + half * p0, x1 + half * p1, x2 + half * p2
+                k = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2) * s2
+                a30, a31, a32 = c0 - k * q0, c1 - k * q1, c2 - k * q2
+                # stage 4 at (x + h v3, v4 = v + h a3)
+                r0, r1, r2 = v0 + h * a30, v1 + h * a31, v2 + h * a32
+                y0, y1, y2 = x0 + h * q0, x1 + h * q1, x2 + h * q2
+                k = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2) * s3
+                a40, a41, a42 = c0 - k * r0, c1 - k * r1, c2 - k * r2
+                # RK4: y + h/6 (k1 + 2 k2 + 2 k3 + k4), k = (v, a)
+                new_x.append((x0 + sixth * (v0 + 2.0 * (p0 + q0) + r0),
+                              x1 + sixth * (v1 + 2.0 * (p1 + q1) + r1),
+                              x2 + sixth * (v2 + 2.0 * (p2 + q2) + r2)))
+                new_v.append((v0 + sixth * (a10 + 2.0 * (a20 + a30) + a40),
+                              v1 + sixth * (a11 + 2.0 * (a21 + a31) + a41),
+                              v2 + sixth * (a12 + 2.0 * (a22 + a32) + a42)))
+            xs = new_x
+            vs = new_v
+            if observer is not None or sub == self.substeps - 1:
+                state = np.array((xs, vs))
+                if observer is not None:
+                    observer(t0 + (sub + 1) * h, state)
         return state
 
     def _advance_eq1(self, t0: float, state: FloatArray, u: FloatArray,
@@ -106,16 +171,16 @@ class HeldInputIntegrator:
         rhs = u - p.gravity
         # c = B^-1 (u - g), constant over the period
         c = rhs * binv if binv is not None else np.einsum("nij,nj->ni", p.inertia_inv, rhs)
-        # stage times t0 + m h/2, m = 0..2 n_sub: s(t) = alpha sin(w1 t + w2) (times b^-1), (M, N)
+        # stage times t0 + m h/2, m = 0..2 n_sub: s(t) = alpha sin(w1 t + w2) (times b^-1), (M, N, 1)
         times = t0 + self._stage_offsets
-        s_all = self._alpha_scaled * np.sin(np.multiply.outer(times, p.w1) + p.w2)
+        s_all = (self._alpha_scaled * np.sin(np.multiply.outer(times, p.w1) + p.w2))[:, :, None]
         x = state[0]
         v = state[1]
         shape = (2,) + x.shape
 
         def accel(m: int, xs: FloatArray, vs: FloatArray) -> FloatArray:
             # eq. (1): dv/dt = B^-1 (u - g - alpha ||x|| sin(w1 t + w2) v)
-            k = (np.sqrt(np.vecdot(xs, xs)) * s_all[m])[:, None]  # (N, 1)
+            k = np.sqrt(np.vecdot(xs, xs)[:, None]) * s_all[m]  # (N, 1)
             if binv is None:
                 return c - k * np.einsum("nij,nj->ni", p.inertia_inv, vs)
             return c - k * vs

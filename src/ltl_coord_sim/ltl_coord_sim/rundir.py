@@ -13,7 +13,9 @@ reader never sees a half-written file and an error leaves no partial file behind
   (K+1, N) ||x_i - c_{i s_i}|| [m]; `pairs` (Mbar, 2) agent ids of every pair i < j and
   `beta_col` (K+1, Mbar); `initial_edges` (M0, 2) agent ids of E(x(0)) and `beta_con` (K+1, M0).
   A run stopped early by a violation has fewer rows (up to the last completed step).
-- `summary.json`: figures of the run (see `ltl_coord_sim.inprocess` for the keys).
+- `summary.json`: figures of the run (see `ltl_coord_sim.stepper` for the keys).
+- `scenario.yaml`: a byte copy of the scenario file the run used (its random draws are seeded, so
+  the copy alone reproduces the run and lets `ltl-coord check`/`plot` work after the original moved).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ import numpy as np
 EVENTS_FILE = "events.jsonl"
 TRAJECTORY_FILE = "trajectory.npz"
 SUMMARY_FILE = "summary.json"
+SCENARIO_FILE = "scenario.yaml"
 
 EVENT_KEYS = ("turn", "time", "agent", "point", "services", "plan_index", "position")
 TRAJECTORY_KEYS = (
@@ -54,6 +57,14 @@ def _atomic_write(path: Path, write) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+def write_scenario_copy(out_dir: str | Path, scenario_path: str | Path) -> Path:
+    """Copy the scenario file into the run directory as `scenario.yaml` (atomically)."""
+    data = Path(scenario_path).read_bytes()
+    path = Path(out_dir) / SCENARIO_FILE
+    _atomic_write(path, lambda fh: fh.write(data))
+    return path
 
 
 def json_safe(value: Any) -> Any:

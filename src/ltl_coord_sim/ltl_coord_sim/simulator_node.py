@@ -2,14 +2,17 @@
 u_i held over the control period (`ltl_coord_sim.stepper.TeamStepper`: the control-core integrator
 and invariant monitor).
 
-Publishes `/clock` once per control step (every other node runs with `use_sim_time`; the
-simulator itself is the time source and times its timers with the steady clock), per agent
+Publishes `/clock` at most every `CLOCK_EVERY` control steps and at the last (every other node runs with
+`use_sim_time`, which they use for their logs only: every message they act on carries its step
+index and stamp; the simulator itself is the time source and times its timers with the steady
+clock), per agent
 `/agent_<id>/state` (AgentState) and `/agent_<id>/sensing` (SensedNeighbors: the agents within
 that agent's d_con, ascending id), and for observers `/team/poses` (PoseArray), `/team/markers`
 (MarkerArray) and `/monitor` (MonitorStatus), all best-effort (set RViz's topic reliability to
 Best Effort) at `observer_period` of sim time.
-Subscribes to every `/agent_<id>/control`, `/agent_<id>/status` (the agents' a_hat, kappa, plan
-index for the record), `/agent_<id>/plan` (for the summary) and `/events` (to log and record them).
+Subscribes to every `/agent_<id>/control` (u_i and the controller state recorded with it: mode,
+a_hat, kappa, plan index, goal distance), `/agent_<id>/status` (dropped-message counts),
+`/agent_<id>/plan` (for the summary) and `/events` (to log and record them).
 
 Modes:
 - `lockstep` (default): the state of step k+1 is integrated and published only after every
@@ -43,7 +46,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Point, Pose, PoseArray
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -54,13 +57,17 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ltl_coord_agent import qos
 from ltl_coord_agent.control.hybrid import GoalEvent
 from ltl_coord_agent.scenario import load_scenario
+from ltl_coord_agent.spinning import spin_until_done
 from ltl_coord_msgs.msg import (AgentState, AgentStatus, ControlInput, GoalReached, MonitorStatus,
                                 Plan, SensedNeighbors)
 from ltl_coord_sim.stepper import TeamStepper
 
 MODES = ("lockstep", "realtime")
 EXIT_OK, EXIT_VIOLATION, EXIT_USAGE, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
-FINAL_WAIT = 3.0  # [s] wall: how long the last statuses and events may take to arrive
+FINAL_WAIT = 3.0  # [s] wall: how long the last commands and events may take to arrive
+# Control steps between two /clock messages: every node with use_sim_time pays a callback per
+# /clock message, and no node keys anything on the clock (messages carry their step).
+CLOCK_EVERY = 10
 
 
 @dataclass(frozen=True)
@@ -115,6 +122,12 @@ def _stamp(t: float) -> TimeMsg:
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
+def _set_stamp(stamp: TimeMsg, t: float) -> None:
+    """Write sim time `t` [s] into `stamp` in place."""
+    ns = int(round(t * 1e9))
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+
+
 def _point(p) -> Point:
     return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
@@ -164,6 +177,8 @@ class SimulatorNode(Node):
             sm.header.frame_id = "world"
             self.sensing_msgs.append(sm)
         self.point_pool = [[Point() for _ in range(n - 1)] for _ in range(n)]
+        self.clock_msg = ClockMsg()
+        self.clock_step = -CLOCK_EVERY  # step of the last /clock message
         self.clock_pub = self.create_publisher(ClockMsg, qos.CLOCK_TOPIC, qos.CLOCK,
                                                event_callbacks=qos.NO_PUB_EVENTS)
         self.state_pubs = [self.create_publisher(AgentState, qos.agent_topic(a, qos.STATE_TOPIC), qos.STATE,
@@ -244,7 +259,10 @@ class SimulatorNode(Node):
         k = sim.k
         t = sim.time
         stamp = _stamp(t)
-        self.clock_pub.publish(ClockMsg(clock=stamp))
+        if k - self.clock_step >= CLOCK_EVERY or sim.finished:  # realtime batches skip steps
+            self.clock_step = k
+            _set_stamp(self.clock_msg.clock, t)
+            self.clock_pub.publish(self.clock_msg)
         x, v = sim.state[0].tolist(), sim.state[1].tolist()
         turns = self.events_received if not self.lockstep else sim.events_emitted
         # messages are reused (filled in place): constructing them was a measurable share of a step
@@ -356,7 +374,11 @@ class SimulatorNode(Node):
             self.get_logger().warn(f"command on agent {sim.ids[r]}'s topic claims agent {m.agent_id}: dropped",
                                    throttle_duration_sec=5.0)
             return
-        if not self.started or self.finishing_since is not None:
+        if not self.started:
+            return
+        if math.isfinite(m.a_hat) and m.step <= sim.k:
+            sim.record_status(r, m.step, m.mode, m.a_hat, m.kappa, m.plan_index, m.goal_distance)
+        if self.finishing_since is not None:
             return
         f = m.force
         if self.lockstep:
@@ -392,9 +414,8 @@ class SimulatorNode(Node):
             self.destroy_subscription(sub)
 
     def _on_status(self, r: int, m: AgentStatus) -> None:
-        if m.agent_id != self.sim.ids[r] or not math.isfinite(m.a_hat):
+        if m.agent_id != self.sim.ids[r]:
             return
-        self.sim.record_status(r, m.step, m.mode, m.a_hat, m.kappa, m.plan_index, m.goal_distance)
         self.dropped_by_agent[m.agent_id] = m.dropped_messages
 
     def _on_event(self, m: GoalReached) -> None:
@@ -541,11 +562,7 @@ def main(args: list[str] | None = None) -> int:
     code = EXIT_OK
     try:
         node = SimulatorNode()
-        # SingleThreadedExecutor: rclpy 7's experimental EventsExecutor busy-waits here (~50 % of a
-        # core per idle node, measured) and ignores SIGINT, so it is not used.
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin_until_future_complete(node.done)
+        spin_until_done(node, node.done)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, OSError) as exc:

@@ -1,21 +1,29 @@
 """The simulator node's team bookkeeping without ROS: true state, what each agent senses, held-input
 integration with the invariant monitor, the record of the run and its run directory.
 
-It follows the in-process reference run (`ltl_coord_sim.inprocess`) line by line where the numbers
-are made — the same pairwise distances for sensing (ascending agent order), the same integrator
-and monitor, the same initial edges (each agent's N0 from what it senses at t0, an edge where both
-ends see each other) — so that a lockstep distributed run reproduces it exactly. The agents'
-quantities (u, mode, a_hat, kappa, plan index, goal distance) arrive in their messages and are
+The one implementation of these for both backends: the simulator node drives it from messages,
+the in-process reference run (`ltl_coord_sim.inprocess`) from a loop over the agents' `AgentCore`
+objects. Sensing uses the pairwise distances in ascending agent order; the initial edges (for the
+monitor) are where both ends have the other in their N0 (what each senses at t0). The agents'
+quantities (u, mode, a_hat, kappa, plan index, goal distance) arrive in their answers and are
 recorded per step.
+
+`summary.json` keys: backend, scenario, scenario_name, seed, duration, control_period,
+integration_step, substeps, steps, sim_time [s], wall_time [s], steps_per_second, ok,
+stop_reason, goals_reached, goal_times (list of {turn, time, agent, point}), first_goal_times
+(agent -> time or null), first_goal_order (agent ids in the order of their first goals),
+behaviours (agent -> list of provided-service sets, one per goal event), plans (agent ->
+{prefix, suffix: [{point, services}]}), initial_edges, min_clearance [m] (+ pair, time),
+max_edge_ratio (+ edge, time), collisions, connectivity_breaks, non_finite, hybrid_violations
+(lists of {kind, time, agents, value}), a_hat_final, a_hat_max, then the caller's extra keys.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -29,8 +37,7 @@ from ltl_coord_sim.integrator import HeldInputIntegrator
 from ltl_coord_sim.monitors import InvariantMonitor, Violation
 
 
-@dataclass(frozen=True)
-class Sensed:
+class Sensed(NamedTuple):
     """What one agent senses at one step: parallel arrays in ascending agent order."""
 
     ids: tuple[int, ...]
@@ -59,13 +66,18 @@ class TeamStepper:
         self.radii = np.array([a.radius for a in agents])
         self.d_con = np.array([a.d_con for a in agents])
         self._d_con2 = self.d_con * self.d_con
+        self._d_con2_col = self._d_con2[:, None]
+        self._not_self = ~np.eye(n, dtype=bool)
+        # per row: sensed-row mask bytes -> (ids, rows, radii, d_con) of those agents
+        self._sensed_cache: list[dict[bytes, tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]]] = \
+            [{} for _ in range(n)]
         self.state = np.zeros((2, n, 3))
         self.state[0] = np.array([a.initial_position for a in agents])
         self._update_distances()
         x0 = self.state[0]
         n0_rows = []
         for r in range(n):
-            seen = self._sensed_rows(r)
+            seen = self._sensed_rows(r)[1]
             n0 = initial_neighbours(x0[r], self.d_con[r], [self.ids[j] for j in seen], x0[seen],
                                     self.d_con[seen])
             n0_rows.append({self.row[j] for j in n0})
@@ -99,17 +111,23 @@ class TeamStepper:
         x = self.state[0]
         diff = x[:, None, :] - x[None, :, :]
         self._dist2 = np.einsum("ijk,ijk->ij", diff, diff)  # ||x_i - x_j||^2 [m^2]
+        # agent i senses j iff ||x_i - x_j|| <= d_con,i (itself excluded)
+        self._sensed_mask = (self._dist2 <= self._d_con2_col) & self._not_self
 
-    def _sensed_rows(self, r: int) -> np.ndarray:
-        mask = self._dist2[r] <= self._d_con2[r]
-        mask[r] = False
-        return np.flatnonzero(mask)
+    def _sensed_rows(self, r: int) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]:
+        mask = self._sensed_mask[r]
+        key = mask.tobytes()
+        known = self._sensed_cache[r].get(key)
+        if known is None:
+            rows = np.flatnonzero(mask)
+            known = self._sensed_cache[r][key] = (tuple(self.ids[j] for j in rows), rows,
+                                                  self.radii[rows], self.d_con[rows])
+        return known
 
     def sensed(self, r: int) -> Sensed:
         """The agents row `r` senses now: ``||x_i - x_j|| <= d_con,i`` (itself excluded)."""
-        rows = self._sensed_rows(r)
-        return Sensed(tuple(self.ids[j] for j in rows), self.state[0][rows], self.radii[rows],
-                      self.d_con[rows])
+        ids, rows, radii, d_con = self._sensed_rows(r)
+        return Sensed(ids, self.state[0][rows], radii, d_con)
 
     @property
     def time(self) -> float:
@@ -239,7 +257,7 @@ class TeamStepper:
             }
 
     def summary(self, wall_time: float, plans: Mapping[int, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-        """summary.json: the in-process run's keys (`ltl_coord_sim.inprocess`) plus `extra`."""
+        """summary.json (keys: module doc) plus `extra` (which may override `backend`)."""
         sim = self.scenario.simulation
         ids = self.ids
         events = self.event_list()
@@ -290,10 +308,14 @@ class TeamStepper:
         }
 
     def write(self, out_dir: str | Path, wall_time: float, plans: Mapping[int, Any],
-              extra: Mapping[str, Any]) -> dict[str, Any]:
-        """Write events.jsonl, trajectory.npz and summary.json (via `rundir`); returns the summary."""
+              extra: Mapping[str, Any], trajectory: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
+        """Write events.jsonl, trajectory.npz and summary.json (via `rundir`); returns the summary.
+
+        `trajectory`: `self.trajectory()` when the caller already has it."""
         summary = self.summary(wall_time, plans, extra)
-        rundir.write_trajectory(out_dir, self.trajectory())
+        rundir.write_trajectory(out_dir, dict(self.trajectory() if trajectory is None else trajectory))
         rundir.write_events(out_dir, [e.to_json() for e in self.event_list()])
         rundir.write_summary(out_dir, summary)
+        if self.scenario.path:
+            rundir.write_scenario_copy(out_dir, self.scenario.path)
         return summary

@@ -1,1 +1,1 @@
-"""Continuous control layer: barriers, per-agent control law (eq. (4)), adaptation (eq. (5)), hybrid switching."""
+"""Continuous control layer: barriers, per-agent control law (eq. (3)), adaptation (eq. (4)), hybrid switching."""

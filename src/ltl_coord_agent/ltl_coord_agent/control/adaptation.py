@@ -1,4 +1,4 @@
-"""Adaptation law of the paper, eq. (5): ``d a_hat_i/dt = mu_a,i fbar_i(x_i) ||v_i||^2``.
+"""Adaptation law of the paper, eq. (4): ``d a_hat_i/dt = mu_a,i fbar_i(x_i) ||v_i||^2``.
 
 Discretisation: a_hat_i is the controller's state, updated once per control period T from the state
 sampled at t_k (the same numbers in the in-process and the distributed run)::
@@ -18,10 +18,10 @@ from numpy.typing import ArrayLike
 
 
 def adaptation_rate(mu_a: float, fbar_scale: float, x: ArrayLike, v: ArrayLike) -> float:
-    """``mu_a fbar(x) ||v||^2`` with ``fbar(x) = fbar_scale * ||x||`` (eq. (5))."""
+    """``mu_a fbar(x) ||v||^2`` with ``fbar(x) = fbar_scale * ||x||`` (eq. (4))."""
     x0, x1, x2 = float(x[0]), float(x[1]), float(x[2])  # type: ignore[index]
     v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])  # type: ignore[index]
-    # eq. (5): mu_a,i fbar_i(x_i) ||v_i||^2
+    # eq. (4): mu_a,i fbar_i(x_i) ||v_i||^2
     return mu_a * fbar_scale * math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) * (v0 * v0 + v1 * v1 + v2 * v2)
 
 

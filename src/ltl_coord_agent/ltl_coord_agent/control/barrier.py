@@ -1,4 +1,4 @@
-"""Collision and connectivity barrier functions of the paper (section III-B, before eq. (4)).
+"""Collision and connectivity barrier functions of the paper (section III-B: beta_col is eq. (2), beta_con the unnumbered display after it).
 
 Both barriers have the same shape ``beta(x) = theta(x)`` on ``0 <= x < d`` and ``beta(x) = beta_bar``
 for ``x >= d``, with ``theta`` a C^1 strictly increasing polynomial, ``theta(0) = 0``,
@@ -19,7 +19,7 @@ Arguments (one edge m with agents i, j):
 - connectivity: ``eta = d_con_min^2 - ||x_i - x_j||^2``, ``d = d_con_min^2``
 with ``d_con_min = min(d_con_i, d_con_j)``.
 
-The paper's ``beta'`` in eq. (4) is ``d(1/beta)/dx`` (:func:`inv_beta_slope`)::
+The paper's ``beta'`` in eq. (3) is ``d(1/beta)/dx`` (:func:`inv_beta_slope`)::
 
     d(1/beta)/dx = -theta'(x) / theta(x)^2 = -2 d^2 (d - x) / (beta_bar * (x (2d - x))^2)   (0 < x < d)
                  = 0                                                                           (x >= d)

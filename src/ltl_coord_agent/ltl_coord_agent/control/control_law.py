@@ -1,10 +1,10 @@
-"""Per-agent decentralized control law u_i(c_i, md_i) of the paper, eq. (4).
+"""Per-agent decentralized control law u_i(c_i, md_i) of the paper, eq. (3).
 
 Agent i computes its input from its own state, what it senses (every agent within its sensing
 radius d_con,i) and its own initial neighbour set N0(i) (what it sensed at t0, see
 :func:`initial_neighbours`). Nothing else: no global graph, no other agent's goal or mode.
 
-Sign convention, derived from eq. (4). For an edge m = (m1, m2) (tail m1, head m2), eq. (4) adds to
+Sign convention, derived from eq. (3). For an edge m = (m1, m2) (tail m1, head m2), eq. (3) adds to
 agent i ``alpha(i, m) * beta'_m * d iota_m / d x_{m1}`` with ``alpha = -mu`` for i = m1 and ``+mu``
 for i = m2, where ``beta'_m = d(1/beta_m)/d iota_m``. Since ``d iota/d x_{m2} = -d iota/d x_{m1}``:
 - i = m1: ``-mu * beta' * d iota/d x_{m1} = -mu * grad_{x_i}(1/beta(iota))``;
@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -39,7 +39,7 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class ControlParams:
-    """Per-agent constants of eq. (4)-(5) (the paper's gains are per agent / per edge; here per agent).
+    """Per-agent constants of eq. (3)-(4) (the paper's gains are per agent / per edge; here per agent).
 
     ``fbar_i(x_i) = fbar_scale * ||x_i||`` (Assumption 1's known bound; the paper's simulation).
     """
@@ -91,7 +91,7 @@ def control_input(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: fl
                   goal: FloatArray, active: bool, nb_positions: FloatArray,
                   nb_radii: FloatArray, nb_d_con: FloatArray,
                   nb_initial: NDArray[np.bool_]) -> FloatArray:
-    """Agent i's input ``u_i(c_i, md_i)`` [N], eq. (4), as a new (3,) float array.
+    """Agent i's input ``u_i(c_i, md_i)`` [N], eq. (3), as a new (3,) float array.
 
     ``x``, ``v``: own position [m] and velocity [m/s], float64 (3,); ``a_hat``: own adaptation
     estimate; ``goal``: c_i (3,) [m]; ``active``: md_i. Sensed neighbours, k >= 0 rows, parallel
@@ -100,16 +100,33 @@ def control_input(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: fl
     Returns all-NaN if a sensed pair touches/overlaps (iota <= 0), an initial edge is at/over its
     limit (eta <= 0) or an input is NaN.
     """
+    return control_input_and_barriers(params, x, v, a_hat, goal, active, nb_positions, nb_radii,
+                                      nb_d_con, nb_initial)[0]
+
+
+def control_input_and_barriers(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: float,
+                               goal: FloatArray, active: bool, nb_positions: FloatArray,
+                               nb_radii: FloatArray, nb_d_con: FloatArray,
+                               nb_initial: NDArray[np.bool_]) -> tuple[FloatArray, float, float]:
+    """:func:`control_input` plus the smallest ``beta_col`` over the sensed agents and ``beta_con``
+    over the sensed N0(i) (the barrier plateaus when there are none; NaN when u is NaN).
+
+    From the same intermediate numbers (see :func:`_pair_constants`): with ``top = [dcol^2,
+    dmin2^2]`` and ``den = top - num^2``, ``beta(x) = beta_bar s (2 - s)`` (barrier.py) is exactly
+    ``beta_bar den / top`` — collision: ``s (2 - s) = iota (2 dcol - iota) / dcol^2 = (dcol^2 -
+    max(eta, 0)^2) / dcol^2``; connectivity: ``eta (2 dmin2 - eta) / dmin2^2 = (dmin2^2 - dist2^2)
+    / dmin2^2``.
+    """
     x0, x1, x2 = x.tolist()
     v0, v1, v2 = v.tolist()
     g0, g1, g2 = params.gravity
-    # damping gain a_hat_i fbar_i(x_i) + mu_i of eq. (4)
+    # damping gain a_hat_i fbar_i(x_i) + mu_i of eq. (3)
     h = a_hat * params.fbar_scale * math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) + params.mu
     u0 = g0 - h * v0
     u1 = g1 - h * v1
     u2 = g2 - h * v2
     if active:
-        # -md_i gamma_i(c_i), gamma_i = mu_c,i (x_i - c_i)   (eq. (4))
+        # -md_i gamma_i(c_i), gamma_i = mu_c,i (x_i - c_i)   (eq. (3))
         c0, c1, c2 = goal.tolist()
         mu_c = params.mu_c
         u0 -= mu_c * (x0 - c0)
@@ -123,24 +140,59 @@ def control_input(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: fl
             if len(params._pairs) >= _PAIR_CACHE_SIZE:
                 params._pairs.clear()
             params._pairs[key] = pair
-        sign, offset, top, gain = pair
-        diff = x - nb_positions  # x_i - x_j (k, 3) [m]
-        dist2 = np.vecdot(diff, diff)  # ||x_i - x_j||^2 [m^2]
-        # rows: [max(eta, 0), ||x_i - x_j||^2] (see _pair_constants)
-        num = np.maximum(sign * dist2 + offset, 0.0)
-        den = top - num * num  # > 0 iff iota > 0 (row 0) and, for N0(i), eta > 0 (row 1)
-        if not min(den.ravel().tolist()) > 0.0:  # Python min: cheaper than a numpy reduction here
-            return np.full(3, np.nan)
-        (f0, f1, f2), (e0, e1, e2) = ((gain * num / (den * den)) @ diff).tolist()
+        # eq. (3) neighbour terms sum_j w_j (x_i - x_j) (module doc), over the sensed agents only;
+        # a handful of them: plain floats, cheaper than a dozen tiny numpy calls
+        f0 = f1 = f2 = e0 = e1 = e2 = 0.0
+        col = params.beta_col_bar
+        con = params.beta_con_bar
+        for (y0, y1, y2), (dmin2, top_col, gain_col, top_con, gain_con) in zip(nb_positions.tolist(),
+                                                                             pair.rows):
+            d0 = x0 - y0  # x_i - x_j [m]
+            d1 = x1 - y1
+            d2 = x2 - y2
+            dist2 = d0 * d0 + d1 * d1 + d2 * d2  # ||x_i - x_j||^2 [m^2]
+            # collision row: num = max(eta, 0), den = dcol^2 - num^2 > 0 iff iota > 0
+            num = dmin2 - dist2
+            if num < 0.0:
+                num = 0.0
+            den = top_col - num * num
+            if not den > 0.0:
+                return np.full(3, np.nan), math.nan, math.nan
+            w = gain_col * num / (den * den)
+            f0 += w * d0
+            f1 += w * d1
+            f2 += w * d2
+            # beta_col = beta_bar den / top (see the doc)
+            b = params.beta_col_bar * den / top_col
+            if b < col:
+                col = b
+            if top_con is not None:
+                # connectivity row (j in N0(i)): num = dist2, den = dmin2^2 - dist2^2 > 0 iff eta > 0
+                den = top_con - dist2 * dist2
+                if not den > 0.0:
+                    return np.full(3, np.nan), math.nan, math.nan
+                w = gain_con * dist2 / (den * den)
+                e0 += w * d0
+                e1 += w * d1
+                e2 += w * d2
+                b = params.beta_con_bar * den / top_con
+                if b < con:
+                    con = b
         u0 += f0 + e0
         u1 += f1 + e1
         u2 += f2 + e2
-    return np.array((u0, u1, u2))
+        return np.array((u0, u1, u2)), col, con
+    return np.array((u0, u1, u2)), params.beta_col_bar, params.beta_con_bar
 
 
-_SIGN = np.array([[-1.0], [1.0]])
 _PAIR_CACHE_SIZE = 256
-PairConstants = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
+
+class PairConstants(NamedTuple):
+    """Per-neighbour constants of the neighbour terms (see :func:`_pair_constants`)."""
+
+    # one per neighbour: (dmin2, top_col, gain_col, top_con, gain_con); top_con None if not in N0(i)
+    rows: list[tuple[float, float, float, float | None, float]]
 
 
 def _pair_constants(params: ControlParams, nb_radii: FloatArray, nb_d_con: FloatArray,
@@ -152,8 +204,8 @@ def _pair_constants(params: ControlParams, nb_radii: FloatArray, nb_d_con: Float
     (y (2d - y))^2`` with ``y = min(x, d)`` becomes, exactly for every distance:
     - collision (x = iota, d = dcol): ``d - y = max(eta, 0)``, ``y (2d - y) = dcol^2 - max(eta, 0)^2``;
     - connectivity (x = eta, d = dmin2): ``y = eta``, ``d - y = dist2``, ``y (2d - y) = dmin2^2 - dist2^2``.
-    So with ``num = [max(eta, 0), dist2]``, ``den = [dcol^2, dmin2^2] - num^2`` (row 1 top = inf
-    outside N0(i): term exactly 0) the weights ``w = -2 mu_col beta_col' + 2 mu_con beta_con'`` are
+    So with ``num = [max(eta, 0), dist2]``, ``den = [dcol^2, dmin2^2] - num^2`` (row 1 only for
+    N0(i): the connectivity term is 0 outside it) the weights ``w = -2 mu_col beta_col' + 2 mu_con beta_con'`` are
     ``sum_rows(gain * num / den^2)``, ``gain = [4 mu_col dcol^2 / bb_col, -4 mu_con dmin2^2 / bb_con]``.
     """
     radii = np.asarray(nb_radii, dtype=float)
@@ -165,12 +217,14 @@ def _pair_constants(params: ControlParams, nb_radii: FloatArray, nb_d_con: Float
         raise ValueError("control_input: need min(d_con,i, d_con,j) > r_i + r_j for every sensed "
                          f"neighbour (agent radius {params.radius}, d_con {params.d_con}, "
                          f"neighbour radii {radii.tolist()}, d_con {np.asarray(nb_d_con).tolist()})")
-    offset = np.stack((dmin2, np.zeros_like(dmin2)))
-    top = np.stack((dcol * dcol, np.where(initial, dmin2 * dmin2, np.inf)))
-    gain = np.stack(((4.0 * params.mu_col / params.beta_col_bar) * dcol * dcol,
-                     np.where(initial, (-4.0 * params.mu_con / params.beta_con_bar) * dmin2 * dmin2,
-                              0.0)))
-    return (_SIGN, offset, top, gain)
+    top_col = dcol * dcol
+    gain_col = (4.0 * params.mu_col / params.beta_col_bar) * dcol * dcol
+    top_con = dmin2 * dmin2
+    gain_con = (-4.0 * params.mu_con / params.beta_con_bar) * dmin2 * dmin2
+    return PairConstants([(d, tc, gc, tn if keep else None, gn if keep else 0.0)
+                          for d, tc, gc, tn, gn, keep in zip(dmin2.tolist(), top_col.tolist(),
+                                                             gain_col.tolist(), top_con.tolist(),
+                                                             gain_con.tolist(), initial.tolist())])
 
 
 def initial_neighbours(x: ArrayLike, d_con: float, nb_ids: Iterable[int],

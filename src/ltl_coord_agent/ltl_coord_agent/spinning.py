@@ -1,0 +1,35 @@
+"""How the project's nodes spin: rclpy's EventsExecutor, in a loop of finite-timeout spins.
+
+Measured on the lockstep messaging floor (`ltl-coord bench messaging`, N = 5): the EventsExecutor
+needs about a third of the SingleThreadedExecutor's CPU per step. Spun without a timeout
+(`spin()`, `spin_until_future_complete(f)`) rclpy 7's EventsExecutor busy-waits (26-44 % of a
+core per idle node) and ignores SIGINT; spun with a finite timeout in a loop it idles at 0 % and
+SIGINT (rclpy's handler shuts the context down) raises `ExternalShutdownException`.
+"""
+
+from __future__ import annotations
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.task import Future
+
+SPIN_SLICE = 0.5  # [s] wall: timeout of one spin call of the loop
+
+
+def spin_until_done(node: Node, done: Future | None = None) -> None:
+    """Spin `node` until `done` completes (None: until shutdown).
+
+    Raises `ExternalShutdownException` when the context is shut down (SIGINT, SIGTERM).
+    """
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    future = done if done is not None else Future()
+    try:
+        while not future.done():
+            if not rclpy.ok(context=node.context):
+                raise ExternalShutdownException()
+            executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE)
+    finally:
+        executor.shutdown()

@@ -1,0 +1,159 @@
+"""Randomized safety campaign (`ltl-coord campaign`): a small clean campaign and its JSON shape, a
+planted violating scenario kept as a regression with a non-zero exit, and the replay of every kept
+regression scenario in tests/data/regressions/."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ltl_coord_agent.scenario import load_scenario, parse_scenario
+from ltl_coord_cli import campaign
+from ltl_coord_cli.main import main as cli_main
+from ltl_coord_sim.inprocess import run_inprocess
+
+REGRESSIONS = sorted((Path(__file__).parent / "data" / "regressions").glob("*.yaml"))
+
+# Independent of the generator: two agents, a 0.2 s zero-order hold with a stiff goal gain, so the
+# sampled loop leaves the barrier's basin and the pair's edge or contact invariant breaks.
+PLANTED = """\
+name: planted-unstable
+points: {far: [30.0, 0.0, 0.0]}
+agent_defaults:
+  radius: 1.0
+  d_con: 4.0
+  inertia: 1.0
+  gravity: [0.0, 0.0, 0.0]
+  uncertainty: {alpha: 0.0, w1: 1.0, w2: 1.0}
+  fbar_scale: 1.0
+agents:
+  - {id: 1, priority: 1, initial_position: [0.0, 0.0, 0.0], labels: {far: [a1]}, formula: "F a1"}
+  - {id: 2, priority: 2, initial_position: [-3.0, 0.0, 0.0], labels: {far: [a2]}, formula: "F a2"}
+gains: {mu_c: 20.0, mu: 1.0, mu_a: 0.1, mu_con: 0.1, mu_col: 0.1, beta_col_bar: 1.0, beta_con_bar: 1.0}
+simulation: {duration: 20.0, control_period: 0.2, integration_step: 0.2, seed: 0}
+"""
+
+RUN_KEYS = {"index", "n_agents", "scenario_seed", "scenario_name", "ok", "error", "collisions",
+            "connectivity_breaks", "non_finite", "hybrid_violations", "goals_reached",
+            "min_clearance", "min_clearance_pair", "min_clearance_time", "max_edge_ratio",
+            "max_edge_ratio_edge", "max_edge_ratio_time", "sim_time", "wall_time",
+            "first_violation", "regression"}
+
+
+def test_run_specs_depend_only_on_seed_and_index():
+    specs = campaign.run_specs(7, 40, (2, 8), 5.0)
+    again = campaign.run_specs(7, 10, (2, 8), 5.0)
+    assert specs[:10] == again
+    assert {s.n_agents for s in specs} <= set(range(2, 9))
+    assert len({s.n_agents for s in specs}) >= 4  # 40 draws over 7 sizes cover several
+    assert campaign.run_specs(8, 10, (2, 8), 5.0) != again
+
+
+def test_small_campaign_has_no_violation_and_the_documented_json(tmp_path, capsys):
+    out = tmp_path / "camp"
+    reg = tmp_path / "reg"
+    code = cli_main(["campaign", "--runs", "6", "--seed", "3", "--duration", "4", "--jobs", "2",
+                     "--out", str(out), "--regressions", str(reg), "--json"])
+    printed = json.loads(capsys.readouterr().out)
+    assert code == 0
+    data = json.loads((out / "campaign.json").read_text())
+    assert data == printed
+    assert data["ok"] is True and data["runs"] == 6 and data["duration"] == 4.0
+    assert data["agents"] == [2, 8] and data["jobs"] == 2
+    assert [r["index"] for r in data["runs_detail"]] == list(range(6))
+    for r in data["runs_detail"]:
+        assert set(r) == RUN_KEYS
+        assert r["ok"] and not r["error"] and r["regression"] is None
+        assert 2 <= r["n_agents"] <= 8
+        assert r["sim_time"] == pytest.approx(4.0)
+        assert r["min_clearance"] > 0 and 0 < r["max_edge_ratio"] < 1
+    totals = data["totals"]
+    assert totals["runs"] == 6 and totals["violating_runs"] == 0 and totals["errors"] == 0
+    assert totals["collisions"] == totals["connectivity_breaks"] == totals["non_finite"] == 0
+    assert totals["min_clearance"] == min(r["min_clearance"] for r in data["runs_detail"])
+    assert totals["max_edge_ratio"] == max(r["max_edge_ratio"] for r in data["runs_detail"])
+    assert sum(totals["agents_histogram"].values()) == 6
+    assert not reg.exists()
+
+
+def test_campaign_figures_match_a_direct_run_of_the_same_scenario(tmp_path):
+    """Run 0 of a campaign re-simulated directly: the same clearance and edge ratio."""
+    report = campaign.run_campaign(11, 1, 3.0, (3, 3), jobs=1, regression_dir=None)
+    spec = campaign.run_specs(11, 1, (3, 3), 3.0)[0]
+    result = run_inprocess(parse_scenario(campaign.scenario_text(spec)), duration=3.0)
+    x = result.trajectory["x"]
+    pairs = [(a, b) for a in range(3) for b in range(a + 1, 3)]
+    radii = np.array([a.radius for a in parse_scenario(campaign.scenario_text(spec)).agents])
+    # clearance at the control steps (the monitor also sees RK4 sub-steps, so it can only be <=)
+    sampled = min(float(np.min(np.linalg.norm(x[:, a] - x[:, b], axis=1) - radii[a] - radii[b]))
+                  for a, b in pairs)
+    o = report.outcomes[0]
+    assert o.min_clearance <= sampled + 1e-12
+    assert o.min_clearance == pytest.approx(sampled, abs=1e-3)
+
+
+def test_planted_violation_is_saved_as_regression_and_exits_nonzero(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(campaign, "scenario_text", lambda spec: PLANTED)
+    out = tmp_path / "camp"
+    reg = tmp_path / "reg"
+    code = cli_main(["campaign", "--runs", "1", "--seed", "5", "--duration", "20", "--jobs", "1",
+                     "--out", str(out), "--regressions", str(reg)])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "1 violating run(s)" in captured.err
+    saved = sorted(reg.glob("*.yaml"))
+    spec = campaign.run_specs(5, 1, (2, 8), 20.0)[0]
+    assert [p.name for p in saved] == [f"campaign-s5-r0-n{spec.n_agents}-g{spec.scenario_seed}.yaml"]
+    text = saved[0].read_text()
+    assert text.startswith("# Regression scenario kept by `ltl-coord campaign` (campaign seed 5, run 0")
+    assert load_scenario(saved[0]).name == "planted-unstable"  # loadable as is, header a comment
+    data = json.loads((out / "campaign.json").read_text())
+    run = data["runs_detail"][0]
+    assert data["ok"] is False and run["ok"] is False and run["regression"] == str(saved[0])
+    assert run["collisions"] + run["connectivity_breaks"] + run["non_finite"] >= 1
+    assert (out / "run-00000" / "trajectory.npz").exists()  # kept for diagnosis
+    # the same scenario on its own breaks an invariant too (the campaign did not invent it)
+    assert not run_inprocess(parse_scenario(PLANTED)).ok
+
+
+def test_bad_arguments_are_clean_errors(tmp_path, capsys):
+    for argv in (["--runs", "0"], ["--runs", "2", "--agents", "1-3"], ["--runs", "2", "--agents", "x"],
+                 ["--runs", "2", "--duration", "-1"], ["--runs", "2", "--jobs", "0"]):
+        assert cli_main(["campaign", *argv, "--out", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("ltl-coord campaign: error: ") and "Traceback" not in err
+
+
+# Kept regressions whose fix is still open, with the diagnosis. Strict: once fixed the test XPASSes,
+# fails, and the entry must be removed here.
+OPEN = {
+    "campaign-s2026-r458-n6-g869807267.yaml":
+        "zero-order hold T = 0.01 s near contact: pair (4,5) starts 0.022 m apart, the collision "
+        "barrier gives |u| ~ 750 N held for one period, agent 5 reaches 6.7 m/s and edge (5,6) "
+        "goes from ratio 0.968 to 1.0002 at t = 0.03 s; RK4 sub-steps of 0.001 s do not help, "
+        "T <= 0.005 s keeps the edge (ratio 0.993)",
+    "campaign-s7-r499-n8-g1524796876.yaml":
+        "zero-order hold T = 0.01 s near contact: three near-contact pairs at t0 ((3,4) 0.021 m, "
+        "(1,7) 0.055 m, (1,3) 0.081 m); held barrier kicks drive (1,3) to 0.003 m at t = 0.03 s, "
+        "|u| = 14158 N held one period gives 125 m/s: collisions (1,7), (3,4) and edge (1,4) "
+        "ratio 1.18 at t = 0.04 s; T = 0.005 s still breaks (1,4) at 0.11 s, T = 0.002 s is fine",
+}
+
+
+def _regression_params():
+    for path in REGRESSIONS:
+        marks = [pytest.mark.xfail(strict=True, reason=OPEN[path.name])] if path.name in OPEN else []
+        yield pytest.param(path, id=path.name, marks=marks)
+
+
+@pytest.mark.parametrize("path", list(_regression_params()))
+def test_saved_regression_scenarios_no_longer_violate(path):
+    result = run_inprocess(load_scenario(path))
+    assert result.ok, f"{path.name}: {result.message or result.summary.get('stop_reason')}"
+
+
+def test_open_regressions_exist():
+    assert set(OPEN) <= {p.name for p in REGRESSIONS}
