@@ -1,8 +1,8 @@
 """`ltl-coord bench distributed`: the distributed lockstep run beside its messaging floor.
 
 Measures, in one invocation and on the same machine state: the messaging floor for the scenario's
-process layout (simulator + N agents; `ltl_coord_cli.bench.messaging`, both executors, and the
-real run's full traffic with the SingleThreadedExecutor the nodes use), then the distributed
+process layout (simulator + N agents; `ltl_coord_cli.bench.messaging`, both executors — the nodes
+use the EventsExecutor — and a "full" traffic variant with state + sensing per agent), then the distributed
 lockstep run of the scenario (default the paper's, 1000 s at its 100 Hz control) through the
 orchestration API (`ltl_coord_cli.orchestrate.run_distributed`): steps/s, wall time, real-time
 factor, discovery time (processes spawned -> time started) and the run's ratio to each floor.

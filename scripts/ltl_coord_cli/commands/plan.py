@@ -17,9 +17,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 
 from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.scenario_arg import load_scenario_arg
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -36,16 +36,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--beta", type=float, metavar="B",
                    help="weight of the suffix cost (default: the scenario's gains.beta)")
     p.set_defaults(func=run)
-
-
-def _load(path_text: str | None):
-    from ltl_coord_agent.scenario import ScenarioError, default_scenario_path, load_scenario
-
-    path = Path(path_text) if path_text else default_scenario_path()
-    try:
-        return load_scenario(path)
-    except ScenarioError as exc:
-        raise CliError(str(exc)) from None
 
 
 def _plan_agent(agent, points, beta: float):
@@ -100,7 +90,7 @@ def _human(agent_id: int, formula: str, plan, beta: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    scenario = _load(args.scenario)
+    scenario = load_scenario_arg(args.scenario)
     beta = scenario.gains.beta if args.beta is None else args.beta
     if not (math.isfinite(beta) and beta >= 0):
         raise CliError(f"--beta must be a finite number >= 0, got {beta:g}")

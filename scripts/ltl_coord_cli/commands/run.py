@@ -18,6 +18,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.scenario_arg import load_scenario_arg
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -51,16 +52,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-plot", action="store_true",
                    help="do not write the PNG figures (RUN_DIR/plots/) at the end of the run")
     p.set_defaults(func=run)
-
-
-def _load(path_text: str | None):
-    from ltl_coord_agent.scenario import ScenarioError, default_scenario_path, load_scenario
-
-    path = Path(path_text) if path_text else default_scenario_path()
-    try:
-        return load_scenario(path)
-    except ScenarioError as exc:
-        raise CliError(str(exc)) from None
 
 
 def default_run_dir(scenario_name: str, now: datetime | None = None) -> Path:
@@ -116,7 +107,7 @@ def _plot(args: argparse.Namespace, out_dir: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
-    scenario = _load(args.scenario)
+    scenario = load_scenario_arg(args.scenario)
     if args.duration is not None and args.duration < scenario.simulation.control_period:
         raise CliError(f"--duration {args.duration:g} s is shorter than one control period "
                        f"({scenario.simulation.control_period:g} s)")
