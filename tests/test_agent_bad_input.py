@@ -18,6 +18,7 @@ from ltl_coord_agent.control.hybrid import GoalEvent
 from ltl_coord_agent.scenario import default_scenario_path, load_scenario
 from ltl_coord_sim.inprocess import plan_team, run_inprocess
 from ltl_coord_sim.stepper import TeamStepper
+from lockstep_harness import close_step, deliver, samples_of
 
 DURATION = 46.0  # [s]: covers the paper run's first goal event (44.48 s)
 NAN, INF = float("nan"), float("inf")
@@ -175,22 +176,13 @@ def test_team_run_with_injected_bad_messages_equals_reference(scenario, plans):
             core = cores[aid]
             bad = _bad_messages(aid, k, rng) if k % 7 == 0 else []
             injected += len(bad)
-            s = sim.sensed(r)
-            good = [("event", ev) for ev in published]
-            good += [("state", StateSample(aid, k, sim.state[0][r].copy(), sim.state[1][r].copy(),
-                                           sim.events_emitted)),
-                     ("sensing", SensingSample(aid, k, s.ids, s.positions.copy(), s.radii.copy(),
-                                               s.d_con.copy()))]
+            state, sensing = samples_of(sim, r)
+            good = [("event", ev) for ev in published] + [("state", state), ("sensing", sensing)]
             queue = good + bad
             rng.shuffle(queue)
             for kind, payload in queue:
                 try:
-                    if kind == "state":
-                        outs = core.offer_state(payload)
-                    elif kind == "sensing":
-                        outs = core.offer_sensing(payload)
-                    else:
-                        outs = core.offer_event(payload[1], payload[0])
+                    outs = deliver(core, kind, payload)
                 except InvalidInput as exc:
                     dropped[exc.kind] += 1
                     continue
@@ -199,16 +191,8 @@ def test_team_run_with_injected_bad_messages_equals_reference(scenario, plans):
         for aid, out in answers.items():
             if out.event is not None:
                 published.append((out.step, out.event))
-        assert sorted(answers) == sorted(sim.ids), f"step {k}: not every agent answered"
-        for r, aid in enumerate(sim.ids):
-            o = answers[aid]
-            sim.record_status(r, k, int(o.active), o.a_hat, o.kappa, o.plan_index, o.goal_distance)
-        if sim.k >= sim.steps:
+        if close_step(sim, answers):
             break
-        u = np.array([answers[aid].u for aid in sim.ids])
-        modes = np.array([int(answers[aid].active) for aid in sim.ids])
-        reason = sim.advance(u, modes, sum(answers[aid].event is not None for aid in sim.ids))
-        assert not reason, reason
     for step, ev in published:
         sim.record_event(ev, step)
     assert sum(dropped.values()) == injected > 1000

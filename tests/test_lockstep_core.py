@@ -3,8 +3,8 @@ a TeamStepper (the simulator node's), with messages delivered in a shuffled orde
 events before or after the state, sensing before or after the state, echoes of own events,
 duplicates and invalid samples — reproduce the in-process reference run exactly.
 
-The reference is `run_inprocess` (a separate implementation of the same contract, written by the
-control-core helper); the comparison is bitwise on positions (same functions, same operations).
+The reference is `run_inprocess`, which drives the same objects in the orderly way (one message of
+each kind per agent per step); the comparison is bitwise, so delivery order must not matter.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from ltl_coord_agent.agent_core import AgentCore, InvalidInput, SensingSample, S
 from ltl_coord_agent.scenario import default_scenario_path, load_scenario
 from ltl_coord_sim.inprocess import plan_team, run_inprocess
 from ltl_coord_sim.stepper import TeamStepper
+from lockstep_harness import close_step, deliver, samples_of
 
 DURATION = 46.0  # [s]: the paper run's first goal event is at 44.48 s
 
@@ -44,25 +45,16 @@ def _lockstep(scenario, seed: int):
         answers = {}
         deliveries = []
         for r, aid in enumerate(sim.ids):
-            s = sim.sensed(r)
-            deliveries.append((aid, "state", StateSample(aid, k, sim.state[0][r].copy(),
-                                                         sim.state[1][r].copy(), sim.events_emitted)))
-            deliveries.append((aid, "sensing", SensingSample(aid, k, s.ids, s.positions.copy(),
-                                                             s.radii.copy(), s.d_con.copy())))
+            state, sensing = samples_of(sim, r)
+            deliveries.append((aid, "state", state))
+            deliveries.append((aid, "sensing", sensing))
             # every agent sees the whole event history again (duplicates must be harmless)
             deliveries.extend((aid, "event", ev) for ev in published)
         rng.shuffle(deliveries)
         pending = list(deliveries)
         while pending:
             aid, kind, payload = pending.pop(0)
-            core = cores[aid]
-            if kind == "state":
-                outs = core.offer_state(payload)
-            elif kind == "sensing":
-                outs = core.offer_sensing(payload)
-            else:
-                outs = core.offer_event(payload[1], payload[0])
-            for out in outs:
+            for out in deliver(cores[aid], kind, payload):
                 answers[aid] = out
                 if out.event is not None:
                     published.append((out.step, out.event))
@@ -76,16 +68,8 @@ def _lockstep(scenario, seed: int):
             with pytest.raises(InvalidInput):
                 core.offer_state(StateSample(aid + 100, k + 1, np.zeros(3), np.zeros(3), 0))
             drops += 2
-        assert sorted(answers) == sorted(sim.ids), f"step {k}: agents {set(sim.ids) - set(answers)} did not answer"
-        for r, aid in enumerate(sim.ids):
-            o = answers[aid]
-            sim.record_status(r, k, int(o.active), o.a_hat, o.kappa, o.plan_index, o.goal_distance)
-        if sim.k >= sim.steps:
+        if close_step(sim, answers):
             break
-        u = np.array([answers[aid].u for aid in sim.ids])
-        modes = np.array([int(answers[aid].active) for aid in sim.ids])
-        reason = sim.advance(u, modes, sum(answers[aid].event is not None for aid in sim.ids))
-        assert not reason, reason
     for step, ev in published:
         sim.record_event(ev, step)
     assert all(not c.conflicts for c in cores.values())

@@ -137,48 +137,37 @@ def _key(node: Node) -> str:
     return node.key
 
 
-def mk_and(args: Iterable[Node]) -> Node:
-    """Conjunction: flattened, deduplicated, constants folded, `a & !a = false`, sorted."""
+def _mk_junction(op: str, args: Iterable[Node], unit: Node, zero: Node) -> Node:
+    """`op` over `args`: flattened, deduplicated, `unit` dropped, `zero` absorbing (also for a
+    literal beside its negation), sorted."""
     items: set[Node] = set()
     for a in args:
-        if a is FALSE:
-            return FALSE
-        if a is TRUE:
+        if a is zero:
+            return zero
+        if a is unit:
             continue
-        if a.op == AND:
+        if a.op == op:
             items.update(a.args)
         else:
             items.add(a)
     for a in items:
         if a.op in LITERAL_OPS and negate(a) in items:
-            return FALSE
+            return zero
     if not items:
-        return TRUE
+        return unit
     if len(items) == 1:
         return next(iter(items))
-    return _intern(AND, tuple(sort_nodes(items)))
+    return _intern(op, tuple(sort_nodes(items)))
+
+
+def mk_and(args: Iterable[Node]) -> Node:
+    """Conjunction: flattened, deduplicated, constants folded, `a & !a = false`, sorted."""
+    return _mk_junction(AND, args, TRUE, FALSE)
 
 
 def mk_or(args: Iterable[Node]) -> Node:
     """Disjunction: flattened, deduplicated, constants folded, `a | !a = true`, sorted."""
-    items: set[Node] = set()
-    for a in args:
-        if a is TRUE:
-            return TRUE
-        if a is FALSE:
-            continue
-        if a.op == OR:
-            items.update(a.args)
-        else:
-            items.add(a)
-    for a in items:
-        if a.op in LITERAL_OPS and negate(a) in items:
-            return TRUE
-    if not items:
-        return FALSE
-    if len(items) == 1:
-        return next(iter(items))
-    return _intern(OR, tuple(sort_nodes(items)))
+    return _mk_junction(OR, args, FALSE, TRUE)
 
 
 def mk_next(arg: Node) -> Node:

@@ -162,18 +162,27 @@ def _rebuild(op: str, args: list[Node]) -> Node:
     raise ValueError(f"unknown operator {op!r}")
 
 
-def reduce_conjuncts(items: list[Node]) -> list[Node] | None:
-    """Conjuncts with implied ones removed, in canonical order; None when contradictory."""
+def _flatten(items: list[Node], op: str, unit: Node, zero: Node) -> list[Node] | None:
+    """The operands of `op` over `items`, one level flattened, `unit` and repeats dropped, in first
+    occurrence order; None when `zero` occurs."""
     flat: list[Node] = []
     seen: set[Node] = set()
     for a in items:
-        for c in a.args if a.op == AND else (a,):
-            if c is FALSE:
+        for c in a.args if a.op == op else (a,):
+            if c is zero:
                 return None
-            if c is TRUE or c in seen:
+            if c is unit or c in seen:
                 continue
             seen.add(c)
             flat.append(c)
+    return flat
+
+
+def reduce_conjuncts(items: list[Node]) -> list[Node] | None:
+    """Conjuncts with implied ones removed, in canonical order; None when contradictory."""
+    flat = _flatten(items, AND, TRUE, FALSE)
+    if flat is None:
+        return None
     if len(flat) <= 1:
         return flat
     flat = _merge_conjuncts(sort_nodes(flat))
@@ -227,16 +236,9 @@ def simplify_and(items: list[Node]) -> Node:
 
 
 def simplify_or(items: list[Node]) -> Node:
-    flat: list[Node] = []
-    seen: set[Node] = set()
-    for a in items:
-        for c in a.args if a.op == OR else (a,):
-            if c is TRUE:
-                return TRUE
-            if c is FALSE or c in seen:
-                continue
-            seen.add(c)
-            flat.append(c)
+    flat = _flatten(items, OR, FALSE, TRUE)
+    if flat is None:
+        return TRUE
     if len(flat) <= 1:
         return mk_or(flat)
     flat = _merge_disjuncts(sort_nodes(flat))
