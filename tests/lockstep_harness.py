@@ -18,7 +18,8 @@ def samples_of(sim: TeamStepper, r: int) -> tuple[StateSample, SensingSample]:
     k = sim.k
     aid = sim.ids[r]
     s = sim.sensed(r)
-    state = StateSample(aid, k, sim.state[0][r].copy(), sim.state[1][r].copy(), sim.events_emitted)
+    state = StateSample(aid, k, sim.state[0][r].copy(), sim.state[1][r].copy(), sim.events_emitted,
+                        sim.t_ns)
     sensing = SensingSample(aid, k, s.ids, s.positions.copy(), s.radii.copy(), s.d_con.copy())
     return state, sensing
 
@@ -40,7 +41,7 @@ def close_step(sim: TeamStepper, answers: dict[int, StepOutput]) -> bool:
     for r, aid in enumerate(sim.ids):
         o = answers[aid]
         sim.record_status(r, k, int(o.active), o.a_hat, o.kappa, o.plan_index, o.goal_distance)
-    if sim.k >= sim.steps:
+    if sim.finished:
         return True
     u = np.array([answers[aid].u for aid in sim.ids])
     modes = np.array([int(answers[aid].active) for aid in sim.ids])

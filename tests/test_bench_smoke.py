@@ -26,20 +26,22 @@ def _cli(*args: str, timeout: float) -> subprocess.CompletedProcess:
 def test_messaging_floor_writes_positive_figures(tmp_path):
     out = tmp_path / "floor.json"
     proc = _cli("bench", "messaging", "--quick", "--agents", "3", "--steps", "300",
-                "--executor", "single", "--executor", "events", "--out", str(out), timeout=55)
+                "--executor", "single", "--executor", "events", "--serialization", "objects",
+                "--serialization", "raw", "--out", str(out), timeout=90)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     record = json.loads(out.read_text())
     assert record["kind"] == "messaging"
     assert record["machine"]["cores"] >= 1
     floors = record["floors"]
-    assert [f["executor"] for f in floors] == ["single", "events"]
+    assert [(f["executor"], f["serialization"]) for f in floors] == [
+        ("single", "objects"), ("single", "raw"), ("events", "objects"), ("events", "raw")]
     for f in floors:
         assert f["ok"] is True
         assert f["agents"] == 3 and f["steps"] == 300
         for key in ("steps_per_second", "wall_s", "discovery_s", "sim_cpu_us_per_step"):
             assert f[key] > 0, key
         assert f["steps_per_second"] == pytest.approx(300 / f["wall_s"])
-    assert "steps/s" in proc.stdout and "events" in proc.stdout
+    assert "steps/s" in proc.stdout and "events" in proc.stdout and "raw" in proc.stdout
 
 
 def test_twenty_processes_discover_each_other():

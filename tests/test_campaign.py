@@ -40,7 +40,8 @@ RUN_KEYS = {"index", "n_agents", "scenario_seed", "scenario_name", "ok", "error"
             "connectivity_breaks", "non_finite", "hybrid_violations", "goals_reached",
             "min_clearance", "min_clearance_pair", "min_clearance_time", "max_edge_ratio",
             "max_edge_ratio_edge", "max_edge_ratio_time", "sim_time", "wall_time",
-            "first_violation", "regression"}
+            "first_violation", "regression", "steps", "shrunk_steps", "short_holds",
+            "saturated_holds", "min_hold"}
 
 
 def test_run_specs_depend_only_on_seed_and_index():
@@ -129,18 +130,14 @@ def test_bad_arguments_are_clean_errors(tmp_path, capsys):
 
 # Kept regressions whose fix is still open, with the diagnosis. Strict: once fixed the test XPASSes,
 # fails, and the entry must be removed here.
-OPEN = {
-    "campaign-s2026-r458-n6-g869807267.yaml":
-        "zero-order hold T = 0.01 s near contact: pair (4,5) starts 0.022 m apart, the collision "
-        "barrier gives |u| ~ 750 N held for one period, agent 5 reaches 6.7 m/s and edge (5,6) "
-        "goes from ratio 0.968 to 1.0002 at t = 0.03 s; RK4 sub-steps of 0.001 s do not help, "
-        "T <= 0.005 s keeps the edge (ratio 0.993)",
-    "campaign-s7-r499-n8-g1524796876.yaml":
-        "zero-order hold T = 0.01 s near contact: three near-contact pairs at t0 ((3,4) 0.021 m, "
-        "(1,7) 0.055 m, (1,3) 0.081 m); held barrier kicks drive (1,3) to 0.003 m at t = 0.03 s, "
-        "|u| = 14158 N held one period gives 125 m/s: collisions (1,7), (3,4) and edge (1,4) "
-        "ratio 1.18 at t = 0.04 s; T = 0.005 s still breaks (1,4) at 0.11 s, T = 0.002 s is fine",
-}
+OPEN: dict[str, str] = {}
+
+# Fixed by the adaptive sample-and-hold (ltl_coord_sim.sample_hold): near-contact starts where the
+# barrier's kick, held for a whole period T = 0.01 s, carried a pair through contact or an initial
+# edge past d_con before the next sample (s2026-r458: pair (4,5) 0.022 m apart, |u| ~ 750 N, edge
+# (5,6) 0.968 -> 1.0002 at t = 0.03 s; s7-r499: (1,3) driven to 0.003 m, |u| = 14158 N, collisions
+# at t = 0.04 s).
+NEAR_CONTACT = ("campaign-s2026-r458-n6-g869807267.yaml", "campaign-s7-r499-n8-g1524796876.yaml")
 
 
 def _regression_params():
@@ -157,3 +154,56 @@ def test_saved_regression_scenarios_no_longer_violate(path):
 
 def test_open_regressions_exist():
     assert set(OPEN) <= {p.name for p in REGRESSIONS}
+    assert set(NEAR_CONTACT) <= {p.name for p in REGRESSIONS}
+
+
+def _fixed_hold_run(scenario, duration):
+    """The in-process lockstep loop with every hold T (the adaptive hold off): the old behaviour."""
+    from ltl_coord_agent.agent_core import AgentCore, SensingSample, StateSample
+    from ltl_coord_sim.inprocess import plan_team
+    from ltl_coord_sim.stepper import TeamStepper
+
+    sim = TeamStepper(scenario, duration=duration)
+    plans = plan_team(scenario)
+    cores = [AgentCore.from_scenario(scenario, aid, plans[aid]) for aid in sim.ids]
+    while not sim.finished:
+        k = sim.k
+        outs = []
+        for r, core in enumerate(cores):
+            s = sim.sensed(r)
+            outs.append(core.answer(StateSample(sim.ids[r], k, sim.state[0][r], sim.state[1][r],
+                                                sim.events_emitted, sim.t_ns),
+                                    SensingSample(sim.ids[r], k, s.ids, s.positions, s.radii, s.d_con)))
+        events = [o.event for o in outs if o.event is not None]
+        sim.advance(np.array([o.u for o in outs]), np.array([int(o.active) for o in outs]), len(events),
+                    fixed_hold=True)
+        for event in events:
+            for core in cores:
+                core.offer_event(event, k)
+    return sim
+
+
+@pytest.mark.parametrize("name", NEAR_CONTACT)
+def test_near_contact_regressions_break_with_a_fixed_hold_and_not_with_the_adaptive_one(name):
+    """The mechanism: a fixed hold T breaks an invariant within 0.05 s; the adaptive hold shortens
+    the first holds (T / 2^j, j >= 1) and then returns to T, and no clearance is lost at the start."""
+    scenario = load_scenario(REGRESSIONS[[p.name for p in REGRESSIONS].index(name)])
+    fixed = _fixed_hold_run(scenario, 0.1)
+    assert not fixed.monitor.ok and fixed.time <= 0.05
+    result = run_inprocess(scenario, duration=2.0)
+    s = result.summary
+    assert result.ok and s["shrunk_steps"] > 0 and s["saturated_holds"] == 0
+    time = result.trajectory["time"]
+    holds = np.diff(time)
+    assert holds[0] < 0.01 and np.all(np.isclose(holds[-50:], 0.01, rtol=0, atol=1e-12))
+    assert time[-1] == 2.0 and np.all(holds > 0)
+    # every t_k on the grid T / 2^7, every multiple of T a sample time (aligned holds)
+    ticks = time / (0.01 / 128)
+    assert np.allclose(ticks, np.round(ticks), rtol=0, atol=1e-6)
+    assert set(np.round(np.arange(201) * 128).astype(int)) <= set(np.round(ticks).astype(int))
+    # the held kick no longer eats the clearance: the closest approach is the start
+    x = result.trajectory["x"]
+    radii = np.array([a.radius for a in scenario.agents])
+    n = len(radii)
+    clear0 = min(np.linalg.norm(x[0, a] - x[0, b]) - radii[a] - radii[b] for a in range(n) for b in range(a + 1, n))
+    assert s["min_clearance"] >= 0.9 * clear0

@@ -224,3 +224,28 @@ def test_a_late_handover_in_realtime_allows_only_the_previous_agent(capsys, copy
     _edit_trajectory(copy, wrong)
     code, out, _ = _check(capsys, copy)
     assert code == 1 and "agent 4 active at" in out
+
+
+def test_a_short_handover_overlap_in_realtime_is_allowed_a_long_one_is_not(capsys, copy):
+    """Realtime: the previous and the next turn's agents may both be held active for at most
+    HANDOVER_OVERLAP_MAX (0.5 s) in a row; any other agent, or longer, is a violation."""
+    from ltl_coord_cli.checker import HANDOVER_OVERLAP_MAX
+    from ltl_coord_sim.stepper import HANDOVER_OVERLAP_MAX as SIMULATOR_BOUND
+
+    assert HANDOVER_OVERLAP_MAX == SIMULATOR_BOUND == 0.5
+    events = _events(copy)
+    step = int(round(events[0]["time"] / 0.01)) + 1  # first sample after turn 0 was applied
+
+    def short(a):
+        a["mode"][step:step + 3, 0] = 1  # agent 1 still held active beside agent 2: 0.03 s
+    _edit_trajectory(copy, short)
+    _as_realtime(copy)
+    code, out, _ = _check(capsys, copy)
+    assert code == 0, out
+    assert "3 with both the previous and the next one" in out
+
+    def long(a):
+        a["mode"][step:step + 60, 0] = 1  # 0.60 s
+    _edit_trajectory(copy, long)
+    code, out, _ = _check(capsys, copy)
+    assert code == 1 and "two agents active during a hand-over for 0.60 s (at most 0.5 s allowed)" in out

@@ -199,10 +199,14 @@ def test_invariant_violation_writes_files_and_cli_exits_1(tmp_path, capsys):
     code = cli_main(["run", "--backend", "inprocess", str(scenario), "--out", str(out), "--quiet"])
     assert code == 1
     err = capsys.readouterr().err
-    assert "ltl-coord run: error: invariant violated: connectivity break at t = 0.2000 s (agents 1, 2" in err
+    # the adaptive hold shortens the 0.2 s hold (down to T / 2^7, where it saturates: the agents
+    # are at 25-30 m/s within 0.05 s) but cannot keep this loop inside the barrier's basin
+    assert "ltl-coord run: error: invariant violated: connectivity break at t = " in err
+    assert "(agents 1, 2" in err
     summary = rundir.read_summary(out)
     assert summary["ok"] is False and summary["connectivity_breaks"][0]["agents"] == [1, 2]
-    assert rundir.read_trajectory(out)["time"].shape == (2,)
+    assert summary["saturated_holds"] > 0 and summary["min_hold"] == 0.2 / 128
+    assert rundir.read_trajectory(out)["time"].shape == (summary["steps"] + 1,)
     assert rundir.read_events(out) == []
 
 

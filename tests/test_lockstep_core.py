@@ -156,3 +156,29 @@ def test_a_state_waits_for_the_events_it_announces(scenario):
     core.offer_state(StateSample(2, 51, x0, np.zeros(3), 0))
     outs = core.offer_sensing(_sensing(2, 51, [], []))
     assert [o.step for o in outs] == [51] and not outs[0].active and outs[0].kappa == 1
+
+
+def test_in_process_answer_checks_the_lockstep_contract(scenario):
+    """`AgentCore.answer` (the in-process loop's path, no message checks) still refuses a step out
+    of order and a step whose announced events it does not hold; with the event it answers exactly
+    as the message path does."""
+    from ltl_coord_agent.control.hybrid import GoalEvent
+
+    event = GoalEvent(0, 0.5, 1, "c2", frozenset({"b1"}), 0, (-5.0, 0.0, 5.0))
+    x0 = np.array(scenario.agent(2).initial_position, dtype=float)
+    core = _core(scenario)
+    with pytest.raises(RuntimeError, match="offered after step -1"):
+        core.answer(StateSample(2, 3, x0, np.zeros(3), 0), _sensing(2, 3, [], []))
+    with pytest.raises(RuntimeError, match="needs 1 events, 0 applied"):
+        core.answer(StateSample(2, 0, x0, np.zeros(3), 1), _sensing(2, 0, [], []))
+    fast, slow = _core(scenario), _core(scenario)
+    fast.answer(StateSample(2, 0, x0, np.zeros(3), 0), _sensing(2, 0, [], []))
+    slow.offer_state(StateSample(2, 0, x0, np.zeros(3), 0))
+    slow.offer_sensing(_sensing(2, 0, [], []))
+    for c in (fast, slow):
+        c.offer_event(event, 0)
+    got = fast.answer(StateSample(2, 1, x0, np.zeros(3), 1), _sensing(2, 1, [], []))
+    slow.offer_state(StateSample(2, 1, x0, np.zeros(3), 1))
+    (want,) = slow.offer_sensing(_sensing(2, 1, [], []))
+    assert got.active and got.kappa == 2
+    assert np.array_equal(got.u, want.u) and got._replace(u=None) == want._replace(u=None)

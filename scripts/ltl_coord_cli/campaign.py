@@ -7,6 +7,15 @@ campaign's duration) and runs it with `ltl_coord_sim.inprocess.run_inprocess`. P
 total it reports collisions, connectivity breaks, non-finite states/inputs, hybrid violations,
 goals reached, the smallest clearance and the largest initial-edge ratio seen.
 
+The first `ros_runs` scenarios are also run with the ROS backend (`ltl_coord_cli.orchestrate.
+run_distributed`, lockstep, the scenario written to `<out>/ros/run-<index>/scenario.yaml`) and
+compared with their in-process run: the event sequences (turn, time, agent, point, services, plan
+index) must be equal and the trajectories (time, x, v, mode) bit for bit (the determinism
+contract); a mismatch or a failed distributed run makes the campaign fail.
+
+Per run it also reports the adaptive sample-and-hold figures (`ltl_coord_sim.sample_hold`):
+shrunk steps, holds shorter than T, saturated holds and the shortest hold.
+
 A run that breaks an invariant is kept: its YAML (with a header naming campaign seed, run index,
 N, scenario seed and the first violation) is written to the regression directory
 (`tests/data/regressions/` by default), which `tests/test_campaign.py` replays. A run that cannot
@@ -17,6 +26,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import os
 import time as wallclock
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
@@ -66,6 +76,11 @@ class RunOutcome:
     wall_time: float  # [s]
     first_violation: str
     regression: str | None = None  # path of the saved regression scenario
+    steps: int = 0  # exchanges (samples) of the run
+    shrunk_steps: int = 0  # holds the adaptive rule shortened
+    short_holds: int = 0  # holds shorter than T (the regrowth included)
+    saturated_holds: int = 0  # holds T / 2^J that did not satisfy the rule
+    min_hold: float | None = None  # [s]
 
     @property
     def violated(self) -> bool:
@@ -110,7 +125,10 @@ def _summary_outcome(spec: RunSpec, name: str, summary: dict[str, Any], ok: bool
         min_clearance_time=num("min_clearance_time"),
         max_edge_ratio=num("max_edge_ratio"), max_edge_ratio_edge=summary.get("max_edge_ratio_edge"),
         max_edge_ratio_time=num("max_edge_ratio_time"),
-        sim_time=float(summary.get("sim_time") or 0.0), wall_time=wall, first_violation=first)
+        sim_time=float(summary.get("sim_time") or 0.0), wall_time=wall, first_violation=first,
+        steps=int(summary.get("steps") or 0), shrunk_steps=int(summary.get("shrunk_steps") or 0),
+        short_holds=int(summary.get("short_holds") or 0),
+        saturated_holds=int(summary.get("saturated_holds") or 0), min_hold=num("min_hold"))
 
 
 def _error_outcome(spec: RunSpec, message: str, wall: float) -> RunOutcome:
@@ -181,6 +199,97 @@ def save_regression(directory: Path, spec: RunSpec, outcome: RunOutcome, text: s
 
 
 @dataclass(frozen=True)
+class RosCheck:
+    """One scenario run with the ROS backend (lockstep) and compared with its in-process run."""
+
+    index: int
+    exit_code: int
+    cause: str  # the orchestrator's cause ('' when the distributed run completed)
+    events: int  # goal events of the in-process run
+    events_equal: bool
+    trajectory_equal: bool  # time, x, v and mode bit for bit
+    max_position_difference: float | None  # [m]
+    shrunk_steps: int  # of the in-process run
+    first_difference: str
+    wall_time: float  # [s] of the distributed run
+    run_dir: str
+
+    @property
+    def ok(self) -> bool:
+        return self.exit_code in (0, 1) and not self.cause and self.events_equal and self.trajectory_equal
+
+
+def _event_rows(events: Iterable[Any]) -> list[tuple]:
+    """(turn, time, agent, point, services, plan index) of GoalEvent objects or events.jsonl dicts."""
+    rows = []
+    for e in events:
+        get = e.get if isinstance(e, dict) else (lambda k, e=e: getattr(e, k))
+        rows.append((int(get("turn")), float(get("time")), int(get("agent")), str(get("point")),
+                     tuple(sorted(get("services"))), int(get("plan_index"))))
+    return rows
+
+
+TRAJECTORY_KEYS = ("time", "x", "v", "mode")
+
+
+def compare_runs(ref_events: Iterable[Any], ref_traj: dict[str, np.ndarray], events: Iterable[Any],
+                 traj: dict[str, np.ndarray]) -> tuple[bool, bool, float | None, str]:
+    """(events equal, trajectories equal bit for bit on `TRAJECTORY_KEYS`, max |dx| [m] or None
+    when the shapes differ, the first difference in words ('' when equal)) of two runs."""
+    want, got = _event_rows(ref_events), _event_rows(events)
+    diff = ""
+    events_equal = got == want
+    if not events_equal:
+        first = next((k for k, (a, b) in enumerate(zip(got, want)) if a != b), min(len(got), len(want)))
+        diff = (f"event {first}: ros {got[first] if first < len(got) else None}, in-process "
+                f"{want[first] if first < len(want) else None}")
+    traj_equal = all(traj[k].shape == ref_traj[k].shape and np.array_equal(traj[k], ref_traj[k])
+                     for k in TRAJECTORY_KEYS)
+    max_dx = None
+    if traj["x"].shape == ref_traj["x"].shape:
+        max_dx = float(np.max(np.abs(traj["x"] - ref_traj["x"]))) if traj["x"].size else 0.0
+    if not traj_equal and not diff:
+        bad = [k for k in TRAJECTORY_KEYS
+               if traj[k].shape != ref_traj[k].shape or not np.array_equal(traj[k], ref_traj[k])]
+        diff = (f"trajectories differ in {', '.join(bad)} (ros {traj['x'].shape[0]} rows, in-process "
+                f"{ref_traj['x'].shape[0]}; max |dx| {max_dx} m)")
+    return events_equal, traj_equal, max_dx, diff
+
+
+def ros_check(spec: RunSpec, text: str, work_dir: Path, step_timeout: float = 30.0) -> RosCheck:
+    """Run `spec`'s scenario in-process and with the ROS backend in lockstep; compare them."""
+    from ltl_coord_agent.scenario import load_scenario
+    from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+    from ltl_coord_sim import rundir
+    from ltl_coord_sim.inprocess import run_inprocess
+
+    run_dir = Path(work_dir) / f"run-{spec.index:05d}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    path = run_dir / "scenario.yaml"
+    path.write_text(text, encoding="utf-8")
+    scenario = load_scenario(path)
+    reference = run_inprocess(scenario, duration=spec.duration)
+    options = RunOptions(scenario=path.resolve(), agent_ids=tuple(a.id for a in scenario.agents),
+                         out_dir=(run_dir / "ros").resolve(), duration=spec.duration, mode="lockstep",
+                         step_timeout=step_timeout, progress=False)
+    wall0 = wallclock.perf_counter()
+    with open(os.devnull, "w", encoding="utf-8") as quiet:
+        outcome = run_distributed(options, stream=quiet)
+    wall = wallclock.perf_counter() - wall0
+    try:
+        got = rundir.read_events(options.out_dir)
+        traj = rundir.read_trajectory(options.out_dir)
+    except (OSError, ValueError, KeyError) as exc:
+        events_equal, traj_equal, max_dx = False, False, None
+        diff = f"no run directory from the distributed run: {exc}"
+    else:
+        events_equal, traj_equal, max_dx, diff = compare_runs(reference.events, reference.trajectory,
+                                                              got, traj)
+    return RosCheck(spec.index, outcome.exit_code, outcome.cause, len(reference.events), events_equal,
+                    traj_equal, max_dx, int(reference.summary.get("shrunk_steps") or 0), diff, wall, str(run_dir))
+
+
+@dataclass(frozen=True)
 class CampaignReport:
     campaign_seed: int
     runs: int
@@ -189,10 +298,15 @@ class CampaignReport:
     jobs: int
     wall_time: float  # [s]
     outcomes: tuple[RunOutcome, ...]
+    ros: tuple[RosCheck, ...] = ()
 
     @property
     def violating(self) -> list[RunOutcome]:
         return [o for o in self.outcomes if o.violated]
+
+    @property
+    def ros_mismatches(self) -> list[RosCheck]:
+        return [c for c in self.ros if not c.ok]
 
     @property
     def errors(self) -> list[RunOutcome]:
@@ -217,6 +331,15 @@ class CampaignReport:
             "max_edge_ratio_run": worst_r.index if worst_r else None,
             "agents_histogram": {str(n): sum(1 for o in self.outcomes if o.n_agents == n)
                                  for n in range(self.agents[0], self.agents[1] + 1)},
+            "steps": sum(o.steps for o in fine),
+            "shrunk_steps": sum(o.shrunk_steps for o in fine),
+            "short_holds": sum(o.short_holds for o in fine),
+            "saturated_holds": sum(o.saturated_holds for o in fine),
+            "runs_with_shrunk_steps": sum(1 for o in fine if o.shrunk_steps),
+            "max_shrunk_steps": max((o.shrunk_steps for o in fine), default=0),
+            "min_hold": min((o.min_hold for o in fine if o.min_hold is not None), default=None),
+            "ros_runs": len(self.ros),
+            "ros_mismatches": len(self.ros_mismatches),
         }
 
     def to_json(self) -> dict[str, Any]:
@@ -227,17 +350,20 @@ class CampaignReport:
             "agents": list(self.agents),
             "jobs": self.jobs,
             "wall_time": self.wall_time,
-            "ok": not self.violating and not self.errors,
+            "ok": not self.violating and not self.errors and not self.ros_mismatches,
             "totals": self.totals(),
             "runs_detail": [asdict(o) for o in self.outcomes],
+            "ros_detail": [asdict(c) for c in self.ros],
         }
 
 
 def run_campaign(campaign_seed: int, runs: int, duration: float, agents: tuple[int, int] = (2, 8),
                  jobs: int = 2, regression_dir: Path | None = DEFAULT_REGRESSION_DIR,
                  keep_dir: Path | None = None,
-                 on_outcome: Callable[[RunOutcome], None] | None = None) -> CampaignReport:
-    """Run the campaign; violating scenarios go to `regression_dir` (None: not saved)."""
+                 on_outcome: Callable[[RunOutcome], None] | None = None, ros_runs: int = 0,
+                 on_ros: Callable[[RosCheck], None] | None = None) -> CampaignReport:
+    """Run the campaign; violating scenarios go to `regression_dir` (None: not saved). The first
+    `ros_runs` scenarios are then also run with the ROS backend (`ros_check`, in `keep_dir/ros`)."""
     specs = run_specs(campaign_seed, runs, agents, duration)
     by_index = {s.index: s for s in specs}
     keep = str(keep_dir) if keep_dir is not None else None
@@ -261,8 +387,18 @@ def run_campaign(campaign_seed: int, runs: int, duration: float, agents: tuple[i
         with ctx.Pool(processes=jobs, maxtasksperchild=50) as pool:
             collect(pool.imap_unordered(_run_one_packed, packed, chunksize=1))
     outcomes.sort(key=lambda o: o.index)
+    checks: list[RosCheck] = []
+    if ros_runs > 0:
+        work = Path(keep_dir if keep_dir is not None else "runs") / "ros"
+        for o in outcomes[:ros_runs]:
+            if o.error:
+                continue
+            check = ros_check(by_index[o.index], scenario_text(by_index[o.index]), work)
+            checks.append(check)
+            if on_ros is not None:
+                on_ros(check)
     return CampaignReport(campaign_seed, runs, duration, agents, max(1, jobs),
-                          wallclock.perf_counter() - wall0, tuple(outcomes))
+                          wallclock.perf_counter() - wall0, tuple(outcomes), tuple(checks))
 
 
 def _fmt(value: float | None, digits: int) -> str:
@@ -293,5 +429,15 @@ def format_table(report: CampaignReport) -> str:
         f"{t['hybrid_violations']}; goals reached {t['goals_reached']}",
         f"smallest clearance {_fmt(t['min_clearance'], 5)} m (run {t['min_clearance_run']}), "
         f"largest edge ratio {_fmt(t['max_edge_ratio'], 5)} (run {t['max_edge_ratio_run']})",
+        f"adaptive hold: {t['shrunk_steps']} shrunk of {t['steps']} steps in "
+        f"{t['runs_with_shrunk_steps']} runs (at most {t['max_shrunk_steps']} in one), "
+        f"{t['short_holds']} holds < T, {t['saturated_holds']} saturated, shortest "
+        f"{_fmt(t['min_hold'] * 1e3 if t['min_hold'] is not None else None, 4)} ms",
     ]
+    for c in report.ros:
+        lines.append(f"ros run {c.index}: exit {c.exit_code}, {c.events} events "
+                     f"{'equal' if c.events_equal else 'DIFFER'}, trajectory "
+                     f"{'bit-identical' if c.trajectory_equal else 'DIFFERS'}, {c.shrunk_steps} shrunk "
+                     f"steps, {c.wall_time:.1f} s wall" + (f"; {c.cause}" if c.cause else "")
+                     + (f"; {c.first_difference}" if c.first_difference else ""))
     return "\n".join(lines)

@@ -29,6 +29,11 @@ import numpy as np
 
 from ltl_coord_cli.run_files import RunFiles, load_run
 
+# [s] realtime: how long the previous and the next agent may both be active during a hand-over
+# (the contract the simulator enforces, ltl_coord_sim.stepper.HANDOVER_OVERLAP_MAX; restated here:
+# the checker imports no simulator code)
+HANDOVER_OVERLAP_MAX = 0.5
+
 MAX_MESSAGES = 5
 
 
@@ -45,7 +50,12 @@ def _fmt_set(services) -> str:
 
 
 def _event_step(run: RunFiles, time: float) -> int:
-    return int(round(float(time) / run.control_period))
+    """The record row of an event's time: the sample times are t_k (k T unless the adaptive
+    sample-and-hold shortened holds), so the row whose time is closest."""
+    times = np.asarray(run.trajectory["time"], dtype=float)
+    if not len(times):
+        return int(round(float(time) / run.control_period))
+    return int(np.argmin(np.abs(times - float(time))))
 
 
 def check_no_overlap(run: RunFiles) -> CheckResult:
@@ -158,21 +168,34 @@ def check_active_agent(run: RunFiles) -> CheckResult:
     counts = (mode != 0).sum(axis=1)
     # Realtime runs record the mode of the command the simulator held at each sample: before an
     # agent's first command and while a goal event propagates, that may be nobody (a handover),
-    # or still the agent whose turn just ended. Two agents active at once is never allowed.
+    # still the agent whose turn just ended, or both the agent whose turn just ended and the next
+    # one (the next one's first active command overtook the other's first passive command) — the
+    # latter for at most HANDOVER_OVERLAP_MAX consecutive seconds. Anything else is a violation.
     realtime = run.summary.get("mode") == "realtime"
     handovers = int(np.sum(counts == 0)) if realtime else 0
-    wrong_count = np.flatnonzero(counts > 1 if realtime else counts != 1)
-    if wrong_count.size:
-        k = int(wrong_count[0])
-        active = [ids[c] for c in np.flatnonzero(mode[k])]
-        violations.append(f"{counts[k]} agents active at t = {time[k]:.2f} s (agents {active}); "
-                          f"exactly one expected ({wrong_count.size} samples)")
     # expected active column per sample: priority (applied events mod N) + 1, an event of step k
     # being applied before step k + 1
     applied = np.zeros(len(time), dtype=np.int64)
     for event in run.events:
         applied[_event_step(run, event["time"]) + 1:] += 1
     expected = np.array([column_of_priority[int(a) % n + 1] for a in applied])
+    overlap = np.zeros(len(time), dtype=bool)
+    if realtime:
+        previous_col = np.array([column_of_priority[(int(a) - 1) % n + 1] for a in applied])
+        rows = np.arange(len(time))
+        # (before the first event there is no previous turn, so no hand-over to overlap)
+        overlap = ((counts == 2) & (applied > 0) & (mode[rows, expected] != 0)
+                   & (mode[rows, previous_col] != 0))
+        longest = _longest_run(overlap, time)
+        if longest > HANDOVER_OVERLAP_MAX:
+            violations.append(f"two agents active during a hand-over for {longest:.2f} s "
+                              f"(at most {HANDOVER_OVERLAP_MAX:g} s allowed)")
+    wrong_count = np.flatnonzero(((counts > 1) & ~overlap) if realtime else counts != 1)
+    if wrong_count.size:
+        k = int(wrong_count[0])
+        active = [ids[c] for c in np.flatnonzero(mode[k])]
+        violations.append(f"{counts[k]} agents active at t = {time[k]:.2f} s (agents {active}); "
+                          f"exactly one expected ({wrong_count.size} samples)")
     single = counts == 1
     actual = np.where(single, np.argmax(mode != 0, axis=1), -1)
     wrong = actual != expected
@@ -187,8 +210,23 @@ def check_active_agent(run: RunFiles) -> CheckResult:
                           f"({wrong_agent.size} samples)")
     detail = f"{len(time)} samples, {len(run.events)} switches"
     if realtime:
-        detail += f", realtime: {handovers} handover samples with no active agent"
+        detail += (f", realtime: {handovers} handover samples with no active agent, "
+                   f"{int(overlap.sum())} with both the previous and the next one")
     return CheckResult("one active agent", not violations, detail, tuple(violations))
+
+
+def _longest_run(flags: np.ndarray, time: np.ndarray) -> float:
+    """Longest duration [s] of consecutive flagged samples (a run's last sample counts one period)."""
+    longest, start = 0.0, None
+    for k, flag in enumerate(flags.tolist()):
+        if flag and start is None:
+            start = k
+        if start is not None and (not flag or k == len(flags) - 1):
+            end = k if not flag else k + 1
+            stop = time[end] if end < len(time) else time[-1] + (time[-1] - time[-2] if len(time) > 1 else 0.0)
+            longest = max(longest, float(stop - time[start]))
+            start = None
+    return longest
 
 
 def check_goals_reached(run: RunFiles) -> CheckResult:

@@ -41,6 +41,9 @@ class RunOptions:
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
     record: bool = False  # write every topic of the run to RUN_DIR/run.mcap
+    event_faults: str = ""  # faults injected on every agent's received events ('' = none)
+    # process faults (`ltl_coord_cli.fault_spec.KillAgent` / `KillSimulator`) this orchestrator injects
+    faults: tuple = ()
 
 
 @dataclass
@@ -64,6 +67,7 @@ class RunOutcome:
     out_dir: Path
     children: list[Child] = field(default_factory=list)
     sim_code: int | None = None
+    faults: list[str] = field(default_factory=list)  # what the fault injector did, one line each
 
 
 def _executable(package: str, name: str, module: str) -> list[str]:
@@ -79,11 +83,27 @@ def _executable(package: str, name: str, module: str) -> list[str]:
     return [sys.executable, "-m", module]
 
 
-def agent_command(agent_id: int, scenario: Path, mode: str = "lockstep") -> list[str]:
-    """Command line of one agent process (also what a user types to run an agent by hand)."""
-    return _executable("ltl_coord_agent", "agent_node", "ltl_coord_agent.agent_node") + [
+def agent_command(agent_id: int, scenario: Path, mode: str = "lockstep", event_faults: str = "",
+                  state_timeout: float | None = None) -> list[str]:
+    """Command line of one agent process (also what a user types to run an agent by hand).
+
+    `event_faults`: the agent node's `event_faults` parameter ('' = none, not passed), a checked
+    `key=value,...` text (`ltl_coord_agent.event_faults`), passed YAML-quoted."""
+    cmd = _executable("ltl_coord_agent", "agent_node", "ltl_coord_agent.agent_node") + [
         "--ros-args", "-r", f"__ns:=/agent_{agent_id}", "-p", f"agent_id:={agent_id}",
         "-p", f"scenario:={scenario}", "-p", f"mode:={mode}", "-p", "use_sim_time:=true"]
+    if event_faults:
+        cmd += ["-p", f"event_faults:='{event_faults}'"]
+    if state_timeout is not None:  # the agent's simulator watchdog [s] (agent_node default: 15 s)
+        cmd += ["-p", f"state_timeout:={float(state_timeout)}"]
+    return cmd
+
+
+def agent_state_timeout(options: RunOptions) -> float:
+    """The agents' watchdog bound [s]: longer than the simulator's lockstep step timeout (it may hold
+    a step that long for a slow or restarting agent) plus its end-of-run time (FINAL_WAIT 3 s and the
+    run directory), so only a simulator that is really gone triggers it."""
+    return float(options.step_timeout) + 5.0
 
 
 def simulator_command(options: RunOptions) -> list[str]:
@@ -104,8 +124,8 @@ def _die_with_parent() -> None:
         pass
 
 
-def _spawn(name: str, cmd: list[str], env: dict[str, str], log_dir: Path) -> Child:
-    log_path = log_dir / f"{name}.log"
+def _spawn(name: str, cmd: list[str], env: dict[str, str], log_dir: Path, log_name: str | None = None) -> Child:
+    log_path = log_dir / f"{log_name or name}.log"
     with open(log_path, "wb") as log:
         popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
                                  env=env, start_new_session=True, preexec_fn=_die_with_parent)
@@ -235,6 +255,23 @@ def _describe_exit(child: Child) -> str:
     return f"{child.name} (pid {child.popen.pid}) {how}" + (f"; last log lines:\n    {tail}" if tail else "")
 
 
+def _fault_injector(options: RunOptions, env: dict[str, str], out_dir: Path, stream: IO[str],
+                    outcome: RunOutcome):
+    """The kill/restart injector of `options.faults` (None without faults); its log is the outcome's."""
+    if not options.faults:
+        return None
+    from ltl_coord_cli.fault_injection import ProcessFaultInjector
+
+    def respawn(agent_id: int, n: int) -> Child:
+        cmd = agent_command(agent_id, options.scenario, options.mode, event_faults=options.event_faults,
+                            state_timeout=agent_state_timeout(options))
+        return _spawn(f"agent_{agent_id}", cmd, env, out_dir, log_name=f"agent_{agent_id}.restart{n}")
+
+    injector = ProcessFaultInjector(options.faults, respawn, stream if options.progress else None)
+    injector.log = outcome.faults
+    return injector
+
+
 def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
                     on_started: Callable[[list[Child]], None] | None = None) -> RunOutcome:
     """Start, supervise and stop the distributed run; see the module doc."""
@@ -265,7 +302,9 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
         shm_cleanup()
         children.append(_spawn("simulator", simulator_command(options), env, out_dir))
         for aid in options.agent_ids:
-            children.append(_spawn(f"agent_{aid}", agent_command(aid, options.scenario, options.mode),
+            children.append(_spawn(f"agent_{aid}", agent_command(aid, options.scenario, options.mode,
+                                                 event_faults=options.event_faults,
+                                                 state_timeout=agent_state_timeout(options)),
                                    env, out_dir))
         if options.progress:
             stream.write(f"run: ROS_DOMAIN_ID={domain_id}, {len(children)} processes "
@@ -306,10 +345,14 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
         wall0 = time.monotonic()
         if on_started is not None:
             on_started(children)
+        injector = _fault_injector(options, env, out_dir, stream, outcome)
         while True:
             observer.spin(0.1)
             progress.show(observer.sim_time, time.monotonic() - wall0, observer.events)
-            dead = next((c for c in children if c.popen.poll() is not None), None)
+            if injector is not None:
+                injector.tick(observer.sim_time, children)
+            dead = next((c for c in children if c.popen.poll() is not None
+                         and not (injector is not None and injector.expected_dead(c))), None)
             if dead is None:
                 continue
             if dead is sim:
@@ -318,7 +361,7 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
                 if sim.popen.returncode in (EXIT_OK, EXIT_VIOLATION):
                     outcome.exit_code = sim.popen.returncode
                 else:
-                    outcome.cause = _describe_exit(sim)
+                    outcome.cause = (injector.cause_prefix(sim) if injector is not None else "") + _describe_exit(sim)
                 return outcome
             outcome.cause = _describe_exit(dead)
             return outcome

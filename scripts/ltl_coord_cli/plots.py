@@ -122,6 +122,7 @@ def _plot_a_hat(plt, run: RunFiles, out: Path) -> Path | None:
 
 def _plot_3d(plt, run: RunFiles, out: Path) -> Path:
     x = np.asarray(run.trajectory["x"])
+    traj_time = np.asarray(run.trajectory["time"], dtype=float)
     step = _stride(len(x))
     fig = plt.figure(figsize=(8.5, 7), dpi=DPI)
     ax = fig.add_subplot(projection="3d")
@@ -142,7 +143,8 @@ def _plot_3d(plt, run: RunFiles, out: Path) -> Path:
             col = run.column(int(event["agent"]))
         except ValueError:
             continue
-        k = min(len(x) - 1, int(round(float(event["time"]) / run.control_period)))
+        # the record row at the event's sample time (t_k is not k T after shortened holds)
+        k = min(len(x) - 1, int(np.argmin(np.abs(traj_time - float(event["time"])))))
         ax.scatter(*x[k, col], color=_agent_colour(plt, col), marker="X", s=90, edgecolors="k",
                    linewidths=0.6)
         turns_at.setdefault(event["point"], []).append(str(int(event["turn"])))

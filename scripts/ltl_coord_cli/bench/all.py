@@ -43,9 +43,10 @@ def _messaging(quick: bool) -> dict:
     from ltl_coord_cli.bench import messaging
 
     steps = 300 if quick else 3000
-    rec = {"floors": [measure for t in messaging.TRANSPORTS for measure in
-                      (messaging.measure_floor(5, steps, e, "minimal", t, warmup=20 if quick else 50)
-                       for e in messaging.EXECUTORS)]}
+    rec = {"floors": [messaging.measure_floor(5, steps, e, "minimal", t, warmup=20 if quick else 50,
+                                              serialization=ser)
+                      for t in messaging.TRANSPORTS for e in messaging.EXECUTORS
+                      for ser in messaging.SERIALIZATIONS]}
     rec["socket_sends"] = [messaging.socket_sends_per_step(t, 200 if quick else 500) for t in messaging.TRANSPORTS]
     print("== messaging floor: simulator + 5 agent processes ==")
     print(messaging.floor_table(rec["floors"]))

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -25,7 +26,11 @@ from ltl_coord_cli.bench.messaging import floor_table, measure_floor, write_json
 from ltl_coord_cli.errors import CliError
 
 HELP = "distributed lockstep run (default the paper's): steps/s, wall, real-time factor, ratio to floor"
-FLOORS = (("single", "minimal"), ("events", "minimal"), ("single", "full"))
+# (executor, traffic, serialization): the issue's floor (EventsExecutor, one state + one command,
+# message objects), the same with serialized bytes (how the nodes send), and the real run's traffic
+MESSAGES = ("serialized", "objects")
+FLOORS = (("single", "minimal", "objects"), ("events", "minimal", "objects"), ("events", "minimal", "raw"),
+          ("events", "full", "objects"), ("events", "full", "raw"))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -34,6 +39,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="simulated time [s] (default: the scenario's; --quick 5)")
     p.add_argument("--floor-steps", type=int, metavar="K", help="steps of each floor echo (default 3000, --quick 300)")
     p.add_argument("--no-floor", action="store_true", help="skip the messaging floors")
+    p.add_argument("--messages", choices=MESSAGES, default="serialized",
+                   help="how the nodes send the per-step messages: serialized CDR bytes (default, "
+                   "ltl_coord_agent.cdr_wire) or rclpy message objects")
     p.add_argument("--quick", action="store_true", help="short run (smoke test)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
 
@@ -57,8 +65,28 @@ def orchestration():
 
 
 def distributed_run(scenario, duration: float | None, out_dir: Path, mode: str = "lockstep",
-                    rate: float = 1.0, on_started=None, step_timeout: float = 30.0) -> dict:
-    """One orchestrated run; figures from its summary.json plus the discovery time."""
+                    rate: float = 1.0, on_started=None, step_timeout: float = 30.0,
+                    messages: str = "serialized") -> dict:
+    """One orchestrated run; figures from its summary.json plus the discovery time.
+
+    `messages`: "serialized" (the nodes' default: per-step messages as CDR bytes, `cdr_wire`) or
+    "objects" (rclpy message objects; environment LTL_COORD_MESSAGES=objects in the nodes)."""
+    if messages not in MESSAGES:
+        raise CliError(f"messages must be one of {', '.join(MESSAGES)}, got {messages!r}")
+    previous = os.environ.get("LTL_COORD_MESSAGES")
+    os.environ["LTL_COORD_MESSAGES"] = messages
+    try:
+        record = _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout)
+    finally:
+        if previous is None:
+            os.environ.pop("LTL_COORD_MESSAGES", None)
+        else:
+            os.environ["LTL_COORD_MESSAGES"] = previous
+    record["messages"] = messages
+    return record
+
+
+def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout) -> dict:
     api, why = orchestration()
     if api is None:
         return {"ok": False, "blocked": why}
@@ -99,24 +127,25 @@ def run(args: argparse.Namespace) -> int:
     scenario = load(args.scenario)
     duration = args.duration if args.duration is not None else (5.0 if args.quick else None)
     floor_steps = args.floor_steps if args.floor_steps is not None else (300 if args.quick else 3000)
-    record = measure(scenario, duration, floor_steps, floors=not args.no_floor, quick=args.quick)
+    record = measure(scenario, duration, floor_steps, floors=not args.no_floor, quick=args.quick,
+                     messages=args.messages)
     print_record(record)
     write_json(args.out, record)
     return 0 if record["run"].get("ok") else 1
 
 
 def measure(scenario, duration: float | None, floor_steps: int, floors: bool = True,
-            quick: bool = False) -> dict:
+            quick: bool = False, messages: str = "serialized") -> dict:
     n = len(scenario.agents)
     record = {"kind": "distributed", "started": datetime.datetime.now(datetime.timezone.utc)
               .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
               "load_before": procs.load(), "scenario": scenario.name, "floors": []}
     if floors:
-        for executor, traffic in FLOORS:
+        for executor, traffic, serialization in FLOORS:
             record["floors"].append(measure_floor(n, floor_steps, executor, traffic,
-                                                  warmup=20 if quick else 50))
+                                                  warmup=20 if quick else 50, serialization=serialization))
     with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
-        record["run"] = distributed_run(scenario, duration, Path(tmp) / "run")
+        record["run"] = distributed_run(scenario, duration, Path(tmp) / "run", messages=messages)
     run_sps = record["run"].get("steps_per_second")
     target_sim = scenario.simulation.duration
     if run_sps:
@@ -132,7 +161,8 @@ def measure(scenario, duration: float | None, floor_steps: int, floors: bool = T
 
 def print_record(record: dict) -> None:
     r = record["run"]
-    print(f"== distributed lockstep run: {record['scenario']}, {r.get('agents', '?')} agents ==")
+    print(f"== distributed lockstep run: {record['scenario']}, {r.get('agents', '?')} agents, "
+          f"{r.get('messages', 'serialized')} messages ==")
     if r.get("blocked"):
         print(f"BLOCKED: {r['blocked']}")
     elif not r.get("ok"):
@@ -150,7 +180,7 @@ def print_record(record: dict) -> None:
         print("messaging floor, same layout, same invocation (run/floor = run steps/s over floor steps/s):")
         print(floor_table(record["floors"]))
         print(table(("floor", "run / floor"),
-                    [[f"{f['executor']} {f['traffic']}",
+                    [[f"{f['executor']} {f['traffic']} {f.get('serialization', 'objects')}",
                       f"{f['run_to_floor']:.2f}" if "run_to_floor" in f else "-"] for f in record["floors"]]))
     print(f"(load average {record['load_before']['load_1min']} before, "
           f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)")

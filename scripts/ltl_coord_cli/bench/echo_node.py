@@ -29,6 +29,7 @@ import sys
 import time
 
 STOP_STEP = 2**63
+MARK = 0x0123456789ABCDEF  # step value that locates the step field in a serialized template
 RESEND_AFTER = 0.5  # [s] wall without progress before the current step is published again
 EXECUTORS = ("single", "events")
 TRAFFIC = ("minimal", "full")
@@ -74,9 +75,38 @@ def run_sim(a: argparse.Namespace) -> int:
     total = a.warmup + a.steps
     done = Future()
 
+    raw_state = []
+    if a.raw:
+        import struct
+
+        from rclpy.serialization import serialize_message
+
+        for i in ids:
+            m = AgentState(agent_id=i, step=MARK, radius=1.0, turns_completed=0)
+            m.header.frame_id = "world"
+            b = bytearray(serialize_message(m))
+            raw_state.append((b, b.find(struct.pack("<Q", MARK))))
+        ctl_off = bytes(serialize_message(ControlInput(step=MARK))).find(struct.pack("<Q", MARK))
+        raw_sensing = []
+        for i in ids:
+            m = SensedNeighbors(agent_id=i, step=MARK, sensing_radius=4.0)
+            m.header.frame_id = "world"
+            b = bytearray(serialize_message(m))
+            raw_sensing.append((b, b.find(struct.pack("<Q", MARK))))
+
     def publish(k: int) -> None:
         if clock_pub is not None:
             clock_pub.publish(ClockMsg())
+        if raw_state:
+            for r, (b, off) in enumerate(raw_state):
+                struct.pack_into("<Q", b, off, k)
+                state_pubs[r].publish(bytes(b))
+                if full:
+                    sb, soff = raw_sensing[r]
+                    struct.pack_into("<Q", sb, soff, k)
+                    sensing_pubs[r].publish(bytes(sb))
+            box["last"] = time.perf_counter()
+            return
         for r, i in enumerate(ids):
             m = AgentState(agent_id=i, step=k, radius=1.0, turns_completed=0)
             m.header.frame_id = "world"
@@ -91,7 +121,8 @@ def run_sim(a: argparse.Namespace) -> int:
 
     def on_control(r: int, m) -> None:
         k = box["k"]
-        if m.step != k or got[r] or not box["started"]:
+        step = struct.unpack_from("<Q", m, ctl_off)[0] if a.raw else m.step
+        if step != k or got[r] or not box["started"]:
             return
         got[r] = True
         box["count"] += 1
@@ -113,7 +144,7 @@ def run_sim(a: argparse.Namespace) -> int:
         publish(k)
 
     control_subs = [node.create_subscription(ControlInput, qos.agent_topic(i, qos.CONTROL_TOPIC),
-                                             lambda m, r=r: on_control(r, m), qos.COMMAND)
+                                             lambda m, r=r: on_control(r, m), qos.COMMAND, raw=a.raw)
                     for r, i in enumerate(ids)]
     status_subs = ([node.create_subscription(AgentStatus, qos.agent_topic(i, qos.STATUS_TOPIC),
                                              lambda m: None, qos.STATUS) for i in ids] if full else [])
@@ -178,6 +209,30 @@ def run_agent(a: argparse.Namespace) -> int:
     stop = Future()
     seen = {"n": 0, "cpu0": None, "first": None, "last": None}
 
+    if a.raw:
+        import struct
+
+        from rclpy.serialization import serialize_message
+
+        st_off = bytes(serialize_message(AgentState(step=MARK))).find(struct.pack("<Q", MARK))
+        tmpl = bytearray(serialize_message(ControlInput(agent_id=a.id, step=MARK, mode=ControlInput.MODE_PASSIVE,
+                                                        event_turn=ControlInput.NO_EVENT)))
+        ctl_off = tmpl.find(struct.pack("<Q", MARK))
+
+    def on_raw_state(m) -> None:
+        step = struct.unpack_from("<Q", m, st_off)[0]
+        if step == STOP_STEP:
+            if not stop.done():
+                stop.set_result(True)
+            return
+        if seen["cpu0"] is None:
+            seen["cpu0"] = _cpu()
+            seen["first"] = time.time()
+        seen["last"] = time.time()
+        seen["n"] += 1
+        struct.pack_into("<Q", tmpl, ctl_off, step)
+        control_pub.publish(bytes(tmpl))
+
     def on_state(m) -> None:
         if m.step == STOP_STEP:
             if not stop.done():
@@ -195,13 +250,14 @@ def run_agent(a: argparse.Namespace) -> int:
             status_pub.publish(AgentStatus(agent_id=a.id, step=m.step))
         control_pub.publish(cmd)
 
-    node.create_subscription(AgentState, qos.STATE_TOPIC, on_state, qos.STATE)
+    node.create_subscription(AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, qos.STATE,
+                             raw=a.raw)
     if full:
         from ltl_coord_msgs.msg import SensedNeighbors
 
         from rosgraph_msgs.msg import Clock as ClockMsg
 
-        node.create_subscription(SensedNeighbors, qos.SENSING_TOPIC, lambda m: None, qos.STATE)
+        node.create_subscription(SensedNeighbors, qos.SENSING_TOPIC, lambda m: None, qos.STATE, raw=a.raw)
         # what use_sim_time makes rclpy's TimeSource subscribe in every real agent node
         node.create_subscription(ClockMsg, qos.CLOCK_TOPIC, lambda m: None, qos.CLOCK)
     executor = _executor(a.executor)
@@ -267,6 +323,8 @@ def main(argv: list[str] | None = None) -> int:
     for q in (s, ag):
         q.add_argument("--executor", choices=EXECUTORS, default="single")
         q.add_argument("--traffic", choices=TRAFFIC, default="minimal")
+        q.add_argument("--raw", action="store_true",
+                       help="serialized messages (CDR bytes patched in place) instead of message objects")
         q.add_argument("--timeout", type=float, default=120.0, help="[s] wall")
     a = p.parse_args(argv)
     return {"sim": run_sim, "agent": run_agent, "mesh": run_mesh}[a.role](a)

@@ -95,7 +95,7 @@ def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
     saved = (agent_core.control_input_and_barriers, agent_core.adapt, HeldInputIntegrator.advance)
     agent_core.control_input_and_barriers = lambda *a: (zero, 1.0, 1.0)
     agent_core.adapt = lambda a_hat, *rest: a_hat
-    HeldInputIntegrator.advance = lambda self, t, state, u, observer=None: state
+    HeldInputIntegrator.advance = lambda self, t, state, u, observer=None, hold=None: state
     try:
         best = math.inf
         for _ in range(3):

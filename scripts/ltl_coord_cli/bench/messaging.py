@@ -4,7 +4,9 @@ A bare lockstep echo with the process layout of a real run: one "simulator" proc
 processes exchanging one `AgentState` and one `ControlInput` per agent per step (our message
 types and QoS, no computation; `ltl_coord_cli.bench.echo_node`). Measured for rclpy's
 SingleThreadedExecutor and `rclpy.experimental.EventsExecutor`, optionally with the real run's
-full traffic (`--traffic full`: + SensedNeighbors, /clock, AgentStatus) and with Fast DDS limited
+full traffic (`--traffic full`: + SensedNeighbors, /clock, AgentStatus), with message objects and
+with serialized bytes (`--serialization raw`: how the run's nodes send the per-step messages,
+`ltl_coord_agent.cdr_wire`), and with Fast DDS limited
 to UDP (`--transport udp`: the profile `fastdds/udp_only.xml`, discovery range SUBNET, see
 TRANSPORTS) beside the default transports (LOCALHOST: UDP + shared memory). Each row also gives the CPU per step of the simulator and of an agent and
 the discovery time (simulator node created -> every agent's topics matched).
@@ -36,6 +38,9 @@ HELP = "messaging floor: lockstep echo, simulator + N agent processes, steps/s p
 MODULE = "ltl_coord_cli.bench.echo_node"
 EXECUTORS = ("single", "events")
 TRAFFIC = ("minimal", "full")
+# objects: rclpy message objects (rclpy converts and serializes them); raw: serialized bytes
+# (`publish(bytes)`, `raw=True` subscriptions), what the run's nodes send per step
+SERIALIZATIONS = ("objects", "raw")
 UDP_PROFILE = Path(__file__).resolve().parent / "fastdds" / "udp_only.xml"
 # Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST this rmw_fastrtps sets the transports itself
 # (UDP + shared memory) and ignores both FASTDDS_BUILTIN_TRANSPORTS and an XML transport list
@@ -56,6 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="minimal: state + command; full: + sensing, /clock, status (default minimal)")
     p.add_argument("--transport", action="append", choices=tuple(TRANSPORTS),
                    help="Fast DDS transports: default (UDP + SHM) or udp only (default: default)")
+    p.add_argument("--serialization", action="append", choices=SERIALIZATIONS,
+                   help="objects: rclpy message objects; raw: serialized bytes as the run's nodes "
+                   "send them (repeatable; default both)")
     p.add_argument("--syscalls", action="store_true",
                    help="also count an agent's socket send calls per step under strace, per transport")
     p.add_argument("--quick", action="store_true", help="few steps (smoke test)")
@@ -64,7 +72,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def measure_floor(n: int, steps: int, executor: str = "events", traffic: str = "minimal",
                   transport: str = "default", warmup: int = 50, timeout: float | None = None,
-                  domain_id: int | None = None, trace_agent: Path | None = None) -> dict:
+                  domain_id: int | None = None, trace_agent: Path | None = None,
+                  serialization: str = "objects") -> dict:
     """One echo run: steps/s, discovery time, CPU per step; `ok` False on failure.
 
     `trace_agent`: run agent 1 under `strace -f -ttt` writing its socket sends to that file; the
@@ -76,11 +85,15 @@ def measure_floor(n: int, steps: int, executor: str = "events", traffic: str = "
     if domain_id is None:
         with procs.leased_domain() as leased:
             return measure_floor(n, steps, executor, traffic, transport, warmup, timeout, leased,
-                                 trace_agent)
+                                 trace_agent, serialization)
     env = procs.child_env(domain_id, TRANSPORTS[transport],
                           drop=("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
                           if transport == "default" else ())
+    if serialization not in SERIALIZATIONS:
+        raise CliError(f"serialization must be one of {', '.join(SERIALIZATIONS)}, got {serialization!r}")
     common = ["--executor", executor, "--traffic", traffic, "--timeout", f"{timeout:g}"]
+    if serialization == "raw":
+        common.append("--raw")
     spawned = time.time()
     def agent_cmd(i: int) -> list[str]:
         cmd = procs.python_module(MODULE, "agent", "--id", str(i), *common)
@@ -101,7 +114,7 @@ def measure_floor(n: int, steps: int, executor: str = "events", traffic: str = "
         procs.stop(agents + [sim])
     result = sim_rows[0] if sim_rows else {"ok": False}
     record = {"agents": n, "executor": executor, "traffic": traffic, "transport": transport,
-              "ok": bool(result.get("ok")), "steps": steps}
+              "serialization": serialization, "ok": bool(result.get("ok")), "steps": steps}
     if result.get("ready_wall"):
         record["spawn_to_ready_s"] = result["ready_wall"] - spawned
         record["discovery_s"] = result["match_s"]
@@ -124,14 +137,14 @@ def _rows(records: list[dict]) -> list[list[object]]:
     def f(x, fmt):
         return "-" if x is None else format(x, fmt)
 
-    return [[r["executor"], r["traffic"], r["transport"], r["agents"],
+    return [[r["executor"], r["traffic"], r["transport"], r.get("serialization", "objects"), r["agents"],
              f(r.get("steps_per_second"), ".0f") if r["ok"] else "FAILED",
              f(r.get("discovery_s"), ".2f"), f(r.get("sim_cpu_us_per_step"), ".0f"),
              f(r.get("agent_cpu_us_per_step"), ".0f")]
             for r in records]
 
 
-HEADERS = ("executor", "traffic", "transport", "N", "steps/s", "discovery [s]", "sim cpu [us/step]",
+HEADERS = ("executor", "traffic", "transport", "messages", "N", "steps/s", "discovery [s]", "sim cpu [us/step]",
            "agent cpu [us/step]")
 
 
@@ -175,8 +188,10 @@ def run(args: argparse.Namespace) -> int:
     for transport in args.transport or ("default",):
         for traffic in args.traffic or ("minimal",):
             for executor in args.executor or EXECUTORS:
-                record["floors"].append(measure_floor(args.agents, steps, executor, traffic, transport,
-                                                      warmup=20 if args.quick else 50))
+                for ser in args.serialization or SERIALIZATIONS:
+                    record["floors"].append(measure_floor(args.agents, steps, executor, traffic, transport,
+                                                          warmup=20 if args.quick else 50,
+                                                          serialization=ser))
     if args.syscalls:
         record["socket_sends"] = [socket_sends_per_step(t, 200 if args.quick else 500)
                                   for t in args.transport or TRANSPORTS]

@@ -46,6 +46,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--step-timeout", type=float, default=10.0, metavar="S",
                    help="lockstep mode: wall time an agent may take to answer a step before the "
                    "run stops naming it (default 10 s)")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="ros backend, repeatable: inject a fault. kill-agent:ID@T[,restart-after:S] "
+                   "sends SIGKILL to agent ID at sim time T [s] and, with restart-after, starts it "
+                   "again S wall seconds later (it resumes exactly: lockstep result unchanged); "
+                   "kill-sim@T kills the simulator at sim time T; "
+                   "events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset) makes every agent "
+                   "delay (uniform in [0, S] s, S <= 1), lose (P < 1; its events are re-published), "
+                   "duplicate and reorder the goal events it receives")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--record", action="store_true",
                    help="ros backend: record every topic of the run to RUN_DIR/run.mcap (ROS 2 bag, MCAP)")
@@ -108,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
     scenario = load_scenario_arg(args.scenario)
+    _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
+    _event_faults(args)
     if args.duration is not None and args.duration < scenario.simulation.control_period:
         raise CliError(f"--duration {args.duration:g} s is shorter than one control period "
                        f"({scenario.simulation.control_period:g} s)")
@@ -133,6 +143,32 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _event_faults(args: argparse.Namespace) -> str:
+    """The agents' `event_faults` parameter from the `--fault events:...` spec ('' = none)."""
+    from ltl_coord_cli.fault_spec import EventFaultSpec, parse_fault
+
+    specs = [f for f in (parse_fault(text) for text in args.fault) if isinstance(f, EventFaultSpec)]
+    if len(specs) > 1:
+        raise CliError(f"--fault {specs[1].spec!r}: event faults are already given by {specs[0].spec!r}")
+    if specs and args.backend != "ros":
+        raise CliError(f"--fault {specs[0].spec!r}: event faults need --backend ros")
+    return specs[0].parameter if specs and specs[0].faults.active else ""
+
+
+def _process_faults(args: argparse.Namespace, scenario) -> tuple:
+    """The kill-agent/kill-sim faults of `--fault`, checked against the scenario and options
+    (`ltl_coord_cli.fault_spec`); CliError naming the spec before anything starts."""
+    from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, check_faults, parse_fault
+
+    faults = [parse_fault(text) for text in args.fault]
+    process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator))
+    if process and args.backend != "ros":
+        raise CliError(f"--fault {process[0].spec!r}: process faults need --backend ros")
+    if math.isfinite(args.step_timeout) and args.step_timeout > 0:
+        check_faults(process, (a.id for a in scenario.agents), args.step_timeout)
+    return process
+
+
 def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
     """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent."""
     from ltl_coord_cli.orchestrate import EXIT_VIOLATION, RunOptions, run_distributed
@@ -147,8 +183,11 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
                          duration=args.duration if args.duration is not None else scenario.simulation.duration,
                          mode=args.mode, rate=args.rate,
                          step_timeout=args.step_timeout, progress=not args.quiet,
-                         record=args.record)
+                         record=args.record, faults=_process_faults(args, scenario),
+                         event_faults=_event_faults(args))
     outcome = run_distributed(options)
+    for line in outcome.faults:
+        print(line)
     summary_path = out_dir / rundir.SUMMARY_FILE
     summary = rundir.read_summary(out_dir) if summary_path.exists() else None
     if summary is not None:

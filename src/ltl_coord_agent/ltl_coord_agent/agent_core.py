@@ -5,6 +5,9 @@ and the in-process reference run (`ltl_coord_sim.inprocess`) both drive these ob
 Step/event timing contract (team brief): u_i(k) is computed only when the agent holds
 - the state x_i(t_k), v_i(t_k) and the sensing of step k (they arrive on two topics, in any order);
 - every goal event emitted at steps < k, and it has applied those and no event of step >= k.
+t_k is the sample's own time (`StateSample.time_ns`, the AgentState stamp; ns / 1e9 in both
+backends): the simulator's adaptive sample-and-hold (`ltl_coord_sim.sample_hold`) makes it k T
+only while no hold was shortened. Events carry t_k; eq. (4) integrates over t_k - t_last.
 The simulator's `turns_completed` in the state of step k says how many events were emitted at
 steps < k (lockstep), so the agent knows when it holds all of them; events may arrive before or
 after the state (both are buffered). An event is applied at most once (idempotent by turn,
@@ -54,6 +57,9 @@ class StateSample(NamedTuple):
     x: FloatArray  # (3,) [m]
     v: FloatArray  # (3,) [m/s]
     turns_completed: int
+    # sample time t_k [ns] (AgentState.header.stamp); None: k T. The simulator's adaptive hold
+    # makes t_k = k T only while no hold was shortened.
+    time_ns: int | None = None
 
 
 class SensingSample(NamedTuple):
@@ -101,15 +107,17 @@ class AgentCore:
     latest_only: bool = False
     n0: frozenset[int] | None = None
     last_step: int = -1
+    last_time_ns: int = 0  # t of the last answered step [ns]
     conflicts: list[str] = field(default_factory=list)
     _states: dict[int, StateSample] = field(default_factory=dict, repr=False)
     _sensing: dict[int, SensingSample] = field(default_factory=dict, repr=False)
     _events: dict[int, tuple[int, GoalEvent]] = field(default_factory=dict, repr=False)
     _fed: set[int] = field(default_factory=set, repr=False)
-    # sensed ids -> N0(i) mask over them (N0 is fixed once found)
-    _masks: dict[tuple[int, ...], NDArray[np.bool_]] = field(default_factory=dict, repr=False)
-    # plan index -> c as (3,) array [m], list and tuple
-    _goals: dict[int, tuple[FloatArray, list[float], tuple[float, float, float]]] = field(
+    # sensed ids -> (N0(i) mask over them, initial neighbours not among them); N0 is fixed once found
+    _masks: dict[tuple[int, ...], tuple[NDArray[np.bool_], frozenset[int]]] = field(
+        default_factory=dict, repr=False)
+    # plan index -> c as (3,) array [m], list and tuple, and its point name
+    _goals: dict[int, tuple[FloatArray, list[float], tuple[float, float, float], str]] = field(
         default_factory=dict, repr=False)
 
     @classmethod
@@ -139,6 +147,10 @@ class AgentCore:
             raise InvalidInput("non_finite", f"non-finite state at step {sample.step}")
         if sample.turns_completed < 0:
             raise InvalidInput("invalid", f"negative turns_completed {sample.turns_completed}")
+        if sample.time_ns is not None and (sample.time_ns < 0 or (
+                self.last_step >= 0 and sample.time_ns <= self.last_time_ns)):
+            raise InvalidInput("invalid", f"state of step {sample.step} stamped {sample.time_ns} ns, "
+                                          f"not after step {self.last_step} ({self.last_time_ns} ns)")
         self._states[sample.step] = sample
         return self._advance()
 
@@ -191,6 +203,26 @@ class AgentCore:
         if not self.latest_only and self.last_step >= 0 and step > self.last_step + 1:
             raise InvalidInput("future", f"{what} of step {step} arrived, step {self.last_step + 1} is next")
 
+    def answer(self, state: StateSample, sensing: SensingSample) -> StepOutput:
+        """Answer step k from input produced in this process (the in-process run's lockstep loop).
+
+        The same result as :meth:`offer_state` + :meth:`offer_sensing` of step k when both pass
+        their checks and every event of steps < k has been offered: the checks and the buffers of
+        the message path are skipped (the input is the simulator's own arrays, not a message), the
+        events are applied and u_i(k) is computed by the same :meth:`_compute`. Raises
+        `RuntimeError` if the lockstep contract is broken (a step out of order, events missing).
+        """
+        k = state.step
+        if k != self.last_step + 1 or sensing.step != k:
+            raise RuntimeError(f"agent {self.agent_id}: step {k} (sensing {sensing.step}) offered "
+                               f"after step {self.last_step}")
+        if len(self._fed) != len(self._events):
+            self._feed_events_before(k)
+        if self.hybrid.turn < state.turns_completed:
+            raise RuntimeError(f"agent {self.agent_id}: step {k} needs {state.turns_completed} "
+                               f"events, {self.hybrid.turn} applied")
+        return self._compute(state, sensing)
+
     # -- stepping ----------------------------------------------------------------------------
 
     def _feed_events_before(self, step: int) -> None:
@@ -240,7 +272,11 @@ class AgentCore:
 
     def _compute(self, state: StateSample, sensing: SensingSample) -> StepOutput:
         k = state.step
-        t = k * self.control_period  # t_k [s], as in the in-process run
+        period = self.control_period
+        t_ns = state.time_ns
+        if t_ns is None:
+            t_ns = k * round(period * 1e9)
+        t = t_ns / 1e9  # t_k [s], as in the simulator (ns / 1e9 in both backends)
         x = state.x
         v = state.v
         ids = sensing.ids
@@ -248,34 +284,70 @@ class AgentCore:
             # N0(i): what the agent senses in its first sensing message
             self.n0 = initial_neighbours(x, self.params.d_con, ids, sensing.positions, sensing.d_con)
         h = self.hybrid
-        active = h.active
-        step = h.goal
-        known = self._goals.get(h.s)
+        s = h.s
+        active = h.kappa == h.priority  # md_i (HybridAgent.active)
+        known = self._goals.get(s)
         if known is None:
+            step = h.goal
             c = np.asarray(step.position, dtype=float)
-            known = self._goals[h.s] = (c, c.tolist(), tuple(c.tolist()))
-        goal, goal_list, goal_tuple = known
-        mask = self._masks.get(ids)
-        if mask is None:
-            mask = self._masks[ids] = initial_mask(self.n0, ids)
+            known = self._goals[s] = (c, c.tolist(), tuple(c.tolist()), step.point)
+        goal, goal_list, goal_tuple, goal_point = known
+        nb = self._masks.get(ids)
+        if nb is None:
+            nb = self._masks[ids] = (initial_mask(self.n0, ids), self.n0.difference(ids))
         a_hat = self.a_hat
         # eq. (3): u_i(c_{i s_i}, md_i) from own state and the agents sensed at t_k
         u, col, con = control_input_and_barriers(self.params, x, v, a_hat, goal, active,
-                                                 sensing.positions, sensing.radii, sensing.d_con, mask)
-        event = h.make_event(t, x) if active and h.goal_reached(x) else None
+                                                 sensing.positions, sensing.radii, sensing.d_con, nb[0])
+        xl = x.tolist()
+        event = h.make_event(t, xl) if active and h.goal_reached(xl) else None
         if event is not None:
             self._events[event.turn] = (k, event)
-        elapsed = self.control_period if self.last_step < 0 else (k - self.last_step) * self.control_period
-        # eq. (4), once per control period from the state sampled at t_k
-        xl = x.tolist()
+        # the interval since the last answered sample [s] (T before the first)
+        elapsed = period if self.last_step < 0 else (t_ns - self.last_time_ns) / 1e9
+        # eq. (4), once per answered sample from the state sampled at t_k
         self.a_hat = adapt(a_hat, self.mu_a, self.params.fbar_scale, xl, v.tolist(), elapsed)
+        self.last_time_ns = t_ns
         self.last_step = k
         # positional, in field order (step, time, u, active, event, a_hat, kappa, plan_index,
         # turns_applied, goal_point, goal_position, goal_distance, min_beta_col, min_beta_con,
         # missing_initial)
-        return StepOutput(k, t, u, active, event, a_hat, h.kappa, h.s, h.turn, step.point, goal_tuple,
-                          math.dist(xl, goal_list), col, con, self.n0.difference(ids))
+        return StepOutput(k, t, u, active, event, a_hat, h.kappa, s, h.turn, goal_point, goal_tuple,
+                          math.dist(xl, goal_list), col, con, nb[1])
 
+    # -- restart -----------------------------------------------------------------------------
+
+    def restore(self, last_step: int, a_hat: float, n0: frozenset[int],
+                last_time_ns: int | None = None) -> list[StepOutput]:
+        """Resume a restarted agent where its previous process stopped (issue 8, fault 1).
+
+        `last_step` is the last step the simulator accepted a command of this agent for,
+        `a_hat` the a_hat_i(t_{last_step + 1}) that command carried (eq. (4) applied after the
+        step), `n0` the agent's N0(i) and `last_time_ns` the sample time of `last_step` [ns] (that
+        command's stamp; None: last_step T, as for a state without stamp). kappa_i and s_i are
+        not arguments: they are rebuilt by applying the event history (`offer_event`), as in the
+        fault-free run. Must come before any step is answered; buffered samples of steps <=
+        `last_step` are dropped. Returns the steps that became ready (buffered ones after it).
+        """
+        if self.last_step >= 0:
+            raise ValueError(f"agent {self.agent_id}: restore after step {self.last_step} was answered")
+        if last_step < 0:
+            raise ValueError(f"agent {self.agent_id}: restore to negative step {last_step}")
+        if not math.isfinite(a_hat):
+            raise ValueError(f"agent {self.agent_id}: restore with non-finite a_hat {a_hat}")
+        unknown = set(n0) - (self.known_ids - {self.agent_id})
+        if unknown:
+            raise ValueError(f"agent {self.agent_id}: N0 names unknown agents {sorted(unknown)}")
+        self.last_step = int(last_step)
+        self.last_time_ns = (int(last_time_ns) if last_time_ns is not None
+                             else self.last_step * round(self.control_period * 1e9))
+        self.a_hat = float(a_hat)
+        self.n0 = frozenset(int(j) for j in n0)
+        self._masks.clear()
+        for table in (self._states, self._sensing):
+            for k in [k for k in table if k <= last_step]:
+                del table[k]
+        return self._advance()
 
 def _all_finite(values: list[float]) -> bool:
     """No NaN/inf among `values` (plain floats: cheaper than numpy for a handful)."""
@@ -285,3 +357,17 @@ def _all_finite(values: list[float]) -> bool:
 def _identity(step: int, event: GoalEvent) -> tuple:
     """What two copies of one event must share (not `position`, see the module doc)."""
     return (step, event.turn, event.agent, event.point, event.services, event.plan_index)
+
+
+def scenario_initial_neighbours(scenario, agent_id: int) -> frozenset[int]:
+    """N0(i) of a restarted agent: what it sensed at t0 (the simulator's state at t0 is every
+    agent's `initial_position`, and it senses the agents within its d_con), through the same
+    `initial_neighbours` as the agent's first sensing message."""
+    spec = next(a for a in scenario.agents if a.id == agent_id)
+    others = [a for a in scenario.agents if a.id != agent_id]
+    positions = np.array([a.initial_position for a in others], dtype=float).reshape(-1, 3)
+    x = np.asarray(spec.initial_position, dtype=float)
+    # sensing rule at t0: ||x_i - x_j|| <= d_con,i (a superset of N0(i), which also needs d_con,j)
+    sensed = [r for r, q in enumerate(positions) if float(np.linalg.norm(q - x)) <= spec.d_con]
+    return initial_neighbours(x, spec.d_con, [others[r].id for r in sensed], positions[sensed],
+                              [others[r].d_con for r in sensed])

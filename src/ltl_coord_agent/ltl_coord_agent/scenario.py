@@ -362,6 +362,10 @@ class _Builder:
         duration = _positive(m["duration"], "simulation.duration")
         period = _positive(m["control_period"], "simulation.control_period")
         step = _positive(m["integration_step"], "simulation.integration_step")
+        if abs(period * 1e9 - round(period * 1e9)) > 1e-3:
+            # the simulator keeps time in whole ns (adaptive sample-and-hold, ltl_coord_sim.sample_hold)
+            raise ScenarioError("simulation.control_period",
+                                f"must be a whole number of nanoseconds, got {period!r} s")
         ratio = period / step
         if step > period * (1 + 1e-12) or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
             raise ScenarioError(

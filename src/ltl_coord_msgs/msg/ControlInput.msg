@@ -1,8 +1,13 @@
 # One agent's control input u_i answering one simulation step, published by the agent node
-# (`/agent_<id>/control`). Held constant by the simulator over [t_k, t_k + control_period).
+# (`/agent_<id>/control`). Held constant by the simulator from t_k to the next sample time
+# (control_period, shorter near contact: ltl_coord_sim/sample_hold.py).
 
 uint8 MODE_PASSIVE=0
 uint8 MODE_ACTIVE=1
+# Not a command (sent on `/agent_<id>/resume`, never on `control`): a (re)started agent node asks
+# the simulator for its last accepted command (sent back on `/agent_<id>/restore`) and the state and
+# sensing of the current step.
+uint8 MODE_RESUME_REQUEST=2
 # Value of event_turn when no goal-reached event was emitted at this step.
 int64 NO_EVENT=-1
 
@@ -27,3 +32,5 @@ uint32 kappa
 uint32 plan_index
 # ... and distance from the agent's centre to that goal point [m].
 float64 goal_distance
+# a_hat_i(t_{k+1}) after eq. (4), what a restarted agent resumes with [N*s/m^2 for fbar in m].
+float64 a_hat_next

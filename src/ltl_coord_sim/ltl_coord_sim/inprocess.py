@@ -6,7 +6,8 @@ per agent (the agent node's validation, event barrier, control law, adaptation a
 This module is only the message loop a lockstep distributed run performs over DDS: at step k
 every agent is offered its `StateSample` and `SensingSample` of step k (the AgentState and
 SensedNeighbors messages) and answers with its `StepOutput`; the simulator records the answers and
-holds every u_i(k) over [t_k, t_{k+1}); each goal event of step k is then offered to every agent
+holds every u_i(k) over [t_k, t_{k+1}) (t_{k+1} - t_k = T, or T / 2^j by the adaptive
+sample-and-hold rule of `ltl_coord_sim.sample_hold`; the sample carries t_k); each goal event of step k is then offered to every agent
 (the event topic, the emitter's echo included) before step k + 1. So both backends compute every
 number with the same functions (step/event timing contract: team brief and `agent_core`).
 
@@ -79,16 +80,16 @@ def plan_team(scenario: Scenario) -> dict[int, Any]:
     return plans
 
 
-def _answer(core: AgentCore, sim: TeamStepper, r: int) -> StepOutput:
-    """Deliver row r's AgentState and SensedNeighbors of step k; return its answer to step k."""
+def _answer_all(cores: list[AgentCore], sim: TeamStepper) -> list[StepOutput]:
+    """Every agent's answer to step k, from the AgentState and SensedNeighbors of step k (as
+    samples built from the simulator's arrays: `AgentCore.answer`, no message checks)."""
     k = sim.k
-    aid = sim.ids[r]
-    s = sim.sensed(r)
-    core.offer_state(StateSample(aid, k, sim.state[0][r], sim.state[1][r], sim.events_emitted))
-    outputs = core.offer_sensing(SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con))
-    if len(outputs) != 1 or outputs[0].step != k:
-        raise RuntimeError(f"agent {aid} answered steps {[o.step for o in outputs]} for step {k}")
-    return outputs[0]
+    x, v = sim.state
+    turns = sim.events_emitted
+    t_ns = sim.t_ns
+    return [core.answer(StateSample(aid, k, xr, vr, turns, t_ns),
+                        SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con))
+            for core, aid, xr, vr, s in zip(cores, sim.ids, x, v, sim.sensed_all())]
 
 
 def run_inprocess(
@@ -109,9 +110,8 @@ def run_inprocess(
     last_event: GoalEvent | None = None
     while True:
         k = sim.k
-        answers = [_answer(core, sim, r) for r, core in enumerate(cores)]
-        for r, o in enumerate(answers):
-            sim.record_status(r, k, int(o.active), o.a_hat, o.kappa, o.plan_index, o.goal_distance)
+        answers = _answer_all(cores, sim)
+        sim.record_statuses(k, answers)
         if sim.finished:
             break
         step_events = [o.event for o in answers if o.event is not None]

@@ -4,7 +4,9 @@ A digital controller applies u_i(k) over [t_k, t_{k+1}) (zero-order hold), so th
 is smooth within a period and classical RK4 keeps its 4th order there; the period is split into
 an integer number of equal RK4 sub-steps (``control_period / integration_step``, validated).
 Sub-step times are ``t_k + s * h`` with ``h = control_period / substeps`` (no accumulated drift;
-the caller passes ``t_k = k * control_period``).
+the caller passes t_k). A shorter hold (the adaptive sample-and-hold of `ltl_coord_sim.sample_hold`)
+is integrated with ``ceil(substeps * hold / control_period)`` equal sub-steps (at least one), so a
+sub-step is never longer than ``integration_step``.
 """
 
 from __future__ import annotations
@@ -71,21 +73,35 @@ class HeldInputIntegrator:
                                  params.w2.tolist(), params.gravity.tolist()))
                         if binv is not None else None)
 
-    def advance(self, t0: float, state: FloatArray, u: FloatArray,
-                observer: Observer | None = None) -> FloatArray:
-        """State (2, N, 3) at ``t0 + control_period`` from ``state`` at ``t0`` under held ``u`` (N, 3).
+    def substeps_for(self, hold: float) -> int:
+        """Sub-steps of a hold [s]: ``substeps`` for the control period, else the fewest (>= 1)
+        that keep every sub-step within ``integration_step``."""
+        if hold == self.control_period:
+            return self.substeps
+        return max(1, math.ceil(hold / self.step - 1e-9))
 
-        ``observer(t, state)`` (e.g. the invariant monitor) is called after every sub-step with its
-        end time and state (do not keep a reference to ``state`` without copying it).
+    def advance(self, t0: float, state: FloatArray, u: FloatArray,
+                observer: Observer | None = None, hold: float | None = None) -> FloatArray:
+        """State (2, N, 3) at ``t0 + hold`` from ``state`` at ``t0`` under held ``u`` (N, 3).
+
+        ``hold`` [s] defaults to ``control_period``. ``observer(t, state)`` (e.g. the invariant
+        monitor) is called after every sub-step with its end time and state (do not keep a
+        reference to ``state`` without copying it).
         """
+        if hold is None or hold == self.control_period:
+            n_sub, h = self.substeps, self.step
+        else:
+            if not (math.isfinite(hold) and hold > 0):
+                raise ValueError(f"hold must be a positive number [s], got {hold!r}")
+            n_sub = self.substeps_for(hold)
+            h = hold / n_sub
         if self._rhs is dynamics:
             if self.params._scalar_inv is not None:
-                return self._advance_eq1_scalar(t0, state, u, observer)
-            return self._advance_eq1(t0, state, u, observer)
-        h = self.step
+                return self._advance_eq1_scalar(t0, state, u, observer, h, n_sub)
+            return self._advance_eq1(t0, state, u, observer, h, n_sub)
         params = self.params
         rhs = self._rhs
-        for s in range(self.substeps):
+        for s in range(n_sub):
             t = t0 + s * h
             state = rk4_step(t, state, u, h, params, rhs)
             if observer is not None:
@@ -93,18 +109,17 @@ class HeldInputIntegrator:
         return state
 
     def _advance_eq1_scalar(self, t0: float, state: FloatArray, u: FloatArray,
-                            observer: Observer | None) -> FloatArray:
+                            observer: Observer | None, h: float, n_sub: int) -> FloatArray:
         """:meth:`_advance_eq1` for B_i = b_i I_3, agent by agent on plain floats.
 
         A handful of agents: a few hundred float operations are cheaper than ~60 tiny numpy
         calls; the operations are the same element-wise ones, in the same order.
         """
-        h = self.step
         half = 0.5 * h
         sixth = h / 6.0
         xs, vs = state.tolist()
         us = u.tolist()
-        for sub in range(self.substeps):
+        for sub in range(n_sub):
             t = t0 + sub * h
             new_x = []
             new_v = []
@@ -145,14 +160,14 @@ class HeldInputIntegrator:
                               v2 + sixth * (a12 + 2.0 * (a22 + a32) + a42)))
             xs = new_x
             vs = new_v
-            if observer is not None or sub == self.substeps - 1:
+            if observer is not None or sub == n_sub - 1:
                 state = np.array((xs, vs))
                 if observer is not None:
                     observer(t0 + (sub + 1) * h, state)
         return state
 
     def _advance_eq1(self, t0: float, state: FloatArray, u: FloatArray,
-                     observer: Observer | None) -> FloatArray:
+                     observer: Observer | None, h: float, n_sub: int) -> FloatArray:
         """:func:`rk4_step` with :func:`dynamics`, specialised to eq. (1) with a held input.
 
         ``dv/dt = c - s(t) ||x|| B^-1 v`` with ``c = B^-1 (u - g)`` constant over the period and
@@ -163,8 +178,6 @@ class HeldInputIntegrator:
         ``v+ = v + h/6 (a1 + 2 a2 + 2 a3 + a4)``.
         """
         p = self.params
-        h = self.step
-        n_sub = self.substeps
         half = 0.5 * h
         sixth = h / 6.0
         binv = p._scalar_inv  # (N, 1) for B_i = b_i I_3, else None (matrix products)
@@ -172,7 +185,9 @@ class HeldInputIntegrator:
         # c = B^-1 (u - g), constant over the period
         c = rhs * binv if binv is not None else np.einsum("nij,nj->ni", p.inertia_inv, rhs)
         # stage times t0 + m h/2, m = 0..2 n_sub: s(t) = alpha sin(w1 t + w2) (times b^-1), (M, N, 1)
-        times = t0 + self._stage_offsets
+        offsets = self._stage_offsets if h == self.step and n_sub == self.substeps else \
+            0.5 * h * np.arange(2 * n_sub + 1)
+        times = t0 + offsets
         s_all = (self._alpha_scaled * np.sin(np.multiply.outer(times, p.w1) + p.w2))[:, :, None]
         x = state[0]
         v = state[1]

@@ -110,7 +110,19 @@ class InvariantMonitor:
         if not self._has_pairs:
             return
         diff = self._select @ x  # x_i - x_j for every pair (M, 3) [m]
-        dist = np.sqrt(np.vecdot(diff, diff))  # [m]
+        self._check_pairs(t, np.sqrt(np.vecdot(diff, diff)))
+
+    def observe_pairs(self, t: float, state: FloatArray, dist: FloatArray) -> None:
+        """:meth:`observe` with the pair distances ``dist`` (M,) [m] already computed by the caller
+        (pairs in ``numpy.triu_indices(N, 1)`` order, from the positions of ``state``)."""
+        if not math.isfinite(float(np.add.reduce(state, axis=None))):
+            self.observe(t, state)
+            return
+        self._non_finite = False
+        if self._has_pairs:
+            self._check_pairs(t, dist)
+
+    def _check_pairs(self, t: float, dist: FloatArray) -> None:
         clearance = (dist - self._rsum).tolist()  # [m]
         c_min = min(clearance)
         if c_min < self.min_clearance:

@@ -6,8 +6,9 @@ reader never sees a half-written file and an error leaves no partial file behind
 - `events.jsonl`: one JSON object per goal event, in turn order, keys `turn` (0-based), `time` [s],
   `agent` (id), `point`, `services` (sorted list), `plan_index` (0-based into prefix + suffix),
   `position` ([x, y, z] of the agent at the event [m]).
-- `trajectory.npz`: numpy arrays sampled at every control step t_k = k T, k = 0..K (K = steps):
-  `time` (K+1,) [s]; `agent_ids` (N,); `x`, `v` (K+1, N, 3) [m], [m/s]; `u` (K+1, N, 3) [N], the
+- `trajectory.npz`: numpy arrays sampled at every control step (exchange) t_k, k = 0..K (K =
+  steps; t_k = k T unless the adaptive sample-and-hold of `ltl_coord_sim.sample_hold` shortened
+  holds: then more rows than duration / T, every multiple of T still among them): `time` (K+1,) [s]; `agent_ids` (N,); `x`, `v` (K+1, N, 3) [m], [m/s]; `u` (K+1, N, 3) [N], the
   input held over [t_k, t_{k+1}) (last row NaN: the run ends at t_K); `a_hat` (K+1, N), the value
   used by u(k); `mode` (K+1, N) md_i in {0, 1}; `kappa`, `plan_index` (K+1, N); `goal_distance`
   (K+1, N) ||x_i - c_{i s_i}|| [m]; `pairs` (Mbar, 2) agent ids of every pair i < j and

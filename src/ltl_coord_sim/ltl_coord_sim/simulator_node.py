@@ -22,12 +22,22 @@ Modes:
   not answer within `step_timeout` is named and the run stops (exit code 3): no silent hold.
 - `realtime`: the simulator advances with the wall clock (`rate` sim seconds per wall second),
   holds each agent's latest u_i (zero before the first) and counts late and missing commands.
+  Holds are always the control period T (fixed_hold); lockstep uses the adaptive sample-and-hold
+  of `ltl_coord_sim.sample_hold` (as the in-process run), every AgentState stamped with its t_k.
+
+Agent restart (issue 8): a ControlInput with mode MODE_RESUME_REQUEST on `/agent_<id>/resume`
+(sent by every agent node until its first answer) makes the simulator, once time runs, send that agent its last accepted
+command on `/agent_<id>/restore`, re-publish the run's goal events on `/events` (a killed agent's
+transient-local history died with it) and re-send the current step's state and sensing if that
+agent has not answered it (the step's timeout restarts).
 
 Start: when `autostart` is true, as soon as every agent's topics are matched; otherwise on a call
 of the `/simulator/start` service (std_srvs/Trigger; it fails, naming the agents, until they are).
 At the end the run directory is written through `ltl_coord_sim.rundir` (same files and keys as
 the in-process backend, `backend` = "ros", plus `mode`, `rate`, `real_time_factor`,
-`late_commands`, `missing_commands`, `invalid_commands`, `handover_steps`, `timed_out_agents` and
+`late_commands`, `missing_commands`, `invalid_commands`, `handover_steps`, `handover_overlap_steps`
+and `longest_handover_overlap` [s] (realtime: samples with two active agents in the held commands,
+`TeamStepper.advance`), `timed_out_agents` and
 `dropped_messages` per agent) and the node exits: 0 = run fine, 1 = invariant broken, 3 = an agent did not
 answer, 130 = interrupted, 2 = bad parameters.
 """
@@ -54,7 +64,7 @@ from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ltl_coord_agent import qos
+from ltl_coord_agent import cdr_wire, qos
 from ltl_coord_agent.control.hybrid import GoalEvent
 from ltl_coord_agent.scenario import load_scenario
 from ltl_coord_agent.spinning import spin_until_done
@@ -187,13 +197,27 @@ class SimulatorNode(Node):
         self.sensing_pubs = [self.create_publisher(SensedNeighbors, qos.agent_topic(a, qos.SENSING_TOPIC),
                                                    qos.STATE, event_callbacks=qos.NO_PUB_EVENTS)
                              for a in sim.ids]
+        # restart of an agent process (issue 8): its last accepted command goes back to it on
+        # `restore`; the events are re-published from here (see `_on_resume_request`)
+        self.restore_pubs = [self.create_publisher(ControlInput, qos.agent_topic(a, qos.RESTORE_TOPIC),
+                                                   qos.COMMAND, event_callbacks=qos.NO_PUB_EVENTS)
+                             for a in sim.ids]
+        self.last_cmd: list[ControlInput | cdr_wire.ControlInputWire | None] = [None] * n
+        self.event_msgs: dict[int, GoalReached] = {}
+        self.events_pub = None  # created at the first resume request
+        self.events_republished = 0
+        self.resume_subs = [self.create_subscription(
+            ControlInput, qos.agent_topic(a, qos.RESUME_TOPIC), lambda m, r=r: self._on_resume(r, m),
+            qos.COMMAND, event_callbacks=qos.NO_SUB_EVENTS) for r, a in enumerate(sim.ids)]
         self.control_subs = []
+        raw = cdr_wire.SERIALIZED_IO  # commands taken serialized, decoded by cdr_wire
         self.status_subs = []
         self.plan_subs = {}
         for r, a in enumerate(sim.ids):
             self.control_subs.append(self.create_subscription(
                 ControlInput, qos.agent_topic(a, qos.CONTROL_TOPIC),
-                lambda m, r=r: self._on_control(r, m), qos.COMMAND, event_callbacks=qos.NO_SUB_EVENTS))
+                (lambda b, r=r: self._on_control_bytes(r, b)) if raw else (lambda m, r=r: self._on_control(r, m)),
+                qos.COMMAND, event_callbacks=qos.NO_SUB_EVENTS, raw=raw))
             self.status_subs.append(self.create_subscription(
                 AgentStatus, qos.agent_topic(a, qos.STATUS_TOPIC),
                 lambda m, r=r: self._on_status(r, m), qos.STATUS, event_callbacks=qos.NO_SUB_EVENTS))
@@ -256,9 +280,12 @@ class SimulatorNode(Node):
 
     def _publish_step(self) -> None:
         sim = self.sim
+        raw = cdr_wire.SERIALIZED_IO  # state and sensing published serialized (cdr_wire)
         k = sim.k
         t = sim.time
-        stamp = _stamp(t)
+        # t_k from the stepper's integer ns (the adaptive hold: t_k = k T only on the regular grid)
+        sec, nanosec = divmod(sim.t_ns, 1_000_000_000)
+        stamp = TimeMsg(sec=sec, nanosec=nanosec)
         if k - self.clock_step >= CLOCK_EVERY or sim.finished:  # realtime batches skip steps
             self.clock_step = k
             _set_stamp(self.clock_msg.clock, t)
@@ -274,7 +301,7 @@ class SimulatorNode(Node):
             pos, vel = m.position, m.velocity
             pos.x, pos.y, pos.z = x[r]
             vel.x, vel.y, vel.z = v[r]
-            self.state_pubs[r].publish(m)
+            self.state_pubs[r].publish(cdr_wire.agent_state_bytes(m) if raw else m)
             s = sim.sensed(r)
             sm = self.sensing_msgs[r]
             sm.step = k
@@ -286,7 +313,7 @@ class SimulatorNode(Node):
             sm.positions = points
             sm.radii = s.radii.tolist()
             sm.sensing_radii = s.d_con.tolist()
-            self.sensing_pubs[r].publish(sm)
+            self.sensing_pubs[r].publish(cdr_wire.sensed_neighbors_bytes(sm) if raw else sm)
         self.step_wall = wallclock.perf_counter()
         if self.observer_every and (k % self.observer_every == 0 or sim.finished):
             self._publish_observers(stamp)
@@ -367,7 +394,18 @@ class SimulatorNode(Node):
 
     # -- incoming ----------------------------------------------------------------------------
 
-    def _on_control(self, r: int, m: ControlInput) -> None:
+    def _on_control_bytes(self, r: int, raw: bytes) -> None:
+        """A serialized ControlInput (raw subscription: `ltl_coord_agent.cdr_wire`)."""
+        try:
+            m = cdr_wire.decode_control_input(raw)
+        except cdr_wire.WireError as exc:
+            self.invalid_commands += 1
+            self.get_logger().warn(f"malformed command on agent {self.sim.ids[r]}'s topic: {exc}",
+                                   throttle_duration_sec=5.0)
+            return
+        self._on_control(r, m)
+
+    def _on_control(self, r: int, m: ControlInput | cdr_wire.ControlInputWire) -> None:
         sim = self.sim
         if m.agent_id != sim.ids[r]:
             self.invalid_commands += 1
@@ -375,6 +413,11 @@ class SimulatorNode(Node):
                                    throttle_duration_sec=5.0)
             return
         if not self.started:
+            return
+        if m.mode not in (ControlInput.MODE_PASSIVE, ControlInput.MODE_ACTIVE):
+            self.invalid_commands += 1
+            self.get_logger().warn(f"command of agent {m.agent_id} with mode {m.mode}: dropped",
+                                   throttle_duration_sec=5.0)
             return
         if math.isfinite(m.a_hat) and m.step <= sim.k:
             sim.record_status(r, m.step, m.mode, m.a_hat, m.kappa, m.plan_index, m.goal_distance)
@@ -392,6 +435,7 @@ class SimulatorNode(Node):
             self.modes[r] = m.mode
             self.cmd_step[r] = m.step
             self.cmd_event[r] = m.event_turn != ControlInput.NO_EVENT
+            self.last_cmd[r] = m
             if np.all(self.cmd_step == sim.k):
                 self._lockstep_advance()
             return
@@ -405,6 +449,44 @@ class SimulatorNode(Node):
             self.u[r] = u
             self.modes[r] = m.mode
             self.cmd_step[r] = m.step
+            self.last_cmd[r] = m
+
+    def _on_resume(self, r: int, m: ControlInput) -> None:
+        """A message on `/agent_<id>/resume`: a resume request of that agent, once time runs."""
+        if (m.agent_id != self.sim.ids[r] or m.mode != ControlInput.MODE_RESUME_REQUEST
+                or not self.started):
+            return
+        self._on_resume_request(r)
+
+    def _on_resume_request(self, r: int) -> None:
+        """A (re)started agent process asks to resume (issue 8): it gets its last accepted command
+        (step, a_hat_next) on `restore`, the events of the run re-published from here (a killed
+        agent's transient-local event history died with its process), and the current step's
+        state and sensing again if it has not answered that step. Idempotent: the agent repeats
+        the request until it answers a step."""
+        if self.finishing_since is not None:
+            return
+        sim = self.sim
+        if self.event_msgs:
+            if self.events_pub is None:
+                self.events_pub = self.create_publisher(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS,
+                                                        event_callbacks=qos.NO_PUB_EVENTS)
+            for turn in sorted(self.event_msgs)[self.events_republished:]:
+                self.events_pub.publish(self.event_msgs[turn])
+            self.events_republished = len(self.event_msgs)
+        last = self.last_cmd[r]
+        if last is not None:  # a ControlInput or its cdr_wire decoding: published serialized
+            self.restore_pubs[r].publish(cdr_wire.control_input_bytes(last))
+        if self.cmd_step[r] != sim.k:
+            self.state_pubs[r].publish(self.state_msgs[r])
+            self.sensing_pubs[r].publish(self.sensing_msgs[r])
+            if self.lockstep:
+                self.step_wall = wallclock.perf_counter()  # the step is published again: its timeout restarts
+        if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
+            self.get_logger().info(
+                f"agent_{sim.ids[r]} asked to resume at step {sim.k} (t = {sim.time:.2f} s; last "
+                f"command " + (f"step {last.step}" if last is not None else "none") + ")",
+                throttle_duration_sec=1.0)
 
     def _on_plan(self, agent_id: int, m: Plan) -> None:
         """Keep the plan for the summary; the subscription is not needed any more (smaller wait set)."""
@@ -420,8 +502,11 @@ class SimulatorNode(Node):
 
     def _on_event(self, m: GoalReached) -> None:
         q = m.position
-        event = GoalEvent(turn=m.turn, time=m.step * self.sim.period, agent=m.agent_id, point=m.point,
-                          services=frozenset(m.services), plan_index=m.plan_index, position=(q.x, q.y, q.z))
+        stamp = m.header.stamp  # t_k of the emitting step (the record keeps the step's own t_k)
+        event = GoalEvent(turn=m.turn, time=(stamp.sec * 1_000_000_000 + stamp.nanosec) / 1e9,
+                          agent=m.agent_id, point=m.point, services=frozenset(m.services),
+                          plan_index=m.plan_index, position=(q.x, q.y, q.z))
+        self.event_msgs.setdefault(m.turn, m)
         if m.turn < self.events_received:
             return
         self.events_received = max(self.events_received, m.turn + 1)
@@ -457,7 +542,8 @@ class SimulatorNode(Node):
                 break
             missing = int(np.sum(self.cmd_step != sim.k))
             self.missing_commands += missing
-            sim.advance(self.u.copy(), self.modes.copy(), 0, allow_handover=True)
+            # realtime: the fixed period T (the wall clock sets the pace; no adaptive hold)
+            sim.advance(self.u.copy(), self.modes.copy(), 0, allow_handover=True, fixed_hold=True)
             advanced = True
         if advanced:
             self._publish_step()
@@ -523,6 +609,8 @@ class SimulatorNode(Node):
             "missing_commands": self.missing_commands,
             "invalid_commands": self.invalid_commands,
             "handover_steps": sim.handover_steps,
+            "handover_overlap_steps": sim.overlap_steps,
+            "longest_handover_overlap": sim.longest_overlap,
             "timed_out_agents": self.timed_out,
             "dropped_messages": {str(a): c for a, c in sorted(self.dropped_by_agent.items())},
             "real_time_factor": sim.time / wall if wall > 0 else None,

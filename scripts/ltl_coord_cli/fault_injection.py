@@ -1,0 +1,88 @@
+"""The orchestrator's side of `--fault kill-agent` / `kill-sim` (`ltl_coord_cli.fault_spec`).
+
+`ProcessFaultInjector.tick(sim_time, children)` is called from the supervision loop of
+`orchestrate.run_distributed`: when the run's sim time (from `/clock`) reaches a fault's T it sends
+SIGKILL to that process group; a killed agent with `restart-after:S` is started again (the same
+agent command, a new log file `agent_<id>.restart<n>.log`) S wall seconds later and replaces the
+dead child in `children`. Until then its death is expected (`expected_dead`) and does not stop the
+run; without a restart the simulator's lockstep timeout names the silent agent and stops the run.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import IO
+
+from ltl_coord_cli.fault_spec import KillAgent, KillSimulator
+
+
+@dataclass
+class _Pending:
+    fault: KillAgent | KillSimulator
+    target: str  # child name: "simulator" or "agent_<id>"
+    killed_at: float | None = None  # time.monotonic() [s]
+    restart_at: float | None = None  # time.monotonic() [s]
+    restarted: bool = False
+
+
+class ProcessFaultInjector:
+    """Kills (and restarts) the children named by the faults; see the module doc."""
+
+    def __init__(self, faults, respawn: Callable[[int, int], object], stream: IO[str] | None = None) -> None:
+        """`respawn(agent_id, n)` starts agent `agent_id` again (n-th restart) and returns its Child."""
+        self.pending = [_Pending(f, f"agent_{f.agent_id}" if isinstance(f, KillAgent) else "simulator")
+                        for f in faults if isinstance(f, KillAgent | KillSimulator)]
+        self.respawn = respawn
+        self.stream = stream
+        self.log: list[str] = []  # one line per injected fault / restart
+        self.killed: list[object] = []  # the killed Child objects (reaped)
+        self.restarts = 0
+
+    def _note(self, line: str) -> None:
+        self.log.append(line)
+        if self.stream is not None:
+            self.stream.write(f"\nrun: {line}\n")
+            self.stream.flush()
+
+    def tick(self, sim_time: float, children: list) -> None:
+        now = time.monotonic()
+        for p in self.pending:
+            if p.killed_at is None and sim_time >= p.fault.at:
+                child = next((c for c in children if c.name == p.target), None)
+                if child is None or child.popen.poll() is not None:
+                    continue
+                try:
+                    os.killpg(child.popen.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                child.popen.wait()
+                p.killed_at = now
+                self.killed.append(child)
+                self._note(f"fault {p.fault.spec}: SIGKILL to {p.target} (pid {child.popen.pid}) at "
+                           f"t = {sim_time:.2f} s sim")
+                restart = getattr(p.fault, "restart_after", None)
+                if restart is not None:
+                    p.restart_at = now + restart
+            elif p.restart_at is not None and not p.restarted and now >= p.restart_at:
+                self.restarts += 1
+                new = self.respawn(p.fault.agent_id, self.restarts)
+                index = next(i for i, c in enumerate(children) if c.name == p.target)
+                children[index] = new
+                p.restarted = True
+                self._note(f"fault {p.fault.spec}: {p.target} started again (pid {new.popen.pid}) "
+                           f"{now - p.killed_at:.2f} s after the kill")
+
+    def expected_dead(self, child) -> bool:
+        """True for a child this injector killed (its death is part of the fault, not a failure)."""
+        return child.name != "simulator" and any(child is k for k in self.killed)
+
+    def cause_prefix(self, child) -> str:
+        """'fault kill-sim@T injected: ' for the simulator this injector killed, else ''."""
+        for p in self.pending:
+            if p.target == child.name and p.killed_at is not None and any(child is k for k in self.killed):
+                return f"fault {p.fault.spec} injected: "
+        return ""

@@ -1,0 +1,295 @@
+"""Serialized (CDR) form of the three per-step messages: AgentState, SensedNeighbors, ControlInput.
+
+The simulator publishes 2N messages and takes N per control step, every agent takes 2 and
+publishes 1; rclpy's conversion between message objects and their serialized form (building a
+Python object for every nested Header, Time, Point, Vector3) is about half of a lockstep step's CPU
+(`ltl-coord bench messaging --raw` measures both). These functions encode/decode the same bytes
+with one `struct` call per message, so the nodes publish `bytes` (rclpy's `publish` accepts a
+serialized message) and subscribe with `raw=True`. Decoded messages are NamedTuples with the
+message's field names and nesting (`m.header.stamp.sec`, `m.position.x`), so node code reads them
+as it reads message objects; `*_bytes(m)` serialize a filled message object. The wire format is unchanged — any ROS tool
+(`ltl-coord topic echo`, bag recording, a C++ node) sees ordinary messages.
+
+Format: the ROS 2 / Fast DDS default, plain CDR (XCDR1) little endian: a 4-byte encapsulation
+header ``00 01 00 00`` then the fields in .msg order, each primitive aligned to its size (at most
+8) relative to the first byte after the header; a string is a uint32 length (NUL included), the
+bytes and a NUL; a sequence is a uint32 count and its elements. (rmw_fastrtps sizes a serialized
+message by an estimate that also pads for the elements of an empty sequence, so its buffers may
+end with a few unused bytes; readers ignore them, and these encoders write the exact length.) `tests/test_cdr_wire.py` checks
+every function byte for byte against `rclpy.serialization` for random messages, and that the field
+lists below are the generated classes' (a .msg change fails that test until this module follows).
+
+No rclpy import: the layouts are data, the codecs are `struct`.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+from functools import lru_cache
+from typing import NamedTuple
+
+ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, options 0
+# The nodes use these codecs unless LTL_COORD_MESSAGES=objects (rclpy message objects, for
+# comparing the two in `ltl-coord bench distributed`); both put the same bytes on the wire.
+SERIALIZED_IO = os.environ.get("LTL_COORD_MESSAGES", "serialized") != "objects"
+_BASE = len(ENCAPSULATION)
+
+# (field name, kind) in .msg order; `header` = std_msgs/Header (int32 sec, uint32 nanosec, string),
+# `vec3` = geometry_msgs/Point or Vector3 (3 float64), `seq_*` = unbounded sequences
+AGENT_STATE_FIELDS = (("header", "header"), ("agent_id", "u32"), ("step", "u64"), ("position", "vec3"),
+                      ("velocity", "vec3"), ("radius", "f64"), ("turns_completed", "u32"))
+SENSED_NEIGHBORS_FIELDS = (("header", "header"), ("agent_id", "u32"), ("step", "u64"),
+                           ("sensing_radius", "f64"), ("neighbor_ids", "seq_u32"),
+                           ("positions", "seq_vec3"), ("radii", "seq_f64"), ("sensing_radii", "seq_f64"))
+CONTROL_INPUT_FIELDS = (("header", "header"), ("agent_id", "u32"), ("step", "u64"), ("force", "vec3"),
+                        ("mode", "u8"), ("event_turn", "i64"), ("a_hat", "f64"), ("kappa", "u32"),
+                        ("plan_index", "u32"), ("goal_distance", "f64"), ("a_hat_next", "f64"))
+
+_PRIMITIVE = {"u8": ("B", 1), "u32": ("I", 4), "i32": ("i", 4), "u64": ("Q", 8), "i64": ("q", 8),
+              "f64": ("d", 8)}
+
+
+class WireError(ValueError):
+    """A serialized message that does not have the expected layout (truncated, wrong header)."""
+
+
+def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> struct.Struct:
+    """The struct format of a message whose strings/sequences have `lengths` (in field order;
+    string lengths count the NUL), with explicit pad bytes for CDR alignment."""
+    fmt = ["<"]
+    pos = 0  # offset from the first byte after the encapsulation header
+    it = iter(lengths)
+
+    def put(code: str, size: int, count: int = 1) -> None:
+        nonlocal pos
+        pad = -pos % size
+        if pad:
+            fmt.append(f"{pad}x")
+            pos += pad
+        fmt.append(f"{count}{code}" if count != 1 else code)
+        pos += size * count
+
+    for _, kind in fields:
+        if kind == "header":
+            put("i", 4)
+            put("I", 4)
+            put("I", 4)
+            n = next(it)
+            fmt.append(f"{n}s")  # frame_id bytes + NUL (alignment 1)
+            pos += n
+        elif kind == "vec3":
+            put("d", 8, 3)
+        elif kind.startswith("seq_"):
+            n = next(it)
+            put("I", 4)
+            elem = kind[4:]
+            if n:
+                code, size = ("d", 8) if elem == "vec3" else _PRIMITIVE[elem]
+                put(code, size, 3 * n if elem == "vec3" else n)
+        else:
+            put(*_PRIMITIVE[kind])
+    return struct.Struct("".join(fmt))
+
+
+@lru_cache(maxsize=512)
+def _struct(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> struct.Struct:
+    return _layout(fields, lengths)
+
+
+def _lengths(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple[int, ...]:
+    """The string/sequence lengths of a serialized message (read at their aligned offsets)."""
+    if len(buf) < _BASE + 12 or buf[:2] != ENCAPSULATION[:2]:
+        raise WireError(f"not a little-endian CDR message ({len(buf)} bytes, header {buf[:4].hex()})")
+    out = []
+    pos = 0
+    try:
+        for _, kind in fields:
+            if kind == "header":
+                n = struct.unpack_from("<I", buf, _BASE + 8)[0]
+                out.append(n)
+                pos = 12 + n
+            elif kind == "vec3":
+                pos += -pos % 8 + 24
+            elif kind.startswith("seq_"):
+                pos += -pos % 4
+                n = struct.unpack_from("<I", buf, _BASE + pos)[0]
+                out.append(n)
+                pos += 4
+                elem = kind[4:]
+                size = 8 if elem == "vec3" else _PRIMITIVE[elem][1]
+                if n:
+                    pos += -pos % size + n * (24 if elem == "vec3" else size)
+            else:
+                size = _PRIMITIVE[kind][1]
+                pos += -pos % size + size
+    except struct.error as exc:
+        raise WireError(f"truncated message ({len(buf)} bytes)") from exc
+    if pos + _BASE > len(buf):
+        raise WireError(f"truncated message ({len(buf)} bytes, layout needs {pos + _BASE})")
+    return tuple(out)
+
+
+def _unpack(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple:
+    """Fields of a message whose only variable-length part is its header's frame_id."""
+    if len(buf) < _BASE + 12 or buf[:2] != ENCAPSULATION[:2]:
+        raise WireError(f"not a little-endian CDR message ({len(buf)} bytes, header {buf[:4].hex()})")
+    s = _struct(fields, (_FRAME_LEN.unpack_from(buf, _BASE + 8)[0],))
+    if s.size + _BASE > len(buf):
+        raise WireError(f"truncated message ({len(buf)} bytes, layout needs {s.size + _BASE})")
+    return s.unpack_from(buf, _BASE)
+
+
+_FRAME_LEN = struct.Struct("<I")
+
+
+def _frame(raw: bytes) -> str:
+    return raw[:-1].decode("utf-8", errors="replace") if raw else ""
+
+
+# -- decoded values: the message's field names, nested as in the message --------------------
+
+class Stamp(NamedTuple):
+    sec: int  # [s]
+    nanosec: int  # [ns]
+
+
+class HeaderWire(NamedTuple):
+    stamp: Stamp
+    frame_id: str
+
+
+class Vec3(NamedTuple):
+    """geometry_msgs/Point or Vector3."""
+
+    x: float
+    y: float
+    z: float
+
+
+class AgentStateWire(NamedTuple):
+    header: HeaderWire
+    agent_id: int
+    step: int
+    position: Vec3  # [m]
+    velocity: Vec3  # [m/s]
+    radius: float  # [m]
+    turns_completed: int
+
+
+class SensedNeighborsWire(NamedTuple):
+    header: HeaderWire
+    agent_id: int
+    step: int
+    sensing_radius: float  # [m]
+    neighbor_ids: tuple[int, ...]
+    positions: tuple[Vec3, ...]  # [m]
+    radii: tuple[float, ...]  # [m]
+    sensing_radii: tuple[float, ...]  # [m]
+    positions_flat: tuple[float, ...]  # x0, y0, z0, x1, ... [m] (not a message field)
+
+
+class ControlInputWire(NamedTuple):
+    header: HeaderWire
+    agent_id: int
+    step: int
+    force: Vec3  # [N]
+    mode: int
+    event_turn: int
+    a_hat: float
+    kappa: int
+    plan_index: int
+    goal_distance: float  # [m]
+    a_hat_next: float
+
+
+def _header(v: tuple) -> HeaderWire:
+    return HeaderWire(Stamp(v[0], v[1]), _frame(v[3]))
+
+
+# -- AgentState ------------------------------------------------------------------------------
+
+def encode_agent_state(sec: int, nanosec: int, frame_id: bytes, agent_id: int, step: int,
+                       position, velocity, radius: float, turns_completed: int) -> bytes:
+    """Serialized AgentState; `frame_id` as bytes without the NUL; position/velocity 3 floats."""
+    frame = frame_id + b"\x00"
+    s = _struct(AGENT_STATE_FIELDS, (len(frame),))
+    return ENCAPSULATION + s.pack(sec, nanosec, len(frame), frame, agent_id, step, *position, *velocity,
+                                  radius, turns_completed)
+
+
+def agent_state_bytes(m) -> bytes:
+    """A filled AgentState message object, serialized."""
+    st, p, v = m.header.stamp, m.position, m.velocity
+    return encode_agent_state(st.sec, st.nanosec, m.header.frame_id.encode(), m.agent_id, m.step,
+                              (p.x, p.y, p.z), (v.x, v.y, v.z), m.radius, m.turns_completed)
+
+
+def decode_agent_state(buf: bytes) -> AgentStateWire:
+    v = _unpack(AGENT_STATE_FIELDS, buf)
+    return AgentStateWire(_header(v), v[4], v[5], Vec3(*v[6:9]), Vec3(*v[9:12]), v[12], v[13])
+
+
+# -- SensedNeighbors -------------------------------------------------------------------------
+
+def encode_sensed_neighbors(sec: int, nanosec: int, frame_id: bytes, agent_id: int, step: int,
+                            sensing_radius: float, neighbor_ids, positions_flat, radii,
+                            sensing_radii) -> bytes:
+    """Serialized SensedNeighbors; `positions_flat` = the neighbours' x, y, z one after another."""
+    frame = frame_id + b"\x00"
+    k = len(neighbor_ids)
+    if len(positions_flat) != 3 * k or len(radii) != k or len(sensing_radii) != k:
+        raise ValueError(f"SensedNeighbors: {k} ids but {len(positions_flat)} coordinates, "
+                         f"{len(radii)} radii, {len(sensing_radii)} sensing radii")
+    s = _struct(SENSED_NEIGHBORS_FIELDS, (len(frame), k, k, k, k))
+    return ENCAPSULATION + s.pack(sec, nanosec, len(frame), frame, agent_id, step, sensing_radius,
+                                  k, *neighbor_ids, k, *positions_flat, k, *radii, k, *sensing_radii)
+
+
+def sensed_neighbors_bytes(m) -> bytes:
+    """A filled SensedNeighbors message object, serialized."""
+    st = m.header.stamp
+    flat = [c for q in m.positions for c in (q.x, q.y, q.z)]
+    return encode_sensed_neighbors(st.sec, st.nanosec, m.header.frame_id.encode(), m.agent_id, m.step,
+                                   m.sensing_radius, m.neighbor_ids, flat, m.radii, m.sensing_radii)
+
+
+def decode_sensed_neighbors(buf: bytes) -> SensedNeighborsWire:
+    lengths = _lengths(SENSED_NEIGHBORS_FIELDS, buf)
+    v = _struct(SENSED_NEIGHBORS_FIELDS, lengths).unpack_from(buf, _BASE)
+    _, n_ids, n_pos, n_r, n_d = lengths
+    i = 7  # sec, nanosec, frame length, frame, agent_id, step, sensing_radius
+    ids = v[i + 1:i + 1 + n_ids]
+    i += 1 + n_ids
+    flat = v[i + 1:i + 1 + 3 * n_pos]
+    i += 1 + 3 * n_pos
+    radii = v[i + 1:i + 1 + n_r]
+    i += 1 + n_r
+    d_con = v[i + 1:i + 1 + n_d]
+    points = tuple(Vec3(*flat[j:j + 3]) for j in range(0, len(flat), 3))
+    return SensedNeighborsWire(_header(v), v[4], v[5], v[6], ids, points, radii, d_con, flat)
+
+
+# -- ControlInput ----------------------------------------------------------------------------
+
+def encode_control_input(sec: int, nanosec: int, frame_id: bytes, agent_id: int, step: int, force,
+                         mode: int, event_turn: int, a_hat: float, kappa: int, plan_index: int,
+                         goal_distance: float, a_hat_next: float) -> bytes:
+    frame = frame_id + b"\x00"
+    s = _struct(CONTROL_INPUT_FIELDS, (len(frame),))
+    return ENCAPSULATION + s.pack(sec, nanosec, len(frame), frame, agent_id, step, *force, mode,
+                                  event_turn, a_hat, kappa, plan_index, goal_distance, a_hat_next)
+
+
+def control_input_bytes(m) -> bytes:
+    """A filled ControlInput message object, serialized."""
+    st, f = m.header.stamp, m.force
+    return encode_control_input(st.sec, st.nanosec, m.header.frame_id.encode(), m.agent_id, m.step,
+                                (f.x, f.y, f.z), m.mode, m.event_turn, m.a_hat, m.kappa, m.plan_index,
+                                m.goal_distance, m.a_hat_next)
+
+
+def decode_control_input(buf: bytes) -> ControlInputWire:
+    v = _unpack(CONTROL_INPUT_FIELDS, buf)
+    return ControlInputWire(_header(v), v[4], v[5], Vec3(*v[6:9]), v[9], v[10], v[11], v[12], v[13],
+                            v[14], v[15])

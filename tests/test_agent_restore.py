@@ -1,0 +1,130 @@
+"""`AgentCore.restore` (issue 8, agent crash and restart), without ROS: a team of AgentCore objects
+driven in lockstep against a TeamStepper; at chosen steps an agent's core is replaced by a new one
+that gets only what a restarted agent node gets (the event history, its last step, the a_hat its
+last command carried and N0 from the scenario). Oracle: the fault-free run of the same team —
+every output from the restart on must be identical (bitwise), events included."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ltl_coord_agent.agent_core import AgentCore, scenario_initial_neighbours
+from ltl_coord_agent.scenario import default_scenario_path, load_scenario
+from ltl_coord_sim.inprocess import plan_team
+from ltl_coord_sim.stepper import TeamStepper
+from lockstep_harness import close_step, deliver, samples_of
+
+# The paper run: agent 1 (active) reaches c2 at step 4448 (t = 44.48 s), then agent 2 is active.
+STEPS = 4600
+RESTARTS = {1000: 3,  # a passive agent, before any event
+            2000: 1,  # the active agent, before any event
+            4460: 1,  # agent 1 again, after its own goal: kappa_1 and s_1 come from the history
+            4500: 2}  # the newly active agent, after the hand-over
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(default_scenario_path())
+
+
+@pytest.fixture(scope="module")
+def plans(scenario):
+    return plan_team(scenario)
+
+
+def _team_run(scenario, plans, restarts: dict[int, int]):
+    """Outputs per agent per step; `restarts`: step K -> agent restarted before answering step K."""
+    cores = {a.id: AgentCore.from_scenario(scenario, a.id, plans[a.id]) for a in scenario.agents}
+    sim = TeamStepper(scenario, duration=STEPS * scenario.simulation.control_period)
+    published = []  # (step, GoalEvent): the event topic's history
+    outputs: dict[int, list] = {a.id: [] for a in scenario.agents}
+    while True:
+        k = sim.k
+        if k in restarts:
+            aid = restarts[k]
+            old = cores[aid]
+            new = AgentCore.from_scenario(scenario, aid, plans[aid])
+            for step, event in published:  # transient-local history, the agent's own events included
+                assert new.offer_event(event, step) == []
+            # what the last command the simulator accepted carried: step k - 1, its stamp and
+            # a_hat_next (the a_hat the old core holds after answering it)
+            stamp_ns = round(outputs[aid][-1].time * 1e9)
+            assert new.restore(k - 1, old.a_hat, scenario_initial_neighbours(scenario, aid),
+                               stamp_ns) == []
+            cores[aid] = new
+        answers = {}
+        for r, aid in enumerate(sim.ids):
+            state, sensing = samples_of(sim, r)
+            for out in deliver(cores[aid], "state", state) + deliver(cores[aid], "sensing", sensing):
+                answers[aid] = out
+        for aid, out in answers.items():
+            outputs[aid].append(out)
+            if out.event is not None:
+                published.append((out.step, out.event))
+                for other, core in cores.items():
+                    if other != aid:
+                        core.offer_event(out.event, out.step)
+        if close_step(sim, answers):
+            break
+    assert all(not c.conflicts for c in cores.values())
+    return outputs, published
+
+
+def _same(a, b) -> bool:
+    """Two StepOutputs field by field, arrays bitwise."""
+    return all(np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y for x, y in zip(a, b))
+
+
+def test_restored_agents_answer_exactly_as_in_the_fault_free_run(scenario, plans):
+    reference, ref_events = _team_run(scenario, plans, {})
+    restarted, events = _team_run(scenario, plans, RESTARTS)
+    assert [(s, e.turn, e.agent) for s, e in ref_events] == [(4448, 0, 1)]  # the goal is in the window
+    assert [(s, e) for s, e in events] == [(s, e) for s, e in ref_events]
+    for aid in reference:
+        assert len(restarted[aid]) == len(reference[aid]) == STEPS + 1
+        bad = [o.step for o, r in zip(restarted[aid], reference[aid]) if not _same(o, r)]
+        assert bad == [], f"agent {aid} differs from step {bad[:1]}"
+    # the restart after the goal really had to rebuild the hybrid state from the history
+    assert reference[1][4460].plan_index != reference[1][0].plan_index
+    assert reference[2][4500].active and not reference[2][0].active
+
+
+def test_initial_neighbours_from_the_scenario_equal_the_first_sensing(scenario, plans):
+    sim = TeamStepper(scenario, duration=1.0)
+    for r, a in enumerate(scenario.agents):
+        core = AgentCore.from_scenario(scenario, a.id, plans[a.id])
+        state, sensing = samples_of(sim, r)
+        core.offer_state(state)
+        core.offer_sensing(sensing)
+        assert core.n0 == scenario_initial_neighbours(scenario, a.id)
+    # E(x(0)) of the paper scenario has 5 edges (the README's figure)
+    assert sum(len(scenario_initial_neighbours(scenario, a.id)) for a in scenario.agents) == 2 * 5
+
+
+def test_restore_refuses_what_a_restart_cannot_be(scenario, plans):
+    core = AgentCore.from_scenario(scenario, 2, plans[2])
+    with pytest.raises(ValueError, match="agent 2: restore to negative step -1"):
+        core.restore(-1, 0.0, frozenset())
+    with pytest.raises(ValueError, match="non-finite a_hat"):
+        core.restore(5, math.nan, frozenset())
+    with pytest.raises(ValueError, match=r"N0 names unknown agents \[2, 9\]"):
+        core.restore(5, 0.0, frozenset({1, 2, 9}))
+    sim = TeamStepper(scenario, duration=1.0)
+    state, sensing = samples_of(sim, 1)
+    core.offer_state(state)
+    assert len(core.offer_sensing(sensing)) == 1
+    with pytest.raises(ValueError, match="restore after step 0 was answered"):
+        core.restore(5, 0.0, frozenset())
+
+
+def test_restore_drops_buffered_samples_of_answered_steps(scenario, plans):
+    core = AgentCore.from_scenario(scenario, 4, plans[4])
+    sim = TeamStepper(scenario, duration=1.0)
+    state, sensing = samples_of(sim, 3)  # step 0; the previous process answered steps 0..2
+    core.offer_state(state)
+    assert core.restore(2, 0.25, scenario_initial_neighbours(scenario, 4)) == []
+    assert core.last_step == 2 and core.a_hat == 0.25
+    assert core.offer_sensing(sensing._replace(step=3)) == []  # state 0 was dropped, not used

@@ -1,0 +1,152 @@
+"""`ltl_coord_agent.cdr_wire` against rclpy's own serialization (the oracle): for random messages
+our bytes equal `serialize_message(msg)` in every byte but the alignment padding (which Fast CDR
+leaves uninitialised; ours is zero), rclpy decodes our bytes to the same message, and our decoding
+of `serialize_message(msg)` gives the message's fields back."""
+
+from __future__ import annotations
+
+import math
+import re
+import string
+import struct
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ltl_coord_agent import cdr_wire
+
+rclpy_serialization = pytest.importorskip("rclpy.serialization")
+msgs = pytest.importorskip("ltl_coord_msgs.msg")
+from geometry_msgs.msg import Point  # noqa: E402
+
+serialize_message = rclpy_serialization.serialize_message
+deserialize_message = rclpy_serialization.deserialize_message
+
+u32 = st.integers(0, 2**32 - 1)
+u64 = st.integers(0, 2**64 - 1)
+i64 = st.integers(-(2**63), 2**63 - 1)
+f64 = st.floats(allow_nan=False, width=64)
+frames = st.text(alphabet=string.ascii_letters + string.digits + "_/", max_size=12)
+stamps = st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 999_999_999))
+vec = st.tuples(f64, f64, f64)
+
+
+def _padding(fmt: str) -> set[int]:
+    """Byte offsets (from the encapsulation header's end) of the pad bytes of a struct format."""
+    out, pos = set(), 0
+    for count, code in re.findall(r"(\d*)([a-zA-Z?])", fmt):
+        n = int(count) if count else 1
+        if code == "x":
+            out.update(range(pos, pos + n))
+        pos += n if code in "xsB" else struct.calcsize("<" + code) * n
+    return out
+
+
+def _equal_but_padding(ours: bytes, oracle: bytes, fields) -> None:
+    """Fast CDR leaves alignment padding uninitialised: every other byte must be equal. rmw_fastrtps
+    may append unused bytes (its size estimate pads for the elements of empty sequences)."""
+    assert len(ours) <= len(oracle) <= len(ours) + 8 * sum(k.startswith("seq_") for _, k in fields)
+    oracle = oracle[:len(ours)]
+    lengths = cdr_wire._lengths(fields, oracle)
+    pads = _padding(cdr_wire._struct(fields, lengths).format)
+    diff = [i for i in range(len(ours)) if ours[i] != oracle[i] and i - 4 not in pads]
+    assert not diff, (diff, ours.hex(), oracle.hex())
+    assert all(ours[4 + i] == 0 for i in pads)
+
+
+def test_field_lists_are_the_generated_classes():
+    kinds = {"uint8": "u8", "uint32": "u32", "uint64": "u64", "int64": "i64", "double": "f64",
+             "std_msgs/Header": "header", "geometry_msgs/Point": "vec3", "geometry_msgs/Vector3": "vec3",
+             "sequence<uint32>": "seq_u32", "sequence<double>": "seq_f64",
+             "sequence<geometry_msgs/Point>": "seq_vec3"}
+    for cls, fields in ((msgs.AgentState, cdr_wire.AGENT_STATE_FIELDS),
+                        (msgs.SensedNeighbors, cdr_wire.SENSED_NEIGHBORS_FIELDS),
+                        (msgs.ControlInput, cdr_wire.CONTROL_INPUT_FIELDS)):
+        generated = [(name, kinds[t]) for name, t in cls.get_fields_and_field_types().items()]
+        assert generated == list(fields), cls.__name__
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamp=stamps, frame=frames, aid=u32, step=u64, x=vec, v=vec, r=f64, turns=u32)
+def test_agent_state_bytes_and_fields(stamp, frame, aid, step, x, v, r, turns):
+    m = msgs.AgentState(agent_id=aid, step=step, radius=r, turns_completed=turns)
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.header.frame_id = frame
+    m.position.x, m.position.y, m.position.z = x
+    m.velocity.x, m.velocity.y, m.velocity.z = v
+    oracle = serialize_message(m)
+    ours = cdr_wire.encode_agent_state(stamp[0], stamp[1], frame.encode(), aid, step, x, v, r, turns)
+    _equal_but_padding(ours, oracle, cdr_wire.AGENT_STATE_FIELDS)
+    assert deserialize_message(ours, msgs.AgentState) == m
+    d = cdr_wire.decode_agent_state(oracle)
+    assert d == ((stamp, frame), aid, step, x, v, r, turns)
+    assert (d.header.stamp.sec, d.position.z, d.velocity.x) == (stamp[0], x[2], v[0])
+    _equal_but_padding(cdr_wire.agent_state_bytes(m), oracle, cdr_wire.AGENT_STATE_FIELDS)
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamp=stamps, frame=frames, aid=u32, step=u64, rad=f64,
+       rows=st.lists(st.tuples(u32, vec, f64, f64), max_size=9))
+def test_sensed_neighbors_bytes_and_fields(stamp, frame, aid, step, rad, rows):
+    m = msgs.SensedNeighbors(agent_id=aid, step=step, sensing_radius=rad)
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.header.frame_id = frame
+    m.neighbor_ids = [r[0] for r in rows]
+    m.positions = [Point(x=r[1][0], y=r[1][1], z=r[1][2]) for r in rows]
+    m.radii = [r[2] for r in rows]
+    m.sensing_radii = [r[3] for r in rows]
+    oracle = serialize_message(m)
+    flat = [c for r in rows for c in r[1]]
+    ours = cdr_wire.encode_sensed_neighbors(stamp[0], stamp[1], frame.encode(), aid, step, rad,
+                                            [r[0] for r in rows], flat, [r[2] for r in rows],
+                                            [r[3] for r in rows])
+    _equal_but_padding(ours, oracle, cdr_wire.SENSED_NEIGHBORS_FIELDS)
+    assert deserialize_message(ours, msgs.SensedNeighbors) == m
+    d = cdr_wire.decode_sensed_neighbors(oracle)
+    assert d == ((stamp, frame), aid, step, rad, tuple(r[0] for r in rows), tuple(r[1] for r in rows),
+                 tuple(r[2] for r in rows), tuple(r[3] for r in rows), tuple(flat))
+    assert [(q.x, q.y, q.z) for q in d.positions] == [r[1] for r in rows]
+    _equal_but_padding(cdr_wire.sensed_neighbors_bytes(m), oracle, cdr_wire.SENSED_NEIGHBORS_FIELDS)
+
+
+@settings(max_examples=200, deadline=None)
+@given(stamp=stamps, frame=frames, aid=u32, step=u64, f=vec, mode=st.integers(0, 255), turn=i64,
+       a=f64, kappa=u32, s=u32, gd=f64, a_next=f64)
+def test_control_input_bytes_and_fields(stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next):
+    m = msgs.ControlInput(agent_id=aid, step=step, mode=mode, event_turn=turn, a_hat=a, kappa=kappa,
+                          plan_index=s, goal_distance=gd, a_hat_next=a_next)
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.header.frame_id = frame
+    m.force.x, m.force.y, m.force.z = f
+    oracle = serialize_message(m)
+    ours = cdr_wire.encode_control_input(stamp[0], stamp[1], frame.encode(), aid, step, f, mode, turn, a,
+                                         kappa, s, gd, a_next)
+    _equal_but_padding(ours, oracle, cdr_wire.CONTROL_INPUT_FIELDS)
+    assert deserialize_message(ours, msgs.ControlInput) == m
+    assert cdr_wire.decode_control_input(oracle) == ((stamp, frame), aid, step, f, mode, turn, a, kappa,
+                                                     s, gd, a_next)
+    _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
+
+
+def test_non_finite_values_survive():
+    nan, inf = float("nan"), float("inf")
+    b = cdr_wire.encode_agent_state(0, 0, b"world", 1, 2, (nan, inf, -inf), (0.0, 0.0, 0.0), 1.0, 0)
+    m = msgs.AgentState()
+    m.header.frame_id = "world"
+    m.agent_id, m.step, m.radius = 1, 2, 1.0
+    m.position.x, m.position.y, m.position.z = nan, inf, -inf
+    _equal_but_padding(b, serialize_message(m), cdr_wire.AGENT_STATE_FIELDS)
+    d = cdr_wire.decode_agent_state(b)
+    assert math.isnan(d.position[0]) and d.position[1:] == (inf, -inf)
+
+
+@pytest.mark.parametrize("cut", [0, 3, 10, 20, 40])
+def test_truncated_or_foreign_bytes_are_a_wire_error(cut):
+    m = msgs.SensedNeighbors(agent_id=1, step=5, neighbor_ids=[2, 3], radii=[1.0, 1.0],
+                             sensing_radii=[4.0, 4.0], positions=[Point(), Point()])
+    b = serialize_message(m)
+    with pytest.raises(cdr_wire.WireError):
+        cdr_wire.decode_sensed_neighbors(b[:cut])
+    with pytest.raises(cdr_wire.WireError):
+        cdr_wire.decode_control_input(b"\x01\x00\x00\x00" + bytes(60))  # big-endian header
