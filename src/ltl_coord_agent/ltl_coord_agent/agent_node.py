@@ -247,7 +247,8 @@ class AgentNode(Node):
         try:
             sample = SensingSample(
                 agent_id=m.agent_id, step=m.step, ids=tuple(int(i) for i in m.neighbor_ids),
-                positions=np.array([(q.x, q.y, q.z) for q in m.positions], dtype=float).reshape(-1, 3),
+                positions=(np.array(m.positions_flat, dtype=float) if isinstance(m, cdr_wire.SensedNeighborsWire)
+                           else np.array([(q.x, q.y, q.z) for q in m.positions], dtype=float)).reshape(-1, 3),
                 radii=np.array(m.radii, dtype=float), d_con=np.array(m.sensing_radii, dtype=float))
             outputs = self.core.offer_sensing(sample)
         except InvalidInput as exc:
@@ -455,20 +456,29 @@ class AgentNode(Node):
                 self.get_logger().warn(
                     f"initial neighbours {sorted(out.missing_initial)} not sensed at t = {out.time:.2f} s",
                     throttle_duration_sec=WARN_THROTTLE)
+            event_turn = out.event.turn if out.event is not None else ControlInput.NO_EVENT
+            # a_hat_i(t_{k+1}): what the core holds after this step (eq. (4))
+            a_hat_next = outputs[n_out + 1].a_hat if n_out + 1 < len(outputs) else self.core.a_hat
+            u = out.u.tolist()
+            if cdr_wire.SERIALIZED_IO:
+                # serialized straight from the numbers (cdr_wire): no message object per step
+                sec, nanosec = divmod(int(round(out.time * 1e9)), 1_000_000_000)
+                self.control_pub.publish(cdr_wire.encode_control_input(
+                    sec, nanosec, b"", aid, out.step, u, mode, event_turn, out.a_hat, out.kappa,
+                    out.plan_index, out.goal_distance, a_hat_next))
+                continue
             cmd = self.cmd
             cmd.step = out.step
             cmd.mode = mode
-            cmd.event_turn = out.event.turn if out.event is not None else ControlInput.NO_EVENT
+            cmd.event_turn = event_turn
             _set_stamp(cmd.header.stamp, out.time)
-            u = out.u.tolist()
             cmd.force.x, cmd.force.y, cmd.force.z = u[0], u[1], u[2]
             cmd.a_hat = out.a_hat
-            # a_hat_i(t_{k+1}): what the core holds after this step (eq. (4))
-            cmd.a_hat_next = outputs[n_out + 1].a_hat if n_out + 1 < len(outputs) else self.core.a_hat
+            cmd.a_hat_next = a_hat_next
             cmd.kappa = out.kappa
             cmd.plan_index = out.plan_index
             cmd.goal_distance = out.goal_distance
-            self.control_pub.publish(cdr_wire.control_input_bytes(cmd) if cdr_wire.SERIALIZED_IO else cmd)
+            self.control_pub.publish(cmd)
 
     def _publish_status(self, out: StepOutput, mode: int) -> None:
         status = self.status

@@ -177,6 +177,8 @@ class SimulatorNode(Node):
         self.step_wall = 0.0  # wall time the current step was published [s]
         self.last_log = 0.0
 
+        self._radii = sim.radii.tolist()  # [m]
+        self._d_con = sim.d_con.tolist()  # [m]
         self.state_msgs = []
         self.sensing_msgs = []
         for r, a in enumerate(sim.ids):
@@ -280,7 +282,6 @@ class SimulatorNode(Node):
 
     def _publish_step(self) -> None:
         sim = self.sim
-        raw = cdr_wire.SERIALIZED_IO  # state and sensing published serialized (cdr_wire)
         k = sim.k
         t = sim.time
         # t_k from the stepper's integer ns (the adaptive hold: t_k = k T only on the regular grid)
@@ -291,32 +292,47 @@ class SimulatorNode(Node):
             _set_stamp(self.clock_msg.clock, t)
             self.clock_pub.publish(self.clock_msg)
         x, v = sim.state[0].tolist(), sim.state[1].tolist()
-        turns = self.events_received if not self.lockstep else sim.events_emitted
-        # messages are reused (filled in place): constructing them was a measurable share of a step
-        for r in range(sim.n):
-            m = self.state_msgs[r]
-            m.step = k
-            m.turns_completed = turns
-            m.header.stamp = stamp
-            pos, vel = m.position, m.velocity
-            pos.x, pos.y, pos.z = x[r]
-            vel.x, vel.y, vel.z = v[r]
-            self.state_pubs[r].publish(cdr_wire.agent_state_bytes(m) if raw else m)
-            s = sim.sensed(r)
-            sm = self.sensing_msgs[r]
-            sm.step = k
-            sm.header.stamp = stamp
-            points = self.point_pool[r][:len(s.ids)]
-            for point, q in zip(points, s.positions.tolist()):
-                point.x, point.y, point.z = q
-            sm.neighbor_ids = s.ids
-            sm.positions = points
-            sm.radii = s.radii.tolist()
-            sm.sensing_radii = s.d_con.tolist()
-            self.sensing_pubs[r].publish(cdr_wire.sensed_neighbors_bytes(sm) if raw else sm)
+        for r, s in enumerate(sim.sensed_all()):
+            self._send_state(r, x[r], v[r], s, stamp)
         self.step_wall = wallclock.perf_counter()
         if self.observer_every and (k % self.observer_every == 0 or sim.finished):
             self._publish_observers(stamp)
+
+    def _send_state(self, r: int, x: list[float], v: list[float], s, stamp: TimeMsg) -> None:
+        """Row r's AgentState and SensedNeighbors of the current step (`x`, `v` [m], [m/s] and
+        what it senses `s`): serialized straight from the numbers (`cdr_wire`, no message objects
+        on the hot path) or, with LTL_COORD_MESSAGES=objects, through the reused message objects."""
+        sim = self.sim
+        k = sim.k
+        turns = self.events_received if not self.lockstep else sim.events_emitted
+        if cdr_wire.SERIALIZED_IO:
+            aid = sim.ids[r]
+            self.state_pubs[r].publish(cdr_wire.encode_agent_state(
+                stamp.sec, stamp.nanosec, b"world", aid, k, x, v, self._radii[r], turns))
+            self.sensing_pubs[r].publish(cdr_wire.encode_sensed_neighbors(
+                stamp.sec, stamp.nanosec, b"world", aid, k, self._d_con[r], s.ids,
+                s.positions.ravel().tolist(), s.radii.tolist(), s.d_con.tolist()))
+            return
+        # messages are reused (filled in place): constructing them was a measurable share of a step
+        m = self.state_msgs[r]
+        m.step = k
+        m.turns_completed = turns
+        m.header.stamp = stamp
+        pos, vel = m.position, m.velocity
+        pos.x, pos.y, pos.z = x
+        vel.x, vel.y, vel.z = v
+        self.state_pubs[r].publish(m)
+        sm = self.sensing_msgs[r]
+        sm.step = k
+        sm.header.stamp = stamp
+        points = self.point_pool[r][:len(s.ids)]
+        for point, q in zip(points, s.positions.tolist()):
+            point.x, point.y, point.z = q
+        sm.neighbor_ids = s.ids
+        sm.positions = points
+        sm.radii = s.radii.tolist()
+        sm.sensing_radii = s.d_con.tolist()
+        self.sensing_pubs[r].publish(sm)
 
     def _publish_observers(self, stamp: TimeMsg) -> None:
         sim = self.sim
@@ -478,8 +494,9 @@ class SimulatorNode(Node):
         if last is not None:  # a ControlInput or its cdr_wire decoding: published serialized
             self.restore_pubs[r].publish(cdr_wire.control_input_bytes(last))
         if self.cmd_step[r] != sim.k:
-            self.state_pubs[r].publish(self.state_msgs[r])
-            self.sensing_pubs[r].publish(self.sensing_msgs[r])
+            sec, nanosec = divmod(sim.t_ns, 1_000_000_000)
+            self._send_state(r, sim.state[0][r].tolist(), sim.state[1][r].tolist(), sim.sensed(r),
+                             TimeMsg(sec=sec, nanosec=nanosec))
             if self.lockstep:
                 self.step_wall = wallclock.perf_counter()  # the step is published again: its timeout restarts
         if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
