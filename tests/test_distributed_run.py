@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -23,6 +21,7 @@ from ltl_coord_agent.scenario import default_scenario_path, load_scenario
 from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_sim import rundir
 from ltl_coord_sim.inprocess import run_inprocess
+from cli_run import assert_gone, start_run, wait_for_start
 
 pytestmark = pytest.mark.integration
 
@@ -193,25 +192,6 @@ def test_observer_topics_show_the_team(short_run, scenario):
     assert 0 < monitor.min_clearance and 0 < monitor.max_edge_ratio < 1 and monitor.collisions == 0
 
 
-def _cli(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def _wait_for_start(cli: subprocess.Popen, out: Path, timeout: float = 90.0) -> list[psutil.Process]:
-    """The orchestrator's 6 children once the simulator logged that time started."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        assert cli.poll() is None, cli.communicate()
-        log = out / "simulator.log"
-        if log.exists() and "time starts" in log.read_text(errors="replace"):
-            children = psutil.Process(cli.pid).children(recursive=True)
-            if len(children) >= 6:
-                return children
-        time.sleep(0.2)
-    raise AssertionError("the distributed run did not start")
-
-
 def _agent_process(children: list[psutil.Process], agent_id: int) -> psutil.Process:
     for p in children:
         if f"agent_id:={agent_id}" in p.cmdline():
@@ -219,21 +199,11 @@ def _agent_process(children: list[psutil.Process], agent_id: int) -> psutil.Proc
     raise AssertionError(f"no process for agent {agent_id}")
 
 
-def _assert_gone(processes: list[psutil.Process]) -> None:
-    deadline = time.monotonic() + 10.0
-    while time.monotonic() < deadline:
-        alive = [p for p in processes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
-        if not alive:
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"orphan processes left: {[(p.pid, p.cmdline()) for p in alive]}")
-
-
 def test_a_bad_scenario_is_reported_before_anything_starts(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text((ROOT / "scenarios" / "paper.yaml").read_text().replace("d_con: 4.0", "d_con: 1.5"))
     out = tmp_path / "run"
-    cli = _cli(str(bad), "--out", str(out))
+    cli = start_run(str(bad), "--out", str(out))
     _, stderr = cli.communicate(timeout=60)
     assert cli.returncode == 2
     assert "d_con" in stderr and "Traceback" not in stderr, stderr
@@ -242,9 +212,9 @@ def test_a_bad_scenario_is_reported_before_anything_starts(tmp_path):
 
 def test_a_killed_agent_stops_the_run_naming_it_and_leaves_no_orphans(tmp_path):
     out = tmp_path / "run"
-    cli = _cli("--duration", "1000", "--out", str(out))
+    cli = start_run("--duration", "1000", "--out", str(out))
     try:
-        children = _wait_for_start(cli, out)
+        children = wait_for_start(cli, out)
         _agent_process(children, 3).kill()
         _, stderr = cli.communicate(timeout=60)
     finally:
@@ -252,15 +222,15 @@ def test_a_killed_agent_stops_the_run_naming_it_and_leaves_no_orphans(tmp_path):
             cli.kill()
     assert cli.returncode != 0
     assert "agent_3" in stderr and "killed by signal 9" in stderr, stderr
-    _assert_gone(children)
+    assert_gone(children)
     assert (out / "agent_3.log").exists() and (out / "simulator.log").exists()
 
 
 def test_ctrl_c_stops_every_child_and_keeps_the_partial_run_directory(tmp_path):
     out = tmp_path / "run"
-    cli = _cli("--duration", "1000", "--out", str(out))
+    cli = start_run("--duration", "1000", "--out", str(out))
     try:
-        children = _wait_for_start(cli, out)
+        children = wait_for_start(cli, out)
         time.sleep(1.0)
         cli.send_signal(signal.SIGINT)  # what Ctrl-C in the terminal sends to the orchestrator
         _, stderr = cli.communicate(timeout=60)
@@ -269,16 +239,16 @@ def test_ctrl_c_stops_every_child_and_keeps_the_partial_run_directory(tmp_path):
             cli.kill()
     assert cli.returncode == 130, stderr
     assert "interrupted" in stderr
-    _assert_gone(children)
+    assert_gone(children)
     summary = rundir.read_summary(out)
     assert summary["stop_reason"] == "interrupted" and 0 < summary["sim_time"] < 1000
 
 
 def test_an_agent_that_stops_answering_is_named_by_the_lockstep_timeout(tmp_path):
     out = tmp_path / "run"
-    cli = _cli("--duration", "1000", "--out", str(out), "--step-timeout", "2")
+    cli = start_run("--duration", "1000", "--out", str(out), "--step-timeout", "2")
     try:
-        children = _wait_for_start(cli, out)
+        children = wait_for_start(cli, out)
         _agent_process(children, 4).suspend()
         _, stderr = cli.communicate(timeout=60)
     finally:
@@ -286,7 +256,7 @@ def test_an_agent_that_stops_answering_is_named_by_the_lockstep_timeout(tmp_path
             cli.kill()
     assert cli.returncode != 0
     assert "agent_4 did not answer" in stderr, stderr
-    _assert_gone(children)
+    assert_gone(children)
     summary = rundir.read_summary(out)
     assert summary["timed_out_agents"] == [4] and not summary["ok"]
 
@@ -301,7 +271,7 @@ REALTIME_RATE = "0.5"
 def _realtime_run(tmp_path, duration: float) -> dict:
     out = tmp_path / "run"
     t0 = time.monotonic()
-    cli = _cli("--mode", "realtime", "--rate", REALTIME_RATE, "--duration", str(duration), "--out", str(out))
+    cli = start_run("--mode", "realtime", "--rate", REALTIME_RATE, "--duration", str(duration), "--out", str(out))
     _, stderr = cli.communicate(timeout=60 + 3 * duration / float(REALTIME_RATE))
     wall = time.monotonic() - t0
     assert cli.returncode == 0, stderr

@@ -18,12 +18,10 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import psutil
 import pytest
 
 from ltl_coord_agent.scenario import default_scenario_path, load_scenario
@@ -32,6 +30,7 @@ from ltl_coord_cli.fault_spec import parse_fault
 from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
 from ltl_coord_sim import rundir
 from ltl_coord_sim.inprocess import run_inprocess
+from cli_run import assert_gone, start_run, wait_for_start
 
 pytestmark = pytest.mark.integration
 
@@ -159,40 +158,11 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
           f"(1.0 s of it waiting before the start)")
 
 
-def _cli(*args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", "--no-plot", *args],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
-def _children_once_started(cli: subprocess.Popen, out: Path, timeout: float = 90.0) -> list[psutil.Process]:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        assert cli.poll() is None, cli.communicate()
-        log = out / "simulator.log"
-        if log.exists() and "time starts" in log.read_text(errors="replace"):
-            children = psutil.Process(cli.pid).children(recursive=True)
-            if len(children) >= 6:
-                return children
-        time.sleep(0.2)
-    raise AssertionError("the distributed run did not start")
-
-
-def _assert_gone(processes: list[psutil.Process]) -> None:
-    deadline = time.monotonic() + 10.0
-    alive = processes
-    while time.monotonic() < deadline:
-        alive = [p for p in processes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
-        if not alive:
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"orphan processes left: {[(p.pid, p.cmdline()) for p in alive]}")
-
-
 def test_kill_without_restart_stops_the_run_naming_the_agent(tmp_path):
     out = tmp_path / "run"
-    cli = _cli("--duration", "1000", "--out", str(out), "--step-timeout", "2", "--fault", "kill-agent:3@1")
+    cli = start_run("--no-plot", "--duration", "1000", "--out", str(out), "--step-timeout", "2", "--fault", "kill-agent:3@1")
     try:
-        children = _children_once_started(cli, out)
+        children = wait_for_start(cli, out)
         stdout, stderr = cli.communicate(timeout=90)
     finally:
         if cli.poll() is None:
@@ -200,7 +170,7 @@ def test_kill_without_restart_stops_the_run_naming_the_agent(tmp_path):
     assert cli.returncode == 3, stderr
     assert "SIGKILL to agent_3" in stdout + stderr
     assert "agent_3 did not answer step" in stderr and "Traceback" not in stderr, stderr
-    _assert_gone(children)
+    assert_gone(children)
     summary = rundir.read_summary(out)
     assert summary["timed_out_agents"] == [3] and not summary["ok"]
     assert summary["stop_reason"].startswith("agent_3 did not answer step")

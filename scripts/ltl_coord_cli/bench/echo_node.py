@@ -219,30 +219,29 @@ def run_agent(a: argparse.Namespace) -> int:
                                                         event_turn=ControlInput.NO_EVENT)))
         ctl_off = tmpl.find(struct.pack("<Q", MARK))
 
-    def on_raw_state(m) -> None:
-        step = struct.unpack_from("<Q", m, st_off)[0]
+    def count(step: int) -> bool:
+        """Count a state of `step`; False for the stop state (the echo ends)."""
         if step == STOP_STEP:
             if not stop.done():
                 stop.set_result(True)
-            return
+            return False
         if seen["cpu0"] is None:
             seen["cpu0"] = _cpu()
             seen["first"] = time.time()
         seen["last"] = time.time()
         seen["n"] += 1
+        return True
+
+    def on_raw_state(m) -> None:
+        step = struct.unpack_from("<Q", m, st_off)[0]
+        if not count(step):
+            return
         struct.pack_into("<Q", tmpl, ctl_off, step)
         control_pub.publish(bytes(tmpl))
 
     def on_state(m) -> None:
-        if m.step == STOP_STEP:
-            if not stop.done():
-                stop.set_result(True)
+        if not count(m.step):
             return
-        if seen["cpu0"] is None:
-            seen["cpu0"] = _cpu()
-            seen["first"] = time.time()
-        seen["last"] = time.time()
-        seen["n"] += 1
         cmd = ControlInput(agent_id=a.id, step=m.step, mode=ControlInput.MODE_PASSIVE,
                            event_turn=ControlInput.NO_EVENT)
         cmd.header.stamp = m.header.stamp

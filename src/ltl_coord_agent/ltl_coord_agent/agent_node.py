@@ -210,20 +210,22 @@ class AgentNode(Node):
                                throttle_duration_sec=WARN_THROTTLE)
 
     def _on_state_bytes(self, raw: bytes) -> None:
-        try:
-            m = cdr_wire.decode_agent_state(raw)
-        except cdr_wire.WireError as exc:
-            self._drop(InvalidInput("malformed", f"state: {exc}"))
-            return
-        self._on_state(m)
+        m = self._decoded(raw, cdr_wire.decode_agent_state, "state")
+        if m is not None:
+            self._on_state(m)
 
     def _on_sensing_bytes(self, raw: bytes) -> None:
+        m = self._decoded(raw, cdr_wire.decode_sensed_neighbors, "sensing")
+        if m is not None:
+            self._on_sensing(m)
+
+    def _decoded(self, raw: bytes, decode, what: str):
+        """`decode(raw)`, or None after counting a malformed message as dropped."""
         try:
-            m = cdr_wire.decode_sensed_neighbors(raw)
+            return decode(raw)
         except cdr_wire.WireError as exc:
-            self._drop(InvalidInput("malformed", f"sensing: {exc}"))
-            return
-        self._on_sensing(m)
+            self._drop(InvalidInput("malformed", f"{what}: {exc}"))
+            return None
 
     def _on_state(self, m: AgentState | cdr_wire.AgentStateWire) -> None:
         if self._hold_for_restore("state", m):
