@@ -132,9 +132,11 @@ def _spawn(name: str, cmd: list[str], env: dict[str, str], log_dir: Path, log_na
     return Child(name, popen, log_path)
 
 
-def stop_children(children: list[Child]) -> None:
-    """SIGINT every live child's process group, then SIGTERM, then SIGKILL; reap all."""
-    for sig, grace in ((signal.SIGINT, STOP_GRACE[0]), (signal.SIGTERM, STOP_GRACE[1]), (signal.SIGKILL, 2.0)):
+def stop_children(children: list, grace_periods: tuple[float, float] = STOP_GRACE) -> None:
+    """SIGINT every live child's process group, then SIGTERM, then SIGKILL, each after the
+    previous one's grace period [s]; reap all. `children`: anything with a `popen`."""
+    for sig, grace in ((signal.SIGINT, grace_periods[0]), (signal.SIGTERM, grace_periods[1]),
+                       (signal.SIGKILL, 2.0)):
         live = [c for c in children if c.popen.poll() is None]
         if not live:
             break

@@ -8,10 +8,8 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterable, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -75,25 +73,11 @@ def python_module(module: str, *args: str) -> list[str]:
 
 
 def stop(children: Iterable[Child]) -> None:
-    """Stop every live child (its process group): SIGINT, SIGTERM, SIGKILL; reap all."""
-    kids = list(children)
-    for sig, grace in ((signal.SIGINT, GRACE[0]), (signal.SIGTERM, GRACE[1]), (signal.SIGKILL, 1.0)):
-        live = [c for c in kids if c.popen.poll() is None]
-        if not live:
-            break
-        for c in live:
-            try:
-                os.killpg(c.pid, sig)
-            except (ProcessLookupError, PermissionError):
-                pass
-        deadline = time.monotonic() + grace
-        while time.monotonic() < deadline and any(c.popen.poll() is None for c in live):
-            time.sleep(0.05)
-    for c in kids:
-        try:
-            c.popen.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            pass
+    """Stop every live child (its process group): SIGINT, SIGTERM, SIGKILL; reap all (the
+    orchestrator's `stop_children`, with the benchmarks' shorter grace periods)."""
+    from ltl_coord_cli.orchestrate import stop_children
+
+    stop_children(list(children), GRACE)
 
 
 def json_lines(child: Child, timeout: float) -> list[dict]:

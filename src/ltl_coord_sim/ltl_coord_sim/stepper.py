@@ -64,6 +64,24 @@ class Sensed(NamedTuple):
     d_con: np.ndarray  # (m,) [m]
 
 
+class _SensedTable(NamedTuple):
+    """What every row senses in one sensing pattern (mask (N, N): row i senses column j)."""
+
+    rows: list[tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]]  # (ids, rows, radii, d_con)
+    gather: np.ndarray  # every row's sensed rows, concatenated
+    spans: list[tuple[int, int]]  # row r's slice of `gather`
+
+    @classmethod
+    def of(cls, mask: np.ndarray, ids: list[int], radii: np.ndarray, d_con: np.ndarray) -> _SensedTable:
+        rows = []
+        for row in mask:
+            sensed = np.flatnonzero(row)
+            rows.append((tuple(ids[j] for j in sensed), sensed, radii[sensed], d_con[sensed]))
+        bounds = np.cumsum([0] + [len(r[1]) for r in rows]).tolist()
+        gather = np.concatenate([r[1] for r in rows]).astype(np.intp)
+        return cls(rows, gather, list(zip(bounds[:-1], bounds[1:])))
+
+
 class TeamStepper:
     """State of the whole team at exchange `k` (time `t_ns`), advanced one hold at a time."""
 
@@ -88,10 +106,9 @@ class TeamStepper:
         self._d_con2_col = self._d_con2[:, None]
         self._not_self = ~np.eye(n, dtype=bool)
         # sensed-mask bytes -> per row (ids, rows, radii, d_con) of the agents that row senses
-        self._sensed_cache: dict[bytes, list[tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]]] = {}
-        self._sensed_table: list[tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]] | None = None
-        # id(table) -> (table, its rows concatenated, per row the span in them) for sensed_all
-        self._sensed_gather: dict[int, tuple[list, np.ndarray, list[tuple[int, int]]]] = {}
+        # sensed-mask bytes -> what every row senses in that pattern (`_SensedTable`)
+        self._sensed_cache: dict[bytes, _SensedTable] = {}
+        self._sensed_table: _SensedTable | None = None  # the current step's
         self.state = np.zeros((2, n, 3))
         self.state[0] = np.array([a.initial_position for a in agents])
         self.pair_i, self.pair_j = np.triu_indices(n, 1)
@@ -160,25 +177,22 @@ class TeamStepper:
         self._sensed_mask = (full <= self._d_con2_col) & self._not_self
         self._sensed_table = None
 
-    def _sensed_rows(self, r: int) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]:
+    def _table(self) -> _SensedTable:
+        """What every row senses now: one lookup per step for the whole team (cached per pattern)."""
         table = self._sensed_table
         if table is None:
-            # one lookup per step for the whole team: sensed-mask bytes -> per row (ids, rows,
-            # radii, d_con) of the agents that row senses
             key = self._sensed_mask.tobytes()
             table = self._sensed_cache.get(key)
             if table is None:
                 if len(self._sensed_cache) >= SENSED_CACHE_SIZE:
                     self._sensed_cache.clear()
-                    self._sensed_gather.clear()
-                table = []
-                for mask in self._sensed_mask:
-                    rows = np.flatnonzero(mask)
-                    table.append((tuple(self.ids[j] for j in rows), rows, self.radii[rows],
-                                  self.d_con[rows]))
-                self._sensed_cache[key] = table
+                table = self._sensed_cache[key] = _SensedTable.of(self._sensed_mask, self.ids, self.radii,
+                                                                  self.d_con)
             self._sensed_table = table
-        return table[r]
+        return table
+
+    def _sensed_rows(self, r: int) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]:
+        return self._table().rows[r]
 
     def sensed(self, r: int) -> Sensed:
         """The agents row `r` senses now: ``||x_i - x_j|| <= d_con,i`` (itself excluded)."""
@@ -187,17 +201,10 @@ class TeamStepper:
 
     def sensed_all(self) -> list[Sensed]:
         """`sensed(r)` of every row (the positions gathered with one index operation)."""
-        self._sensed_rows(0)
-        table = self._sensed_table
-        gather = self._sensed_gather.get(id(table))
-        if gather is None or gather[0] is not table:
-            rows = np.concatenate([entry[1] for entry in table]).astype(np.intp)
-            bounds = np.cumsum([0] + [len(entry[1]) for entry in table]).tolist()
-            gather = self._sensed_gather[id(table)] = (table, rows, list(zip(bounds[:-1], bounds[1:])))
-        table, rows, spans = gather
-        positions = self.state[0][rows]
+        table = self._table()
+        positions = self.state[0][table.gather]
         return [Sensed(ids, positions[a:b], radii, d_con)
-                for (ids, _, radii, d_con), (a, b) in zip(table, spans)]
+                for (ids, _, radii, d_con), (a, b) in zip(table.rows, table.spans)]
 
     @property
     def time(self) -> float:
