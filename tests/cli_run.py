@@ -19,6 +19,21 @@ def start_run(*args: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+def wait_for_children(cli: subprocess.Popen, count: int = 6, timeout: float = 90.0) -> list[psutil.Process]:
+    """The orchestrator's `count` children as soon as they all exist, before time starts.
+
+    For a run that may end (a fault stops it) a moment after time starts: snapshotting the
+    children only once the start is logged would race with that end."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert cli.poll() is None, cli.communicate()
+        children = psutil.Process(cli.pid).children(recursive=True)
+        if len(children) >= count:
+            return children
+        time.sleep(0.05)
+    raise AssertionError(f"the orchestrator did not start {count} processes")
+
+
 def wait_for_start(cli: subprocess.Popen, out: Path, timeout: float = 90.0) -> list[psutil.Process]:
     """The orchestrator's 6 children once the simulator logged that time started."""
     deadline = time.monotonic() + timeout

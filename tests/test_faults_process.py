@@ -30,7 +30,7 @@ from ltl_coord_cli.fault_spec import parse_fault
 from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
 from ltl_coord_sim import rundir
 from ltl_coord_sim.inprocess import run_inprocess
-from cli_run import assert_gone, start_run, wait_for_start
+from cli_run import assert_gone, start_run, wait_for_children
 
 pytestmark = pytest.mark.integration
 
@@ -38,6 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 DURATION = 46.0  # [s] sim: covers agent 1's goal at 44.48 s and the hand-over to agent 2
 AFTER_GOAL_DURATION = 48.0  # [s] sim: room for a restart of agent 1 after its goal
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
+BY_HAND_KILL_AT = 20.0  # [s] sim: agent 1 is active from t0 to its goal at 44.48 s
 STATE_TIMEOUT = 2.0  # [s] the agents' watchdog in the simulator-crash test
 EXIT_SLACK = 2.0  # [s] wall allowed for the watchdog check period, logging and process exit
 
@@ -125,12 +126,37 @@ def test_orchestrated_restart_of_a_passive_and_of_the_active_agent_keeps_the_run
     print(f"orchestrated restarts: wall {wall:.1f} s, resumed after steps {steps}; {outcome.faults}")
 
 
+def _wait_for_sim_time(t: float, timeout: float = 90.0) -> None:
+    """Block until the run's /clock reaches `t` [s] sim (a probe node in this test's domain)."""
+    import rclpy
+    from ltl_coord_agent import qos
+    from rosgraph_msgs.msg import Clock
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+    node = rclpy.create_node("clock_probe", context=ctx)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    now = [0.0]
+    node.create_subscription(Clock, qos.CLOCK_TOPIC,
+                             lambda m: now.__setitem__(0, m.clock.sec + m.clock.nanosec * 1e-9), qos.CLOCK)
+    try:
+        deadline = time.monotonic() + timeout
+        while now[0] < t:
+            assert time.monotonic() < deadline, f"the run's clock did not reach {t:g} s (at {now[0]:g} s)"
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
     out = tmp_path / "run"
     figures = {}
 
     def kill_and_restart(children: list[Child]) -> None:
-        time.sleep(6.0)  # wall: a few seconds of sim time, agent 1 active
+        _wait_for_sim_time(BY_HAND_KILL_AT)
         i = next(n for n, c in enumerate(children) if c.name == "agent_1")
         old = children[i]
         os.killpg(old.popen.pid, signal.SIGKILL)
@@ -162,7 +188,7 @@ def test_kill_without_restart_stops_the_run_naming_the_agent(tmp_path):
     out = tmp_path / "run"
     cli = start_run("--no-plot", "--duration", "1000", "--out", str(out), "--step-timeout", "2", "--fault", "kill-agent:3@1")
     try:
-        children = wait_for_start(cli, out)
+        children = wait_for_children(cli)
         stdout, stderr = cli.communicate(timeout=90)
     finally:
         if cli.poll() is None:
