@@ -24,7 +24,7 @@ _LEASE = None
 
 def pytest_addoption(parser):
     parser.addoption("--run-slow", action="store_true", default=False,
-                     help="also run tests marked slow (full paper runs, long campaigns)")
+                     help="also run tests marked slow (realtime soak, long fuzz and translator runs)")
 
 
 def pytest_configure(config):

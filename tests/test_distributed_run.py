@@ -296,8 +296,7 @@ def test_realtime_run_of_60_s_keeps_the_invariants(tmp_path):
     assert summary["goals_reached"] >= 1  # the first goal (44.48 s in lockstep) within 60 s
 
 
-@pytest.mark.slow
-@pytest.mark.timeout(5400)  # about 20 min of wall time on this machine (real-time factor ~0.8)
+@pytest.mark.timeout(1200)  # about 3 min of wall time on this machine (real-time factor ~5.6)
 def test_full_paper_run_in_lockstep_reproduces_the_inprocess_run(scenario, tmp_path):
     out = tmp_path / "run"
     options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),

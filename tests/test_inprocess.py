@@ -218,7 +218,6 @@ def test_cli_rejects_nonpositive_duration(capsys):
     assert "--duration must be a positive number of seconds, got 0" in capsys.readouterr().err
 
 
-@pytest.mark.slow
 def test_full_paper_run_first_goals_in_priority_order(paper, plans, tmp_path):
     result = run_inprocess(paper, out_dir=tmp_path, plans=plans)
     s = result.summary
