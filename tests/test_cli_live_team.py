@@ -181,10 +181,12 @@ def test_bag_matches_the_runs_own_log(finished):
         assert counts.get(f"/agent_{a}/plan") == 1, counts
     for a in AGENTS:
         # realtime mode publishes the state after each catch-up batch of steps: a subset of the
-        # steps, in order, each exactly the run's own trajectory sample
+        # steps, in order, each exactly the run's own trajectory sample. A step can come twice: the
+        # simulator sends the current step's state again to an agent that asks to resume before
+        # its first answer (on a loaded host an agent's request can cross the start)
         steps = [k for k, _ in states[a]]
-        assert len(steps) >= 100, f"agent {a}: only {len(steps)} states recorded"
-        assert steps == sorted(set(steps)) and steps[-1] <= summary["steps"]
+        assert len(set(steps)) >= 100, f"agent {a}: only {len(set(steps))} states recorded"
+        assert steps == sorted(steps) and steps[-1] <= summary["steps"]
         col = ids.index(a)
         for k, position in states[a]:
             assert position == tuple(x[k, col]), (a, k)
