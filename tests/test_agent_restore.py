@@ -128,3 +128,46 @@ def test_restore_drops_buffered_samples_of_answered_steps(scenario, plans):
     assert core.restore(2, 0.25, scenario_initial_neighbours(scenario, 4)) == []
     assert core.last_step == 2 and core.a_hat == 0.25
     assert core.offer_sensing(sensing._replace(step=3)) == []  # state 0 was dropped, not used
+
+
+def _without(sensing, agent_id: int):
+    """`sensing` as if agent `agent_id` were out of range."""
+    keep = [n for n, j in enumerate(sensing.ids) if j != agent_id]
+    return sensing._replace(ids=tuple(sensing.ids[n] for n in keep), positions=sensing.positions[keep],
+                            radii=sensing.radii[keep], d_con=sensing.d_con[keep])
+
+
+def test_fresh_start_takes_n0_from_the_scenario_not_from_the_first_sensing(scenario, plans):
+    """A process that first sees step 5 (it missed step 0) with an initial neighbour out of range:
+    after `fresh_start` that neighbour is reported missing; without it, N0 would be built from
+    that sensing and nothing would be missing (the oracle: the scenario's N0 by its own rule)."""
+    aid = 1
+    n0 = scenario_initial_neighbours(scenario, aid)
+    gone = min(n0)
+    sim = TeamStepper(scenario, duration=1.0)
+    modes = np.array([1 if a == aid else 0 for a in sim.ids], dtype=np.int8)  # agent 1 active at t0
+    for _ in range(5):
+        assert sim.advance(np.zeros((len(sim.ids), 3)), modes, 0, fixed_hold=True) == ""
+    state, sensing = samples_of(sim, sim.ids.index(aid))
+    assert state.step == 5 and gone in sensing.ids
+    outputs = {}
+    for fresh in (True, False):
+        core = AgentCore.from_scenario(scenario, aid, plans[aid], latest_only=True)
+        if fresh:
+            core.fresh_start(n0)
+        core.offer_state(state)
+        (outputs[fresh],) = core.offer_sensing(_without(sensing, gone))
+        assert core.n0 == (n0 if fresh else n0 - {gone})
+    assert gone in outputs[True].missing_initial and not outputs[False].missing_initial
+
+
+def test_fresh_start_refuses_what_a_fresh_start_cannot_be(scenario, plans):
+    core = AgentCore.from_scenario(scenario, 2, plans[2])
+    with pytest.raises(ValueError, match=r"agent 2: fresh start: N0 names unknown agents \[9\]"):
+        core.fresh_start(frozenset({1, 9}))
+    sim = TeamStepper(scenario, duration=1.0)
+    state, sensing = samples_of(sim, 1)
+    core.offer_state(state)
+    assert len(core.offer_sensing(sensing)) == 1
+    with pytest.raises(ValueError, match="fresh start after step 0 was answered"):
+        core.fresh_start(scenario_initial_neighbours(scenario, 2))

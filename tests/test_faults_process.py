@@ -6,7 +6,10 @@
   is active from t = 0 until it reaches c2 at t = 44.48 s), and after a restart that follows the
   agent's own goal (that event survives only in the simulator's re-publication).
 - Killed without restart: the simulator names the silent agent, the run stops with exit 3, the run
-  directory is written, no process is left.
+  directory is written, no process is left (lockstep: an unanswered step; realtime: no command for
+  the step timeout).
+- Realtime restart (fast-events scenario): the restarted agent resumes through the restore and
+  every turn is applied once, in priority order.
 - Simulator killed: every agent's watchdog fires within state_timeout + WATCHDOG_PERIOD (+ process
   exit), a zero-force passive command is published, the agent exits 3; orchestrated, the cause
   names the simulator.
@@ -38,6 +41,12 @@ ROOT = Path(__file__).resolve().parent.parent
 DURATION = 46.0  # [s] sim: covers agent 1's goal at 44.48 s and the hand-over to agent 2
 AFTER_GOAL_DURATION = 48.0  # [s] sim: room for a restart of agent 1 after its goal
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
+FAST = ROOT / "tests" / "data" / "fast_events.yaml"  # a goal event about every 0.3 s
+# [s] sim of FAST: kill at 3 s; the restarted agent 2 has turns after. A restarted process needs
+# its start-up (about 3 s) and the rediscovery of the team (0.5-5.5 s from its first log line to the
+# restore in 28 runs here, once more than 8 s): hence 12 s sim (24 s wall) and a 30 s step timeout
+REALTIME_RESTART_DURATION = 12.0
+RESTART_STEP_TIMEOUT = 30.0  # [s] wall: start-up plus rediscovery of a restarted agent, with room
 BY_HAND_KILL_AT = 20.0  # [s] sim: agent 1 is active from t0 to its goal at 44.48 s
 STATE_TIMEOUT = 2.0  # [s] the agents' watchdog in the simulator-crash test
 EXIT_SLACK = 2.0  # [s] wall allowed for the watchdog check period, logging and process exit
@@ -111,7 +120,8 @@ def test_orchestrated_restart_of_a_passive_and_of_the_active_agent_keeps_the_run
               parse_fault("kill-agent:1@45,restart-after:0.5"))
     duration = AFTER_GOAL_DURATION
     options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out, duration=duration, progress=False, faults=faults)
+                         out_dir=out, duration=duration, progress=False, faults=faults,
+                         step_timeout=RESTART_STEP_TIMEOUT)
     t0 = time.monotonic()
     outcome = run_distributed(options)
     wall = time.monotonic() - t0
@@ -171,7 +181,7 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
         children[i] = Child("agent_1", popen, log_path)
 
     options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out, duration=DURATION, progress=False)
+                         out_dir=out, duration=DURATION, progress=False, step_timeout=RESTART_STEP_TIMEOUT)
     outcome = run_distributed(options, on_started=kill_and_restart)
     assert outcome.exit_code == 0 and not outcome.cause, outcome.cause
     _assert_same_run(out, references(DURATION))
@@ -203,6 +213,61 @@ def test_kill_without_restart_stops_the_run_naming_the_agent(tmp_path):
     assert 1.0 <= summary["sim_time"] < 5.0
     assert np.isfinite(rundir.read_trajectory(out)["x"][:100]).all()  # the first second is kept
     assert rundir.read_events(out) == []  # no goal in that time, but the file is written
+
+
+def test_realtime_kill_without_restart_stops_the_run_naming_the_agent(tmp_path):
+    """Realtime mode holds an agent's latest command; one that sends none for `--step-timeout`
+    [s] wall is named and the run stops, as in lockstep (not a stale command held for good)."""
+    out = tmp_path / "run"
+    cli = start_run("--no-plot", "--mode", "realtime", "--rate", "0.5", "--duration", "1000", "--out",
+                    str(out), "--step-timeout", "2", "--fault", "kill-agent:3@1")
+    try:
+        children = wait_for_children(cli)
+        stdout, stderr = cli.communicate(timeout=90)
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+    assert cli.returncode == 3, stderr
+    assert "agent_3 sent no command for 2 s" in stderr and "Traceback" not in stderr, stderr
+    assert_gone(children)
+    summary = rundir.read_summary(out)
+    assert summary["timed_out_agents"] == [3] and not summary["ok"]
+    assert summary["stop_reason"] == "agent_3 sent no command for 2 s"
+    # killed at 1 s sim, silent 2 s wall = 1 s sim at rate 0.5 (plus a loaded host's lag)
+    assert 2.0 <= summary["sim_time"] < 10.0
+    steps = summary["steps"]
+    assert np.isfinite(rundir.read_trajectory(out)["x"][:steps]).all()
+
+
+def test_realtime_restart_after_goal_events_rebuilds_the_turns(tmp_path):
+    """Realtime: agent 2 of the fast-events team (a goal event about every 0.3 s), killed after
+    several turns and restarted, holds its input until the simulator's restore, rebuilds kappa_2
+    and s_2 from the event history and the run completes: every turn once, in priority order,
+    no hybrid violation, no silent agent."""
+    scenario = load_scenario(FAST)
+    out = tmp_path / "run"
+    cli = start_run(str(FAST), "--no-plot", "--mode", "realtime", "--rate", "0.5", "--duration",
+                    str(REALTIME_RESTART_DURATION), "--out", str(out), "--step-timeout", f"{RESTART_STEP_TIMEOUT:g}",
+                    "--fault", "kill-agent:2@3,restart-after:0.5")
+    stdout, stderr = cli.communicate(timeout=300)
+    assert cli.returncode == 0, stderr
+    assert "agent_2 started again" in stdout + stderr
+    summary = rundir.read_summary(out)
+    assert summary["ok"], summary["stop_reason"]
+    assert summary["collisions"] == [] and summary["connectivity_breaks"] == []
+    assert summary["hybrid_violations"] == [] and summary["timed_out_agents"] == []
+    events = rundir.read_events(out)
+    assert [e["turn"] for e in events] == list(range(len(events)))
+    priority = {a.id: a.priority for a in scenario.agents}
+    n = len(scenario.agents)
+    assert [priority[e["agent"]] for e in events] == [t % n + 1 for t in range(len(events))]
+    resumed = _resume_step(out / "agent_2.restart1.log")
+    period = scenario.simulation.control_period
+    before = [e for e in events if e["time"] <= resumed * period]
+    after = [e for e in events if e["time"] > resumed * period]
+    assert len(before) >= 3 and any(e["agent"] == 2 for e in after), (resumed, events)
+    print(f"realtime restart: agent_2 resumed after step {resumed} ({len(before)} turns before, "
+          f"{len(after)} after); late {summary['late_commands']}, missing {summary['missing_commands']}")
 
 
 def _by_hand_team(scenario, out: Path, state_timeout: float) -> tuple[subprocess.Popen, dict[int, subprocess.Popen]]:

@@ -5,7 +5,8 @@
 SIGKILL to that process group; a killed agent with `restart-after:S` is started again (the same
 agent command, a new log file `agent_<id>.restart<n>.log`) S wall seconds later and replaces the
 dead child in `children`. Until then its death is expected (`expected_dead`) and does not stop the
-run; without a restart the simulator's lockstep timeout names the silent agent and stops the run.
+run; without a restart the simulator's step timeout (lockstep: an unanswered step; realtime: no
+command) names the silent agent and stops the run.
 """
 
 from __future__ import annotations

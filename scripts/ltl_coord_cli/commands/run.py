@@ -44,8 +44,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=1.0, metavar="X",
                    help="realtime mode: simulated seconds per wall second (default 1)")
     p.add_argument("--step-timeout", type=float, default=10.0, metavar="S",
-                   help="lockstep mode: wall time an agent may take to answer a step before the "
-                   "run stops naming it (default 10 s)")
+                   help="wall time an agent may be silent before the run stops naming it: in "
+                   "lockstep, to answer a step; in realtime, between two of its commands "
+                   "(default 10 s)")
     p.add_argument("--fault", action="append", default=[], metavar="SPEC",
                    help="ros backend, repeatable: inject a fault. kill-agent:ID@T[,restart-after:S] "
                    "sends SIGKILL to agent ID at sim time T [s] and, with restart-after, starts it "

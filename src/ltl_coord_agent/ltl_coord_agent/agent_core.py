@@ -335,19 +335,31 @@ class AgentCore:
             raise ValueError(f"agent {self.agent_id}: restore to negative step {last_step}")
         if not math.isfinite(a_hat):
             raise ValueError(f"agent {self.agent_id}: restore with non-finite a_hat {a_hat}")
-        unknown = set(n0) - (self.known_ids - {self.agent_id})
-        if unknown:
-            raise ValueError(f"agent {self.agent_id}: N0 names unknown agents {sorted(unknown)}")
+        self._set_n0(n0, "restore")
         self.last_step = int(last_step)
         self.last_time_ns = (int(last_time_ns) if last_time_ns is not None
                              else self.last_step * round(self.control_period * 1e9))
         self.a_hat = float(a_hat)
-        self.n0 = frozenset(int(j) for j in n0)
-        self._masks.clear()
         for table in (self._states, self._sensing):
             for k in [k for k in table if k <= last_step]:
                 del table[k]
         return self._advance()
+
+    def fresh_start(self, n0: frozenset[int]) -> None:
+        """A process whose first step comes after time started while the simulator accepted no
+        command of this agent (it may not see the state of step 0): N0(i) is the scenario's,
+        `n0`, not what the first sensing it sees would give. Must come before any answer."""
+        if self.last_step >= 0:
+            raise ValueError(f"agent {self.agent_id}: fresh start after step {self.last_step} was answered")
+        self._set_n0(n0, "fresh start")
+
+    def _set_n0(self, n0: frozenset[int], what: str) -> None:
+        unknown = set(n0) - (self.known_ids - {self.agent_id})
+        if unknown:
+            raise ValueError(f"agent {self.agent_id}: {what}: N0 names unknown agents {sorted(unknown)}")
+        self.n0 = frozenset(int(j) for j in n0)
+        self._masks.clear()
+
 
 def _all_finite(values: list[float]) -> bool:
     """No NaN/inf among `values` (plain floats: cheaper than numpy for a handful)."""

@@ -14,8 +14,9 @@ functions). Topics (relative names, resolved in the namespace):
 Restart and watchdog (issue 8): until it answers a step the node sends resume requests (ControlInput
 with MODE_RESUME_REQUEST on `resume`, ignored by the simulator before time starts); a restarted
 process gets back its last accepted command on `restore` (step, stamp, a_hat_next), holds the
-state of later steps until then, and rebuilds kappa_i, s_i from the event history
-(`AgentCore.restore`). After the first state, no state/sensing for `state_timeout` seconds means
+state of later steps until then (lockstep and realtime; realtime keeps the newest only), and
+rebuilds kappa_i, s_i from the event history (`AgentCore.restore`). A process whose first state
+is not step 0 and that has nothing to resume gets MODE_FRESH_START there (`AgentCore.fresh_start`). After the first state, no state/sensing for `state_timeout` seconds means
 the simulator is gone: zero-force passive command for the next step, error log, exit code 3.
 
 Run by hand (the simulator publishes the state this node answers):
@@ -343,7 +344,7 @@ class AgentNode(Node):
         self.exit_code = 0
         self.first_answer: int | None = None
         self.restored = False
-        self.held: list[tuple[str, object]] = []  # lockstep state/sensing of steps > 0 before restore
+        self.held: list[tuple[str, object]] = []  # state/sensing of steps > 0 before the restore
         self.last_input: float | None = None  # time.monotonic() of the latest state or sensing [s]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.restore_sub = self.create_subscription(ControlInput, qos.RESTORE_TOPIC, self._on_restore,
@@ -363,30 +364,40 @@ class AgentNode(Node):
                                                   event_turn=ControlInput.NO_EVENT))
 
     def _hold_for_restore(self, kind: str, m) -> bool:
-        """True when message `m` is not for the core now: a lockstep state/sensing of step > 0
-        before the first answer and before the restore (held), or a repeat of the first step
-        answered (the simulator re-sends it for each resume request)."""
+        """True when message `m` is not for the core now: a state/sensing of step > 0 before the
+        first answer and before the simulator's answer to the resume request (held; realtime
+        keeps only the newest of each kind), or a repeat of the first step answered (the
+        simulator re-sends it for each resume request)."""
         self.last_input = time.monotonic()
         if self.first_answer is not None:
             return m.step == self.first_answer == self.core.last_step
-        if m.step > 0 and not self.restored and not self.core.latest_only:
+        if m.step > 0 and not self.restored:
+            if self.core.latest_only:
+                self.held = [(k, h) for k, h in self.held if k != kind]
             self.held.append((kind, m))
             return True
         return False
 
     def _on_restore(self, m: ControlInput) -> None:
-        """This agent's last command the simulator accepted (a previous process of this agent):
-        resume after its step with its a_hat_next; kappa_i and s_i come from the event history."""
+        """The simulator's answer to a resume request. Either this agent's last command it
+        accepted (a previous process of this agent): resume after its step with its a_hat_next;
+        kappa_i and s_i come from the event history. Or MODE_FRESH_START: no command of this
+        agent was accepted, start from the scenario's initial values."""
         if self.restored or self.first_answer is not None or m.agent_id != self.params.agent_id:
             return
         self.restored = True
         # N0(i): what this agent sensed at t0, from the scenario's initial positions
         n0 = scenario_initial_neighbours(self.scenario, self.params.agent_id)
-        stamp_ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec  # t of that step [ns]
-        outputs = self.core.restore(m.step, m.a_hat_next, n0, stamp_ns)
-        self.get_logger().info(
-            f"restarted: resuming after step {m.step} (a_hat {m.a_hat_next:.6g}, kappa {m.kappa}, "
-            f"plan index {m.plan_index} at that step)")
+        if m.mode == ControlInput.MODE_FRESH_START:
+            self.core.fresh_start(n0)
+            self.get_logger().info("time runs and no command of this agent was accepted yet: fresh start")
+            outputs = []
+        else:
+            stamp_ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec  # t of that step [ns]
+            outputs = self.core.restore(m.step, m.a_hat_next, n0, stamp_ns)
+            self.get_logger().info(
+                f"restarted: resuming after step {m.step} (a_hat {m.a_hat_next:.6g}, kappa {m.kappa}, "
+                f"plan index {m.plan_index} at that step)")
         self._publish(outputs)
         held, self.held = self.held, []
         for kind, msg in held:

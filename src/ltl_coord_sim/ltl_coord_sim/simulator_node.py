@@ -21,13 +21,15 @@ Modes:
   computes u_i(k) only after applying that many events — the brief's contract. An agent that does
   not answer within `step_timeout` is named and the run stops (exit code 3): no silent hold.
 - `realtime`: the simulator advances with the wall clock (`rate` sim seconds per wall second),
-  holds each agent's latest u_i (zero before the first) and counts late and missing commands.
+  holds each agent's latest u_i (zero before the first) and counts late and missing commands;
+  an agent that sends no command for `step_timeout` is named and the run stops (exit code 3).
   Holds are always the control period T (fixed_hold); lockstep uses the adaptive sample-and-hold
   of `ltl_coord_sim.sample_hold` (as the in-process run), every AgentState stamped with its t_k.
 
 Agent restart (issue 8): a ControlInput with mode MODE_RESUME_REQUEST on `/agent_<id>/resume`
-(sent by every agent node until its first answer) makes the simulator, once time runs, send that agent its last accepted
-command on `/agent_<id>/restore`, re-publish the run's goal events on `/events` (a killed agent's
+(sent by every agent node until its first answer) makes the simulator, once time runs, send that
+agent its last accepted command on `/agent_<id>/restore` (MODE_FRESH_START when there is none: the
+agent holds later steps until this answer in both modes), re-publish the run's goal events on `/events` (a killed agent's
 transient-local history died with it) and re-send the current step's state and sensing if that
 agent has not answered it (the step's timeout restarts).
 
@@ -86,7 +88,7 @@ class SimulatorParameters:
     mode: str
     duration: float  # [s] sim time; <= 0: the scenario's
     out_dir: str  # run directory ('' = do not write)
-    step_timeout: float  # [s] wall, lockstep
+    step_timeout: float  # [s] wall: lockstep, one answer; realtime, between commands
     rate: float  # [1] sim seconds per wall second, realtime
     autostart: bool
     observer_period: float  # [s] sim time between /team/poses, /team/markers, /monitor
@@ -118,7 +120,8 @@ def declare_parameters(node: Node) -> SimulatorParameters:
         duration=_float_param(node, "duration", 0.0, "Simulated duration [s]; 0 = the scenario's", 0.0, 1e9),
         out_dir=node.get_parameter("out_dir").value,
         step_timeout=_float_param(node, "step_timeout", 10.0,
-                                  "Lockstep: wall time an agent may take to answer one step [s]", 0.01, 3600.0),
+                                  "Wall time an agent may be silent [s]: lockstep, to answer one step; "
+                                  "realtime, between two of its commands", 0.01, 3600.0),
         rate=_float_param(node, "rate", 1.0, "Realtime: sim seconds per wall second [1]", 1e-3, 1e3),
         autostart=bool(node.get_parameter("autostart").value),
         observer_period=_float_param(node, "observer_period", 0.1,
@@ -162,6 +165,7 @@ class SimulatorNode(Node):
         self.modes = np.zeros(n, dtype=np.int8)
         self.cmd_step = np.full(n, -1, dtype=np.int64)  # step of the latest command per agent
         self.cmd_event = np.zeros(n, dtype=bool)  # latest command announced an event
+        self.cmd_wall = np.zeros(n)  # realtime: perf_counter of each agent's latest command [s]
         self.late_commands = 0
         self.missing_commands = 0
         self.invalid_commands = 0
@@ -270,6 +274,7 @@ class SimulatorNode(Node):
     def _start(self) -> None:
         self.started = True
         self.wall0 = wallclock.perf_counter()
+        self.cmd_wall[:] = self.wall0  # realtime: silence counts from the start
         self.get_logger().info("every agent is matched: time starts")
         self._publish_step()
         if not self.lockstep:
@@ -465,6 +470,7 @@ class SimulatorNode(Node):
             self.u[r] = u
             self.modes[r] = m.mode
             self.cmd_step[r] = m.step
+            self.cmd_wall[r] = wallclock.perf_counter()
             self.last_cmd[r] = m
 
     def _on_resume(self, r: int, m: ControlInput) -> None:
@@ -476,7 +482,7 @@ class SimulatorNode(Node):
 
     def _on_resume_request(self, r: int) -> None:
         """A (re)started agent process asks to resume (issue 8): it gets its last accepted command
-        (step, a_hat_next) on `restore`, the events of the run re-published from here (a killed
+        (step, a_hat_next) on `restore` (MODE_FRESH_START if there is none), the events of the run re-published from here (a killed
         agent's transient-local event history died with its process), and the current step's
         state and sensing again if it has not answered that step. Idempotent: the agent repeats
         the request until it answers a step."""
@@ -493,6 +499,9 @@ class SimulatorNode(Node):
         last = self.last_cmd[r]
         if last is not None:  # a ControlInput or its cdr_wire decoding: published serialized
             self.restore_pubs[r].publish(cdr_wire.control_input_bytes(last))
+        else:  # nothing to resume: the agent starts fresh (and need not wait for step 0's state)
+            self.restore_pubs[r].publish(ControlInput(agent_id=int(sim.ids[r]), mode=ControlInput.MODE_FRESH_START,
+                                                      event_turn=ControlInput.NO_EVENT))
         if self.cmd_step[r] != sim.k:
             sec, nanosec = divmod(sim.t_ns, 1_000_000_000)
             self._send_state(r, sim.state[0][r].tolist(), sim.state[1][r].tolist(), sim.sensed(r),
@@ -604,6 +613,22 @@ class SimulatorNode(Node):
             sim.stop(f"{who} did not answer step {sim.k} within {self.params.step_timeout:g} s")
             self.exit_code = EXIT_TIMEOUT
             self._begin_finish()
+        if not self.lockstep and np.any(now - self.cmd_wall > self.params.step_timeout):
+            self._stop_silent_agents(now)
+
+    def _stop_silent_agents(self, now: float) -> None:
+        """Realtime: an agent that sent no command for `step_timeout` [s] wall is named and the run
+        stops (exit code 3), as in lockstep; until then its latest command is held."""
+        sim = self.sim
+        silent = np.flatnonzero(now - self.cmd_wall > self.params.step_timeout)
+        self.timed_out = [int(sim.ids[r]) for r in silent]
+        who = ", ".join(f"agent_{a}" for a in self.timed_out)
+        last = ", ".join(f"step {self.cmd_step[r]}" if self.cmd_step[r] >= 0 else "none" for r in silent)
+        self.get_logger().error(f"{who} sent no command for {self.params.step_timeout:g} s (last: {last}; "
+                                f"t = {sim.time:.2f} s): stopping the run")
+        sim.stop(f"{who} sent no command for {self.params.step_timeout:g} s")
+        self.exit_code = EXIT_TIMEOUT
+        self._begin_finish()
 
     def _begin_finish(self) -> None:
         if self.finishing_since is None:
