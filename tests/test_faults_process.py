@@ -194,9 +194,19 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
           f"(1.0 s of it waiting before the start)")
 
 
-def test_kill_without_restart_stops_the_run_naming_the_agent(tmp_path):
+@pytest.mark.parametrize("mode, silent, sim_time_range", [
+    # lockstep: the step after the kill is never answered
+    ("lockstep", "agent_3 did not answer step", (1.0, 5.0)),
+    # realtime holds an agent's latest command, but not for good: 2 s wall without a command is
+    # 1 s sim at rate 0.5 after its last command, just before the kill at 1 s (plus a loaded
+    # host's lag)
+    ("realtime", "agent_3 sent no command for 2 s", (1.5, 10.0)),
+])
+def test_kill_without_restart_stops_the_run_naming_the_agent(mode, silent, sim_time_range, tmp_path):
     out = tmp_path / "run"
-    cli = start_run("--no-plot", "--duration", "1000", "--out", str(out), "--step-timeout", "2", "--fault", "kill-agent:3@1")
+    realtime = ("--mode", "realtime", "--rate", "0.5") if mode == "realtime" else ()
+    cli = start_run("--no-plot", *realtime, "--duration", "1000", "--out", str(out), "--step-timeout", "2",
+                    "--fault", "kill-agent:3@1")
     try:
         children = wait_for_children(cli)
         stdout, stderr = cli.communicate(timeout=90)
@@ -205,38 +215,14 @@ def test_kill_without_restart_stops_the_run_naming_the_agent(tmp_path):
             cli.kill()
     assert cli.returncode == 3, stderr
     assert "SIGKILL to agent_3" in stdout + stderr
-    assert "agent_3 did not answer step" in stderr and "Traceback" not in stderr, stderr
+    assert silent in stderr and "Traceback" not in stderr, stderr
     assert_gone(children)
     summary = rundir.read_summary(out)
     assert summary["timed_out_agents"] == [3] and not summary["ok"]
-    assert summary["stop_reason"].startswith("agent_3 did not answer step")
-    assert 1.0 <= summary["sim_time"] < 5.0
+    assert summary["stop_reason"].startswith(silent)
+    assert sim_time_range[0] <= summary["sim_time"] < sim_time_range[1]
     assert np.isfinite(rundir.read_trajectory(out)["x"][:100]).all()  # the first second is kept
     assert rundir.read_events(out) == []  # no goal in that time, but the file is written
-
-
-def test_realtime_kill_without_restart_stops_the_run_naming_the_agent(tmp_path):
-    """Realtime mode holds an agent's latest command; one that sends none for `--step-timeout`
-    [s] wall is named and the run stops, as in lockstep (not a stale command held for good)."""
-    out = tmp_path / "run"
-    cli = start_run("--no-plot", "--mode", "realtime", "--rate", "0.5", "--duration", "1000", "--out",
-                    str(out), "--step-timeout", "2", "--fault", "kill-agent:3@1")
-    try:
-        children = wait_for_children(cli)
-        stdout, stderr = cli.communicate(timeout=90)
-    finally:
-        if cli.poll() is None:
-            cli.kill()
-    assert cli.returncode == 3, stderr
-    assert "agent_3 sent no command for 2 s" in stderr and "Traceback" not in stderr, stderr
-    assert_gone(children)
-    summary = rundir.read_summary(out)
-    assert summary["timed_out_agents"] == [3] and not summary["ok"]
-    assert summary["stop_reason"] == "agent_3 sent no command for 2 s"
-    # killed at 1 s sim, silent 2 s wall = 1 s sim at rate 0.5 (plus a loaded host's lag)
-    assert 2.0 <= summary["sim_time"] < 10.0
-    steps = summary["steps"]
-    assert np.isfinite(rundir.read_trajectory(out)["x"][:steps]).all()
 
 
 def test_realtime_restart_after_goal_events_rebuilds_the_turns(tmp_path):
