@@ -16,8 +16,9 @@ with MODE_RESUME_REQUEST on `resume`, ignored by the simulator before time start
 process gets back its last accepted command on `restore` (step, stamp, a_hat_next), holds the
 state of later steps until then (lockstep and realtime; realtime keeps the newest only), and
 rebuilds kappa_i, s_i from the event history (`AgentCore.restore`). A process whose first state
-is not step 0 and that has nothing to resume gets MODE_FRESH_START there (`AgentCore.fresh_start`). After the first state, no state/sensing for `state_timeout` seconds means
-the simulator is gone: zero-force passive command for the next step, error log, exit code 3.
+is not step 0 and that has nothing to resume gets MODE_FRESH_START there
+(`AgentCore.fresh_start`). After the first state, no state/sensing for `state_timeout` seconds
+means the simulator is gone: zero-force passive command for the next step, error log, exit code 3.
 
 Run by hand (the simulator publishes the state this node answers):
 

@@ -29,8 +29,8 @@ Modes:
 Agent restart (issue 8): a ControlInput with mode MODE_RESUME_REQUEST on `/agent_<id>/resume`
 (sent by every agent node until its first answer) makes the simulator, once time runs, send that
 agent its last accepted command on `/agent_<id>/restore` (MODE_FRESH_START when there is none: the
-agent holds later steps until this answer in both modes), re-publish the run's goal events on `/events` (a killed agent's
-transient-local history died with it) and re-send the current step's state and sensing if that
+agent holds later steps until this answer in both modes), re-publish the run's goal events on
+`/events` (a killed agent's transient-local history died with it) and re-send the current step's state and sensing if that
 agent has not answered it (the step's timeout restarts).
 
 Start: when `autostart` is true, as soon as every agent's topics are matched; otherwise on a call
@@ -482,8 +482,9 @@ class SimulatorNode(Node):
 
     def _on_resume_request(self, r: int) -> None:
         """A (re)started agent process asks to resume (issue 8): it gets its last accepted command
-        (step, a_hat_next) on `restore` (MODE_FRESH_START if there is none), the events of the run re-published from here (a killed
-        agent's transient-local event history died with its process), and the current step's
+        (step, a_hat_next) on `restore` (MODE_FRESH_START if there is none), the events of the
+        run re-published from here (a killed agent's transient-local event history died with its
+        process), and the current step's
         state and sensing again if it has not answered that step. Idempotent: the agent repeats
         the request until it answers a step."""
         if self.finishing_since is not None:
@@ -500,7 +501,8 @@ class SimulatorNode(Node):
         if last is not None:  # a ControlInput or its cdr_wire decoding: published serialized
             self.restore_pubs[r].publish(cdr_wire.control_input_bytes(last))
         else:  # nothing to resume: the agent starts fresh (and need not wait for step 0's state)
-            self.restore_pubs[r].publish(ControlInput(agent_id=int(sim.ids[r]), mode=ControlInput.MODE_FRESH_START,
+            self.restore_pubs[r].publish(ControlInput(agent_id=int(sim.ids[r]),
+                                                      mode=ControlInput.MODE_FRESH_START,
                                                       event_turn=ControlInput.NO_EVENT))
         if self.cmd_step[r] != sim.k:
             sec, nanosec = divmod(sim.t_ns, 1_000_000_000)
