@@ -22,6 +22,20 @@ from ltl_coord_cli.domain_lease import acquire_domain_id  # noqa: E402
 _LEASE = None
 
 
+@pytest.fixture(scope="session")
+def scenario():
+    """The paper scenario (`scenarios/paper.yaml`); a module that needs another overrides it."""
+    from ltl_coord_agent.scenario import default_scenario_path, load_scenario
+    return load_scenario(default_scenario_path())
+
+
+@pytest.fixture(scope="session")
+def plans(scenario):
+    """The offline plan of every agent of `scenario`, agent id -> plan."""
+    from ltl_coord_sim.inprocess import plan_team
+    return plan_team(scenario)
+
+
 def pytest_addoption(parser):
     parser.addoption("--run-slow", action="store_true", default=False,
                      help="also run tests marked slow (realtime soak, long fuzz and translator runs)")

@@ -15,23 +15,12 @@ import pytest
 
 from ltl_coord_agent.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
 from ltl_coord_agent.control.hybrid import GoalEvent
-from ltl_coord_agent.scenario import default_scenario_path, load_scenario
-from ltl_coord_sim.inprocess import plan_team, run_inprocess
+from ltl_coord_sim.inprocess import run_inprocess
 from ltl_coord_sim.stepper import TeamStepper
 from lockstep_harness import close_step, deliver, samples_of
 
 DURATION = 46.0  # [s]: covers the paper run's first goal event (44.48 s)
 NAN, INF = float("nan"), float("inf")
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(default_scenario_path())
-
-
-@pytest.fixture(scope="module")
-def plans(scenario):
-    return plan_team(scenario)
 
 
 def _core(scenario, plans, agent_id=2):

@@ -12,8 +12,6 @@ import numpy as np
 import pytest
 
 from ltl_coord_agent.agent_core import AgentCore, scenario_initial_neighbours
-from ltl_coord_agent.scenario import default_scenario_path, load_scenario
-from ltl_coord_sim.inprocess import plan_team
 from ltl_coord_sim.stepper import TeamStepper
 from lockstep_harness import close_step, deliver, samples_of
 
@@ -23,16 +21,6 @@ RESTARTS = {1000: 3,  # a passive agent, before any event
             2000: 1,  # the active agent, before any event
             4460: 1,  # agent 1 again, after its own goal: kappa_1 and s_1 come from the history
             4500: 2}  # the newly active agent, after the hand-over
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(default_scenario_path())
-
-
-@pytest.fixture(scope="module")
-def plans(scenario):
-    return plan_team(scenario)
 
 
 def _team_run(scenario, plans, restarts: dict[int, int]):

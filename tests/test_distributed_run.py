@@ -17,7 +17,6 @@ import numpy as np
 import psutil
 import pytest
 
-from ltl_coord_agent.scenario import default_scenario_path, load_scenario
 from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_sim import rundir
 from ltl_coord_sim.inprocess import run_inprocess
@@ -91,11 +90,6 @@ class GraphProbe:
         while len(self.observed) < 3 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
         executor.shutdown()
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(default_scenario_path())
 
 
 @pytest.fixture(scope="module")

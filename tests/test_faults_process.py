@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_agent.scenario import default_scenario_path, load_scenario
+from ltl_coord_agent.scenario import load_scenario
 from ltl_coord_cli import orchestrate
 from ltl_coord_cli.fault_spec import parse_fault
 from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
@@ -50,11 +50,6 @@ RESTART_STEP_TIMEOUT = 30.0  # [s] wall: start-up plus rediscovery of a restarte
 BY_HAND_KILL_AT = 20.0  # [s] sim: agent 1 is active from t0 to its goal at 44.48 s
 STATE_TIMEOUT = 2.0  # [s] the agents' watchdog in the simulator-crash test
 EXIT_SLACK = 2.0  # [s] wall allowed for the watchdog check period, logging and process exit
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(default_scenario_path())
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,5 @@
 """In-process reference run: run directory format, invariants recomputed from the trajectory,
-step/event timing, adaptation law, CLI behaviour. The full 1000 s paper run is `slow`."""
+step/event timing, adaptation law, CLI behaviour. The full 1000 s paper run is one of them."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_agent.scenario import default_scenario_path, load_scenario
+from ltl_coord_agent.scenario import default_scenario_path
 from ltl_coord_cli.main import main as cli_main
 from ltl_coord_sim import rundir
-from ltl_coord_sim.inprocess import plan_team, run_inprocess
+from ltl_coord_sim.inprocess import run_inprocess
 
 SHORT = 100.0  # [s] of the paper run: agent 1's first goal and part of agent 2's turn
 
@@ -23,19 +23,9 @@ BAD_SCENARIO = (Path(__file__).parent / "data" / "planted_unstable.yaml").read_t
 
 
 @pytest.fixture(scope="module")
-def paper():
-    return load_scenario(default_scenario_path())
-
-
-@pytest.fixture(scope="module")
-def plans(paper):
-    return plan_team(paper)
-
-
-@pytest.fixture(scope="module")
-def short_run(paper, plans, tmp_path_factory):
+def short_run(scenario, plans, tmp_path_factory):
     out = tmp_path_factory.mktemp("short")
-    result = run_inprocess(paper, duration=SHORT, out_dir=out, plans=plans)
+    result = run_inprocess(scenario, duration=SHORT, out_dir=out, plans=plans)
     return result, out
 
 
@@ -59,12 +49,12 @@ def test_run_directory_has_the_documented_files_and_keys(short_run):
     assert summary["goals_reached"] == len(events)
 
 
-def test_trajectory_shapes_sampled_every_control_step(short_run, paper):
+def test_trajectory_shapes_sampled_every_control_step(short_run, scenario):
     _, out = short_run
     t = rundir.read_trajectory(out)
     rows = 10001
     assert t["time"].shape == (rows,)
-    np.testing.assert_allclose(np.diff(t["time"]), paper.simulation.control_period)
+    np.testing.assert_allclose(np.diff(t["time"]), scenario.simulation.control_period)
     for key in ("x", "v", "u"):
         assert t[key].shape == (rows, 5, 3)
     for key in ("a_hat", "mode", "kappa", "plan_index", "goal_distance"):
@@ -72,7 +62,7 @@ def test_trajectory_shapes_sampled_every_control_step(short_run, paper):
     assert t["pairs"].shape == (10, 2) and t["beta_col"].shape == (rows, 10)
     assert t["initial_edges"].shape == (5, 2) and t["beta_con"].shape == (rows, 5)
     assert np.isnan(t["u"][-1]).all() and np.isfinite(t["u"][:-1]).all()
-    np.testing.assert_array_equal(t["x"][0], [a.initial_position for a in paper.agents])
+    np.testing.assert_array_equal(t["x"][0], [a.initial_position for a in scenario.agents])
     np.testing.assert_array_equal(t["v"][0], 0.0)
 
 
@@ -97,13 +87,13 @@ def test_first_goal_is_agent_1s_first_plan_point(short_run, plans):
     np.testing.assert_allclose(ev["position"], t["x"][k, 0])
 
 
-def test_no_collision_no_connectivity_break_recomputed(short_run, paper):
+def test_no_collision_no_connectivity_break_recomputed(short_run, scenario):
     result, out = short_run
     t = rundir.read_trajectory(out)
     x = t["x"]
     for a, b in itertools.combinations(range(5), 2):
         dist = np.linalg.norm(x[:, a] - x[:, b], axis=1)
-        assert dist.min() > paper.agents[a].radius + paper.agents[b].radius
+        assert dist.min() > scenario.agents[a].radius + scenario.agents[b].radius
     index = {i: r for r, i in enumerate(t["agent_ids"].tolist())}
     for i, j in t["initial_edges"].tolist():
         dist = np.linalg.norm(x[:, index[i]] - x[:, index[j]], axis=1)
@@ -114,27 +104,27 @@ def test_no_collision_no_connectivity_break_recomputed(short_run, paper):
     assert np.all(t["beta_col"] > 0) and np.all(t["beta_con"] > 0)
 
 
-def test_exactly_one_active_agent_at_every_step(short_run, paper):
+def test_exactly_one_active_agent_at_every_step(short_run, scenario):
     _, out = short_run
     t = rundir.read_trajectory(out)
     assert np.all(t["mode"].sum(axis=1) == 1)
     assert np.all(t["kappa"] == t["kappa"][:, :1])  # every agent holds the same kappa
     # kappa = (number of events before step k) mod N + 1
     events = rundir.read_events(out)
-    k_event = np.array([round(e["time"] / paper.simulation.control_period) for e in events])
+    k_event = np.array([round(e["time"] / scenario.simulation.control_period) for e in events])
     applied = np.searchsorted(k_event, np.arange(len(t["time"])), side="left")
     np.testing.assert_array_equal(t["kappa"][:, 0], applied % 5 + 1)
 
 
-def test_a_hat_follows_eq_5_bounded_and_nondecreasing(short_run, paper):
+def test_a_hat_follows_eq_5_bounded_and_nondecreasing(short_run, scenario):
     _, out = short_run
     t = rundir.read_trajectory(out)
     a = t["a_hat"]
     assert np.isfinite(a).all() and np.all(np.diff(a, axis=0) >= 0.0)
     assert a.max() < 100.0
-    period = paper.simulation.control_period
-    mu_a = paper.gains.mu_a
-    scale = np.array([s.fbar_scale for s in paper.agents])
+    period = scenario.simulation.control_period
+    mu_a = scenario.gains.mu_a
+    scale = np.array([s.fbar_scale for s in scenario.agents])
     # a_hat(t_{k+1}) - a_hat(t_k) = T mu_a fbar(x(t_k)) ||v(t_k)||^2
     rate = mu_a * scale * np.linalg.norm(t["x"][:-1], axis=2) * np.sum(t["v"][:-1] ** 2, axis=2)
     np.testing.assert_allclose(np.diff(a, axis=0), period * rate, rtol=1e-9, atol=1e-15)
@@ -218,8 +208,8 @@ def test_cli_rejects_nonpositive_duration(capsys):
     assert "--duration must be a positive number of seconds, got 0" in capsys.readouterr().err
 
 
-def test_full_paper_run_first_goals_in_priority_order(paper, plans, tmp_path):
-    result = run_inprocess(paper, out_dir=tmp_path, plans=plans)
+def test_full_paper_run_first_goals_in_priority_order(scenario, plans, tmp_path):
+    result = run_inprocess(scenario, out_dir=tmp_path, plans=plans)
     s = result.summary
     print(json.dumps({k: s[k] for k in ("goal_times", "wall_time", "steps_per_second",
                                          "min_clearance", "max_edge_ratio", "a_hat_max")}))

@@ -15,17 +15,11 @@ import numpy as np
 import pytest
 
 from ltl_coord_agent.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
-from ltl_coord_agent.scenario import default_scenario_path, load_scenario
 from ltl_coord_sim.inprocess import plan_team, run_inprocess
 from ltl_coord_sim.stepper import TeamStepper
 from lockstep_harness import close_step, deliver, samples_of
 
 DURATION = 46.0  # [s]: the paper run's first goal event is at 44.48 s
-
-
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(default_scenario_path())
 
 
 @pytest.fixture(scope="module")

@@ -14,11 +14,6 @@ from ltl_coord_agent.scenario import default_scenario_path, load_scenario
 from ltl_coord_sim.inprocess import plan_team, run_inprocess
 
 
-@pytest.fixture(scope="module")
-def scenario():
-    return load_scenario(default_scenario_path())
-
-
 def _alone(aid, step):
     return SensingSample(aid, step, (), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
 
