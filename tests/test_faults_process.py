@@ -41,8 +41,9 @@ ROOT = Path(__file__).resolve().parent.parent
 DURATION = 46.0  # [s] sim: covers agent 1's goal at 44.48 s and the hand-over to agent 2
 AFTER_GOAL_DURATION = 48.0  # [s] sim: room for a restart of agent 1 after its goal
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
-FAST = ROOT / "tests" / "data" / "fast_events.yaml"  # a goal event about every 0.3 s
-# [s] sim of FAST: kill at 3 s; the restarted agent 2 has turns after. A restarted process needs
+# a goal event about every 0.3 s; d_con 8 m, room for the held command of an agent that is away
+FAST_WIDE = ROOT / "tests" / "data" / "fast_events_wide.yaml"
+# [s] sim of FAST_WIDE: kill at 3 s; the restarted agent 2 has turns after. A restarted process needs
 # its start-up (about 3 s) and the rediscovery of the team (0.5-5.5 s from its first log line to the
 # restore in 28 runs here, once more than 8 s): hence 12 s sim (24 s wall) and a 30 s step timeout
 REALTIME_RESTART_DURATION = 12.0
@@ -225,9 +226,9 @@ def test_realtime_restart_after_goal_events_rebuilds_the_turns(tmp_path):
     several turns and restarted, holds its input until the simulator's restore, rebuilds kappa_2
     and s_2 from the event history and the run completes: every turn once, in priority order,
     no hybrid violation, no silent agent."""
-    scenario = load_scenario(FAST)
+    scenario = load_scenario(FAST_WIDE)
     out = tmp_path / "run"
-    cli = start_run(str(FAST), "--no-plot", "--mode", "realtime", "--rate", "0.5", "--duration",
+    cli = start_run(str(FAST_WIDE), "--no-plot", "--mode", "realtime", "--rate", "0.5", "--duration",
                     str(REALTIME_RESTART_DURATION), "--out", str(out), "--step-timeout", f"{RESTART_STEP_TIMEOUT:g}",
                     "--fault", "kill-agent:2@3,restart-after:0.5")
     stdout, stderr = cli.communicate(timeout=300)
