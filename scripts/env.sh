@@ -9,7 +9,6 @@ export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 source "$_ltl_coord_root/install/setup.bash"
 # colcon's setup.bash prepends the workspace; the venv prefix (the ROS wheels) must stay on the path.
 case ":$AMENT_PREFIX_PATH:" in *":$VIRTUAL_ENV:"*) ;; *) export AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH:$VIRTUAL_ENV" ;; esac
-export PYTHONPATH="$_ltl_coord_root/scripts${PYTHONPATH:+:$PYTHONPATH}"
 export ROS_DISTRO="${ROS_DISTRO:-jazzy}"
 export ROS_VERSION=2
 export ROS_PYTHON_VERSION=3

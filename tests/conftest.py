@@ -7,17 +7,10 @@ host never cross-talk. Slow tests (marked `slow`) run only with --run-slow.
 from __future__ import annotations
 
 import os
-import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-for extra in (ROOT / "scripts", ROOT / "tests"):
-    if str(extra) not in sys.path:
-        sys.path.insert(0, str(extra))
-
-from ltl_coord_cli.domain_lease import acquire_domain_id  # noqa: E402
+from ltl_coord_cli.domain_lease import acquire_domain_id
 
 _LEASE = None
 
@@ -25,14 +18,14 @@ _LEASE = None
 @pytest.fixture(scope="session")
 def scenario():
     """The paper scenario (`scenarios/paper.yaml`); a module that needs another overrides it."""
-    from ltl_coord_agent.scenario import default_scenario_path, load_scenario
+    from ltl_coord_core.scenario import default_scenario_path, load_scenario
     return load_scenario(default_scenario_path())
 
 
 @pytest.fixture(scope="session")
 def plans(scenario):
     """The offline plan of every agent of `scenario`, agent id -> plan."""
-    from ltl_coord_sim.inprocess import plan_team
+    from ltl_coord_core.sim.inprocess import plan_team
     return plan_team(scenario)
 
 

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ltl_coord_agent.agent_core import AgentCore, SensingSample, StateSample, StepOutput
-from ltl_coord_sim.stepper import TeamStepper
+from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample, StepOutput
+from ltl_coord_core.sim.stepper import TeamStepper
 
 
 def samples_of(sim: TeamStepper, r: int) -> tuple[StateSample, SensingSample]:

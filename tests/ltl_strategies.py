@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from ltl_coord_agent.ltl.syntax import (
+from ltl_coord_core.ltl.syntax import (
     Always,
     And,
     Atom,

@@ -2,7 +2,7 @@
 
     python team_publisher.py [--count N] [--gate]
 
-Two nodes, with the run's topic names and QoS (`ltl_coord_agent.qos`):
+Two nodes, with the run's topic names and QoS (`ltl_coord_ros.qos`):
 `/agent_1/agent` publishes 3 goal events on `/events` and its plan on `/agent_1/plan` once at start
 (both transient-local), then `/agent_1/state` at 50 Hz (reliable); `/simulator` publishes
 `/monitor` at 10 Hz (best-effort) and `/clock` at 50 Hz (best-effort). With `--gate` the periodic
@@ -26,7 +26,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
-from ltl_coord_agent import qos
+from ltl_coord_ros import qos
 from ltl_coord_msgs import msg as m
 
 PERIOD = 0.02  # [s] state and clock at 50 Hz

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from ltl_coord_agent.ltl.parser import parse_ltl
-from ltl_coord_agent.ltl.semantics import holds
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.ltl.semantics import holds
 from ltl_coord_cli.bench.external_tools import (
     Unsupported,
     count_lbt_automaton,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
-from ltl_coord_agent.ltl.parser import parse_ltl
-from ltl_coord_agent.ltl.semantics import holds
-from ltl_coord_agent.ltl.syntax import atoms
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.ltl.semantics import holds
+from ltl_coord_core.ltl.syntax import atoms
 from ltl_coord_cli.bench import ltl as bench_ltl
 from ltl_coord_cli.bench import ltl_plan
 

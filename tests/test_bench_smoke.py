@@ -18,7 +18,6 @@ pytestmark = pytest.mark.integration
 
 def _cli(*args: str, timeout: float) -> subprocess.CompletedProcess:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT / "scripts"), env.get("PYTHONPATH")]))
     return subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", *args], capture_output=True,
                           text=True, timeout=timeout, env=env, cwd=ROOT)
 

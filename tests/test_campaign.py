@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_agent.scenario import load_scenario, parse_scenario
+from ltl_coord_core.scenario import load_scenario, parse_scenario
 from ltl_coord_cli import campaign
 from ltl_coord_cli.main import main as cli_main
-from ltl_coord_sim.inprocess import run_inprocess
+from ltl_coord_core.sim.inprocess import run_inprocess
 
 REGRESSIONS = sorted((Path(__file__).parent / "data" / "regressions").glob("*.yaml"))
 
@@ -117,7 +117,7 @@ def test_bad_arguments_are_clean_errors(tmp_path, capsys):
 # fails, and the entry must be removed here.
 OPEN: dict[str, str] = {}
 
-# Fixed by the adaptive sample-and-hold (ltl_coord_sim.sample_hold): near-contact starts where the
+# Fixed by the adaptive sample-and-hold (ltl_coord_core.sim.sample_hold): near-contact starts where the
 # barrier's kick, held for a whole period T = 0.01 s, carried a pair through contact or an initial
 # edge past d_con before the next sample (s2026-r458: pair (4,5) 0.022 m apart, |u| ~ 750 N, edge
 # (5,6) 0.968 -> 1.0002 at t = 0.03 s; s7-r499: (1,3) driven to 0.003 m, |u| = 14158 N, collisions
@@ -144,9 +144,9 @@ def test_open_regressions_exist():
 
 def _fixed_hold_run(scenario, duration):
     """The in-process lockstep loop with every hold T (the adaptive hold off): the old behaviour."""
-    from ltl_coord_agent.agent_core import AgentCore, SensingSample, StateSample
-    from ltl_coord_sim.inprocess import plan_team
-    from ltl_coord_sim.stepper import TeamStepper
+    from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample
+    from ltl_coord_core.sim.inprocess import plan_team
+    from ltl_coord_core.sim.stepper import TeamStepper
 
     sim = TeamStepper(scenario, duration=duration)
     plans = plan_team(scenario)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_agent.control.hybrid import GoalEvent
+from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_cli import campaign
 from ltl_coord_cli.main import main as cli_main
 

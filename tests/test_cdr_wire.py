@@ -1,4 +1,4 @@
-"""`ltl_coord_agent.cdr_wire` against rclpy's own serialization (the oracle): for random messages
+"""`ltl_coord_ros.cdr_wire` against rclpy's own serialization (the oracle): for random messages
 our bytes equal `serialize_message(msg)` in every byte but the alignment padding (which Fast CDR
 leaves uninitialised; ours is zero), rclpy decodes our bytes to the same message, and our decoding
 of `serialize_message(msg)` gives the message's fields back."""
@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent import cdr_wire
+from ltl_coord_ros import cdr_wire
 
 rclpy_serialization = pytest.importorskip("rclpy.serialization")
 msgs = pytest.importorskip("ltl_coord_msgs.msg")

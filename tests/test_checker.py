@@ -21,8 +21,8 @@ DURATION = 125.0  # [s] of the paper run: the first goals of agents 1, 2, 3 (t ~
 
 @pytest.fixture(scope="module")
 def paper_run(tmp_path_factory) -> Path:
-    from ltl_coord_agent.scenario import default_scenario_path, load_scenario
-    from ltl_coord_sim.inprocess import run_inprocess
+    from ltl_coord_core.scenario import default_scenario_path, load_scenario
+    from ltl_coord_core.sim.inprocess import run_inprocess
 
     out = tmp_path_factory.mktemp("paper_run")
     result = run_inprocess(load_scenario(default_scenario_path()), duration=DURATION, out_dir=out)
@@ -167,13 +167,14 @@ def test_a_missing_file_is_a_clean_error(capsys, copy):
 
 
 def test_the_checker_imports_no_control_or_simulator_code():
-    tree = ast.parse((ROOT / "scripts/ltl_coord_cli/checker.py").read_text())
-    tree_files = ast.parse((ROOT / "scripts/ltl_coord_cli/run_files.py").read_text())
+    cli = ROOT / "src" / "ltl_coord_cli" / "ltl_coord_cli"
+    tree = ast.parse((cli / "checker.py").read_text())
+    tree_files = ast.parse((cli / "run_files.py").read_text())
     names = [n.module for t in (tree, tree_files) for n in ast.walk(t)
              if isinstance(n, ast.ImportFrom)]
     names += [a.name for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.Import)
               for a in n.names]
-    assert not [m for m in names if m.startswith(("ltl_coord_sim", "ltl_coord_agent.control"))]
+    assert not [m for m in names if m.startswith(("ltl_coord_sim", "ltl_coord_core.sim", "ltl_coord_core.control"))]
 
 
 def _as_realtime(run_dir: Path) -> None:
@@ -230,7 +231,7 @@ def test_a_short_handover_overlap_in_realtime_is_allowed_a_long_one_is_not(capsy
     """Realtime: the previous and the next turn's agents may both be held active for at most
     HANDOVER_OVERLAP_MAX (0.5 s) in a row; any other agent, or longer, is a violation."""
     from ltl_coord_cli.checker import HANDOVER_OVERLAP_MAX
-    from ltl_coord_sim.stepper import HANDOVER_OVERLAP_MAX as SIMULATOR_BOUND
+    from ltl_coord_core.sim.stepper import HANDOVER_OVERLAP_MAX as SIMULATOR_BOUND
 
     assert HANDOVER_OVERLAP_MAX == SIMULATOR_BOUND == 0.5
     events = _events(copy)

@@ -27,8 +27,6 @@ def test_env_json_reports_distro_rmw_domain_and_versions():
 
 
 def test_every_subcommand_has_help():
-    import sys
-    sys.path.insert(0, str(ROOT / "scripts"))
     from ltl_coord_cli.commands import COMMANDS
     for name in COMMANDS:
         proc = subprocess.run([str(ROOT / "scripts" / "ltl-coord"), name, "--help"], capture_output=True,

@@ -29,7 +29,6 @@ pytestmark = pytest.mark.integration
 
 def _env() -> dict[str, str]:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "scripts"), env.get("PYTHONPATH", "")])
     return env
 
 
@@ -126,7 +125,7 @@ def test_topic_info_of_the_event_and_control_topics(team):
 
 
 def test_echo_shows_the_latched_plan_and_live_poses(team):
-    from ltl_coord_agent.scenario import default_scenario_path, load_scenario
+    from ltl_coord_core.scenario import default_scenario_path, load_scenario
 
     formula = load_scenario(default_scenario_path()).agent(3).formula
     r = cli("topic", "echo", "/agent_3/plan", "--once", "--timeout", "30")

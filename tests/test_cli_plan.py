@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from ltl_coord_agent.ltl.parser import parse_ltl
-from ltl_coord_agent.ltl.semantics import holds
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.ltl.semantics import holds
 from ltl_coord_cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -125,11 +125,9 @@ def test_plans_do_not_depend_on_the_hash_seed():
     import subprocess
     import sys
 
-    paths = [ROOT / "src" / "ltl_coord_agent", ROOT / "src" / "ltl_coord_sim", ROOT / "scripts"]
     outputs = []
     for seed in ("1", "2"):
-        extra = [str(p) for p in paths] + [os.environ.get("PYTHONPATH", "")]
-        env = dict(os.environ, PYTHONHASHSEED=seed, PYTHONPATH=os.pathsep.join(extra))
+        env = dict(os.environ, PYTHONHASHSEED=seed)
         done = subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", "plan", "--json"],
                               capture_output=True, text=True, env=env, timeout=300)
         assert done.returncode == 0, done.stderr

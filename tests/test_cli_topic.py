@@ -20,7 +20,6 @@ pytestmark = pytest.mark.integration
 
 def _env(**extra) -> dict[str, str]:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "scripts"), env.get("PYTHONPATH", "")])
     env.update(extra)
     return env
 

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent.control import barrier
+from ltl_coord_core.control import barrier
 
 ranges = st.floats(min_value=0.1, max_value=100.0)
 plateaus = st.floats(min_value=0.01, max_value=50.0)

@@ -9,17 +9,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent.control import barrier
-from ltl_coord_agent.control.adaptation import adapt, adaptation_rate
-from ltl_coord_agent.control.control_law import (
+from ltl_coord_core.control import barrier
+from ltl_coord_core.control.adaptation import adapt, adaptation_rate
+from ltl_coord_core.control.control_law import (
     ControlParams,
     control_input,
     initial_mask,
     initial_neighbours,
     missing_initial_neighbours,
 )
-from ltl_coord_sim.dynamics import team_from_arrays
-from ltl_coord_sim.integrator import HeldInputIntegrator
+from ltl_coord_core.sim.dynamics import team_from_arrays
+from ltl_coord_core.sim.integrator import HeldInputIntegrator
 
 # paper section IV initial positions [m]
 PAPER_X0 = np.array([[0.0, 0.0, 0.0], [-2.1, -2.3, 2.0], [1.3, 1.3, 1.5], [-2.0, 3.25, 2.2],

@@ -1,7 +1,7 @@
 """The distributed run: the simulator node and one OS process per agent (6 processes for the paper
 scenario), started and supervised by `ltl_coord_cli.orchestrate` / `ltl-coord run`.
 
-Reference: the in-process run (`ltl_coord_sim.inprocess`, written independently of the ROS nodes)
+Reference: the in-process run (`ltl_coord_core.sim.inprocess`, written independently of the ROS nodes)
 of the same scenario and seed. Lockstep mode must reproduce it: same goal events (agents, points,
 services, turns; times within one control period) and positions within 1e-6 m.
 """
@@ -18,8 +18,8 @@ import psutil
 import pytest
 
 from ltl_coord_cli.orchestrate import RunOptions, run_distributed
-from ltl_coord_sim import rundir
-from ltl_coord_sim.inprocess import run_inprocess
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.inprocess import run_inprocess
 from cli_run import assert_gone, start_run, wait_for_start
 
 pytestmark = pytest.mark.integration
@@ -76,7 +76,7 @@ class GraphProbe:
         """One message of each observer topic (best-effort, as RViz would subscribe)."""
         import rclpy
         from geometry_msgs.msg import PoseArray
-        from ltl_coord_agent import qos
+        from ltl_coord_ros import qos
         from ltl_coord_msgs.msg import MonitorStatus
         from visualization_msgs.msg import MarkerArray
 

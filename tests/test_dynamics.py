@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from ltl_coord_sim.dynamics import DynamicsParams, dynamics, team_from_arrays, uncertainty
-from ltl_coord_sim.integrator import HeldInputIntegrator, rk4_step, substeps_per_period
-from ltl_coord_sim.monitors import InvariantMonitor, Violation, communication_edges
+from ltl_coord_core.sim.dynamics import DynamicsParams, dynamics, team_from_arrays, uncertainty
+from ltl_coord_core.sim.integrator import HeldInputIntegrator, rk4_step, substeps_per_period
+from ltl_coord_core.sim.monitors import InvariantMonitor, Violation, communication_edges
 
 
 def random_spd(rng: np.random.Generator) -> np.ndarray:

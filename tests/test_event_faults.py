@@ -1,4 +1,4 @@
-"""Injected event faults (`ltl_coord_agent.event_faults`) and the protocol's recovery, without DDS.
+"""Injected event faults (`ltl_coord_core.event_faults`) and the protocol's recovery, without DDS.
 
 - the parser: accepted forms and the exact error messages;
 - the injector: loss, duplication, delay and hold-back rates of a seeded stream within binomial
@@ -21,15 +21,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent.agent_core import AgentCore, SensingSample, StateSample
-from ltl_coord_agent.control.hybrid import ApplyResult
-from ltl_coord_agent.event_faults import (MAX_CONSECUTIVE_DROPS, MAX_DELAY, REORDER_HOLD,
+from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample
+from ltl_coord_core.control.hybrid import ApplyResult
+from ltl_coord_core.event_faults import (MAX_CONSECUTIVE_DROPS, MAX_DELAY, REORDER_HOLD,
                                           REPUBLISH_COPIES, REPUBLISH_PERIOD, EventFaults,
                                           EventFaultsError, EventInjector, Republisher,
                                           parse_event_faults, recovery_bound)
-from ltl_coord_agent.scenario import load_scenario
-from ltl_coord_sim.inprocess import plan_team, run_inprocess
-from ltl_coord_sim.stepper import TeamStepper
+from ltl_coord_core.scenario import load_scenario
+from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
+from ltl_coord_core.sim.stepper import TeamStepper
 from lockstep_harness import close_step, deliver, samples_of
 
 FAST = Path(__file__).resolve().parent / "data" / "fast_events.yaml"
@@ -411,7 +411,7 @@ def test_realtime_hand_overs_keep_at_most_one_active_agent_and_end_within_the_bo
     their faulty links and the emitter's re-publications. At every instant at most one agent is
     active; a hand-over (none active) ends within the recovery bound; every agent applies turns
     0, 1, 2, ... once each."""
-    from ltl_coord_agent.control.hybrid import HybridAgent
+    from ltl_coord_core.control.hybrid import HybridAgent
 
     faults = EventFaults(delay=delay, drop=drop, dup=dup, reorder=reorder, seed=seed)
     n = len(fast.agents)

@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_agent.scenario import load_scenario
+from ltl_coord_core.scenario import load_scenario
 from ltl_coord_cli import orchestrate
 from ltl_coord_cli.fault_spec import parse_fault
 from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
-from ltl_coord_sim import rundir
-from ltl_coord_sim.inprocess import run_inprocess
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.inprocess import run_inprocess
 from cli_run import assert_gone, start_run, wait_for_children
 
 pytestmark = pytest.mark.integration
@@ -135,7 +135,7 @@ def test_orchestrated_restart_of_a_passive_and_of_the_active_agent_keeps_the_run
 def _wait_for_sim_time(t: float, timeout: float = 90.0) -> None:
     """Block until the run's /clock reaches `t` [s] sim (a probe node in this test's domain)."""
     import rclpy
-    from ltl_coord_agent import qos
+    from ltl_coord_ros import qos
     from rosgraph_msgs.msg import Clock
 
     ctx = rclpy.Context()
@@ -271,7 +271,7 @@ def _by_hand_team(scenario, out: Path, state_timeout: float) -> tuple[subprocess
 
 def test_simulator_crash_agents_command_zero_and_exit_within_the_bound(scenario, tmp_path):
     import rclpy
-    from ltl_coord_agent import qos
+    from ltl_coord_ros import qos
     from ltl_coord_msgs.msg import ControlInput
 
     out = tmp_path / "run"

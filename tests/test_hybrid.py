@@ -1,4 +1,4 @@
-"""Algorithm 1 state machine (`ltl_coord_agent.control.hybrid`).
+"""Algorithm 1 state machine (`ltl_coord_core.control.hybrid`).
 
 Expected values come from hand-computed sequences and from an index formula written separately
 from `next_plan_index` (closed form over the number of advances)."""
@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent.control.hybrid import (
+from ltl_coord_core.control.hybrid import (
     ApplyResult,
     GoalEvent,
     HybridAgent,

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_agent.scenario import default_scenario_path
+from ltl_coord_core.scenario import default_scenario_path
 from ltl_coord_cli.main import main as cli_main
-from ltl_coord_sim import rundir
-from ltl_coord_sim.inprocess import run_inprocess
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.inprocess import run_inprocess
 
 SHORT = 100.0  # [s] of the paper run: agent 1's first goal and part of agent 2's turn
 

@@ -1,4 +1,4 @@
-"""`ltl_coord_sim.kappa_divergence`: turns applied recovered from the recorded kappa, the largest
+"""`ltl_coord_core.sim.kappa_divergence`: turns applied recovered from the recorded kappa, the largest
 divergence between agents and the steps with two active agents.
 
 Ground truth is drawn first (each agent's number of applied turns per step, fewer than N new turns
@@ -12,7 +12,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_sim.kappa_divergence import divergence_summary, turns_applied
+from ltl_coord_core.sim.kappa_divergence import divergence_summary, turns_applied
 
 
 def test_a_hand_example():

@@ -14,9 +14,9 @@ import random
 import numpy as np
 import pytest
 
-from ltl_coord_agent.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
-from ltl_coord_sim.inprocess import plan_team, run_inprocess
-from ltl_coord_sim.stepper import TeamStepper
+from ltl_coord_core.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
+from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
+from ltl_coord_core.sim.stepper import TeamStepper
 from lockstep_harness import close_step, deliver, samples_of
 
 DURATION = 46.0  # [s]: the paper run's first goal event is at 44.48 s
@@ -130,7 +130,7 @@ def test_invalid_input_is_rejected_and_never_used(scenario, bad, kind):
 def test_a_state_waits_for_the_events_it_announces(scenario):
     """turns_completed = 1: u(k) is computed only once the event of an earlier step arrived,
     whether the event comes before or after the state; an event of step k itself waits."""
-    from ltl_coord_agent.control.hybrid import GoalEvent
+    from ltl_coord_core.control.hybrid import GoalEvent
 
     event = GoalEvent(0, 0.5, 1, "c2", frozenset({"b1"}), 0, (-5.0, 0.0, 5.0))
     x0 = np.array(scenario.agent(2).initial_position, dtype=float)
@@ -156,7 +156,7 @@ def test_in_process_answer_checks_the_lockstep_contract(scenario):
     """`AgentCore.answer` (the in-process loop's path, no message checks) still refuses a step out
     of order and a step whose announced events it does not hold; with the event it answers exactly
     as the message path does."""
-    from ltl_coord_agent.control.hybrid import GoalEvent
+    from ltl_coord_core.control.hybrid import GoalEvent
 
     event = GoalEvent(0, 0.5, 1, "c2", frozenset({"b1"}), 0, (-5.0, 0.0, 5.0))
     x0 = np.array(scenario.agent(2).initial_position, dtype=float)

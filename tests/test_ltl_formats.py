@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent.ltl.automaton import Buchi, Edge, accepts
-from ltl_coord_agent.ltl.dot import to_dot
-from ltl_coord_agent.ltl.hoa import HoaError, parse_hoa, parse_hoa_stream, to_hoa
-from ltl_coord_agent.ltl.json_format import from_json_dict, to_json, to_json_dict
-from ltl_coord_agent.ltl.text_format import to_text
+from ltl_coord_core.ltl.automaton import Buchi, Edge, accepts
+from ltl_coord_core.ltl.dot import to_dot
+from ltl_coord_core.ltl.hoa import HoaError, parse_hoa, parse_hoa_stream, to_hoa
+from ltl_coord_core.ltl.json_format import from_json_dict, to_json, to_json_dict
+from ltl_coord_core.ltl.text_format import to_text
 from ltl_strategies import lassos
 
 F = frozenset

@@ -1,5 +1,5 @@
 """Fuzz of the LTL parser (issue 8, bad input): random byte/unicode strings and mutated valid
-formulas from tests/data/ltl-patterns/*.ltl. `parse_ltl` either returns a formula that prints and
+formulas from the pattern files (share/ltl_coord_cli/ltl-patterns/). `parse_ltl` either returns a formula that prints and
 reads back to the same tree, or raises `LtlSyntaxError` with a position inside the text and a
 renderable message: never another exception, never a hang (hypothesis per-example deadline).
 
@@ -9,19 +9,19 @@ The default test draws about 1000 examples; the `slow` one at least 10^4.
 from __future__ import annotations
 
 from datetime import timedelta
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent.ltl.errors import LtlSyntaxError
-from ltl_coord_agent.ltl.parser import MAX_DEPTH, MAX_LENGTH, parse_ltl
-from ltl_coord_agent.ltl.syntax import to_string
+from ltl_coord_core.ltl.errors import LtlSyntaxError
+from ltl_coord_core.ltl.parser import MAX_DEPTH, MAX_LENGTH, parse_ltl
+from ltl_coord_core.ltl.syntax import to_string
+from ltl_coord_core.package_share import package_share
 
 PATTERNS = tuple(
     line.strip()
-    for path in sorted((Path(__file__).parent / "data" / "ltl-patterns").glob("*.ltl"))
+    for path in sorted((package_share("ltl_coord_cli") / "ltl-patterns").glob("*.ltl"))
     for line in path.read_text(encoding="utf-8").splitlines()
     if line.strip() and not line.lstrip().startswith("#")
 )

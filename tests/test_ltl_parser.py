@@ -11,9 +11,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent.ltl.errors import LtlSyntaxError
-from ltl_coord_agent.ltl.parser import MAX_DEPTH, MAX_LENGTH, parse_ltl
-from ltl_coord_agent.ltl.syntax import (
+from ltl_coord_core.ltl.errors import LtlSyntaxError
+from ltl_coord_core.ltl.parser import MAX_DEPTH, MAX_LENGTH, parse_ltl
+from ltl_coord_core.package_share import package_share
+from ltl_coord_core.ltl.syntax import (
     Always,
     And,
     Atom,
@@ -35,7 +36,7 @@ from ltl_coord_agent.ltl.syntax import (
 )
 from ltl_strategies import formulas
 
-PATTERN_DIR = os.path.join(os.path.dirname(__file__), "data", "ltl-patterns")
+PATTERN_DIR = str(package_share("ltl_coord_cli") / "ltl-patterns")
 PATTERN_FILES = sorted(glob.glob(os.path.join(PATTERN_DIR, "*.ltl")))
 assert len(PATTERN_FILES) == 4, f"the literature pattern files are missing from {PATTERN_DIR}"
 

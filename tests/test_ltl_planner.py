@@ -13,10 +13,10 @@ import random
 
 import pytest
 
-from ltl_coord_agent.ltl.automaton import Buchi, Edge
-from ltl_coord_agent.ltl.errors import LtlSyntaxError
-from ltl_coord_agent.ltl.parser import parse_ltl
-from ltl_coord_agent.ltl.planner import (
+from ltl_coord_core.ltl.automaton import Buchi, Edge
+from ltl_coord_core.ltl.errors import LtlSyntaxError
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.ltl.planner import (
     NoPlanError,
     Plan,
     PlanInputError,
@@ -24,8 +24,8 @@ from ltl_coord_agent.ltl.planner import (
     plan_for_formula,
     synthesize_plan,
 )
-from ltl_coord_agent.ltl.semantics import holds
-from ltl_coord_agent.ltl.syntax import (
+from ltl_coord_core.ltl.semantics import holds
+from ltl_coord_core.ltl.syntax import (
     Always,
     And,
     Atom,
@@ -38,7 +38,7 @@ from ltl_coord_agent.ltl.syntax import (
     Until,
     to_string,
 )
-from ltl_coord_agent.ltl.translate import translate
+from ltl_coord_core.ltl.translate import translate
 
 EPS = 1e-9
 
@@ -524,7 +524,7 @@ def test_alternating_task_with_two_states_in_one_layer_terminates():
 
 
 def test_fold_keeps_the_word():
-    from ltl_coord_agent.ltl.planner import _fold
+    from ltl_coord_core.ltl.planner import _fold
 
     x, y, z = frozenset({"x"}), frozenset({"y"}), frozenset({"z"})
     # x y (z y)^w = x (y z)^w: the last prefix step equals the last loop step.

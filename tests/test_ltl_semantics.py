@@ -7,9 +7,9 @@ from functools import lru_cache
 import pytest
 from hypothesis import given, settings
 
-from ltl_coord_agent.ltl.parser import parse_ltl
-from ltl_coord_agent.ltl.semantics import evaluate, holds
-from ltl_coord_agent.ltl.syntax import (
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.ltl.semantics import evaluate, holds
+from ltl_coord_core.ltl.syntax import (
     Always,
     And,
     Atom,

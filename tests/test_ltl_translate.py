@@ -21,8 +21,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_agent.ltl import syntax as s
-from ltl_coord_agent.ltl.automaton import (
+from ltl_coord_core.ltl import syntax as s
+from ltl_coord_core.ltl.automaton import (
     Buchi,
     Edge,
     accepting_lasso,
@@ -30,13 +30,13 @@ from ltl_coord_agent.ltl.automaton import (
     intersect,
     is_empty,
 )
-from ltl_coord_agent.ltl.parser import parse_ltl
-from ltl_coord_agent.ltl.semantics import holds
-from ltl_coord_agent.ltl.translate import translate
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.ltl.semantics import holds
+from ltl_coord_core.ltl.translate import translate
+from ltl_coord_core.package_share import package_share
 from ltl_strategies import formulas, lassos
 
-ROOT = Path(__file__).resolve().parent.parent
-PATTERNS = ROOT / "tests" / "data" / "ltl-patterns"
+PATTERNS = package_share("ltl_coord_cli") / "ltl-patterns"
 
 E = frozenset()
 
@@ -227,8 +227,8 @@ def test_false_has_no_edges_and_true_is_a_loop():
 
 
 def test_too_large_formula_is_a_clear_error(monkeypatch):
-    from ltl_coord_agent.ltl import tableau
-    from ltl_coord_agent.ltl.translate import TranslationLimitError
+    from ltl_coord_core.ltl import tableau
+    from ltl_coord_core.ltl.translate import TranslationLimitError
 
     monkeypatch.setattr(tableau, "MAX_EDGES", 100)
     with pytest.raises(TranslationLimitError, match="too large.*limit of 100 edges"):
@@ -253,8 +253,8 @@ def test_aps_are_the_formula_atoms_even_when_simplified_away():
 def test_deterministic_across_hash_seeds():
     """Same formula → same automaton, independent of Python's string hash randomisation."""
     code = (
-        "from ltl_coord_agent.ltl.parser import parse_ltl\n"
-        "from ltl_coord_agent.ltl.translate import translate\n"
+        "from ltl_coord_core.ltl.parser import parse_ltl\n"
+        "from ltl_coord_core.ltl.translate import translate\n"
         "for t in ['G(a -> F(b & X c)) & GF d', '(a U b) | (c R (d W a))', 'GFa -> GFb']:\n"
         "    b = translate(parse_ltl(t))\n"
         "    print(b.num_states, b.initial, b.num_acc, [(e.src, e.dst, sorted(e.pos), sorted(e.neg),"

@@ -17,8 +17,8 @@ EXPECTED = ["distance_errors.png", "beta_con.png", "beta_col.png", "a_hat.png",
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory) -> Path:
-    from ltl_coord_agent.scenario import default_scenario_path, load_scenario
-    from ltl_coord_sim.inprocess import run_inprocess
+    from ltl_coord_core.scenario import default_scenario_path, load_scenario
+    from ltl_coord_core.sim.inprocess import run_inprocess
 
     out = tmp_path_factory.mktemp("plot_run")
     result = run_inprocess(load_scenario(default_scenario_path()), duration=DURATION, out_dir=out)

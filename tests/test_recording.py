@@ -28,7 +28,6 @@ def recorded(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("bag") / "run.mcap"
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "scripts"), env.get("PYTHONPATH", "")])
     recorder = Recorder(out, domain=int(os.environ["ROS_DOMAIN_ID"]))
     recorder.start()
     proc = subprocess.Popen([sys.executable, str(PUBLISHER), "--gate", "--count", str(STATES)],

@@ -1,4 +1,4 @@
-"""Adaptive sample-and-hold (`ltl_coord_sim.sample_hold`) and the integrator's variable hold:
+"""Adaptive sample-and-hold (`ltl_coord_core.sim.sample_hold`) and the integrator's variable hold:
 the grid in ns, the alignment, the displacement bound against brute force, the rule on hand-solved
 cases, the per-agent shortcut against the per-pair check, and exact integration of a held input."""
 
@@ -11,9 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_sim.dynamics import team_from_arrays
-from ltl_coord_sim.integrator import HeldInputIntegrator
-from ltl_coord_sim.sample_hold import (CLEARANCE_FRACTION, HoldGrid, HoldSelector,
+from ltl_coord_core.sim.dynamics import team_from_arrays
+from ltl_coord_core.sim.integrator import HeldInputIntegrator
+from ltl_coord_core.sim.sample_hold import (CLEARANCE_FRACTION, HoldGrid, HoldSelector,
                                        displacement_bound, seconds, whole_ns)
 
 

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from ltl_coord_agent.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
-from ltl_coord_agent.scenario import default_scenario_path, load_scenario
-from ltl_coord_sim.inprocess import plan_team, run_inprocess
+from ltl_coord_core.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
+from ltl_coord_core.scenario import default_scenario_path, load_scenario
+from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
 
 
 def _alone(aid, step):
@@ -70,7 +70,7 @@ def test_event_time_is_the_sample_time_on_the_regular_grid(scenario):
 
 
 def test_control_period_must_be_a_whole_number_of_nanoseconds(tmp_path):
-    from ltl_coord_agent.scenario import ScenarioError
+    from ltl_coord_core.scenario import ScenarioError
 
     text = default_scenario_path().read_text().replace("control_period: 0.01 ", "control_period: 0.0100000005 ")
     assert "0.0100000005" in text

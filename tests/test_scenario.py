@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import yaml
 
-from ltl_coord_agent.ltl.errors import LtlSyntaxError
-from ltl_coord_agent.ltl.parser import parse_ltl
-from ltl_coord_agent.scenario import (
+from ltl_coord_core.ltl.errors import LtlSyntaxError
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.scenario import (
     ScenarioError,
     default_scenario_path,
     load_scenario,
@@ -505,9 +505,12 @@ PAPER_FORMULAS = {
 }
 
 
-def test_default_path_is_repo_paper_file():
+def test_default_path_is_the_core_packages_paper_file():
+    # Installed as package data of ltl_coord_core (a symlink into src/ with colcon --symlink-install).
     path = default_scenario_path()
-    assert path == Path(__file__).resolve().parents[1] / "scenarios" / "paper.yaml"
+    assert path.parts[-3:] == ("ltl_coord_core", "scenarios", "paper.yaml")
+    source = Path(__file__).resolve().parents[1] / "src" / "ltl_coord_core" / "scenarios" / "paper.yaml"
+    assert path.read_bytes() == source.read_bytes()
 
 
 def test_paper_scenario_matches_section_iv():

@@ -9,8 +9,8 @@ import math
 import pytest
 import yaml
 
-from ltl_coord_agent.scenario import load_scenario
-from ltl_coord_agent.scenario_gen import GeneratorOptions, generate_scenario, write_scenario
+from ltl_coord_core.scenario import load_scenario
+from ltl_coord_core.scenario_gen import GeneratorOptions, generate_scenario, write_scenario
 
 SIZES = range(2, 21)
 SEEDS = range(6)
@@ -91,7 +91,7 @@ def test_file_written_is_the_generated_text(tmp_path):
 
 
 def test_plans_exist_for_generated_tasks():
-    from ltl_coord_agent.ltl.planner import plan_for_formula
+    from ltl_coord_core.ltl.planner import plan_for_formula
 
     for n, seed in ((3, 0), (6, 1), (10, 2)):
         scenario = generate_scenario(n, seed)[1]

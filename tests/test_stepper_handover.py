@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ltl_coord_agent.scenario import default_scenario_path, load_scenario
-from ltl_coord_sim.stepper import HANDOVER_OVERLAP_MAX, TeamStepper
+from ltl_coord_core.scenario import default_scenario_path, load_scenario
+from ltl_coord_core.sim.stepper import HANDOVER_OVERLAP_MAX, TeamStepper
 
 
 def _stepper() -> TeamStepper:

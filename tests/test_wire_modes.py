@@ -1,5 +1,5 @@
 """The nodes' two ways of sending the per-step messages — serialized bytes through
-`ltl_coord_agent.cdr_wire` (default) and rclpy message objects (LTL_COORD_MESSAGES=objects) —
+`ltl_coord_ros.cdr_wire` (default) and rclpy message objects (LTL_COORD_MESSAGES=objects) —
 put the same messages on the wire: a short lockstep run of the near-contact scenario (shortened
 holds, goal events) is bit-identical in both modes and equal to the in-process run."""
 
@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_agent.scenario import load_scenario
+from ltl_coord_core.scenario import load_scenario
 from ltl_coord_cli.orchestrate import RunOptions, run_distributed
-from ltl_coord_sim import rundir
-from ltl_coord_sim.inprocess import run_inprocess
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.inprocess import run_inprocess
 
 pytestmark = pytest.mark.integration
 

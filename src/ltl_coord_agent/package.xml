@@ -3,18 +3,17 @@
 <package format="3">
   <name>ltl_coord_agent</name>
   <version>0.1.0</version>
-  <description>ltl-coord agent: LTL plan synthesis (parser, LTL-to-Buchi translator, product, optimal lasso plans), the decentralized control law, the hybrid switching strategy and the agent node.</description>
-  <maintainer email="ltl-coord@example.org">ltl-coord developers</maintainer>
+  <description>ltl-coord agent node: one agent of the team on ROS 2 (its plan, control law and hybrid switching come from ltl_coord_core).</description>
+  <maintainer email="maintainers@users.noreply.ltlcoord.example">ltl-coord maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ltl_coord_msgs</exec_depend>
+  <exec_depend>ltl_coord_core</exec_depend>
+  <exec_depend>ltl_coord_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-lark</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

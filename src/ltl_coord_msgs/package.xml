@@ -4,7 +4,7 @@
   <name>ltl_coord_msgs</name>
   <version>0.1.0</version>
   <description>Messages of ltl-coord: agent state and sensing, control input, goal-reached events, plans, status and monitor figures.</description>
-  <maintainer email="ltl-coord@example.org">ltl-coord developers</maintainer>
+  <maintainer email="maintainers@users.noreply.ltlcoord.example">ltl-coord maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>

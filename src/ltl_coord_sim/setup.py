@@ -12,9 +12,9 @@ setup(
     ],
     install_requires=["setuptools"],
     zip_safe=False,
-    maintainer="ltl-coord developers",
-    maintainer_email="ltl-coord@example.org",
-    description="Uncertain 2nd-order dynamics, integration, invariant monitors and the simulator node.",
+    maintainer="ltl-coord maintainers",
+    maintainer_email="maintainers@users.noreply.ltlcoord.example",
+    description="The ltl-coord simulator node: integrates the team's uncertain dynamics on ROS 2.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -1,1 +1,1 @@
-"""ltl-coord agent: plan synthesis (LTL), control law and hybrid switching."""
+"""The ltl-coord agent node: one agent of the team on ROS 2."""

@@ -1,6 +1,6 @@
 """Agent node: one robot of the team, in its own process and namespace `/agent_<id>`.
 
-Thin: messages <-> numpy, then :class:`ltl_coord_agent.agent_core.AgentCore` (the control-core
+Thin: messages <-> numpy, then :class:`ltl_coord_core.agent_core.AgentCore` (the control-core
 functions). Topics (relative names, resolved in the namespace):
 
 - subscribes ONLY to `state` (AgentState), `sensing` (SensedNeighbors), `/events` (GoalReached),
@@ -43,14 +43,14 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 
-from ltl_coord_agent import cdr_wire, qos
-from ltl_coord_agent.agent_core import (AgentCore, InvalidInput, SensingSample, StateSample, StepOutput,
+from ltl_coord_ros import cdr_wire, qos
+from ltl_coord_core.agent_core import (AgentCore, InvalidInput, SensingSample, StateSample, StepOutput,
                                         scenario_initial_neighbours)
-from ltl_coord_agent.control.hybrid import GoalEvent
-from ltl_coord_agent.event_faults import EventFaults, EventInjector, Republisher, parse_event_faults
-from ltl_coord_agent.ltl.planner import NoPlanError, plan_for_formula
-from ltl_coord_agent.scenario import load_scenario
-from ltl_coord_agent.spinning import spin_until_done
+from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.event_faults import EventFaults, EventInjector, Republisher, parse_event_faults
+from ltl_coord_core.ltl.planner import NoPlanError, plan_for_formula
+from ltl_coord_core.scenario import load_scenario
+from ltl_coord_ros.spinning import spin_until_done
 from ltl_coord_msgs.msg import (AgentState, AgentStatus, ControlInput, GoalReached, Plan,
                                 PlanStep, SensedNeighbors)
 
@@ -104,7 +104,7 @@ def declare_parameters(node: Node) -> AgentParameters:
         type=ParameterType.PARAMETER_STRING, read_only=True,
         description="Faults injected on the goal events this agent receives, e.g. "
                     "'delay=0.05,drop=0.2,dup=0.1,reorder=0.1,seed=3' ('' = none; "
-                    "ltl_coord_agent.event_faults)",
+                    "ltl_coord_core.event_faults)",
         additional_constraints="keys delay (0..1 s), drop [0, 1), dup, reorder (0..1), seed"))
     try:
         event_faults = parse_event_faults(node.get_parameter("event_faults").value)

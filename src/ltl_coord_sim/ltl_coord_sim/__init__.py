@@ -1,1 +1,1 @@
-"""ltl-coord simulator: uncertain 2nd-order dynamics, integration, invariant monitors."""
+"""The ltl-coord simulator node: the team's dynamics on ROS 2."""

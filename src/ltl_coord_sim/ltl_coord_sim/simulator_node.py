@@ -1,5 +1,5 @@
 """Simulator node: owns time and the true state of the team; integrates eq. (1) with each agent's
-u_i held over the control period (`ltl_coord_sim.stepper.TeamStepper`: the control-core integrator
+u_i held over the control period (`ltl_coord_core.sim.stepper.TeamStepper`: the control-core integrator
 and invariant monitor).
 
 Publishes `/clock` at most every `CLOCK_EVERY` control steps and at the last (every other node runs with
@@ -24,7 +24,7 @@ Modes:
   holds each agent's latest u_i (zero before the first) and counts late and missing commands;
   an agent that sends no command for `step_timeout` is named and the run stops (exit code 3).
   Holds are always the control period T (fixed_hold); lockstep uses the adaptive sample-and-hold
-  of `ltl_coord_sim.sample_hold` (as the in-process run), every AgentState stamped with its t_k.
+  of `ltl_coord_core.sim.sample_hold` (as the in-process run), every AgentState stamped with its t_k.
 
 Agent restart (issue 8): a ControlInput with mode MODE_RESUME_REQUEST on `/agent_<id>/resume`
 (sent by every agent node until its first answer) makes the simulator, once time runs, send that
@@ -35,7 +35,7 @@ agent has not answered it (the step's timeout restarts).
 
 Start: when `autostart` is true, as soon as every agent's topics are matched; otherwise on a call
 of the `/simulator/start` service (std_srvs/Trigger; it fails, naming the agents, until they are).
-At the end the run directory is written through `ltl_coord_sim.rundir` (same files and keys as
+At the end the run directory is written through `ltl_coord_core.sim.rundir` (same files and keys as
 the in-process backend, `backend` = "ros", plus `mode`, `rate`, `real_time_factor`,
 `late_commands`, `missing_commands`, `invalid_commands`, `handover_steps`, `handover_overlap_steps`
 and `longest_handover_overlap` [s] (realtime: samples with two active agents in the held commands,
@@ -66,13 +66,13 @@ from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ltl_coord_agent import cdr_wire, qos
-from ltl_coord_agent.control.hybrid import GoalEvent
-from ltl_coord_agent.scenario import load_scenario
-from ltl_coord_agent.spinning import spin_until_done
+from ltl_coord_ros import cdr_wire, qos
+from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.scenario import load_scenario
+from ltl_coord_ros.spinning import spin_until_done
 from ltl_coord_msgs.msg import (AgentState, AgentStatus, ControlInput, GoalReached, MonitorStatus,
                                 Plan, SensedNeighbors)
-from ltl_coord_sim.stepper import TeamStepper
+from ltl_coord_core.sim.stepper import TeamStepper
 
 MODES = ("lockstep", "realtime")
 EXIT_OK, EXIT_VIOLATION, EXIT_USAGE, EXIT_TIMEOUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
@@ -416,7 +416,7 @@ class SimulatorNode(Node):
     # -- incoming ----------------------------------------------------------------------------
 
     def _on_control_bytes(self, r: int, raw: bytes) -> None:
-        """A serialized ControlInput (raw subscription: `ltl_coord_agent.cdr_wire`)."""
+        """A serialized ControlInput (raw subscription: `ltl_coord_ros.cdr_wire`)."""
         try:
             m = cdr_wire.decode_control_input(raw)
         except cdr_wire.WireError as exc:

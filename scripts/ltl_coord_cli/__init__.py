@@ -1,1 +1,0 @@
-"""The `scripts/ltl-coord` command-line interface (runs inside the set-up environment)."""

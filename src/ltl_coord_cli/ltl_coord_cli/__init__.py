@@ -1,0 +1,1 @@
+"""The `ltl-coord` command-line interface."""

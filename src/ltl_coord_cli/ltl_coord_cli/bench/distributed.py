@@ -1,0 +1,186 @@
+"""`ltl-coord bench distributed`: the distributed lockstep run beside its messaging floor.
+
+Measures, in one invocation and on the same machine state: the messaging floor for the scenario's
+process layout (simulator + N agents; `ltl_coord_cli.bench.messaging`, both executors — the nodes
+use the EventsExecutor — and a "full" traffic variant with state + sensing per agent), then the distributed
+lockstep run of the scenario (default the paper's, 1000 s at its 100 Hz control) through the
+orchestration API (`ltl_coord_cli.orchestrate.run_distributed`): steps/s, wall time, real-time
+factor, discovery time (processes spawned -> time started) and the run's ratio to each floor.
+
+    ltl-coord bench distributed [SCENARIO] [--duration S] [--floor-steps K] [--quick] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from ltl_coord_cli.bench import processes as procs
+from ltl_coord_cli.bench.measure import machine, table
+from ltl_coord_cli.bench.messaging import floor_table, measure_floor, write_json
+from ltl_coord_cli.errors import CliError
+
+HELP = "distributed lockstep run (default the paper's): steps/s, wall, real-time factor, ratio to floor"
+# (executor, traffic, serialization): the issue's floor (EventsExecutor, one state + one command,
+# message objects), the same with serialized bytes (how the nodes send), and the real run's traffic
+MESSAGES = ("serialized", "objects")
+FLOORS = (("single", "minimal", "objects"), ("events", "minimal", "objects"), ("events", "minimal", "raw"),
+          ("events", "full", "objects"), ("events", "full", "raw"))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", help="scenario YAML (default: the paper scenario)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated time [s] (default: the scenario's; --quick 5)")
+    p.add_argument("--floor-steps", type=int, metavar="K", help="steps of each floor echo (default 3000, --quick 300)")
+    p.add_argument("--no-floor", action="store_true", help="skip the messaging floors")
+    p.add_argument("--messages", choices=MESSAGES, default="serialized",
+                   help="how the nodes send the per-step messages: serialized CDR bytes (default, "
+                   "ltl_coord_ros.cdr_wire) or rclpy message objects")
+    p.add_argument("--quick", action="store_true", help="short run (smoke test)")
+    p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
+
+
+def load(path_text: str | None):
+    from ltl_coord_core.scenario import ScenarioError, default_scenario_path, load_scenario
+
+    try:
+        return load_scenario(Path(path_text) if path_text else default_scenario_path())
+    except ScenarioError as exc:
+        raise CliError(str(exc)) from None
+
+
+def orchestration():
+    """`(RunOptions, run_distributed)` of the orchestration module, or None with the reason."""
+    try:
+        from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+    except ImportError as exc:
+        return None, f"orchestration API not importable: {exc}"
+    return (RunOptions, run_distributed), ""
+
+
+def distributed_run(scenario, duration: float | None, out_dir: Path, mode: str = "lockstep",
+                    rate: float = 1.0, on_started=None, step_timeout: float = 30.0,
+                    messages: str = "serialized") -> dict:
+    """One orchestrated run; figures from its summary.json plus the discovery time.
+
+    `messages`: "serialized" (the nodes' default: per-step messages as CDR bytes, `cdr_wire`) or
+    "objects" (rclpy message objects; environment LTL_COORD_MESSAGES=objects in the nodes)."""
+    if messages not in MESSAGES:
+        raise CliError(f"messages must be one of {', '.join(MESSAGES)}, got {messages!r}")
+    previous = os.environ.get("LTL_COORD_MESSAGES")
+    os.environ["LTL_COORD_MESSAGES"] = messages
+    try:
+        record = _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout)
+    finally:
+        if previous is None:
+            os.environ.pop("LTL_COORD_MESSAGES", None)
+        else:
+            os.environ["LTL_COORD_MESSAGES"] = previous
+    record["messages"] = messages
+    return record
+
+
+def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout) -> dict:
+    api, why = orchestration()
+    if api is None:
+        return {"ok": False, "blocked": why}
+    RunOptions, run_distributed = api
+    marks: dict[str, float] = {}
+
+    def started(children) -> None:
+        marks["started"] = time.monotonic()
+        if on_started is not None:
+            on_started(children)
+
+    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
+                         out_dir=out_dir, duration=duration, mode=mode, rate=rate, step_timeout=step_timeout,
+                         progress=False)
+    t0 = time.monotonic()
+    outcome = run_distributed(options, on_started=started)
+    total = time.monotonic() - t0
+    record = {"mode": mode, "agents": len(scenario.agents), "exit_code": outcome.exit_code,
+              "cause": outcome.cause, "total_wall_s": total}
+    if "started" in marks:
+        record["discovery_s"] = marks["started"] - t0
+    try:
+        summary = json.loads((out_dir / "summary.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        record["ok"] = False
+        return record
+    steps, wall = summary.get("steps"), summary.get("wall_time")
+    record.update(ok=outcome.exit_code in (0, 1) and bool(steps) and bool(wall), steps=steps,
+                  sim_time=summary.get("sim_time"), wall_s=wall, invariants_ok=summary.get("ok"),
+                  goals_reached=summary.get("goals_reached"))
+    if steps and wall:
+        record["steps_per_second"] = steps / wall
+        record["real_time_factor"] = summary["sim_time"] / wall
+    return record
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = load(args.scenario)
+    duration = args.duration if args.duration is not None else (5.0 if args.quick else None)
+    floor_steps = args.floor_steps if args.floor_steps is not None else (300 if args.quick else 3000)
+    record = measure(scenario, duration, floor_steps, floors=not args.no_floor, quick=args.quick,
+                     messages=args.messages)
+    print_record(record)
+    write_json(args.out, record)
+    return 0 if record["run"].get("ok") else 1
+
+
+def measure(scenario, duration: float | None, floor_steps: int, floors: bool = True,
+            quick: bool = False, messages: str = "serialized") -> dict:
+    n = len(scenario.agents)
+    record = {"kind": "distributed", "started": datetime.datetime.now(datetime.timezone.utc)
+              .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
+              "load_before": procs.load(), "scenario": scenario.name, "floors": []}
+    if floors:
+        for executor, traffic, serialization in FLOORS:
+            record["floors"].append(measure_floor(n, floor_steps, executor, traffic,
+                                                  warmup=20 if quick else 50, serialization=serialization))
+    with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
+        record["run"] = distributed_run(scenario, duration, Path(tmp) / "run", messages=messages)
+    run_sps = record["run"].get("steps_per_second")
+    target_sim = scenario.simulation.duration
+    if run_sps:
+        # wall time of the scenario's whole duration at the measured rate [s]
+        record["run"]["projected_wall_s_full_duration"] = (
+            target_sim / scenario.simulation.control_period / run_sps)
+        for f in record["floors"]:
+            if f.get("steps_per_second"):
+                f["run_to_floor"] = run_sps / f["steps_per_second"]
+    record["load_after"] = procs.load()
+    return record
+
+
+def print_record(record: dict) -> None:
+    r = record["run"]
+    print(f"== distributed lockstep run: {record['scenario']}, {r.get('agents', '?')} agents, "
+          f"{r.get('messages', 'serialized')} messages ==")
+    if r.get("blocked"):
+        print(f"BLOCKED: {r['blocked']}")
+    elif not r.get("ok"):
+        print(f"FAILED (exit {r.get('exit_code')}): {r.get('cause') or 'no summary written'}")
+    else:
+        rows = [["simulated [s]", f"{r['sim_time']:.2f}"], ["steps", r["steps"]],
+                ["wall [s]", f"{r['wall_s']:.2f}"], ["steps/s", f"{r['steps_per_second']:.0f}"],
+                ["real-time factor", f"{r['real_time_factor']:.2f}"],
+                ["discovery (spawn -> start) [s]", f"{r.get('discovery_s', float('nan')):.2f}"],
+                ["wall for the full scenario at this rate [s]",
+                 f"{r['projected_wall_s_full_duration']:.0f}"],
+                ["invariants kept", r["invariants_ok"]], ["goals reached", r["goals_reached"]]]
+        print(table(("figure", "value"), rows))
+    if record["floors"]:
+        print("messaging floor, same layout, same invocation (run/floor = run steps/s over floor steps/s):")
+        print(floor_table(record["floors"]))
+        print(table(("floor", "run / floor"),
+                    [[f"{f['executor']} {f['traffic']} {f.get('serialization', 'objects')}",
+                      f"{f['run_to_floor']:.2f}" if "run_to_floor" in f else "-"] for f in record["floors"]]))
+    print(f"(load average {record['load_before']['load_1min']} before, "
+          f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)")

@@ -1,0 +1,333 @@
+"""One process of the messaging-floor echo (`ltl-coord bench messaging`): no computation, our messages.
+
+    python -m ltl_coord_cli.bench.echo_node sim --agents N --steps K [--warmup W] [--executor E]
+                                            [--traffic T] [--timeout S]
+    python -m ltl_coord_cli.bench.echo_node agent --id I [--executor E] [--traffic T]
+    python -m ltl_coord_cli.bench.echo_node mesh --id I --peers P [--timeout S]
+
+The process layout and topics of a real lockstep run: the "simulator" publishes step k's
+`AgentState` on `/agent_<i>/state` for every agent and waits until every agent answered with a
+`ControlInput` of step k on `/agent_<i>/control`, then publishes step k+1 (QoS of
+`ltl_coord_ros.qos`). `--traffic full` adds what the real run sends besides: one
+`SensedNeighbors` per agent and one `/clock` per step from the simulator (subscribed by every
+agent, as use_sim_time does), one `AgentStatus` per agent and step back. The simulator prints
+one JSON line (steps/s, discovery time, CPU), the agents exit on a stop state (step = STOP_STEP)
+after printing their CPU time.
+
+`mesh` is the all-pairs discovery check: every process publishes and subscribes `/bench/mesh`
+(GoalReached, the events QoS, as every agent does on `/events`) and reports how long until its
+subscription matched the other P - 1 publishers, and every other process's reader matched its
+publisher; then it stays up until stdin closes, so that late processes can still match it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+STOP_STEP = 2**63
+MARK = 0x0123456789ABCDEF  # step value that locates the step field in a serialized template
+RESEND_AFTER = 0.5  # [s] wall without progress before the current step is published again
+EXECUTORS = ("single", "events")
+TRAFFIC = ("minimal", "full")
+
+
+def _executor(name: str):
+    import rclpy.executors
+
+    if name == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return rclpy.executors.SingleThreadedExecutor()
+
+
+def _cpu() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
+def run_sim(a: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.task import Future
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    from ltl_coord_ros import qos
+    from ltl_coord_msgs.msg import AgentState, AgentStatus, ControlInput, SensedNeighbors
+
+    rclpy.init()
+    t_init = time.time()
+    node = Node("simulator")
+    n = a.agents
+    ids = list(range(1, n + 1))
+    full = a.traffic == "full"
+    state_pubs = [node.create_publisher(AgentState, qos.agent_topic(i, qos.STATE_TOPIC), qos.STATE) for i in ids]
+    sensing_pubs = ([node.create_publisher(SensedNeighbors, qos.agent_topic(i, qos.SENSING_TOPIC), qos.STATE)
+                     for i in ids] if full else [])
+    clock_pub = node.create_publisher(ClockMsg, qos.CLOCK_TOPIC, qos.CLOCK) if full else None
+    got = [False] * n
+    box = {"k": 0, "count": 0, "started": False, "t0": 0.0, "cpu0": 0.0, "last": 0.0, "resends": 0,
+           "ready": 0.0}
+    total = a.warmup + a.steps
+    done = Future()
+
+    raw_state = []
+    if a.raw:
+        import struct
+
+        from rclpy.serialization import serialize_message
+
+        for i in ids:
+            m = AgentState(agent_id=i, step=MARK, radius=1.0, turns_completed=0)
+            m.header.frame_id = "world"
+            b = bytearray(serialize_message(m))
+            raw_state.append((b, b.find(struct.pack("<Q", MARK))))
+        ctl_off = bytes(serialize_message(ControlInput(step=MARK))).find(struct.pack("<Q", MARK))
+        raw_sensing = []
+        for i in ids:
+            m = SensedNeighbors(agent_id=i, step=MARK, sensing_radius=4.0)
+            m.header.frame_id = "world"
+            b = bytearray(serialize_message(m))
+            raw_sensing.append((b, b.find(struct.pack("<Q", MARK))))
+
+    def publish(k: int) -> None:
+        if clock_pub is not None:
+            clock_pub.publish(ClockMsg())
+        if raw_state:
+            for r, (b, off) in enumerate(raw_state):
+                struct.pack_into("<Q", b, off, k)
+                state_pubs[r].publish(bytes(b))
+                if full:
+                    sb, soff = raw_sensing[r]
+                    struct.pack_into("<Q", sb, soff, k)
+                    sensing_pubs[r].publish(bytes(sb))
+            box["last"] = time.perf_counter()
+            return
+        for r, i in enumerate(ids):
+            m = AgentState(agent_id=i, step=k, radius=1.0, turns_completed=0)
+            m.header.frame_id = "world"
+            m.position.x = float(k)
+            state_pubs[r].publish(m)
+            if full:
+                s = SensedNeighbors(agent_id=i, step=k, sensing_radius=4.0, neighbor_ids=[], positions=[],
+                                    radii=[], sensing_radii=[])
+                s.header.frame_id = "world"
+                sensing_pubs[r].publish(s)
+        box["last"] = time.perf_counter()
+
+    def on_control(r: int, m) -> None:
+        k = box["k"]
+        step = struct.unpack_from("<Q", m, ctl_off)[0] if a.raw else m.step
+        if step != k or got[r] or not box["started"]:
+            return
+        got[r] = True
+        box["count"] += 1
+        if box["count"] < n:
+            return
+        box["count"] = 0
+        for q in range(n):
+            got[q] = False
+        k += 1
+        box["k"] = k
+        if k == a.warmup:
+            box["t0"] = time.perf_counter()
+            box["cpu0"] = _cpu()
+        if k >= total:
+            box["t1"] = time.perf_counter()
+            box["cpu1"] = _cpu()
+            done.set_result(True)
+            return
+        publish(k)
+
+    control_subs = [node.create_subscription(ControlInput, qos.agent_topic(i, qos.CONTROL_TOPIC),
+                                             lambda m, r=r: on_control(r, m), qos.COMMAND, raw=a.raw)
+                    for r, i in enumerate(ids)]
+    status_subs = ([node.create_subscription(AgentStatus, qos.agent_topic(i, qos.STATUS_TOPIC),
+                                             lambda m: None, qos.STATUS) for i in ids] if full else [])
+
+    def matched() -> bool:
+        return (all(p.get_subscription_count() >= 1 for p in state_pubs + sensing_pubs)
+                and all(s.get_publisher_count() >= 1 for s in control_subs + status_subs))
+
+    def tick() -> None:
+        if not box["started"]:
+            if matched():
+                box["started"] = True
+                box["ready"] = time.time()
+                if a.warmup == 0:
+                    box["t0"] = time.perf_counter()
+                    box["cpu0"] = _cpu()
+                publish(0)
+            return
+        if not done.done() and time.perf_counter() - box["last"] > RESEND_AFTER:
+            box["resends"] += 1
+            publish(box["k"])
+
+    node.create_timer(0.02, tick)
+    executor = _executor(a.executor)
+    executor.add_node(node)
+    executor.spin_until_future_complete(done, timeout_sec=a.timeout)
+    ok = done.done()
+    stop = AgentState(step=STOP_STEP)
+    for p in state_pubs:
+        p.publish(stop)
+    linger = time.perf_counter() + 0.5
+    while time.perf_counter() < linger:
+        executor.spin_once(timeout_sec=0.05)
+    out = {"role": "sim", "ok": ok, "agents": n, "executor": a.executor, "traffic": a.traffic,
+           "init_wall": t_init, "ready_wall": box["ready"] or None,
+           "match_s": (box["ready"] - t_init) if box["ready"] else None,
+           "steps_done": box["k"], "resends": box["resends"]}
+    if ok:
+        wall = box["t1"] - box["t0"]
+        out.update(steps=a.steps, wall_s=wall, steps_per_second=a.steps / wall,
+                   sim_cpu_s=box["cpu1"] - box["cpu0"])
+    print(json.dumps(out), flush=True)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0 if ok else 1
+
+
+def run_agent(a: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.task import Future
+
+    from ltl_coord_ros import qos
+    from ltl_coord_msgs.msg import AgentState, AgentStatus, ControlInput
+
+    rclpy.init()
+    node = Node("agent", namespace=qos.agent_namespace(a.id))
+    full = a.traffic == "full"
+    control_pub = node.create_publisher(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND)
+    status_pub = node.create_publisher(AgentStatus, qos.STATUS_TOPIC, qos.STATUS) if full else None
+    stop = Future()
+    seen = {"n": 0, "cpu0": None, "first": None, "last": None}
+
+    if a.raw:
+        import struct
+
+        from rclpy.serialization import serialize_message
+
+        st_off = bytes(serialize_message(AgentState(step=MARK))).find(struct.pack("<Q", MARK))
+        tmpl = bytearray(serialize_message(ControlInput(agent_id=a.id, step=MARK, mode=ControlInput.MODE_PASSIVE,
+                                                        event_turn=ControlInput.NO_EVENT)))
+        ctl_off = tmpl.find(struct.pack("<Q", MARK))
+
+    def count(step: int) -> bool:
+        """Count a state of `step`; False for the stop state (the echo ends)."""
+        if step == STOP_STEP:
+            if not stop.done():
+                stop.set_result(True)
+            return False
+        if seen["cpu0"] is None:
+            seen["cpu0"] = _cpu()
+            seen["first"] = time.time()
+        seen["last"] = time.time()
+        seen["n"] += 1
+        return True
+
+    def on_raw_state(m) -> None:
+        step = struct.unpack_from("<Q", m, st_off)[0]
+        if not count(step):
+            return
+        struct.pack_into("<Q", tmpl, ctl_off, step)
+        control_pub.publish(bytes(tmpl))
+
+    def on_state(m) -> None:
+        if not count(m.step):
+            return
+        cmd = ControlInput(agent_id=a.id, step=m.step, mode=ControlInput.MODE_PASSIVE,
+                           event_turn=ControlInput.NO_EVENT)
+        cmd.header.stamp = m.header.stamp
+        if status_pub is not None:
+            status_pub.publish(AgentStatus(agent_id=a.id, step=m.step))
+        control_pub.publish(cmd)
+
+    node.create_subscription(AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, qos.STATE,
+                             raw=a.raw)
+    if full:
+        from ltl_coord_msgs.msg import SensedNeighbors
+
+        from rosgraph_msgs.msg import Clock as ClockMsg
+
+        node.create_subscription(SensedNeighbors, qos.SENSING_TOPIC, lambda m: None, qos.STATE, raw=a.raw)
+        # what use_sim_time makes rclpy's TimeSource subscribe in every real agent node
+        node.create_subscription(ClockMsg, qos.CLOCK_TOPIC, lambda m: None, qos.CLOCK)
+    executor = _executor(a.executor)
+    executor.add_node(node)
+    try:
+        executor.spin_until_future_complete(stop, timeout_sec=a.timeout)
+    except KeyboardInterrupt:
+        pass
+    cpu = _cpu() - seen["cpu0"] if seen["cpu0"] is not None else 0.0
+    print(json.dumps({"role": "agent", "id": a.id, "states": seen["n"], "cpu_s": cpu,
+                      "first_state_wall": seen["first"], "last_state_wall": seen["last"]}), flush=True)
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
+
+
+def run_mesh(a: argparse.Namespace) -> int:
+    import rclpy
+    from rclpy.node import Node
+
+    from ltl_coord_ros import qos
+    from ltl_coord_msgs.msg import GoalReached
+
+    rclpy.init()
+    t0 = time.time()
+    node = Node(f"mesh_{a.id}")
+    pub = node.create_publisher(GoalReached, "/bench/mesh", qos.EVENTS)
+    sub = node.create_subscription(GoalReached, "/bench/mesh", lambda m: None, qos.EVENTS)
+    others = a.peers - 1
+    deadline = time.monotonic() + a.timeout
+    matched_at = None
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        # the own publisher and reader match each other too: others + 1 on both sides
+        if sub.get_publisher_count() >= others + 1 and pub.get_subscription_count() >= others + 1:
+            matched_at = time.time()
+            break
+    print(json.dumps({"role": "mesh", "id": a.id, "init_wall": t0, "matched_wall": matched_at,
+                      "publishers_matched": sub.get_publisher_count() - 1,
+                      "subscribers_matched": pub.get_subscription_count() - 1, "expected": others}),
+          flush=True)
+    sys.stdin.read()
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0 if matched_at is not None else 1
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="echo_node", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    roles = p.add_subparsers(dest="role", required=True)
+    s = roles.add_parser("sim")
+    s.add_argument("--agents", type=int, required=True)
+    s.add_argument("--steps", type=int, required=True)
+    s.add_argument("--warmup", type=int, default=50)
+    ag = roles.add_parser("agent")
+    ag.add_argument("--id", type=int, required=True)
+    me = roles.add_parser("mesh")
+    me.add_argument("--id", type=int, required=True)
+    me.add_argument("--peers", type=int, required=True, help="number of mesh processes, this one included")
+    me.add_argument("--timeout", type=float, default=60.0, help="[s] wall")
+    for q in (s, ag):
+        q.add_argument("--executor", choices=EXECUTORS, default="single")
+        q.add_argument("--traffic", choices=TRAFFIC, default="minimal")
+        q.add_argument("--raw", action="store_true",
+                       help="serialized messages (CDR bytes patched in place) instead of message objects")
+        q.add_argument("--timeout", type=float, default=120.0, help="[s] wall")
+    a = p.parse_args(argv)
+    return {"sim": run_sim, "agent": run_agent, "mesh": run_mesh}[a.role](a)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,208 @@
+"""`ltl-coord run`: run a scenario and write its run directory (events, trajectory, summary).
+
+`--backend inprocess` simulates the whole team in this process with the agents' own functions
+(`ltl_coord_core.sim.inprocess`); `--backend ros` (the default) is the distributed run, one ROS 2 node
+per agent (`ltl_coord_cli.orchestrate`), in `--mode lockstep` (default, deterministic: equals the
+in-process run) or `--mode realtime`. Exit status: 0 when the run kept every invariant, 1 when one
+broke (the run directory is still written), 2 for bad input; ros backend also 3 when a process died
+or an agent stopped answering (named in the message), 130 on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.scenario_arg import load_scenario_arg
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run", help="run a scenario (distributed or in-process) and write its run directory",
+        description="Run SCENARIO (default: the paper's section IV scenario) and write "
+        "events.jsonl, trajectory.npz and summary.json into the run directory. Exit status 1 if "
+        "an invariant broke (collision, connectivity break, non-finite state, hybrid conflict).",
+    )
+    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
+                   help="scenario YAML file (default: scenarios/paper.yaml)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated time [s] (default: the scenario's simulation.duration)")
+    p.add_argument("--out", metavar="DIR",
+                   help="run directory (default: runs/<timestamp>-<scenario-name>/)")
+    p.add_argument("--backend", choices=("ros", "inprocess"), default="ros",
+                   help="ros: one ROS 2 node per agent (default); inprocess: the whole team in "
+                   "this process")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                   help="ros backend: lockstep (default; every step waits for every agent's "
+                   "command, deterministic) or realtime (the simulator follows the wall clock and "
+                   "holds the latest command)")
+    p.add_argument("--rate", type=float, default=1.0, metavar="X",
+                   help="realtime mode: simulated seconds per wall second (default 1)")
+    p.add_argument("--step-timeout", type=float, default=10.0, metavar="S",
+                   help="wall time an agent may be silent before the run stops naming it: in "
+                   "lockstep, to answer a step; in realtime, between two of its commands "
+                   "(default 10 s)")
+    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                   help="ros backend, repeatable: inject a fault. kill-agent:ID@T[,restart-after:S] "
+                   "sends SIGKILL to agent ID at sim time T [s] and, with restart-after, starts it "
+                   "again S wall seconds later (it resumes exactly: lockstep result unchanged); "
+                   "kill-sim@T kills the simulator at sim time T; "
+                   "events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset) makes every agent "
+                   "delay (uniform in [0, S] s, S <= 1), lose (P < 1; its events are re-published), "
+                   "duplicate and reorder the goal events it receives")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--record", action="store_true",
+                   help="ros backend: record every topic of the run to RUN_DIR/run.mcap (ROS 2 bag, MCAP)")
+    p.add_argument("--no-plot", action="store_true",
+                   help="do not write the PNG figures (RUN_DIR/plots/) at the end of the run")
+    p.set_defaults(func=run)
+
+
+def default_run_dir(scenario_name: str, now: datetime | None = None) -> Path:
+    """`runs/<UTC timestamp>-<scenario name>/`, with a numeric suffix if it already exists."""
+    stamp = (now or datetime.now(timezone.utc)).strftime("%Y%m%d-%H%M%S")
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario_name) or "scenario"
+    base = Path("runs") / f"{stamp}-{safe}"
+    candidate, k = base, 2
+    while candidate.exists():
+        candidate = base.with_name(f"{base.name}-{k}")
+        k += 1
+    return candidate
+
+
+def _progress_line(p) -> str:
+    last = "none"
+    if p.last_event is not None:
+        e = p.last_event
+        services = ",".join(sorted(e.services)) or "-"
+        last = f"agent {e.agent} at {e.point} [{services}] t={e.time:.2f}s"
+    return (f"run: t = {p.sim_time:8.2f} / {p.duration:g} s  goals {p.goals_reached}  "
+            f"last goal: {last}  ({p.wall_time:.1f} s wall)")
+
+
+def _print_summary(summary: dict, out_dir: Path) -> None:
+    print(f"run directory: {out_dir}")
+    print(f"backend {summary['backend']}, scenario {summary['scenario_name']}, seed {summary['seed']}")
+    sps = summary.get("steps_per_second")
+    print(f"simulated {summary['sim_time']:.2f} s in {summary['steps']} control steps, "
+          f"wall {summary['wall_time']:.2f} s" + (f" ({sps:.0f} steps/s)" if sps else ""))
+    print(f"goals reached: {summary['goals_reached']}")
+    for g in summary["goal_times"]:
+        print(f"  turn {g['turn']}: agent {g['agent']} at {g['point']}, t = {g['time']:.2f} s")
+    for agent, word in summary["behaviours"].items():
+        shown = " ".join("{" + ",".join(letter) + "}" for letter in word) or "(nothing yet)"
+        print(f"  behaviour of agent {agent}: {shown}")
+    clearance = summary["min_clearance"]
+    ratio = summary["max_edge_ratio"]
+    print("min clearance: " + (f"{clearance:.4f} m" if isinstance(clearance, float) else "n/a")
+          + ", max initial-edge length / d_con: "
+          + (f"{ratio:.4f}" if isinstance(ratio, float) else "n/a"))
+    print(f"collisions: {len(summary['collisions'])}, connectivity breaks: "
+          f"{len(summary['connectivity_breaks'])}, non-finite: {len(summary['non_finite'])}, "
+          f"hybrid violations: {len(summary['hybrid_violations'])}")
+
+
+def _plot(args: argparse.Namespace, out_dir: Path) -> None:
+    if not args.no_plot:
+        from ltl_coord_cli.plots import plot_after_run
+        plot_after_run(out_dir)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
+    scenario = load_scenario_arg(args.scenario)
+    _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
+    _event_faults(args)
+    if args.duration is not None and args.duration < scenario.simulation.control_period:
+        raise CliError(f"--duration {args.duration:g} s is shorter than one control period "
+                       f"({scenario.simulation.control_period:g} s)")
+    from ltl_coord_core.ltl.errors import LtlSyntaxError
+    from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
+    from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
+
+    try:
+        plans = plan_team(scenario)
+    except (NoPlanError, PlanInputError, LtlSyntaxError) as exc:
+        raise CliError(f"planning failed: {exc}") from None
+    out_dir = Path(args.out) if args.out else default_run_dir(scenario.name)
+    if args.backend == "ros":
+        return _run_ros(args, scenario, out_dir)
+    progress = None if args.quiet else (lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
+    result = run_inprocess(scenario, duration=args.duration, out_dir=out_dir, plans=plans,
+                           progress=progress)
+    _print_summary(result.summary, out_dir)
+    _plot(args, out_dir)
+    if not result.ok:
+        reason = result.message or result.summary.get("stop_reason") or "invariant violated"
+        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=1)
+    return 0
+
+
+def _event_faults(args: argparse.Namespace) -> str:
+    """The agents' `event_faults` parameter from the `--fault events:...` spec ('' = none)."""
+    from ltl_coord_cli.fault_spec import EventFaultSpec, parse_fault
+
+    specs = [f for f in (parse_fault(text) for text in args.fault) if isinstance(f, EventFaultSpec)]
+    if len(specs) > 1:
+        raise CliError(f"--fault {specs[1].spec!r}: event faults are already given by {specs[0].spec!r}")
+    if specs and args.backend != "ros":
+        raise CliError(f"--fault {specs[0].spec!r}: event faults need --backend ros")
+    return specs[0].parameter if specs and specs[0].faults.active else ""
+
+
+def _process_faults(args: argparse.Namespace, scenario) -> tuple:
+    """The kill-agent/kill-sim faults of `--fault`, checked against the scenario and options
+    (`ltl_coord_cli.fault_spec`); CliError naming the spec before anything starts."""
+    from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, check_faults, parse_fault
+
+    faults = [parse_fault(text) for text in args.fault]
+    process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator))
+    if process and args.backend != "ros":
+        raise CliError(f"--fault {process[0].spec!r}: process faults need --backend ros")
+    if math.isfinite(args.step_timeout) and args.step_timeout > 0:
+        check_faults(process, (a.id for a in scenario.agents), args.step_timeout)
+    return process
+
+
+def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
+    """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent."""
+    from ltl_coord_cli.orchestrate import EXIT_VIOLATION, RunOptions, run_distributed
+    from ltl_coord_core.sim import rundir
+
+    if not (math.isfinite(args.rate) and args.rate > 0):
+        raise CliError(f"--rate must be a positive number, got {args.rate:g}")
+    if not (math.isfinite(args.step_timeout) and args.step_timeout > 0):
+        raise CliError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
+    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
+                         out_dir=out_dir.resolve(),
+                         duration=args.duration if args.duration is not None else scenario.simulation.duration,
+                         mode=args.mode, rate=args.rate,
+                         step_timeout=args.step_timeout, progress=not args.quiet,
+                         record=args.record, faults=_process_faults(args, scenario),
+                         event_faults=_event_faults(args))
+    outcome = run_distributed(options)
+    for line in outcome.faults:
+        print(line)
+    summary_path = out_dir / rundir.SUMMARY_FILE
+    summary = rundir.read_summary(out_dir) if summary_path.exists() else None
+    if summary is not None:
+        _print_summary(summary, out_dir)
+        print(f"mode {summary.get('mode')}, real-time factor "
+              + (f"{summary['real_time_factor']:.2f}" if summary.get("real_time_factor") else "n/a")
+              + f", late commands {summary.get('late_commands')}, missing commands "
+              f"{summary.get('missing_commands')}; logs: {out_dir}/*.log")
+        _plot(args, out_dir)
+    if outcome.cause:
+        raise CliError(f"distributed run failed: {outcome.cause}"
+                       + (f"; partial run directory {out_dir}" if summary is not None else ""),
+                       code=outcome.exit_code)
+    if outcome.exit_code == EXIT_VIOLATION or (summary is not None and not summary.get("ok")):
+        reason = (summary or {}).get("stop_reason") or "invariant violated"
+        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=1)
+    return outcome.exit_code

@@ -1,0 +1,158 @@
+"""`ltl-coord run --fault SPEC`: the fault specifications the orchestrator injects (issue 8).
+
+`parse_fault(text)` is the entry point: it reads the kind (the name before the first `:` or `@`)
+and hands the rest to that kind's parser (one function per kind, in `_PARSERS`), which returns a
+frozen dataclass. Kinds of this module (process faults):
+
+- `kill-agent:ID@T[,restart-after:S]`: at sim time T [s] the orchestrator sends SIGKILL to agent
+  ID's process group; with `restart-after:S` it starts the same agent command again S wall
+  seconds later (the node resumes from the event history and the simulator's copy of its last
+  command), without it the simulator names the silent agent and the run stops (exit 3).
+- `kill-sim@T`: at sim time T [s] the orchestrator sends SIGKILL to the simulator's process group.
+- `events:delay=S,drop=P,dup=P,reorder=P,seed=N` (any subset): every agent node injects these faults
+  on the goal events it receives (`ltl_coord_core.event_faults`: bounds, re-publication); passed
+  to the agents as their `event_faults` parameter. At most one per run.
+
+`check_faults(faults, agent_ids, step_timeout)` checks what needs the scenario and the run options
+(agent ids, the restart delay against the lockstep timeout). Every error is a `CliError` naming the
+spec and what is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+from ltl_coord_core.event_faults import EventFaults, EventFaultsError, parse_event_faults
+from ltl_coord_cli.errors import CliError
+
+KIND_RE = re.compile(r"[a-z][a-z-]*")
+
+
+@dataclass(frozen=True)
+class KillAgent:
+    """SIGKILL agent `agent_id` at sim time `at`; restart it `restart_after` wall seconds later."""
+
+    spec: str
+    agent_id: int
+    at: float  # [s] sim time
+    restart_after: float | None = None  # [s] wall; None = no restart
+
+
+@dataclass(frozen=True)
+class KillSimulator:
+    """SIGKILL the simulator at sim time `at`."""
+
+    spec: str
+    at: float  # [s] sim time
+
+
+@dataclass(frozen=True)
+class EventFaultSpec:
+    """Faults injected on the goal events every agent receives."""
+
+    spec: str
+    faults: EventFaults
+
+    @property
+    def parameter(self) -> str:
+        """The agent nodes' `event_faults` parameter value."""
+        return self.faults.to_text()
+
+
+ProcessFault = KillAgent | KillSimulator
+
+
+def _error(spec: str, problem: str) -> CliError:
+    return CliError(f"--fault {spec!r}: {problem}")
+
+
+def _time(spec: str, text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise _error(spec, f"{what} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise _error(spec, f"{what} must be finite, got {text!r}")
+    if value < 0:
+        raise _error(spec, f"{what} must not be negative, got {text}")
+    return value
+
+
+def _parse_kill_agent(spec: str, rest: str) -> KillAgent:
+    form = "expected kill-agent:ID@T[,restart-after:S]"
+    if not rest.startswith(":"):
+        raise _error(spec, form)
+    head, _, option = rest[1:].partition(",")
+    agent, at_sign, at = head.partition("@")
+    if not at_sign:
+        raise _error(spec, f"no time: {form}")
+    if not re.fullmatch(r"[0-9]+", agent.strip()):
+        raise _error(spec, f"agent id {agent.strip()!r} is not a non-negative integer")
+    restart = None
+    if option:
+        name, colon, value = option.partition(":")
+        if name.strip() != "restart-after" or not colon:
+            raise _error(spec, f"unknown option {option!r}: {form}")
+        restart = _time(spec, value.strip(), "restart-after")
+    return KillAgent(spec, int(agent), _time(spec, at.strip(), "time T"), restart)
+
+
+def _parse_kill_sim(spec: str, rest: str) -> KillSimulator:
+    if not rest.startswith("@"):
+        raise _error(spec, "expected kill-sim@T")
+    return KillSimulator(spec, _time(spec, rest[1:].strip(), "time T"))
+
+
+def _parse_events(spec: str, rest: str) -> EventFaultSpec:
+    if not rest.startswith(":") or not rest[1:].strip():
+        raise _error(spec, "expected events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset)")
+    try:
+        return EventFaultSpec(spec, parse_event_faults(rest[1:]))
+    except EventFaultsError as exc:
+        raise _error(spec, str(exc)) from None
+
+
+_PARSERS: dict[str, Callable[[str, str], object]] = {
+    "kill-agent": _parse_kill_agent,
+    "kill-sim": _parse_kill_sim,
+    "events": _parse_events,
+}
+
+
+def parse_fault(text: str):
+    """The frozen dataclass of one `--fault` spec; `CliError` naming the spec and the problem."""
+    spec = text.strip()
+    match = KIND_RE.match(spec)
+    kind = match.group(0) if match else ""
+    parser = _PARSERS.get(kind)
+    if parser is None:
+        raise _error(text, f"unknown fault kind {kind or spec!r} (kinds: {', '.join(_PARSERS)})")
+    return parser(spec, spec[len(kind):])
+
+
+def check_faults(faults: Iterable[object], agent_ids: Iterable[int], step_timeout: float) -> None:
+    """What a spec alone cannot tell: the agent exists, a restart comes before the lockstep timeout,
+    no kill of a process that an earlier kill (in sim time) left dead (no restart; the simulator)."""
+    ids = sorted(agent_ids)
+    gone: dict[str, str] = {}  # target -> the spec that killed it for good
+    for f in sorted(faults, key=lambda f: getattr(f, "at", 0.0)):
+        if isinstance(f, KillAgent):
+            if f.agent_id not in ids:
+                raise _error(f.spec, f"unknown agent id {f.agent_id} (scenario ids: "
+                                     f"{', '.join(map(str, ids))})")
+            if f.restart_after is not None and f.restart_after >= step_timeout:
+                raise _error(f.spec, f"restart-after {f.restart_after:g} s is not shorter than the "
+                                     f"step timeout {step_timeout:g} s: the simulator would stop the "
+                                     f"run before the agent is back (raise --step-timeout)")
+            target = f"agent_{f.agent_id}"
+        elif isinstance(f, KillSimulator):
+            target = "simulator"
+        else:
+            continue
+        if target in gone:
+            raise _error(f.spec, f"{target} is already killed (no restart) by {gone[target]!r}")
+        if getattr(f, "restart_after", None) is None:
+            gone[target] = f.spec

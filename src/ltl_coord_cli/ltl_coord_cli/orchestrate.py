@@ -1,0 +1,386 @@
+"""Distributed run: the simulator node and one OS process per agent, supervised from here.
+
+Sequence: (the caller has validated the scenario and planned every task, so bad input starts
+nothing) lease a ROS_DOMAIN_ID unless one is set; start `simulator_node` (autostart off) and one
+`agent_node` per agent (`--ros-args -r __ns:=/agent_<id> -p agent_id:=<id> -p scenario:=PATH
+-p use_sim_time:=true`), each in its own process group with its log file in the run directory;
+wait until every node is in the ROS graph and the simulator reports every agent's topics matched
+(service `/simulator/start`), which starts time; show progress; when the simulator exits, stop
+the agents. When a child dies first or on Ctrl-C, stop every child (SIGINT, then SIGTERM, then
+SIGKILL after grace periods; whole process groups, so nothing is orphaned), name the cause and
+return non-zero. The simulator writes the run directory (`ltl_coord_core.sim.rundir`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+EXIT_OK, EXIT_VIOLATION, EXIT_USAGE, EXIT_FAILURE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+SIM_NODE = ("simulator", "/")
+STOP_GRACE = (5.0, 3.0)  # [s] after SIGINT, after SIGTERM
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    scenario: Path
+    agent_ids: tuple[int, ...]
+    out_dir: Path
+    duration: float | None = None  # [s] sim; None = the scenario's
+    mode: str = "lockstep"
+    rate: float = 1.0  # realtime: sim seconds per wall second
+    step_timeout: float = 10.0  # [s] wall, lockstep
+    startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
+    progress: bool = True
+    record: bool = False  # write every topic of the run to RUN_DIR/run.mcap
+    event_faults: str = ""  # faults injected on every agent's received events ('' = none)
+    # process faults (`ltl_coord_cli.fault_spec.KillAgent` / `KillSimulator`) this orchestrator injects
+    faults: tuple = ()
+
+
+@dataclass
+class Child:
+    name: str  # "simulator" or "agent_<id>"
+    popen: subprocess.Popen
+    log_path: Path
+
+    def last_lines(self, count: int = 8) -> list[str]:
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return []
+        return [ln for ln in lines if "RTPS_TRANSPORT_SHM" not in ln][-count:]
+
+
+@dataclass
+class RunOutcome:
+    exit_code: int
+    cause: str  # '' when the run completed (whatever its invariants)
+    out_dir: Path
+    children: list[Child] = field(default_factory=list)
+    sim_code: int | None = None
+    faults: list[str] = field(default_factory=list)  # what the fault injector did, one line each
+
+
+def _executable(package: str, name: str, module: str) -> list[str]:
+    """The installed entry point (`install/<pkg>/lib/<pkg>/<name>`), else `python -m module`."""
+    try:
+        from ament_index_python.packages import get_package_prefix
+
+        path = Path(get_package_prefix(package)) / "lib" / package / name
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    except Exception:  # noqa: BLE001 - package index missing: fall back to the module
+        pass
+    return [sys.executable, "-m", module]
+
+
+def agent_command(agent_id: int, scenario: Path, mode: str = "lockstep", event_faults: str = "",
+                  state_timeout: float | None = None) -> list[str]:
+    """Command line of one agent process (also what a user types to run an agent by hand).
+
+    `event_faults`: the agent node's `event_faults` parameter ('' = none, not passed), a checked
+    `key=value,...` text (`ltl_coord_core.event_faults`), passed YAML-quoted."""
+    cmd = _executable("ltl_coord_agent", "agent_node", "ltl_coord_agent.agent_node") + [
+        "--ros-args", "-r", f"__ns:=/agent_{agent_id}", "-p", f"agent_id:={agent_id}",
+        "-p", f"scenario:={scenario}", "-p", f"mode:={mode}", "-p", "use_sim_time:=true"]
+    if event_faults:
+        cmd += ["-p", f"event_faults:='{event_faults}'"]
+    if state_timeout is not None:  # the agent's simulator watchdog [s] (agent_node default: 15 s)
+        cmd += ["-p", f"state_timeout:={float(state_timeout)}"]
+    return cmd
+
+
+def agent_state_timeout(options: RunOptions) -> float:
+    """The agents' watchdog bound [s]: longer than the simulator's lockstep step timeout (it may hold
+    a step that long for a slow or restarting agent) plus its end-of-run time (FINAL_WAIT 3 s and the
+    run directory), so only a simulator that is really gone triggers it."""
+    return float(options.step_timeout) + 5.0
+
+
+def simulator_command(options: RunOptions) -> list[str]:
+    cmd = _executable("ltl_coord_sim", "simulator_node", "ltl_coord_sim.simulator_node") + [
+        "--ros-args", "-r", "__node:=simulator", "-p", f"scenario:={options.scenario}",
+        "-p", f"mode:={options.mode}", "-p", f"out_dir:={options.out_dir}", "-p", "autostart:=false",
+        "-p", f"step_timeout:={float(options.step_timeout)}", "-p", f"rate:={float(options.rate)}"]
+    if options.duration is not None:
+        cmd += ["-p", f"duration:={float(options.duration)}"]
+    return cmd
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the orchestrator dies (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+def _spawn(name: str, cmd: list[str], env: dict[str, str], log_dir: Path, log_name: str | None = None) -> Child:
+    log_path = log_dir / f"{log_name or name}.log"
+    with open(log_path, "wb") as log:
+        popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
+                                 env=env, start_new_session=True, preexec_fn=_die_with_parent)
+    return Child(name, popen, log_path)
+
+
+def stop_children(children: list, grace_periods: tuple[float, float] = STOP_GRACE) -> None:
+    """SIGINT every live child's process group, then SIGTERM, then SIGKILL, each after the
+    previous one's grace period [s]; reap all. `children`: anything with a `popen`."""
+    for sig, grace in ((signal.SIGINT, grace_periods[0]), (signal.SIGTERM, grace_periods[1]),
+                       (signal.SIGKILL, 2.0)):
+        live = [c for c in children if c.popen.poll() is None]
+        if not live:
+            break
+        for c in live:
+            try:
+                os.killpg(c.popen.pid, sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + grace
+        while time.monotonic() < deadline and any(c.popen.poll() is None for c in live):
+            time.sleep(0.05)
+    for c in children:
+        try:
+            os.killpg(c.popen.pid, signal.SIGKILL)  # stragglers of a group whose leader exited
+        except (ProcessLookupError, PermissionError):
+            pass
+        c.popen.wait()
+
+
+class _Observer:
+    """A small rclpy node in its own context: graph discovery, the start call, progress."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.signals import SignalHandlerOptions
+
+        from ltl_coord_ros import qos
+        from ltl_coord_msgs.msg import GoalReached
+        from rosgraph_msgs.msg import Clock
+        from std_srvs.srv import Trigger
+
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("ltl_coord_run", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.sim_time = 0.0
+        self.events: dict[int, GoalReached] = {}
+        self.node.create_subscription(Clock, qos.CLOCK_TOPIC, self._on_clock, qos.CLOCK)
+        self.node.create_subscription(GoalReached, qos.EVENTS_TOPIC,
+                                      lambda m: self.events.setdefault(m.turn, m), qos.EVENTS)
+        self.start_client = self.node.create_client(Trigger, qos.START_SERVICE)
+        self.trigger = Trigger
+
+    def _on_clock(self, m) -> None:
+        self.sim_time = m.clock.sec + m.clock.nanosec * 1e-9
+
+    def spin(self, seconds: float) -> None:
+        self.executor.spin_once(timeout_sec=seconds)
+
+    def missing_nodes(self, expected: set[tuple[str, str]]) -> set[tuple[str, str]]:
+        return expected - set(self.node.get_node_names_and_namespaces())
+
+    def request_start(self, timeout: float):
+        """(started, message) of one call of the simulator's start service."""
+        if not self.start_client.service_is_ready():
+            return False, "start service not available yet"
+        future = self.start_client.call_async(self.trigger.Request())
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            self.spin(0.05)
+        if not future.done():
+            return False, "no answer from the start service"
+        result = future.result()
+        return bool(result.success), result.message
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+class _Progress:
+    """One rewritten line on a TTY, a plain line every few seconds otherwise."""
+
+    def __init__(self, stream: IO[str], duration: float, enabled: bool) -> None:
+        self.stream = stream
+        self.duration = duration
+        self.enabled = enabled
+        self.tty = stream.isatty()
+        self.last = 0.0
+        self.width = 0
+
+    def show(self, sim_time: float, wall: float, events: dict, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self.last < (0.5 if self.tty else 5.0):
+            return
+        self.last = now
+        rtf = f"x{sim_time / wall:5.2f}" if wall >= 1.0 else "x  ---"
+        last = "none"
+        if events:
+            e = events[max(events)]
+            t = e.header.stamp.sec + e.header.stamp.nanosec * 1e-9
+            last = f"turn {e.turn}: agent {e.agent_id} at {e.point} {{{','.join(e.services)}}} t={t:.2f}s"
+        line = (f"run: t = {sim_time:8.2f} / {self.duration:g} s sim  {rtf} real time  "
+                f"goals {len(events)}  last: {last}")
+        if self.tty:
+            pad = max(0, self.width - len(line))
+            self.stream.write("\r" + line + " " * pad)
+            self.width = len(line)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def end(self) -> None:
+        if self.enabled and self.tty and self.width:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _describe_exit(child: Child) -> str:
+    code = child.popen.returncode
+    how = f"was killed by signal {-code}" if code is not None and code < 0 else f"exited with code {code}"
+    tail = "\n    ".join(child.last_lines())
+    return f"{child.name} (pid {child.popen.pid}) {how}" + (f"; last log lines:\n    {tail}" if tail else "")
+
+
+def _fault_injector(options: RunOptions, env: dict[str, str], out_dir: Path, stream: IO[str],
+                    outcome: RunOutcome):
+    """The kill/restart injector of `options.faults` (None without faults); its log is the outcome's."""
+    if not options.faults:
+        return None
+    from ltl_coord_cli.fault_injection import ProcessFaultInjector
+
+    def respawn(agent_id: int, n: int) -> Child:
+        cmd = agent_command(agent_id, options.scenario, options.mode, event_faults=options.event_faults,
+                            state_timeout=agent_state_timeout(options))
+        return _spawn(f"agent_{agent_id}", cmd, env, out_dir, log_name=f"agent_{agent_id}.restart{n}")
+
+    injector = ProcessFaultInjector(options.faults, respawn, stream if options.progress else None)
+    injector.log = outcome.faults
+    return injector
+
+
+def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
+                    on_started: Callable[[list[Child]], None] | None = None) -> RunOutcome:
+    """Start, supervise and stop the distributed run; see the module doc."""
+    from ltl_coord_cli.domain_lease import acquire_domain_id
+    from ltl_coord_cli.shm_cleanup import cleanup as shm_cleanup
+
+    out_dir = options.out_dir
+    out_dir.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    lease = None
+    if env.get("ROS_DOMAIN_ID", "").strip():
+        domain_id = int(env["ROS_DOMAIN_ID"])
+    else:
+        lease = acquire_domain_id()
+        domain_id = lease.domain_id
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    env["RCUTILS_COLORIZED_OUTPUT"] = "0"
+    children: list[Child] = []
+    observer = None
+    outcome = RunOutcome(EXIT_FAILURE, "", out_dir, children)
+    duration = options.duration
+    progress = _Progress(stream, duration if duration is not None else float("nan"), options.progress)
+    recorder = None
+    try:
+        # Fast DDS shared-memory segments left by processes killed earlier (kill -9, crashes).
+        shm_cleanup()
+        children.append(_spawn("simulator", simulator_command(options), env, out_dir))
+        for aid in options.agent_ids:
+            children.append(_spawn(f"agent_{aid}", agent_command(aid, options.scenario, options.mode,
+                                                 event_faults=options.event_faults,
+                                                 state_timeout=agent_state_timeout(options)),
+                                   env, out_dir))
+        if options.progress:
+            stream.write(f"run: ROS_DOMAIN_ID={domain_id}, {len(children)} processes "
+                         f"(simulator + {len(options.agent_ids)} agents), logs in {out_dir}\n")
+            stream.flush()
+        observer = _Observer(domain_id)
+        sim = children[0]
+        expected = {SIM_NODE} | {("agent", f"/agent_{a}") for a in options.agent_ids}
+        deadline = time.monotonic() + options.startup_timeout
+        message = "nodes not discovered"
+        started = False
+        while time.monotonic() < deadline:
+            dead = next((c for c in children if c.popen.poll() is not None), None)
+            if dead is not None:
+                outcome.cause = "before the start: " + _describe_exit(dead)
+                return outcome
+            missing = observer.missing_nodes(expected)
+            if missing:
+                message = "nodes not discovered: " + ", ".join(
+                    f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1]))
+                observer.spin(0.1)
+                continue
+            if options.record and recorder is None:
+                from ltl_coord_cli.recording import start_run_recording
+                try:
+                    recorder = start_run_recording(out_dir / "run.mcap", domain_id, options.agent_ids,
+                                                   timeout=options.startup_timeout)
+                except RuntimeError as exc:
+                    outcome.cause = str(exc)
+                    return outcome
+            started, message = observer.request_start(timeout=5.0)
+            if started:
+                break
+            observer.spin(0.2)
+        if not started:
+            outcome.cause = f"the run did not start within {options.startup_timeout:g} s ({message})"
+            return outcome
+        wall0 = time.monotonic()
+        if on_started is not None:
+            on_started(children)
+        injector = _fault_injector(options, env, out_dir, stream, outcome)
+        while True:
+            observer.spin(0.1)
+            progress.show(observer.sim_time, time.monotonic() - wall0, observer.events)
+            if injector is not None:
+                injector.tick(observer.sim_time, children)
+            dead = next((c for c in children if c.popen.poll() is not None
+                         and not (injector is not None and injector.expected_dead(c))), None)
+            if dead is None:
+                continue
+            if dead is sim:
+                outcome.sim_code = sim.popen.returncode
+                progress.show(observer.sim_time, time.monotonic() - wall0, observer.events, force=True)
+                if sim.popen.returncode in (EXIT_OK, EXIT_VIOLATION):
+                    outcome.exit_code = sim.popen.returncode
+                else:
+                    outcome.cause = (injector.cause_prefix(sim) if injector is not None else "") + _describe_exit(sim)
+                return outcome
+            outcome.cause = _describe_exit(dead)
+            return outcome
+    except KeyboardInterrupt:
+        outcome.exit_code = EXIT_INTERRUPTED
+        outcome.cause = "interrupted (Ctrl-C)"
+        return outcome
+    finally:
+        progress.end()
+        # the simulator first (SIGINT makes it write the run directory), then the agents
+        stop_children(children)
+        if recorder is not None:
+            recorder.stop()
+        if outcome.sim_code is None and children:
+            outcome.sim_code = children[0].popen.returncode
+        if observer is not None:
+            observer.close()
+        shm_cleanup()
+        if lease is not None:
+            lease.release()

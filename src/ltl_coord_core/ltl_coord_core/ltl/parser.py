@@ -1,0 +1,314 @@
+"""`parse_ltl(text) -> Formula`: the LTL reader (lark, LALR, grammar in `grammar.lark`).
+
+Syntax (Spot / ltl2ba compatible):
+- atomic propositions: `[a-z_][a-z0-9_]*` (except the keywords `true`, `false`, `xor`), or any text in
+  double quotes with `\\"` and `\\\\` escapes (`"r_1"`, `"true"`);
+- constants `true` `false` `1` `0`; unary `!` `X` `F` `G` `[]` (= G) `<>` (= F);
+- binary, lowest precedence first: `<->` `<=>`; `->` `=>` (right-assoc); `xor` `^`; `|` `||`; `&` `&&`;
+  `U` `R` `V` (= R) `W` `M` (right-assoc, all one level); unary operators bind tightest.
+
+Tokenisation rule for juxtaposed operators: proposition names contain no uppercase letters, so every
+uppercase letter is an operator token of its own. `GFp0` is `G F p0`, `!GFa` is `!(G(F(a)))`,
+`Xp1` is `X p1`, and `aUb` is `a U b`. An uppercase letter that is no operator (`A`, `Y`) is an error;
+a proposition with uppercase letters must be quoted (`"Door"`).
+
+Limits: at most `MAX_LENGTH` characters and a syntax tree at most `MAX_DEPTH` levels high.
+Every failure is an `LtlSyntaxError` with the position of the offending place.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from importlib import resources
+
+import lark
+
+from ltl_coord_core.ltl.errors import LtlSyntaxError
+from ltl_coord_core.ltl.syntax import (
+    Always,
+    And,
+    Atom,
+    Equiv,
+    Eventually,
+    FalseF,
+    Formula,
+    Implies,
+    Next,
+    Not,
+    Or,
+    Release,
+    StrongRelease,
+    TrueF,
+    Until,
+    WeakUntil,
+    Xor,
+)
+
+__all__ = ["parse_ltl", "MAX_LENGTH", "MAX_DEPTH"]
+
+MAX_LENGTH = 10_000
+MAX_DEPTH = 200
+
+_TRUE = TrueF()
+_FALSE = FalseF()
+
+
+@dataclass(frozen=True)
+class _Part:
+    """A parsed subformula with its tree height and the offset where its text starts."""
+
+    formula: Formula
+    height: int
+    start: int
+
+
+class _Rejected(Exception):
+    """Raised by a parser callback; `parse_ltl` turns it into an `LtlSyntaxError` with the text."""
+
+    def __init__(self, message: str, position: int):
+        super().__init__(message)
+        self.message = message
+        self.position = position
+
+
+class _Builder(lark.Transformer):
+    """LALR callbacks building `_Part`s bottom-up while parsing (no recursion over the tree).
+
+    Stateless, so the one module-level Lark instance can share it between threads.
+    """
+
+    def _make(self, formula: Formula, kids: list[_Part], start: int) -> _Part:
+        height = 1 + max((k.height for k in kids), default=0)
+        if height > MAX_DEPTH:
+            raise _Rejected(f"formula nests deeper than the limit of {MAX_DEPTH} levels", start)
+        return _Part(formula, height, start)
+
+    def ap(self, items):
+        (tok,) = items
+        return _Part(Atom(str(tok)), 1, tok.start_pos)
+
+    def qap(self, items):
+        (tok,) = items
+        raw = str(tok)[1:-1]
+        name = _unescape(raw)
+        if not name:
+            raise _Rejected("empty quoted proposition", tok.start_pos)
+        return _Part(Atom(name), 1, tok.start_pos)
+
+    def true(self, items):
+        return _Part(_TRUE, 1, items[0].start_pos)
+
+    def false(self, items):
+        return _Part(_FALSE, 1, items[0].start_pos)
+
+    def paren(self, items):
+        lpar, inner = items
+        return _Part(inner.formula, inner.height, lpar.start_pos)
+
+    def _unary(self, cls, items):
+        tok, arg = items
+        return self._make(cls(arg.formula), [arg], tok.start_pos)
+
+    def not_(self, items):
+        return self._unary(Not, items)
+
+    def next_(self, items):
+        return self._unary(Next, items)
+
+    def eventually(self, items):
+        return self._unary(Eventually, items)
+
+    def always(self, items):
+        return self._unary(Always, items)
+
+    def _binary(self, cls, items):
+        left, right = items
+        return self._make(cls(left.formula, right.formula), [left, right], left.start)
+
+    def equiv(self, items):
+        return self._binary(Equiv, items)
+
+    def implies(self, items):
+        return self._binary(Implies, items)
+
+    def xor(self, items):
+        return self._binary(Xor, items)
+
+    def until(self, items):
+        return self._binary(Until, items)
+
+    def release(self, items):
+        return self._binary(Release, items)
+
+    def weak_until(self, items):
+        return self._binary(WeakUntil, items)
+
+    def strong_release(self, items):
+        return self._binary(StrongRelease, items)
+
+    def and_(self, items):
+        return self._make(And(tuple(i.formula for i in items)), items, items[0].start)
+
+    def or_(self, items):
+        return self._make(Or(tuple(i.formula for i in items)), items, items[0].start)
+
+
+def _unescape(raw: str) -> str:
+    out: list[str] = []
+    i = 0
+    while i < len(raw):
+        ch = raw[i]
+        if ch == "\\" and i + 1 < len(raw):
+            out.append(raw[i + 1])
+            i += 2
+        else:
+            out.append(ch)
+            i += 1
+    return "".join(out)
+
+
+_GRAMMAR_LOCK = threading.Lock()
+_LARK: lark.Lark | None = None
+
+
+def _lark() -> lark.Lark:
+    """The module's one Lark LALR parser (built on first use; the tree is built by `_Builder`)."""
+    global _LARK
+    with _GRAMMAR_LOCK:
+        if _LARK is None:
+            grammar = resources.files("ltl_coord_core.ltl").joinpath("grammar.lark").read_text()
+            _LARK = lark.Lark(
+                grammar, parser="lalr", lexer="basic", start="start", transformer=_Builder()
+            )
+        return _LARK
+
+
+_TOKEN_NAMES = {
+    "AP": "a proposition",
+    "QAP": "a quoted proposition",
+    "TRUE": "'true'",
+    "FALSE": "'false'",
+    "ONE": "'1'",
+    "ZERO": "'0'",
+    "_XOR_WORD": "'xor'",
+    "_CARET": "'^'",
+    "_EQUIV": "'<->'",
+    "_IMPLIES": "'->'",
+    "_OR": "'|'",
+    "_AND": "'&'",
+    "_UNTIL": "'U'",
+    "_RELEASE": "'R'",
+    "_WEAK": "'W'",
+    "_STRONG": "'M'",
+    "NOT": "'!'",
+    "NEXT": "'X'",
+    "EVENTUALLY": "'F'",
+    "ALWAYS": "'G'",
+    "LPAR": "'('",
+    "_RPAR": "')'",
+    "$END": "end of formula",
+}
+_OPERAND_TOKENS = frozenset({"AP", "QAP", "TRUE", "FALSE", "ONE", "ZERO", "LPAR", "NOT"})
+_BINARY_TOKENS = frozenset(
+    {"_EQUIV", "_IMPLIES", "_XOR_WORD", "_CARET", "_OR", "_AND", "_UNTIL", "_RELEASE", "_WEAK",
+     "_STRONG"}
+)
+
+
+def _open_parens(text: str, pos: int) -> int:
+    """Number of '(' left open before `pos` (quoted propositions skipped)."""
+    depth = 0
+    quoted = False
+    i = 0
+    while i < pos:
+        ch = text[i]
+        if quoted:
+            if ch == "\\":
+                i += 1
+            elif ch == '"':
+                quoted = False
+        elif ch == '"':
+            quoted = True
+        elif ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+        i += 1
+    return depth
+
+
+def _expected(names, text: str, pos: int) -> str:
+    """Readable list of what the parser would have accepted at `pos`.
+
+    LALR default reductions make lark's expected sets too wide (a ')' outside any parenthesis),
+    so the closing parenthesis and the end of the formula are decided from the text itself.
+    """
+    names = set(names) - {"_RPAR", "$END"}
+    if names & _BINARY_TOKENS or not names:
+        names.add("_RPAR" if _open_parens(text, pos) > 0 else "$END")
+    parts: list[str] = []
+    if names & _OPERAND_TOKENS:
+        parts.append("an operand (proposition, constant, unary operator or '(')")
+        names -= _OPERAND_TOKENS | {"NEXT", "EVENTUALLY", "ALWAYS"}
+    if names & _BINARY_TOKENS:
+        parts.append("a binary operator")
+        names -= _BINARY_TOKENS
+    parts.extend(sorted(_TOKEN_NAMES.get(n, n) for n in names))
+    return " or ".join(parts) if parts else "something else"
+
+
+def _describe_token(tok: lark.Token) -> str:
+    if tok.type == "$END":
+        return "end of formula"
+    if tok.type in ("AP", "QAP"):
+        return f"proposition {str(tok)!r}"
+    return f"{str(tok)!r}"
+
+
+def _describe_char(text: str, pos: int) -> str:
+    ch = text[pos]
+    if ch == '"':
+        return "unterminated quoted proposition (or a newline inside quotes)"
+    if ch.isalpha() and ch.isupper():
+        return (
+            f"unexpected character {ch!r}: uppercase letters are operators (X F G U R V W M); "
+            "write propositions in lowercase or in double quotes"
+        )
+    return f"unexpected character {ch!r}"
+
+
+def parse_ltl(text: str) -> Formula:
+    """Parse `text` into a syntax tree; raise `LtlSyntaxError` (with position) on bad input."""
+    if not isinstance(text, str):
+        raise TypeError(f"parse_ltl expects a str, got {type(text).__name__}")
+    if len(text) > MAX_LENGTH:
+        raise LtlSyntaxError(
+            f"formula too long: {len(text)} characters (the limit is {MAX_LENGTH})", MAX_LENGTH, text
+        )
+    if not text.strip():
+        raise LtlSyntaxError("empty formula", 0, text)
+    try:
+        part = _lark().parse(text)
+    except _Rejected as exc:
+        raise LtlSyntaxError(exc.message, exc.position, text) from None
+    except lark.exceptions.UnexpectedCharacters as exc:
+        raise LtlSyntaxError(_describe_char(text, exc.pos_in_stream), exc.pos_in_stream, text) from None
+    except lark.exceptions.UnexpectedEOF as exc:
+        raise LtlSyntaxError(
+            f"unexpected end of formula, expected {_expected(exc.expected, text, len(text))}",
+            len(text),
+            text,
+        ) from None
+    except lark.exceptions.UnexpectedToken as exc:
+        tok = exc.token
+        pos = len(text) if tok.type == "$END" else tok.start_pos
+        expected = _expected(exc.expected, text, pos)
+        if tok.type == "$END":
+            message = f"unexpected end of formula, expected {expected}"
+        else:
+            message = f"unexpected {_describe_token(tok)}, expected {expected}"
+        raise LtlSyntaxError(message, pos, text) from None
+    except lark.exceptions.LarkError as exc:
+        raise LtlSyntaxError(f"cannot parse formula: {exc}", 0, text) from None
+    return part.formula

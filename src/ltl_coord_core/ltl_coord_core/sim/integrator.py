@@ -1,0 +1,218 @@
+"""Fixed-step integration of eq. (1) with the control held constant over each control period.
+
+A digital controller applies u_i(k) over [t_k, t_{k+1}) (zero-order hold), so the right-hand side
+is smooth within a period and classical RK4 keeps its 4th order there; the period is split into
+an integer number of equal RK4 sub-steps (``control_period / integration_step``, validated).
+Sub-step times are ``t_k + s * h`` with ``h = control_period / substeps`` (no accumulated drift;
+the caller passes t_k). A shorter hold (the adaptive sample-and-hold of `ltl_coord_core.sim.sample_hold`)
+is integrated with ``ceil(substeps * hold / control_period)`` equal sub-steps (at least one), so a
+sub-step is never longer than ``integration_step``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ltl_coord_core.sim.dynamics import DynamicsParams, dynamics
+
+FloatArray = NDArray[np.float64]
+Observer = Callable[[float, FloatArray], None]
+RightHandSide = Callable[[float, FloatArray, FloatArray, DynamicsParams], FloatArray]
+
+
+def substeps_per_period(control_period: float, integration_step: float) -> int:
+    """Number of sub-steps; ``ValueError`` unless ``control_period`` is an integer multiple of the step."""
+    if not (math.isfinite(control_period) and control_period > 0):
+        raise ValueError(f"control_period must be a positive number [s], got {control_period!r}")
+    if not (math.isfinite(integration_step) and integration_step > 0):
+        raise ValueError(f"integration_step must be a positive number [s], got {integration_step!r}")
+    n = round(control_period / integration_step)
+    if n < 1 or abs(n * integration_step - control_period) > 1e-9 * control_period:
+        raise ValueError(f"control_period {control_period!r} s must be an integer multiple of "
+                         f"integration_step {integration_step!r} s")
+    return int(n)
+
+
+def rk4_step(t: float, state: FloatArray, u: FloatArray, h: float, params: DynamicsParams,
+             rhs: RightHandSide = dynamics) -> FloatArray:
+    """One classical RK4 step of ``d state/dt = rhs(t, state, u, params)`` with ``u`` held."""
+    half = 0.5 * h
+    k1 = rhs(t, state, u, params)
+    k2 = rhs(t + half, state + half * k1, u, params)
+    k3 = rhs(t + half, state + half * k2, u, params)
+    k4 = rhs(t + h, state + h * k3, u, params)
+    # RK4: y + h/6 (k1 + 2 k2 + 2 k3 + k4)
+    k2 += k3
+    k1 += k4
+    k1 += 2.0 * k2
+    k1 *= h / 6.0
+    k1 += state
+    return k1
+
+
+class HeldInputIntegrator:
+    """Advances the team state over one control period with u held constant (RK4 sub-steps)."""
+
+    def __init__(self, params: DynamicsParams, control_period: float, integration_step: float,
+                 rhs: RightHandSide = dynamics) -> None:
+        self.params = params
+        self.control_period = float(control_period)
+        self.substeps = substeps_per_period(self.control_period, float(integration_step))
+        self.step = self.control_period / self.substeps  # h [s]
+        self._rhs = rhs
+        # stage-time offsets m h/2, m = 0..2 substeps, and alpha_i (b_i^-1 for B_i = b_i I_3)
+        self._stage_offsets = 0.5 * self.step * np.arange(2 * self.substeps + 1)
+        binv = params._scalar_inv
+        self._alpha_scaled = params.alpha * binv[:, 0] if binv is not None else params.alpha
+        # per agent, as floats: (b_i^-1, alpha_i b_i^-1, w1_i, w2_i, g_i) for B_i = b_i I_3
+        self._agents = (list(zip(binv[:, 0].tolist(), self._alpha_scaled.tolist(), params.w1.tolist(),
+                                 params.w2.tolist(), params.gravity.tolist()))
+                        if binv is not None else None)
+
+    def substeps_for(self, hold: float) -> int:
+        """Sub-steps of a hold [s]: ``substeps`` for the control period, else the fewest (>= 1)
+        that keep every sub-step within ``integration_step``."""
+        if hold == self.control_period:
+            return self.substeps
+        return max(1, math.ceil(hold / self.step - 1e-9))
+
+    def advance(self, t0: float, state: FloatArray, u: FloatArray,
+                observer: Observer | None = None, hold: float | None = None) -> FloatArray:
+        """State (2, N, 3) at ``t0 + hold`` from ``state`` at ``t0`` under held ``u`` (N, 3).
+
+        ``hold`` [s] defaults to ``control_period``. ``observer(t, state)`` (e.g. the invariant
+        monitor) is called after every sub-step with its end time and state (do not keep a
+        reference to ``state`` without copying it).
+        """
+        if hold is None or hold == self.control_period:
+            n_sub, h = self.substeps, self.step
+        else:
+            if not (math.isfinite(hold) and hold > 0):
+                raise ValueError(f"hold must be a positive number [s], got {hold!r}")
+            n_sub = self.substeps_for(hold)
+            h = hold / n_sub
+        if self._rhs is dynamics:
+            if self.params._scalar_inv is not None:
+                return self._advance_eq1_scalar(t0, state, u, observer, h, n_sub)
+            return self._advance_eq1(t0, state, u, observer, h, n_sub)
+        params = self.params
+        rhs = self._rhs
+        for s in range(n_sub):
+            t = t0 + s * h
+            state = rk4_step(t, state, u, h, params, rhs)
+            if observer is not None:
+                observer(t0 + (s + 1) * h, state)
+        return state
+
+    def _advance_eq1_scalar(self, t0: float, state: FloatArray, u: FloatArray,
+                            observer: Observer | None, h: float, n_sub: int) -> FloatArray:
+        """:meth:`_advance_eq1` for B_i = b_i I_3, agent by agent on plain floats.
+
+        A handful of agents: a few hundred float operations are cheaper than ~60 tiny numpy
+        calls; the operations are the same element-wise ones, in the same order.
+        """
+        half = 0.5 * h
+        sixth = h / 6.0
+        xs, vs = state.tolist()
+        us = u.tolist()
+        for sub in range(n_sub):
+            t = t0 + sub * h
+            new_x = []
+            new_v = []
+            for (x0, x1, x2), (v0, v1, v2), (u0, u1, u2), (binv, a_s, w1, w2, (g0, g1, g2)) in zip(
+                    xs, vs, us, self._agents):
+                # c = B^-1 (u - g), constant over the period
+                c0 = (u0 - g0) * binv
+                c1 = (u1 - g1) * binv
+                c2 = (u2 - g2) * binv
+                # s(t) = alpha sin(w1 t + w2) b^-1 at the 3 stage times t, t + h/2, t + h
+                s1 = a_s * math.sin(w1 * t + w2)
+                s2 = a_s * math.sin(w1 * (t + half) + w2)
+                s3 = a_s * math.sin(w1 * (t + h) + w2)
+                # eq. (1), stage 1: dv/dt = c - s(t) ||x|| v
+                k = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) * s1
+                a10, a11, a12 = c0 - k * v0, c1 - k * v1, c2 - k * v2
+                # stage 2 at (x + h/2 v, v2 = v + h/2 a1)
+                p0, p1, p2 = v0 + half * a10, v1 + half * a11, v2 + half * a12
+                y0, y1, y2 = x0 + half * v0, x1 + half * v1, x2 + half * v2
+                k = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2) * s2
+                a20, a21, a22 = c0 - k * p0, c1 - k * p1, c2 - k * p2
+                # stage 3 at (x + h/2 v2, v3 = v + h/2 a2)
+                q0, q1, q2 = v0 + half * a20, v1 + half * a21, v2 + half * a22
+                y0, y1, y2 = x0 + half * p0, x1 + half * p1, x2 + half * p2
+                k = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2) * s2
+                a30, a31, a32 = c0 - k * q0, c1 - k * q1, c2 - k * q2
+                # stage 4 at (x + h v3, v4 = v + h a3)
+                r0, r1, r2 = v0 + h * a30, v1 + h * a31, v2 + h * a32
+                y0, y1, y2 = x0 + h * q0, x1 + h * q1, x2 + h * q2
+                k = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2) * s3
+                a40, a41, a42 = c0 - k * r0, c1 - k * r1, c2 - k * r2
+                # RK4: y + h/6 (k1 + 2 k2 + 2 k3 + k4), k = (v, a)
+                new_x.append((x0 + sixth * (v0 + 2.0 * (p0 + q0) + r0),
+                              x1 + sixth * (v1 + 2.0 * (p1 + q1) + r1),
+                              x2 + sixth * (v2 + 2.0 * (p2 + q2) + r2)))
+                new_v.append((v0 + sixth * (a10 + 2.0 * (a20 + a30) + a40),
+                              v1 + sixth * (a11 + 2.0 * (a21 + a31) + a41),
+                              v2 + sixth * (a12 + 2.0 * (a22 + a32) + a42)))
+            xs = new_x
+            vs = new_v
+            if observer is not None or sub == n_sub - 1:
+                state = np.array((xs, vs))
+                if observer is not None:
+                    observer(t0 + (sub + 1) * h, state)
+        return state
+
+    def _advance_eq1(self, t0: float, state: FloatArray, u: FloatArray,
+                     observer: Observer | None, h: float, n_sub: int) -> FloatArray:
+        """:func:`rk4_step` with :func:`dynamics`, specialised to eq. (1) with a held input.
+
+        ``dv/dt = c - s(t) ||x|| B^-1 v`` with ``c = B^-1 (u - g)`` constant over the period and
+        ``s_i(t) = alpha_i sin(w1_i t + w2_i)`` evaluated once per period for every stage time.
+        Classical RK4 on (x, v) is, stage by stage (identical arithmetic up to rounding):
+        ``v2 = v + h/2 a1``, ``v3 = v + h/2 a2``, ``v4 = v + h a3``, ``x2 = x + h/2 v``,
+        ``x3 = x + h/2 v2``, ``x4 = x + h v3``; ``x+ = x + h/6 (v + 2 v2 + 2 v3 + v4)``,
+        ``v+ = v + h/6 (a1 + 2 a2 + 2 a3 + a4)``.
+        """
+        p = self.params
+        half = 0.5 * h
+        sixth = h / 6.0
+        binv = p._scalar_inv  # (N, 1) for B_i = b_i I_3, else None (matrix products)
+        rhs = u - p.gravity
+        # c = B^-1 (u - g), constant over the period
+        c = rhs * binv if binv is not None else np.einsum("nij,nj->ni", p.inertia_inv, rhs)
+        # stage times t0 + m h/2, m = 0..2 n_sub: s(t) = alpha sin(w1 t + w2) (times b^-1), (M, N, 1)
+        offsets = self._stage_offsets if h == self.step and n_sub == self.substeps else \
+            0.5 * h * np.arange(2 * n_sub + 1)
+        times = t0 + offsets
+        s_all = (self._alpha_scaled * np.sin(np.multiply.outer(times, p.w1) + p.w2))[:, :, None]
+        x = state[0]
+        v = state[1]
+        shape = (2,) + x.shape
+
+        def accel(m: int, xs: FloatArray, vs: FloatArray) -> FloatArray:
+            # eq. (1): dv/dt = B^-1 (u - g - alpha ||x|| sin(w1 t + w2) v)
+            k = np.sqrt(np.vecdot(xs, xs)[:, None]) * s_all[m]  # (N, 1)
+            if binv is None:
+                return c - k * np.einsum("nij,nj->ni", p.inertia_inv, vs)
+            return c - k * vs
+
+        for s in range(n_sub):
+            m = 2 * s
+            a1 = accel(m, x, v)
+            v2 = v + half * a1
+            a2 = accel(m + 1, x + half * v, v2)
+            v3 = v + half * a2
+            a3 = accel(m + 1, x + half * v2, v3)
+            v4 = v + h * a3
+            a4 = accel(m + 2, x + h * v3, v4)
+            # RK4: y + h/6 (k1 + 2 k2 + 2 k3 + k4), k = (v, a)
+            state = np.empty(shape)
+            x = np.add(x, sixth * (v + 2.0 * (v2 + v3) + v4), out=state[0])
+            v = np.add(v, sixth * (a1 + 2.0 * (a2 + a3) + a4), out=state[1])
+            if observer is not None:
+                observer(t0 + (s + 1) * h, state)
+        return state

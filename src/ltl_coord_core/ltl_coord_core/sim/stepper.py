@@ -1,0 +1,479 @@
+"""The simulator node's team bookkeeping without ROS: true state, what each agent senses, held-input
+integration with the invariant monitor, the record of the run and its run directory.
+
+Time: an integer number of ns (`t_ns`; every float time is ``ns / 1e9``, `sample_hold.seconds`).
+Exchange k (the step index) is sampled at t_k; its inputs are held for T_k chosen by the adaptive
+sample-and-hold rule of `ltl_coord_core.sim.sample_hold` (T_k = T / 2^j, shorter than T only when a
+pair near contact or an initial edge near d_con could otherwise be crossed within the hold), so
+t_{k+1} = t_k + T_k and t_k = k T as long as no hold is shortened. `advance(..., fixed_hold=True)`
+(realtime mode) always holds T. The record rows follow the exchanges (grown as needed);
+`trajectory()["time"]` holds every t_k.
+
+The one implementation of these for both backends: the simulator node drives it from messages,
+the in-process reference run (`ltl_coord_core.sim.inprocess`) from a loop over the agents' `AgentCore`
+objects. Sensing uses the pairwise distances in ascending agent order; the initial edges (for the
+monitor) are where both ends have the other in their N0 (what each senses at t0). The agents'
+quantities (u, mode, a_hat, kappa, plan index, goal distance) arrive in their answers and are
+recorded per step.
+
+`summary.json` keys: backend, scenario, scenario_name, seed, duration, control_period,
+integration_step, substeps, steps, sim_time [s], wall_time [s], steps_per_second, ok,
+stop_reason, goals_reached, goal_times (list of {turn, time, agent, point}), first_goal_times
+(agent -> time or null), first_goal_order (agent ids in the order of their first goals),
+behaviours (agent -> list of provided-service sets, one per goal event), plans (agent ->
+{prefix, suffix: [{point, services}]}), initial_edges, min_clearance [m] (+ pair, time),
+max_edge_ratio (+ edge, time), collisions, connectivity_breaks, non_finite, hybrid_violations
+(lists of {kind, time, agents, value}), a_hat_final, a_hat_max, shrunk_steps (exchanges whose
+hold the rule shortened), short_holds (exchanges held less than T, the regrowth included),
+saturated_holds (held T / 2^J although the rule wanted shorter), min_hold [s], kappa_divergence (+ _time) and
+active_overlap_steps (`ltl_coord_core.sim.kappa_divergence`), then the caller's extra keys.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ltl_coord_core.control.barrier import beta_col, beta_con
+from ltl_coord_core.control.control_law import initial_neighbours
+from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.scenario import Scenario
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.dynamics import DynamicsParams
+from ltl_coord_core.sim.integrator import HeldInputIntegrator
+from ltl_coord_core.sim.kappa_divergence import divergence_summary
+from ltl_coord_core.sim.monitors import InvariantMonitor, Violation
+from ltl_coord_core.sim.sample_hold import HoldSelector, seconds
+
+
+# [s] realtime: the longest two agents may both be active in the commands the simulator holds
+HANDOVER_OVERLAP_MAX = 0.5
+SENSED_CACHE_SIZE = 4096  # distinct team sensing patterns kept (a handful in a typical run)
+
+
+class Sensed(NamedTuple):
+    """What one agent senses at one step: parallel arrays in ascending agent order."""
+
+    ids: tuple[int, ...]
+    positions: np.ndarray  # (m, 3) [m]
+    radii: np.ndarray  # (m,) [m]
+    d_con: np.ndarray  # (m,) [m]
+
+
+class _SensedTable(NamedTuple):
+    """What every row senses in one sensing pattern (mask (N, N): row i senses column j)."""
+
+    rows: list[tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]]  # (ids, rows, radii, d_con)
+    gather: np.ndarray  # every row's sensed rows, concatenated
+    spans: list[tuple[int, int]]  # row r's slice of `gather`
+
+    @classmethod
+    def of(cls, mask: np.ndarray, ids: list[int], radii: np.ndarray, d_con: np.ndarray) -> _SensedTable:
+        rows = []
+        for row in mask:
+            sensed = np.flatnonzero(row)
+            rows.append((tuple(ids[j] for j in sensed), sensed, radii[sensed], d_con[sensed]))
+        bounds = np.cumsum([0] + [len(r[1]) for r in rows]).tolist()
+        gather = np.concatenate([r[1] for r in rows]).astype(np.intp)
+        return cls(rows, gather, list(zip(bounds[:-1], bounds[1:])))
+
+
+class TeamStepper:
+    """State of the whole team at exchange `k` (time `t_ns`), advanced one hold at a time."""
+
+    def __init__(self, scenario: Scenario, duration: float | None = None) -> None:
+        self.scenario = scenario
+        agents = scenario.agents
+        sim = scenario.simulation
+        self.ids = [a.id for a in agents]
+        self.row = {a: r for r, a in enumerate(self.ids)}
+        n = self.n = len(agents)
+        self.period = sim.control_period
+        self.duration = sim.duration if duration is None else float(duration)
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
+        # regular steps of T in the run; the run ends at end_ns = steps T (holds never cross it)
+        self.steps = int(math.floor(self.duration / self.period + 1e-9))
+        self.integrator = HeldInputIntegrator(DynamicsParams.from_agents(agents), self.period,
+                                              sim.integration_step)
+        self.radii = np.array([a.radius for a in agents])
+        self.d_con = np.array([a.d_con for a in agents])
+        self._d_con2 = self.d_con * self.d_con
+        self._d_con2_col = self._d_con2[:, None]
+        self._not_self = ~np.eye(n, dtype=bool)
+        # sensed-mask bytes -> per row (ids, rows, radii, d_con) of the agents that row senses
+        # sensed-mask bytes -> what every row senses in that pattern (`_SensedTable`)
+        self._sensed_cache: dict[bytes, _SensedTable] = {}
+        self._sensed_table: _SensedTable | None = None  # the current step's
+        self.state = np.zeros((2, n, 3))
+        self.state[0] = np.array([a.initial_position for a in agents])
+        self.pair_i, self.pair_j = np.triu_indices(n, 1)
+        # selection matrix: (S x)_p = x_i - x_j for pair p = (i, j)
+        self._pair_select = np.zeros((len(self.pair_i), n))
+        self._pair_select[np.arange(len(self.pair_i)), self.pair_i] = 1.0
+        self._pair_select[np.arange(len(self.pair_i)), self.pair_j] = -1.0
+        self._dist2 = np.zeros((n, n))  # ||x_i - x_j||^2 [m^2], filled by _update_distances
+        self._update_distances()
+        x0 = self.state[0]
+        n0_rows = []
+        for r in range(n):
+            seen = self._sensed_rows(r)[1]
+            n0 = initial_neighbours(x0[r], self.d_con[r], [self.ids[j] for j in seen], x0[seen],
+                                    self.d_con[seen])
+            n0_rows.append({self.row[j] for j in n0})
+        self.initial_edges = [(r, c) for r in range(n) for c in range(r + 1, n)
+                              if c in n0_rows[r] and r in n0_rows[c]]
+        self.monitor = InvariantMonitor(self.ids, self.radii, self.d_con, self.initial_edges)
+        self.monitor.observe(0.0, self.state)
+        self.hold = HoldSelector(self.period, self.radii, self.d_con, self.initial_edges,
+                                 self.integrator.params)
+        self.period_ns = self.hold.grid.period_ns
+        self.end_ns = self.steps * self.period_ns
+        self.t_ns = 0  # t_k [ns]
+        self._hold_s = self.period  # hold of the exchange being integrated [s]
+        self._hold_substeps = self.integrator.substeps
+        self.shrunk_steps = 0
+        self.short_holds = 0
+        self.saturated_holds = 0
+        self.min_hold_ns = self.period_ns
+        rows = self.steps + 1
+        self.rec_x = np.full((rows, n, 3), np.nan)
+        self.rec_v = np.full((rows, n, 3), np.nan)
+        self.rec_u = np.full((rows, n, 3), np.nan)
+        self.rec_a = np.full((rows, n), np.nan)
+        self.rec_mode = np.zeros((rows, n), dtype=np.int8)
+        self.rec_kappa = np.zeros((rows, n), dtype=np.int32)
+        self.rec_s = np.zeros((rows, n), dtype=np.int32)
+        self.rec_gd = np.full((rows, n), np.nan)
+        self.rec_d2 = np.full((rows, len(self.pair_i)), np.nan)
+        self.rec_t = np.zeros(rows, dtype=np.int64)  # t_k [ns]
+        self.k = 0
+        self.recorded = 0
+        self.events_emitted = 0  # events announced in the commands of steps < k
+        self.events: dict[int, GoalEvent] = {}
+        self.event_steps: dict[int, int] = {}  # turn -> exchange it was emitted at
+        self.hybrid_violations: list[Violation] = []
+        self.stop_reason = ""
+        self.handover_steps = 0
+        self.overlap_steps = 0  # realtime: samples with two active agents (a hand-over in flight)
+        self.longest_overlap = 0.0  # [s] longest run of such samples
+        self._overlap_since: float | None = None  # [s] start of the current run
+        self._record_state()
+
+    # -- sensing -----------------------------------------------------------------------------
+
+    def _update_distances(self) -> None:
+        x = self.state[0]
+        diff = self._pair_select @ x  # x_i - x_j for every pair i < j (M, 3) [m]
+        self._pair_d2 = d2 = np.vecdot(diff, diff)  # ||x_i - x_j||^2 [m^2]
+        full = self._dist2
+        full[self.pair_i, self.pair_j] = d2
+        full[self.pair_j, self.pair_i] = d2
+        # agent i senses j iff ||x_i - x_j|| <= d_con,i (itself excluded)
+        self._sensed_mask = (full <= self._d_con2_col) & self._not_self
+        self._sensed_table = None
+
+    def _table(self) -> _SensedTable:
+        """What every row senses now: one lookup per step for the whole team (cached per pattern)."""
+        table = self._sensed_table
+        if table is None:
+            key = self._sensed_mask.tobytes()
+            table = self._sensed_cache.get(key)
+            if table is None:
+                if len(self._sensed_cache) >= SENSED_CACHE_SIZE:
+                    self._sensed_cache.clear()
+                table = self._sensed_cache[key] = _SensedTable.of(self._sensed_mask, self.ids, self.radii,
+                                                                  self.d_con)
+            self._sensed_table = table
+        return table
+
+    def _sensed_rows(self, r: int) -> tuple[tuple[int, ...], np.ndarray, np.ndarray, np.ndarray]:
+        return self._table().rows[r]
+
+    def sensed(self, r: int) -> Sensed:
+        """The agents row `r` senses now: ``||x_i - x_j|| <= d_con,i`` (itself excluded)."""
+        ids, rows, radii, d_con = self._sensed_rows(r)
+        return Sensed(ids, self.state[0][rows], radii, d_con)
+
+    def sensed_all(self) -> list[Sensed]:
+        """`sensed(r)` of every row (the positions gathered with one index operation)."""
+        table = self._table()
+        positions = self.state[0][table.gather]
+        return [Sensed(ids, positions[a:b], radii, d_con)
+                for (ids, _, radii, d_con), (a, b) in zip(table.rows, table.spans)]
+
+    @property
+    def time(self) -> float:
+        """t_k [s] (= k T while no hold was shortened)."""
+        return self.t_ns / 1e9
+
+    @property
+    def finished(self) -> bool:
+        return self.t_ns >= self.end_ns or bool(self.stop_reason)
+
+    def step_time(self, step: int) -> float:
+        """t of a recorded exchange [s]."""
+        return int(self.rec_t[step]) / 1e9
+
+    # -- recording ---------------------------------------------------------------------------
+
+    _RECORDS = ("rec_x", "rec_v", "rec_u", "rec_a", "rec_mode", "rec_kappa", "rec_s", "rec_gd", "rec_d2",
+                "rec_t")
+
+    def _grow_records(self) -> None:
+        """More record rows (shortened holds: more exchanges than duration / T)."""
+        extra = max(64, len(self.rec_t) // 4)
+        for name in self._RECORDS:
+            arr = getattr(self, name)
+            fill = np.nan if arr.dtype.kind == "f" else 0
+            setattr(self, name, np.concatenate((arr, np.full((extra,) + arr.shape[1:], fill, dtype=arr.dtype))))
+
+    def _record_state(self) -> None:
+        k = self.k
+        if k >= len(self.rec_t):
+            self._grow_records()
+        self.rec_t[k] = self.t_ns
+        self.rec_x[k] = self.state[0]
+        self.rec_v[k] = self.state[1]
+        self.rec_d2[k] = self._pair_d2
+        self.recorded = k + 1
+
+    def record_status(self, r: int, step: int, mode: int, a_hat: float, kappa: int, plan_index: int,
+                      goal_distance: float) -> bool:
+        """An agent's AgentStatus of `step` (False when the step is outside the record)."""
+        if not 0 <= step < self.recorded:
+            return False
+        self.rec_mode[step, r] = mode
+        self.rec_a[step, r] = a_hat
+        self.rec_kappa[step, r] = kappa
+        self.rec_s[step, r] = plan_index
+        self.rec_gd[step, r] = goal_distance
+        return True
+
+    def record_statuses(self, step: int, answers) -> None:
+        """Every agent's answer to `step` at once (the in-process run: StepOutput-like rows with
+        active, a_hat, kappa, plan_index, goal_distance, in row order)."""
+        self.rec_mode[step] = [o.active for o in answers]
+        self.rec_a[step] = [o.a_hat for o in answers]
+        self.rec_kappa[step] = [o.kappa for o in answers]
+        self.rec_s[step] = [o.plan_index for o in answers]
+        self.rec_gd[step] = [o.goal_distance for o in answers]
+
+    def record_event(self, event: GoalEvent, step: int) -> bool:
+        """A goal event from the event topic; kept once per turn, only for steps < the last one
+        (a recorded exchange before the end time)."""
+        if (event.turn in self.events or not 0 <= step < self.recorded or event.agent not in self.row
+                or self.rec_t[step] >= self.end_ns):
+            return False
+        self.events[event.turn] = event
+        self.event_steps[event.turn] = step
+        return True
+
+    # -- stepping ----------------------------------------------------------------------------
+
+    def advance(self, u: np.ndarray, modes: np.ndarray, events: int, allow_handover: bool = False,
+                fixed_hold: bool = False) -> str:
+        """Hold `u` (N, 3) [N] over [t_k, t_{k+1}) and move to step k + 1.
+
+        The hold T_k is the adaptive sample-and-hold rule's (`ltl_coord_core.sim.sample_hold`, from the
+        true state, eq. (1) and `u`); `fixed_hold` (realtime mode): always T.
+        `modes` (N,) are the modes the agents used at step k, `events` the number of goal events
+        they emitted at step k. Returns the stop reason ('' while the run goes on).
+        `allow_handover` (realtime mode): `modes` are those of the commands the simulator holds,
+        which may be of different steps. No active agent is allowed (an event in flight: the
+        emitter has moved on, the next agent has not received it yet), counted in
+        `handover_steps`; two active agents are allowed for at most `HANDOVER_OVERLAP_MAX` [s] of
+        consecutive samples (the next agent's first active command arrived before the emitter's
+        first passive one: a command's propagation delay), counted in `overlap_steps`; longer, or
+        three or more, stops the run.
+        """
+        k = self.k
+        t = self.time
+        self.rec_mode[k] = modes
+        active = int(np.count_nonzero(modes))
+        if allow_handover and active == 2:
+            self.overlap_steps += 1
+            self._overlap_since = t if self._overlap_since is None else self._overlap_since
+            self.longest_overlap = max(self.longest_overlap, t - self._overlap_since + self.period)
+        else:
+            self._overlap_since = None
+        if active == 0 and allow_handover:
+            self.handover_steps += 1
+        elif active != 1 and not (active == 2 and allow_handover
+                                  and t - self._overlap_since < HANDOVER_OVERLAP_MAX):
+            who = tuple(self.ids[r] for r in range(self.n) if modes[r])
+            self.hybrid_violations.append(Violation("active_count", t, who, float(active)))
+            if active == 2 and allow_handover:
+                self.stop_reason = (f"agents {who[0]} and {who[1]} both active from t = {self._overlap_since:g} s "
+                                    f"to {t:g} s (a hand-over may overlap at most {HANDOVER_OVERLAP_MAX:g} s)")
+            else:
+                self.stop_reason = f"{active} agents active at t = {t:g} s (exactly one expected)"
+            return self.stop_reason
+        self.rec_u[k] = u
+        # a NaN/inf anywhere makes the sum non-finite (cheaper than isfinite(u).all() for a handful)
+        if not math.isfinite(float(np.add.reduce(u, axis=None))):
+            bad = tuple(self.ids[r] for r in range(self.n) if not np.isfinite(u[r]).all())
+            self.monitor.non_finite.append(Violation("non_finite", t, bad, float("nan")))
+            self.stop_reason = f"non-finite control input at t = {t:g} s"
+            return self.stop_reason
+        integ = self.integrator
+        hold_ns = self.period_ns if fixed_hold else self._choose_hold(u)
+        hold = self._hold_s = hold_ns / 1e9  # T_k [s]
+        self._hold_substeps = integ.substeps_for(hold)
+        # the monitor sees every sub-step; the last one through the distances computed for sensing
+        observer = self._observe_inner if self._hold_substeps > 1 else None
+        self.state = integ.advance(t, self.state, u, observer, hold)
+        self.events_emitted += events
+        self.k = k + 1
+        self.t_ns += hold_ns
+        self._update_distances()
+        self._pair_dist = np.sqrt(self._pair_d2)  # [m], also the next hold's margins
+        self.monitor.observe_pairs(self.time, self.state, self._pair_dist)
+        self._record_state()
+        mon = self.monitor
+        if not mon.ok:
+            first = min(mon.collisions + mon.connectivity_breaks + mon.non_finite, key=lambda v: v.time)
+            self.stop_reason = f"{first.kind.replace('_', ' ')} at t = {first.time:g} s"
+        return self.stop_reason
+
+    def _observe_inner(self, t: float, state: np.ndarray) -> None:
+        """The monitor at the sub-steps before the last one of a hold."""
+        if t < self.time + self._hold_s * (1.0 - 0.5 / self._hold_substeps):
+            self.monitor.observe(t, state)
+
+    def _choose_hold(self, u: np.ndarray) -> int:
+        """T_k [ns] by the adaptive sample-and-hold rule (`sample_hold`), with its statistics."""
+        pair_dist = self._pair_dist if self.k else None
+        choice = self.hold.select(self.t_ns, self.state, u, pair_dist)
+        if choice.hold_ns < self.period_ns:
+            self.short_holds += 1
+            self.min_hold_ns = min(self.min_hold_ns, choice.hold_ns)
+            if choice.halvings > self.hold.grid.aligned(self.t_ns):
+                self.shrunk_steps += 1
+        self.saturated_holds += choice.saturated
+        return choice.hold_ns
+
+    def stop(self, reason: str) -> None:
+        """Stop the run for a reason outside the team state (timeout, interrupt)."""
+        if not self.stop_reason:
+            self.stop_reason = reason
+
+    # -- results -----------------------------------------------------------------------------
+
+    def event_list(self) -> list[GoalEvent]:
+        """Received events in turn order, `position` = the agent's x at the event step [m]."""
+        out = []
+        for turn in sorted(self.events):
+            e = self.events[turn]
+            step = self.event_steps[turn]
+            if step >= self.recorded:
+                continue
+            x = self.rec_x[step, self.row[e.agent]]
+            out.append(GoalEvent(e.turn, self.step_time(step), e.agent, e.point, e.services,
+                                 e.plan_index, (float(x[0]), float(x[1]), float(x[2]))))
+        return out
+
+    def trajectory(self) -> dict[str, np.ndarray]:
+        n_rec = self.recorded
+        pi, pj = self.pair_i, self.pair_j
+        d_con = self.d_con
+        edges = self.initial_edges
+        edge_i = np.array([e[0] for e in edges], dtype=np.intp)
+        edge_j = np.array([e[1] for e in edges], dtype=np.intp)
+        cols = [int(np.flatnonzero((pi == a) & (pj == b))[0]) for a, b in edges]
+        ids = self.ids
+        gains = self.scenario.gains
+        with np.errstate(invalid="ignore"):
+            return {
+                "time": self.rec_t[:n_rec] / 1e9,
+                "agent_ids": np.array(ids),
+                "x": self.rec_x[:n_rec],
+                "v": self.rec_v[:n_rec],
+                "u": self.rec_u[:n_rec],
+                "a_hat": self.rec_a[:n_rec],
+                "mode": self.rec_mode[:n_rec],
+                "kappa": self.rec_kappa[:n_rec],
+                "plan_index": self.rec_s[:n_rec],
+                "goal_distance": self.rec_gd[:n_rec],
+                "pairs": np.array([(ids[a], ids[b]) for a, b in zip(pi, pj)], dtype=np.int64).reshape(-1, 2),
+                "beta_col": beta_col(self.rec_d2[:n_rec], self.radii[pi] + self.radii[pj],
+                                     np.minimum(d_con[pi], d_con[pj]), gains.beta_col_bar),
+                "initial_edges": np.array([(ids[a], ids[b]) for a, b in edges],
+                                          dtype=np.int64).reshape(-1, 2),
+                "beta_con": beta_con(self.rec_d2[:n_rec][:, cols], np.minimum(d_con[edge_i], d_con[edge_j]),
+                                     gains.beta_con_bar),
+            }
+
+    def summary(self, wall_time: float, plans: Mapping[int, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+        """summary.json (keys: module doc) plus `extra` (which may override `backend`)."""
+        sim = self.scenario.simulation
+        ids = self.ids
+        events = self.event_list()
+        mon = self.monitor
+        violations = mon.collisions + mon.connectivity_breaks + mon.non_finite + self.hybrid_violations
+        steps = self.recorded - 1
+        first_goal: dict[int, float | None] = {i: None for i in ids}
+        order: list[int] = []
+        for ev in events:
+            if first_goal[ev.agent] is None:
+                first_goal[ev.agent] = ev.time
+                order.append(ev.agent)
+        a_rec = self.rec_a[:self.recorded]
+        last_a = a_rec[-1] if len(a_rec) else np.full(self.n, np.nan)
+        return {
+            "backend": "ros",
+            "scenario": str(self.scenario.path) if self.scenario.path is not None else None,
+            "scenario_name": getattr(self.scenario, "name", None),
+            "seed": sim.seed,
+            "duration": self.duration,
+            "control_period": self.period,
+            "integration_step": self.integrator.step,
+            "substeps": self.integrator.substeps,
+            "steps": steps,
+            "sim_time": self.step_time(self.recorded - 1),
+            "wall_time": wall_time,
+            "steps_per_second": steps / wall_time if wall_time > 0 else None,
+            "ok": not violations and not self.stop_reason,
+            "stop_reason": self.stop_reason or None,
+            "goals_reached": len(events),
+            "goal_times": [{"turn": e.turn, "time": e.time, "agent": e.agent, "point": e.point}
+                           for e in events],
+            "first_goal_times": {str(i): first_goal[i] for i in ids},
+            "first_goal_order": order,
+            "behaviours": {str(i): [sorted(e.services) for e in events if e.agent == i] for i in ids},
+            "plans": {
+                str(i): {part: [{"point": s.point, "services": sorted(s.services)}
+                                for s in getattr(plans[i], part)]
+                         for part in ("prefix", "suffix")}
+                for i in ids if i in plans
+            },
+            "initial_edges": [[ids[a], ids[b]] for a, b in self.initial_edges],
+            **mon.summary(),
+            "hybrid_violations": [v.to_dict() for v in self.hybrid_violations],
+            "a_hat_final": {str(i): float(a) for i, a in zip(ids, last_a)},
+            "a_hat_max": float(np.nanmax(a_rec)) if np.isfinite(a_rec).any() else None,
+            "shrunk_steps": self.shrunk_steps,
+            "short_holds": self.short_holds,
+            "saturated_holds": self.saturated_holds,
+            "min_hold": seconds(self.min_hold_ns),
+            **divergence_summary(self.rec_kappa[:self.recorded], self.rec_mode[:self.recorded],
+                                 self.period),
+            **extra,
+        }
+
+    def write(self, out_dir: str | Path, wall_time: float, plans: Mapping[int, Any],
+              extra: Mapping[str, Any], trajectory: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
+        """Write events.jsonl, trajectory.npz and summary.json (via `rundir`); returns the summary.
+
+        `trajectory`: `self.trajectory()` when the caller already has it."""
+        summary = self.summary(wall_time, plans, extra)
+        rundir.write_trajectory(out_dir, dict(self.trajectory() if trajectory is None else trajectory))
+        rundir.write_events(out_dir, [e.to_json() for e in self.event_list()])
+        rundir.write_summary(out_dir, summary)
+        if self.scenario.path:
+            rundir.write_scenario_copy(out_dir, self.scenario.path)
+        return summary
