@@ -74,11 +74,13 @@ import heapq
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
-from .automaton import Buchi, accepts
-from .product import MoveGroup, Product, build_product, strongly_connected_components
+from .automaton import Buchi, accepts, is_empty
+from .product import MoveGroup, Product, build_product
+from .scc import acceptance_mask, accepting_mask_components
 
 __all__ = [
     "MAX_ACCEPTANCE_SETS",
@@ -394,7 +396,7 @@ def _loop_search(
             out, arg = _minplus(m, prod.dist, with_arg=record)
             # Closing moves: back into (a, qa) with every acceptance set taken.
             for e, where in entry_edges.get(q, ()):
-                if layer | _mask(e.acc) != full:
+                if layer | acceptance_mask(e.acc) != full:
                     continue
                 ok = np.isin(anchors, where)
                 for r in rows[ok].tolist():
@@ -423,57 +425,16 @@ def _loop_search(
     return _LoopResult(entries, preds if record else None)
 
 
-def _mask(acc) -> int:
-    mask = 0
-    for i in acc:
-        mask |= 1 << int(i)
-    return mask
-
-
 def _accepting_sccs(prod: Product) -> list[frozenset[int]]:
+    """The automaton-level SCCs over usable moves whose internal moves cover every acceptance set."""
     nodes = sorted(prod.reachable)
-    succ = {q: sorted({g.dst for g in prod.groups_from[q]}) for q in nodes}
-    result = []
-    for comp in strongly_connected_components(nodes, succ):
-        members = frozenset(comp)
-        marks = 0
-        internal = False
-        for q in comp:
-            for g in prod.groups_from[q]:
-                if g.dst in members:
-                    internal = True
-                    marks |= g.acc
-        if internal and marks == prod.full_mask:
-            result.append(members)
-    return result
-
-
-def _automaton_is_empty(automaton: Buchi) -> bool:
-    """No accepting cycle in the automaton itself (its language is empty), points ignored."""
-    nodes = list(range(automaton.num_states))
-    succ: dict[int, list[int]] = {q: [] for q in nodes}
-    for e in automaton.edges:
-        if not (frozenset(e.pos) & frozenset(e.neg)):
-            succ[e.src].append(e.dst)
-    seen = {automaton.initial}
-    stack = [automaton.initial]
-    while stack:
-        q = stack.pop()
-        for r in succ[q]:
-            if r not in seen:
-                seen.add(r)
-                stack.append(r)
-    full = (1 << automaton.num_acc) - 1
-    comp_of: dict[int, int] = {}
-    for c, comp in enumerate(strongly_connected_components(sorted(seen), succ)):
-        for q in comp:
-            comp_of[q] = c
-    marks: dict[int, int] = {}
-    for e in automaton.edges:
-        c = comp_of.get(e.src)
-        if c is not None and c == comp_of.get(e.dst) and not (frozenset(e.pos) & frozenset(e.neg)):
-            marks[c] = marks.get(c, 0) | _mask(e.acc)
-    return not any(m == full for m in marks.values())
+    # successors in increasing state order: the SCC numbering (and so the search order) is stable
+    arcs = sorted((q, g.dst, g.acc) for q in nodes for g in prod.groups_from[q])
+    comp, accepting = accepting_mask_components(prod.num_states, arcs, prod.num_acc, nodes)
+    members: dict[int, set[int]] = {}
+    for q in nodes:
+        members.setdefault(comp[q], set()).add(q)
+    return [frozenset(members[c]) for c in sorted(accepting)]
 
 
 def _no_cycle_reason(prod: Product) -> str:
@@ -541,7 +502,7 @@ def synthesize_plan(
             f"the task's automaton has {automaton.num_acc} acceptance sets; the planner handles at "
             f"most {MAX_ACCEPTANCE_SETS} (its loop search is exponential in that number)"
         )
-    if _automaton_is_empty(automaton):
+    if is_empty(automaton):
         raise NoPlanError("the formula is unsatisfiable (its Büchi automaton accepts no word)")
     prod = build_product(automaton, points, labels, start)
     sccs = _accepting_sccs(prod)
@@ -697,7 +658,7 @@ def _plan_from_indices(prod: Product, prefix: list, loop: list, beta: float) -> 
 
     path = [k for k, _ in prefix] + [loop[0][0]]
     prefix_cost = float(prod.dist_start[path[0]]) + sum(
-        float(prod.dist[u, v]) for u, v in zip(path, path[1:])
+        float(prod.dist[u, v]) for u, v in pairwise(path)
     )  # [m]
     cycle = [k for k, _ in loop]
     suffix_cost = sum(

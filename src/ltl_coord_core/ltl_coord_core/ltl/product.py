@@ -28,8 +28,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .automaton import Buchi, Edge
+from .scc import acceptance_mask
 
-__all__ = ["MoveGroup", "Product", "build_product", "strongly_connected_components"]
+__all__ = ["MoveGroup", "Product", "build_product"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,13 +81,6 @@ def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))  # [m]
 
 
-def _acc_mask(acc) -> int:
-    mask = 0
-    for i in acc:
-        mask |= 1 << int(i)
-    return mask
-
-
 def build_product(
     automaton: Buchi,
     points: Mapping[str, tuple[float, float, float]],
@@ -119,7 +113,7 @@ def build_product(
             unusable.add(pos)
             continue
         edges_into[edge.dst].append((edge, where))
-        mask = _acc_mask(edge.acc)
+        mask = acceptance_mask(edge.acc)
         per_point = by_target.setdefault((edge.src, edge.dst), {})
         for k in where.tolist():
             options = per_point.setdefault(k, {})
@@ -173,52 +167,3 @@ def build_product(
         edges_into=tuple(tuple(es) for es in edges_into),
     )
 
-
-def strongly_connected_components(
-    nodes: list[int], successors: Mapping[int, list[int]]
-) -> list[list[int]]:
-    """Tarjan's algorithm (iterative); components in reverse topological order."""
-    index: dict[int, int] = {}
-    low: dict[int, int] = {}
-    on_stack: set[int] = set()
-    stack: list[int] = []
-    components: list[list[int]] = []
-    counter = 0
-    for root in nodes:
-        if root in index:
-            continue
-        work = [(root, iter(successors.get(root, ())))]
-        index[root] = low[root] = counter
-        counter += 1
-        stack.append(root)
-        on_stack.add(root)
-        while work:
-            v, it = work[-1]
-            advanced = False
-            for w in it:
-                if w not in index:
-                    index[w] = low[w] = counter
-                    counter += 1
-                    stack.append(w)
-                    on_stack.add(w)
-                    work.append((w, iter(successors.get(w, ()))))
-                    advanced = True
-                    break
-                if w in on_stack:
-                    low[v] = min(low[v], index[w])
-            if advanced:
-                continue
-            work.pop()
-            if work:
-                parent = work[-1][0]
-                low[parent] = min(low[parent], low[v])
-            if low[v] == index[v]:
-                component = []
-                while True:
-                    w = stack.pop()
-                    on_stack.discard(w)
-                    component.append(w)
-                    if w == v:
-                        break
-                components.append(component)
-    return components

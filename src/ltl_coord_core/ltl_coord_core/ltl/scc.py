@@ -1,4 +1,6 @@
-"""Strongly connected components (iterative Tarjan) and generalized-Büchi SCC acceptance."""
+"""Graph algorithms of the LTL library: strongly connected components (iterative Tarjan) and
+generalized-Büchi SCC acceptance, the one implementation the automaton, its reductions and the
+planner use."""
 
 from __future__ import annotations
 
@@ -57,25 +59,47 @@ def tarjan_scc(num_nodes: int, succ: Sequence[Sequence[int]], roots: Iterable[in
     return comp
 
 
+def acceptance_mask(acc: Iterable[int]) -> int:
+    """The acceptance sets `acc` as a bit mask (bit i set: set i)."""
+    mask = 0
+    for i in acc:
+        mask |= 1 << int(i)
+    return mask
+
+
+def accepting_mask_components(
+    num_nodes: int,
+    arcs: Sequence[tuple[int, int, int]],
+    num_acc: int,
+    roots: Iterable[int],
+) -> tuple[list[int], set[int]]:
+    """(SCC index per node, the SCCs that hold a cycle visiting every acceptance set 0..num_acc-1).
+
+    `arcs` are (src, dst, mask) with the arc's acceptance sets as a bit mask (`acceptance_mask`);
+    successors are visited in the order of `arcs`. An SCC is accepting when it has an internal arc
+    and the union of its internal arcs' masks holds every set (with `num_acc == 0`, any internal
+    arc will do).
+    """
+    succ: list[list[int]] = [[] for _ in range(num_nodes)]
+    for src, dst, _ in arcs:
+        succ[src].append(dst)
+    comp = tarjan_scc(num_nodes, succ, roots)
+    marks: dict[int, int] = {}
+    for src, dst, mask in arcs:
+        c = comp[src]
+        if c != -1 and c == comp[dst]:
+            marks[c] = marks.get(c, 0) | mask
+    full = (1 << num_acc) - 1
+    return comp, {c for c, m in marks.items() if m & full == full}
+
+
 def accepting_components(
     num_nodes: int,
     arcs: Sequence[tuple[int, int, frozenset[int]]],
     num_acc: int,
     roots: Iterable[int],
 ) -> tuple[list[int], set[int]]:
-    """(SCC index per node, the SCCs that hold a cycle visiting every acceptance set 0..num_acc-1).
-
-    `arcs` are (src, dst, marks). An SCC is accepting when it has an internal arc and the union of
-    its internal arcs' marks is every set (with `num_acc == 0`, any internal arc will do).
-    """
-    succ: list[list[int]] = [[] for _ in range(num_nodes)]
-    for src, dst, _ in arcs:
-        succ[src].append(dst)
-    comp = tarjan_scc(num_nodes, succ, roots)
-    marks: dict[int, set[int]] = {}
-    for src, dst, acc in arcs:
-        c = comp[src]
-        if c != -1 and c == comp[dst]:
-            marks.setdefault(c, set()).update(acc)
-    accepting = {c for c, m in marks.items() if len(m) >= num_acc and all(j in m for j in range(num_acc))}
-    return comp, accepting
+    """`accepting_mask_components` with each arc's acceptance sets given as a set of indices."""
+    return accepting_mask_components(
+        num_nodes, [(src, dst, acceptance_mask(acc)) for src, dst, acc in arcs], num_acc, roots
+    )
