@@ -13,12 +13,27 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+
+
+class AgentDynamicsSpec(Protocol):
+    """What eq. (1) reads of an agent's scenario entry (`scenario.AgentSpec`)."""
+
+    @property
+    def inertia(self) -> ArrayLike: ...  # B_i (3, 3) [kg]
+    @property
+    def gravity(self) -> ArrayLike: ...  # g_i (3,) [N]
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def w1(self) -> float: ...  # [rad/s]
+    @property
+    def w2(self) -> float: ...  # [rad]
 
 
 @dataclass(frozen=True, eq=False)
@@ -33,7 +48,8 @@ class DynamicsParams:
     w1: FloatArray  # w_i1, (N,) [rad/s]
     w2: FloatArray  # w_i2, (N,) [rad]
     inertia_inv: FloatArray = field(init=False, repr=False, compare=False)
-    _scalar_inv: FloatArray | None = field(init=False, repr=False, compare=False)
+    # b_i^-1 as (N, 1) when every B_i = b_i I_3 (the paper's case), else None
+    scalar_inertia_inv: FloatArray | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         inertia = np.array(self.inertia, dtype=float)
@@ -57,14 +73,14 @@ class DynamicsParams:
         object.__setattr__(self, "inertia_inv", inv)
         diag = np.einsum("nii->ni", inertia)
         scalar = bool(np.all(inertia == diag[:, :1, None] * np.eye(3)))
-        object.__setattr__(self, "_scalar_inv", (1.0 / diag[:, :1]) if scalar else None)
+        object.__setattr__(self, "scalar_inertia_inv", (1.0 / diag[:, :1]) if scalar else None)
 
     @property
     def num_agents(self) -> int:
         return self.inertia.shape[0]
 
     @classmethod
-    def from_agents(cls, agents: Sequence[Any]) -> DynamicsParams:
+    def from_agents(cls, agents: Sequence[AgentDynamicsSpec]) -> DynamicsParams:
         """From scenario ``AgentSpec`` objects (fields inertia, gravity, alpha, w1, w2)."""
         return cls(inertia=np.array([np.asarray(a.inertia, dtype=float) for a in agents]),
                    gravity=np.array([np.asarray(a.gravity, dtype=float) for a in agents]),
@@ -88,8 +104,8 @@ def dynamics(t: float, state: FloatArray, u: FloatArray, params: DynamicsParams)
     rhs = u - params.gravity - uncertainty(t, x, v, params)
     out = np.empty_like(state)
     out[0] = v
-    if params._scalar_inv is not None:
-        np.multiply(rhs, params._scalar_inv, out=out[1])
+    if params.scalar_inertia_inv is not None:
+        np.multiply(rhs, params.scalar_inertia_inv, out=out[1])
     else:
         np.einsum("nij,nj->ni", params.inertia_inv, rhs, out=out[1])
     return out

@@ -22,6 +22,7 @@ from ltl_coord_core.sim.dynamics import DynamicsParams, dynamics
 FloatArray = NDArray[np.float64]
 Observer = Callable[[float, FloatArray], None]
 RightHandSide = Callable[[float, FloatArray, FloatArray, DynamicsParams], FloatArray]
+_AgentConstants = tuple[float, float, float, float, tuple[float, float, float]]
 
 
 def substeps_per_period(control_period: float, integration_step: float) -> int:
@@ -64,14 +65,14 @@ class HeldInputIntegrator:
         self.substeps = substeps_per_period(self.control_period, float(integration_step))
         self.step = self.control_period / self.substeps  # h [s]
         self._rhs = rhs
-        # stage-time offsets m h/2, m = 0..2 substeps, and alpha_i (b_i^-1 for B_i = b_i I_3)
-        self._stage_offsets = 0.5 * self.step * np.arange(2 * self.substeps + 1)
-        binv = params._scalar_inv
-        self._alpha_scaled = params.alpha * binv[:, 0] if binv is not None else params.alpha
-        # per agent, as floats: (b_i^-1, alpha_i b_i^-1, w1_i, w2_i, g_i) for B_i = b_i I_3
-        self._agents = (list(zip(binv[:, 0].tolist(), self._alpha_scaled.tolist(), params.w1.tolist(),
-                                 params.w2.tolist(), params.gravity.tolist()))
-                        if binv is not None else None)
+        # the fast path's per-agent floats (b_i^-1, alpha_i b_i^-1, w1_i, w2_i, g_i): only for
+        # eq. (1) itself with B_i = b_i I_3; anything else takes the reference `rk4_step`
+        binv = params.scalar_inertia_inv
+        self._agents: list[_AgentConstants] | None = None
+        if rhs is dynamics and binv is not None:
+            self._agents = [(b, a * b, w1, w2, (g[0], g[1], g[2])) for b, a, w1, w2, g in zip(
+                binv[:, 0].tolist(), params.alpha.tolist(), params.w1.tolist(), params.w2.tolist(),
+                params.gravity.tolist())]
 
     def substeps_for(self, hold: float) -> int:
         """Sub-steps of a hold [s]: ``substeps`` for the control period, else the fewest (>= 1)
@@ -95,10 +96,8 @@ class HeldInputIntegrator:
                 raise ValueError(f"hold must be a positive number [s], got {hold!r}")
             n_sub = self.substeps_for(hold)
             h = hold / n_sub
-        if self._rhs is dynamics:
-            if self.params._scalar_inv is not None:
-                return self._advance_eq1_scalar(t0, state, u, observer, h, n_sub)
-            return self._advance_eq1(t0, state, u, observer, h, n_sub)
+        if self._agents is not None:
+            return self._advance_eq1_scalar(t0, state, u, observer, h, n_sub)
         params = self.params
         rhs = self._rhs
         for s in range(n_sub):
@@ -110,11 +109,17 @@ class HeldInputIntegrator:
 
     def _advance_eq1_scalar(self, t0: float, state: FloatArray, u: FloatArray,
                             observer: Observer | None, h: float, n_sub: int) -> FloatArray:
-        """:meth:`_advance_eq1` for B_i = b_i I_3, agent by agent on plain floats.
+        """The fast path: :func:`rk4_step` on :func:`dynamics` for B_i = b_i I_3, agent by agent on
+        plain floats (a handful of agents: a few hundred float operations are cheaper than ~60 tiny
+        numpy calls). A test holds it to the reference within rounding.
 
-        A handful of agents: a few hundred float operations are cheaper than ~60 tiny numpy
-        calls; the operations are the same element-wise ones, in the same order.
+        ``dv/dt = c - s(t) ||x|| v`` with ``c = b^-1 (u - g)`` constant over the period and
+        ``s(t) = alpha sin(w1 t + w2) b^-1``. Classical RK4 on (x, v), stage by stage:
+        ``v2 = v + h/2 a1``, ``v3 = v + h/2 a2``, ``v4 = v + h a3``, ``x2 = x + h/2 v``,
+        ``x3 = x + h/2 v2``, ``x4 = x + h v3``; ``x+ = x + h/6 (v + 2 v2 + 2 v3 + v4)``,
+        ``v+ = v + h/6 (a1 + 2 a2 + 2 a3 + a4)``.
         """
+        assert self._agents is not None
         half = 0.5 * h
         sixth = h / 6.0
         xs, vs = state.tolist()
@@ -164,55 +169,4 @@ class HeldInputIntegrator:
                 state = np.array((xs, vs))
                 if observer is not None:
                     observer(t0 + (sub + 1) * h, state)
-        return state
-
-    def _advance_eq1(self, t0: float, state: FloatArray, u: FloatArray,
-                     observer: Observer | None, h: float, n_sub: int) -> FloatArray:
-        """:func:`rk4_step` with :func:`dynamics`, specialised to eq. (1) with a held input.
-
-        ``dv/dt = c - s(t) ||x|| B^-1 v`` with ``c = B^-1 (u - g)`` constant over the period and
-        ``s_i(t) = alpha_i sin(w1_i t + w2_i)`` evaluated once per period for every stage time.
-        Classical RK4 on (x, v) is, stage by stage (identical arithmetic up to rounding):
-        ``v2 = v + h/2 a1``, ``v3 = v + h/2 a2``, ``v4 = v + h a3``, ``x2 = x + h/2 v``,
-        ``x3 = x + h/2 v2``, ``x4 = x + h v3``; ``x+ = x + h/6 (v + 2 v2 + 2 v3 + v4)``,
-        ``v+ = v + h/6 (a1 + 2 a2 + 2 a3 + a4)``.
-        """
-        p = self.params
-        half = 0.5 * h
-        sixth = h / 6.0
-        binv = p._scalar_inv  # (N, 1) for B_i = b_i I_3, else None (matrix products)
-        rhs = u - p.gravity
-        # c = B^-1 (u - g), constant over the period
-        c = rhs * binv if binv is not None else np.einsum("nij,nj->ni", p.inertia_inv, rhs)
-        # stage times t0 + m h/2, m = 0..2 n_sub: s(t) = alpha sin(w1 t + w2) (times b^-1), (M, N, 1)
-        offsets = self._stage_offsets if h == self.step and n_sub == self.substeps else \
-            0.5 * h * np.arange(2 * n_sub + 1)
-        times = t0 + offsets
-        s_all = (self._alpha_scaled * np.sin(np.multiply.outer(times, p.w1) + p.w2))[:, :, None]
-        x = state[0]
-        v = state[1]
-        shape = (2,) + x.shape
-
-        def accel(m: int, xs: FloatArray, vs: FloatArray) -> FloatArray:
-            # eq. (1): dv/dt = B^-1 (u - g - alpha ||x|| sin(w1 t + w2) v)
-            k = np.sqrt(np.vecdot(xs, xs)[:, None]) * s_all[m]  # (N, 1)
-            if binv is None:
-                return c - k * np.einsum("nij,nj->ni", p.inertia_inv, vs)
-            return c - k * vs
-
-        for s in range(n_sub):
-            m = 2 * s
-            a1 = accel(m, x, v)
-            v2 = v + half * a1
-            a2 = accel(m + 1, x + half * v, v2)
-            v3 = v + half * a2
-            a3 = accel(m + 1, x + half * v2, v3)
-            v4 = v + h * a3
-            a4 = accel(m + 2, x + h * v3, v4)
-            # RK4: y + h/6 (k1 + 2 k2 + 2 k3 + k4), k = (v, a)
-            state = np.empty(shape)
-            x = np.add(x, sixth * (v + 2.0 * (v2 + v3) + v4), out=state[0])
-            v = np.add(v, sixth * (a1 + 2.0 * (a2 + a3) + a4), out=state[1])
-            if observer is not None:
-                observer(t0 + (s + 1) * h, state)
         return state
