@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ltl_coord_core.control.adaptation import adapt
-from ltl_coord_core.control.control_law import (ControlParams, control_input_and_barriers,
+from ltl_coord_core.control.control_law import (ControlParams, PairCache, control_input_and_barriers,
                                                   initial_mask, initial_neighbours)
 from ltl_coord_core.control.hybrid import ApplyResult, GoalEvent, HybridAgent
 
@@ -116,6 +116,7 @@ class AgentCore:
     # sensed ids -> (N0(i) mask over them, initial neighbours not among them); N0 is fixed once found
     _masks: dict[tuple[int, ...], tuple[NDArray[np.bool_], frozenset[int]]] = field(
         default_factory=dict, repr=False)
+    _pairs: PairCache = field(default_factory=PairCache, repr=False)
     # plan index -> c as (3,) array [m], list and tuple, and its point name
     _goals: dict[int, tuple[FloatArray, list[float], tuple[float, float, float], str]] = field(
         default_factory=dict, repr=False)
@@ -298,7 +299,8 @@ class AgentCore:
         a_hat = self.a_hat
         # eq. (3): u_i(c_{i s_i}, md_i) from own state and the agents sensed at t_k
         u, col, con = control_input_and_barriers(self.params, x, v, a_hat, goal, active,
-                                                 sensing.positions, sensing.radii, sensing.d_con, nb[0])
+                                                 sensing.positions, sensing.radii, sensing.d_con, nb[0],
+                                                 self._pairs)
         xl = x.tolist()
         event = h.make_event(t, xl) if active and h.goal_reached(xl) else None
         if event is not None:

@@ -1,6 +1,6 @@
 """`ltl-coord bench inprocess`: wall time of the in-process paper run and where a step goes.
 
-Runs the paper scenario (default 1000 s at 100 Hz control, the issue's target: under 10 s) and
+Runs the paper scenario (default 1000 s at 100 Hz control, the target: under 10 s) and
 prints wall time, CPU time, steps/s and the goal times; then times the per-step pieces in
 isolation (one `control_input` per agent, one held-input RK4 period, one monitor observation,
 one `adapt` per agent, and the run loop's own bookkeeping with those pieces stubbed out).
@@ -36,7 +36,7 @@ def _per_call_us(fn, number: int = 20000) -> float:
 def breakdown(scenario, trajectory) -> dict[str, float]:
     """Microseconds per control step of each piece, measured on a mid-run state."""
     from ltl_coord_core.control.adaptation import adapt
-    from ltl_coord_core.control.control_law import ControlParams, control_input
+    from ltl_coord_core.control.control_law import ControlParams, PairCache, control_input
     from ltl_coord_core.sim.dynamics import DynamicsParams
     from ltl_coord_core.sim.integrator import HeldInputIntegrator
     from ltl_coord_core.sim.monitors import InvariantMonitor
@@ -48,6 +48,7 @@ def breakdown(scenario, trajectory) -> dict[str, float]:
     v = np.ascontiguousarray(trajectory["v"][k])
     state = np.stack([x, v])
     params = [ControlParams.from_spec(a, scenario.gains) for a in agents]
+    pairs = [PairCache() for _ in agents]
     radii = np.array([a.radius for a in agents])
     d_con = np.array([a.d_con for a in agents])
     nbs = [np.array([j for j in range(n) if j != r and np.linalg.norm(x[r] - x[j]) <= d_con[r]],
@@ -59,7 +60,7 @@ def breakdown(scenario, trajectory) -> dict[str, float]:
         for r in range(n):
             nb = nbs[r]
             control_input(params[r], x[r], v[r], 1.0, goal, r == 0, x[nb], radii[nb], d_con[nb],
-                          masks[r])
+                          masks[r], pairs[r])
 
     sim = scenario.simulation
     integrator = HeldInputIntegrator(DynamicsParams.from_agents(agents), sim.control_period,

@@ -28,13 +28,45 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
-from typing import Any, NamedTuple
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
+
+
+class AgentControlSpec(Protocol):
+    """What the control law reads of an agent's scenario entry (`scenario.AgentSpec`)."""
+
+    @property
+    def radius(self) -> float: ...  # r_i [m]
+    @property
+    def d_con(self) -> float: ...  # d_con,i [m]
+    @property
+    def gravity(self) -> ArrayLike: ...  # g_i (3,) [N]
+    @property
+    def fbar_scale(self) -> float: ...  # [1/s per m]
+
+
+class ControlGains(Protocol):
+    """The gains of eq. (3)-(4) (`scenario.Gains`)."""
+
+    @property
+    def mu_c(self) -> float: ...  # [N/m]
+    @property
+    def mu(self) -> float: ...  # [N s/m]
+    @property
+    def mu_a(self) -> float: ...
+    @property
+    def mu_con(self) -> float: ...
+    @property
+    def mu_col(self) -> float: ...
+    @property
+    def beta_col_bar(self) -> float: ...
+    @property
+    def beta_con_bar(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -55,15 +87,12 @@ class ControlParams:
     beta_col_bar: float  # collision barrier plateau
     beta_con_bar: float  # connectivity barrier plateau
     fbar_scale: float = 1.0  # fbar_i(x) = fbar_scale * ||x|| [1/s per m]
-    _pairs: dict[tuple[bytes, bytes, bytes], PairConstants] = field(
-        init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         g = np.array(self.gravity, dtype=float)
         if g.shape != (3,) or not np.all(np.isfinite(g)):
             raise ValueError(f"ControlParams.gravity: need 3 finite numbers, got {self.gravity!r}")
         object.__setattr__(self, "gravity", (float(g[0]), float(g[1]), float(g[2])))
-        object.__setattr__(self, "_pairs", {})
         for name in ("radius", "d_con", "mu_c", "mu", "mu_a", "mu_con", "mu_col",
                      "beta_col_bar", "beta_con_bar"):
             value = getattr(self, name)
@@ -73,8 +102,8 @@ class ControlParams:
             raise ValueError(f"ControlParams.fbar_scale: must be >= 0, got {self.fbar_scale!r}")
 
     @classmethod
-    def from_spec(cls, agent: Any, gains: Any) -> ControlParams:
-        """Build from a scenario ``AgentSpec`` and ``Gains`` (attribute names of the team brief)."""
+    def from_spec(cls, agent: AgentControlSpec, gains: ControlGains) -> ControlParams:
+        """Build from a scenario ``AgentSpec`` and ``Gains`` (see `AgentControlSpec`, `ControlGains`)."""
         return cls(radius=float(agent.radius), d_con=float(agent.d_con),
                    gravity=tuple(np.asarray(agent.gravity, dtype=float).tolist()), mu_c=float(gains.mu_c),
                    mu=float(gains.mu), mu_a=float(gains.mu_a), mu_con=float(gains.mu_con),
@@ -90,7 +119,7 @@ def fbar(params: ControlParams, x: FloatArray) -> float:
 def control_input(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: float,
                   goal: FloatArray, active: bool, nb_positions: FloatArray,
                   nb_radii: FloatArray, nb_d_con: FloatArray,
-                  nb_initial: NDArray[np.bool_]) -> FloatArray:
+                  nb_initial: NDArray[np.bool_], pairs: PairCache | None = None) -> FloatArray:
     """Agent i's input ``u_i(c_i, md_i)`` [N], eq. (3), as a new (3,) float array.
 
     ``x``, ``v``: own position [m] and velocity [m/s], float64 (3,); ``a_hat``: own adaptation
@@ -98,16 +127,18 @@ def control_input(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: fl
     numpy arrays: ``nb_positions`` float64 (k, 3) [m], ``nb_radii`` float64 (k,) [m],
     ``nb_d_con`` float64 (k,) [m], ``nb_initial`` bool (k,) (True iff that neighbour is in N0(i)).
     Returns all-NaN if a sensed pair touches/overlaps (iota <= 0), an initial edge is at/over its
-    limit (eta <= 0) or an input is NaN.
+    limit (eta <= 0) or an input is NaN. ``pairs``: a cache of the per-neighbour constants for
+    ``params`` (computed afresh without one).
     """
     return control_input_and_barriers(params, x, v, a_hat, goal, active, nb_positions, nb_radii,
-                                      nb_d_con, nb_initial)[0]
+                                      nb_d_con, nb_initial, pairs)[0]
 
 
 def control_input_and_barriers(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: float,
                                goal: FloatArray, active: bool, nb_positions: FloatArray,
                                nb_radii: FloatArray, nb_d_con: FloatArray,
-                               nb_initial: NDArray[np.bool_]) -> tuple[FloatArray, float, float]:
+                               nb_initial: NDArray[np.bool_],
+                               pairs: PairCache | None = None) -> tuple[FloatArray, float, float]:
     """:func:`control_input` plus the smallest ``beta_col`` over the sensed agents and ``beta_con``
     over the sensed N0(i) (the barrier plateaus when there are none; NaN when u is NaN).
 
@@ -133,13 +164,10 @@ def control_input_and_barriers(params: ControlParams, x: FloatArray, v: FloatArr
         u1 -= mu_c * (x1 - c1)
         u2 -= mu_c * (x2 - c2)
     if len(nb_radii):
-        key = (nb_radii.tobytes(), nb_d_con.tobytes(), nb_initial.tobytes())
-        pair = params._pairs.get(key)
-        if pair is None:
+        if pairs is None:
             pair = _pair_constants(params, nb_radii, nb_d_con, nb_initial)
-            if len(params._pairs) >= _PAIR_CACHE_SIZE:
-                params._pairs.clear()
-            params._pairs[key] = pair
+        else:
+            pair = pairs.get(params, nb_radii, nb_d_con, nb_initial)
         # eq. (3) neighbour terms sum_j w_j (x_i - x_j) (module doc), over the sensed agents only;
         # a handful of them: plain floats, cheaper than a dozen tiny numpy calls
         f0 = f1 = f2 = e0 = e1 = e2 = 0.0
@@ -195,6 +223,35 @@ class PairConstants(NamedTuple):
     rows: list[tuple[float, float, float, float | None, float]]
 
 
+class PairCache:
+    """The per-neighbour constants of one agent's `ControlParams`, by sensed set (r_j, d_con,j, N0(i)).
+
+    They change only when the set of sensed agents does, so the caller keeps one cache per agent;
+    bounded (cleared when full). Bound to the first `ControlParams` it serves (``ValueError`` for
+    another: the constants depend on the agent's own radius, d_con and gains).
+    """
+
+    def __init__(self) -> None:
+        self._params: ControlParams | None = None
+        self._rows: dict[tuple[bytes, bytes, bytes], PairConstants] = {}
+
+    def get(self, params: ControlParams, nb_radii: FloatArray, nb_d_con: FloatArray,
+            nb_initial: NDArray[np.bool_]) -> PairConstants:
+        """The constants of these sensed neighbours (:func:`_pair_constants`), cached."""
+        if params is not self._params:
+            if self._params is not None and params != self._params:
+                raise ValueError("PairCache: one cache serves one agent's ControlParams")
+            self._params = params
+        key = (nb_radii.tobytes(), nb_d_con.tobytes(), nb_initial.tobytes())
+        pair = self._rows.get(key)
+        if pair is None:
+            pair = _pair_constants(params, nb_radii, nb_d_con, nb_initial)
+            if len(self._rows) >= _PAIR_CACHE_SIZE:
+                self._rows.clear()
+            self._rows[key] = pair
+        return pair
+
+
 def _pair_constants(params: ControlParams, nb_radii: FloatArray, nb_d_con: FloatArray,
                     nb_initial: NDArray[np.bool_]) -> PairConstants:
     """Per-neighbour constants (2, k) of the neighbour terms; they depend only on r_j, d_con,j, N0(i).
@@ -205,8 +262,9 @@ def _pair_constants(params: ControlParams, nb_radii: FloatArray, nb_d_con: Float
     - collision (x = iota, d = dcol): ``d - y = max(eta, 0)``, ``y (2d - y) = dcol^2 - max(eta, 0)^2``;
     - connectivity (x = eta, d = dmin2): ``y = eta``, ``d - y = dist2``, ``y (2d - y) = dmin2^2 - dist2^2``.
     So with ``num = [max(eta, 0), dist2]``, ``den = [dcol^2, dmin2^2] - num^2`` (row 1 only for
-    N0(i): the connectivity term is 0 outside it) the weights ``w = -2 mu_col beta_col' + 2 mu_con beta_con'`` are
-    ``sum_rows(gain * num / den^2)``, ``gain = [4 mu_col dcol^2 / bb_col, -4 mu_con dmin2^2 / bb_con]``.
+    N0(i): the connectivity term is 0 outside it) the weights
+    ``w = -2 mu_col beta_col' + 2 mu_con beta_con'`` are ``sum_rows(gain * num / den^2)``,
+    ``gain = [4 mu_col dcol^2 / bb_col, -4 mu_con dmin2^2 / bb_con]``.
     """
     radii = np.asarray(nb_radii, dtype=float)
     initial = np.asarray(nb_initial, dtype=bool)
