@@ -10,6 +10,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-lark</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- package_share: the default scenario is found through the ament index -->
+  <exec_depend>ament_index_python</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
