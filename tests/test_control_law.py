@@ -13,6 +13,7 @@ from ltl_coord_core.control import barrier
 from ltl_coord_core.control.adaptation import adapt, adaptation_rate
 from ltl_coord_core.control.control_law import (
     ControlParams,
+    PairCache,
     control_input,
     initial_mask,
     initial_neighbours,
@@ -333,3 +334,24 @@ def test_params_from_scenario_like_spec() -> None:
     assert (p.mu_c, p.mu, p.mu_a, p.mu_con, p.mu_col) == (3.0, 25.0, 0.1, 0.2, 0.3)
     assert (p.beta_col_bar, p.beta_con_bar) == (1.5, 2.5)
     assert p == ControlParams.from_spec(agent, gains) and hash(p) == hash(ControlParams.from_spec(agent, gains))
+
+
+def test_pair_cache_gives_the_uncached_input_and_serves_one_agent() -> None:
+    rng = np.random.default_rng(11)
+    p = make_params()
+    cache = PairCache()
+    x = np.zeros(3)
+    v = rng.normal(size=3)
+    sets = {}
+    for k in (1, 2, 3):
+        angles = rng.uniform(0, 2 * np.pi, k)
+        sets[k] = (np.stack([3.0 * np.cos(angles), 3.0 * np.sin(angles), np.zeros(k)], axis=1),
+                   rng.uniform(0.5, 1.0, k), np.full(k, 4.0), np.arange(k) % 2 == 0)
+    for k in (1, 2, 3, 2, 1, 3):  # the second time a sensed set comes from the cache
+        pos, radii, d_con, mask = sets[k]
+        fresh = control_input(p, x, v, 0.7, np.ones(3), True, pos, radii, d_con, mask)
+        cached = control_input(p, x, v, 0.7, np.ones(3), True, pos, radii, d_con, mask, cache)
+        np.testing.assert_array_equal(cached, fresh)
+        assert np.all(np.isfinite(cached))
+    with pytest.raises(ValueError, match="one agent's ControlParams"):
+        control_input(make_params(radius=0.5), x, v, 0.7, np.ones(3), True, pos, radii, d_con, mask, cache)
