@@ -1,4 +1,4 @@
-"""Agent input validation (issue 8, bad input): messages with NaN/Inf, wrong agent ids, steps from
+"""Agent input validation: messages with NaN/Inf, wrong agent ids, steps from
 the past, wrong array sizes and malformed events are rejected by `AgentCore` (the node counts each
 `InvalidInput.kind` and warns, `agent_node._drop`), and a team run with such messages injected at
 many steps is bit-identical to the in-process reference run (`run_inprocess`, a separate

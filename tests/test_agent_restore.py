@@ -1,4 +1,4 @@
-"""`AgentCore.restore` (issue 8, agent crash and restart), without ROS: a team of AgentCore objects
+"""`AgentCore.restore` (agent crash and restart), without ROS: a team of AgentCore objects
 driven in lockstep against a TeamStepper; at chosen steps an agent's core is replaced by a new one
 that gets only what a restarted agent node gets (the event history, its last step, the a_hat its
 last command carried and N0 from the scenario). Oracle: the fault-free run of the same team —

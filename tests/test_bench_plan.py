@@ -1,4 +1,4 @@
-"""Section `plan` of `ltl-coord bench ltl` (issue 3, "Benchmark"): instances, records, paper."""
+"""Section `plan` of `ltl-coord bench ltl`: instances, records, paper."""
 
 from __future__ import annotations
 

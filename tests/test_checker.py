@@ -1,4 +1,4 @@
-"""`ltl-coord check` (issue 6, "Independent checker"): a real in-process run passes; doctored
+"""`ltl-coord check`, the independent checker: a real in-process run passes; doctored
 copies of it (an overlap, a broken edge, a skipped turn, two active agents, a goal not reached, a
 wrong service, a plan that misses its task) are each caught with their message; an incomplete run
 directory is a clean error (exit 2)."""

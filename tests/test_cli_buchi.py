@@ -1,4 +1,4 @@
-"""`ltl-coord buchi` (issue 3, "Output"): formats, --stats, --from-file, clean errors."""
+"""`ltl-coord buchi` output: formats, --stats, --from-file, clean errors."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""`ltl-coord plan` (issue 3, "Product and plan", "Bad input"): JSON and text output, errors."""
+"""`ltl-coord plan`: JSON and text output, errors."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 8, fault 2: goal-event delay, loss, duplication and reordering injected in the agent nodes'
+"""Goal-event faults: delay, loss, duplication and reordering injected in the agent nodes'
 event subscription (`event_faults` parameter, `ltl-coord run --fault events:...`), distributed runs.
 
 Expected outcomes:

@@ -116,7 +116,7 @@ def test_exactly_one_active_agent_at_every_step(short_run, scenario):
     np.testing.assert_array_equal(t["kappa"][:, 0], applied % 5 + 1)
 
 
-def test_a_hat_follows_eq_5_bounded_and_nondecreasing(short_run, scenario):
+def test_a_hat_follows_eq_4_bounded_and_nondecreasing(short_run, scenario):
     _, out = short_run
     t = rundir.read_trajectory(out)
     a = t["a_hat"]

@@ -1,4 +1,4 @@
-"""Automaton output formats: HOA v1 (writer and reader), Graphviz, JSON, text (issue 3, "Output")."""
+"""Automaton output formats: HOA v1 (writer and reader), Graphviz, JSON, text."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Fuzz of the LTL parser (issue 8, bad input): random byte/unicode strings and mutated valid
+"""Fuzz of the LTL parser with bad input: random byte/unicode strings and mutated valid
 formulas from the pattern files (share/ltl_coord_cli/ltl-patterns/). `parse_ltl` either returns a formula that prints and
 reads back to the same tree, or raises `LtlSyntaxError` with a position inside the text and a
 renderable message: never another exception, never a hang (hypothesis per-example deadline).

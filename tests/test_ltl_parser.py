@@ -1,4 +1,4 @@
-"""Parser, printer and error reporting of the LTL front end (issue 3, "Syntax")."""
+"""Parser, printer and error reporting of the LTL front end."""
 
 from __future__ import annotations
 
@@ -48,7 +48,7 @@ p0, p1, p2, p3 = (Atom(f"p{i}") for i in range(4))
 @pytest.mark.parametrize(
     "text, tree",
     [
-        # the issue's precedence examples
+        # the documented precedence examples
         ("a & b U c", And((a, Until(b, c)))),
         ("<>p -> q U p", Implies(Eventually(p), Until(q, p))),
         # juxtaposed unary operators
@@ -252,7 +252,7 @@ def test_parser_never_raises_anything_but_syntax_errors(text):
 
 
 class _Reference:
-    """A hand-written precedence-climbing reader of the issue's syntax, independent of the lark
+    """A hand-written precedence-climbing reader of the documented syntax, independent of the lark
     grammar: the oracle for "every formula parses to the intended tree"."""
 
     TOKEN = re.compile(

@@ -1,4 +1,4 @@
-"""Product and cheapest prefix-suffix plans (issue 3, "Product and plan", "Bad input").
+"""Product and cheapest prefix-suffix plans, and bad planner input.
 
 The planner is checked against an independent brute force that knows nothing of automata: it
 enumerates plans in the paper's sense (any subset of the available services at each visit) and
@@ -183,7 +183,7 @@ PAPER_STARTS = {
     4: (-2.0, 3.25, 2.2),
     5: (2.0, 2.4, -0.15),
 }
-PAPER_FORMULAS = {  # issue 3's readings of the paper's tasks
+PAPER_FORMULAS = {  # readings of the paper's tasks
     1: "G F (r1 & X (g1 & X (m1 & X b1)))",
     2: "F m2 & G F r2 & G F b2",
     3: "F m3 & G F r3 & G F b3",

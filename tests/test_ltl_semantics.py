@@ -1,4 +1,4 @@
-"""`holds`: LTL on ultimately periodic words (issue 3, "Independent semantics")."""
+"""`holds`: LTL on ultimately periodic words, the independent semantics."""
 
 from __future__ import annotations
 

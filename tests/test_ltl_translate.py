@@ -1,4 +1,4 @@
-"""Our LTL → TGBA translator (issue 3, "Translator") and the automaton algorithms it relies on.
+"""Our LTL → TGBA translator and the automaton algorithms it relies on.
 
 The oracle is `semantics.holds` (direct evaluation on lasso words, written independently of the
 translator). Checks: random formulas × random lassos (accepts ⇔ holds); ltlcross-style

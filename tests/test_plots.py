@@ -1,4 +1,4 @@
-"""`ltl-coord plot` (issue 6, "Plots"): the five PNGs of a real in-process run are written, are
+"""`ltl-coord plot`: the five PNGs of a real in-process run are written, are
 real images with content (not blank), small enough for the README, and bad input is a clean error."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Bag recording (issue 6, "Recording"): record a live stand-in team to MCAP, read it back with
+"""Bag recording: record a live stand-in team to MCAP, read it back with
 two independent decoders (mcap_ros2 from the stored schema text; rclpy from the installed type),
 compare counts and values with what the publisher sent; rosbag2-style channel metadata; `bag info`."""
 

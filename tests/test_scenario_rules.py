@@ -1,4 +1,4 @@
-"""Scenario validation rules not covered by tests/test_scenario.py (issue 8: every rule has a test
+"""Scenario validation rules not covered by tests/test_scenario.py (every rule has a test
 with the exact message and key path). Same base scenario and helpers as that file."""
 
 from __future__ import annotations

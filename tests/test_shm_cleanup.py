@@ -1,4 +1,4 @@
-"""Stale Fast DDS shared memory (issue 8, fault 4): `ltl_coord_cli.shm_cleanup` removes exactly the
+"""Stale Fast DDS shared memory: `ltl_coord_cli.shm_cleanup` removes exactly the
 families no live process holds. Unit part on a private directory (locks and mappings held by a
 child process); integration part with real participants: kill -9 one, clean up, the live one keeps
 its segments and still answers, a fresh participant exchanges messages."""

@@ -39,7 +39,7 @@ agent_defaults:
 # priority 1 is active first), initial_position x_i(0) [m], labels (point -> services available
 # there, L_i), optional services (Psi_i; default: every service in labels), formula (LTL task over
 # the provided services, syntax of `ltl-coord buchi`). The formulas are the readings of the
-# paper's tasks consistent with its published plans (issue 3).
+# paper's tasks consistent with its published plans.
 agents:
   - id: 1
     priority: 1

@@ -13,8 +13,6 @@
   RViz and progress displays want the newest sample and must never slow the run down.
 - `/clock`: best-effort depth 1, the profile rclpy's TimeSource subscribes with (rclpy 7,
   `time_source.py`); a reliable publisher would match it too, but costs acknowledgements per step.
-- markers of the static scene (points of interest, initial edges): reliable + transient-local so
-  an RViz started later still shows them.
 """
 
 from __future__ import annotations
@@ -36,8 +34,6 @@ OBSERVER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-SCENE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 # No QoS event handlers on the per-step topics: rclpy adds every handler to the wait set of every
 # executor wake-up, which was the largest CPU cost of a lockstep step (profiled: ~40 % of the
