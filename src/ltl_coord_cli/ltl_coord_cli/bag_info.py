@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import UTC
 from pathlib import Path
 
 
@@ -60,10 +61,10 @@ def read_bag_info(path: str | Path) -> BagInfo:
 
 
 def format_bag_info(info: BagInfo) -> str:
-    from datetime import datetime, timezone
+    from datetime import datetime
 
     def stamp(ns: int) -> str:
-        when = datetime.fromtimestamp(ns / 1e9, tz=timezone.utc)
+        when = datetime.fromtimestamp(ns / 1e9, tz=UTC)
         return f"{when:%b %d %Y %H:%M:%S.%f} UTC ({ns / 1e9:.9f})"
 
     lines = [

@@ -18,8 +18,9 @@ shrunk steps, holds shorter than T, saturated holds and the shortest hold.
 
 A run that breaks an invariant is kept: its YAML (with a header naming campaign seed, run index,
 N, scenario seed and the first violation) is written to the regression directory
-(`regressions/` in the campaign directory by default; `tests/data/regressions/` holds the kept ones, which `tests/test_campaign.py` replays). A run that cannot
-even start (generation or planning failure) is an error: reported, never a regression scenario.
+(`regressions/` in the campaign directory by default; `tests/data/regressions/` holds the kept
+ones, which `tests/test_campaign.py` replays). A run that cannot even start (generation or
+planning failure) is an error: reported, never a regression scenario.
 """
 
 from __future__ import annotations
@@ -257,8 +258,8 @@ def compare_runs(ref_events: Iterable[Any], ref_traj: dict[str, np.ndarray], eve
 
 def ros_check(spec: RunSpec, text: str, work_dir: Path, step_timeout: float = 30.0) -> RosCheck:
     """Run `spec`'s scenario in-process and with the ROS backend in lockstep; compare them."""
-    from ltl_coord_core.scenario import load_scenario
     from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+    from ltl_coord_core.scenario import load_scenario
     from ltl_coord_core.sim import rundir
     from ltl_coord_core.sim.inprocess import run_inprocess
 
@@ -285,7 +286,8 @@ def ros_check(spec: RunSpec, text: str, work_dir: Path, step_timeout: float = 30
         events_equal, traj_equal, max_dx, diff = compare_runs(reference.events, reference.trajectory,
                                                               got, traj)
     return RosCheck(spec.index, outcome.exit_code, outcome.cause, len(reference.events), events_equal,
-                    traj_equal, max_dx, int(reference.summary.get("shrunk_steps") or 0), diff, wall, str(run_dir))
+                    traj_equal, max_dx, int(reference.summary.get("shrunk_steps") or 0), diff, wall,
+                    str(run_dir))
 
 
 @dataclass(frozen=True)

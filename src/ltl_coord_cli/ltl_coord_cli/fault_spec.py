@@ -1,4 +1,4 @@
-"""`ltl-coord run --fault SPEC`: the fault specifications the orchestrator injects (issue 8).
+"""`ltl-coord run --fault SPEC`: the fault specifications the orchestrator injects.
 
 `parse_fault(text)` is the entry point: it reads the kind (the name before the first `:` or `@`)
 and hands the rest to that kind's parser (one function per kind, in `_PARSERS`), which returns a
@@ -25,8 +25,8 @@ import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from ltl_coord_core.event_faults import EventFaults, EventFaultsError, parse_event_faults
 from ltl_coord_cli.errors import CliError
+from ltl_coord_core.event_faults import EventFaults, EventFaultsError, parse_event_faults
 
 KIND_RE = re.compile(r"[a-z][a-z-]*")
 

@@ -103,7 +103,7 @@ class Recorder:
             raise self._error
         return dict(self.counts)
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         self.start()
         return self
 

@@ -121,7 +121,7 @@ class Observer:
         for name, ns in self.node.get_node_names_and_namespaces():
             if (name, ns) == own or (not include_hidden and name.startswith("_")):
                 continue
-            names.add((ns.rstrip("/") + "/" + name))
+            names.add(ns.rstrip("/") + "/" + name)
         return sorted(names)
 
     def topic_type(self, topic: str) -> str:

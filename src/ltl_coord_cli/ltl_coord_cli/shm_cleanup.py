@@ -18,8 +18,8 @@ when all of these hold:
    live peer stays until the peer drops it (its participant lease of the dead one expires). A data
    segment `fastrtps_<16 hex>` is decided by its owner's lock alone: its name is never reused and
    peers that map it (to read the dead writer's buffers) keep their mapping after the unlink;
-4. every file of the family was last modified more than `grace` seconds ago (a participant starting right now creates
-   the segment a moment before it locks it).
+4. every file of the family was last modified more than `grace` seconds ago (a participant
+   starting right now creates the segment a moment before it locks it).
 To remove, it takes `flock(LOCK_EX | LOCK_NB)` on each dead family's `_el` file (the lock an owner
 holds; a family whose lock is taken meanwhile is kept), re-checks 3 with one fresh scan of /proc
 while holding those locks, unlinks the files (the `_el` file last) and releases the locks.
@@ -161,7 +161,7 @@ def _young(family: Family, grace: float, now: float) -> bool:
     return False
 
 
-def _take_guard(family: Family, directory: Path) -> int | None | bool:
+def _take_guard(family: Family, directory: Path) -> int | bool | None:
     """Hold flock(LOCK_EX) on the family's `_el` file: its fd, None (no `_el`), False (held)."""
     try:
         fd = os.open(directory / f"{family.base}_el", os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)

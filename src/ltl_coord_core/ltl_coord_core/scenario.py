@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import math
 import zlib
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -120,12 +119,12 @@ class SimulationSpec:
     @property
     def substeps(self) -> int:
         """Number of integration sub-steps per control period."""
-        return int(round(self.control_period / self.integration_step))
+        return round(self.control_period / self.integration_step)
 
     @property
     def steps(self) -> int:
         """Number of control steps in `duration`."""
-        return int(math.floor(self.duration / self.control_period + 1e-9))
+        return math.floor(self.duration / self.control_period + 1e-9)
 
 
 @dataclass(frozen=True, eq=False)
@@ -513,7 +512,8 @@ class _Builder:
         if isinstance(value, dict):
             lo, hi = _random_range(value, key)
             if lo <= 0.0:
-                raise ScenarioError(_join(key, "random"), f"inertia range must be positive, got lo = {_fmt(lo)}")
+                raise ScenarioError(_join(key, "random"),
+                                    f"inertia range must be positive, got lo = {_fmt(lo)}")
             return _draw_uniform(seed, agent_id, "inertia", lo, hi) * np.eye(3)
         if isinstance(value, list):
             if len(value) != 3 or not all(isinstance(row, list) and len(row) == 3 for row in value):
@@ -531,10 +531,12 @@ class _Builder:
                 )
             return matrix
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(key, f"must be a scalar, a 3x3 list of rows or {{random: [lo, hi]}}, got {_type_name(value)}")
+            raise ScenarioError(key, "must be a scalar, a 3x3 list of rows or {random: [lo, hi]}, "
+                                     f"got {_type_name(value)}")
         b = _real(value, key)
         if b <= 0.0:
-            raise ScenarioError(key, f"agent {agent_id}: B_i = b I_3 must be positive definite, got b = {_fmt(b)}")
+            raise ScenarioError(key,
+                                f"agent {agent_id}: B_i = b I_3 must be positive definite, got b = {_fmt(b)}")
         return b * np.eye(3)
 
     def _gravity(self, value: Any, key: str, inertia: np.ndarray) -> np.ndarray:
@@ -658,7 +660,3 @@ def _check_assumption_2(agents: list[AgentSpec], keys: dict[int, str]) -> None:
             "through edges ||x_i - x_j|| <= min(d_con_i, d_con_j)",
         )
 
-
-def scenario_points(scenario: Scenario) -> Mapping[str, tuple[float, float, float]]:
-    """Points as plain float tuples, the form the planner takes."""
-    return {name: (float(p[0]), float(p[1]), float(p[2])) for name, p in scenario.points.items()}

@@ -213,7 +213,8 @@ def _represent_list(dumper: yaml.SafeDumper, data: list):
 _FlowListDumper.add_representer(list, _represent_list)
 
 
-def generate_scenario(n_agents: int, seed: int, options: GeneratorOptions | None = None) -> tuple[str, Scenario]:
+def generate_scenario(n_agents: int, seed: int,
+                      options: GeneratorOptions | None = None) -> tuple[str, Scenario]:
     """YAML text of a random valid scenario and its loaded form (validated by `parse_scenario`)."""
     if n_agents < 1:
         raise ValueError(f"n_agents must be >= 1, got {n_agents}")

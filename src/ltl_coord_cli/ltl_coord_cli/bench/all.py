@@ -1,4 +1,4 @@
-"""`ltl-coord bench all`: every benchmark of issue 7 in one invocation, one table each, one JSON.
+"""`ltl-coord bench all`: every benchmark in one invocation, one table each, one JSON.
 
 In order: the messaging floor (simulator + 5 agents, both executors, default transports and
 UDP only, socket sends per step), the in-process reference run of the paper scenario, the

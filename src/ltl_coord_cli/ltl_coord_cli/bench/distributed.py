@@ -26,7 +26,7 @@ from ltl_coord_cli.bench.messaging import floor_table, measure_floor, write_json
 from ltl_coord_cli.errors import CliError
 
 HELP = "distributed lockstep run (default the paper's): steps/s, wall, real-time factor, ratio to floor"
-# (executor, traffic, serialization): the floor (EventsExecutor, one state + one command,
+# (executor, traffic, serialization): the floor (EventsExecutor, one state + one command,
 # message objects), the same with serialized bytes (how the nodes send), and the real run's traffic
 MESSAGES = ("serialized", "objects")
 FLOORS = (("single", "minimal", "objects"), ("events", "minimal", "objects"), ("events", "minimal", "raw"),
@@ -37,7 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="scenario YAML (default: the paper scenario)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated time [s] (default: the scenario's; --quick 5)")
-    p.add_argument("--floor-steps", type=int, metavar="K", help="steps of each floor echo (default 3000, --quick 300)")
+    p.add_argument("--floor-steps", type=int, metavar="K",
+                   help="steps of each floor echo (default 3000, --quick 300)")
     p.add_argument("--no-floor", action="store_true", help="skip the messaging floors")
     p.add_argument("--messages", choices=MESSAGES, default="serialized",
                    help="how the nodes send the per-step messages: serialized CDR bytes (default, "
@@ -98,7 +99,8 @@ def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_t
         if on_started is not None:
             on_started(children)
 
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
+    options = RunOptions(scenario=Path(scenario.path).resolve(),
+                         agent_ids=tuple(a.id for a in scenario.agents),
                          out_dir=out_dir, duration=duration, mode=mode, rate=rate, step_timeout=step_timeout,
                          progress=False)
     t0 = time.monotonic()
@@ -137,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
 def measure(scenario, duration: float | None, floor_steps: int, floors: bool = True,
             quick: bool = False, messages: str = "serialized") -> dict:
     n = len(scenario.agents)
-    record = {"kind": "distributed", "started": datetime.datetime.now(datetime.timezone.utc)
+    record = {"kind": "distributed", "started": datetime.datetime.now(datetime.UTC)
               .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
               "load_before": procs.load(), "scenario": scenario.name, "floors": []}
     if floors:

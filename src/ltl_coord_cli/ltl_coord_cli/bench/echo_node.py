@@ -56,8 +56,8 @@ def run_sim(a: argparse.Namespace) -> int:
     from rclpy.task import Future
     from rosgraph_msgs.msg import Clock as ClockMsg
 
-    from ltl_coord_ros import qos
     from ltl_coord_msgs.msg import AgentState, AgentStatus, ControlInput, SensedNeighbors
+    from ltl_coord_ros import qos
 
     rclpy.init()
     t_init = time.time()
@@ -65,7 +65,8 @@ def run_sim(a: argparse.Namespace) -> int:
     n = a.agents
     ids = list(range(1, n + 1))
     full = a.traffic == "full"
-    state_pubs = [node.create_publisher(AgentState, qos.agent_topic(i, qos.STATE_TOPIC), qos.STATE) for i in ids]
+    state_pubs = [node.create_publisher(AgentState, qos.agent_topic(i, qos.STATE_TOPIC), qos.STATE)
+                  for i in ids]
     sensing_pubs = ([node.create_publisher(SensedNeighbors, qos.agent_topic(i, qos.SENSING_TOPIC), qos.STATE)
                      for i in ids] if full else [])
     clock_pub = node.create_publisher(ClockMsg, qos.CLOCK_TOPIC, qos.CLOCK) if full else None
@@ -198,8 +199,8 @@ def run_agent(a: argparse.Namespace) -> int:
     from rclpy.node import Node
     from rclpy.task import Future
 
-    from ltl_coord_ros import qos
     from ltl_coord_msgs.msg import AgentState, AgentStatus, ControlInput
+    from ltl_coord_ros import qos
 
     rclpy.init()
     node = Node("agent", namespace=qos.agent_namespace(a.id))
@@ -215,7 +216,8 @@ def run_agent(a: argparse.Namespace) -> int:
         from rclpy.serialization import serialize_message
 
         st_off = bytes(serialize_message(AgentState(step=MARK))).find(struct.pack("<Q", MARK))
-        tmpl = bytearray(serialize_message(ControlInput(agent_id=a.id, step=MARK, mode=ControlInput.MODE_PASSIVE,
+        tmpl = bytearray(serialize_message(ControlInput(agent_id=a.id, step=MARK,
+                                                        mode=ControlInput.MODE_PASSIVE,
                                                         event_turn=ControlInput.NO_EVENT)))
         ctl_off = tmpl.find(struct.pack("<Q", MARK))
 
@@ -252,9 +254,9 @@ def run_agent(a: argparse.Namespace) -> int:
     node.create_subscription(AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, qos.STATE,
                              raw=a.raw)
     if full:
-        from ltl_coord_msgs.msg import SensedNeighbors
-
         from rosgraph_msgs.msg import Clock as ClockMsg
+
+        from ltl_coord_msgs.msg import SensedNeighbors
 
         node.create_subscription(SensedNeighbors, qos.SENSING_TOPIC, lambda m: None, qos.STATE, raw=a.raw)
         # what use_sim_time makes rclpy's TimeSource subscribe in every real agent node
@@ -278,8 +280,8 @@ def run_mesh(a: argparse.Namespace) -> int:
     import rclpy
     from rclpy.node import Node
 
-    from ltl_coord_ros import qos
     from ltl_coord_msgs.msg import GoalReached
+    from ltl_coord_ros import qos
 
     rclpy.init()
     t0 = time.time()

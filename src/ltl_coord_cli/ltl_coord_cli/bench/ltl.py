@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     ctx = BenchContext(args=args, quick=args.quick, timeout=timeout, install=not args.no_install)
     record = {
         "kind": "ltl",
-        "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "quick": args.quick,
         "timeout_s": timeout,
         "machine": machine(),

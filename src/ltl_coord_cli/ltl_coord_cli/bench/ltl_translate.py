@@ -3,7 +3,7 @@
 Families: `GF p1 & ... & GF pn` (n = 1..12), `F p1 & ... & F pn` (n = 1..10), every formula of the
 pattern files and its negation. Per formula: states, edges, acceptance sets and time of each
 translator, all measured in this run, each run under the time limit. Spin gets only X-free formulas.
-Checked against issue 3's targets: GF family < 0.5 s with at most n+1 states; patterns and negations
+Checked against the translator's targets: GF family < 0.5 s with at most n+1 states; patterns and negations
 < 2 s in total; our state count no larger than Spin's on at least 95% of the X-free formulas.
 """
 
@@ -15,9 +15,6 @@ import os
 import time
 from pathlib import Path
 
-from ltl_coord_core.ltl import syntax as s
-from ltl_coord_core.package_share import package_share
-from ltl_coord_core.ltl.parser import parse_ltl
 from ltl_coord_cli.bench.external_tools import (
     ToolResult,
     ensure_tools,
@@ -27,6 +24,9 @@ from ltl_coord_cli.bench.external_tools import (
 )
 from ltl_coord_cli.bench.measure import TimeLimitExceeded, table, time_limit
 from ltl_coord_cli.errors import CliError
+from ltl_coord_core.ltl import syntax as s
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.package_share import package_share
 
 TITLE = "LTL -> Büchi translation (ours = TGBA, spin = state-based BA, lbt = state-based GBA)"
 # The literature formulas (Spot genltl pattern sets) ship with the tests.

@@ -8,8 +8,9 @@ full traffic (`--traffic full`: + SensedNeighbors, /clock, AgentStatus), with me
 with serialized bytes (`--serialization raw`: how the run's nodes send the per-step messages,
 `ltl_coord_ros.cdr_wire`), and with Fast DDS limited
 to UDP (`--transport udp`: the profile `fastdds/udp_only.xml`, discovery range SUBNET, see
-TRANSPORTS) beside the default transports (LOCALHOST: UDP + shared memory). Each row also gives the CPU per step of the simulator and of an agent and
-the discovery time (simulator node created -> every agent's topics matched).
+TRANSPORTS) beside the default transports (LOCALHOST: UDP + shared memory). Each row also gives
+the CPU per step of the simulator and of an agent and the discovery time (simulator node
+created -> every agent's topics matched).
 
 `--syscalls` answers "is shared memory in use?": a short extra echo (2 agents) per transport with
 agent 1 under `strace -f -ttt`, counting its `sendto`/`sendmsg` calls between its first and its
@@ -145,8 +146,8 @@ def _rows(records: list[dict]) -> list[list[object]]:
             for r in records]
 
 
-HEADERS = ("executor", "traffic", "transport", "messages", "N", "steps/s", "discovery [s]", "sim cpu [us/step]",
-           "agent cpu [us/step]")
+HEADERS = ("executor", "traffic", "transport", "messages", "N", "steps/s", "discovery [s]",
+           "sim cpu [us/step]", "agent cpu [us/step]")
 
 
 def floor_table(records: list[dict]) -> str:
@@ -183,7 +184,7 @@ def socket_sends_per_step(transport: str, steps: int = 500) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     steps = args.steps if args.steps is not None else (300 if args.quick else 3000)
-    record = {"kind": "messaging", "started": datetime.datetime.now(datetime.timezone.utc)
+    record = {"kind": "messaging", "started": datetime.datetime.now(datetime.UTC)
               .isoformat(timespec="seconds"), "quick": args.quick, "machine": machine(),
               "load_before": procs.load(), "floors": []}
     for transport in args.transport or ("default",):

@@ -4,7 +4,7 @@ Runs the scenario (default the paper's) distributed in realtime mode at rate 1 (
 follows the wall clock) and samples every process with psutil while time runs: CPU share of one
 core (CPU time used / wall time over the sampled window, 100 % = one full core), peak resident
 memory (the kernel's high-water mark VmHWM, and the largest RSS sampled during the run), and the
-same for the simulator for comparison. The target of issue 7 is <= 10 % of one core per agent.
+same for the simulator for comparison. The target is <= 10 % of one core per agent.
 
     ltl-coord bench process [SCENARIO] [--duration S] [--interval S] [--quick] [--out FILE]
 """
@@ -29,8 +29,10 @@ TARGET_CPU_PERCENT = 10.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="scenario YAML (default: the paper scenario)")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated = wall time [s] (default 60, --quick 8)")
-    p.add_argument("--interval", type=float, default=0.5, metavar="S", help="sampling period [s] (default 0.5)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated = wall time [s] (default 60, --quick 8)")
+    p.add_argument("--interval", type=float, default=0.5, metavar="S",
+                   help="sampling period [s] (default 0.5)")
     p.add_argument("--quick", action="store_true", help="short run (smoke test)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
 
@@ -106,12 +108,13 @@ class Sampler:
             if t1 - t0 <= 0:
                 continue
             out[name] = {"cpu_percent_of_core": 100.0 * (c1 - c0) / (t1 - t0), "window_s": t1 - t0,
-                         "peak_rss_mib": self.hwm[name] / 2**20, "max_sampled_rss_mib": self.max_rss[name] / 2**20}
+                         "peak_rss_mib": self.hwm[name] / 2**20,
+                         "max_sampled_rss_mib": self.max_rss[name] / 2**20}
         return out
 
 
 def measure(scenario, duration: float, interval: float, quick: bool = False) -> dict:
-    record = {"kind": "process", "started": datetime.datetime.now(datetime.timezone.utc)
+    record = {"kind": "process", "started": datetime.datetime.now(datetime.UTC)
               .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
               "load_before": procs.load(), "scenario": scenario.name, "rate": 1.0,
               "control_hz": 1.0 / scenario.simulation.control_period, "duration_s": duration}
@@ -139,14 +142,17 @@ def print_record(record: dict) -> None:
         print(f"BLOCKED: {r['blocked']}")
     elif not r.get("ok"):
         print(f"run FAILED (exit {r.get('exit_code')}): {r.get('cause')}")
-    rows = [[name, f"{v['cpu_percent_of_core']:.1f}", f"{v['peak_rss_mib']:.0f}", f"{v['max_sampled_rss_mib']:.0f}",
-             f"{v['window_s']:.1f}"] for name, v in sorted(record["processes"].items())]
-    print(table(("process", "CPU [% of one core]", "peak RSS [MiB]", "max sampled RSS [MiB]", "window [s]"), rows))
+    rows = [[name, f"{v['cpu_percent_of_core']:.1f}", f"{v['peak_rss_mib']:.0f}",
+             f"{v['max_sampled_rss_mib']:.0f}", f"{v['window_s']:.1f}"]
+            for name, v in sorted(record["processes"].items())]
+    print(table(("process", "CPU [% of one core]", "peak RSS [MiB]", "max sampled RSS [MiB]", "window [s]"),
+                rows))
     if "agent_cpu_percent_mean" in record:
-        print(f"agent mean {record['agent_cpu_percent_mean']:.1f} %, max {record['agent_cpu_percent_max']:.1f} % "
-              f"of one core (target <= {TARGET_CPU_PERCENT:g} %)")
+        print(f"agent mean {record['agent_cpu_percent_mean']:.1f} %, "
+              f"max {record['agent_cpu_percent_max']:.1f} % of one core (target <= {TARGET_CPU_PERCENT:g} %)")
     if r.get("ok"):
-        print(f"run: {r['steps']} steps in {r['wall_s']:.2f} s wall, real-time factor {r['real_time_factor']:.3f}")
+        print(f"run: {r['steps']} steps in {r['wall_s']:.2f} s wall, "
+              f"real-time factor {r['real_time_factor']:.3f}")
     print(f"(load average {record['load_before']['load_1min']} before, "
           f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)")
 

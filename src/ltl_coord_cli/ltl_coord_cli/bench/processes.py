@@ -58,7 +58,8 @@ def spawn(name: str, cmd: list[str], env: Mapping[str, str], log_dir: Path | Non
           stdin=subprocess.DEVNULL) -> Child:
     """Start `cmd`; stdout is a pipe (JSON results), stderr goes to `log_dir/<name>.log` or nowhere."""
     log = (log_dir / f"{name}.log") if log_dir is not None else None
-    err = open(log, "wb") if log is not None else subprocess.DEVNULL
+    # closed in the `finally` below, once the child holds its own descriptor
+    err = open(log, "wb") if log is not None else subprocess.DEVNULL  # noqa: SIM115
     try:
         popen = subprocess.Popen(cmd, stdin=stdin, stdout=subprocess.PIPE, stderr=err, env=dict(env),
                                  start_new_session=True, text=True)

@@ -4,7 +4,7 @@ For each N (default 2, 5, 10, 20) a generated scenario of the paper's kind
 (`ltl_coord_core.scenario_gen`, seed `--seed`) runs distributed in lockstep, one process per
 agent, for `--duration` simulated seconds; beside it the messaging floor of the same layout
 (EventsExecutor and SingleThreadedExecutor echo). "vs linear" is steps/s x N relative to the
-smallest N: 1.0 = steps/s falling exactly as 1/N (the issue's bound), above 1 = better than
+smallest N: 1.0 = steps/s falling exactly as 1/N (the target bound), above 1 = better than
 linear, below 1 = worse. The table marks where each column bends: the first N at which steps/s
 fell faster than linearly from the previous N. Last, the Fast DDS check for the largest N: do
 N + 2 processes (simulator, agents, the orchestrator's observer) all discover each other
@@ -33,8 +33,10 @@ SIZES = (2, 5, 10, 20)
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agents", type=int, action="append", metavar="N",
                    help=f"team size (repeatable; default {', '.join(map(str, SIZES))}; --quick 2, 5)")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated time per run [s] (default 10, --quick 2)")
-    p.add_argument("--floor-steps", type=int, metavar="K", help="steps of each floor echo (default 1000, --quick 200)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated time per run [s] (default 10, --quick 2)")
+    p.add_argument("--floor-steps", type=int, metavar="K",
+                   help="steps of each floor echo (default 1000, --quick 200)")
     p.add_argument("--seed", type=int, default=1, help="seed of the generated scenarios (default 1)")
     p.add_argument("--no-floor", action="store_true", help="skip the messaging floors")
     p.add_argument("--quick", action="store_true", help="small sizes, short runs (smoke test)")
@@ -54,7 +56,7 @@ def measure(sizes: list[int], duration: float, floor_steps: int, seed: int, floo
             quick: bool = False) -> dict:
     from ltl_coord_core.scenario_gen import GeneratorOptions, write_scenario
 
-    record = {"kind": "scaling", "started": datetime.datetime.now(datetime.timezone.utc)
+    record = {"kind": "scaling", "started": datetime.datetime.now(datetime.UTC)
               .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
               "load_before": procs.load(), "seed": seed, "duration_s": duration, "rows": []}
     with tempfile.TemporaryDirectory(prefix="bench-scaling-") as tmp:

@@ -5,9 +5,9 @@ each with the in-process backend on --jobs worker processes and reports per run 
 collisions, connectivity breaks, non-finite values, hybrid violations, goals reached, the smallest
 clearance and the largest initial-edge ratio, and the adaptive sample-and-hold figures (shrunk
 steps, holds shorter than T, the shortest hold). A violating scenario is saved as a regression
-scenario (default regressions/ inside the campaign directory). --ros-runs M also runs the first M scenarios with the
-ROS backend (lockstep, one process per agent) and compares each with its in-process run, event for
-event and the trajectory bit for bit. Writes campaign.json into --out. Exit status 0 when every
+scenario (default regressions/ inside the campaign directory). --ros-runs M also runs the first M
+scenarios with the ROS backend (lockstep, one process per agent) and compares each with its
+in-process run, event for event and the trajectory bit for bit. Writes campaign.json into --out. Exit status 0 when every
 run kept every invariant (and every ROS run equals its in-process run), 1 on any violation,
 failed run or mismatch, 2 for bad input.
 """
@@ -19,7 +19,7 @@ import json
 import math
 import re
 import sys
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from ltl_coord_cli.errors import CliError
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
     agents = parse_agents(args.agents)
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     out_dir = Path(args.out) if args.out else Path("runs") / f"campaign-{stamp}-s{args.seed}"
     regressions = Path(args.regressions) if args.regressions else out_dir / campaign.REGRESSION_SUBDIR
 

@@ -1,1 +1,2 @@
-"""Continuous control layer: barriers, per-agent control law (eq. (3)), adaptation (eq. (4)), hybrid switching."""
+"""Continuous control layer: barriers, per-agent control law (eq. (3)), adaptation (eq. (4)),
+hybrid switching."""

@@ -1,4 +1,5 @@
-"""Collision and connectivity barrier functions of the paper (section III-B: beta_col is eq. (2), beta_con the unnumbered display after it).
+"""Collision and connectivity barrier functions of the paper (section III-B: beta_col is eq. (2),
+beta_con the unnumbered display after it).
 
 Both barriers have the same shape ``beta(x) = theta(x)`` on ``0 <= x < d`` and ``beta(x) = beta_bar``
 for ``x >= d``, with ``theta`` a C^1 strictly increasing polynomial, ``theta(0) = 0``,

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 _WINDOW = 36
 """Characters shown either side of the caret when the formula line is long."""
 

@@ -37,10 +37,10 @@ LITERAL_OPS = frozenset({AP, NAP})
 class Node:
     """One NNF formula node. Create nodes only with the `mk_*` functions."""
 
-    __slots__ = ("op", "args", "name", "key", "eventual", "universal", "size", "__weakref__")
+    __slots__ = ("__weakref__", "args", "eventual", "key", "name", "op", "size", "universal")
 
     op: str
-    args: tuple["Node", ...]
+    args: tuple[Node, ...]
     name: str | None
     key: str
     eventual: bool

@@ -18,8 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from .implication import contradicts, implies
-from .recurrence import bounded_recurrences
-from .nnf import TRUE as TRUE_NODE
 from .nnf import (
     ALWAYS,
     AND,
@@ -37,6 +35,9 @@ from .nnf import (
     conjuncts,
     sort_nodes,
 )
+from .nnf import TRUE as TRUE_NODE
+from .recurrence import bounded_recurrences
+
 
 @dataclass(frozen=True)
 class Term:
@@ -183,7 +184,7 @@ def reduce_state(obligations: frozenset[Node]) -> frozenset[Node] | None:
 
     Dropping a conjunct implied by another is *not* sound in general with promises: in
     `{F(a & F b), F b}` the conjunct `F b` is implied, but each time `F(a & F b)` is met it
-    postpones a fresh `F b`, and `F b` would never be checked (issue-3 regression). Two rules are
+    postpones a fresh `F b`, and `F b` would never be checked (a regression test holds it). Two rules are
     sound (the failure of a dropped conjunct is traced to a conjunct that is expanded anyway, or to
     a strictly smaller one, so a failing run still has an eventuality pending forever):
     - drop c when it is *effectively present*: a conjunct (via `&`, the body of `G`, the right side

@@ -1,1 +1,2 @@
-"""Simulation of the team: dynamics (eq. 1), integration, sample-and-hold, monitors, the team stepper and the in-process run."""
+"""Simulation of the team: dynamics (eq. (1)), integration, sample-and-hold, monitors, the team
+stepper and the in-process run."""

@@ -1,6 +1,6 @@
 """Adaptive sample-and-hold: how long the simulator may hold the inputs u(k) of one exchange.
 
-The agents' inputs are held constant (zero-order hold, issue 4) from the sample time t_k. Near
+The agents' inputs are held constant (zero-order hold) from the sample time t_k. Near
 contact the barrier terms of eq. (3) grow like 1/iota^2: a held input that is right at t_k can
 carry a pair through its clearance (or an initial edge past d_con) before the next sample, when
 the barrier would have turned it. So the simulator, which knows the true state, the inputs just
@@ -99,7 +99,8 @@ class HoldGrid:
         for j in range(self.halvings + 1):
             if t_ns % self.hold_ns(j) == 0:
                 return j
-        raise ValueError(f"time {t_ns} ns is not a multiple of the shortest hold {self.hold_ns(self.halvings)} ns")
+        shortest = self.hold_ns(self.halvings)
+        raise ValueError(f"time {t_ns} ns is not a multiple of the shortest hold {shortest} ns")
 
 
 def displacement_bound(rel_speed: ArrayLike, rel_accel: ArrayLike, hold: float) -> FloatArray:
