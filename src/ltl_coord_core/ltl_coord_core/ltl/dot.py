@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ltl_coord_core.ltl.automaton import Buchi
 from ltl_coord_core.ltl.labels import guard_text
 
 __all__ = ["to_dot"]
@@ -11,7 +12,7 @@ def _escape(text: str) -> str:
     return text.replace("\\", "\\\\").replace('"', '\\"')
 
 
-def to_dot(buchi, name: str | None = None) -> str:
+def to_dot(buchi: Buchi, name: str | None = None) -> str:
     """A `digraph` with an arrow from an invisible point into the initial state."""
     title = _escape(name) if name is not None else "TGBA"
     sets = f"{buchi.num_acc} acceptance set" + ("" if buchi.num_acc == 1 else "s")

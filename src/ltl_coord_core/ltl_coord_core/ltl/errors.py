@@ -50,5 +50,5 @@ class LtlSyntaxError(ValueError):
         caret = " " * offset + "^"
         return f"{self.message} at {where}\n  {shown}\n  {caret}"
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[LtlSyntaxError], tuple[str, int, str]]:
         return (type(self), (self.message, self.position, self.text))

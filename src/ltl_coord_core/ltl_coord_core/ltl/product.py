@@ -78,7 +78,8 @@ class Product:
 
 def _distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     diff = a[:, None, :] - b[None, :, :]
-    return np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))  # [m]
+    out: np.ndarray = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))  # [m]
+    return out
 
 
 def build_product(
@@ -96,7 +97,7 @@ def build_product(
     dist_start = _distances(start_arr[None, :], positions)[0] if names else np.zeros(0)
 
     supporters: dict[frozenset[str], np.ndarray] = {}
-    edges_into: list[list] = [[] for _ in range(automaton.num_states)]
+    edges_into: list[list[tuple[Edge, np.ndarray]]] = [[] for _ in range(automaton.num_states)]
     unusable: set[frozenset[str]] = set()
     # (src, dst, point) -> {acc mask: letter}; dominated masks removed below.
     by_target: dict[tuple[int, int], dict[int, dict[int, frozenset[str]]]] = {}

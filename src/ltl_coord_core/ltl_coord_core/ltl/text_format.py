@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ltl_coord_core.ltl.automaton import Buchi
 from ltl_coord_core.ltl.labels import guard_text
 
 __all__ = ["to_text"]
@@ -11,7 +12,7 @@ def _plural(count: int, word: str) -> str:
     return f"{count} {word}" + ("" if count == 1 else "s")
 
 
-def to_text(buchi, name: str | None = None) -> str:
+def to_text(buchi: Buchi, name: str | None = None) -> str:
     head = "TGBA" + (f" for {name}" if name is not None else "")
     summary = ", ".join(
         [

@@ -77,7 +77,7 @@ class DynamicsParams:
 
     @property
     def num_agents(self) -> int:
-        return self.inertia.shape[0]
+        return int(self.inertia.shape[0])
 
     @classmethod
     def from_agents(cls, agents: Sequence[AgentDynamicsSpec]) -> DynamicsParams:
@@ -93,7 +93,8 @@ def uncertainty(t: float, x: FloatArray, v: FloatArray, params: DynamicsParams) 
     """``f_i = alpha_i ||x_i|| sin(w1_i t + w2_i) v_i`` for all agents, (N, 3) [N]."""
     # f_i = alpha_i ||x_i|| sin(w_i1 t + w_i2) v_i   (section IV)
     scale = params.alpha * np.sqrt(np.einsum("nk,nk->n", x, x)) * np.sin(params.w1 * t + params.w2)
-    return scale[:, None] * v
+    f: FloatArray = scale[:, None] * v
+    return f
 
 
 def dynamics(t: float, state: FloatArray, u: FloatArray, params: DynamicsParams) -> FloatArray:

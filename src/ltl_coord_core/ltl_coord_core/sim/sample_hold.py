@@ -164,7 +164,8 @@ class HoldSelector:
         if pair_dist is None:
             dp = x[self._pi] - x[self._pj]
             pair_dist = np.sqrt(np.einsum("pk,pk->p", dp, dp))
-        return self._margin_select @ pair_dist + self._margin_offset
+        out: FloatArray = self._margin_select @ pair_dist + self._margin_offset
+        return out
 
     def select(self, t_ns: int, state: FloatArray, u: FloatArray,
                pair_dist: FloatArray | None = None) -> HoldChoice:
