@@ -7,9 +7,9 @@ clearance and the largest initial-edge ratio, and the adaptive sample-and-hold f
 steps, holds shorter than T, the shortest hold). A violating scenario is saved as a regression
 scenario (default regressions/ inside the campaign directory). --ros-runs M also runs the first M
 scenarios with the ROS backend (lockstep, one process per agent) and compares each with its
-in-process run, event for event and the trajectory bit for bit. Writes campaign.json into --out. Exit status 0 when every
-run kept every invariant (and every ROS run equals its in-process run), 1 on any violation,
-failed run or mismatch, 2 for bad input.
+in-process run, event for event and the trajectory bit for bit. Writes campaign.json into --out.
+Exit status 0 when every run kept every invariant (and every ROS run equals its in-process run),
+1 on any violation, failed run or mismatch, 2 for bad input.
 """
 
 from __future__ import annotations

@@ -101,9 +101,9 @@ class InvariantMonitor:
         # a NaN/Inf anywhere makes the sum non-finite (a Python-level check: cheap for small N)
         if not math.isfinite(float(np.add.reduce(state, axis=None))):
             if not self._non_finite:
-                rows: list[bool] = (~np.isfinite(state.reshape(-1, len(self.agent_ids), 3))
-                                    .all(axis=(0, 2))).tolist()
-                agents = tuple(a for a, bad in zip(self.agent_ids, rows) if bad)
+                rows = np.asarray(~np.isfinite(state.reshape(-1, len(self.agent_ids), 3)).all(axis=(0, 2)),
+                                  dtype=bool)
+                agents = tuple(a for a, bad in zip(self.agent_ids, rows.tolist()) if bad)
                 self.non_finite.append(Violation("non_finite", float(t), agents, float("nan")))
             self._non_finite = True
             return
