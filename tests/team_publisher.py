@@ -6,7 +6,7 @@ Two nodes, with the run's topic names and QoS (`ltl_coord_ros.qos`):
 `/agent_1/agent` publishes 3 goal events on `/events` and its plan on `/agent_1/plan` once at start
 (both transient-local), then `/agent_1/state` at 50 Hz (reliable); `/simulator` publishes
 `/monitor` at 10 Hz (best-effort) and `/clock` at 50 Hz (best-effort). With `--gate` the periodic
-publishing starts only once `/agent_1/state` has a subscriber; with `--count N` it stops after N
+publishing starts only once each of its three topics has a subscriber; with `--count N` it stops after N
 state messages and prints `sent {"topic": count, ...}` as one JSON line. Prints `ready` first; exits
 when stdin closes.
 """
@@ -69,9 +69,9 @@ def main() -> None:
     done = threading.Event()
     threading.Thread(target=lambda: (sys.stdin.read(), done.set()), daemon=True).start()
     if args.gate:
-        while state_pub.get_subscription_count() == 0 and not done.is_set():
+        periodic = (state_pub, monitor_pub, clock_pub)
+        while not done.is_set() and any(p.get_subscription_count() == 0 for p in periodic):
             time.sleep(0.01)
-        time.sleep(0.5)  # the subscriber's other subscriptions match too
     sent = {"/events": len(EVENTS), "/agent_1/plan": 1, "/agent_1/state": 0, "/monitor": 0,
             "/clock": 0}
     k = 0

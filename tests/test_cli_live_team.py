@@ -1,4 +1,4 @@
-"""Inspection, recording, checker and plots against a live distributed team (issue 6 acceptance):
+"""Inspection, recording, checker and plots against a live distributed team:
 `ltl-coord run` (realtime mode, the paper scenario, shortened) in the background, recorded by
 `ltl-coord bag record` started before it; `node list`, `topic list/info/echo/hz` while it runs; then the bag
 is compared with the run's own trajectory and events, and `check`/`plot` run on its directory."""
@@ -10,12 +10,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+
+from cli_run import wait_for_nodes
 
 ROOT = Path(__file__).resolve().parent.parent
 # realtime mode, half speed: the team is up for DURATION / RATE = 60 s of wall time however fast
@@ -53,7 +54,8 @@ def team(tmp_path_factory):
     out, bag = base / "run", base / "team.mcap"
     recorder = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "bag", "record", str(bag)],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
-    time.sleep(1.0)
+    # the recorder's graph node is up before the team starts: it sees every topic appear
+    wait_for_nodes(lambda names: any(n.endswith(f"_{recorder.pid}") for n in names))
     log = open(base / "run.log", "w")
     run = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", "--mode", "realtime",
                             "--rate", str(RATE), "--duration", str(DURATION), "--out", str(out),

@@ -1,4 +1,4 @@
-"""`ltl-coord topic list|info|echo|hz` and `node list` (issue 6, "Topic inspection") against a
+"""`ltl-coord topic list|info|echo|hz` and `node list` against a
 live stand-in team (`team_publisher.py`, its own process, the run's topic names and QoS)."""
 
 from __future__ import annotations
@@ -6,11 +6,12 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import yaml
+
+from cli_run import wait_for_nodes
 
 ROOT = Path(__file__).resolve().parent.parent
 PUBLISHER = ROOT / "tests" / "team_publisher.py"
@@ -30,7 +31,7 @@ def team():
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
     try:
         assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
-        time.sleep(0.5)
+        wait_for_nodes(lambda names: {"/agent_1/agent", "/simulator"} <= names)
         yield proc
     finally:
         proc.stdin.close()

@@ -1,4 +1,4 @@
-"""Process faults of the distributed run (issue 8, faults 1 and 3), each with its expected outcome.
+"""Process faults of the distributed run (agent crash and restart, simulator crash), each with its expected outcome.
 
 - An agent process killed with SIGKILL and started again (by `--fault kill-agent:ID@T,restart-after:S`
   or by hand) resumes exactly: the lockstep run's events.jsonl and trajectories equal the in-process
@@ -33,7 +33,7 @@ from ltl_coord_cli.fault_spec import parse_fault
 from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
-from cli_run import assert_gone, start_run, wait_for_children
+from cli_run import assert_gone, start_run, wait_for_children, wait_for_sim_time
 
 pytestmark = pytest.mark.integration
 
@@ -132,37 +132,12 @@ def test_orchestrated_restart_of_a_passive_and_of_the_active_agent_keeps_the_run
     print(f"orchestrated restarts: wall {wall:.1f} s, resumed after steps {steps}; {outcome.faults}")
 
 
-def _wait_for_sim_time(t: float, timeout: float = 90.0) -> None:
-    """Block until the run's /clock reaches `t` [s] sim (a probe node in this test's domain)."""
-    import rclpy
-    from ltl_coord_ros import qos
-    from rosgraph_msgs.msg import Clock
-
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
-    node = rclpy.create_node("clock_probe", context=ctx)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    now = [0.0]
-    node.create_subscription(Clock, qos.CLOCK_TOPIC,
-                             lambda m: now.__setitem__(0, m.clock.sec + m.clock.nanosec * 1e-9), qos.CLOCK)
-    try:
-        deadline = time.monotonic() + timeout
-        while now[0] < t:
-            assert time.monotonic() < deadline, f"the run's clock did not reach {t:g} s (at {now[0]:g} s)"
-            executor.spin_once(timeout_sec=0.05)
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-
-
 def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
     out = tmp_path / "run"
     figures = {}
 
     def kill_and_restart(children: list[Child]) -> None:
-        _wait_for_sim_time(BY_HAND_KILL_AT)
+        wait_for_sim_time(BY_HAND_KILL_AT)
         i = next(n for n, c in enumerate(children) if c.name == "agent_1")
         old = children[i]
         os.killpg(old.popen.pid, signal.SIGKILL)
