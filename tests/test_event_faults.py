@@ -22,7 +22,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample
-from ltl_coord_core.control.hybrid import ApplyResult
 from ltl_coord_core.event_faults import (MAX_CONSECUTIVE_DROPS, MAX_DELAY, REORDER_HOLD,
                                           REPUBLISH_COPIES, REPUBLISH_PERIOD, EventFaults,
                                           EventFaultsError, EventInjector, Republisher,
@@ -225,22 +224,6 @@ def fast_reference(fast, fast_plans):
     return run_inprocess(fast, duration=DURATION, plans=fast_plans)
 
 
-def _trace_applications(core: AgentCore) -> list[int]:
-    """Record the turn of every event Algorithm 1 applies (HybridAgent._apply_now)."""
-    h = core.hybrid
-    applied: list[int] = []
-    inner = h._apply_now
-
-    def apply_now(event):
-        result = inner(event)
-        if result is ApplyResult.APPLIED:
-            applied.append(event.turn)
-        return result
-
-    h._apply_now = apply_now
-    return applied
-
-
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_application_order_does_not_depend_on_delivery_order(fast, fast_plans, fast_reference, data):
@@ -249,7 +232,6 @@ def test_application_order_does_not_depend_on_delivery_order(fast, fast_plans, f
     order = data.draw(st.permutations(events + data.draw(st.lists(st.sampled_from(events), max_size=6))))
     aid = data.draw(st.sampled_from([1, 2, 3]))
     core = AgentCore.from_scenario(fast, aid, fast_plans[aid])
-    applied = _trace_applications(core)
     for step, ev in order:
         assert core.offer_event(ev, step) == []
     k = events[-1][0] + 1
@@ -257,7 +239,9 @@ def test_application_order_does_not_depend_on_delivery_order(fast, fast_plans, f
     core.offer_state(StateSample(aid, k, x0, np.zeros(3), len(events)))
     outs = core.offer_sensing(SensingSample(aid, k, (), np.zeros((0, 3)), np.zeros(0), np.zeros(0)))
     assert [o.step for o in outs] == [k]
-    assert applied == list(range(len(events))) and not core.conflicts
+    applied = core.hybrid.applied_events
+    assert [e.turn for e in applied] == list(range(len(events))) and not core.conflicts
+    assert list(applied) == [e for _, e in events]
     # the hybrid state after the same events in turn order (Algorithm 1 by hand: kappa advances
     # once per event, s once per own event)
     n = len(fast.agents)
@@ -278,7 +262,6 @@ def _lockstep_with_faults(scenario, plans, faults: EventFaults, duration: float,
     agent node does. Returns the stepper, the cores, their application traces and the longest wait."""
     ids = [a.id for a in scenario.agents]
     cores = {aid: AgentCore.from_scenario(scenario, aid, plans[aid]) for aid in ids}
-    traces = {aid: _trace_applications(cores[aid]) for aid in ids}
     links = {aid: EventInjector(faults, stream=aid) for aid in ids}
     repubs = {aid: Republisher() for aid in ids} if faults.drop else {}
     sim = TeamStepper(scenario, duration=duration)
@@ -329,6 +312,8 @@ def _lockstep_with_faults(scenario, plans, faults: EventFaults, duration: float,
         clock["now"] += step_wall
     for step, ev in published:
         sim.record_event(ev, step)
+    # the turns each agent applied, in the order Algorithm 1 applied them
+    traces = {aid: [e.turn for e in cores[aid].hybrid.applied_events] for aid in ids}
     return sim, cores, traces, longest_wait
 
 

@@ -170,6 +170,11 @@ class HybridAgent:
     def pending_turns(self) -> tuple[int, ...]:
         return tuple(sorted(self._pending))
 
+    @property
+    def applied_events(self) -> tuple[GoalEvent, ...]:
+        """The events applied so far, in the order they were applied."""
+        return tuple(self._applied.values())
+
     def goal_reached(self, x: Sequence[float]) -> bool:
         """Active and ||x_i - c|| < r_i (Definition 1); always False while passive."""
         if not self.active:
