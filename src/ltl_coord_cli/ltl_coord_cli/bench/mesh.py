@@ -31,12 +31,14 @@ def mesh_discovery(peers: int, timeout: float = 60.0, extra_env: dict[str, str] 
         try:
             # each process prints its line once matched (or at its timeout): read them in turn
             for c in children:
+                assert c.popen.stdout is not None and c.popen.stdin is not None  # both are pipes
                 line = c.popen.stdout.readline()
                 if line.strip().startswith("{"):
                     rows.append(json.loads(line))
             for c in children:  # release them all together (stdin EOF)
                 try:
-                    c.popen.stdin.close()
+                    if c.popen.stdin is not None:
+                        c.popen.stdin.close()
                 except OSError:
                     pass
             settle = time.monotonic() + 10.0

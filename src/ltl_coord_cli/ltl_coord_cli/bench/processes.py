@@ -58,14 +58,13 @@ def spawn(name: str, cmd: list[str], env: Mapping[str, str], log_dir: Path | Non
           stdin=subprocess.DEVNULL) -> Child:
     """Start `cmd`; stdout is a pipe (JSON results), stderr goes to `log_dir/<name>.log` or nowhere."""
     log = (log_dir / f"{name}.log") if log_dir is not None else None
-    # closed in the `finally` below, once the child holds its own descriptor
-    err = open(log, "wb") if log is not None else subprocess.DEVNULL  # noqa: SIM115
-    try:
+    if log is None:
+        popen = subprocess.Popen(cmd, stdin=stdin, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                 env=dict(env), start_new_session=True, text=True)
+        return Child(name, popen, log)
+    with open(log, "wb") as err:  # the child keeps its own descriptor of the log
         popen = subprocess.Popen(cmd, stdin=stdin, stdout=subprocess.PIPE, stderr=err, env=dict(env),
                                  start_new_session=True, text=True)
-    finally:
-        if log is not None:
-            err.close()
     return Child(name, popen, log)
 
 
