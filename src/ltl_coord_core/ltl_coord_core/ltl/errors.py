@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 _WINDOW = 36
 """Characters shown either side of the caret when the formula line is long."""
 
@@ -51,5 +50,5 @@ class LtlSyntaxError(ValueError):
         caret = " " * offset + "^"
         return f"{self.message} at {where}\n  {shown}\n  {caret}"
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[LtlSyntaxError], tuple[str, int, str]]:
         return (type(self), (self.message, self.position, self.text))

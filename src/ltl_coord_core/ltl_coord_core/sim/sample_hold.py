@@ -1,6 +1,6 @@
 """Adaptive sample-and-hold: how long the simulator may hold the inputs u(k) of one exchange.
 
-The agents' inputs are held constant (zero-order hold, issue 4) from the sample time t_k. Near
+The agents' inputs are held constant (zero-order hold) from the sample time t_k. Near
 contact the barrier terms of eq. (3) grow like 1/iota^2: a held input that is right at t_k can
 carry a pair through its clearance (or an initial edge past d_con) before the next sample, when
 the barrier would have turned it. So the simulator, which knows the true state, the inputs just
@@ -99,7 +99,8 @@ class HoldGrid:
         for j in range(self.halvings + 1):
             if t_ns % self.hold_ns(j) == 0:
                 return j
-        raise ValueError(f"time {t_ns} ns is not a multiple of the shortest hold {self.hold_ns(self.halvings)} ns")
+        shortest = self.hold_ns(self.halvings)
+        raise ValueError(f"time {t_ns} ns is not a multiple of the shortest hold {shortest} ns")
 
 
 def displacement_bound(rel_speed: ArrayLike, rel_accel: ArrayLike, hold: float) -> FloatArray:
@@ -163,7 +164,8 @@ class HoldSelector:
         if pair_dist is None:
             dp = x[self._pi] - x[self._pj]
             pair_dist = np.sqrt(np.einsum("pk,pk->p", dp, dp))
-        return self._margin_select @ pair_dist + self._margin_offset
+        out: FloatArray = self._margin_select @ pair_dist + self._margin_offset
+        return out
 
     def select(self, t_ns: int, state: FloatArray, u: FloatArray,
                pair_dist: FloatArray | None = None) -> HoldChoice:
