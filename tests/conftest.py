@@ -25,7 +25,7 @@ def scenario():
 @pytest.fixture(scope="session")
 def plans(scenario):
     """The offline plan of every agent of `scenario`, agent id -> plan."""
-    from ltl_coord_core.sim.inprocess import plan_team
+    from ltl_coord_core.planning import plan_team
     return plan_team(scenario)
 
 

@@ -145,7 +145,7 @@ def test_open_regressions_exist():
 def _fixed_hold_run(scenario, duration):
     """The in-process lockstep loop with every hold T (the adaptive hold off): the old behaviour."""
     from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample
-    from ltl_coord_core.sim.inprocess import plan_team
+    from ltl_coord_core.planning import plan_team
     from ltl_coord_core.sim.stepper import TeamStepper
 
     sim = TeamStepper(scenario, duration=duration)

@@ -27,7 +27,8 @@ from ltl_coord_core.event_faults import (MAX_CONSECUTIVE_DROPS, MAX_DELAY, REORD
                                           EventFaultsError, EventInjector, Republisher,
                                           parse_event_faults, recovery_bound)
 from ltl_coord_core.scenario import load_scenario
-from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
+from ltl_coord_core.planning import plan_team
+from ltl_coord_core.sim.inprocess import run_inprocess
 from ltl_coord_core.sim.stepper import TeamStepper
 from lockstep_harness import close_step, deliver, samples_of
 

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from ltl_coord_core.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
-from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
+from ltl_coord_core.planning import plan_team
+from ltl_coord_core.sim.inprocess import run_inprocess
 from ltl_coord_core.sim.stepper import TeamStepper
 from lockstep_harness import close_step, deliver, samples_of
 

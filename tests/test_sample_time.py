@@ -11,7 +11,8 @@ import pytest
 
 from ltl_coord_core.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
 from ltl_coord_core.scenario import default_scenario_path, load_scenario
-from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
+from ltl_coord_core.planning import plan_team
+from ltl_coord_core.sim.inprocess import run_inprocess
 
 
 def _alone(aid, step):

@@ -109,17 +109,13 @@ HEADERS = ["family k", "points", "states", "edges", "acc", "transl ms", "plan ms
 
 def paper_comparison() -> list[dict]:
     """Our plan and the paper's for each agent of `scenarios/paper.yaml`, with their costs."""
-    from ltl_coord_core.ltl.planner import plan_for_formula
+    from ltl_coord_core.planning import plan_agent
     from ltl_coord_core.scenario import default_scenario_path, load_scenario
 
     scenario = load_scenario(default_scenario_path())
-    points = {name: tuple(float(v) for v in p) for name, p in scenario.points.items()}
     rows = []
     for agent in scenario.agents:
-        start = tuple(float(v) for v in agent.initial_position)
-        plan = plan_for_formula(agent.formula, points, agent.labels, start,
-                                beta=scenario.gains.beta, services=agent.services,
-                                agent_id=agent.id)
+        plan = plan_agent(scenario, agent.id)
         paper = PAPER_PLANS.get(agent.id)
         record = {"id": agent.id, "formula": agent.formula,
                   "ours": {"prefix": [s.point for s in plan.prefix],

@@ -38,16 +38,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _plan_agent(agent, points, beta: float):
+def _plan_agent(scenario, agent_id: int, beta: float):
     from ltl_coord_core.ltl.errors import LtlSyntaxError
-    from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError, plan_for_formula
+    from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
+    from ltl_coord_core.planning import plan_agent
 
-    start = tuple(float(v) for v in agent.initial_position)
     try:
-        return plan_for_formula(agent.formula, points, agent.labels, start, beta=beta,
-                                services=agent.services, agent_id=agent.id)
+        return plan_agent(scenario, agent_id, beta)
     except LtlSyntaxError as exc:
-        raise CliError(f"agent {agent.id}: bad task formula: {exc}") from None
+        raise CliError(f"agent {agent_id}: bad task formula: {exc}") from None
     except (NoPlanError, PlanInputError) as exc:
         raise CliError(str(exc)) from None
 
@@ -100,10 +99,9 @@ def run(args: argparse.Namespace) -> int:
         if not agents:
             ids = ", ".join(str(a.id) for a in scenario.agents)
             raise CliError(f"no agent with id {args.agent} in the scenario (agent ids: {ids})")
-    points = {name: tuple(float(v) for v in p) for name, p in scenario.points.items()}
     records, blocks = [], []
     for agent in agents:
-        plan = _plan_agent(agent, points, beta)
+        plan = _plan_agent(scenario, agent.id, beta)
         records.append(plan_record(agent.id, agent.formula, plan))
         blocks.append(_human(agent.id, agent.formula, plan, beta))
     if args.json:

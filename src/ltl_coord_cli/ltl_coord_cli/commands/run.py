@@ -124,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
                        f"({scenario.simulation.control_period:g} s)")
     from ltl_coord_core.ltl.errors import LtlSyntaxError
     from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
-    from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
+    from ltl_coord_core.planning import plan_team
+    from ltl_coord_core.sim.inprocess import run_inprocess
 
     try:
         plans = plan_team(scenario)
