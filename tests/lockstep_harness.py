@@ -2,15 +2,30 @@
 
 The tests deliver messages to AgentCore objects (the agent nodes' logic) in orders of their own
 choosing; these helpers do the parts that are the same for all of them: hand one message to a core,
-and close a step on the TeamStepper (the simulator node's logic) once every agent has answered.
+and close a step once every agent has answered — through the simulator's `TeamSession` (the
+lockstep barrier of both backends) on the test's TeamStepper.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import weakref
 
 from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample, StepOutput
+from ltl_coord_core.agent_session import command_of
+from ltl_coord_core.clock import ManualClock
 from ltl_coord_core.sim.stepper import TeamStepper
+from ltl_coord_core.sim.team_session import SessionConfig, TeamSession
+
+_SESSIONS: weakref.WeakKeyDictionary[TeamStepper, TeamSession] = weakref.WeakKeyDictionary()
+
+
+def session_of(sim: TeamStepper) -> TeamSession:
+    """The lockstep TeamSession driving `sim` (started at the first call)."""
+    session = _SESSIONS.get(sim)
+    if session is None:
+        session = _SESSIONS[sim] = TeamSession(sim, SessionConfig(backend="inprocess"), ManualClock())
+        session.start()
+    return session
 
 
 def samples_of(sim: TeamStepper, r: int) -> tuple[StateSample, SensingSample]:
@@ -34,17 +49,14 @@ def deliver(core: AgentCore, kind: str, payload) -> list[StepOutput]:
 
 
 def close_step(sim: TeamStepper, answers: dict[int, StepOutput]) -> bool:
-    """Record every agent's answer to the current step and integrate it; True when the run is over."""
+    """Every agent's answer to the current step, as commands to the session (which records them
+    and, at the last, integrates); True when the run is over."""
     k = sim.k
     missing = set(sim.ids) - set(answers)
     assert not missing, f"step {k}: agents {missing} did not answer"
+    session = session_of(sim)
     for r, aid in enumerate(sim.ids):
         o = answers[aid]
-        sim.record_status(r, k, int(o.active), o.a_hat, o.kappa, o.plan_index, o.goal_distance)
-    if sim.finished:
-        return True
-    u = np.array([answers[aid].u for aid in sim.ids])
-    modes = np.array([int(answers[aid].active) for aid in sim.ids])
-    reason = sim.advance(u, modes, sum(answers[aid].event is not None for aid in sim.ids))
-    assert not reason, reason
-    return False
+        session.offer_command(r, command_of(aid, o, o.a_hat))
+    assert not sim.stop_reason, sim.stop_reason
+    return session.finishing

@@ -32,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ltl_coord_core.commands import EventConflict
 from ltl_coord_core.control.adaptation import adapt
 from ltl_coord_core.control.control_law import (ControlParams, PairCache, control_input_and_barriers,
                                                   initial_mask, initial_neighbours)
@@ -108,7 +109,7 @@ class AgentCore:
     n0: frozenset[int] | None = None
     last_step: int = -1
     last_time_ns: int = 0  # t of the last answered step [ns]
-    conflicts: list[str] = field(default_factory=list)
+    conflicts: list[EventConflict] = field(default_factory=list)  # events it could not apply
     _states: dict[int, StateSample] = field(default_factory=dict, repr=False)
     _sensing: dict[int, SensingSample] = field(default_factory=dict, repr=False)
     _events: dict[int, tuple[int, GoalEvent]] = field(default_factory=dict, repr=False)
@@ -189,7 +190,9 @@ class AgentCore:
         seen = self._events.get(event.turn)
         if seen is not None:
             if _identity(*seen) != _identity(step, event):
-                self.conflicts.append(f"turn {event.turn}: {event} differs from {seen[1]} (step {seen[0]})")
+                self.conflicts.append(EventConflict(
+                    event.turn, event.agent, event.time,
+                    f"turn {event.turn}: {event} differs from {seen[1]} (step {seen[0]})"))
             return []
         self._events[event.turn] = (step, event)
         return self._advance()
@@ -239,7 +242,9 @@ class AgentCore:
             self._fed.add(turn)
             result = self.hybrid.apply_event(event)
             if result is ApplyResult.CONFLICT:
-                self.conflicts.append(self.hybrid.conflicts[-1].reason)
+                c = self.hybrid.conflicts[-1]
+                self.conflicts.append(EventConflict(c.rejected.turn, c.rejected.agent, c.rejected.time,
+                                                    c.reason))
 
     def _advance(self) -> list[StepOutput]:
         outputs: list[StepOutput] = []

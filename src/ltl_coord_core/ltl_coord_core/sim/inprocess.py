@@ -11,10 +11,12 @@ sample-and-hold rule of `ltl_coord_core.sim.sample_hold`; the sample carries t_k
 (the event topic, the emitter's echo included) before step k + 1. So both backends compute every
 number with the same functions (step/event timing contract: team brief and `agent_core`).
 
-The run stops early at the first invariant violation (collision, connectivity break, non-finite
-state or input, not exactly one active agent, hybrid conflict); the run directory is still
-written and `RunResult.ok` is False. `summary.json` keys: `TeamStepper.summary` (backend
-"inprocess").
+The loop drives the classes the nodes drive: one `TeamSession` (lockstep: command admission, the
+barrier, event relay, the hybrid-conflict policy, the outcome) and one `AgentSession` per agent
+(the agent node's session). The run stops early at the first invariant violation (collision,
+connectivity break, non-finite state or input, not exactly one active agent, an event conflict an
+agent reports); the run directory is still written and `RunResult.ok` is False. `summary.json`
+keys: `TeamStepper.summary` plus `team_session.SESSION_KEYS` (backend "inprocess").
 """
 
 from __future__ import annotations
@@ -27,11 +29,17 @@ from typing import Any
 
 import numpy as np
 
-from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample, StepOutput
+from ltl_coord_core.agent_core import SensingSample, StateSample
+from ltl_coord_core.agent_session import AgentReply, AgentSession
+from ltl_coord_core.clock import Clock, SteadyClock
 from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.ltl.planner import Plan
+from ltl_coord_core.planning import plan_team
 from ltl_coord_core.scenario import Scenario
 from ltl_coord_core.sim.monitors import Violation
 from ltl_coord_core.sim.stepper import TeamStepper
+from ltl_coord_core.sim.team_session import Outcome, SessionConfig, TeamSession
 
 ProgressFn = Callable[["Progress"], None]
 
@@ -55,6 +63,7 @@ class RunResult:
     violations: list[Violation]
     out_dir: Path | None
     trajectory: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    exit_code: ExitCode = ExitCode.OK
 
     @property
     def message(self) -> str:
@@ -66,30 +75,69 @@ class RunResult:
         return f"{v.kind.replace('_', ' ')} at t = {v.time:.4f} s (agents {who}, value {v.value:.6g})"
 
 
-def plan_team(scenario: Scenario) -> dict[int, Any]:
-    """Each agent's plan from its own formula, labels and start (the planner of the LTL layer)."""
-    from ltl_coord_core.ltl.planner import plan_for_formula
+class InProcessTeam:
+    """The whole team in this process: a lockstep `TeamSession` and one `AgentSession` per agent,
+    exchanging samples instead of messages. `step` runs one exchange; `relay` is the event topic."""
 
-    points = {name: (float(p[0]), float(p[1]), float(p[2])) for name, p in scenario.points.items()}
-    plans = {}
-    for a in scenario.agents:
-        start = (float(a.initial_position[0]), float(a.initial_position[1]),
-                 float(a.initial_position[2]))
-        plans[a.id] = plan_for_formula(a.formula, points, a.labels, start, beta=scenario.gains.beta,
-                                       services=a.services, agent_id=a.id)
-    return plans
+    def __init__(self, scenario: Scenario, duration: float | None = None,
+                 plans: Mapping[int, Plan] | None = None, clock: Clock | None = None) -> None:
+        clock = clock if clock is not None else SteadyClock()
+        self.sim = TeamStepper(scenario, duration=duration)
+        self.plans = dict(plans) if plans is not None else plan_team(scenario)
+        self.session = TeamSession(self.sim, SessionConfig(backend="inprocess"), clock)
+        self.agents = [AgentSession.from_scenario(scenario, aid, self.plans[aid], clock)
+                       for aid in self.sim.ids]
+        self.session.start()
 
+    @property
+    def running(self) -> bool:
+        return not self.session.finishing
 
-def _answer_all(cores: list[AgentCore], sim: TeamStepper) -> list[StepOutput]:
-    """Every agent's answer to step k, from the AgentState and SensedNeighbors of step k (as
-    samples built from the simulator's arrays: `AgentCore.answer`, no message checks)."""
-    k = sim.k
-    x, v = sim.state
-    turns = sim.events_emitted
-    t_ns = sim.t_ns
-    return [core.answer(StateSample(aid, k, xr, vr, turns, t_ns),
-                        SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con))
-            for core, aid, xr, vr, s in zip(cores, sim.ids, x, v, sim.sensed_all())]
+    def step(self) -> list[GoalEvent]:
+        """Every agent answers step k (`AgentSession.answer`), the session admits the commands
+        (the last one closes the barrier and integrates), then the step's events are relayed to
+        every agent; returns those events."""
+        sim = self.sim
+        session = self.session
+        k = sim.k
+        x, v = sim.state
+        turns = sim.events_emitted
+        t_ns = sim.t_ns
+        events: list[GoalEvent] = []
+        try:
+            replies = [agent.answer(StateSample(aid, k, xr, vr, turns, t_ns),
+                                    SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con))
+                       for agent, aid, xr, vr, s in zip(self.agents, sim.ids, x, v, sim.sensed_all())]
+        except RuntimeError:
+            if not sim.stop_reason:
+                raise
+            session.end()  # stopped (an event conflict): an agent cannot answer the last step
+            return events
+        for r, reply in enumerate(replies):
+            self._report(r, reply)
+            session.offer_command(r, reply.commands[0])
+            event = reply.outputs[0].event
+            if event is not None:
+                events.append(event)
+        if sim.k == k:
+            return []
+        for event in events:
+            self.relay(event, k)
+        return events
+
+    def relay(self, event: GoalEvent, step: int) -> None:
+        """`event` (emitted at `step`) on the event topic: the simulator and every agent get it."""
+        self.session.offer_event(event, step)
+        for r, agent in enumerate(self.agents):
+            self._report(r, agent.offer_event(event, step))
+
+    def _report(self, r: int, reply: AgentReply) -> None:
+        for conflict in reply.conflicts:
+            self.session.offer_conflict(r, conflict)
+
+    def finish(self, out_dir: str | Path | None = None,
+               trajectory: Mapping[str, np.ndarray] | None = None) -> Outcome:
+        return self.session.finish(self.plans, out_dir, trajectory)
 
 
 def run_inprocess(
@@ -102,49 +150,29 @@ def run_inprocess(
 ) -> RunResult:
     """Simulate `scenario` for `duration` [s] (default: the scenario's) and write `out_dir`."""
     wall0 = wallclock.perf_counter()
-    sim = TeamStepper(scenario, duration=duration)
-    if plans is None:
-        plans = plan_team(scenario)
-    cores = [AgentCore.from_scenario(scenario, aid, plans[aid]) for aid in sim.ids]
+    team = InProcessTeam(scenario, duration, plans)
+    sim = team.sim
     last_report = wall0
     last_event: GoalEvent | None = None
-    while True:
-        k = sim.k
-        answers = _answer_all(cores, sim)
-        sim.record_statuses(k, answers)
-        if sim.finished:
-            break
-        step_events = [o.event for o in answers if o.event is not None]
-        sim.advance(np.array([o.u for o in answers]), np.array([int(o.active) for o in answers]),
-                    len(step_events))
-        if sim.k == k:  # stopped before integrating (no single active agent, non-finite input)
-            break
-        for event in step_events:
-            sim.record_event(event, k)
-            last_event = event
-            for r, core in enumerate(cores):
-                before = len(core.conflicts)
-                core.offer_event(event, k)
-                if len(core.conflicts) > before:
-                    sim.hybrid_violations.append(Violation("hybrid_conflict", event.time,
-                                                           (sim.ids[r], event.agent), float(event.turn)))
-                    sim.stop(f"agent {sim.ids[r]} could not apply the event of turn {event.turn}: "
-                             f"{core.conflicts[-1]}")
+    while team.running:
+        events = team.step()
+        if events:
+            last_event = events[-1]
         if progress is not None and sim.k % 100 == 0:
             now = wallclock.perf_counter()
             if now - last_report >= progress_interval:
                 last_report = now
                 progress(Progress(sim.time, sim.duration, len(sim.events), last_event, now - wall0))
+    return result_of(team, out_dir)
 
-    wall_time = wallclock.perf_counter() - wall0
+
+def result_of(team: InProcessTeam, out_dir: str | Path | None = None) -> RunResult:
+    """The finished team's summary (written to `out_dir` when given), events and violations."""
+    sim = team.sim
     trajectory = sim.trajectory()
-    extra = {"backend": "inprocess"}
     out_path = Path(out_dir) if out_dir is not None else None
-    if out_path is not None:
-        summary = sim.write(out_path, wall_time, plans, extra, trajectory=trajectory)
-    else:
-        summary = sim.summary(wall_time, plans, extra)
+    summary, code = team.finish(out_path, trajectory)
     mon = sim.monitor
     violations = mon.collisions + mon.connectivity_breaks + mon.non_finite + sim.hybrid_violations
     violations.sort(key=lambda v: v.time)
-    return RunResult(bool(summary["ok"]), summary, sim.event_list(), violations, out_path, trajectory)
+    return RunResult(bool(summary["ok"]), summary, sim.event_list(), violations, out_path, trajectory, code)

@@ -1,0 +1,408 @@
+"""The simulator's run policy without ROS: which command is applied at each step, when the run
+stops, what a restarted agent gets back, which events are relayed, and the run's outcome.
+
+A :class:`TeamSession` drives one :class:`~ltl_coord_core.sim.stepper.TeamStepper`. The simulator
+node turns messages into `Command` samples, calls the session and publishes the step whenever a
+call says a new one exists; the in-process run (`ltl_coord_core.sim.inprocess`) offers its agents'
+commands and events to the same methods. So both backends apply one set of rules:
+
+- `lockstep`: the state of step k + 1 is integrated only after every agent's command of step k was
+  accepted (the barrier); a command of an older step is late, of a later step invalid. An agent
+  that does not answer within `step_timeout` [s] of the clock is named and the run stops
+  (`ExitCode.FAULT`): no silent hold.
+- `realtime`: the stepper advances with the clock (`rate` sim seconds per wall second) and holds
+  each agent's newest command (zero before the first); late, missing and non-finite commands are
+  counted; an agent silent for `step_timeout` stops the run (`ExitCode.FAULT`). Which held command
+  is applied at a tick is decided in one place, a `CommandPolicy` (default `HoldLatest`).
+- a command that names another agent, or a mode that is not a command, is invalid (counted, dropped).
+- an event conflict an agent reports (it could not apply a goal event) is a `hybrid_conflict`
+  violation and stops the run (`ExitCode.VIOLATION` through the summary's `ok`).
+- resume: a (re)started agent gets its last accepted command back (`Restore`; a fresh start when
+  there is none), the run's goal events again, and the current step's state again when it has not
+  answered it (the step's timeout restarts).
+
+The summary (`finish`) adds the same keys for both backends: `SESSION_KEYS`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ltl_coord_core.clock import Clock
+from ltl_coord_core.commands import (MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict,
+                                     Restore, restore_of)
+from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.sim.monitors import Violation
+from ltl_coord_core.sim.stepper import TeamStepper
+
+MODES = ("lockstep", "realtime")
+FINAL_WAIT = 3.0  # [s] wall: how long the last commands and events may take to arrive
+REALTIME_CATCH_UP = 10  # realtime: at most this many steps integrated per tick
+# keys `finish` adds to the stepper's summary, for every backend
+SESSION_KEYS = ("backend", "mode", "rate", "late_commands", "missing_commands", "invalid_commands",
+                "handover_steps", "handover_overlap_steps", "longest_handover_overlap",
+                "timed_out_agents", "dropped_messages", "event_conflicts", "real_time_factor")
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    backend: str  # "ros" or "inprocess" (summary key `backend`)
+    mode: str = "lockstep"  # one of MODES
+    step_timeout: float = 10.0  # [s] wall: lockstep, one answer; realtime, between two commands
+    rate: float = 1.0  # [1] sim seconds per wall second (realtime)
+    final_wait: float = FINAL_WAIT  # [s] wall
+
+
+class Notice(NamedTuple):
+    """A line for the node's log: level "info", "warn" or "error"."""
+
+    level: str
+    text: str
+
+
+class RelayedEvent(NamedTuple):
+    step: int  # control step the event was emitted at
+    event: GoalEvent
+
+
+class Resume(NamedTuple):
+    """The answer to one resume request."""
+
+    restore: Restore
+    events: list[RelayedEvent]  # to publish again on the event topic (not published again yet)
+    resend_state: bool  # publish the current step's state and sensing to that agent again
+    notice: Notice | None
+
+
+@dataclass
+class HeldCommands:
+    """The newest accepted command of every agent (rows in scenario order)."""
+
+    u: NDArray[np.float64]  # (N, 3) [N]
+    modes: NDArray[np.int8]  # (N,)
+    step: NDArray[np.int64]  # (N,) step of each command, -1 before the first
+    event: NDArray[np.bool_]  # (N,) the command announced a goal event
+    wall: NDArray[np.float64]  # (N,) clock time each command was accepted [s] (realtime)
+
+    @classmethod
+    def empty(cls, n: int) -> HeldCommands:
+        return cls(np.zeros((n, 3)), np.zeros(n, dtype=np.int8), np.full(n, -1, dtype=np.int64),
+                   np.zeros(n, dtype=bool), np.zeros(n))
+
+
+class CommandPolicy(Protocol):
+    """Realtime: the input (u (N, 3) [N], modes (N,)) applied over the step `step` integrated at
+    clock time `now` [s], from the held commands."""
+
+    def applied(self, held: HeldCommands, step: int, now: float) -> tuple[NDArray[np.float64],
+                                                                         NDArray[np.int8]]: ...
+
+
+class HoldLatest:
+    """Each agent's newest command, however old (zero force, passive, before the first)."""
+
+    def applied(self, held: HeldCommands, step: int, now: float) -> tuple[NDArray[np.float64],
+                                                                         NDArray[np.int8]]:
+        return held.u.copy(), held.modes.copy()
+
+
+class Outcome(NamedTuple):
+    summary: dict[str, Any]
+    exit_code: ExitCode
+
+
+class TeamSession:
+    """See the module doc."""
+
+    def __init__(self, stepper: TeamStepper, config: SessionConfig, clock: Clock,
+                 policy: CommandPolicy | None = None) -> None:
+        if config.mode not in MODES:
+            raise ValueError(f"mode {config.mode!r} is not one of {', '.join(MODES)}")
+        self.sim = stepper
+        self.config = config
+        self.clock = clock
+        self.policy: CommandPolicy = policy if policy is not None else HoldLatest()
+        self.lockstep = config.mode == "lockstep"
+        n = stepper.n
+        self.held = HeldCommands.empty(n)
+        self.last_cmd: list[Command | None] = [None] * n
+        self._answered = 0  # lockstep: agents whose command of the current step was accepted
+        self.late_commands = 0
+        self.missing_commands = 0
+        self.invalid_commands = 0
+        self.events_received = 0
+        self.events: dict[int, RelayedEvent] = {}  # turn -> first copy received
+        self._events_republished = 0
+        self.dropped_by_agent: dict[int, int] = {}
+        self.conflicts_by_agent = [0] * n
+        self.event_conflicts = 0
+        self.timed_out: list[int] = []
+        self.started = False
+        self.finishing_since: float | None = None
+        self.exit_code = ExitCode.OK
+        self.wall0 = 0.0
+        self.step_wall = 0.0  # clock time the current step was published [s]
+        self._notices: list[Notice] = []
+
+    # -- state -------------------------------------------------------------------------------
+
+    @property
+    def finishing(self) -> bool:
+        return self.finishing_since is not None
+
+    @property
+    def turns_completed(self) -> int:
+        """AgentState.turns_completed of the current step: lockstep, the events announced in the
+        commands of steps < k (the barrier); realtime, the events received."""
+        return self.sim.events_emitted if self.lockstep else self.events_received
+
+    def notices(self) -> list[Notice]:
+        """The log lines since the last call."""
+        out, self._notices = self._notices, []
+        return out
+
+    def _note(self, level: str, text: str) -> None:
+        self._notices.append(Notice(level, text))
+
+    def start(self) -> None:
+        """Time starts: the caller publishes step 0."""
+        self.started = True
+        self.wall0 = self.step_wall = self.clock.now()
+        self.held.wall[:] = self.wall0  # realtime: silence counts from the start
+
+    def end(self) -> None:
+        """No more steps: the run finishes once the last answers and events are in."""
+        if self.finishing_since is None:
+            self.finishing_since = self.clock.now()
+
+    # -- commands ----------------------------------------------------------------------------
+
+    def offer_command(self, r: int, cmd: Command) -> bool:
+        """Row r's command; True when a new step was integrated (the caller publishes it)."""
+        sim = self.sim
+        if cmd.agent_id != sim.ids[r]:
+            self.invalid_commands += 1
+            self._note("warn", f"command on agent {sim.ids[r]}'s topic claims agent {cmd.agent_id}: dropped")
+            return False
+        if not self.started:
+            return False
+        if cmd.mode != MODE_PASSIVE and cmd.mode != MODE_ACTIVE:
+            self.invalid_commands += 1
+            self._note("warn", f"command of agent {cmd.agent_id} with mode {cmd.mode}: dropped")
+            return False
+        if math.isfinite(cmd.a_hat) and cmd.step <= sim.k:
+            sim.record_status(r, cmd.step, cmd.mode, cmd.a_hat, cmd.kappa, cmd.plan_index, cmd.goal_distance)
+        if self.finishing_since is not None:
+            return False
+        if self.lockstep:
+            return self._admit_lockstep(r, cmd)
+        self._admit_realtime(r, cmd)
+        return False
+
+    def offer_malformed(self, r: int, reason: str) -> None:
+        """A command on row r's topic that could not be decoded."""
+        self.invalid_commands += 1
+        self._note("warn", f"malformed command on agent {self.sim.ids[r]}'s topic: {reason}")
+
+    def _hold(self, r: int, cmd: Command) -> None:
+        held = self.held
+        held.u[r] = cmd.u
+        held.modes[r] = cmd.mode
+        held.step[r] = cmd.step
+        held.event[r] = cmd.event_turn != NO_EVENT
+        self.last_cmd[r] = cmd
+
+    def _admit_lockstep(self, r: int, cmd: Command) -> bool:
+        k = self.sim.k
+        if cmd.step != k:
+            if cmd.step < k:
+                self.late_commands += 1
+            else:
+                self.invalid_commands += 1
+            return False
+        if self.held.step[r] != k:
+            self._answered += 1
+        self._hold(r, cmd)
+        if self._answered < self.sim.n:
+            return False
+        return self._lockstep_advance()
+
+    def _lockstep_advance(self) -> bool:
+        sim = self.sim
+        if sim.finished:
+            self.end()
+            return False
+        k = sim.k
+        held = self.held
+        sim.advance(held.u.copy(), held.modes.copy(), int(np.count_nonzero(held.event)))
+        if sim.k == k:  # stopped before integrating (no single active agent, non-finite input)
+            self.end()
+            return False
+        # also after a violation: the agents' answers to the last state complete its record row
+        self._answered = 0
+        self.step_wall = self.clock.now()
+        return True
+
+    def _admit_realtime(self, r: int, cmd: Command) -> None:
+        k = self.sim.k
+        if cmd.step < k:
+            self.late_commands += 1
+        if cmd.step > self.held.step[r] and cmd.step <= k:
+            if not all(map(math.isfinite, cmd.u)):
+                self.invalid_commands += 1
+                return
+            self._hold(r, cmd)
+            self.held.wall[r] = self.clock.now()
+
+    def tick_realtime(self) -> bool:
+        """Realtime: integrate the steps the clock is due (at most `REALTIME_CATCH_UP`); True when
+        a new step exists (the caller publishes the newest)."""
+        sim = self.sim
+        if self.finishing_since is not None or not self.started:
+            return False
+        now = self.clock.now()
+        target = int((now - self.wall0) * self.config.rate / sim.period)
+        advanced = False
+        for _ in range(REALTIME_CATCH_UP):
+            if sim.k >= target or sim.finished:
+                break
+            self.missing_commands += int(np.count_nonzero(self.held.step != sim.k))
+            u, modes = self.policy.applied(self.held, sim.k, now)
+            # realtime: the fixed period T (the wall clock sets the pace; no adaptive hold)
+            sim.advance(u, modes, 0, allow_handover=True, fixed_hold=True)
+            advanced = True
+        if advanced:
+            self.step_wall = now
+        if sim.finished:
+            self.end()
+        return advanced
+
+    # -- events, status, conflicts -----------------------------------------------------------
+
+    def offer_event(self, event: GoalEvent, step: int) -> bool:
+        """A goal event from the event topic (emitted at `step`); True when it is new to the record."""
+        self.events.setdefault(event.turn, RelayedEvent(step, event))
+        if event.turn < self.events_received:
+            return False
+        self.events_received = event.turn + 1
+        return self.sim.record_event(event, step)
+
+    def offer_status(self, r: int, dropped: int, conflicts: int, last_conflict: EventConflict | None) -> None:
+        """Row r's AgentStatus: its dropped-input count and its event conflicts since start."""
+        self.dropped_by_agent[self.sim.ids[r]] = dropped
+        if conflicts > self.conflicts_by_agent[r] and last_conflict is not None:
+            self.offer_conflict(r, last_conflict)  # the newest (a status is sent per conflict)
+            self.conflicts_by_agent[r] = conflicts
+
+    def offer_conflict(self, r: int, conflict: EventConflict) -> None:
+        """Row r could not apply a goal event: a hybrid_conflict violation; the run stops."""
+        sim = self.sim
+        aid = sim.ids[r]
+        self.conflicts_by_agent[r] += 1
+        self.event_conflicts += 1
+        sim.hybrid_violations.append(Violation("hybrid_conflict", conflict.time, (aid, conflict.agent),
+                                               float(conflict.turn)))
+        sim.stop(f"agent {aid} could not apply the event of turn {conflict.turn}: {conflict.reason}")
+        self._note("error", f"agent_{aid}: event conflict: {conflict.reason}: stopping the run")
+
+    # -- resume ------------------------------------------------------------------------------
+
+    def resume(self, r: int) -> Resume | None:
+        """Row r's process asks to resume (idempotent; ignored before time starts and at the end)."""
+        if not self.started or self.finishing_since is not None:
+            return None
+        sim = self.sim
+        turns = sorted(self.events)[self._events_republished:]
+        self._events_republished = len(self.events)
+        last = self.last_cmd[r]
+        resend = bool(self.held.step[r] != sim.k)
+        if resend and self.lockstep:
+            self.step_wall = self.clock.now()  # the step is published again: its timeout restarts
+        notice = None
+        if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
+            notice = Notice("info", f"agent_{sim.ids[r]} asked to resume at step {sim.k} (t = {sim.time:.2f} s; "
+                                    f"last command " + (f"step {last.step}" if last is not None else "none") + ")")
+        return Resume(restore_of(last, sim.ids[r]), [self.events[t] for t in turns], resend, notice)
+
+    # -- timeouts and the end ----------------------------------------------------------------
+
+    def housekeeping(self) -> bool:
+        """Timeouts and the end of the run; True when the run is over (the caller calls `finish`)."""
+        sim = self.sim
+        if not self.started:
+            return False
+        now = self.clock.now()
+        if self.finishing_since is not None:
+            expected = sim.events_emitted if self.lockstep else 0
+            complete = len(sim.events) >= expected and bool(np.isfinite(sim.rec_a[sim.recorded - 1]).all())
+            return complete or now - self.finishing_since > self.config.final_wait
+        if self.lockstep and sim.stop_reason:
+            if now - self.step_wall > self.config.final_wait:
+                self.end()
+            return False
+        timeout = self.config.step_timeout
+        if self.lockstep and now - self.step_wall > timeout:
+            self.timed_out = [a for r, a in enumerate(sim.ids) if self.held.step[r] != sim.k]
+            who = ", ".join(f"agent_{a}" for a in self.timed_out)
+            self._note("error", f"{who} did not answer step {sim.k} (t = {sim.time:.2f} s) within "
+                                f"{timeout:g} s: stopping the run")
+            self._stop_fault(f"{who} did not answer step {sim.k} within {timeout:g} s")
+        elif not self.lockstep and bool(np.any(now - self.held.wall > timeout)):
+            silent = np.flatnonzero(now - self.held.wall > timeout)
+            self.timed_out = [int(sim.ids[r]) for r in silent]
+            who = ", ".join(f"agent_{a}" for a in self.timed_out)
+            last = ", ".join(f"step {self.held.step[r]}" if self.held.step[r] >= 0 else "none" for r in silent)
+            self._note("error", f"{who} sent no command for {timeout:g} s (last: {last}; t = {sim.time:.2f} s): "
+                                f"stopping the run")
+            self._stop_fault(f"{who} sent no command for {timeout:g} s")
+        return False
+
+    def _stop_fault(self, reason: str) -> None:
+        self.sim.stop(reason)
+        self.exit_code = ExitCode.FAULT
+        self.end()
+
+    def interrupt(self) -> None:
+        self.sim.stop("interrupted")
+        self.exit_code = ExitCode.INTERRUPTED
+
+    def wall_time(self) -> float:
+        """Clock time since the start [s] (0 before it)."""
+        return self.clock.now() - self.wall0 if self.started else 0.0
+
+    def finish(self, plans: Mapping[int, Any], out_dir: str | Path | None = None,
+               trajectory: Mapping[str, np.ndarray] | None = None) -> Outcome:
+        """The summary (the stepper's keys plus `SESSION_KEYS`), written to `out_dir` when given,
+        and the exit code."""
+        sim = self.sim
+        wall = self.wall_time()
+        extra: dict[str, Any] = {
+            "backend": self.config.backend,
+            "mode": self.config.mode,
+            "rate": self.config.rate if not self.lockstep else None,
+            "late_commands": self.late_commands,
+            "missing_commands": self.missing_commands,
+            "invalid_commands": self.invalid_commands,
+            "handover_steps": sim.handover_steps,
+            "handover_overlap_steps": sim.overlap_steps,
+            "longest_handover_overlap": sim.longest_overlap,
+            "timed_out_agents": self.timed_out,
+            "dropped_messages": {str(a): c for a, c in sorted(self.dropped_by_agent.items())},
+            "event_conflicts": self.event_conflicts,
+            "real_time_factor": sim.time / wall if wall > 0 else None,
+        }
+        if out_dir:
+            summary = sim.write(out_dir, wall, plans, extra, trajectory=trajectory)
+        else:
+            summary = sim.summary(wall, plans, extra)
+        if self.exit_code == ExitCode.OK and not summary["ok"]:
+            self.exit_code = ExitCode.VIOLATION
+        return Outcome(summary, self.exit_code)
