@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Plan.msg"
   "msg/AgentStatus.msg"
   "msg/MonitorStatus.msg"
+  "msg/ResumeRequest.msg"
+  "msg/Restore.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

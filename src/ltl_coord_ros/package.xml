@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ltl_coord_msgs</exec_depend>
   <exec_depend>ltl_coord_core</exec_depend>
 

@@ -8,6 +8,7 @@ import sys
 
 from ltl_coord_cli.commands import COMMANDS
 from ltl_coord_cli.errors import CliError
+from ltl_coord_core.exit_codes import ExitCode
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,10 +32,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except CliError as exc:
         print(f"ltl-coord {args.command}: error: {exc}", file=sys.stderr)
-        return exc.code
+        return int(exc.code)
     except KeyboardInterrupt:
         print(f"ltl-coord {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return ExitCode.INTERRUPTED
     except BrokenPipeError:
         return 0
 

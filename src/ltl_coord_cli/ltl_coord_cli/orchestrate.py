@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
-EXIT_OK, EXIT_VIOLATION, EXIT_USAGE, EXIT_FAILURE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+from ltl_coord_core.exit_codes import ExitCode
+
 SIM_NODE = ("simulator", "/")
 STOP_GRACE = (5.0, 3.0)  # [s] after SIGINT, after SIGTERM
 
@@ -295,7 +296,7 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
     env["RCUTILS_COLORIZED_OUTPUT"] = "0"
     children: list[Child] = []
     observer = None
-    outcome = RunOutcome(EXIT_FAILURE, "", out_dir, children)
+    outcome = RunOutcome(ExitCode.FAULT, "", out_dir, children)
     duration = options.duration
     progress = _Progress(stream, duration if duration is not None else float("nan"), options.progress)
     recorder = None
@@ -360,7 +361,7 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
             if dead is sim:
                 outcome.sim_code = sim.popen.returncode
                 progress.show(observer.sim_time, time.monotonic() - wall0, observer.events, force=True)
-                if sim.popen.returncode in (EXIT_OK, EXIT_VIOLATION):
+                if sim.popen.returncode in (ExitCode.OK, ExitCode.VIOLATION):
                     outcome.exit_code = sim.popen.returncode
                 else:
                     outcome.cause = (injector.cause_prefix(sim) if injector is not None else "") + _describe_exit(sim)
@@ -368,7 +369,7 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
             outcome.cause = _describe_exit(dead)
             return outcome
     except KeyboardInterrupt:
-        outcome.exit_code = EXIT_INTERRUPTED
+        outcome.exit_code = ExitCode.INTERRUPTED
         outcome.cause = "interrupted (Ctrl-C)"
         return outcome
     finally:

@@ -33,3 +33,17 @@ float64 min_beta_col
 float64 min_beta_con
 # Incoming messages dropped as invalid or non-finite since start.
 uint32 dropped_messages
+# Goal events this agent could not apply since start (Algorithm 1 would leave the team's
+# kappa/turn sequence: a second, different event of an applied turn, an event from an agent
+# whose turn it is not, ...) [1]. The simulator records each as a `hybrid_conflict` violation and
+# stops the run; a status is sent at every new conflict.
+uint32 event_conflicts
+# The newest of those conflicts (unset while event_conflicts is 0): the rejected event's turn [1],
+# ...
+uint32 conflict_turn
+# ... the agent it names [1], ...
+uint32 conflict_agent
+# ... its time t_k [s] ...
+float64 conflict_time
+# ... and why it could not be applied.
+string conflict_reason

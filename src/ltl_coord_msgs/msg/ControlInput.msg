@@ -4,14 +4,6 @@
 
 uint8 MODE_PASSIVE=0
 uint8 MODE_ACTIVE=1
-# Not a command (sent on `/agent_<id>/resume`, never on `control`): a (re)started agent node asks
-# the simulator for its last accepted command (sent back on `/agent_<id>/restore`) and the state and
-# sensing of the current step.
-uint8 MODE_RESUME_REQUEST=2
-# Not a command (sent on `/agent_<id>/restore` only): the simulator's answer to a resume request
-# when it accepted no command of that agent yet, so the process starts fresh (the other fields
-# are unset).
-uint8 MODE_FRESH_START=3
 # Value of event_turn when no goal-reached event was emitted at this step.
 int64 NO_EVENT=-1
 

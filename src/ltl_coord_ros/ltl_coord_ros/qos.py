@@ -1,7 +1,7 @@
 """Every QoS profile of the ltl-coord topics, in one place (agent node, simulator node, orchestrator).
 
-- commands and state (`control`, `state`, `sensing`, `status`, and `restore`, the simulator's copy
-  of a restarted agent's last accepted command): reliable, volatile. In lockstep mode
+- commands and state (`control`, `state`, `sensing`, `status`, `resume` (a restarted agent's
+  ResumeRequest) and `restore` (the simulator's Restore answer)): reliable, volatile. In lockstep mode
   the simulator waits for every command, so a lost sample would stall the run; depth 100 leaves room
   for a slow subscriber in realtime mode without blocking the publisher (KEEP_LAST never blocks).
 - goal events (`/events`): reliable + transient-local with KEEP_ALL history, so an agent (or an
@@ -48,8 +48,8 @@ SENSING_TOPIC = "sensing"
 CONTROL_TOPIC = "control"
 STATUS_TOPIC = "status"
 PLAN_TOPIC = "plan"
-RESTORE_TOPIC = "restore"  # simulator -> restarted agent: its last accepted ControlInput (COMMAND QoS)
-RESUME_TOPIC = "resume"  # agent -> simulator: resume requests (ControlInput MODE_RESUME_REQUEST, COMMAND QoS)
+RESTORE_TOPIC = "restore"  # simulator -> restarted agent: Restore, its last accepted command (COMMAND QoS)
+RESUME_TOPIC = "resume"  # agent -> simulator: ResumeRequest (COMMAND QoS)
 EVENTS_TOPIC = "/events"
 CLOCK_TOPIC = "/clock"
 MONITOR_TOPIC = "/monitor"

@@ -141,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
     _plot(args, out_dir)
     if not result.ok:
         reason = result.message or result.summary.get("stop_reason") or "invariant violated"
-        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=1)
+        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=result.exit_code)
     return 0
 
 
@@ -173,7 +173,8 @@ def _process_faults(args: argparse.Namespace, scenario) -> tuple:
 
 def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
     """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent."""
-    from ltl_coord_cli.orchestrate import EXIT_VIOLATION, RunOptions, run_distributed
+    from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+    from ltl_coord_core.exit_codes import ExitCode
     from ltl_coord_core.sim import rundir
 
     if not (math.isfinite(args.rate) and args.rate > 0):
@@ -203,7 +204,8 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         raise CliError(f"distributed run failed: {outcome.cause}"
                        + (f"; partial run directory {out_dir}" if summary is not None else ""),
                        code=outcome.exit_code)
-    if outcome.exit_code == EXIT_VIOLATION or (summary is not None and not summary.get("ok")):
+    if outcome.exit_code == ExitCode.VIOLATION or (summary is not None and not summary.get("ok")):
         reason = (summary or {}).get("stop_reason") or "invariant violated"
-        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=1)
+        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written",
+                       code=ExitCode.VIOLATION)
     return outcome.exit_code

@@ -1,0 +1,164 @@
+"""Messages <-> the core's samples, for both nodes: AgentState/SensedNeighbors -> state/sensing
+samples, ControlInput <-> `Command`, GoalReached <-> `GoalEvent`, Restore <-> `Restore`,
+AgentStatus from a `StatusReport`, Plan <-> the planner's plan. Decoded `cdr_wire` tuples are read
+like the message objects (same field names and nesting)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ltl_coord_core.agent_core import SensingSample, StateSample
+from ltl_coord_core.agent_session import StatusReport
+from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, Command, EventConflict, Restore
+from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.ltl.planner import Plan as CorePlan
+from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Plan, PlanStep
+from ltl_coord_msgs.msg import Restore as RestoreMsg
+from ltl_coord_ros import cdr_wire
+from ltl_coord_ros.stamps import set_stamp, set_stamp_ns, split_ns, stamp_ns, stamp_seconds
+
+WORLD = "world"
+
+
+def state_sample(m: Any) -> StateSample:
+    """An AgentState (or `cdr_wire.AgentStateWire`); t_k [ns] from the stamp."""
+    p, v = m.position, m.velocity
+    return StateSample(agent_id=m.agent_id, step=m.step, x=np.array((p.x, p.y, p.z)),
+                       v=np.array((v.x, v.y, v.z)), turns_completed=m.turns_completed,
+                       time_ns=stamp_ns(m.header.stamp))
+
+
+def sensing_sample(m: Any) -> SensingSample:
+    """A SensedNeighbors (or `cdr_wire.SensedNeighborsWire`)."""
+    if isinstance(m, cdr_wire.SensedNeighborsWire):
+        positions = np.array(m.positions_flat, dtype=float)
+    else:
+        positions = np.array([(q.x, q.y, q.z) for q in m.positions], dtype=float)
+    return SensingSample(agent_id=m.agent_id, step=m.step, ids=tuple(int(i) for i in m.neighbor_ids),
+                         positions=positions.reshape(-1, 3), radii=np.array(m.radii, dtype=float),
+                         d_con=np.array(m.sensing_radii, dtype=float))
+
+
+def command_of(m: Any) -> Command:
+    """A ControlInput (or `cdr_wire.ControlInputWire`) as a `Command`."""
+    f = m.force
+    return Command(m.agent_id, m.step, stamp_ns(m.header.stamp), (f.x, f.y, f.z), m.mode, m.event_turn,
+                   m.a_hat, m.kappa, m.plan_index, m.goal_distance, m.a_hat_next)
+
+
+def command_bytes(c: Command) -> bytes:
+    """A `Command` as a serialized ControlInput (`cdr_wire`, no message object)."""
+    sec, nanosec = split_ns(c.time_ns)
+    return cdr_wire.encode_control_input(sec, nanosec, b"", c.agent_id, c.step, c.u, c.mode, c.event_turn,
+                                         c.a_hat, c.kappa, c.plan_index, c.goal_distance, c.a_hat_next)
+
+
+def fill_control_input(msg: ControlInput, c: Command) -> ControlInput:
+    """Write `c` into the (reused) message `msg`."""
+    msg.agent_id = c.agent_id
+    msg.step = c.step
+    msg.mode = c.mode
+    msg.event_turn = c.event_turn
+    set_stamp_ns(msg.header.stamp, c.time_ns)
+    msg.force.x, msg.force.y, msg.force.z = c.u
+    msg.a_hat = c.a_hat
+    msg.a_hat_next = c.a_hat_next
+    msg.kappa = c.kappa
+    msg.plan_index = c.plan_index
+    msg.goal_distance = c.goal_distance
+    return msg
+
+
+def goal_event(m: GoalReached) -> GoalEvent:
+    """GoalReached -> GoalEvent: time t_k from the stamp, position the point's."""
+    q = m.position
+    return GoalEvent(turn=m.turn, time=stamp_seconds(m.header.stamp), agent=m.agent_id, point=m.point,
+                     services=frozenset(m.services), plan_index=m.plan_index, position=(q.x, q.y, q.z))
+
+
+def goal_reached(event: GoalEvent, step: int, position: tuple[float, float, float]) -> GoalReached:
+    """The GoalReached of `event` (emitted at `step`; `position` the point's [m])."""
+    msg = GoalReached(agent_id=event.agent, turn=event.turn, step=step, plan_index=event.plan_index,
+                      point=event.point, services=sorted(event.services))
+    set_stamp(msg.header.stamp, event.time)
+    msg.header.frame_id = WORLD
+    msg.position.x, msg.position.y, msg.position.z = position
+    return msg
+
+
+def restore_msg(r: Restore) -> RestoreMsg:
+    msg = RestoreMsg(agent_id=r.agent_id, fresh_start=r.fresh_start, step=r.step, a_hat_next=r.a_hat_next,
+                     kappa=r.kappa, plan_index=r.plan_index)
+    set_stamp_ns(msg.header.stamp, r.time_ns)
+    return msg
+
+
+def restore_of_msg(m: RestoreMsg) -> Restore:
+    return Restore(m.agent_id, m.fresh_start, m.step, stamp_ns(m.header.stamp), m.a_hat_next, m.kappa,
+                   m.plan_index)
+
+
+def fill_status(msg: AgentStatus, report: StatusReport) -> AgentStatus:
+    """Write `report` into the (reused) AgentStatus `msg`."""
+    out = report.output
+    if out is not None:
+        msg.step = out.step
+        msg.kappa = out.kappa
+        msg.plan_index = out.plan_index
+        msg.turns_applied = out.turns_applied
+        msg.mode = MODE_ACTIVE if out.active else MODE_PASSIVE
+        msg.goal_point = out.goal_point
+        msg.goal_distance = out.goal_distance
+        msg.a_hat = out.a_hat
+        msg.min_beta_col = out.min_beta_col
+        msg.min_beta_con = out.min_beta_con
+        set_stamp(msg.header.stamp, out.time)
+        msg.goal_position.x, msg.goal_position.y, msg.goal_position.z = out.goal_position
+    msg.dropped_messages = min(report.dropped, 2**32 - 1)
+    msg.event_conflicts = min(report.conflicts, 2**32 - 1)
+    c = report.last_conflict
+    if c is not None:
+        msg.conflict_turn, msg.conflict_agent = c.turn, c.agent
+        msg.conflict_time, msg.conflict_reason = c.time, c.reason
+    return msg
+
+
+def status_conflict(m: AgentStatus) -> EventConflict | None:
+    """The newest event conflict an AgentStatus reports (None when it reports none)."""
+    if m.event_conflicts == 0:
+        return None
+    return EventConflict(m.conflict_turn, m.conflict_agent, m.conflict_time, m.conflict_reason)
+
+
+def plan_steps(steps: Any) -> list[PlanStep]:
+    out = []
+    for s in steps:
+        m = PlanStep(point=s.point, services=sorted(s.services))
+        m.position.x, m.position.y, m.position.z = (float(c) for c in s.position)
+        out.append(m)
+    return out
+
+
+def plan_msg(agent_id: int, formula: str, plan: CorePlan, beta: float) -> Plan:
+    msg = Plan(agent_id=agent_id, formula=formula, prefix=plan_steps(plan.prefix),
+               suffix=plan_steps(plan.suffix), prefix_cost=float(plan.prefix_cost),
+               suffix_cost=float(plan.suffix_cost), total_cost=float(plan.total_cost), beta=float(beta))
+    msg.header.frame_id = WORLD
+    return msg
+
+
+@dataclass(frozen=True)
+class StepView:
+    point: str
+    services: frozenset[str]
+
+
+class PlanView:
+    """A Plan message as the summary reads it (`prefix`/`suffix` steps with `point`, `services`)."""
+
+    def __init__(self, m: Plan) -> None:
+        self.prefix = [StepView(s.point, frozenset(s.services)) for s in m.prefix]
+        self.suffix = [StepView(s.point, frozenset(s.services)) for s in m.suffix]

@@ -1,0 +1,98 @@
+"""What the simulator publishes for observers (RViz, progress displays): `/team/poses`,
+`/monitor` and `/team/markers`, built from the stepper and the session's counters."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from geometry_msgs.msg import Point, Pose, PoseArray
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ltl_coord_core.scenario import Scenario
+from ltl_coord_core.sim.stepper import TeamStepper
+from ltl_coord_core.sim.team_session import TeamSession
+from ltl_coord_msgs.msg import MonitorStatus
+from ltl_coord_ros.conversions import WORLD
+
+
+def _point(p: Sequence[float]) -> Point:
+    return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+
+def poses(sim: TeamStepper, stamp: TimeMsg) -> PoseArray:
+    out = PoseArray()
+    out.header.stamp = stamp
+    out.header.frame_id = WORLD
+    for x in sim.state[0]:
+        pose = Pose()
+        pose.position = _point(x)
+        pose.orientation.w = 1.0
+        out.poses.append(pose)
+    return out
+
+
+def monitor_status(session: TeamSession, stamp: TimeMsg) -> MonitorStatus:
+    sim = session.sim
+    mon = sim.monitor
+    m = MonitorStatus(step=sim.k, min_clearance=float(mon.min_clearance),
+                      max_edge_ratio=float(mon.max_edge_ratio) if math.isfinite(mon.max_edge_ratio) else 0.0,
+                      collisions=len(mon.collisions), connectivity_breaks=len(mon.connectivity_breaks),
+                      nonfinite=len(mon.non_finite), late_commands=session.late_commands,
+                      missing_commands=session.missing_commands)
+    m.header.stamp = stamp
+    if mon.min_clearance_pair:
+        m.min_clearance_pair = list(mon.min_clearance_pair)
+    if mon.max_edge_ratio_edge:
+        m.max_edge_pair = list(mon.max_edge_ratio_edge)
+    return m
+
+
+def markers(sim: TeamStepper, scenario: Scenario, modes: np.ndarray, stamp: TimeMsg) -> MarkerArray:
+    """Agent spheres (green = active), points of interest with labels, initial edges coloured
+    by margin (green far inside d_con, red at the limit)."""
+    x = sim.state[0]
+    out = MarkerArray()
+
+    def marker(ns: str, mid: int, kind: int) -> Marker:
+        mk = Marker(ns=ns, id=mid, type=kind, action=Marker.ADD)
+        mk.header.stamp = stamp
+        mk.header.frame_id = WORLD
+        mk.pose.orientation.w = 1.0
+        return mk
+
+    for r, a in enumerate(sim.ids):
+        mk = marker("agents", a, Marker.SPHERE)
+        mk.pose.position = _point(x[r])
+        mk.scale.x = mk.scale.y = mk.scale.z = 2.0 * float(sim.radii[r])
+        active = bool(modes[r])
+        mk.color = ColorRGBA(r=0.1, g=0.8 if active else 0.4, b=0.1 if active else 0.9, a=0.8)
+        out.markers.append(mk)
+    labels: dict[str, set[str]] = {}
+    for agent in scenario.agents:
+        for point, services in agent.labels.items():
+            labels.setdefault(point, set()).update(services)
+    for i, (name, pos) in enumerate(scenario.points.items()):
+        mk = marker("points", i, Marker.CUBE)
+        mk.pose.position = _point(pos)
+        mk.scale.x = mk.scale.y = mk.scale.z = 0.5
+        mk.color = ColorRGBA(r=1.0, g=0.8, b=0.0, a=1.0)
+        out.markers.append(mk)
+        text = marker("point_labels", i, Marker.TEXT_VIEW_FACING)
+        text.pose.position = _point(np.asarray(pos) + np.array([0.0, 0.0, 0.8]))
+        text.scale.z = 0.5
+        text.color = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
+        text.text = f"{name} {{{', '.join(sorted(labels.get(name, ())))}}}"
+        out.markers.append(text)
+    for e, (i, j) in enumerate(sim.initial_edges):
+        mk = marker("initial_edges", e, Marker.LINE_LIST)
+        mk.points = [_point(x[i]), _point(x[j])]
+        mk.scale.x = 0.05
+        ratio = float(np.linalg.norm(x[i] - x[j]) / min(sim.d_con[i], sim.d_con[j]))
+        margin = min(max(1.0 - ratio, 0.0), 1.0)
+        mk.color = ColorRGBA(r=1.0 - margin, g=margin, b=0.0, a=1.0)
+        out.markers.append(mk)
+    return out

@@ -1,0 +1,43 @@
+"""The simulator node's parameters, declared with descriptors and read once into `SimulatorParameters`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from rclpy.node import Node
+
+from ltl_coord_ros.parameters import bool_param, float_param, mode_param, string_param
+
+
+@dataclass(frozen=True)
+class SimulatorParameters:
+    scenario: Path
+    mode: str
+    duration: float  # [s] sim time; <= 0: the scenario's
+    out_dir: str  # run directory ('' = do not write)
+    step_timeout: float  # [s] wall: lockstep, one answer; realtime, between commands
+    rate: float  # [1] sim seconds per wall second, realtime
+    autostart: bool
+    observer_period: float  # [s] sim time between /team/poses, /team/markers, /monitor
+
+
+def declare_parameters(node: Node) -> SimulatorParameters:
+    scenario = string_param(node, "scenario", "", "Path of the scenario YAML file")
+    mode = mode_param(node, "lockstep: wait for every agent's command each step; realtime: follow the wall clock")
+    out_dir = string_param(node, "out_dir", "", "Run directory to write at the end ('' = none)")
+    autostart = bool_param(node, "autostart", True,
+                           "Start as soon as every agent is matched (false: wait for /simulator/start)")
+    return SimulatorParameters(
+        scenario=Path(scenario), mode=mode,
+        duration=float_param(node, "duration", 0.0, "Simulated duration [s]; 0 = the scenario's", 0.0, 1e9),
+        out_dir=out_dir,
+        step_timeout=float_param(node, "step_timeout", 10.0,
+                                 "Wall time an agent may be silent [s]: lockstep, to answer one step; "
+                                 "realtime, between two of its commands", 0.01, 3600.0),
+        rate=float_param(node, "rate", 1.0, "Realtime: sim seconds per wall second [1]", 1e-3, 1e3),
+        autostart=autostart,
+        observer_period=float_param(node, "observer_period", 0.1,
+                                    "Sim time between observer messages (poses, markers, monitor) [s]",
+                                    0.0, 1e6),
+    )
