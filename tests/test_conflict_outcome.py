@@ -1,0 +1,138 @@
+"""One planted event conflict through both backends: the outcome is reported the same way.
+
+The plant: right after the team's first goal event (turn 0), a second, different copy of it (same
+turn, step, agent and plan index; another point) reaches every agent. An agent that holds turn 0
+already must reject the other copy (`AgentCore.offer_event`); the run stops with a
+`hybrid_conflict` violation naming that agent and the event's agent, at the event's time t_k,
+value = the turn. In-process the copy is relayed at once to every agent (`InProcessTeam.relay`);
+over ROS a helper node publishes it on `/events` when it sees turn 0, and the agents report the
+conflict in AgentStatus (`event_conflicts`, `conflict_*`). Expected, from the plant alone: every
+violation is (hybrid_conflict, t of turn 0, (some agent, the emitter), 0.0); ok is False; the exit
+code is 1; the summaries have the same keys.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import threading
+from pathlib import Path
+
+import pytest
+
+from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.scenario import load_scenario
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.inprocess import InProcessTeam, RunResult, result_of
+
+ROOT = Path(__file__).resolve().parent.parent
+FAST = ROOT / "tests" / "data" / "fast_events.yaml"
+DURATION = 3.0  # [s] sim: the fast-events team's turn 0 comes within the first second
+
+
+def _forged_point(point: str) -> str:
+    return point + "_other"
+
+
+def _violations(summary: dict) -> set[tuple]:
+    return {(v["kind"], v["time"], tuple(v["agents"]), v["value"]) for v in summary["hybrid_violations"]}
+
+
+def _planted_inprocess(out: Path) -> tuple[RunResult, GoalEvent]:
+    team = InProcessTeam(load_scenario(FAST), DURATION)
+    first: GoalEvent | None = None
+    while team.running:
+        for event in team.step():
+            if event.turn == 0:
+                first = event
+                team.relay(dataclasses.replace(event, point=_forged_point(event.point)),
+                           team.sim.event_steps[0])
+    assert first is not None, "no goal event in the run"
+    return result_of(team, out), first
+
+
+class Forger(threading.Thread):
+    """A node that publishes, once, a different copy of the first GoalReached it sees on /events."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.sent = threading.Event()
+        self.stop = threading.Event()
+        self.ready = threading.Event()
+
+    def run(self) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        from ltl_coord_msgs.msg import GoalReached
+        from ltl_coord_ros import qos
+
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+        node = rclpy.create_node("forger", context=ctx)
+        pub = node.create_publisher(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
+
+        def on_event(m: GoalReached) -> None:
+            if m.turn == 0 and not self.sent.is_set():
+                m.point = _forged_point(m.point)
+                pub.publish(m)
+                self.sent.set()
+
+        node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event, qos.EVENTS)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        self.ready.set()
+        try:
+            while not self.stop.is_set():
+                executor.spin_once(timeout_sec=0.1)
+        finally:
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture(scope="module")
+def outcomes(tmp_path_factory):
+    base = tmp_path_factory.mktemp("conflict")
+    inproc, first = _planted_inprocess(base / "inprocess")
+    forger = Forger()
+    forger.start()
+    assert forger.ready.wait(30.0)
+    scenario = load_scenario(FAST)
+    options = RunOptions(scenario=FAST, agent_ids=tuple(a.id for a in scenario.agents), out_dir=base / "ros",
+                         duration=DURATION, mode="lockstep", progress=False)
+    try:
+        outcome = run_distributed(options)
+    finally:
+        forger.stop.set()
+        forger.join(30.0)
+    assert forger.sent.is_set(), "the forger saw no goal event"
+    return inproc, first, outcome, rundir.read_summary(base / "ros")
+
+
+pytestmark = pytest.mark.integration
+
+
+def test_inprocess_reports_the_planted_conflict(outcomes):
+    inproc, first, _, _ = outcomes
+    ids = [a.id for a in load_scenario(FAST).agents]
+    # every agent holds turn 0 when the other copy arrives: each reports it
+    assert _violations(inproc.summary) == {("hybrid_conflict", first.time, (a, first.agent), 0.0) for a in ids}
+    assert not inproc.ok and inproc.exit_code == ExitCode.VIOLATION
+    assert "could not apply the event of turn 0" in inproc.summary["stop_reason"]
+    assert inproc.summary["event_conflicts"] == len(ids)
+
+
+def test_ros_lockstep_reports_it_the_same_way(outcomes):
+    inproc, first, outcome, ros = outcomes
+    assert outcome.exit_code == ExitCode.VIOLATION and not outcome.cause, outcome
+    assert ros["ok"] is False and ros["backend"] == "ros"
+    found = _violations(ros)
+    # the agents' reports arrive in any order and the run stops at the first: a non-empty subset
+    assert found and found <= _violations(inproc.summary), (found, _violations(inproc.summary))
+    assert ros["event_conflicts"] >= 1
+    assert ros["stop_reason"].startswith("agent ") and "could not apply the event of turn 0" in ros["stop_reason"]
+    assert set(ros) == set(inproc.summary)
+    assert ros["goal_times"][0] == inproc.summary["goal_times"][0]
