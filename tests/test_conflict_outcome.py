@@ -119,7 +119,8 @@ def test_inprocess_reports_the_planted_conflict(outcomes):
     inproc, first, _, _ = outcomes
     ids = [a.id for a in load_scenario(FAST).agents]
     # every agent holds turn 0 when the other copy arrives: each reports it
-    assert _violations(inproc.summary) == {("hybrid_conflict", first.time, (a, first.agent), 0.0) for a in ids}
+    expected = {("hybrid_conflict", first.time, (a, first.agent), 0.0) for a in ids}
+    assert _violations(inproc.summary) == expected
     assert not inproc.ok and inproc.exit_code == ExitCode.VIOLATION
     assert "could not apply the event of turn 0" in inproc.summary["stop_reason"]
     assert inproc.summary["event_conflicts"] == len(ids)
@@ -133,6 +134,7 @@ def test_ros_lockstep_reports_it_the_same_way(outcomes):
     # the agents' reports arrive in any order and the run stops at the first: a non-empty subset
     assert found and found <= _violations(inproc.summary), (found, _violations(inproc.summary))
     assert ros["event_conflicts"] >= 1
-    assert ros["stop_reason"].startswith("agent ") and "could not apply the event of turn 0" in ros["stop_reason"]
+    reason = ros["stop_reason"]
+    assert reason.startswith("agent ") and "could not apply the event of turn 0" in reason
     assert set(ros) == set(inproc.summary)
     assert ros["goal_times"][0] == inproc.summary["goal_times"][0]

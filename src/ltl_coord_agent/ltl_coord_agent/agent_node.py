@@ -79,12 +79,14 @@ class AgentNode(Node):
         self.exit_code = ExitCode.OK
         self.cmd = ControlInput(agent_id=p.agent_id)  # reused (objects mode)
         self.status = AgentStatus(agent_id=p.agent_id, priority=spec.priority)  # reused
-        ev = qos.NO_PUB_EVENTS
-        self.control_pub = self.create_publisher(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND, event_callbacks=ev)
-        self.status_pub = self.create_publisher(AgentStatus, qos.STATUS_TOPIC, qos.STATUS, event_callbacks=ev)
-        self.events_pub = self.create_publisher(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS, event_callbacks=ev)
-        self.plan_pub = self.create_publisher(Plan, qos.PLAN_TOPIC, qos.PLAN, event_callbacks=ev)
-        self.resume_pub = self.create_publisher(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND, event_callbacks=ev)
+        def pub(msg_type: Any, topic: str, profile: Any) -> Any:
+            return self.create_publisher(msg_type, topic, profile, event_callbacks=qos.NO_PUB_EVENTS)
+
+        self.control_pub = pub(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND)
+        self.status_pub = pub(AgentStatus, qos.STATUS_TOPIC, qos.STATUS)
+        self.events_pub = pub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
+        self.plan_pub = pub(Plan, qos.PLAN_TOPIC, qos.PLAN)
+        self.resume_pub = pub(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND)
         # state and sensing arrive serialized and are decoded by `cdr_wire` (same fields, a
         # fraction of rclpy's conversion cost per step)
         raw = cdr_wire.SERIALIZED_IO
@@ -151,8 +153,8 @@ class AgentNode(Node):
         core = self.session.core
         self.get_logger().error(
             f"no state or sensing for {self.session.silence():.2f} s (state_timeout "
-            f"{self.params.state_timeout:g} s) after step {core.last_step} (t = {core.last_time_ns / 1e9:.2f} s): "
-            f"the simulator is gone; commanded zero force, exiting")
+            f"{self.params.state_timeout:g} s) after step {core.last_step} "
+            f"(t = {core.last_time_ns / 1e9:.2f} s): the simulator is gone; commanded zero force, exiting")
         self.exit_code = ExitCode.FAULT
         self.done.set_result(self.exit_code)
 
@@ -161,8 +163,8 @@ class AgentNode(Node):
     def _publish(self, reply: AgentReply) -> None:
         log = self.get_logger()
         if reply.dropped is not None:
-            log.warn(f"dropped input ({reply.dropped.kind}, {self.session.dropped_total} so far): {reply.dropped}",
-                     throttle_duration_sec=WARN_THROTTLE)
+            log.warn(f"dropped input ({reply.dropped.kind}, {self.session.dropped_total} so far): "
+                     f"{reply.dropped}", throttle_duration_sec=WARN_THROTTLE)
         for note in reply.notes:
             log.info(note)
         for conflict in reply.conflicts:
@@ -179,14 +181,15 @@ class AgentNode(Node):
                 self.events_pub.publish(msg)
                 if self.fault_link is not None:
                     self.fault_link.published(msg)
-                log.info(f"t = {out.time:.2f} s: reached {out.event.point} (plan step {out.event.plan_index}), "
-                         f"provided services {{{', '.join(sorted(out.event.services))}}}, turn {out.event.turn}")
+                ev = out.event
+                log.info(f"t = {out.time:.2f} s: reached {ev.point} (plan step {ev.plan_index}), provided "
+                         f"services {{{', '.join(sorted(ev.services))}}}, turn {ev.turn}")
             while status is not None and status.output is out:
                 self.status_pub.publish(conversions.fill_status(self.status, status))
                 status = next(statuses, None)
             if out.missing_initial:
-                log.warn(f"initial neighbours {sorted(out.missing_initial)} not sensed at t = {out.time:.2f} s",
-                         throttle_duration_sec=WARN_THROTTLE)
+                log.warn(f"initial neighbours {sorted(out.missing_initial)} not sensed at "
+                         f"t = {out.time:.2f} s", throttle_duration_sec=WARN_THROTTLE)
             # serialized straight from the numbers (cdr_wire): no message object per step
             self.control_pub.publish(conversions.command_bytes(cmd) if cdr_wire.SERIALIZED_IO
                                      else conversions.fill_control_input(self.cmd, cmd))

@@ -45,5 +45,6 @@ def declare_parameters(node: Node) -> AgentParameters:
     except ValueError as exc:
         raise ValueError(f"parameter event_faults: {exc}") from None
     if agent_id <= 0:
-        raise ValueError(f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` (got agent_id {agent_id})")
+        raise ValueError(f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` "
+                         f"(got agent_id {agent_id})")
     return AgentParameters(agent_id, Path(scenario), mode, state_timeout, event_faults)

@@ -24,7 +24,8 @@ class SimulatorParameters:
 
 def declare_parameters(node: Node) -> SimulatorParameters:
     scenario = string_param(node, "scenario", "", "Path of the scenario YAML file")
-    mode = mode_param(node, "lockstep: wait for every agent's command each step; realtime: follow the wall clock")
+    mode = mode_param(node, "lockstep: wait for every agent's command each step; "
+                            "realtime: follow the wall clock")
     out_dir = string_param(node, "out_dir", "", "Run directory to write at the end ('' = none)")
     autostart = bool_param(node, "autostart", True,
                            "Start as soon as every agent is matched (false: wait for /simulator/start)")

@@ -1,29 +1,21 @@
 """Simulator node: owns time and the true state of the team; integrates eq. (1) with each agent's
-u_i held over the control period (`ltl_coord_core.sim.stepper.TeamStepper`) under the run policy
-of `ltl_coord_core.sim.team_session.TeamSession` (lockstep barrier or realtime hold, timeouts,
-resume/restore, event relay, hybrid conflicts, outcome). This node only turns messages into
-samples, calls the session and publishes what it returns.
+u_i held over the control period (`ltl_coord_core.sim.stepper.TeamStepper`) under the run policy of
+`ltl_coord_core.sim.team_session.TeamSession` (lockstep barrier or realtime hold, timeouts,
+resume/restore, event relay, hybrid conflicts, outcome). It only turns messages into samples,
+calls the session and publishes what it returns (`team_publishers`).
 
-Publishes `/clock` at most every `CLOCK_EVERY` control steps and at the last (every other node runs
-with `use_sim_time`, for its logs only: every message they act on carries its step index and
-stamp; the simulator itself times its timers with the steady clock), per agent `/agent_<id>/state`
-(AgentState) and `/agent_<id>/sensing` (SensedNeighbors: the agents within that agent's d_con,
-ascending id), `/agent_<id>/restore` (Restore, the answer to a ResumeRequest), and for observers
-`/team/poses` (PoseArray), `/team/markers` (MarkerArray) and `/monitor` (MonitorStatus), all
-best-effort (set RViz's topic reliability to Best Effort) at `observer_period` of sim time.
-Subscribes to every `/agent_<id>/control` (ControlInput), `/agent_<id>/status` (AgentStatus:
-dropped-message counts, event conflicts), `/agent_<id>/plan` (for the summary),
-`/agent_<id>/resume` (ResumeRequest) and `/events` (recorded, and re-published on a resume).
+Publishes `/clock` (every few steps; other nodes use sim time for their logs only: messages carry
+their step and stamp), per agent `/agent_<id>/state`, `/agent_<id>/sensing` (the agents within
+its d_con) and `/agent_<id>/restore` (Restore), and for observers `/team/poses`, `/team/markers`
+and `/monitor`, best-effort, every `observer_period` of sim time. Subscribes to every
+`/agent_<id>/control`, `/agent_<id>/status` (dropped counts, event conflicts), `/agent_<id>/plan`
+(for the summary), `/agent_<id>/resume` (ResumeRequest) and `/events`. Realtime holds are always
+T; lockstep uses the adaptive sample-and-hold (`ltl_coord_core.sim.sample_hold`), as in-process.
 
-Holds are always the control period T in realtime (fixed_hold); lockstep uses the adaptive
-sample-and-hold of `ltl_coord_core.sim.sample_hold` (as the in-process run), every AgentState
-stamped with its t_k.
-
-Start: when `autostart` is true, as soon as every agent's topics are matched; otherwise on a call
-of the `/simulator/start` service (std_srvs/Trigger; it fails, naming the agents, until they are).
-At the end the run directory is written (`TeamSession.finish`: the in-process backend's keys,
-`backend` = "ros") and the node exits with an `ExitCode`: 0 = run fine, 1 = invariant broken,
-3 = an agent did not answer, 130 = interrupted, 2 = bad parameters.
+Start: with `autostart`, as soon as every agent's topics are matched; else on `/simulator/start`
+(std_srvs/Trigger; it fails, naming the agents, until they are). At the end the run directory is
+written (`TeamSession.finish`, `backend` = "ros") and the node exits with an `ExitCode`:
+0 = run fine, 1 = invariant broken, 3 = an agent did not answer, 130 = interrupted, 2 = bad parameters.
 """
 
 from __future__ import annotations
@@ -71,7 +63,8 @@ class SimulatorNode(Node):
         raw = cdr_wire.SERIALIZED_IO  # commands taken serialized, decoded by cdr_wire
         sub = self._subscription
         self.control_subs = [sub(ControlInput, qos.agent_topic(a, qos.CONTROL_TOPIC), qos.COMMAND,
-                                 lambda m, r=r: self._on_control(r, m), raw=raw) for r, a in enumerate(sim.ids)]
+                                 lambda m, r=r: self._on_control(r, m), raw=raw)
+                             for r, a in enumerate(sim.ids)]
         self.status_subs = [sub(AgentStatus, qos.agent_topic(a, qos.STATUS_TOPIC), qos.STATUS,
                                 lambda m, r=r: self._on_status(r, m)) for r, a in enumerate(sim.ids)]
         self.plan_subs = {a: sub(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), qos.PLAN,
@@ -84,9 +77,9 @@ class SimulatorNode(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.steady = steady
         self.create_timer(0.05, self._housekeeping, clock=steady)
-        self.get_logger().info(
-            f"scenario {p.scenario} ({sim.n} agents), mode {p.mode}, {sim.steps} steps of {sim.period} s "
-            f"({sim.steps * sim.period:g} s sim), {'autostart' if p.autostart else 'waiting for ' + qos.START_SERVICE}")
+        start = "autostart" if p.autostart else "waiting for " + qos.START_SERVICE
+        self.get_logger().info(f"scenario {p.scenario} ({sim.n} agents), mode {p.mode}, {sim.steps} steps of "
+                               f"{sim.period} s ({sim.steps * sim.period:g} s sim), {start}")
 
     def _subscription(self, msg_type: Any, topic: str, profile: Any, callback: Any, raw: bool = False) -> Any:
         return self.create_subscription(msg_type, topic, callback, profile, event_callbacks=qos.NO_SUB_EVENTS,
@@ -96,9 +89,11 @@ class SimulatorNode(Node):
 
     def unmatched_agents(self) -> list[int]:
         """Agents whose state, sensing, control or status topic is not matched yet."""
+        out = self.out
         return [a for r, a in enumerate(self.sim.ids)
-                if min(self.out.state[r].get_subscription_count(), self.out.sensing[r].get_subscription_count(),
-                       self.control_subs[r].get_publisher_count(), self.status_subs[r].get_publisher_count()) < 1]
+                if min(out.state[r].get_subscription_count(), out.sensing[r].get_subscription_count(),
+                       self.control_subs[r].get_publisher_count(),
+                       self.status_subs[r].get_publisher_count()) < 1]
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         missing = [] if self.session.started else self.unmatched_agents()
@@ -116,7 +111,8 @@ class SimulatorNode(Node):
         if not self.session.lockstep:
             # a quarter period: a step is integrated at most T/4 late, so an agent has at least
             # 3/4 of a period to answer the state published after it
-            self.create_timer(self.sim.period / self.params.rate / 4.0, self._realtime_tick, clock=self.steady)
+            period = self.sim.period / self.params.rate / 4.0  # [s] wall
+            self.create_timer(period, self._realtime_tick, clock=self.steady)
 
     # -- publishing --------------------------------------------------------------------------
 
@@ -170,7 +166,8 @@ class SimulatorNode(Node):
 
     def _on_status(self, r: int, m: AgentStatus) -> None:
         if m.agent_id == self.sim.ids[r]:
-            self.session.offer_status(r, m.dropped_messages, m.event_conflicts, conversions.status_conflict(m))
+            self.session.offer_status(r, m.dropped_messages, m.event_conflicts,
+                                      conversions.status_conflict(m))
             self._log_notices()
 
     def _on_event(self, m: GoalReached) -> None:
@@ -192,7 +189,8 @@ class SimulatorNode(Node):
             self.last_log = now
             sim, elapsed = self.sim, self.session.wall_time()
             self.get_logger().info(f"t = {sim.time:.2f} s sim, {elapsed:.1f} s wall "
-                                   f"(x{sim.time / elapsed if elapsed > 0 else 0.0:.2f}), {len(sim.events)} goals")
+                                   f"(x{sim.time / elapsed if elapsed > 0 else 0.0:.2f}), "
+                                   f"{len(sim.events)} goals")
 
     def _housekeeping(self) -> None:
         if not self.session.started:

@@ -43,7 +43,8 @@ class TeamPublishers:
         self.state = [self._pub(AgentState, qos.agent_topic(a, qos.STATE_TOPIC), qos.STATE) for a in sim.ids]
         self.sensing = [self._pub(SensedNeighbors, qos.agent_topic(a, qos.SENSING_TOPIC), qos.STATE)
                         for a in sim.ids]
-        self.restore = [self._pub(RestoreMsg, qos.agent_topic(a, qos.RESTORE_TOPIC), qos.COMMAND) for a in sim.ids]
+        self.restore = [self._pub(RestoreMsg, qos.agent_topic(a, qos.RESTORE_TOPIC), qos.COMMAND)
+                        for a in sim.ids]
         self.events: Any = None  # created at the first re-publication of events
         self.poses = self._pub(PoseArray, qos.POSES_TOPIC, qos.OBSERVER)
         self.markers = self._pub(MarkerArray, qos.MARKERS_TOPIC, qos.OBSERVER)

@@ -328,8 +328,9 @@ class TeamSession:
             self.step_wall = self.clock.now()  # the step is published again: its timeout restarts
         notice = None
         if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
-            notice = Notice("info", f"agent_{sim.ids[r]} asked to resume at step {sim.k} (t = {sim.time:.2f} s; "
-                                    f"last command " + (f"step {last.step}" if last is not None else "none") + ")")
+            what = f"step {last.step}" if last is not None else "none"
+            notice = Notice("info", f"agent_{sim.ids[r]} asked to resume at step {sim.k} "
+                                    f"(t = {sim.time:.2f} s; last command {what})")
         return Resume(restore_of(last, sim.ids[r]), [self.events[t] for t in turns], resend, notice)
 
     # -- timeouts and the end ----------------------------------------------------------------
@@ -359,9 +360,10 @@ class TeamSession:
             silent = np.flatnonzero(now - self.held.wall > timeout)
             self.timed_out = [int(sim.ids[r]) for r in silent]
             who = ", ".join(f"agent_{a}" for a in self.timed_out)
-            last = ", ".join(f"step {self.held.step[r]}" if self.held.step[r] >= 0 else "none" for r in silent)
-            self._note("error", f"{who} sent no command for {timeout:g} s (last: {last}; t = {sim.time:.2f} s): "
-                                f"stopping the run")
+            last = ", ".join(f"step {self.held.step[r]}" if self.held.step[r] >= 0 else "none"
+                             for r in silent)
+            self._note("error", f"{who} sent no command for {timeout:g} s (last: {last}; "
+                                f"t = {sim.time:.2f} s): stopping the run")
             self._stop_fault(f"{who} sent no command for {timeout:g} s")
         return False
 
