@@ -134,8 +134,8 @@ def control_input(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: fl
                                       nb_d_con, nb_initial, pairs)[0]
 
 
-# Over 60 lines on purpose: eq. (3) with its barrier gradients is evaluated once per agent per step
-# with scalar Python arithmetic in one frame (a call per term was a measurable share of a step).
+# Over 60 lines on purpose: one pass over the sensed agents in plain floats computes u_i of eq. (3)
+# and both barrier minima (split, the neighbour loop would run once per quantity).
 def control_input_and_barriers(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: float,
                                goal: FloatArray, active: bool, nb_positions: FloatArray,
                                nb_radii: FloatArray, nb_d_con: FloatArray,

@@ -275,8 +275,8 @@ class TeamStepper:
 
     # -- stepping ----------------------------------------------------------------------------
 
-    # Over 60 lines (half of it the docstring): the active-count rule, the input check and the
-    # integration of one exchange read the same locals once per step; split, they were re-read.
+    # Over 60 lines, about half of it the docstring: the active-count rule, the input check and the
+    # integration of one exchange, in the order they must run.
     def advance(self, u: np.ndarray, modes: np.ndarray, events: int, allow_handover: bool = False,
                 fixed_hold: bool = False) -> str:
         """Hold `u` (N, 3) [N] over [t_k, t_{k+1}) and move to step k + 1.
