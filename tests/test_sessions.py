@@ -1,0 +1,215 @@
+"""TeamSession and AgentSession on a hand-driven clock (`ManualClock`): the run policy the nodes
+and the in-process run share. Expected values come from the rules themselves (which agent was
+silent, which step a command names, how many periods the clock moved), not from a run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ltl_coord_core.agent_core import StateSample
+from ltl_coord_core.agent_session import AgentSession
+from ltl_coord_core.clock import ManualClock
+from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
+from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.sim.stepper import TeamStepper
+from ltl_coord_core.sim.team_session import SESSION_KEYS, HeldCommands, SessionConfig, TeamSession
+from lockstep_harness import samples_of
+
+TIMEOUT = 2.0  # [s] of the manual clock
+
+
+def _command(aid: int, step: int, mode: int = MODE_PASSIVE, u=(0.0, 0.0, 0.0), a_hat_next: float = 0.25,
+             event_turn: int = NO_EVENT) -> Command:
+    return Command(aid, step, step * 10_000_000, u, mode, event_turn, 0.2, 1, 0, 1.0, a_hat_next)
+
+
+def _session(scenario, mode: str = "lockstep", duration: float = 1.0) -> tuple[TeamSession, ManualClock]:
+    clock = ManualClock(100.0)
+    session = TeamSession(TeamStepper(scenario, duration=duration),
+                          SessionConfig("inprocess", mode, TIMEOUT, rate=1.0), clock)
+    return session, clock
+
+
+def _answer_all(session: TeamSession) -> bool:
+    """Every agent's command of the current step (agent 1 active: the paper's priority 1)."""
+    advanced = False
+    for r, aid in enumerate(session.sim.ids):
+        mode = MODE_ACTIVE if r == 0 else MODE_PASSIVE
+        advanced = session.offer_command(r, _command(aid, session.sim.k, mode))
+    return advanced
+
+
+def test_lockstep_barrier_waits_for_every_agent(scenario):
+    session, _ = _session(scenario)
+    session.start()
+    sim = session.sim
+    for r, aid in enumerate(sim.ids[:-1]):
+        assert not session.offer_command(r, _command(aid, 0, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+    assert sim.k == 0
+    assert session.offer_command(len(sim.ids) - 1, _command(sim.ids[-1], 0))
+    assert sim.k == 1
+
+
+def test_lockstep_late_future_foreign_and_bad_mode_commands_are_counted(scenario):
+    session, _ = _session(scenario)
+    session.start()
+    _answer_all(session)  # now at step 1
+    a = session.sim.ids[1]
+    session.offer_command(1, _command(a, 0))  # an older step
+    session.offer_command(1, _command(a, 5))  # a later step
+    session.offer_command(1, _command(session.sim.ids[2], 1))  # another agent's id on this row
+    session.offer_command(1, _command(a, 1, mode=7))  # not a command mode
+    assert (session.late_commands, session.invalid_commands) == (1, 3)
+    assert session.sim.k == 1 and session.held.step[1] == 0
+
+
+def test_lockstep_timeout_names_the_silent_agent(scenario):
+    session, clock = _session(scenario)
+    session.start()
+    silent = session.sim.ids[3]
+    for r, aid in enumerate(session.sim.ids):
+        if aid != silent:
+            session.offer_command(r, _command(aid, 0, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+    clock.advance(TIMEOUT * 0.9)
+    assert not session.housekeeping() and not session.sim.stop_reason
+    clock.advance(TIMEOUT * 0.2)
+    assert not session.housekeeping()
+    assert session.timed_out == [silent] and session.exit_code == ExitCode.FAULT
+    assert session.sim.stop_reason == f"agent_{silent} did not answer step 0 within {TIMEOUT:g} s"
+    assert any(level == "error" and f"agent_{silent}" in text for level, text in session.notices())
+    clock.advance(session.config.final_wait + 0.1)
+    assert session.housekeeping()  # over: the caller finishes
+    summary, code = session.finish({})
+    assert code == ExitCode.FAULT and summary["timed_out_agents"] == [silent] and not summary["ok"]
+
+
+def test_resume_answers_last_accepted_command_or_fresh_start(scenario):
+    session, _ = _session(scenario)
+    assert session.resume(0) is None  # before time starts
+    session.start()
+    first = session.resume(0)
+    assert first.restore == Restore(session.sim.ids[0], True) and first.resend_state and first.events == []
+    _answer_all(session)
+    event = GoalEvent(0, 0.01, session.sim.ids[0], "c2", frozenset({"r1"}), 0, (1.0, 2.0, 0.0))
+    session.offer_event(event, 0)
+    answer = session.resume(2)
+    expected = _command(session.sim.ids[2], 0)
+    assert answer.restore == Restore(expected.agent_id, False, 0, expected.time_ns, expected.a_hat_next,
+                                     expected.kappa, expected.plan_index)
+    assert answer.resend_state  # it has not answered step 1
+    assert [e.event for e in answer.events] == [event]
+    assert session.resume(2).events == []  # each event is published again once
+
+
+def test_realtime_integrates_what_the_clock_is_due_with_the_policy(scenario):
+    calls = []
+
+    class Recording:
+        def applied(self, held: HeldCommands, step: int, now: float):
+            calls.append((step, now))
+            return np.zeros((len(held.u), 3)), held.modes.copy()
+
+    session, clock = _session(scenario, "realtime")
+    session.policy = Recording()
+    session.start()
+    period = session.sim.period
+    session.offer_command(0, _command(session.sim.ids[0], 0, MODE_ACTIVE))
+    clock.advance(2.5 * period)
+    assert session.tick_realtime()
+    # floor(2.5) = 2 steps, the policy asked once per step at the tick's clock time
+    assert session.sim.k == 2 and calls == [(0, clock.now()), (1, clock.now())]
+    n = session.sim.n
+    assert session.missing_commands == (n - 1) + n  # step 0: all but agent 1; step 1: all
+    session.offer_command(1, _command(session.sim.ids[1], 0))
+    assert session.late_commands == 1
+
+
+def test_realtime_silent_agent_stops_the_run(scenario):
+    session, clock = _session(scenario, "realtime")
+    session.start()
+    clock.advance(TIMEOUT / 2)
+    for r, aid in enumerate(session.sim.ids[1:], start=1):  # every agent but agent 1
+        session.offer_command(r, _command(aid, 0))
+    assert not session.housekeeping() and not session.timed_out
+    clock.advance(TIMEOUT / 2 + 0.1)  # agent 1 silent since the start, the others for TIMEOUT / 2
+    session.housekeeping()
+    assert session.timed_out == [session.sim.ids[0]] and session.exit_code == ExitCode.FAULT
+
+
+def test_conflict_report_is_a_hybrid_violation_once(scenario):
+    session, _ = _session(scenario)
+    session.start()
+    c = EventConflict(3, 2, 1.5, "turn 3 was already applied with another event")
+    session.offer_status(1, 0, 1, c)
+    session.offer_status(1, 0, 1, c)  # the same count again: no new conflict
+    assert [v.to_dict() for v in session.sim.hybrid_violations] == [
+        {"kind": "hybrid_conflict", "time": 1.5, "agents": [session.sim.ids[1], 2], "value": 3.0}]
+    reason = session.sim.stop_reason
+    assert reason.startswith(f"agent {session.sim.ids[1]} could not apply the event of turn 3")
+
+
+# -- AgentSession -----------------------------------------------------------------------------------
+
+def _agent(scenario, plans, aid: int = 2) -> tuple[AgentSession, ManualClock]:
+    clock = ManualClock()
+    return AgentSession.from_scenario(scenario, aid, plans[aid], clock, state_timeout=TIMEOUT), clock
+
+
+def test_agent_holds_later_steps_until_restore(scenario, plans):
+    agent, _ = _agent(scenario, plans)
+    sim = TeamStepper(scenario, duration=1.0)
+    state, sensing = samples_of(sim, sim.ids.index(2))
+    later = state._replace(step=5, time_ns=50_000_000)
+    assert agent.offer_state(later).commands == [] and agent.held == [later]
+    reply = agent.offer_restore(Restore(2, True))
+    assert agent.held == [] and reply.notes and reply.commands == []
+    assert agent.wants_resume  # no step answered yet
+
+
+def test_agent_answer_carries_a_hat_next_and_stops_resume(scenario, plans):
+    agent, _ = _agent(scenario, plans)
+    sim = TeamStepper(scenario, duration=1.0)
+    state, sensing = samples_of(sim, sim.ids.index(2))
+    agent.offer_state(state)
+    reply = agent.offer_sensing(sensing)
+    (cmd,) = reply.commands
+    assert reply.first_answer and not agent.wants_resume
+    assert cmd.step == 0 and cmd.a_hat == scenario.simulation.a_hat0
+    assert cmd.a_hat_next == agent.core.a_hat  # a_hat after eq. (4) of this step
+    assert agent.offer_state(state).commands == []  # the simulator's repeat of step 0 is ignored
+
+
+def test_watchdog_fires_once_after_the_timeout(scenario, plans):
+    agent, clock = _agent(scenario, plans)
+    assert agent.check_watchdog() is None  # no state yet: nothing to watch
+    sim = TeamStepper(scenario, duration=1.0)
+    state, sensing = samples_of(sim, sim.ids.index(2))
+    agent.offer_state(state)
+    agent.offer_sensing(sensing)
+    clock.advance(TIMEOUT)
+    assert agent.check_watchdog() is None  # not over the timeout yet
+    clock.advance(0.01)
+    cmd = agent.check_watchdog()
+    assert cmd is not None and cmd.step == 1 and cmd.u == (0.0, 0.0, 0.0) and cmd.mode == MODE_PASSIVE
+    assert cmd.time_ns == round(scenario.simulation.control_period * 1e9) and math.isnan(cmd.goal_distance)
+    assert agent.check_watchdog() is None
+
+
+def test_dropped_input_is_counted_by_kind(scenario, plans):
+    agent, _ = _agent(scenario, plans)
+    bad = StateSample(2, 0, np.array([np.nan, 0.0, 0.0]), np.zeros(3), 0, 0)
+    reply = agent.offer_state(bad)
+    assert reply.dropped is not None and reply.dropped.kind == "non_finite"
+    assert agent.dropped == {"non_finite": 1} and agent.dropped_total == 1
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_session_summary_keys_are_the_same_for_both_modes(scenario, mode):
+    session, _ = _session(scenario, mode)
+    session.start()
+    summary, _ = session.finish({})
+    assert set(SESSION_KEYS) <= set(summary) and summary["mode"] == mode
