@@ -20,8 +20,9 @@ next step (once).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 from ltl_coord_core.agent_core import (AgentCore, InvalidInput, SensingSample, StateSample, StepOutput,
                                         scenario_initial_neighbours)
@@ -38,6 +39,7 @@ from ltl_coord_core.scenario import Scenario
 # was a measurable share of a lockstep step.
 STATUS_EVERY = 10
 DEFAULT_STATE_TIMEOUT = 15.0  # [s] wall; see the agent node's parameter `state_timeout`
+_Sample = TypeVar("_Sample", StateSample, SensingSample, GoalEvent)
 
 
 def command_of(agent_id: int, out: StepOutput, a_hat_next: float) -> Command:
@@ -121,27 +123,20 @@ class AgentSession:
     # -- inputs ------------------------------------------------------------------------------
 
     def offer_state(self, sample: StateSample) -> AgentReply:
-        if self._hold(sample):
-            return AgentReply()
-        try:
-            return self._reply(self.core.offer_state(sample))
-        except InvalidInput as exc:
-            return self.drop(exc)
+        return AgentReply() if self._hold(sample) else self._offer(self.core.offer_state, sample)
 
     def offer_sensing(self, sample: SensingSample) -> AgentReply:
-        if self._hold(sample):
-            return AgentReply()
+        return AgentReply() if self._hold(sample) else self._offer(self.core.offer_sensing, sample)
+
+    def _offer(self, offer: Callable[[_Sample], list[StepOutput]], sample: _Sample) -> AgentReply:
         try:
-            return self._reply(self.core.offer_sensing(sample))
+            return self._reply(offer(sample))
         except InvalidInput as exc:
             return self.drop(exc)
 
     def offer_event(self, event: GoalEvent, step: int) -> AgentReply:
         """A goal event from the event topic, emitted at control step `step`."""
-        try:
-            return self._reply(self.core.offer_event(event, step))
-        except InvalidInput as exc:
-            return self.drop(exc)
+        return self._offer(lambda e: self.core.offer_event(e, step), event)
 
     def answer(self, state: StateSample, sensing: SensingSample) -> AgentReply:
         """Answer step k from the simulator's own arrays (the in-process run: `AgentCore.answer`)."""
