@@ -1,0 +1,55 @@
+"""`ltl_coord_ros.conversions`: every message <-> sample conversion gives back what went in, and the
+core's mode constants are the messages'."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ltl_coord_core.agent_core import StepOutput
+from ltl_coord_core.agent_session import StatusReport
+from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
+from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_msgs.msg import AgentStatus, ControlInput
+from ltl_coord_ros import cdr_wire, conversions
+from ltl_coord_ros.stamps import stamp_ns, stamp_of_ns
+
+
+def test_mode_constants_are_the_messages():
+    assert (ControlInput.MODE_PASSIVE, ControlInput.MODE_ACTIVE) == (MODE_PASSIVE, MODE_ACTIVE)
+    assert (AgentStatus.MODE_PASSIVE, AgentStatus.MODE_ACTIVE) == (MODE_PASSIVE, MODE_ACTIVE)
+    assert ControlInput.NO_EVENT == NO_EVENT
+
+
+def test_stamp_round_trip():
+    for t_ns in (0, 1, 999_999_999, 1_000_000_000, 44_480_000_001, 2**40 + 7):
+        assert stamp_ns(stamp_of_ns(t_ns)) == t_ns
+
+
+def test_command_round_trips_through_bytes_and_objects():
+    c = Command(3, 4448, 44_480_000_000, (0.1, -2.5e-7, 9.81), MODE_ACTIVE, 2, 0.25, 3, 5, 0.125, 0.2500001)
+    assert conversions.command_of(cdr_wire.decode_control_input(conversions.command_bytes(c))) == c
+    assert conversions.command_of(conversions.fill_control_input(ControlInput(), c)) == c
+
+
+def test_goal_event_round_trip():
+    e = GoalEvent(7, 12.34, 2, "c4", frozenset({"m2", "b2"}), 3, (0.0, -6.0, 2.0))
+    assert conversions.goal_event(conversions.goal_reached(e, 1234, e.position)) == e
+
+
+def test_restore_round_trip():
+    for r in (Restore(2, True), Restore(4, False, 812, 8_120_000_000, 0.31, 2, 1)):
+        assert conversions.restore_of_msg(conversions.restore_msg(r)) == r
+
+
+def test_status_carries_the_newest_conflict():
+    out = StepOutput(10, 0.1, np.zeros(3), True, None, 0.2, 1, 0, 0, "c2", (1.0, 2.0, 3.0), 4.0, 0.9, 0.8,
+                     frozenset())
+    none = conversions.fill_status(AgentStatus(), StatusReport(out, 2, 0, None))
+    assert conversions.status_conflict(none) is None
+    assert none.mode == MODE_ACTIVE and none.dropped_messages == 2
+    c = EventConflict(0, 1, 0.34, "turn 0: differs")
+    msg = conversions.fill_status(AgentStatus(), StatusReport(None, 0, 1, c))
+    assert conversions.status_conflict(msg) == c and msg.event_conflicts == 1
+    assert math.isclose(msg.conflict_time, 0.34)
