@@ -109,12 +109,14 @@ HEADERS = ["family k", "points", "states", "edges", "acc", "transl ms", "plan ms
 
 def paper_comparison() -> list[dict]:
     """Our plan and the paper's for each agent of `scenarios/paper.yaml`, with their costs."""
-    from ltl_coord_core.planning import plan_agent
+    from ltl_coord_core.planning import plan_agent, scenario_points
     from ltl_coord_core.scenario import default_scenario_path, load_scenario
 
     scenario = load_scenario(default_scenario_path())
+    points = scenario_points(scenario)
     rows = []
     for agent in scenario.agents:
+        start = tuple(float(v) for v in agent.initial_position)
         plan = plan_agent(scenario, agent.id)
         paper = PAPER_PLANS.get(agent.id)
         record = {"id": agent.id, "formula": agent.formula,
