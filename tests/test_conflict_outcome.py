@@ -127,7 +127,7 @@ def test_inprocess_reports_the_planted_conflict(outcomes):
 
 
 def test_ros_lockstep_reports_it_the_same_way(outcomes):
-    inproc, first, outcome, ros = outcomes
+    inproc, _, outcome, ros = outcomes
     assert outcome.exit_code == ExitCode.VIOLATION and not outcome.cause, outcome
     assert ros["ok"] is False and ros["backend"] == "ros"
     found = _violations(ros)

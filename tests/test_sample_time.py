@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from ltl_coord_core.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
-from ltl_coord_core.scenario import default_scenario_path, load_scenario
 from ltl_coord_core.planning import plan_team
+from ltl_coord_core.scenario import default_scenario_path, load_scenario
 from ltl_coord_core.sim.inprocess import run_inprocess
 
 

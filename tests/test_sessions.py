@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from lockstep_harness import samples_of
 from ltl_coord_core.agent_core import StateSample
 from ltl_coord_core.agent_session import AgentSession
 from ltl_coord_core.clock import ManualClock
@@ -17,7 +18,6 @@ from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.sim.stepper import TeamStepper
 from ltl_coord_core.sim.team_session import SESSION_KEYS, HeldCommands, SessionConfig, TeamSession
-from lockstep_harness import samples_of
 
 TIMEOUT = 2.0  # [s] of the manual clock
 
@@ -162,7 +162,7 @@ def _agent(scenario, plans, aid: int = 2) -> tuple[AgentSession, ManualClock]:
 def test_agent_holds_later_steps_until_restore(scenario, plans):
     agent, _ = _agent(scenario, plans)
     sim = TeamStepper(scenario, duration=1.0)
-    state, sensing = samples_of(sim, sim.ids.index(2))
+    state, _ = samples_of(sim, sim.ids.index(2))
     later = state._replace(step=5, time_ns=50_000_000)
     assert agent.offer_state(later).commands == [] and agent.held == [later]
     reply = agent.offer_restore(Restore(2, True))

@@ -43,8 +43,15 @@ from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.planner import NoPlanError
 from ltl_coord_core.planning import agent_spec, plan_agent
 from ltl_coord_core.scenario import load_scenario
-from ltl_coord_msgs.msg import (AgentState, AgentStatus, ControlInput, GoalReached, Plan, ResumeRequest,
-                                SensedNeighbors)
+from ltl_coord_msgs.msg import (
+    AgentState,
+    AgentStatus,
+    ControlInput,
+    GoalReached,
+    Plan,
+    ResumeRequest,
+    SensedNeighbors,
+)
 from ltl_coord_msgs.msg import Restore as RestoreMsg
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done

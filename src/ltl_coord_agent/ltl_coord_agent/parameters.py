@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from rclpy.node import Node
@@ -18,7 +18,8 @@ class AgentParameters:
     scenario: Path
     mode: str  # "lockstep": answer every step in order; "realtime": answer the newest step
     state_timeout: float = DEFAULT_STATE_TIMEOUT  # [s] wall without state/sensing: simulator gone
-    event_faults: EventFaults = EventFaults()  # injected on the /events subscription (none by default)
+    # injected on the /events subscription (none by default)
+    event_faults: EventFaults = field(default_factory=EventFaults)
 
 
 def declare_parameters(node: Node) -> AgentParameters:

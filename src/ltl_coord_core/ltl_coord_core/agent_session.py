@@ -24,11 +24,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import NamedTuple, TypeVar
 
-from ltl_coord_core.agent_core import (AgentCore, InvalidInput, SensingSample, StateSample, StepOutput,
-                                        scenario_initial_neighbours)
+from ltl_coord_core.agent_core import (
+    AgentCore,
+    InvalidInput,
+    SensingSample,
+    StateSample,
+    StepOutput,
+    scenario_initial_neighbours,
+)
 from ltl_coord_core.clock import Clock
-from ltl_coord_core.commands import (MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict,
-                                     Restore)
+from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.ltl.planner import Plan
 from ltl_coord_core.scenario import Scenario
@@ -45,7 +50,7 @@ _Sample = TypeVar("_Sample", StateSample, SensingSample, GoalEvent)
 def command_of(agent_id: int, out: StepOutput, a_hat_next: float) -> Command:
     """The command of one answered step; `a_hat_next` = a_hat_i(t_{k+1}) [N*s/m^2 for fbar in m]."""
     u = out.u.tolist()
-    return Command(agent_id, out.step, int(round(out.time * 1e9)), (u[0], u[1], u[2]),
+    return Command(agent_id, out.step, round(out.time * 1e9), (u[0], u[1], u[2]),
                    MODE_ACTIVE if out.active else MODE_PASSIVE,
                    out.event.turn if out.event is not None else NO_EVENT, out.a_hat, out.kappa,
                    out.plan_index, out.goal_distance, a_hat_next)
@@ -235,6 +240,6 @@ class AgentSession:
         self.watchdog_fired = True
         core = self.core
         k = core.last_step + 1
-        return Command(core.agent_id, k, int(round(k * core.control_period * 1e9)), (0.0, 0.0, 0.0),
+        return Command(core.agent_id, k, round(k * core.control_period * 1e9), (0.0, 0.0, 0.0),
                        MODE_PASSIVE, NO_EVENT, core.a_hat, core.hybrid.kappa, core.hybrid.s,
                        math.nan, core.a_hat)

@@ -35,7 +35,7 @@ def split_ns(t_ns: int) -> tuple[int, int]:
 
 def seconds_ns(t: float) -> int:
     """A time in s as ns (rounded)."""
-    return int(round(t * 1e9))
+    return round(t * 1e9)
 
 
 def stamp_of_ns(t_ns: int) -> TimeMsg:

@@ -54,7 +54,7 @@ class SimulatorNode(Node):
         self.scenario = load_scenario(p.scenario)
         self.sim = sim = TeamStepper(self.scenario, duration=p.duration if p.duration > 0 else None)
         self.session = TeamSession(sim, SessionConfig("ros", p.mode, p.step_timeout, p.rate), SteadyClock())
-        observer_every = max(1, int(round(p.observer_period / sim.period))) if p.observer_period > 0 else 0
+        observer_every = max(1, round(p.observer_period / sim.period)) if p.observer_period > 0 else 0
         self.plans: dict[int, Plan] = {}
         self.done: Future = Future()
         self.exit_code = ExitCode.OK

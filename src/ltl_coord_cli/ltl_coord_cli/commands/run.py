@@ -141,7 +141,8 @@ def run(args: argparse.Namespace) -> int:
     _plot(args, out_dir)
     if not result.ok:
         reason = result.message or result.summary.get("stop_reason") or "invariant violated"
-        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=result.exit_code)
+        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written",
+                       code=result.exit_code)
     return 0
 
 

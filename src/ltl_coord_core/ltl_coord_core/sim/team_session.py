@@ -36,8 +36,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ltl_coord_core.clock import Clock
-from ltl_coord_core.commands import (MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict,
-                                     Restore, restore_of)
+from ltl_coord_core.commands import (
+    MODE_ACTIVE,
+    MODE_PASSIVE,
+    NO_EVENT,
+    Command,
+    EventConflict,
+    Restore,
+    restore_of,
+)
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.sim.monitors import Violation
