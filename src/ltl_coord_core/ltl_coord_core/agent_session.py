@@ -65,7 +65,7 @@ class StatusReport(NamedTuple):
     last_conflict: EventConflict | None
 
 
-@dataclass
+@dataclass(slots=True)
 class AgentReply:
     """What the node publishes after one input: commands (one per answered step, with the step's
     output behind it), the status reports due, new event conflicts and log lines."""
@@ -194,29 +194,31 @@ class AgentSession:
 
     def _reply(self, outputs: list[StepOutput]) -> AgentReply:
         core = self.core
-        reply = AgentReply(outputs=outputs)
+        conflicts: list[EventConflict] = []
         if len(core.conflicts) > self._conflicts_reported:
-            reply.conflicts = core.conflicts[self._conflicts_reported:]
+            conflicts = core.conflicts[self._conflicts_reported :]
             self._conflicts_reported = len(core.conflicts)
+        first = False
         if outputs and self.first_answer is None:
             self.first_answer = outputs[0].step
             self.held = []
-            reply.first_answer = True
+            first = True
         aid = core.agent_id
         last = len(outputs) - 1
+        commands: list[Command] = []
+        statuses: list[StatusReport] = []
         for n, out in enumerate(outputs):
-            mode = MODE_ACTIVE if out.active else MODE_PASSIVE
-            key = (mode, out.kappa, out.plan_index, out.turns_applied, self.dropped_total)
+            key = (int(out.active), out.kappa, out.plan_index, out.turns_applied, self.dropped_total)
             if out.step % STATUS_EVERY == 0 or key != self._last_status_key or out.event is not None:
                 self._last_status_key = key
-                reply.statuses.append(self._status(out))
+                statuses.append(self._status(out))
             # a_hat_i(t_{k+1}): what the core holds after this step (eq. (4))
-            reply.commands.append(command_of(aid, out, outputs[n + 1].a_hat if n < last else core.a_hat))
+            commands.append(command_of(aid, out, outputs[n + 1].a_hat if n < last else core.a_hat))
         if outputs:
             self._last_output = outputs[-1]
-        if reply.conflicts and not reply.statuses:
-            reply.statuses.append(self._status(self._last_output))
-        return reply
+        if conflicts and not statuses:
+            statuses.append(self._status(self._last_output))
+        return AgentReply(commands, outputs, statuses, conflicts, None, first)
 
     def _status(self, out: StepOutput | None) -> StatusReport:
         conflicts = self.core.conflicts
