@@ -124,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
                        f"({scenario.simulation.control_period:g} s)")
     from ltl_coord_core.ltl.errors import LtlSyntaxError
     from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
-    from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
+    from ltl_coord_core.planning import plan_team
+    from ltl_coord_core.sim.inprocess import run_inprocess
 
     try:
         plans = plan_team(scenario)
@@ -140,7 +141,8 @@ def run(args: argparse.Namespace) -> int:
     _plot(args, out_dir)
     if not result.ok:
         reason = result.message or result.summary.get("stop_reason") or "invariant violated"
-        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=1)
+        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written",
+                       code=result.exit_code)
     return 0
 
 
@@ -172,7 +174,8 @@ def _process_faults(args: argparse.Namespace, scenario) -> tuple:
 
 def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
     """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent."""
-    from ltl_coord_cli.orchestrate import EXIT_VIOLATION, RunOptions, run_distributed
+    from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+    from ltl_coord_core.exit_codes import ExitCode
     from ltl_coord_core.sim import rundir
 
     if not (math.isfinite(args.rate) and args.rate > 0):
@@ -202,7 +205,8 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         raise CliError(f"distributed run failed: {outcome.cause}"
                        + (f"; partial run directory {out_dir}" if summary is not None else ""),
                        code=outcome.exit_code)
-    if outcome.exit_code == EXIT_VIOLATION or (summary is not None and not summary.get("ok")):
+    if outcome.exit_code == ExitCode.VIOLATION or (summary is not None and not summary.get("ok")):
         reason = (summary or {}).get("stop_reason") or "invariant violated"
-        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written", code=1)
+        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written",
+                       code=ExitCode.VIOLATION)
     return outcome.exit_code
