@@ -26,6 +26,7 @@ from typing import IO
 
 EXIT_OK, EXIT_VIOLATION, EXIT_USAGE, EXIT_FAILURE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 SIM_NODE = ("simulator", "/")
+BRIDGE_NODE = ("foxglove_bridge", "/")
 STOP_GRACE = (5.0, 3.0)  # [s] after SIGINT, after SIGTERM
 
 
@@ -44,6 +45,8 @@ class RunOptions:
     event_faults: str = ""  # faults injected on every agent's received events ('' = none)
     # process faults (`ltl_coord_cli.fault_spec.KillAgent` / `KillSimulator`) this orchestrator injects
     faults: tuple = ()
+    # (host, port) of the Foxglove bridge node serving the live team; None = no bridge
+    foxglove: tuple[str, int] | None = None
 
 
 @dataclass
@@ -114,6 +117,15 @@ def simulator_command(options: RunOptions) -> list[str]:
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]
     return cmd
+
+
+def bridge_command(options: RunOptions) -> list[str]:
+    """Command line of the Foxglove bridge node (`ltl_coord_viz.foxglove_bridge`)."""
+    assert options.foxglove is not None
+    host, port = options.foxglove
+    return _executable("ltl_coord_viz", "foxglove_bridge", "ltl_coord_viz.foxglove_bridge") + [
+        "--ros-args", "-r", "__node:=foxglove_bridge", "-p", f"scenario:={options.scenario}",
+        "-p", f"host:={host}", "-p", f"port:={int(port)}"]
 
 
 def _die_with_parent() -> None:
@@ -308,13 +320,22 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
                                                  event_faults=options.event_faults,
                                                  state_timeout=agent_state_timeout(options)),
                                    env, out_dir))
+        if options.foxglove is not None:
+            children.append(_spawn("foxglove_bridge", bridge_command(options), env, out_dir))
         if options.progress:
             stream.write(f"run: ROS_DOMAIN_ID={domain_id}, {len(children)} processes "
-                         f"(simulator + {len(options.agent_ids)} agents), logs in {out_dir}\n")
+                         f"(simulator + {len(options.agent_ids)} agents"
+                         + (", Foxglove bridge" if options.foxglove is not None else "")
+                         + f"), logs in {out_dir}\n")
+            if options.foxglove is not None:
+                host, port = options.foxglove
+                stream.write(f"run: live view: open Foxglove, connection ws://{host}:{port}\n")
             stream.flush()
         observer = _Observer(domain_id)
         sim = children[0]
         expected = {SIM_NODE} | {("agent", f"/agent_{a}") for a in options.agent_ids}
+        if options.foxglove is not None:
+            expected.add(BRIDGE_NODE)
         deadline = time.monotonic() + options.startup_timeout
         message = "nodes not discovered"
         started = False

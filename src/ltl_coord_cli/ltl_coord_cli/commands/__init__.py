@@ -11,6 +11,7 @@ COMMANDS = (
     "run",
     "check",
     "plot",
+    "report",
     "topic",
     "node",
     "bag",

@@ -20,6 +20,8 @@ from pathlib import Path
 from ltl_coord_cli.errors import CliError
 from ltl_coord_cli.scenario_arg import load_scenario_arg
 
+DEFAULT_FOXGLOVE = "127.0.0.1:8765"
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -59,7 +61,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--record", action="store_true",
                    help="ros backend: record every topic of the run to RUN_DIR/run.mcap (ROS 2 bag, MCAP)")
     p.add_argument("--no-plot", action="store_true",
-                   help="do not write the PNG figures (RUN_DIR/plots/) at the end of the run")
+                   help="do not write the figures, the animation and the report at the end of the run")
+    p.add_argument("--no-animation", action="store_true",
+                   help="do not make the animation (RUN_DIR/plots/team.mp4 or .gif) at the end of the run")
+    p.add_argument("--foxglove", nargs="?", const=DEFAULT_FOXGLOVE, metavar="HOST:PORT",
+                   help="ros backend: serve the live team to Foxglove over the Foxglove WebSocket "
+                   f"protocol at HOST:PORT (default {DEFAULT_FOXGLOVE}), from a bridge node of its own")
     p.set_defaults(func=run)
 
 
@@ -109,14 +116,35 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
 
 def _plot(args: argparse.Namespace, out_dir: Path) -> None:
     if not args.no_plot:
-        from ltl_coord_cli.plots import plot_after_run
-        plot_after_run(out_dir)
+        from ltl_coord_cli.commands.report import outputs_after_run
+        outputs_after_run(out_dir, animation=not args.no_animation)
+
+
+def foxglove_address(text: str) -> tuple[str, int]:
+    """(host, port) of `--foxglove HOST:PORT` (or `:PORT`, host 127.0.0.1); CliError when the text
+    is malformed or the port cannot be bound now (in use, not allowed)."""
+    import socket
+
+    host, sep, port_text = text.rpartition(":")
+    if not sep or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise CliError(f"--foxglove {text!r}: expected HOST:PORT with a port in 1..65535, e.g. {DEFAULT_FOXGLOVE}")
+    host = host.strip("[]") or "127.0.0.1"
+    port = int(port_text)
+    try:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+            probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            probe.bind((host, port))
+    except OSError as exc:
+        raise CliError(f"--foxglove {text!r}: cannot listen on {host}:{port} ({exc.strerror or exc})") from None
+    return host, port
 
 
 def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
     scenario = load_scenario_arg(args.scenario)
+    if args.foxglove is not None and args.backend != "ros":
+        raise CliError(f"--foxglove: the live view needs --backend ros (got --backend {args.backend})")
     _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
     _event_faults(args)
     if args.duration is not None and args.duration < scenario.simulation.control_period:
@@ -179,13 +207,14 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         raise CliError(f"--rate must be a positive number, got {args.rate:g}")
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0):
         raise CliError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
+    foxglove = foxglove_address(args.foxglove) if args.foxglove is not None else None
     options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
                          out_dir=out_dir.resolve(),
                          duration=args.duration if args.duration is not None else scenario.simulation.duration,
                          mode=args.mode, rate=args.rate,
                          step_timeout=args.step_timeout, progress=not args.quiet,
                          record=args.record, faults=_process_faults(args, scenario),
-                         event_faults=_event_faults(args))
+                         event_faults=_event_faults(args), foxglove=foxglove)
     outcome = run_distributed(options)
     for line in outcome.faults:
         print(line)

@@ -1,0 +1,1 @@
+"""ltl-coord live view (Foxglove bridge node)."""
