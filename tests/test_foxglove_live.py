@@ -1,7 +1,7 @@
 """`ltl-coord run --foxglove`: the live team over the Foxglove WebSocket protocol, seen by a client.
 
 A plain WebSocket client (the `websockets` package, not foxglove-sdk) speaks the protocol
-(`foxglove.websocket.v1`: JSON `serverInfo`/`advertise` text frames, `subscribe`, binary
+(subprotocol `foxglove.sdk.v1`: JSON `serverInfo`/`advertise` text frames, `subscribe`, binary
 message-data frames: opcode 0x01, uint32 subscription id, uint64 timestamp, payload) to the
 bridge of a short distributed run. The scene updates it receives are compared with the
 trajectory the simulator wrote: every agent sphere at the run's recorded position at that time.
@@ -23,7 +23,7 @@ from cli_run import start_run
 
 pytestmark = pytest.mark.integration
 
-SUBPROTOCOL = "foxglove.websocket.v1"
+SUBPROTOCOL = "foxglove.sdk.v1"
 MESSAGE_DATA = 0x01
 
 
@@ -86,19 +86,27 @@ async def _watch(port: int, cli, wanted_scenes: int, deadline: float) -> tuple[d
     return channels, scenes, logs
 
 
-def test_client_sees_channels_schemas_and_scene_matching_the_simulator(tmp_path: Path):
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory) -> tuple[Path, dict, list[dict], list[dict]]:
+    """A 50 s distributed run (one goal event, at t = 44.5 s) served live and recorded to MCAP:
+    (run dir, channels, scene updates, log entries) as the client saw them."""
     port = _free_port()
-    out = tmp_path / "run"
-    cli = start_run("--backend", "ros", "--duration", "20", "--out", str(out), "--quiet", "--no-plot",
-                    "--foxglove", f"127.0.0.1:{port}")
+    out = tmp_path_factory.mktemp("live") / "run"
+    cli = start_run("--backend", "ros", "--duration", "50", "--out", str(out), "--quiet", "--no-plot",
+                    "--record", "--foxglove", f"127.0.0.1:{port}")
     try:
-        channels, scenes, logs = asyncio.run(_watch(port, cli, 5, time.monotonic() + 240))
-        stdout, stderr = cli.communicate(timeout=120)
+        channels, scenes, logs = asyncio.run(_watch(port, cli, 5, time.monotonic() + 300))
+        _, stderr = cli.communicate(timeout=120)
     finally:
         if cli.poll() is None:
             cli.kill()
             cli.communicate()
     assert cli.returncode == 0, stderr
+    return out, channels, scenes, logs
+
+
+def test_client_sees_channels_schemas_and_scene_matching_the_simulator(live_run):
+    out, channels, scenes, logs = live_run
     agent_ids = [1, 2, 3, 4, 5]
     expected = {"/scene": ("foxglove.SceneUpdate", "json", "jsonschema"),
                 "/events_log": ("foxglove.Log", "json", "jsonschema"),
@@ -132,9 +140,43 @@ def test_client_sees_channels_schemas_and_scene_matching_the_simulator(tmp_path:
                     for e in scenes})
     assert times[-1] > times[0]  # the scene moved on with the run
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines() if line.strip()]
-    for entry in logs:
-        assert any(f"turn {e['turn']}: agent {e['agent']} reached {e['point']}" in entry["message"]
-                   for e in events), entry
+    assert len(events) >= 1
+    assert [entry["message"].split(" (")[0] for entry in logs] == [
+        f"turn {e['turn']}: agent {e['agent']} reached {e['point']}" for e in events]
+    for entry, e in zip(logs, events):
+        stamp = entry["timestamp"]
+        assert stamp["sec"] + stamp["nsec"] * 1e-9 == pytest.approx(e["time"], abs=1e-6)
+
+
+def test_recorded_bag_opens_in_foxglove_every_channel_has_a_parsing_ros2msg_schema(live_run):
+    """`--record` bags as Foxglove reads them: the `ros2` profile, every channel CDR with a
+    `ros2msg` schema whose text is non-empty and parses (mcap_ros2 builds a decoder from the text
+    alone and decodes the channel's first message with it)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out = live_run[0]
+    with open(out / "run.mcap", "rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert reader.get_header().profile == "ros2"
+        first: dict[int, bytes] = {}
+        for _, channel, message in reader.iter_messages():
+            first.setdefault(channel.id, message.data)
+    assert summary is not None
+    topics = {c.topic for c in summary.channels.values()}
+    assert {"/team/poses", "/team/markers", "/monitor", "/events", "/clock", "/agent_1/status",
+            "/agent_1/state", "/agent_1/plan", "/agent_5/control"} <= topics
+    for channel in summary.channels.values():
+        schema = summary.schemas[channel.schema_id]
+        assert channel.message_encoding == "cdr", channel.topic
+        assert schema.encoding == "ros2msg", channel.topic
+        text = schema.data.decode()
+        assert text.strip(), channel.topic
+        decode = DecoderFactory().decoder_for(channel.message_encoding, schema)  # parses the text
+        assert decode is not None, channel.topic
+        if channel.id in first:
+            assert decode(first[channel.id]) is not None, channel.topic
 
 
 def test_bad_foxglove_address_is_one_clear_line(tmp_path: Path, capsys):
