@@ -2,8 +2,9 @@
 
 Its own process (started by `ltl-coord run --foxglove`), so it never slows the lockstep run: it
 only subscribes, best-effort where the topic allows it (`/team/poses`, `/monitor`,
-`/agent_<id>/status`), and serves what it received with foxglove-sdk's server, at most `rate`
-scene updates per wall second and only while a client is subscribed.
+`/agent_<id>/status`), keeps the newest serialized sample of each (raw subscriptions: nothing
+is deserialized per step) and serves them with foxglove-sdk's server: at most `rate` scene
+updates and monitor samples per wall second, and only while a client is subscribed.
 
 Channels (what a Foxglove client sees):
 - `/scene` (`foxglove.SceneUpdate`, JSON): agents, points of interest, the active agent's goal,
@@ -37,7 +38,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from ltl_coord_ros.spinning import spin_until_done
 
@@ -109,21 +110,22 @@ class FoxgloveBridge(Node):
                                                 "ltl_coord_msgs/msg/AgentStatus") for a in self.ids}
         self.plan_channels = {a: _ros_channel(qos.agent_topic(a, qos.PLAN_TOPIC), "ltl_coord_msgs/msg/Plan")
                               for a in self.ids}
-        self.poses: PoseArray | None = None
+        # latest serialized samples (raw subscriptions: nothing is deserialized per step)
+        self.poses_raw: bytes | None = None
         self.poses_new = False
-        self.monitor_step: tuple[float, int] | None = None  # (stamp [s], step) of the last monitor
-        self.status: dict[int, AgentStatus] = {}
-        self.plans: dict[int, bytes] = {}
+        self.monitor_raw: bytes | None = None
+        self.status_raw: dict[int, bytes] = {}
         self.scenes_sent = 0
-        self.create_subscription(PoseArray, qos.POSES_TOPIC, self._on_poses, qos.OBSERVER,
+        self.create_subscription(PoseArray, qos.POSES_TOPIC, self._on_poses, qos.OBSERVER, raw=True,
                                  event_callbacks=qos.NO_SUB_EVENTS)
-        self.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER,
+        self.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER, raw=True,
                                  event_callbacks=qos.NO_SUB_EVENTS)
         self.create_subscription(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS,
                                  event_callbacks=qos.NO_SUB_EVENTS)
         for a in self.ids:
-            self.create_subscription(AgentStatus, qos.agent_topic(a, qos.STATUS_TOPIC), self._on_status,
-                                     BEST_EFFORT, event_callbacks=qos.NO_SUB_EVENTS)
+            self.create_subscription(AgentStatus, qos.agent_topic(a, qos.STATUS_TOPIC),
+                                     lambda raw, a=a: self._on_status(a, raw), BEST_EFFORT, raw=True,
+                                     event_callbacks=qos.NO_SUB_EVENTS)
             self.create_subscription(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), self._on_plan, qos.PLAN,
                                      event_callbacks=qos.NO_SUB_EVENTS)
         self.create_timer(1.0 / self.params.rate, self._tick)
@@ -131,26 +133,23 @@ class FoxgloveBridge(Node):
 
     # -- incoming (cheap: store, forward raw ROS messages only to subscribed clients) -----------------
 
-    def _on_poses(self, msg: PoseArray) -> None:
-        self.poses = msg
+    def _on_poses(self, raw: bytes) -> None:
+        self.poses_raw = raw
         self.poses_new = True
 
-    def _on_monitor(self, msg: MonitorStatus) -> None:
-        self.monitor_step = (_seconds(msg.header.stamp), int(msg.step))
-        if self.monitor_channel.has_sinks():
-            self.monitor_channel.log(serialize_message(msg))
+    def _on_monitor(self, raw: bytes) -> None:
+        self.monitor_raw = raw
 
-    def _on_status(self, msg: AgentStatus) -> None:
-        self.status[int(msg.agent_id)] = msg
-        channel = self.status_channels.get(int(msg.agent_id))
-        if channel is not None and channel.has_sinks():
-            channel.log(serialize_message(msg))
+    def _on_status(self, agent_id: int, raw: bytes) -> None:
+        self.status_raw[agent_id] = raw
+        channel = self.status_channels[agent_id]
+        if channel.has_sinks():
+            channel.log(raw)
 
     def _on_plan(self, msg: Plan) -> None:
-        self.plans[int(msg.agent_id)] = serialize_message(msg)
         channel = self.plan_channels.get(int(msg.agent_id))
         if channel is not None:
-            channel.log(self.plans[int(msg.agent_id)])
+            channel.log(serialize_message(msg))
 
     def _on_event(self, msg: GoalReached) -> None:
         self.events_channel.log(serialize_message(msg))
@@ -163,12 +162,15 @@ class FoxgloveBridge(Node):
 
     def snapshot(self) -> TeamSnapshot | None:
         """The team as last received (None before the first poses)."""
-        poses = self.poses
-        if poses is None or len(poses.poses) != len(self.ids):
+        if self.poses_raw is None:
+            return None
+        poses = deserialize_message(self.poses_raw, PoseArray)
+        if len(poses.poses) != len(self.ids):
             return None
         t = _seconds(poses.header.stamp)
         x = np.array([[p.position.x, p.position.y, p.position.z] for p in poses.poses])
-        active = [s for s in self.status.values() if s.mode == AgentStatus.MODE_ACTIVE]
+        statuses = [deserialize_message(raw, AgentStatus) for raw in self.status_raw.values()]
+        active = [s for s in statuses if s.mode == AgentStatus.MODE_ACTIVE]
         goal = None
         active_id = None
         if active:
@@ -176,10 +178,18 @@ class FoxgloveBridge(Node):
             active_id = int(latest.agent_id)
             g = latest.goal_position
             goal = np.array([g.x, g.y, g.z])
-        step = self.monitor_step[1] if self.monitor_step is not None and self.monitor_step[0] == t else None
+        step = None
+        if self.monitor_raw is not None:
+            monitor = deserialize_message(self.monitor_raw, MonitorStatus)
+            if _seconds(monitor.header.stamp) == t:
+                step = int(monitor.step)
         return TeamSnapshot(time=t, step=step, positions=x, active_id=active_id, goal=goal)
 
     def _tick(self) -> None:
+        """At most `rate` times per wall second: the newest scene and monitor sample, if a client
+        subscribed to them."""
+        if self.monitor_raw is not None and self.monitor_channel.has_sinks():
+            self.monitor_channel.log(self.monitor_raw)
         if not self.poses_new or not self.scene_channel.has_sinks():
             return
         snap = self.snapshot()

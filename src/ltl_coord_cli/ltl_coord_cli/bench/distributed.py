@@ -67,17 +67,18 @@ def orchestration():
 
 def distributed_run(scenario, duration: float | None, out_dir: Path, mode: str = "lockstep",
                     rate: float = 1.0, on_started=None, step_timeout: float = 30.0,
-                    messages: str = "serialized") -> dict:
+                    messages: str = "serialized", foxglove: tuple[str, int] | None = None) -> dict:
     """One orchestrated run; figures from its summary.json plus the discovery time.
 
     `messages`: "serialized" (the nodes' default: per-step messages as CDR bytes, `cdr_wire`) or
-    "objects" (rclpy message objects; environment LTL_COORD_MESSAGES=objects in the nodes)."""
+    "objects" (rclpy message objects; environment LTL_COORD_MESSAGES=objects in the nodes);
+    `foxglove`: (host, port) of a Foxglove bridge node to start with the run (None: none)."""
     if messages not in MESSAGES:
         raise CliError(f"messages must be one of {', '.join(MESSAGES)}, got {messages!r}")
     previous = os.environ.get("LTL_COORD_MESSAGES")
     os.environ["LTL_COORD_MESSAGES"] = messages
     try:
-        record = _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout)
+        record = _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove)
     finally:
         if previous is None:
             os.environ.pop("LTL_COORD_MESSAGES", None)
@@ -87,7 +88,7 @@ def distributed_run(scenario, duration: float | None, out_dir: Path, mode: str =
     return record
 
 
-def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout) -> dict:
+def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove=None) -> dict:
     api, why = orchestration()
     if api is None:
         return {"ok": False, "blocked": why}
@@ -102,7 +103,7 @@ def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_t
     options = RunOptions(scenario=Path(scenario.path).resolve(),
                          agent_ids=tuple(a.id for a in scenario.agents),
                          out_dir=out_dir, duration=duration, mode=mode, rate=rate, step_timeout=step_timeout,
-                         progress=False)
+                         progress=False, foxglove=foxglove)
     t0 = time.monotonic()
     outcome = run_distributed(options, on_started=started)
     total = time.monotonic() - t0
