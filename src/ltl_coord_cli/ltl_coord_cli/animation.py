@@ -184,6 +184,8 @@ def _ffmpeg(path: Path, width: int, height: int, fps: int) -> subprocess.Popen[b
 def animate_run(run_dir: str | Path, out_dir: str | Path | None = None, use_ffmpeg: bool | None = None) -> Animation:
     """Write the animation of `run_dir` (see the module doc); RunDirError when a file is missing,
     OSError when ffmpeg fails (its message)."""
+    from PIL import Image
+
     run = load_run(run_dir)
     out = Path(out_dir) if out_dir is not None else Path(run_dir) / "plots"
     out.mkdir(parents=True, exist_ok=True)
@@ -201,8 +203,10 @@ def animate_run(run_dir: str | Path, out_dir: str | Path | None = None, use_ffmp
             proc = _ffmpeg(path, width, height, fps)
             assert proc.stdin is not None
             proc.stdin.write(first.tobytes())
+            last = first
             for n in range(1, len(rows)):
-                proc.stdin.write(drawer.draw(n, rows).tobytes())
+                last = drawer.draw(n, rows)
+                proc.stdin.write(last.tobytes())
             proc.stdin.close()
             err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
             if proc.wait() != 0:
@@ -210,15 +214,15 @@ def animate_run(run_dir: str | Path, out_dir: str | Path | None = None, use_ffmp
             gif = out / "team.gif"
             gif.unlink(missing_ok=True)
         else:
-            from PIL import Image
-
             path = out / "team.gif"
-            frames = [Image.fromarray(drawer.draw(n, rows)).convert("RGB").quantize(colors=64)
-                      for n in range(len(rows))]
+            frames = []
+            for n in range(len(rows)):
+                last = drawer.draw(n, rows)
+                frames.append(Image.fromarray(last).convert("RGB").quantize(colors=64))
             frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0,
                            optimize=False)
             (out / "team.mp4").unlink(missing_ok=True)
-        drawer.fig.savefig(poster)
+        Image.fromarray(last).convert("RGB").save(poster)
     finally:
         drawer.close()
     t = np.asarray(run.trajectory["time"], dtype=float)
