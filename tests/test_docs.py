@@ -7,11 +7,14 @@ Rules of the documentation (checked here):
 - every relative link to a file of the repository resolves.
 
 Each runnable block runs as one bash script (`set -e`), in a fresh working directory holding
-links to the repository's `scripts/`, `scenarios/`, `src/` and `docs/` and the `file=` blocks.
+links to the repository's `scenarios/`, `src/` and `docs/` and the `file=` blocks; `scripts/...`
+is called by its absolute path in the repository (the scripts find the repository from their own
+location).
 Rewriting, so that the commands run here in minutes instead of hours:
-- `scripts/ltl-coord run` in the foreground: its `--duration` becomes `2` (appended when absent),
-  its `--out` stays; a run started in the background (`&`) keeps its duration (the block inspects
-  it while it runs);
+- `scripts/ltl-coord run` in the foreground: its `--duration` becomes `1` (appended when absent),
+  `--no-plot` is appended (the figures, animation and report have their own tests, and
+  `ltl-coord report` lines in the docs make them), its `--out` stays; a run started in the
+  background (`&`) keeps its duration (the block inspects it while it runs);
 - `ROS_DOMAIN_ID=42` becomes the domain this test session leased;
 - the whole-suite and benchmark commands of `SUBSTITUTIONS` (minutes to hours long) are replaced
   by the reduced form the table gives.
@@ -29,14 +32,14 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-FENCE = re.compile(r"^```(\S*)[ \t]*(.*?)\n(.*?)^```[ \t]*$", re.S | re.M)
-RUN_DURATION = "2"  # [s] sim, every foreground `ltl-coord run`
+FENCE = re.compile(r"^```(\S*)[ \t]*(.*?)\n(.*?)^```[ \t]*$", re.DOTALL | re.MULTILINE)
+RUN_DURATION = "1"  # [s] sim, every foreground `ltl-coord run`
 BLOCK_TIMEOUT = 300  # [s] wall, one block
 
 # command prefix -> what runs instead (the commands' own tests cover them in full)
 SUBSTITUTIONS = {
     "scripts/test --run-slow": "scripts/test tests/test_scene.py -q --run-slow",
-    "scripts/test -k ltl": "scripts/test -k 'ltl_parser and precedence' -q",
+    "scripts/test -k ltl": "scripts/test tests/test_ltl_parser.py -k ltl -q",
     'scripts/test -m "not integration"': 'scripts/test -m "not integration" tests/test_scene.py -q',
     "scripts/test": "scripts/test tests/test_scene.py -q",
     "scripts/ltl-coord bench ltl": "scripts/ltl-coord bench ltl --help",
@@ -94,6 +97,8 @@ def rewrite(line: str, domain: str) -> str:
             code = re.sub(r"--duration\s+\S+", f"--duration {RUN_DURATION}", code)
         else:
             code += f" --duration {RUN_DURATION}"
+        if "--no-plot" not in code:
+            code += " --no-plot"
     return code
 
 
@@ -123,9 +128,10 @@ def test_readme_is_a_quick_start():
 
 
 def test_rewriting():
-    assert rewrite("scripts/ltl-coord run  # the paper", "7") == f"scripts/ltl-coord run --duration {RUN_DURATION}"
+    assert rewrite("scripts/ltl-coord run  # the paper", "7") == (
+        f"scripts/ltl-coord run --duration {RUN_DURATION} --no-plot")
     assert rewrite("scripts/ltl-coord run x.yaml --duration 60 --out r", "7") == (
-        f"scripts/ltl-coord run x.yaml --duration {RUN_DURATION} --out r")
+        f"scripts/ltl-coord run x.yaml --duration {RUN_DURATION} --out r --no-plot")
     assert rewrite("scripts/ltl-coord run --duration 20 --quiet &   # bg", "7") == (
         "scripts/ltl-coord run --duration 20 --quiet &")
     assert rewrite("export ROS_DOMAIN_ID=42", "7") == "export ROS_DOMAIN_ID=7"
@@ -135,7 +141,7 @@ def test_rewriting():
 
 
 def _workdir(tmp_path: Path) -> Path:
-    for name in ("scripts", "scenarios", "src", "docs"):
+    for name in ("scenarios", "src", "docs"):
         (tmp_path / name).symlink_to(ROOT / name)
     for b in blocks():
         m = re.search(r"\bfile=(\S+)", b.info)
@@ -149,8 +155,9 @@ def _workdir(tmp_path: Path) -> Path:
 def test_runnable_block(block: Block, tmp_path: Path):
     cwd = _workdir(tmp_path)
     domain = os.environ.get("ROS_DOMAIN_ID", "0")
-    lines = [rewrite(line, domain) for line in block.body.splitlines()]
+    lines = [re.sub(r"(^|[\s;&|(])scripts/", rf"\g<1>{ROOT}/scripts/", rewrite(line, domain))
+             for line in block.body.splitlines()]
     script = "set -e\n" + "\n".join(line for line in lines if line.strip()) + "\n"
     proc = subprocess.run(["bash", "-c", script], cwd=cwd, capture_output=True, text=True,
-                          timeout=BLOCK_TIMEOUT, env=dict(os.environ))
+                          timeout=BLOCK_TIMEOUT, env=dict(os.environ), check=False)
     assert proc.returncode == 0, f"{block.name}:\n{script}\n--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}"

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from cli_run import start_run
 
 pytestmark = pytest.mark.integration

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from devtools_page import DevtoolsPage, find_chromium
 from ltl_coord_cli.main import main
 
@@ -56,9 +55,8 @@ def test_mp4_is_at_most_30_s_and_under_10_mb(run_dir: Path):
 
 
 def test_gif_fallback_without_ffmpeg(run_dir: Path, tmp_path: Path):
-    from PIL import Image
-
     from ltl_coord_cli.animation import GIF_FPS, MAX_SECONDS, animate_run
+    from PIL import Image
 
     anim = animate_run(run_dir, tmp_path, use_ffmpeg=False)
     assert anim.path == tmp_path / "team.gif" and anim.poster.is_file()

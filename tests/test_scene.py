@@ -10,7 +10,6 @@ import math
 
 import numpy as np
 import pytest
-
 from ltl_coord_core.scene import (
     TeamLayout,
     TeamSnapshot,
@@ -110,3 +109,9 @@ def test_log_entry_names_turn_agent_point_and_services():
     assert entry["timestamp"] == {"sec": 3, "nsec": 500_000_000}
     assert entry["message"] == "turn 4: agent 2 reached P2 (1.00, 2.00, 3.00) m, services {s1, s2}"
     assert entry["name"] == "agent_2"
+
+
+def test_timestamps_carry_into_the_seconds():
+    # 1.9999999999 s is 2 s to the nanosecond; 0.25 s is exact in binary
+    assert log_entry(1.9999999999, 0, 1, "A", (), np.zeros(3))["timestamp"] == {"sec": 2, "nsec": 0}
+    assert log_entry(0.25, 0, 1, "A", (), np.zeros(3))["timestamp"] == {"sec": 0, "nsec": 250_000_000}

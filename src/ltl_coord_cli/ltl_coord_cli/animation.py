@@ -19,10 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from ltl_coord_core.scene import edges_within
 from numpy.typing import NDArray
 
 from ltl_coord_cli.run_files import RunFiles, load_run
-from ltl_coord_core.scene import edges_within
 
 FPS = 10  # frames per second of the animation [1/s]
 MAX_SECONDS = 24.0  # longest animation [s], whatever the run's length
@@ -53,7 +53,7 @@ def frame_rows(times: NDArray[np.float64], fps: int, max_seconds: float) -> NDAr
     return np.clip(rows, 0, len(t) - 1).astype(np.int64)
 
 
-def _pyplot():  # noqa: ANN202 - matplotlib.pyplot module
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")

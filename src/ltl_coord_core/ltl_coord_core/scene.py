@@ -99,8 +99,8 @@ def _pose(p: NDArray[np.float64]) -> JsonObject:
 
 
 def _stamp(t: float) -> JsonObject:
-    sec = int(np.floor(t))
-    return {"sec": sec, "nsec": int(round((t - sec) * 1e9)) % 1_000_000_000}
+    sec, nsec = divmod(round(t * 1e9), 1_000_000_000)  # [s], [ns]
+    return {"sec": int(sec), "nsec": int(nsec)}
 
 
 def _sphere(p: NDArray[np.float64], diameter: float, colour: Rgba) -> JsonObject:
@@ -113,11 +113,11 @@ def _text(p: NDArray[np.float64], text: str, size: float = 0.6) -> JsonObject:
 
 
 def _entity(snap: TeamSnapshot, entity_id: str, **primitives: list[JsonValue]) -> JsonObject:
+    metadata: list[JsonValue] = [{"key": "step", "value": str(snap.step)}] if snap.step is not None else []
+    metadata += [{"key": k, "value": v} for k, v in sorted(snap.extra.items())]
     out: JsonObject = {
         "timestamp": _stamp(snap.time), "frame_id": FRAME, "id": entity_id,
-        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
-        "metadata": ([{"key": "step", "value": str(snap.step)}] if snap.step is not None else [])
-        + [{"key": k, "value": v} for k, v in sorted(snap.extra.items())],
+        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "metadata": metadata,
     }
     for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"):
         out[kind] = primitives.get(kind, [])

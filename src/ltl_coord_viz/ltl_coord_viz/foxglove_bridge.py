@@ -19,6 +19,7 @@ Parameters: `scenario` (path, required), `host` (default 127.0.0.1), `port` (def
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 from dataclasses import dataclass
@@ -30,17 +31,23 @@ import rclpy
 from geometry_msgs.msg import PoseArray
 from ltl_coord_cli.msg_definition import full_definition
 from ltl_coord_core.scenario import load_scenario
-from ltl_coord_core.scene import (LOG_SCHEMA, SCENE_UPDATE_SCHEMA, TeamLayout, TeamSnapshot, log_entry,
-                                  scene_update)
-from ltl_coord_msgs.msg import AgentStatus, GoalReached, MonitorStatus, Plan
-from ltl_coord_ros import qos
+from ltl_coord_core.scene import (
+    LOG_SCHEMA,
+    SCENE_UPDATE_SCHEMA,
+    TeamLayout,
+    TeamSnapshot,
+    log_entry,
+    scene_update,
+)
+from ltl_coord_ros.spinning import spin_until_done
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
-from ltl_coord_ros.spinning import spin_until_done
+from ltl_coord_msgs.msg import AgentStatus, GoalReached, MonitorStatus, Plan
+from ltl_coord_ros import qos
 
 SCENE_CHANNEL = "/scene"
 EVENTS_LOG_CHANNEL = "/events_log"
@@ -124,7 +131,7 @@ class FoxgloveBridge(Node):
                                  event_callbacks=qos.NO_SUB_EVENTS)
         for a in self.ids:
             self.create_subscription(AgentStatus, qos.agent_topic(a, qos.STATUS_TOPIC),
-                                     lambda raw, a=a: self._on_status(a, raw), BEST_EFFORT, raw=True,
+                                     functools.partial(self._on_status, a), BEST_EFFORT, raw=True,
                                      event_callbacks=qos.NO_SUB_EVENTS)
             self.create_subscription(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), self._on_plan, qos.PLAN,
                                      event_callbacks=qos.NO_SUB_EVENTS)

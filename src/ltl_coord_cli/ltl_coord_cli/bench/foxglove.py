@@ -31,7 +31,7 @@ from ltl_coord_cli.bench.messaging import write_json
 
 HELP = "lockstep run with and without the Foxglove bridge and a connected client: steps/s"
 VARIANTS = ("none", "bridge", "client")
-SUBPROTOCOL = "foxglove.sdk.v1"
+SUBPROTOCOL = "foxglove.sdk.v1"  # the WebSocket subprotocol foxglove-sdk's server accepts
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -62,10 +62,11 @@ class CountingClient(threading.Thread):
     def run(self) -> None:
         from websockets.exceptions import ConnectionClosed
         from websockets.sync.client import connect
+        from websockets.typing import Subprotocol
 
         while not self.stop.is_set():
             try:
-                with connect(self.url, subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=2) as ws:
+                with connect(self.url, subprotocols=[Subprotocol(SUBPROTOCOL)], max_size=None, open_timeout=2) as ws:
                     self.counts.connected = True
                     self._receive(ws)
                 return
@@ -74,7 +75,7 @@ class CountingClient(threading.Thread):
                     return  # the bridge went away with the end of the run
                 time.sleep(0.05)
 
-    def _receive(self, ws) -> None:  # noqa: ANN001 - websockets ClientConnection
+    def _receive(self, ws) -> None:
         topics: dict[int, str] = {}
         while not self.stop.is_set():
             try:
@@ -102,7 +103,7 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def measure_variant(scenario, variant: str, duration: float, tmp: Path) -> dict:  # noqa: ANN001
+def measure_variant(scenario, variant: str, duration: float, tmp: Path) -> dict:
     port = _free_port()
     bridge = ("127.0.0.1", port) if variant != "none" else None
     client = CountingClient("127.0.0.1", port) if variant == "client" else None
@@ -123,7 +124,7 @@ def measure_variant(scenario, variant: str, duration: float, tmp: Path) -> dict:
     return record
 
 
-def measure(scenario, duration: float, repeats: int, quick: bool) -> dict:  # noqa: ANN001
+def measure(scenario, duration: float, repeats: int, quick: bool) -> dict:
     record = {"kind": "foxglove", "started": datetime.datetime.now(datetime.timezone.utc)
               .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
               "load_before": procs.load(), "scenario": scenario.name, "duration": duration, "runs": []}
