@@ -59,14 +59,16 @@ def test_plot_of_a_missing_directory_is_a_clean_error(capsys, tmp_path):
     assert "does not exist" in err and "Traceback" not in err
 
 
-def test_plot_after_run_reports_instead_of_failing(run_dir, tmp_path):
+def test_outputs_after_run_report_instead_of_failing(run_dir, tmp_path):
     import io
 
-    from ltl_coord_cli.plots import plot_after_run
+    from ltl_coord_cli.commands.report import outputs_after_run
 
     text = io.StringIO()
-    assert [p.name for p in plot_after_run(run_dir, text)] == EXPECTED
+    outputs_after_run(run_dir, animation=False, stream=text)
     assert text.getvalue().startswith(f"plots: {run_dir / 'plots'}/ (distance_errors.png, ")
+    assert f"report: {run_dir / 'report.html'}" in text.getvalue()
+    assert sorted(p.name for p in (run_dir / "plots").glob("*.png")) == sorted(EXPECTED)
     text = io.StringIO()
-    assert plot_after_run(tmp_path / "missing", text) == []
-    assert text.getvalue().startswith("plots: not written (run directory ")
+    outputs_after_run(tmp_path / "missing", animation=False, stream=text)
+    assert text.getvalue().startswith("report: not written (run directory ")

@@ -199,20 +199,3 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Pat
     finally:
         plt.close("all")
     return [p for p in written if p is not None]
-
-
-def plot_after_run(run_dir: str | Path, stream=None) -> list[Path]:
-    """For the end of `ltl-coord run`: write the plots and print where; a plotting failure is
-    printed as one line and never fails the run (the run directory is the result)."""
-    import sys
-
-    from ltl_coord_cli.run_files import RunDirError
-
-    out = stream if stream is not None else sys.stdout
-    try:
-        paths = plot_run(run_dir)
-    except (RunDirError, OSError, ValueError) as exc:
-        print(f"plots: not written ({exc})", file=out)
-        return []
-    print(f"plots: {Path(run_dir) / PLOT_DIR}/ ({', '.join(p.name for p in paths)})", file=out)
-    return paths
