@@ -18,10 +18,11 @@ AGENTS = (1, 2, 3, 4, 5)
 
 def _topics_and_types() -> dict[str, object]:
     from geometry_msgs.msg import PoseArray
-    from ltl_coord_msgs.msg import AgentStatus, GoalReached, MonitorStatus
-    from ltl_coord_ros import qos
     from ltl_coord_viz.foxglove_bridge import EVENTS_LOG_CHANNEL, SCENE_CHANNEL
     from visualization_msgs.msg import MarkerArray
+
+    from ltl_coord_msgs.msg import AgentStatus, GoalReached, MonitorStatus
+    from ltl_coord_ros import qos
 
     known: dict[str, object] = {SCENE_CHANNEL: None, EVENTS_LOG_CHANNEL: None, qos.MONITOR_TOPIC: MonitorStatus,
                                 qos.EVENTS_TOPIC: GoalReached, qos.MARKERS_TOPIC: MarkerArray,

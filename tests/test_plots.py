@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from ltl_coord_cli.main import main
 
 DURATION = 50.0  # [s]: agent 1's first goal (t ~ 44 s) and the switch to agent 2

@@ -13,11 +13,11 @@ import pytest
 from ltl_coord_core.scene import (
     TeamLayout,
     TeamSnapshot,
-    edges_within,
     log_entry,
     margin_colour,
     scene_update,
 )
+from ltl_coord_core.sim.monitors import communication_edges
 
 
 def _layout() -> TeamLayout:
@@ -42,7 +42,7 @@ def test_edges_are_the_pairs_within_the_smaller_sensing_radius_brute_force():
         for j in range(i + 1, 9):
             if math.dist(x[i], x[j]) <= min(d[i], d[j]):
                 expected.add((i, j))
-    assert set(edges_within(x, d)) == expected
+    assert set(communication_edges(x, d)) == expected
     assert 0 < len(expected) < 36  # the draw has edges and non-edges
 
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from ltl_coord_core.scene import edges_within
+from ltl_coord_core.sim.monitors import communication_edges
 from numpy.typing import NDArray
 
 from ltl_coord_cli.run_files import RunFiles, load_run
@@ -137,7 +137,7 @@ class _Drawer:
             circle.set_color(colours[c])
             self.trails[c].set_data(self.x[:row + 1:max(1, row // 400 + 1), c, 0],
                                     self.x[:row + 1:max(1, row // 400 + 1), c, 1])
-        pairs = edges_within(x, self.d_con)
+        pairs = communication_edges(x, self.d_con)
         self.edges2d.set_segments([x[[i, j], :2] for i, j in pairs])
         self.edges3d.set_segments([x[[i, j]] for i, j in pairs])
         self.dots._offsets3d = (x[:, 0], x[:, 1], x[:, 2])

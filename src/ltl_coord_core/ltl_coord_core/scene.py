@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from ltl_coord_core.sim.monitors import communication_edges
+
 FRAME = "world"
 LINE_LIST = 2  # foxglove.LinePrimitive type: pairs of points
 JsonValue = float | int | str | bool | None | list["JsonValue"] | dict[str, "JsonValue"]
@@ -50,7 +52,7 @@ class TeamLayout:
         """The layout with E(x(0)) computed from the initial positions (N, 3) [m]."""
         d = np.asarray(d_con, dtype=float)
         return TeamLayout(ids, np.asarray(radii, dtype=float), d, dict(points),
-                          edges_within(np.asarray(initial_positions, dtype=float), d))
+                          communication_edges(np.asarray(initial_positions, dtype=float), d))
 
 
 @dataclass(frozen=True)
@@ -63,18 +65,6 @@ class TeamSnapshot:
     active_id: int | None = None  # the agent whose mode is active, if known
     goal: NDArray[np.float64] | None = None  # the active agent's goal point (3,) [m]
     extra: dict[str, str] = field(default_factory=dict)  # shown as entity metadata
-
-
-def edges_within(positions: NDArray[np.float64], d_con: NDArray[np.float64]) -> tuple[tuple[int, int], ...]:
-    """Row pairs (i < j) with ||x_i - x_j|| <= min(d_con,i, d_con,j): the edge set E(x) of section II."""
-    x = np.asarray(positions, dtype=float)
-    d = np.asarray(d_con, dtype=float)
-    n = len(x)
-    i, j = np.triu_indices(n, 1)
-    dist = np.linalg.norm(x[i] - x[j], axis=1)
-    # E(x) of section II: ||x_i - x_j|| <= min(d_con,i, d_con,j)
-    keep = dist <= np.minimum(d[i], d[j])
-    return tuple((int(a), int(b)) for a, b in zip(i[keep], j[keep]))
 
 
 def margin_colour(ratio: float) -> Rgba:
@@ -154,7 +144,7 @@ def scene_update(layout: TeamLayout, snap: TeamSnapshot) -> JsonObject:
         cubes.append({"pose": _pose(p), "size": {"x": 0.5, "y": 0.5, "z": 0.5}, "color": _colour(POINT_COLOUR)})
         texts.append(_text(p + np.array([0.0, 0.0, 0.8]), name))
     entities.append(_entity(snap, "points", cubes=cubes, texts=texts))
-    sensing = edges_within(x, layout.d_con)
+    sensing = communication_edges(x, layout.d_con)
     ends = [x[k] for pair in sensing for k in pair]
     entities.append(_entity(snap, "sensing_edges",
                             lines=[_lines(ends, [SENSING_EDGE_COLOUR] * len(ends), 1.5)] if ends else []))
