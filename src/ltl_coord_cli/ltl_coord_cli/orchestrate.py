@@ -3,7 +3,9 @@
 Sequence: (the caller has validated the scenario and planned every task, so bad input starts
 nothing) lease a ROS_DOMAIN_ID unless one is set; start `simulator_node` (autostart off) and one
 `agent_node` per agent (`--ros-args -r __ns:=/agent_<id> -p agent_id:=<id> -p scenario:=PATH
--p use_sim_time:=true`), each in its own process group with its log file in the run directory;
+-p use_sim_time:=true`) and, with `RunOptions.foxglove`, the Foxglove bridge node
+(`ltl_coord_viz.foxglove_bridge`, the live view), each in its own process group with its log file
+in the run directory;
 wait until every node is in the ROS graph and the simulator reports every agent's topics matched
 (service `/simulator/start`), which starts time; show progress; when the simulator exits, stop
 the agents. When a child dies first or on Ctrl-C, stop every child (SIGINT, then SIGTERM, then

@@ -27,7 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "run", help="run a scenario (distributed or in-process) and write its run directory",
         description="Run SCENARIO (default: the paper's section IV scenario) and write "
-        "events.jsonl, trajectory.npz and summary.json into the run directory. Exit status 1 if "
+        "events.jsonl, trajectory.npz and summary.json into the run directory, then the figures, "
+        "the animation and report.html (`ltl-coord report`). Exit status 1 if "
         "an invariant broke (collision, connectivity break, non-finite state, hybrid conflict).",
     )
     p.add_argument("scenario", nargs="?", metavar="SCENARIO",
