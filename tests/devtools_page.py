@@ -1,7 +1,6 @@
 """A headless Chromium page driven over the DevTools protocol (a small client on `websockets`).
 
-    with DevtoolsPage.open(chromium, url, tmp_dir) as page:
-        page.wait_for("document.readyState === 'complete'")
+    with DevtoolsPage.open(chromium, url, tmp_dir) as page:  # navigated to url and loaded
         value = page.evaluate("document.images.length")
         page.screenshot(path)
 
@@ -22,9 +21,18 @@ import urllib.request
 from pathlib import Path
 from typing import Any, Self
 
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--hide-scrollbars", "--mute-audio")
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--hide-scrollbars",
+    "--mute-audio",
+)
 
 
 def find_chromium() -> str | None:
@@ -39,14 +47,24 @@ class DevtoolsPage:
         self.ids = itertools.count(1)
 
     @staticmethod
-    def open(chromium: str, url: str, profile: Path, timeout: float = 60.0,
-             width: int = 1200, height: int = 900) -> DevtoolsPage:
+    def open(
+        chromium: str, url: str, profile: Path, timeout: float = 60.0, width: int = 1200, height: int = 900
+    ) -> DevtoolsPage:
         from websockets.sync.client import connect
 
         profile.mkdir(parents=True, exist_ok=True)
-        proc = subprocess.Popen([chromium, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-port=0",
-                                 f"--window-size={width},{height}", url],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = subprocess.Popen(
+            [
+                chromium,
+                *FLAGS,
+                f"--user-data-dir={profile}",
+                "--remote-debugging-port=0",
+                f"--window-size={width},{height}",
+                "about:blank",
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+        )
         port_file = profile / "DevToolsActivePort"
         deadline = time.monotonic() + timeout
         while not (port_file.is_file() and port_file.read_text().strip()):
@@ -66,8 +84,14 @@ class DevtoolsPage:
             proc.kill()
             raise RuntimeError("chromium opened no page")
         stack = contextlib.ExitStack()
-        ws = stack.enter_context(connect(pages[0]["webSocketDebuggerUrl"], max_size=None, open_timeout=timeout))
-        return DevtoolsPage(proc, ws, stack)
+        ws = stack.enter_context(
+            connect(pages[0]["webSocketDebuggerUrl"], max_size=None, open_timeout=timeout)
+        )
+        page = DevtoolsPage(proc, ws, stack)
+        # navigate explicitly, then wait until this very document has loaded (not about:blank)
+        page.call("Page.navigate", url=url)
+        page.wait_for(f"location.href === {json.dumps(url)} && document.readyState === 'complete'", timeout)
+        return page
 
     def call(self, method: str, **params: Any) -> dict[str, Any]:
         call_id = next(self.ids)

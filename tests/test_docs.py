@@ -68,7 +68,9 @@ def blocks() -> list[Block]:
     for doc in DOCS:
         text = doc.read_text(encoding="utf-8")
         for m in FENCE.finditer(text):
-            out.append(Block(doc, text[:m.start()].count("\n") + 1, m.group(1), m.group(2).strip(), m.group(3)))
+            out.append(
+                Block(doc, text[: m.start()].count("\n") + 1, m.group(1), m.group(2).strip(), m.group(3))
+            )
     return out
 
 
@@ -91,7 +93,7 @@ def rewrite(line: str, domain: str) -> str:
     code = code.replace("ROS_DOMAIN_ID=42", f"ROS_DOMAIN_ID={domain}")
     for prefix, replacement in SUBSTITUTIONS.items():
         if code == prefix or code.startswith(prefix + " "):
-            return replacement + code[len(prefix):]
+            return replacement + code[len(prefix) :]
     if code.startswith("scripts/ltl-coord run") and not code.endswith("&"):
         if re.search(r"--duration\s+\S+", code):
             code = re.sub(r"--duration\s+\S+", f"--duration {RUN_DURATION}", code)
@@ -111,7 +113,8 @@ def test_every_sh_block_is_classified_and_not_runnable_ones_say_why():
         if b.lang in ("sh", "bash", "console", "shell"):
             assert b.lang == "sh", f"{b.name}: write command blocks as ```sh runnable"
             assert b.info == "runnable" or re.fullmatch(r"not-runnable: \S.*", b.info), (
-                f"{b.name}: a command block is `sh runnable` or `sh not-runnable: REASON`, got {b.info!r}")
+                f"{b.name}: a command block is `sh runnable` or `sh not-runnable: REASON`, got {b.info!r}"
+            )
     assert len(runnable()) >= 8
 
 
@@ -129,15 +132,19 @@ def test_readme_is_a_quick_start():
 
 def test_rewriting():
     assert rewrite("scripts/ltl-coord run  # the paper", "7") == (
-        f"scripts/ltl-coord run --duration {RUN_DURATION} --no-plot")
+        f"scripts/ltl-coord run --duration {RUN_DURATION} --no-plot"
+    )
     assert rewrite("scripts/ltl-coord run x.yaml --duration 60 --out r", "7") == (
-        f"scripts/ltl-coord run x.yaml --duration {RUN_DURATION} --out r --no-plot")
+        f"scripts/ltl-coord run x.yaml --duration {RUN_DURATION} --out r --no-plot"
+    )
     assert rewrite("scripts/ltl-coord run --duration 20 --quiet &   # bg", "7") == (
-        "scripts/ltl-coord run --duration 20 --quiet &")
+        "scripts/ltl-coord run --duration 20 --quiet &"
+    )
     assert rewrite("export ROS_DOMAIN_ID=42", "7") == "export ROS_DOMAIN_ID=7"
     assert rewrite("scripts/test                 # all", "7") == "scripts/test tests/test_scene.py -q"
     assert rewrite("scripts/ltl-coord buchi 'G F (a)' --format hoa   # x", "7") == (
-        "scripts/ltl-coord buchi 'G F (a)' --format hoa")
+        "scripts/ltl-coord buchi 'G F (a)' --format hoa"
+    )
 
 
 def _workdir(tmp_path: Path) -> Path:
@@ -155,9 +162,20 @@ def _workdir(tmp_path: Path) -> Path:
 def test_runnable_block(block: Block, tmp_path: Path):
     cwd = _workdir(tmp_path)
     domain = os.environ.get("ROS_DOMAIN_ID", "0")
-    lines = [re.sub(r"(^|[\s;&|(])scripts/", rf"\g<1>{ROOT}/scripts/", rewrite(line, domain))
-             for line in block.body.splitlines()]
+    lines = [
+        re.sub(r"(^|[\s;&|(])scripts/", rf"\g<1>{ROOT}/scripts/", rewrite(line, domain))
+        for line in block.body.splitlines()
+    ]
     script = "set -e\n" + "\n".join(line for line in lines if line.strip()) + "\n"
-    proc = subprocess.run(["bash", "-c", script], cwd=cwd, capture_output=True, text=True,
-                          timeout=BLOCK_TIMEOUT, env=dict(os.environ), check=False)
-    assert proc.returncode == 0, f"{block.name}:\n{script}\n--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}"
+    proc = subprocess.run(
+        ["bash", "-c", script],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=BLOCK_TIMEOUT,
+        env=dict(os.environ),
+        check=False,
+    )
+    assert proc.returncode == 0, (
+        f"{block.name}:\n{script}\n--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-3000:]}"
+    )

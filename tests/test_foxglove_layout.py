@@ -24,9 +24,14 @@ def _topics_and_types() -> dict[str, object]:
     from ltl_coord_msgs.msg import AgentStatus, GoalReached, MonitorStatus
     from ltl_coord_ros import qos
 
-    known: dict[str, object] = {SCENE_CHANNEL: None, EVENTS_LOG_CHANNEL: None, qos.MONITOR_TOPIC: MonitorStatus,
-                                qos.EVENTS_TOPIC: GoalReached, qos.MARKERS_TOPIC: MarkerArray,
-                                qos.POSES_TOPIC: PoseArray}
+    known: dict[str, object] = {
+        SCENE_CHANNEL: None,
+        EVENTS_LOG_CHANNEL: None,
+        qos.MONITOR_TOPIC: MonitorStatus,
+        qos.EVENTS_TOPIC: GoalReached,
+        qos.MARKERS_TOPIC: MarkerArray,
+        qos.POSES_TOPIC: PoseArray,
+    }
     known |= {qos.agent_topic(a, qos.STATUS_TOPIC): AgentStatus for a in AGENTS}
     return known
 
@@ -61,4 +66,11 @@ def test_layout_panels_read_real_topics_and_fields():
             assert field in msg_type.get_fields_and_field_types(), path["value"]
             plotted.add(field)
     # the quantities of the paper's Figures 1-4 and the monitor
-    assert {"goal_distance", "min_beta_con", "min_beta_col", "a_hat", "min_clearance", "max_edge_ratio"} <= plotted
+    assert {
+        "goal_distance",
+        "min_beta_con",
+        "min_beta_col",
+        "a_hat",
+        "min_clearance",
+        "max_edge_ratio",
+    } <= plotted

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from cli_run import start_run
 
 pytestmark = pytest.mark.integration
@@ -39,8 +40,9 @@ async def _watch(port: int, cli, wanted_scenes: int, deadline: float) -> tuple[d
 
     while True:  # the bridge starts with the run: retry until it listens
         try:
-            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL],
-                                          max_size=None, open_timeout=5)
+            ws = await websockets.connect(
+                f"ws://127.0.0.1:{port}", subprotocols=[SUBPROTOCOL], max_size=None, open_timeout=5
+            )
             break
         except OSError:
             assert cli.poll() is None, cli.communicate()
@@ -55,7 +57,7 @@ async def _watch(port: int, cli, wanted_scenes: int, deadline: float) -> tuple[d
         while time.monotonic() < deadline:
             try:
                 frame = await asyncio.wait_for(ws.recv(), timeout=1.0)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 if cli.poll() is not None and len(scenes) >= wanted_scenes:
                     break
                 continue
@@ -91,8 +93,19 @@ def live_run(tmp_path_factory) -> tuple[Path, dict, list[dict], list[dict]]:
     (run dir, channels, scene updates, log entries) as the client saw them."""
     port = _free_port()
     out = tmp_path_factory.mktemp("live") / "run"
-    cli = start_run("--backend", "ros", "--duration", "50", "--out", str(out), "--quiet", "--no-plot",
-                    "--record", "--foxglove", f"127.0.0.1:{port}")
+    cli = start_run(
+        "--backend",
+        "ros",
+        "--duration",
+        "50",
+        "--out",
+        str(out),
+        "--quiet",
+        "--no-plot",
+        "--record",
+        "--foxglove",
+        f"127.0.0.1:{port}",
+    )
     try:
         channels, scenes, logs = asyncio.run(_watch(port, cli, 5, time.monotonic() + 300))
         _, stderr = cli.communicate(timeout=120)
@@ -107,16 +120,23 @@ def live_run(tmp_path_factory) -> tuple[Path, dict, list[dict], list[dict]]:
 def test_client_sees_channels_schemas_and_scene_matching_the_simulator(live_run):
     out, channels, scenes, logs = live_run
     agent_ids = [1, 2, 3, 4, 5]
-    expected = {"/scene": ("foxglove.SceneUpdate", "json", "jsonschema"),
-                "/events_log": ("foxglove.Log", "json", "jsonschema"),
-                "/monitor": ("ltl_coord_msgs/msg/MonitorStatus", "cdr", "ros2msg"),
-                "/events": ("ltl_coord_msgs/msg/GoalReached", "cdr", "ros2msg")}
-    expected |= {f"/agent_{a}/status": ("ltl_coord_msgs/msg/AgentStatus", "cdr", "ros2msg") for a in agent_ids}
+    expected = {
+        "/scene": ("foxglove.SceneUpdate", "json", "jsonschema"),
+        "/events_log": ("foxglove.Log", "json", "jsonschema"),
+        "/monitor": ("ltl_coord_msgs/msg/MonitorStatus", "cdr", "ros2msg"),
+        "/events": ("ltl_coord_msgs/msg/GoalReached", "cdr", "ros2msg"),
+    }
+    expected |= {
+        f"/agent_{a}/status": ("ltl_coord_msgs/msg/AgentStatus", "cdr", "ros2msg") for a in agent_ids
+    }
     expected |= {f"/agent_{a}/plan": ("ltl_coord_msgs/msg/Plan", "cdr", "ros2msg") for a in agent_ids}
     for topic, (schema_name, encoding, schema_encoding) in expected.items():
         ch = channels[topic]
-        assert (ch["schemaName"], ch["encoding"], ch["schemaEncoding"]) == (schema_name, encoding,
-                                                                            schema_encoding), topic
+        assert (ch["schemaName"], ch["encoding"], ch["schemaEncoding"]) == (
+            schema_name,
+            encoding,
+            schema_encoding,
+        ), topic
         assert ch["schema"].strip(), topic
     assert "float64 min_clearance" in channels["/monitor"]["schema"]
     assert "MSG: geometry_msgs/Point" in channels["/agent_1/status"]["schema"]
@@ -135,13 +155,15 @@ def test_client_sees_channels_schemas_and_scene_matching_the_simulator(live_run)
         for col, agent in enumerate(ids):
             p = entities[f"agent_{agent}"]["spheres"][0]["pose"]["position"]
             assert [p["x"], p["y"], p["z"]] == pytest.approx(x[row, col], abs=1e-9), (when, agent)
-    times = sorted({e["entities"][0]["timestamp"]["sec"] + e["entities"][0]["timestamp"]["nsec"] * 1e-9
-                    for e in scenes})
+    times = sorted(
+        {e["entities"][0]["timestamp"]["sec"] + e["entities"][0]["timestamp"]["nsec"] * 1e-9 for e in scenes}
+    )
     assert times[-1] > times[0]  # the scene moved on with the run
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines() if line.strip()]
     assert len(events) >= 1
     assert [entry["message"].split(" (")[0] for entry in logs] == [
-        f"turn {e['turn']}: agent {e['agent']} reached {e['point']}" for e in events]
+        f"turn {e['turn']}: agent {e['agent']} reached {e['point']}" for e in events
+    ]
     for entry, e in zip(logs, events):
         stamp = entry["timestamp"]
         assert stamp["sec"] + stamp["nsec"] * 1e-9 == pytest.approx(e["time"], abs=1e-6)
@@ -164,8 +186,17 @@ def test_recorded_bag_opens_in_foxglove_every_channel_has_a_parsing_ros2msg_sche
             first.setdefault(channel.id, message.data)
     assert summary is not None
     topics = {c.topic for c in summary.channels.values()}
-    assert {"/team/poses", "/team/markers", "/monitor", "/events", "/clock", "/agent_1/status",
-            "/agent_1/state", "/agent_1/plan", "/agent_5/control"} <= topics
+    assert {
+        "/team/poses",
+        "/team/markers",
+        "/monitor",
+        "/events",
+        "/clock",
+        "/agent_1/status",
+        "/agent_1/state",
+        "/agent_1/plan",
+        "/agent_5/control",
+    } <= topics
     for channel in summary.channels.values():
         schema = summary.schemas[channel.schema_id]
         assert channel.message_encoding == "cdr", channel.topic
@@ -187,9 +218,13 @@ def test_bad_foxglove_address_is_one_clear_line(tmp_path: Path, capsys):
         busy.bind(("127.0.0.1", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        assert main(["run", "--duration", "1", "--out", str(tmp_path / "r"), "--foxglove",
-                     f"127.0.0.1:{port}"]) == 2
+        assert (
+            main(["run", "--duration", "1", "--out", str(tmp_path / "r"), "--foxglove", f"127.0.0.1:{port}"])
+            == 2
+        )
     assert f"cannot listen on 127.0.0.1:{port}" in capsys.readouterr().err
-    assert main(["run", "--backend", "inprocess", "--duration", "1", "--out", str(tmp_path / "r"),
-                 "--foxglove"]) == 2
+    assert (
+        main(["run", "--backend", "inprocess", "--duration", "1", "--out", str(tmp_path / "r"), "--foxglove"])
+        == 2
+    )
     assert "needs --backend ros" in capsys.readouterr().err

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from devtools_page import DevtoolsPage, find_chromium
 from ltl_coord_cli.main import main
 
@@ -45,8 +46,21 @@ def test_run_writes_animation_and_self_contained_report(run_dir: Path):
 @pytest.mark.skipif(shutil.which("ffprobe") is None, reason="ffmpeg (ffprobe) is not installed")
 def test_mp4_is_at_most_30_s_and_under_10_mb(run_dir: Path):
     path = run_dir / "plots" / "team.mp4"
-    probe = subprocess.run(["ffprobe", "-v", "error", "-show_entries", "format=duration:stream=width,height,nb_frames",
-                            "-of", "json", str(path)], capture_output=True, text=True, check=True)
+    probe = subprocess.run(
+        [
+            "ffprobe",
+            "-v",
+            "error",
+            "-show_entries",
+            "format=duration:stream=width,height,nb_frames",
+            "-of",
+            "json",
+            str(path),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     info = json.loads(probe.stdout)
     assert 0 < float(info["format"]["duration"]) <= 30.0
     assert path.stat().st_size < 10e6
@@ -55,8 +69,9 @@ def test_mp4_is_at_most_30_s_and_under_10_mb(run_dir: Path):
 
 
 def test_gif_fallback_without_ffmpeg(run_dir: Path, tmp_path: Path):
-    from ltl_coord_cli.animation import GIF_FPS, MAX_SECONDS, animate_run
     from PIL import Image
+
+    from ltl_coord_cli.animation import GIF_FPS, MAX_SECONDS, animate_run
 
     anim = animate_run(run_dir, tmp_path, use_ffmpeg=False)
     assert anim.path == tmp_path / "team.gif" and anim.poster.is_file()
@@ -81,8 +96,9 @@ def test_frame_rows_time_lapse_bounds():
     assert list(frame_rows(short, 10, 24.0)) == list(range(50))  # a short run shows every row
 
 
-def test_report_in_headless_chromium_has_no_broken_image_and_shows_the_goal_table(run_dir: Path,
-                                                                                  tmp_path: Path):
+def test_report_in_headless_chromium_has_no_broken_image_and_shows_the_goal_table(
+    run_dir: Path, tmp_path: Path
+):
     chromium = find_chromium()
     if chromium is None:
         pytest.skip("chromium is not installed (scripts/setup installs it with apt-get when run as root)")
@@ -90,8 +106,10 @@ def test_report_in_headless_chromium_has_no_broken_image_and_shows_the_goal_tabl
     with DevtoolsPage.open(chromium, url, tmp_path / "profile") as page:
         page.wait_for("document.readyState === 'complete'")
         images = page.evaluate("Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth])")
-        rows = page.evaluate("Array.from(document.querySelectorAll('#goals tbody tr'))"
-                             ".map(r => Array.from(r.cells).map(c => c.innerText))")
+        rows = page.evaluate(
+            "Array.from(document.querySelectorAll('#goals tbody tr'))"
+            ".map(r => Array.from(r.cells).map(c => c.innerText))"
+        )
         visible = page.evaluate("document.querySelector('#goals').getBoundingClientRect().height > 0")
         shot = page.screenshot(tmp_path / "report.png")
     assert len(images) >= 5
@@ -99,8 +117,10 @@ def test_report_in_headless_chromium_has_no_broken_image_and_shows_the_goal_tabl
     assert broken == []
     events = _events(run_dir)
     assert events, "the run should have reached a goal"
-    assert rows == [[str(e["turn"]), f"{e['time']:.2f}", str(e["agent"]), e["point"], ", ".join(e["services"])]
-                    for e in events]
+    assert rows == [
+        [str(e["turn"]), f"{e['time']:.2f}", str(e["agent"]), e["point"], ", ".join(e["services"])]
+        for e in events
+    ]
     assert visible
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 

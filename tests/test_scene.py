@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+
 from ltl_coord_core.scene import (
     TeamLayout,
     TeamSnapshot,
@@ -23,8 +24,13 @@ from ltl_coord_core.sim.monitors import communication_edges
 def _layout() -> TeamLayout:
     # three agents on the x axis: 0-1 at 3 m, 1-2 at 4 m, 0-2 at 7 m
     x0 = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [7.0, 0.0, 0.0]])
-    return TeamLayout.of((1, 2, 5), np.array([0.5, 0.5, 1.0]), np.array([5.0, 4.0, 10.0]),
-                         {"A": np.array([1.0, 2.0, 3.0]), "B": np.array([-1.0, 0.0, 2.0])}, x0)
+    return TeamLayout.of(
+        (1, 2, 5),
+        np.array([0.5, 0.5, 1.0]),
+        np.array([5.0, 4.0, 10.0]),
+        {"A": np.array([1.0, 2.0, 3.0]), "B": np.array([-1.0, 0.0, 2.0])},
+        x0,
+    )
 
 
 def _entity(update: dict, entity_id: str) -> dict:
@@ -51,9 +57,17 @@ def test_initial_edges_use_min_dcon():
     assert _layout().initial_edges == ((0, 1), (1, 2))
 
 
-@pytest.mark.parametrize("ratio, rgba", [(0.0, (0.0, 1.0, 0.0, 1.0)), (0.25, (0.25, 0.75, 0.0, 1.0)),
-                                         (1.0, (1.0, 0.0, 0.0, 1.0)), (1.7, (1.0, 0.0, 0.0, 1.0)),
-                                         (-0.5, (0.0, 1.0, 0.0, 1.0)), (math.inf, (1.0, 0.0, 0.0, 1.0))])
+@pytest.mark.parametrize(
+    "ratio, rgba",
+    [
+        (0.0, (0.0, 1.0, 0.0, 1.0)),
+        (0.25, (0.25, 0.75, 0.0, 1.0)),
+        (1.0, (1.0, 0.0, 0.0, 1.0)),
+        (1.7, (1.0, 0.0, 0.0, 1.0)),
+        (-0.5, (0.0, 1.0, 0.0, 1.0)),
+        (math.inf, (1.0, 0.0, 0.0, 1.0)),
+    ],
+)
 def test_margin_colour_green_inside_red_at_the_limit(ratio, rgba):
     assert margin_colour(ratio) == pytest.approx(rgba)
 
@@ -77,8 +91,10 @@ def test_scene_has_agents_at_their_positions_with_their_diameters_and_the_active
     goal = _entity(update, "goal")["spheres"][0]
     assert [goal["pose"]["position"][k] for k in "xyz"] == [1.0, 2.0, 3.0]
     points = _entity(update, "points")
-    assert [c["pose"]["position"] for c in points["cubes"]] == [{"x": 1.0, "y": 2.0, "z": 3.0},
-                                                                {"x": -1.0, "y": 0.0, "z": 2.0}]
+    assert [c["pose"]["position"] for c in points["cubes"]] == [
+        {"x": 1.0, "y": 2.0, "z": 3.0},
+        {"x": -1.0, "y": 0.0, "z": 2.0},
+    ]
     assert [t["text"] for t in points["texts"]] == ["A", "B"]
 
 

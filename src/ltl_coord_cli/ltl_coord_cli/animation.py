@@ -19,10 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from ltl_coord_core.sim.monitors import communication_edges
 from numpy.typing import NDArray
 
 from ltl_coord_cli.run_files import RunFiles, load_run
+from ltl_coord_core.sim.monitors import communication_edges
 
 FPS = 10  # frames per second of the animation [1/s]
 MAX_SECONDS = 24.0  # longest animation [s], whatever the run's length
@@ -102,8 +102,10 @@ class _Drawer:
             self.top.annotate(name, (p[0], p[1]), textcoords="offset points", xytext=(4, 4), fontsize=7)
             self.view.scatter(*p, color="k", marker="*", s=50)
             self.view.text(p[0], p[1], p[2] + 0.8, name, fontsize=7)
-        self.trails = [self.top.plot([], [], color=plt.get_cmap("tab10")(c % 10), linewidth=0.8, alpha=0.6)[0]
-                       for c in range(len(self.ids))]
+        self.trails = [
+            self.top.plot([], [], color=plt.get_cmap("tab10")(c % 10), linewidth=0.8, alpha=0.6)[0]
+            for c in range(len(self.ids))
+        ]
         self.circles = [Circle((0.0, 0.0), float(r), color=PASSIVE, alpha=0.8) for r in self.radii]
         for c in self.circles:
             self.top.add_patch(c)
@@ -112,7 +114,9 @@ class _Drawer:
         # a placeholder segment: mplot3d cannot add an empty collection
         self.edges3d = Line3DCollection([self.x[0, [0, 0]]], colors="0.55", linewidths=0.8)
         self.view.add_collection3d(self.edges3d, autolim=False)
-        self.dots = self.view.scatter(self.x[0, :, 0], self.x[0, :, 1], self.x[0, :, 2], s=60, depthshade=False)
+        self.dots = self.view.scatter(
+            self.x[0, :, 0], self.x[0, :, 1], self.x[0, :, 2], s=60, depthshade=False
+        )
         self.flash2d = self.top.scatter([], [], marker="*", s=260, color="gold", edgecolors="red", zorder=5)
         self.clock = self.fig.text(0.01, 0.97, "", fontsize=10, va="top", family="monospace")
         self.caption = self.fig.text(0.5, 0.03, "", fontsize=10, ha="center", color="red", weight="bold")
@@ -124,8 +128,9 @@ class _Drawer:
             artist.set_animated(True)
         self.fig.canvas.draw()  # the background, once (animated artists are left out)
         self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
-        self.event_rows = [(min(len(self.t) - 1, int(np.argmin(np.abs(self.t - float(e["time"]))))), e)
-                           for e in run.events]
+        self.event_rows = [
+            (min(len(self.t) - 1, int(np.argmin(np.abs(self.t - float(e["time"]))))), e) for e in run.events
+        ]
 
     def draw(self, n: int, rows: NDArray[np.int64]) -> NDArray[np.uint8]:
         row = int(rows[n])
@@ -135,8 +140,10 @@ class _Drawer:
         for c, circle in enumerate(self.circles):
             circle.center = (float(x[c, 0]), float(x[c, 1]))
             circle.set_color(colours[c])
-            self.trails[c].set_data(self.x[:row + 1:max(1, row // 400 + 1), c, 0],
-                                    self.x[:row + 1:max(1, row // 400 + 1), c, 1])
+            self.trails[c].set_data(
+                self.x[: row + 1 : max(1, row // 400 + 1), c, 0],
+                self.x[: row + 1 : max(1, row // 400 + 1), c, 1],
+            )
         pairs = communication_edges(x, self.d_con)
         self.edges2d.set_segments([x[[i, j], :2] for i, j in pairs])
         self.edges3d.set_segments([x[[i, j]] for i, j in pairs])
@@ -145,12 +152,21 @@ class _Drawer:
         first = int(rows[max(0, n - FLASH_FRAMES)])
         flashing = [(r, e) for r, e in self.event_rows if first < r <= row or (n == 0 and r == 0)]
         if flashing:
-            spots = np.array([e["position"][:2] if e.get("position") else self.x[r, self.run.column(int(e["agent"])), :2]
-                              for r, e in flashing], dtype=float)
+            spots = np.array(
+                [
+                    e["position"][:2]
+                    if e.get("position")
+                    else self.x[r, self.run.column(int(e["agent"])), :2]
+                    for r, e in flashing
+                ],
+                dtype=float,
+            )
             self.flash2d.set_offsets(spots)
             last = flashing[-1][1]
-            self.caption.set_text(f"goal: agent {last['agent']} at {last['point']} "
-                                  f"{{{', '.join(last['services'])}}} (turn {last['turn']})")
+            self.caption.set_text(
+                f"goal: agent {last['agent']} at {last['point']} "
+                f"{{{', '.join(last['services'])}}} (turn {last['turn']})"
+            )
         else:
             self.flash2d.set_offsets(np.empty((0, 2)))
             self.caption.set_text("")
@@ -175,13 +191,43 @@ def _ffmpeg(path: Path, width: int, height: int, fps: int) -> subprocess.Popen[b
     exe = shutil.which("ffmpeg")
     assert exe is not None
     return subprocess.Popen(
-        [exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba", "-s", f"{width}x{height}",
-         "-r", str(fps), "-i", "-", "-an", "-vcodec", "libx264", "-preset", "veryfast", "-crf", "28",
-         "-pix_fmt", "yuv420p", "-movflags", "+faststart", str(path)],
-        stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        [
+            exe,
+            "-y",
+            "-loglevel",
+            "error",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgba",
+            "-s",
+            f"{width}x{height}",
+            "-r",
+            str(fps),
+            "-i",
+            "-",
+            "-an",
+            "-vcodec",
+            "libx264",
+            "-preset",
+            "veryfast",
+            "-crf",
+            "28",
+            "-pix_fmt",
+            "yuv420p",
+            "-movflags",
+            "+faststart",
+            str(path),
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
 
 
-def animate_run(run_dir: str | Path, out_dir: str | Path | None = None, use_ffmpeg: bool | None = None) -> Animation:
+def animate_run(
+    run_dir: str | Path, out_dir: str | Path | None = None, use_ffmpeg: bool | None = None
+) -> Animation:
     """Write the animation of `run_dir` (see the module doc); RunDirError when a file is missing,
     OSError when ffmpeg fails (its message)."""
     from PIL import Image
@@ -219,8 +265,14 @@ def animate_run(run_dir: str | Path, out_dir: str | Path | None = None, use_ffmp
             for n in range(len(rows)):
                 last = drawer.draw(n, rows)
                 frames.append(Image.fromarray(last).convert("RGB").quantize(colors=64))
-            frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0,
-                           optimize=False)
+            frames[0].save(
+                path,
+                save_all=True,
+                append_images=frames[1:],
+                duration=int(1000 / fps),
+                loop=0,
+                optimize=False,
+            )
             (out / "team.mp4").unlink(missing_ok=True)
         Image.fromarray(last).convert("RGB").save(poster)
     finally:

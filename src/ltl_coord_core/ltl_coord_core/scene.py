@@ -47,12 +47,22 @@ class TeamLayout:
     initial_edges: tuple[tuple[int, int], ...]  # row pairs (i < j) of E(x(0))
 
     @staticmethod
-    def of(ids: tuple[int, ...], radii: NDArray[np.float64], d_con: NDArray[np.float64],
-           points: dict[str, NDArray[np.float64]], initial_positions: NDArray[np.float64]) -> TeamLayout:
+    def of(
+        ids: tuple[int, ...],
+        radii: NDArray[np.float64],
+        d_con: NDArray[np.float64],
+        points: dict[str, NDArray[np.float64]],
+        initial_positions: NDArray[np.float64],
+    ) -> TeamLayout:
         """The layout with E(x(0)) computed from the initial positions (N, 3) [m]."""
         d = np.asarray(d_con, dtype=float)
-        return TeamLayout(ids, np.asarray(radii, dtype=float), d, dict(points),
-                          communication_edges(np.asarray(initial_positions, dtype=float), d))
+        return TeamLayout(
+            ids,
+            np.asarray(radii, dtype=float),
+            d,
+            dict(points),
+            communication_edges(np.asarray(initial_positions, dtype=float), d),
+        )
 
 
 @dataclass(frozen=True)
@@ -98,16 +108,26 @@ def _sphere(p: NDArray[np.float64], diameter: float, colour: Rgba) -> JsonObject
 
 
 def _text(p: NDArray[np.float64], text: str, size: float = 0.6) -> JsonObject:
-    return {"pose": _pose(p), "billboard": True, "font_size": size, "scale_invariant": False,
-            "color": _colour(LABEL_COLOUR), "text": text}
+    return {
+        "pose": _pose(p),
+        "billboard": True,
+        "font_size": size,
+        "scale_invariant": False,
+        "color": _colour(LABEL_COLOUR),
+        "text": text,
+    }
 
 
 def _entity(snap: TeamSnapshot, entity_id: str, **primitives: list[JsonValue]) -> JsonObject:
     metadata: list[JsonValue] = [{"key": "step", "value": str(snap.step)}] if snap.step is not None else []
     metadata += [{"key": k, "value": v} for k, v in sorted(snap.extra.items())]
     out: JsonObject = {
-        "timestamp": _stamp(snap.time), "frame_id": FRAME, "id": entity_id,
-        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "metadata": metadata,
+        "timestamp": _stamp(snap.time),
+        "frame_id": FRAME,
+        "id": entity_id,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": metadata,
     }
     for kind in ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models"):
         out[kind] = primitives.get(kind, [])
@@ -115,9 +135,16 @@ def _entity(snap: TeamSnapshot, entity_id: str, **primitives: list[JsonValue]) -
 
 
 def _lines(points: list[NDArray[np.float64]], colours: list[Rgba], thickness: float) -> JsonObject:
-    return {"type": LINE_LIST, "pose": _pose(np.zeros(3)), "thickness": thickness, "scale_invariant": True,
-            "points": [_vec(p) for p in points], "color": _colour(colours[0] if colours else LABEL_COLOUR),
-            "colors": [_colour(c) for c in colours], "indices": []}
+    return {
+        "type": LINE_LIST,
+        "pose": _pose(np.zeros(3)),
+        "thickness": thickness,
+        "scale_invariant": True,
+        "points": [_vec(p) for p in points],
+        "color": _colour(colours[0] if colours else LABEL_COLOUR),
+        "colors": [_colour(c) for c in colours],
+        "indices": [],
+    }
 
 
 def scene_update(layout: TeamLayout, snap: TeamSnapshot) -> JsonObject:
@@ -129,25 +156,48 @@ def scene_update(layout: TeamLayout, snap: TeamSnapshot) -> JsonObject:
     for r, agent_id in enumerate(layout.ids):
         colour = ACTIVE_COLOUR if agent_id == snap.active_id else PASSIVE_COLOUR
         label_at = x[r] + np.array([0.0, 0.0, float(layout.radii[r]) + 0.5])
-        entities.append(_entity(snap, f"agent_{agent_id}",
-                                spheres=[_sphere(x[r], 2.0 * float(layout.radii[r]), colour)],
-                                texts=[_text(label_at, f"agent {agent_id}")]))
+        entities.append(
+            _entity(
+                snap,
+                f"agent_{agent_id}",
+                spheres=[_sphere(x[r], 2.0 * float(layout.radii[r]), colour)],
+                texts=[_text(label_at, f"agent {agent_id}")],
+            )
+        )
     if snap.goal is not None and snap.active_id is not None:
-        entities.append(_entity(snap, "goal", spheres=[_sphere(np.asarray(snap.goal), 0.6, GOAL_COLOUR)],
-                                texts=[_text(np.asarray(snap.goal) + np.array([0.0, 0.0, -0.8]),
-                                             f"goal of agent {snap.active_id}", 0.45)]))
+        entities.append(
+            _entity(
+                snap,
+                "goal",
+                spheres=[_sphere(np.asarray(snap.goal), 0.6, GOAL_COLOUR)],
+                texts=[
+                    _text(
+                        np.asarray(snap.goal) + np.array([0.0, 0.0, -0.8]),
+                        f"goal of agent {snap.active_id}",
+                        0.45,
+                    )
+                ],
+            )
+        )
     else:
         entities.append(_entity(snap, "goal"))
     cubes: list[JsonValue] = []
     texts: list[JsonValue] = []
     for name, p in layout.points.items():
-        cubes.append({"pose": _pose(p), "size": {"x": 0.5, "y": 0.5, "z": 0.5}, "color": _colour(POINT_COLOUR)})
+        cubes.append(
+            {"pose": _pose(p), "size": {"x": 0.5, "y": 0.5, "z": 0.5}, "color": _colour(POINT_COLOUR)}
+        )
         texts.append(_text(p + np.array([0.0, 0.0, 0.8]), name))
     entities.append(_entity(snap, "points", cubes=cubes, texts=texts))
     sensing = communication_edges(x, layout.d_con)
     ends = [x[k] for pair in sensing for k in pair]
-    entities.append(_entity(snap, "sensing_edges",
-                            lines=[_lines(ends, [SENSING_EDGE_COLOUR] * len(ends), 1.5)] if ends else []))
+    entities.append(
+        _entity(
+            snap,
+            "sensing_edges",
+            lines=[_lines(ends, [SENSING_EDGE_COLOUR] * len(ends), 1.5)] if ends else [],
+        )
+    )
     ends, colours = [], []
     for i, j in layout.initial_edges:
         ratio = float(np.linalg.norm(x[i] - x[j]) / min(layout.d_con[i], layout.d_con[j]))
@@ -160,14 +210,27 @@ def scene_update(layout: TeamLayout, snap: TeamSnapshot) -> JsonObject:
 LOG_INFO = 2  # foxglove.Log level
 
 
-def log_entry(time: float, turn: int, agent_id: int, point: str, services: tuple[str, ...],
-              position: NDArray[np.float64]) -> JsonObject:
+def log_entry(
+    time: float,
+    turn: int,
+    agent_id: int,
+    point: str,
+    services: tuple[str, ...],
+    position: NDArray[np.float64],
+) -> JsonObject:
     """The `foxglove.Log` entry (JSON form) of one goal event at simulation time `time` [s]."""
     p = np.asarray(position, dtype=float)
-    return {"timestamp": _stamp(time), "level": LOG_INFO, "name": f"agent_{agent_id}",
-            "message": (f"turn {turn}: agent {agent_id} reached {point} "
-                        f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m, services {{{', '.join(sorted(services))}}}"),
-            "file": "", "line": 0}
+    return {
+        "timestamp": _stamp(time),
+        "level": LOG_INFO,
+        "name": f"agent_{agent_id}",
+        "message": (
+            f"turn {turn}: agent {agent_id} reached {point} "
+            f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m, services {{{', '.join(sorted(services))}}}"
+        ),
+        "file": "",
+        "line": 0,
+    }
 
 
 def _object(**properties: JsonValue) -> JsonObject:
@@ -188,21 +251,57 @@ def _array(items: JsonObject) -> JsonObject:
 
 # JSON schemas of the two Foxglove message types the bridge sends as JSON (the fields it fills).
 SCENE_UPDATE_SCHEMA: JsonObject = {
-    "title": "foxglove.SceneUpdate", **_object(
+    "title": "foxglove.SceneUpdate",
+    **_object(
         deletions=_array(_object(timestamp=_TIME, type={"type": "integer"}, id={"type": "string"})),
-        entities=_array(_object(
-            timestamp=_TIME, frame_id={"type": "string"}, id={"type": "string"}, lifetime=_TIME,
-            frame_locked={"type": "boolean"},
-            metadata=_array(_object(key={"type": "string"}, value={"type": "string"})),
-            arrows=_array(_object()), cubes=_array(_SHAPE), spheres=_array(_SHAPE),
-            cylinders=_array(_object()), triangles=_array(_object()), models=_array(_object()),
-            lines=_array(_object(type={"type": "integer"}, pose=_POSE, thickness=_NUMBER,
-                                 scale_invariant={"type": "boolean"}, points=_array(_VEC), color=_COLOR,
-                                 colors=_array(_COLOR), indices=_array({"type": "integer"}))),
-            texts=_array(_object(pose=_POSE, billboard={"type": "boolean"}, font_size=_NUMBER,
-                                 scale_invariant={"type": "boolean"}, color=_COLOR, text={"type": "string"})),
-        )))}
+        entities=_array(
+            _object(
+                timestamp=_TIME,
+                frame_id={"type": "string"},
+                id={"type": "string"},
+                lifetime=_TIME,
+                frame_locked={"type": "boolean"},
+                metadata=_array(_object(key={"type": "string"}, value={"type": "string"})),
+                arrows=_array(_object()),
+                cubes=_array(_SHAPE),
+                spheres=_array(_SHAPE),
+                cylinders=_array(_object()),
+                triangles=_array(_object()),
+                models=_array(_object()),
+                lines=_array(
+                    _object(
+                        type={"type": "integer"},
+                        pose=_POSE,
+                        thickness=_NUMBER,
+                        scale_invariant={"type": "boolean"},
+                        points=_array(_VEC),
+                        color=_COLOR,
+                        colors=_array(_COLOR),
+                        indices=_array({"type": "integer"}),
+                    )
+                ),
+                texts=_array(
+                    _object(
+                        pose=_POSE,
+                        billboard={"type": "boolean"},
+                        font_size=_NUMBER,
+                        scale_invariant={"type": "boolean"},
+                        color=_COLOR,
+                        text={"type": "string"},
+                    )
+                ),
+            )
+        ),
+    ),
+}
 LOG_SCHEMA: JsonObject = {
-    "title": "foxglove.Log", **_object(timestamp=_TIME, level={"type": "integer"}, message={"type": "string"},
-                                       name={"type": "string"}, file={"type": "string"},
-                                       line={"type": "integer"})}
+    "title": "foxglove.Log",
+    **_object(
+        timestamp=_TIME,
+        level={"type": "integer"},
+        message={"type": "string"},
+        name={"type": "string"},
+        file={"type": "string"},
+        line={"type": "integer"},
+    ),
+}

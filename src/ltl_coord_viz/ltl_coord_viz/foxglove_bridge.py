@@ -29,6 +29,12 @@ import foxglove
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
+
 from ltl_coord_cli.msg_definition import full_definition
 from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.scene import (
@@ -39,15 +45,9 @@ from ltl_coord_core.scene import (
     log_entry,
     scene_update,
 )
-from ltl_coord_ros.spinning import spin_until_done
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
-
 from ltl_coord_msgs.msg import AgentStatus, GoalReached, MonitorStatus, Plan
 from ltl_coord_ros import qos
+from ltl_coord_ros.spinning import spin_until_done
 
 SCENE_CHANNEL = "/scene"
 EVENTS_LOG_CHANNEL = "/events_log"
@@ -64,21 +64,48 @@ class BridgeParameters:
 
 
 def declare_parameters(node: Node) -> BridgeParameters:
-    node.declare_parameter("scenario", "", ParameterDescriptor(
-        type=ParameterType.PARAMETER_STRING, description="scenario YAML file of the run", read_only=True))
-    node.declare_parameter("host", "127.0.0.1", ParameterDescriptor(
-        type=ParameterType.PARAMETER_STRING, description="address the WebSocket server binds to",
-        read_only=True))
-    node.declare_parameter("port", 8765, ParameterDescriptor(
-        type=ParameterType.PARAMETER_INTEGER, description="TCP port of the WebSocket server",
-        integer_range=[IntegerRange(from_value=1, to_value=65535, step=1)], read_only=True))
-    node.declare_parameter("rate", 20.0, ParameterDescriptor(
-        type=ParameterType.PARAMETER_DOUBLE, description="scene updates per wall second [1/s]",
-        floating_point_range=[FloatingPointRange(from_value=0.1, to_value=200.0, step=0.0)],
-        read_only=True))
+    node.declare_parameter(
+        "scenario",
+        "",
+        ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, description="scenario YAML file of the run", read_only=True
+        ),
+    )
+    node.declare_parameter(
+        "host",
+        "127.0.0.1",
+        ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            description="address the WebSocket server binds to",
+            read_only=True,
+        ),
+    )
+    node.declare_parameter(
+        "port",
+        8765,
+        ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER,
+            description="TCP port of the WebSocket server",
+            integer_range=[IntegerRange(from_value=1, to_value=65535, step=1)],
+            read_only=True,
+        ),
+    )
+    node.declare_parameter(
+        "rate",
+        20.0,
+        ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE,
+            description="scene updates per wall second [1/s]",
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=200.0, step=0.0)],
+            read_only=True,
+        ),
+    )
     params = BridgeParameters(
-        scenario=str(node.get_parameter("scenario").value), host=str(node.get_parameter("host").value),
-        port=int(node.get_parameter("port").value), rate=float(node.get_parameter("rate").value))
+        scenario=str(node.get_parameter("scenario").value),
+        host=str(node.get_parameter("host").value),
+        port=int(node.get_parameter("port").value),
+        rate=float(node.get_parameter("rate").value),
+    )
     if not params.scenario:
         raise ValueError("parameter 'scenario' is required (the run's scenario YAML file)")
     return params
@@ -94,8 +121,11 @@ def _ros_channel(topic: str, type_name: str) -> foxglove.Channel:
 
 
 def _json_channel(topic: str, name: str, schema: dict[str, Any]) -> foxglove.Channel:
-    return foxglove.Channel(topic, schema=foxglove.Schema(
-        name=name, encoding="jsonschema", data=json.dumps(schema).encode()), message_encoding="json")
+    return foxglove.Channel(
+        topic,
+        schema=foxglove.Schema(name=name, encoding="jsonschema", data=json.dumps(schema).encode()),
+        message_encoding="json",
+    )
 
 
 class FoxgloveBridge(Node):
@@ -105,36 +135,66 @@ class FoxgloveBridge(Node):
         scenario = load_scenario(self.params.scenario)
         agents = scenario.agents
         self.ids = tuple(a.id for a in agents)
-        self.layout = TeamLayout.of(self.ids, np.array([a.radius for a in agents]),
-                                    np.array([a.d_con for a in agents]), dict(scenario.points),
-                                    np.array([a.initial_position for a in agents]))
+        self.layout = TeamLayout.of(
+            self.ids,
+            np.array([a.radius for a in agents]),
+            np.array([a.d_con for a in agents]),
+            dict(scenario.points),
+            np.array([a.initial_position for a in agents]),
+        )
         self.server = foxglove.start_server(name="ltl-coord", host=self.params.host, port=self.params.port)
         self.scene_channel = _json_channel(SCENE_CHANNEL, "foxglove.SceneUpdate", SCENE_UPDATE_SCHEMA)
         self.log_channel = _json_channel(EVENTS_LOG_CHANNEL, "foxglove.Log", LOG_SCHEMA)
         self.monitor_channel = _ros_channel(qos.MONITOR_TOPIC, "ltl_coord_msgs/msg/MonitorStatus")
         self.events_channel = _ros_channel(qos.EVENTS_TOPIC, "ltl_coord_msgs/msg/GoalReached")
-        self.status_channels = {a: _ros_channel(qos.agent_topic(a, qos.STATUS_TOPIC),
-                                                "ltl_coord_msgs/msg/AgentStatus") for a in self.ids}
-        self.plan_channels = {a: _ros_channel(qos.agent_topic(a, qos.PLAN_TOPIC), "ltl_coord_msgs/msg/Plan")
-                              for a in self.ids}
+        self.status_channels = {
+            a: _ros_channel(qos.agent_topic(a, qos.STATUS_TOPIC), "ltl_coord_msgs/msg/AgentStatus")
+            for a in self.ids
+        }
+        self.plan_channels = {
+            a: _ros_channel(qos.agent_topic(a, qos.PLAN_TOPIC), "ltl_coord_msgs/msg/Plan") for a in self.ids
+        }
         # latest serialized samples (raw subscriptions: nothing is deserialized per step)
         self.poses_raw: bytes | None = None
         self.poses_new = False
         self.monitor_raw: bytes | None = None
         self.status_raw: dict[int, bytes] = {}
         self.scenes_sent = 0
-        self.create_subscription(PoseArray, qos.POSES_TOPIC, self._on_poses, qos.OBSERVER, raw=True,
-                                 event_callbacks=qos.NO_SUB_EVENTS)
-        self.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER, raw=True,
-                                 event_callbacks=qos.NO_SUB_EVENTS)
-        self.create_subscription(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS,
-                                 event_callbacks=qos.NO_SUB_EVENTS)
+        self.create_subscription(
+            PoseArray,
+            qos.POSES_TOPIC,
+            self._on_poses,
+            qos.OBSERVER,
+            raw=True,
+            event_callbacks=qos.NO_SUB_EVENTS,
+        )
+        self.create_subscription(
+            MonitorStatus,
+            qos.MONITOR_TOPIC,
+            self._on_monitor,
+            qos.OBSERVER,
+            raw=True,
+            event_callbacks=qos.NO_SUB_EVENTS,
+        )
+        self.create_subscription(
+            GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS, event_callbacks=qos.NO_SUB_EVENTS
+        )
         for a in self.ids:
-            self.create_subscription(AgentStatus, qos.agent_topic(a, qos.STATUS_TOPIC),
-                                     functools.partial(self._on_status, a), BEST_EFFORT, raw=True,
-                                     event_callbacks=qos.NO_SUB_EVENTS)
-            self.create_subscription(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), self._on_plan, qos.PLAN,
-                                     event_callbacks=qos.NO_SUB_EVENTS)
+            self.create_subscription(
+                AgentStatus,
+                qos.agent_topic(a, qos.STATUS_TOPIC),
+                functools.partial(self._on_status, a),
+                BEST_EFFORT,
+                raw=True,
+                event_callbacks=qos.NO_SUB_EVENTS,
+            )
+            self.create_subscription(
+                Plan,
+                qos.agent_topic(a, qos.PLAN_TOPIC),
+                self._on_plan,
+                qos.PLAN,
+                event_callbacks=qos.NO_SUB_EVENTS,
+            )
         self.create_timer(1.0 / self.params.rate, self._tick)
         self.get_logger().info(f"Foxglove WebSocket server on ws://{self.params.host}:{self.server.port}")
 
@@ -161,9 +221,18 @@ class FoxgloveBridge(Node):
     def _on_event(self, msg: GoalReached) -> None:
         self.events_channel.log(serialize_message(msg))
         p = msg.position
-        self.log_channel.log(json.dumps(log_entry(
-            _seconds(msg.header.stamp), int(msg.turn), int(msg.agent_id), str(msg.point),
-            tuple(msg.services), np.array([p.x, p.y, p.z]))).encode())
+        self.log_channel.log(
+            json.dumps(
+                log_entry(
+                    _seconds(msg.header.stamp),
+                    int(msg.turn),
+                    int(msg.agent_id),
+                    str(msg.point),
+                    tuple(msg.services),
+                    np.array([p.x, p.y, p.z]),
+                )
+            ).encode()
+        )
 
     # -- outgoing scene ------------------------------------------------------------------------------
 

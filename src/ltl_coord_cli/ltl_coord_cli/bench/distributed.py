@@ -88,7 +88,8 @@ def distributed_run(scenario, duration: float | None, out_dir: Path, mode: str =
     return record
 
 
-def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove=None) -> dict:
+def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout,
+                     foxglove=None) -> dict:
     api, why = orchestration()
     if api is None:
         return {"ok": False, "blocked": why}

@@ -36,7 +36,9 @@ SUBPROTOCOL = "foxglove.sdk.v1"  # the WebSocket subprotocol foxglove-sdk's serv
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="scenario YAML (default: the paper scenario)")
-    p.add_argument("--duration", type=float, metavar="S", help="simulated time of each run [s] (default 100; --quick 5)")
+    p.add_argument(
+        "--duration", type=float, metavar="S", help="simulated time of each run [s] (default 100; --quick 5)"
+    )
     p.add_argument("--repeats", type=int, default=1, metavar="R", help="runs of each variant (default 1)")
     p.add_argument("--quick", action="store_true", help="short runs (smoke test)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
@@ -66,7 +68,9 @@ class CountingClient(threading.Thread):
 
         while not self.stop.is_set():
             try:
-                with connect(self.url, subprotocols=[Subprotocol(SUBPROTOCOL)], max_size=None, open_timeout=2) as ws:
+                with connect(
+                    self.url, subprotocols=[Subprotocol(SUBPROTOCOL)], max_size=None, open_timeout=2
+                ) as ws:
                     self.counts.connected = True
                     self._receive(ws)
                 return
@@ -125,18 +129,35 @@ def measure_variant(scenario, variant: str, duration: float, tmp: Path) -> dict:
 
 
 def measure(scenario, duration: float, repeats: int, quick: bool) -> dict:
-    record = {"kind": "foxglove", "started": datetime.datetime.now(datetime.timezone.utc)
-              .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
-              "load_before": procs.load(), "scenario": scenario.name, "duration": duration, "runs": []}
+    record = {
+        "kind": "foxglove",
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "quick": quick,
+        "machine": machine(),
+        "load_before": procs.load(),
+        "scenario": scenario.name,
+        "duration": duration,
+        "runs": [],
+    }
     with tempfile.TemporaryDirectory(prefix="bench-foxglove-") as tmp:
         for _ in range(repeats):
             for variant in VARIANTS:
                 record["runs"].append(measure_variant(scenario, variant, duration, Path(tmp)))
-    base = [r["steps_per_second"] for r in record["runs"] if r["variant"] == "none" and r.get("steps_per_second")]
+    base = [
+        r["steps_per_second"] for r in record["runs"] if r["variant"] == "none" and r.get("steps_per_second")
+    ]
     summary = []
     for variant in VARIANTS:
-        sps = [r["steps_per_second"] for r in record["runs"] if r["variant"] == variant and r.get("steps_per_second")]
-        row = {"variant": variant, "runs": len(sps), "steps_per_second": statistics.median(sps) if sps else None}
+        sps = [
+            r["steps_per_second"]
+            for r in record["runs"]
+            if r["variant"] == variant and r.get("steps_per_second")
+        ]
+        row = {
+            "variant": variant,
+            "runs": len(sps),
+            "steps_per_second": statistics.median(sps) if sps else None,
+        }
         if sps and base:
             row["ratio_to_none"] = statistics.median(sps) / statistics.median(base)
         summary.append(row)
@@ -146,21 +167,45 @@ def measure(scenario, duration: float, repeats: int, quick: bool) -> dict:
 
 
 def print_record(record: dict) -> None:
-    print(f"== lockstep run with and without the Foxglove live view: {record['scenario']}, "
-          f"{record['duration']:g} s simulated per run ==")
+    print(
+        f"== lockstep run with and without the Foxglove live view: {record['scenario']}, "
+        f"{record['duration']:g} s simulated per run =="
+    )
     rows = []
     for r in record["runs"]:
-        got = (f"{r['client_messages']} msgs, {r['client_scene_updates']} scenes, {r['client_mb']:.1f} MB"
-               if "client_messages" in r else "-")
-        rows.append([r["variant"], "ok" if r.get("ok") else f"FAILED {r.get('cause', '')}",
-                     f"{r['steps_per_second']:.0f}" if r.get("steps_per_second") else "-",
-                     f"{r['wall_s']:.2f}" if r.get("wall_s") else "-", got])
+        got = (
+            f"{r['client_messages']} msgs, {r['client_scene_updates']} scenes, {r['client_mb']:.1f} MB"
+            if "client_messages" in r
+            else "-"
+        )
+        rows.append(
+            [
+                r["variant"],
+                "ok" if r.get("ok") else f"FAILED {r.get('cause', '')}",
+                f"{r['steps_per_second']:.0f}" if r.get("steps_per_second") else "-",
+                f"{r['wall_s']:.2f}" if r.get("wall_s") else "-",
+                got,
+            ]
+        )
     print(table(("variant", "run", "steps/s", "wall [s]", "client received"), rows))
-    print(table(("variant", "runs", "median steps/s", "ratio to none"),
-                [[s["variant"], s["runs"], f"{s['steps_per_second']:.0f}" if s["steps_per_second"] else "-",
-                  f"{s['ratio_to_none']:.3f}" if "ratio_to_none" in s else "-"] for s in record["summary"]]))
-    print(f"(load average {record['load_before']['load_1min']} before, "
-          f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)")
+    print(
+        table(
+            ("variant", "runs", "median steps/s", "ratio to none"),
+            [
+                [
+                    s["variant"],
+                    s["runs"],
+                    f"{s['steps_per_second']:.0f}" if s["steps_per_second"] else "-",
+                    f"{s['ratio_to_none']:.3f}" if "ratio_to_none" in s else "-",
+                ]
+                for s in record["summary"]
+            ],
+        )
+    )
+    print(
+        f"(load average {record['load_before']['load_1min']} before, "
+        f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -18,8 +18,12 @@ from ltl_coord_cli.errors import CliError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("report", help="animation and self-contained HTML report of a run",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "report",
+        help="animation and self-contained HTML report of a run",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("run_dir", metavar="RUN_DIR", help="run directory written by `ltl-coord run`")
     p.add_argument("--no-animation", action="store_true", help="do not make the animation")
     p.set_defaults(func=run)
@@ -38,9 +42,12 @@ def write_outputs(run_dir: Path, animation: bool, stream: IO[str]) -> Path:
         start = time.monotonic()
         anim = animate_run(run_dir)
         size = anim.path.stat().st_size / 1e6
-        print(f"animation: {anim.path} ({anim.frames} frames, {anim.seconds:.1f} s at "
-              f"x{anim.sim_per_second:.0f} time-lapse, {size:.1f} MB, made in "
-              f"{time.monotonic() - start:.1f} s)", file=stream)
+        print(
+            f"animation: {anim.path} ({anim.frames} frames, {anim.seconds:.1f} s at "
+            f"x{anim.sim_per_second:.0f} time-lapse, {size:.1f} MB, made in "
+            f"{time.monotonic() - start:.1f} s)",
+            file=stream,
+        )
     report = write_report(run_dir)
     print(f"report: {report}", file=stream)
     return report

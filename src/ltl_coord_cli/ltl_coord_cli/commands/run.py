@@ -128,7 +128,8 @@ def foxglove_address(text: str) -> tuple[str, int]:
 
     host, sep, port_text = text.rpartition(":")
     if not sep or not port_text.isdigit() or not 0 < int(port_text) < 65536:
-        raise CliError(f"--foxglove {text!r}: expected HOST:PORT with a port in 1..65535, e.g. {DEFAULT_FOXGLOVE}")
+        raise CliError(f"--foxglove {text!r}: expected HOST:PORT with a port in 1..65535, "
+                       f"e.g. {DEFAULT_FOXGLOVE}")
     host = host.strip("[]") or "127.0.0.1"
     port = int(port_text)
     try:
@@ -136,7 +137,8 @@ def foxglove_address(text: str) -> tuple[str, int]:
             probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             probe.bind((host, port))
     except OSError as exc:
-        raise CliError(f"--foxglove {text!r}: cannot listen on {host}:{port} ({exc.strerror or exc})") from None
+        reason = exc.strerror or exc
+        raise CliError(f"--foxglove {text!r}: cannot listen on {host}:{port} ({reason})") from None
     return host, port
 
 
