@@ -54,10 +54,22 @@ def read_bag_info(path: str | Path) -> BagInfo:
     topics = []
     for cid, channel in sorted(summary.channels.items(), key=lambda kv: kv[1].topic):
         schema = summary.schemas.get(channel.schema_id)
-        topics.append(TopicInfo(channel.topic, schema.name if schema else "",
-                                stats.channel_message_counts.get(cid, 0), channel.message_encoding))
-    return BagInfo(path, path.stat().st_size, stats.message_start_time, stats.message_end_time,
-                   stats.message_count, tuple(topics))
+        topics.append(
+            TopicInfo(
+                channel.topic,
+                schema.name if schema else "",
+                stats.channel_message_counts.get(cid, 0),
+                channel.message_encoding,
+            )
+        )
+    return BagInfo(
+        path,
+        path.stat().st_size,
+        stats.message_start_time,
+        stats.message_end_time,
+        stats.message_count,
+        tuple(topics),
+    )
 
 
 def format_bag_info(info: BagInfo) -> str:
@@ -80,6 +92,8 @@ def format_bag_info(info: BagInfo) -> str:
     width_t = max((len(t.name) for t in info.topics), default=0)
     width_y = max((len(t.type) for t in info.topics), default=0)
     for t in info.topics:
-        lines.append(f"  Topic: {t.name:<{width_t}} | Type: {t.type:<{width_y}} | Count: {t.count:>7} | "
-                     f"Serialization Format: {t.encoding}")
+        lines.append(
+            f"  Topic: {t.name:<{width_t}} | Type: {t.type:<{width_y}} | Count: {t.count:>7} | "
+            f"Serialization Format: {t.encoding}"
+        )
     return "\n".join(lines)

@@ -35,8 +35,11 @@ class ProcessFaultInjector:
 
     def __init__(self, faults, respawn: Callable[[int, int], object], stream: IO[str] | None = None) -> None:
         """`respawn(agent_id, n)` starts agent `agent_id` again (n-th restart) and returns its Child."""
-        self.pending = [_Pending(f, f"agent_{f.agent_id}" if isinstance(f, KillAgent) else "simulator")
-                        for f in faults if isinstance(f, KillAgent | KillSimulator)]
+        self.pending = [
+            _Pending(f, f"agent_{f.agent_id}" if isinstance(f, KillAgent) else "simulator")
+            for f in faults
+            if isinstance(f, KillAgent | KillSimulator)
+        ]
         self.respawn = respawn
         self.stream = stream
         self.log: list[str] = []  # one line per injected fault / restart
@@ -63,8 +66,10 @@ class ProcessFaultInjector:
                 child.popen.wait()
                 p.killed_at = now
                 self.killed.append(child)
-                self._note(f"fault {p.fault.spec}: SIGKILL to {p.target} (pid {child.popen.pid}) at "
-                           f"t = {sim_time:.2f} s sim")
+                self._note(
+                    f"fault {p.fault.spec}: SIGKILL to {p.target} (pid {child.popen.pid}) at "
+                    f"t = {sim_time:.2f} s sim"
+                )
                 restart = getattr(p.fault, "restart_after", None)
                 if restart is not None:
                     p.restart_at = now + restart
@@ -74,8 +79,10 @@ class ProcessFaultInjector:
                 index = next(i for i, c in enumerate(children) if c.name == p.target)
                 children[index] = new
                 p.restarted = True
-                self._note(f"fault {p.fault.spec}: {p.target} started again (pid {new.popen.pid}) "
-                           f"{now - p.killed_at:.2f} s after the kill")
+                self._note(
+                    f"fault {p.fault.spec}: {p.target} started again (pid {new.popen.pid}) "
+                    f"{now - p.killed_at:.2f} s after the kill"
+                )
 
     def expected_dead(self, child) -> bool:
         """True for a child this injector killed (its death is part of the fault, not a failure)."""

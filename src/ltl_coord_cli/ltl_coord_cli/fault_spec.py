@@ -130,7 +130,7 @@ def parse_fault(text: str):
     parser = _PARSERS.get(kind)
     if parser is None:
         raise _error(text, f"unknown fault kind {kind or spec!r} (kinds: {', '.join(_PARSERS)})")
-    return parser(spec, spec[len(kind):])
+    return parser(spec, spec[len(kind) :])
 
 
 def check_faults(faults: Iterable[object], agent_ids: Iterable[int], step_timeout: float) -> None:
@@ -141,12 +141,16 @@ def check_faults(faults: Iterable[object], agent_ids: Iterable[int], step_timeou
     for f in sorted(faults, key=lambda f: getattr(f, "at", 0.0)):
         if isinstance(f, KillAgent):
             if f.agent_id not in ids:
-                raise _error(f.spec, f"unknown agent id {f.agent_id} (scenario ids: "
-                                     f"{', '.join(map(str, ids))})")
+                raise _error(
+                    f.spec, f"unknown agent id {f.agent_id} (scenario ids: {', '.join(map(str, ids))})"
+                )
             if f.restart_after is not None and f.restart_after >= step_timeout:
-                raise _error(f.spec, f"restart-after {f.restart_after:g} s is not shorter than the "
-                                     f"step timeout {step_timeout:g} s: the simulator would stop the "
-                                     f"run before the agent is back (raise --step-timeout)")
+                raise _error(
+                    f.spec,
+                    f"restart-after {f.restart_after:g} s is not shorter than the "
+                    f"step timeout {step_timeout:g} s: the simulator would stop the "
+                    f"run before the agent is back (raise --step-timeout)",
+                )
             target = f"agent_{f.agent_id}"
         elif isinstance(f, KillSimulator):
             target = "simulator"

@@ -13,10 +13,25 @@ import re
 from pathlib import Path
 
 SEPARATOR = "=" * 80
-PRIMITIVES = frozenset({
-    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
-    "uint32", "int64", "uint64", "string", "wstring",
-})
+PRIMITIVES = frozenset(
+    {
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+        "wstring",
+    }
+)
 
 
 class MsgDefinitionError(LookupError):
@@ -41,8 +56,9 @@ def msg_file(package: str, name: str) -> Path:
         candidate = prefix / "share" / package / "msg" / f"{name}.msg"
         if candidate.is_file():
             return candidate
-    raise MsgDefinitionError(f"no {package}/msg/{name}.msg under AMENT_PREFIX_PATH "
-                             f"({os.environ.get('AMENT_PREFIX_PATH', '')!r})")
+    raise MsgDefinitionError(
+        f"no {package}/msg/{name}.msg under AMENT_PREFIX_PATH ({os.environ.get('AMENT_PREFIX_PATH', '')!r})"
+    )
 
 
 def field_types(text: str, package: str) -> list[tuple[str, str]]:

@@ -21,9 +21,11 @@ class RateReport:
     window: int  # number of intervals the figures are over
 
     def format(self) -> str:
-        return (f"average rate: {self.rate:.3f}\n"
-                f"\tmin: {self.min_interval:.3f}s max: {self.max_interval:.3f}s "
-                f"std dev: {self.std_interval:.5f}s window: {self.window}")
+        return (
+            f"average rate: {self.rate:.3f}\n"
+            f"\tmin: {self.min_interval:.3f}s max: {self.max_interval:.3f}s "
+            f"std dev: {self.std_interval:.5f}s window: {self.window}"
+        )
 
 
 class RateStats:

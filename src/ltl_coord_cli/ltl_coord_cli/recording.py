@@ -45,17 +45,19 @@ def offered_qos_yaml(publisher_infos) -> str:
     profiles = []
     for info in publisher_infos:
         p = info.qos_profile
-        profiles.append({
-            "history": p.history.name.lower(),
-            "depth": int(p.depth),
-            "reliability": p.reliability.name.lower(),
-            "durability": p.durability.name.lower(),
-            "deadline": _rmw_time(p.deadline),
-            "lifespan": _rmw_time(p.lifespan),
-            "liveliness": p.liveliness.name.lower(),
-            "liveliness_lease_duration": _rmw_time(p.liveliness_lease_duration),
-            "avoid_ros_namespace_conventions": bool(p.avoid_ros_namespace_conventions),
-        })
+        profiles.append(
+            {
+                "history": p.history.name.lower(),
+                "depth": int(p.depth),
+                "reliability": p.reliability.name.lower(),
+                "durability": p.durability.name.lower(),
+                "deadline": _rmw_time(p.deadline),
+                "lifespan": _rmw_time(p.lifespan),
+                "liveliness": p.liveliness.name.lower(),
+                "liveliness_lease_duration": _rmw_time(p.liveliness_lease_duration),
+                "avoid_ros_namespace_conventions": bool(p.avoid_ros_namespace_conventions),
+            }
+        )
     return yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False) if profiles else ""
 
 
@@ -70,8 +72,13 @@ def _type_hash(publisher_infos) -> str:
 class Recorder:
     """Background recorder of all (or the given) topics into one MCAP file."""
 
-    def __init__(self, out_path: str | Path, domain: int | None = None,
-                 topics: Iterable[str] | None = None, discovery_period: float = 0.2):
+    def __init__(
+        self,
+        out_path: str | Path,
+        domain: int | None = None,
+        topics: Iterable[str] | None = None,
+        discovery_period: float = 0.2,
+    ):
         self.out_path = Path(out_path)
         self.domain = domain
         self.only = set(topics) if topics is not None else None
@@ -205,8 +212,9 @@ def team_topics(agent_ids: Iterable[int]) -> list[str]:
     return names
 
 
-def start_run_recording(out_path: str | Path, domain: int, agent_ids: Iterable[int],
-                        timeout: float = 30.0) -> Recorder:
+def start_run_recording(
+    out_path: str | Path, domain: int, agent_ids: Iterable[int], timeout: float = 30.0
+) -> Recorder:
     """A started Recorder whose subscriptions to every team topic are matched (call it once the
     nodes are up and before sim time starts, so the bag holds every step). RuntimeError naming
     the topics still unmatched after `timeout` [s]."""
@@ -218,6 +226,5 @@ def start_run_recording(out_path: str | Path, domain: int, agent_ids: Iterable[i
             subs = dict(recorder._subscriptions)
         missing = [t for t in wanted if t not in subs or subs[t].get_publisher_count() == 0]
         recorder.stop()
-        raise RuntimeError(f"recorder: no publisher matched within {timeout:g} s on "
-                           + ", ".join(missing))
+        raise RuntimeError(f"recorder: no publisher matched within {timeout:g} s on " + ", ".join(missing))
     return recorder

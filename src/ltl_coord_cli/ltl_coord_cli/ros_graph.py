@@ -24,10 +24,16 @@ HISTORY_DEPTH = 1000  # samples kept for a transient-local subscription's replay
 
 
 def add_domain_argument(parser) -> None:
-    parser.add_argument("--domain", type=int, metavar="ID",
-                        help="ROS_DOMAIN_ID of the team (default: $ROS_DOMAIN_ID, else 0)")
-    parser.add_argument("--wait", type=float, default=10.0, metavar="S",
-                        help="longest time to wait for discovery [s] (default 10)")
+    parser.add_argument(
+        "--domain", type=int, metavar="ID", help="ROS_DOMAIN_ID of the team (default: $ROS_DOMAIN_ID, else 0)"
+    )
+    parser.add_argument(
+        "--wait",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="longest time to wait for discovery [s] (default 10)",
+    )
 
 
 def domain_id(requested: int | None) -> int:
@@ -130,8 +136,10 @@ class Observer:
                 if len(types) != 1:
                     raise CliError(f"topic {topic} has several types: {', '.join(types)}")
                 return types[0]
-        raise CliError(f"topic {topic} is not on the graph of ROS_DOMAIN_ID {self.domain} "
-                       "(is the team running? see `ltl-coord topic list`)")
+        raise CliError(
+            f"topic {topic} is not on the graph of ROS_DOMAIN_ID {self.domain} "
+            "(is the team running? see `ltl-coord topic list`)"
+        )
 
 
 def compatible_qos(publisher_infos, replay_history: bool = True, depth: int | None = None):
@@ -141,8 +149,11 @@ def compatible_qos(publisher_infos, replay_history: bool = True, depth: int | No
 
     profiles = [i.qos_profile for i in publisher_infos]
     reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
-    transient = (replay_history and bool(profiles)
-                 and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles))
+    transient = (
+        replay_history
+        and bool(profiles)
+        and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    )
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth if depth is not None else (HISTORY_DEPTH if transient else 100),
@@ -175,8 +186,9 @@ def observer(requested_domain: int | None, name: str = "ltl_coord_cli") -> Itera
     # no rclpy signal handlers: Ctrl-C is a plain KeyboardInterrupt, so a recording is finished
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor(context=context)
-    node = rclpy.create_node(f"_{name}_{os.getpid()}", context=context,
-                             start_parameter_services=False, enable_rosout=False)
+    node = rclpy.create_node(
+        f"_{name}_{os.getpid()}", context=context, start_parameter_services=False, enable_rosout=False
+    )
     executor.add_node(node)
     try:
         yield Observer(node, context, executor, domain)

@@ -209,8 +209,12 @@ def _remove_all(candidates: list[Family], directory: Path) -> tuple[list[str], l
     return removed, turned_live
 
 
-def cleanup(directory: Path = SHM_DIR, grace: float = DEFAULT_GRACE, dry_run: bool = False,
-            only: Iterable[str] | None = None) -> CleanupReport:
+def cleanup(
+    directory: Path = SHM_DIR,
+    grace: float = DEFAULT_GRACE,
+    dry_run: bool = False,
+    only: Iterable[str] | None = None,
+) -> CleanupReport:
     """Remove every dead Fast DDS family in `directory` (see the module doc for the rule).
 
     `only`: restrict to these base names (e.g. the families a known-dead process had).
@@ -242,17 +246,24 @@ def cleanup(directory: Path = SHM_DIR, grace: float = DEFAULT_GRACE, dry_run: bo
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="shm_cleanup", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="shm_cleanup", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--dir", default=str(SHM_DIR), help="shared-memory directory (default /dev/shm)")
-    p.add_argument("--grace", type=float, default=DEFAULT_GRACE,
-                   help=f"keep families younger than this [s] (default {DEFAULT_GRACE:g})")
+    p.add_argument(
+        "--grace",
+        type=float,
+        default=DEFAULT_GRACE,
+        help=f"keep families younger than this [s] (default {DEFAULT_GRACE:g})",
+    )
     p.add_argument("--dry-run", action="store_true", help="list what would be removed")
     a = p.parse_args(argv)
     report = cleanup(Path(a.dir), a.grace, a.dry_run)
     verb = "would remove" if a.dry_run else "removed"
-    print(f"shm_cleanup: {verb} {len(report.removed)} files; kept {len(report.kept_live)} live and "
-          f"{len(report.kept_young)} young families")
+    print(
+        f"shm_cleanup: {verb} {len(report.removed)} files; kept {len(report.kept_live)} live and "
+        f"{len(report.kept_young)} young families"
+    )
     for name in report.removed:
         print(f"  {name}")
     return 0

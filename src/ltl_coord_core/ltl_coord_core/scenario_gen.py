@@ -61,9 +61,18 @@ class GeneratorOptions:
     duration: float = 100.0  # [s]
     control_period: float = 0.01  # [s]
     integration_step: float = 0.01  # [s]
-    gains: dict[str, float] = field(default_factory=lambda: {
-        "mu_c": 3.0, "mu": 25.0, "mu_a": 0.1, "mu_con": 0.1, "mu_col": 0.1,
-        "beta_col_bar": 1.0, "beta_con_bar": 1.0, "beta": 1.0})
+    gains: dict[str, float] = field(
+        default_factory=lambda: {
+            "mu_c": 3.0,
+            "mu": 25.0,
+            "mu_a": 0.1,
+            "mu_con": 0.1,
+            "mu_col": 0.1,
+            "beta_col_bar": 1.0,
+            "beta_con_bar": 1.0,
+            "beta": 1.0,
+        }
+    )
     attempts: int = 2000  # placement attempts per agent
 
 
@@ -76,8 +85,9 @@ def _unit(rng: np.random.Generator) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _place_team(rng: np.random.Generator, radii: np.ndarray, d_con: np.ndarray,
-                opt: GeneratorOptions) -> np.ndarray:
+def _place_team(
+    rng: np.random.Generator, radii: np.ndarray, d_con: np.ndarray, opt: GeneratorOptions
+) -> np.ndarray:
     """Initial positions: a spanning tree grown outward, every pair checked against all placed."""
     n = len(radii)
     pos = np.zeros((n, 3))
@@ -97,8 +107,7 @@ def _place_team(rng: np.random.Generator, radii: np.ndarray, d_con: np.ndarray,
             elif band < opt.close_contact_fraction + opt.close_dcon_fraction:
                 dist = limit * _uniform(rng, opt.dcon_ratio)
             else:
-                dist = float(rng.uniform(contact + opt.contact_clearance[1],
-                                         limit * opt.dcon_ratio[0]))
+                dist = float(rng.uniform(contact + opt.contact_clearance[1], limit * opt.dcon_ratio[0]))
             outward = pos[parent] - centre
             norm = float(np.linalg.norm(outward))
             direction = _unit(rng) + (outward / norm if norm > 1e-9 else 0.0)
@@ -108,13 +117,22 @@ def _place_team(rng: np.random.Generator, radii: np.ndarray, d_con: np.ndarray,
                 pos[k] = candidate
                 break
         else:
-            raise GenerationError(f"could not place agent {k + 1} of {n} in {opt.attempts} attempts "
-                                  "(loosen the clearance or margin options)")
+            raise GenerationError(
+                f"could not place agent {k + 1} of {n} in {opt.attempts} attempts "
+                "(loosen the clearance or margin options)"
+            )
     return pos
 
 
-def _admissible(x: np.ndarray, k: int, placed: np.ndarray, radii: np.ndarray, d_con: np.ndarray,
-                opt: GeneratorOptions, parent: int) -> bool:
+def _admissible(
+    x: np.ndarray,
+    k: int,
+    placed: np.ndarray,
+    radii: np.ndarray,
+    d_con: np.ndarray,
+    opt: GeneratorOptions,
+    parent: int,
+) -> bool:
     dist = np.linalg.norm(placed - x, axis=1)
     clearance = dist - (radii[:k] + radii[k])  # ||x_k - x_j|| - (r_k + r_j) [m]
     if clearance.min() < opt.min_clearance:
@@ -147,7 +165,7 @@ def _task(rng: np.random.Generator, services: list[str]) -> str:
         rest = picked[1:] if len(picked) > 2 else picked
         return f"F {picked[0]} & " + " & ".join(f"G F {s}" for s in rest[:2])
     if kind == 2:  # G F (a & X (b & X c)): a cyclic sequence, as in the paper's agents 1 and 4
-        seq = picked[:min(len(picked), 3)]
+        seq = picked[: min(len(picked), 3)]
         text = seq[-1]
         for s in reversed(seq[:-1]):
             text = f"{s} & X ({text})" if " " in text else f"{s} & X {text}"
@@ -164,8 +182,10 @@ def _document(n_agents: int, seed: int, opt: GeneratorOptions) -> dict:
     d_con = rng.uniform(*opt.d_con, size=n_agents)
     positions = _place_team(rng, radii, d_con, opt)
     n_points = int(rng.integers(opt.points[0], opt.points[1] + 1))
-    points = {f"c{k + 1}": [float(c) for c in rng.uniform(-opt.point_box, opt.point_box, size=3)]
-              for k in range(n_points)}
+    points = {
+        f"c{k + 1}": [float(c) for c in rng.uniform(-opt.point_box, opt.point_box, size=3)]
+        for k in range(n_points)
+    }
     names = list(points)
     priorities = [int(p) + 1 for p in rng.permutation(n_agents)]
     agents = []
@@ -175,29 +195,39 @@ def _document(n_agents: int, seed: int, opt: GeneratorOptions) -> dict:
         chosen = sorted((str(p) for p in rng.choice(names, size=m, replace=False)), key=names.index)
         labels = {p: [f"s{agent_id}_{p}"] for p in chosen}
         services = [s for p in chosen for s in labels[p]]
-        agents.append({
-            "id": agent_id,
-            "priority": priorities[i],
-            "initial_position": [float(c) for c in positions[i]],
-            "radius": float(radii[i]),
-            "d_con": float(d_con[i]),
-            "inertia": _inertia(rng, opt),
-            "uncertainty": {"alpha": _uniform(rng, opt.alpha), "w1": _uniform(rng, opt.w1),
-                            "w2": _uniform(rng, opt.w2)},
-            "fbar_scale": _uniform(rng, opt.fbar_scale),
-            "labels": labels,
-            "formula": _task(rng, services),
-        })
+        agents.append(
+            {
+                "id": agent_id,
+                "priority": priorities[i],
+                "initial_position": [float(c) for c in positions[i]],
+                "radius": float(radii[i]),
+                "d_con": float(d_con[i]),
+                "inertia": _inertia(rng, opt),
+                "uncertainty": {
+                    "alpha": _uniform(rng, opt.alpha),
+                    "w1": _uniform(rng, opt.w1),
+                    "w2": _uniform(rng, opt.w2),
+                },
+                "fbar_scale": _uniform(rng, opt.fbar_scale),
+                "labels": labels,
+                "formula": _task(rng, services),
+            }
+        )
     return {
         "name": f"generated-n{n_agents}-s{seed}",
         "description": f"Random scenario of the paper's kind: {n_agents} agents, seed {seed} "
-                       "(ltl_coord_core.scenario_gen).",
+        "(ltl_coord_core.scenario_gen).",
         "points": points,
         "agent_defaults": {"gravity": {"acceleration": [0.0, 0.0, -9.81]}},
         "agents": agents,
         "gains": dict(opt.gains),
-        "simulation": {"duration": opt.duration, "control_period": opt.control_period,
-                       "integration_step": opt.integration_step, "seed": seed, "a_hat0": 0.0},
+        "simulation": {
+            "duration": opt.duration,
+            "control_period": opt.control_period,
+            "integration_step": opt.integration_step,
+            "seed": seed,
+            "a_hat0": 0.0,
+        },
     }
 
 
@@ -213,8 +243,9 @@ def _represent_list(dumper: yaml.SafeDumper, data: list):
 _FlowListDumper.add_representer(list, _represent_list)
 
 
-def generate_scenario(n_agents: int, seed: int,
-                      options: GeneratorOptions | None = None) -> tuple[str, Scenario]:
+def generate_scenario(
+    n_agents: int, seed: int, options: GeneratorOptions | None = None
+) -> tuple[str, Scenario]:
     """YAML text of a random valid scenario and its loaded form (validated by `parse_scenario`)."""
     if n_agents < 1:
         raise ValueError(f"n_agents must be >= 1, got {n_agents}")
@@ -224,15 +255,19 @@ def generate_scenario(n_agents: int, seed: int,
     if not opt.d_con[0] > 2.0 * opt.radius[1]:
         raise ValueError(f"d_con range {opt.d_con} must start above 2 * max radius {opt.radius[1]}")
     doc = _document(n_agents, seed, opt)
-    header = (f"# Generated by ltl_coord_core.scenario_gen (n_agents={n_agents}, seed={seed}); "
-              "units as in scenarios/paper.yaml.\n")
-    text = header + yaml.dump(doc, Dumper=_FlowListDumper, sort_keys=False, width=100,
-                              default_flow_style=False)
+    header = (
+        f"# Generated by ltl_coord_core.scenario_gen (n_agents={n_agents}, seed={seed}); "
+        "units as in scenarios/paper.yaml.\n"
+    )
+    text = header + yaml.dump(
+        doc, Dumper=_FlowListDumper, sort_keys=False, width=100, default_flow_style=False
+    )
     return text, parse_scenario(text)
 
 
-def write_scenario(path: str | Path, n_agents: int, seed: int,
-                   options: GeneratorOptions | None = None) -> Scenario:
+def write_scenario(
+    path: str | Path, n_agents: int, seed: int, options: GeneratorOptions | None = None
+) -> Scenario:
     """Write the generated scenario to `path` and return it as loaded from that file."""
     from ltl_coord_core.scenario import load_scenario
 
@@ -244,8 +279,9 @@ def write_scenario(path: str | Path, n_agents: int, seed: int,
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="scenario_gen", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="scenario_gen", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     p.add_argument("--agents", type=int, required=True, help="number of agents N")
     p.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     p.add_argument("--duration", type=float, default=GeneratorOptions.duration, help="[s]")

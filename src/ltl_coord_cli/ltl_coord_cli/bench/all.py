@@ -31,11 +31,21 @@ PARTS = ("messaging", "inprocess", "distributed", "process", "scaling", "ltl")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--skip", action="append", choices=PARTS, default=[], metavar="KIND",
-                   help=f"leave a part out (repeatable; parts: {', '.join(PARTS)})")
+    p.add_argument(
+        "--skip",
+        action="append",
+        choices=PARTS,
+        default=[],
+        metavar="KIND",
+        help=f"leave a part out (repeatable; parts: {', '.join(PARTS)})",
+    )
     p.add_argument("--quick", action="store_true", help="every part in its smoke-test size (LTL skipped)")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="simulated time of the distributed paper run [s] (default: the scenario's)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulated time of the distributed paper run [s] (default: the scenario's)",
+    )
     p.add_argument("--out", metavar="FILE", help="also write all figures as JSON to FILE")
 
 
@@ -43,16 +53,31 @@ def _messaging(quick: bool) -> dict:
     from ltl_coord_cli.bench import messaging
 
     steps = 300 if quick else 3000
-    rec = {"floors": [messaging.measure_floor(5, steps, e, "minimal", t, warmup=20 if quick else 50,
-                                              serialization=ser)
-                      for t in messaging.TRANSPORTS for e in messaging.EXECUTORS
-                      for ser in messaging.SERIALIZATIONS]}
-    rec["socket_sends"] = [messaging.socket_sends_per_step(t, 200 if quick else 500) for t in messaging.TRANSPORTS]
+    rec = {
+        "floors": [
+            messaging.measure_floor(5, steps, e, "minimal", t, warmup=20 if quick else 50, serialization=ser)
+            for t in messaging.TRANSPORTS
+            for e in messaging.EXECUTORS
+            for ser in messaging.SERIALIZATIONS
+        ]
+    }
+    rec["socket_sends"] = [
+        messaging.socket_sends_per_step(t, 200 if quick else 500) for t in messaging.TRANSPORTS
+    ]
     print("== messaging floor: simulator + 5 agent processes ==")
     print(messaging.floor_table(rec["floors"]))
-    print(table(("transport", "agent socket sends per step"),
-                [[r["transport"], format(r["send_calls_per_step"], ".2f") if "send_calls_per_step" in r
-                  else r.get("error")] for r in rec["socket_sends"]]))
+    print(
+        table(
+            ("transport", "agent socket sends per step"),
+            [
+                [
+                    r["transport"],
+                    format(r["send_calls_per_step"], ".2f") if "send_calls_per_step" in r else r.get("error"),
+                ]
+                for r in rec["socket_sends"]
+            ],
+        )
+    )
     return rec
 
 
@@ -66,14 +91,31 @@ def _inprocess(quick: bool) -> dict:
     cpu0 = time.process_time()
     result = run_inprocess(scenario, duration=duration, plans=plans)
     s = result.summary
-    rec = {"scenario": scenario.name, "sim_time": s["sim_time"], "steps": s["steps"],
-           "wall_s": s["wall_time"], "cpu_s": time.process_time() - cpu0,
-           "steps_per_second": s["steps"] / s["wall_time"], "real_time_factor": s["sim_time"] / s["wall_time"],
-           "ok": s["ok"]}
+    rec = {
+        "scenario": scenario.name,
+        "sim_time": s["sim_time"],
+        "steps": s["steps"],
+        "wall_s": s["wall_time"],
+        "cpu_s": time.process_time() - cpu0,
+        "steps_per_second": s["steps"] / s["wall_time"],
+        "real_time_factor": s["sim_time"] / s["wall_time"],
+        "ok": s["ok"],
+    }
     print("== in-process reference run ==")
-    print(table(("simulated [s]", "steps", "wall [s]", "steps/s", "real-time factor"),
-                [[f"{rec['sim_time']:g}", rec["steps"], f"{rec['wall_s']:.2f}", f"{rec['steps_per_second']:.0f}",
-                  f"{rec['real_time_factor']:.1f}"]]))
+    print(
+        table(
+            ("simulated [s]", "steps", "wall [s]", "steps/s", "real-time factor"),
+            [
+                [
+                    f"{rec['sim_time']:g}",
+                    rec["steps"],
+                    f"{rec['wall_s']:.2f}",
+                    f"{rec['steps_per_second']:.0f}",
+                    f"{rec['real_time_factor']:.1f}",
+                ]
+            ],
+        )
+    )
     return rec
 
 
@@ -98,8 +140,14 @@ def _process(quick: bool) -> dict:
 def _scaling(quick: bool) -> dict:
     from ltl_coord_cli.bench import scaling
 
-    rec = scaling.measure([2, 5] if quick else list(scaling.SIZES), 2.0 if quick else 10.0,
-                          200 if quick else 1000, seed=1, floors=True, quick=quick)
+    rec = scaling.measure(
+        [2, 5] if quick else list(scaling.SIZES),
+        2.0 if quick else 10.0,
+        200 if quick else 1000,
+        seed=1,
+        floors=True,
+        quick=quick,
+    )
     scaling.print_record(rec)
     return rec
 
@@ -115,13 +163,25 @@ def _ltl(quick: bool) -> dict:
         return json.loads(out.read_text())
 
 
-RUNNERS = {"messaging": _messaging, "inprocess": _inprocess, "distributed": _distributed,
-           "process": _process, "scaling": _scaling, "ltl": _ltl}
+RUNNERS = {
+    "messaging": _messaging,
+    "inprocess": _inprocess,
+    "distributed": _distributed,
+    "process": _process,
+    "scaling": _scaling,
+    "ltl": _ltl,
+}
 
 
 def run(args: argparse.Namespace) -> int:
-    record = {"kind": "all", "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-              "quick": args.quick, "machine": machine(), "load_before": procs.load(), "parts": {}}
+    record = {
+        "kind": "all",
+        "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "quick": args.quick,
+        "machine": machine(),
+        "load_before": procs.load(),
+        "parts": {},
+    }
     failed = []
     for name in PARTS:
         if name in args.skip or (name == "ltl" and args.quick):

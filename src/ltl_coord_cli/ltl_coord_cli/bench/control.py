@@ -73,18 +73,25 @@ def closed_loop(scenario, goal: np.ndarray, duration: float, step: float) -> tup
         dist2 = np.einsum("ijk,ijk->ij", x[:, None] - x[None], x[:, None] - x[None])
         for i in range(n):
             nb = np.flatnonzero((dist2[i] <= d_con[i] ** 2) & (np.arange(n) != i))
-            u[i] = control_input(params[i], x[i], v[i], a_hat[i], goal, active[i], x[nb],
-                                 radii[nb], d_con[nb], n0[i][nb])
+            u[i] = control_input(
+                params[i], x[i], v[i], a_hat[i], goal, active[i], x[nb], radii[nb], d_con[nb], n0[i][nb]
+            )
             a_hat[i] = adapt(a_hat[i], params[i].mu_a, params[i].fbar_scale, x[i], v[i], period)
         cpu_control += time.process_time() - c0
         state = integ.advance(k * period, state, u, monitor.observe)
         out[k + 1] = state[0]
     cpu = time.process_time() - cpu0
-    figures = {"steps": steps, "substeps": integ.substeps, "cpu_s": cpu,
-               "cpu_us_per_step": cpu / steps * 1e6, "control_cpu_s": cpu_control,
-               "min_clearance": monitor.min_clearance, "max_edge_ratio": monitor.max_edge_ratio,
-               "violations": len(monitor.collisions) + len(monitor.connectivity_breaks)
-               + len(monitor.non_finite), "a_hat_max": max(a_hat)}
+    figures = {
+        "steps": steps,
+        "substeps": integ.substeps,
+        "cpu_s": cpu,
+        "cpu_us_per_step": cpu / steps * 1e6,
+        "control_cpu_s": cpu_control,
+        "min_clearance": monitor.min_clearance,
+        "max_edge_ratio": monitor.max_edge_ratio,
+        "violations": len(monitor.collisions) + len(monitor.connectivity_breaks) + len(monitor.non_finite),
+        "a_hat_max": max(a_hat),
+    }
     return out, figures
 
 
@@ -114,8 +121,11 @@ def run(args: argparse.Namespace) -> int:
         pos = np.array([[2.5 * np.cos(a), 2.5 * np.sin(a), 0.3 * a] for a in range(k)]).reshape(k, 3)
         r, d, m = np.ones(k), np.full(k, p.d_con), np.ones(k, dtype=bool)
         pairs = PairCache()  # as the agent keeps it: the constants of one sensed set, cached
-        us = _per_call_us(lambda pos=pos, r=r, d=d, m=m, pairs=pairs:
-                          control_input(p, x, v, 0.5, goal, True, pos, r, d, m, pairs))
+        us = _per_call_us(
+            lambda pos=pos, r=r, d=d, m=m, pairs=pairs: control_input(
+                p, x, v, 0.5, goal, True, pos, r, d, m, pairs
+            )
+        )
         rows.append((k, us, 1e6 / us))
     record["control_input"] = [{"neighbours": k, "us": us, "calls_per_s": c} for k, us, c in rows]
     print("control_input (CPU time per call, best of 3):")
@@ -128,22 +138,27 @@ def run(args: argparse.Namespace) -> int:
     state = np.stack((x0, np.zeros((n, 3)) + 0.1))
     u = np.ones((n, 3))
     d_con = np.array([a.d_con for a in agents])
-    monitor = InvariantMonitor([a.id for a in agents], [a.radius for a in agents], d_con,
-                               communication_edges(x0, d_con))
+    monitor = InvariantMonitor(
+        [a.id for a in agents], [a.radius for a in agents], d_con, communication_edges(x0, d_con)
+    )
     record["advance_us"] = _per_call_us(lambda: integ.advance(0.0, state, u), 5000)
     record["observe_us"] = _per_call_us(lambda: monitor.observe(0.0, state), 20000)
-    print(f"integrator.advance (one period, {integ.substeps} RK4 sub-step(s)): "
-          f"{record['advance_us']:.1f} us;  monitor.observe: {record['observe_us']:.1f} us")
+    print(
+        f"integrator.advance (one period, {integ.substeps} RK4 sub-step(s)): "
+        f"{record['advance_us']:.1f} us;  monitor.observe: {record['observe_us']:.1f} us"
+    )
 
     step = sim.integration_step
     coarse, figures = closed_loop(scenario, goal, args.duration, step)
     fine, _ = closed_loop(scenario, goal, args.duration, step / 2)
     diff = float(np.abs(coarse - fine).max())
     record.update(closed_loop=figures, step_halving_max_dx_m=diff)
-    print(f"closed loop {args.duration:g} s (agent of priority 1 -> {goal_name}, no switching): "
-          f"{figures['cpu_us_per_step']:.1f} us CPU/step ({figures['control_cpu_s'] / figures['cpu_s']:.0%}"
-          f" in control_input+adapt), min clearance {figures['min_clearance']:.3f} m, "
-          f"max edge ratio {figures['max_edge_ratio']:.4f}, violations {figures['violations']}")
+    print(
+        f"closed loop {args.duration:g} s (agent of priority 1 -> {goal_name}, no switching): "
+        f"{figures['cpu_us_per_step']:.1f} us CPU/step ({figures['control_cpu_s'] / figures['cpu_s']:.0%}"
+        f" in control_input+adapt), min clearance {figures['min_clearance']:.3f} m, "
+        f"max edge ratio {figures['max_edge_ratio']:.4f}, violations {figures['violations']}"
+    )
     print(f"step halving (h = {step:g} s -> {step / 2:g} s): max position change {diff:.3e} m")
     if args.out:
         with open(args.out, "w") as fh:
@@ -152,8 +167,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     add_arguments(parser)
     return run(parser.parse_args())
 

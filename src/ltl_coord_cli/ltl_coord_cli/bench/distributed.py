@@ -29,20 +29,31 @@ HELP = "distributed lockstep run (default the paper's): steps/s, wall, real-time
 # (executor, traffic, serialization): the floor (EventsExecutor, one state + one command,
 # message objects), the same with serialized bytes (how the nodes send), and the real run's traffic
 MESSAGES = ("serialized", "objects")
-FLOORS = (("single", "minimal", "objects"), ("events", "minimal", "objects"), ("events", "minimal", "raw"),
-          ("events", "full", "objects"), ("events", "full", "raw"))
+FLOORS = (
+    ("single", "minimal", "objects"),
+    ("events", "minimal", "objects"),
+    ("events", "minimal", "raw"),
+    ("events", "full", "objects"),
+    ("events", "full", "raw"),
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="scenario YAML (default: the paper scenario)")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="simulated time [s] (default: the scenario's; --quick 5)")
-    p.add_argument("--floor-steps", type=int, metavar="K",
-                   help="steps of each floor echo (default 3000, --quick 300)")
+    p.add_argument(
+        "--duration", type=float, metavar="S", help="simulated time [s] (default: the scenario's; --quick 5)"
+    )
+    p.add_argument(
+        "--floor-steps", type=int, metavar="K", help="steps of each floor echo (default 3000, --quick 300)"
+    )
     p.add_argument("--no-floor", action="store_true", help="skip the messaging floors")
-    p.add_argument("--messages", choices=MESSAGES, default="serialized",
-                   help="how the nodes send the per-step messages: serialized CDR bytes (default, "
-                   "ltl_coord_ros.cdr_wire) or rclpy message objects")
+    p.add_argument(
+        "--messages",
+        choices=MESSAGES,
+        default="serialized",
+        help="how the nodes send the per-step messages: serialized CDR bytes (default, "
+        "ltl_coord_ros.cdr_wire) or rclpy message objects",
+    )
     p.add_argument("--quick", action="store_true", help="short run (smoke test)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
 
@@ -65,9 +76,16 @@ def orchestration():
     return (RunOptions, run_distributed), ""
 
 
-def distributed_run(scenario, duration: float | None, out_dir: Path, mode: str = "lockstep",
-                    rate: float = 1.0, on_started=None, step_timeout: float = 30.0,
-                    messages: str = "serialized") -> dict:
+def distributed_run(
+    scenario,
+    duration: float | None,
+    out_dir: Path,
+    mode: str = "lockstep",
+    rate: float = 1.0,
+    on_started=None,
+    step_timeout: float = 30.0,
+    messages: str = "serialized",
+) -> dict:
     """One orchestrated run; figures from its summary.json plus the discovery time.
 
     `messages`: "serialized" (the nodes' default: per-step messages as CDR bytes, `cdr_wire`) or
@@ -99,15 +117,26 @@ def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_t
         if on_started is not None:
             on_started(children)
 
-    options = RunOptions(scenario=Path(scenario.path).resolve(),
-                         agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out_dir, duration=duration, mode=mode, rate=rate, step_timeout=step_timeout,
-                         progress=False)
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out_dir,
+        duration=duration,
+        mode=mode,
+        rate=rate,
+        step_timeout=step_timeout,
+        progress=False,
+    )
     t0 = time.monotonic()
     outcome = run_distributed(options, on_started=started)
     total = time.monotonic() - t0
-    record = {"mode": mode, "agents": len(scenario.agents), "exit_code": outcome.exit_code,
-              "cause": outcome.cause, "total_wall_s": total}
+    record = {
+        "mode": mode,
+        "agents": len(scenario.agents),
+        "exit_code": outcome.exit_code,
+        "cause": outcome.cause,
+        "total_wall_s": total,
+    }
     if "started" in marks:
         record["discovery_s"] = marks["started"] - t0
     try:
@@ -116,9 +145,14 @@ def _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_t
         record["ok"] = False
         return record
     steps, wall = summary.get("steps"), summary.get("wall_time")
-    record.update(ok=outcome.exit_code in (0, 1) and bool(steps) and bool(wall), steps=steps,
-                  sim_time=summary.get("sim_time"), wall_s=wall, invariants_ok=summary.get("ok"),
-                  goals_reached=summary.get("goals_reached"))
+    record.update(
+        ok=outcome.exit_code in (0, 1) and bool(steps) and bool(wall),
+        steps=steps,
+        sim_time=summary.get("sim_time"),
+        wall_s=wall,
+        invariants_ok=summary.get("ok"),
+        goals_reached=summary.get("goals_reached"),
+    )
     if steps and wall:
         record["steps_per_second"] = steps / wall
         record["real_time_factor"] = summary["sim_time"] / wall
@@ -129,23 +163,39 @@ def run(args: argparse.Namespace) -> int:
     scenario = load(args.scenario)
     duration = args.duration if args.duration is not None else (5.0 if args.quick else None)
     floor_steps = args.floor_steps if args.floor_steps is not None else (300 if args.quick else 3000)
-    record = measure(scenario, duration, floor_steps, floors=not args.no_floor, quick=args.quick,
-                     messages=args.messages)
+    record = measure(
+        scenario, duration, floor_steps, floors=not args.no_floor, quick=args.quick, messages=args.messages
+    )
     print_record(record)
     write_json(args.out, record)
     return 0 if record["run"].get("ok") else 1
 
 
-def measure(scenario, duration: float | None, floor_steps: int, floors: bool = True,
-            quick: bool = False, messages: str = "serialized") -> dict:
+def measure(
+    scenario,
+    duration: float | None,
+    floor_steps: int,
+    floors: bool = True,
+    quick: bool = False,
+    messages: str = "serialized",
+) -> dict:
     n = len(scenario.agents)
-    record = {"kind": "distributed", "started": datetime.datetime.now(datetime.UTC)
-              .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
-              "load_before": procs.load(), "scenario": scenario.name, "floors": []}
+    record = {
+        "kind": "distributed",
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "quick": quick,
+        "machine": machine(),
+        "load_before": procs.load(),
+        "scenario": scenario.name,
+        "floors": [],
+    }
     if floors:
         for executor, traffic, serialization in FLOORS:
-            record["floors"].append(measure_floor(n, floor_steps, executor, traffic,
-                                                  warmup=20 if quick else 50, serialization=serialization))
+            record["floors"].append(
+                measure_floor(
+                    n, floor_steps, executor, traffic, warmup=20 if quick else 50, serialization=serialization
+                )
+            )
     with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
         record["run"] = distributed_run(scenario, duration, Path(tmp) / "run", messages=messages)
     run_sps = record["run"].get("steps_per_second")
@@ -153,7 +203,8 @@ def measure(scenario, duration: float | None, floor_steps: int, floors: bool = T
     if run_sps:
         # wall time of the scenario's whole duration at the measured rate [s]
         record["run"]["projected_wall_s_full_duration"] = (
-            target_sim / scenario.simulation.control_period / run_sps)
+            target_sim / scenario.simulation.control_period / run_sps
+        )
         for f in record["floors"]:
             if f.get("steps_per_second"):
                 f["run_to_floor"] = run_sps / f["steps_per_second"]
@@ -163,26 +214,43 @@ def measure(scenario, duration: float | None, floor_steps: int, floors: bool = T
 
 def print_record(record: dict) -> None:
     r = record["run"]
-    print(f"== distributed lockstep run: {record['scenario']}, {r.get('agents', '?')} agents, "
-          f"{r.get('messages', 'serialized')} messages ==")
+    print(
+        f"== distributed lockstep run: {record['scenario']}, {r.get('agents', '?')} agents, "
+        f"{r.get('messages', 'serialized')} messages =="
+    )
     if r.get("blocked"):
         print(f"BLOCKED: {r['blocked']}")
     elif not r.get("ok"):
         print(f"FAILED (exit {r.get('exit_code')}): {r.get('cause') or 'no summary written'}")
     else:
-        rows = [["simulated [s]", f"{r['sim_time']:.2f}"], ["steps", r["steps"]],
-                ["wall [s]", f"{r['wall_s']:.2f}"], ["steps/s", f"{r['steps_per_second']:.0f}"],
-                ["real-time factor", f"{r['real_time_factor']:.2f}"],
-                ["discovery (spawn -> start) [s]", f"{r.get('discovery_s', float('nan')):.2f}"],
-                ["wall for the full scenario at this rate [s]",
-                 f"{r['projected_wall_s_full_duration']:.0f}"],
-                ["invariants kept", r["invariants_ok"]], ["goals reached", r["goals_reached"]]]
+        rows = [
+            ["simulated [s]", f"{r['sim_time']:.2f}"],
+            ["steps", r["steps"]],
+            ["wall [s]", f"{r['wall_s']:.2f}"],
+            ["steps/s", f"{r['steps_per_second']:.0f}"],
+            ["real-time factor", f"{r['real_time_factor']:.2f}"],
+            ["discovery (spawn -> start) [s]", f"{r.get('discovery_s', float('nan')):.2f}"],
+            ["wall for the full scenario at this rate [s]", f"{r['projected_wall_s_full_duration']:.0f}"],
+            ["invariants kept", r["invariants_ok"]],
+            ["goals reached", r["goals_reached"]],
+        ]
         print(table(("figure", "value"), rows))
     if record["floors"]:
         print("messaging floor, same layout, same invocation (run/floor = run steps/s over floor steps/s):")
         print(floor_table(record["floors"]))
-        print(table(("floor", "run / floor"),
-                    [[f"{f['executor']} {f['traffic']} {f.get('serialization', 'objects')}",
-                      f"{f['run_to_floor']:.2f}" if "run_to_floor" in f else "-"] for f in record["floors"]]))
-    print(f"(load average {record['load_before']['load_1min']} before, "
-          f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)")
+        print(
+            table(
+                ("floor", "run / floor"),
+                [
+                    [
+                        f"{f['executor']} {f['traffic']} {f.get('serialization', 'objects')}",
+                        f"{f['run_to_floor']:.2f}" if "run_to_floor" in f else "-",
+                    ]
+                    for f in record["floors"]
+                ],
+            )
+        )
+    print(
+        f"(load average {record['load_before']['load_1min']} before, "
+        f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
+    )

@@ -65,14 +65,29 @@ def run_sim(a: argparse.Namespace) -> int:
     n = a.agents
     ids = list(range(1, n + 1))
     full = a.traffic == "full"
-    state_pubs = [node.create_publisher(AgentState, qos.agent_topic(i, qos.STATE_TOPIC), qos.STATE)
-                  for i in ids]
-    sensing_pubs = ([node.create_publisher(SensedNeighbors, qos.agent_topic(i, qos.SENSING_TOPIC), qos.STATE)
-                     for i in ids] if full else [])
+    state_pubs = [
+        node.create_publisher(AgentState, qos.agent_topic(i, qos.STATE_TOPIC), qos.STATE) for i in ids
+    ]
+    sensing_pubs = (
+        [
+            node.create_publisher(SensedNeighbors, qos.agent_topic(i, qos.SENSING_TOPIC), qos.STATE)
+            for i in ids
+        ]
+        if full
+        else []
+    )
     clock_pub = node.create_publisher(ClockMsg, qos.CLOCK_TOPIC, qos.CLOCK) if full else None
     got = [False] * n
-    box = {"k": 0, "count": 0, "started": False, "t0": 0.0, "cpu0": 0.0, "last": 0.0, "resends": 0,
-           "ready": 0.0}
+    box = {
+        "k": 0,
+        "count": 0,
+        "started": False,
+        "t0": 0.0,
+        "cpu0": 0.0,
+        "last": 0.0,
+        "resends": 0,
+        "ready": 0.0,
+    }
     total = a.warmup + a.steps
     done = Future()
 
@@ -114,8 +129,15 @@ def run_sim(a: argparse.Namespace) -> int:
             m.position.x = float(k)
             state_pubs[r].publish(m)
             if full:
-                s = SensedNeighbors(agent_id=i, step=k, sensing_radius=4.0, neighbor_ids=[], positions=[],
-                                    radii=[], sensing_radii=[])
+                s = SensedNeighbors(
+                    agent_id=i,
+                    step=k,
+                    sensing_radius=4.0,
+                    neighbor_ids=[],
+                    positions=[],
+                    radii=[],
+                    sensing_radii=[],
+                )
                 s.header.frame_id = "world"
                 sensing_pubs[r].publish(s)
         box["last"] = time.perf_counter()
@@ -144,15 +166,31 @@ def run_sim(a: argparse.Namespace) -> int:
             return
         publish(k)
 
-    control_subs = [node.create_subscription(ControlInput, qos.agent_topic(i, qos.CONTROL_TOPIC),
-                                             lambda m, r=r: on_control(r, m), qos.COMMAND, raw=a.raw)
-                    for r, i in enumerate(ids)]
-    status_subs = ([node.create_subscription(AgentStatus, qos.agent_topic(i, qos.STATUS_TOPIC),
-                                             lambda m: None, qos.STATUS) for i in ids] if full else [])
+    control_subs = [
+        node.create_subscription(
+            ControlInput,
+            qos.agent_topic(i, qos.CONTROL_TOPIC),
+            lambda m, r=r: on_control(r, m),
+            qos.COMMAND,
+            raw=a.raw,
+        )
+        for r, i in enumerate(ids)
+    ]
+    status_subs = (
+        [
+            node.create_subscription(
+                AgentStatus, qos.agent_topic(i, qos.STATUS_TOPIC), lambda m: None, qos.STATUS
+            )
+            for i in ids
+        ]
+        if full
+        else []
+    )
 
     def matched() -> bool:
-        return (all(p.get_subscription_count() >= 1 for p in state_pubs + sensing_pubs)
-                and all(s.get_publisher_count() >= 1 for s in control_subs + status_subs))
+        return all(p.get_subscription_count() >= 1 for p in state_pubs + sensing_pubs) and all(
+            s.get_publisher_count() >= 1 for s in control_subs + status_subs
+        )
 
     def tick() -> None:
         if not box["started"]:
@@ -179,14 +217,23 @@ def run_sim(a: argparse.Namespace) -> int:
     linger = time.perf_counter() + 0.5
     while time.perf_counter() < linger:
         executor.spin_once(timeout_sec=0.05)
-    out = {"role": "sim", "ok": ok, "agents": n, "executor": a.executor, "traffic": a.traffic,
-           "init_wall": t_init, "ready_wall": box["ready"] or None,
-           "match_s": (box["ready"] - t_init) if box["ready"] else None,
-           "steps_done": box["k"], "resends": box["resends"]}
+    out = {
+        "role": "sim",
+        "ok": ok,
+        "agents": n,
+        "executor": a.executor,
+        "traffic": a.traffic,
+        "init_wall": t_init,
+        "ready_wall": box["ready"] or None,
+        "match_s": (box["ready"] - t_init) if box["ready"] else None,
+        "steps_done": box["k"],
+        "resends": box["resends"],
+    }
     if ok:
         wall = box["t1"] - box["t0"]
-        out.update(steps=a.steps, wall_s=wall, steps_per_second=a.steps / wall,
-                   sim_cpu_s=box["cpu1"] - box["cpu0"])
+        out.update(
+            steps=a.steps, wall_s=wall, steps_per_second=a.steps / wall, sim_cpu_s=box["cpu1"] - box["cpu0"]
+        )
     print(json.dumps(out), flush=True)
     executor.shutdown()
     node.destroy_node()
@@ -216,9 +263,13 @@ def run_agent(a: argparse.Namespace) -> int:
         from rclpy.serialization import serialize_message
 
         st_off = bytes(serialize_message(AgentState(step=MARK))).find(struct.pack("<Q", MARK))
-        tmpl = bytearray(serialize_message(ControlInput(agent_id=a.id, step=MARK,
-                                                        mode=ControlInput.MODE_PASSIVE,
-                                                        event_turn=ControlInput.NO_EVENT)))
+        tmpl = bytearray(
+            serialize_message(
+                ControlInput(
+                    agent_id=a.id, step=MARK, mode=ControlInput.MODE_PASSIVE, event_turn=ControlInput.NO_EVENT
+                )
+            )
+        )
         ctl_off = tmpl.find(struct.pack("<Q", MARK))
 
     def count(step: int) -> bool:
@@ -244,15 +295,17 @@ def run_agent(a: argparse.Namespace) -> int:
     def on_state(m) -> None:
         if not count(m.step):
             return
-        cmd = ControlInput(agent_id=a.id, step=m.step, mode=ControlInput.MODE_PASSIVE,
-                           event_turn=ControlInput.NO_EVENT)
+        cmd = ControlInput(
+            agent_id=a.id, step=m.step, mode=ControlInput.MODE_PASSIVE, event_turn=ControlInput.NO_EVENT
+        )
         cmd.header.stamp = m.header.stamp
         if status_pub is not None:
             status_pub.publish(AgentStatus(agent_id=a.id, step=m.step))
         control_pub.publish(cmd)
 
-    node.create_subscription(AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, qos.STATE,
-                             raw=a.raw)
+    node.create_subscription(
+        AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, qos.STATE, raw=a.raw
+    )
     if full:
         from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -268,8 +321,19 @@ def run_agent(a: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     cpu = _cpu() - seen["cpu0"] if seen["cpu0"] is not None else 0.0
-    print(json.dumps({"role": "agent", "id": a.id, "states": seen["n"], "cpu_s": cpu,
-                      "first_state_wall": seen["first"], "last_state_wall": seen["last"]}), flush=True)
+    print(
+        json.dumps(
+            {
+                "role": "agent",
+                "id": a.id,
+                "states": seen["n"],
+                "cpu_s": cpu,
+                "first_state_wall": seen["first"],
+                "last_state_wall": seen["last"],
+            }
+        ),
+        flush=True,
+    )
     executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
@@ -297,10 +361,20 @@ def run_mesh(a: argparse.Namespace) -> int:
         if sub.get_publisher_count() >= others + 1 and pub.get_subscription_count() >= others + 1:
             matched_at = time.time()
             break
-    print(json.dumps({"role": "mesh", "id": a.id, "init_wall": t0, "matched_wall": matched_at,
-                      "publishers_matched": sub.get_publisher_count() - 1,
-                      "subscribers_matched": pub.get_subscription_count() - 1, "expected": others}),
-          flush=True)
+    print(
+        json.dumps(
+            {
+                "role": "mesh",
+                "id": a.id,
+                "init_wall": t0,
+                "matched_wall": matched_at,
+                "publishers_matched": sub.get_publisher_count() - 1,
+                "subscribers_matched": pub.get_subscription_count() - 1,
+                "expected": others,
+            }
+        ),
+        flush=True,
+    )
     sys.stdin.read()
     node.destroy_node()
     rclpy.try_shutdown()
@@ -308,8 +382,9 @@ def run_mesh(a: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="echo_node", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="echo_node", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     roles = p.add_subparsers(dest="role", required=True)
     s = roles.add_parser("sim")
     s.add_argument("--agents", type=int, required=True)
@@ -324,8 +399,11 @@ def main(argv: list[str] | None = None) -> int:
     for q in (s, ag):
         q.add_argument("--executor", choices=EXECUTORS, default="single")
         q.add_argument("--traffic", choices=TRAFFIC, default="minimal")
-        q.add_argument("--raw", action="store_true",
-                       help="serialized messages (CDR bytes patched in place) instead of message objects")
+        q.add_argument(
+            "--raw",
+            action="store_true",
+            help="serialized messages (CDR bytes patched in place) instead of message objects",
+        )
         q.add_argument("--timeout", type=float, default=120.0, help="[s] wall")
     a = p.parse_args(argv)
     return {"sim": run_sim, "agent": run_agent, "mesh": run_mesh}[a.role](a)

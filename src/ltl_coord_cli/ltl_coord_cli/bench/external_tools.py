@@ -41,12 +41,15 @@ def ensure_tools(install: bool, log) -> dict[str, str | None]:
         log(f"installing {' '.join(missing)} with apt-get ...")
         try:
             subprocess.run(["apt-get", "update", "-qq"], check=True, capture_output=True, timeout=600)
-            subprocess.run(["apt-get", "install", "-y", "-qq", *missing], check=True,
-                           capture_output=True, timeout=600)
+            subprocess.run(
+                ["apt-get", "install", "-y", "-qq", *missing], check=True, capture_output=True, timeout=600
+            )
         except (OSError, subprocess.SubprocessError) as exc:
             stderr = getattr(exc, "stderr", b"") or b""
-            log(f"could not install {' '.join(missing)} ({exc}; {stderr.decode(errors='replace')[-200:]})"
-                "; continuing without them")
+            log(
+                f"could not install {' '.join(missing)} ({exc}; {stderr.decode(errors='replace')[-200:]})"
+                "; continuing without them"
+            )
         found = {t: shutil.which(t) for t in TOOLS}
     for tool, path in found.items():
         if path is None:
@@ -60,8 +63,9 @@ def tool_versions(paths: dict[str, str | None]) -> dict[str, str]:
         if path is None:
             continue
         try:
-            out = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", tool],
-                                 capture_output=True, text=True, timeout=10).stdout.strip()
+            out = subprocess.run(
+                ["dpkg-query", "-W", "-f", "${Version}", tool], capture_output=True, text=True, timeout=10
+            ).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             out = ""
         versions[tool] = out or "unknown"
@@ -185,8 +189,7 @@ def count_lbt_automaton(text: str) -> tuple[int, int, int]:
 def _run(argv: list[str], stdin: str | None, timeout: float) -> tuple[str, str, float, int]:
     with tempfile.TemporaryDirectory(prefix="ltl-bench-") as cwd:
         t0 = time.perf_counter()
-        proc = subprocess.run(argv, input=stdin, capture_output=True, text=True,
-                              timeout=timeout, cwd=cwd)
+        proc = subprocess.run(argv, input=stdin, capture_output=True, text=True, timeout=timeout, cwd=cwd)
         return proc.stdout, proc.stderr, time.perf_counter() - t0, proc.returncode
 
 

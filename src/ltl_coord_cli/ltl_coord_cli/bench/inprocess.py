@@ -51,25 +51,28 @@ def breakdown(scenario, trajectory) -> dict[str, float]:
     pairs = [PairCache() for _ in agents]
     radii = np.array([a.radius for a in agents])
     d_con = np.array([a.d_con for a in agents])
-    nbs = [np.array([j for j in range(n) if j != r and np.linalg.norm(x[r] - x[j]) <= d_con[r]],
-                    dtype=np.intp) for r in range(n)]
+    nbs = [
+        np.array([j for j in range(n) if j != r and np.linalg.norm(x[r] - x[j]) <= d_con[r]], dtype=np.intp)
+        for r in range(n)
+    ]
     masks = [np.ones(len(nb), dtype=bool) for nb in nbs]
     goal = np.zeros(3)
 
     def control():
         for r in range(n):
             nb = nbs[r]
-            control_input(params[r], x[r], v[r], 1.0, goal, r == 0, x[nb], radii[nb], d_con[nb],
-                          masks[r], pairs[r])
+            control_input(
+                params[r], x[r], v[r], 1.0, goal, r == 0, x[nb], radii[nb], d_con[nb], masks[r], pairs[r]
+            )
 
     sim = scenario.simulation
-    integrator = HeldInputIntegrator(DynamicsParams.from_agents(agents), sim.control_period,
-                                     sim.integration_step)
+    integrator = HeldInputIntegrator(
+        DynamicsParams.from_agents(agents), sim.control_period, sim.integration_step
+    )
     u = np.zeros((n, 3))
     edges = [tuple(e) for e in trajectory["initial_edges"].tolist()]
     index = {i: r for r, i in enumerate(trajectory["agent_ids"].tolist())}
-    monitor = InvariantMonitor([a.id for a in agents], radii, d_con,
-                               [(index[i], index[j]) for i, j in edges])
+    monitor = InvariantMonitor([a.id for a in agents], radii, d_con, [(index[i], index[j]) for i, j in edges])
 
     def adaptation():
         for r in range(n):
@@ -127,15 +130,26 @@ def run(args: argparse.Namespace) -> int:
     per_step = s["wall_time"] / steps * 1e6
     pieces["run loop bookkeeping (pieces stubbed)"] = loop_overhead(scenario, plans)
     record = {
-        "scenario": s["scenario"], "sim_time": s["sim_time"], "steps": steps,
-        "wall_time": s["wall_time"], "cpu_time": cpu, "steps_per_second": s["steps_per_second"],
-        "us_per_step_wall": per_step, "us_per_step_cpu": cpu / steps * 1e6,
-        "breakdown_us_per_step": pieces, "goal_times": s["goal_times"], "ok": s["ok"],
+        "scenario": s["scenario"],
+        "sim_time": s["sim_time"],
+        "steps": steps,
+        "wall_time": s["wall_time"],
+        "cpu_time": cpu,
+        "steps_per_second": s["steps_per_second"],
+        "us_per_step_wall": per_step,
+        "us_per_step_cpu": cpu / steps * 1e6,
+        "breakdown_us_per_step": pieces,
+        "goal_times": s["goal_times"],
+        "ok": s["ok"],
     }
-    print(f"in-process run: {s['sim_time']:g} s simulated, {steps} steps, wall {s['wall_time']:.2f} s, "
-          f"cpu {cpu:.2f} s, {s['steps_per_second']:.0f} steps/s ({per_step:.1f} us/step)")
-    print("goal times: " + ", ".join(f"agent {g['agent']} {g['point']} {g['time']:.2f} s"
-                                     for g in s["goal_times"]))
+    print(
+        f"in-process run: {s['sim_time']:g} s simulated, {steps} steps, wall {s['wall_time']:.2f} s, "
+        f"cpu {cpu:.2f} s, {s['steps_per_second']:.0f} steps/s ({per_step:.1f} us/step)"
+    )
+    print(
+        "goal times: "
+        + ", ".join(f"agent {g['agent']} {g['point']} {g['time']:.2f} s" for g in s["goal_times"])
+    )
     print("per-step CPU cost [us] of the pieces, timed in isolation:")
     for name, us in pieces.items():
         print(f"  {name:45s} {us:8.1f}")

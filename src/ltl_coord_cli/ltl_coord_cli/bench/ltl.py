@@ -24,6 +24,7 @@ from ltl_coord_cli.errors import CliError
 HELP = "LTL→Büchi translation figures beside spin and lbt (and further LTL sections)"
 SECTIONS = ("translate", "plan")
 
+
 @dataclass
 class BenchContext:
     """What every section sees: the parsed options and the output streams."""
@@ -48,14 +49,25 @@ def _section(name: str):
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--section", action="append", choices=SECTIONS, metavar="NAME",
-                   help=f"run only this section (repeatable; default all: {', '.join(SECTIONS)})")
+    p.add_argument(
+        "--section",
+        action="append",
+        choices=SECTIONS,
+        metavar="NAME",
+        help=f"run only this section (repeatable; default all: {', '.join(SECTIONS)})",
+    )
     p.add_argument("--quick", action="store_true", help="smaller families and a pattern sample")
-    p.add_argument("--timeout", type=float, default=None, metavar="S",
-                   help="time limit per translation and tool run [s] (default 5, with --quick 2)")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="time limit per translation and tool run [s] (default 5, with --quick 2)",
+    )
     p.add_argument("--out", metavar="FILE", help="also write all figures as JSON to FILE")
-    p.add_argument("--no-install", action="store_true",
-                   help="do not apt-get missing reference tools (spin, lbt)")
+    p.add_argument(
+        "--no-install", action="store_true", help="do not apt-get missing reference tools (spin, lbt)"
+    )
     for name in SECTIONS:
         module = _section(name)
         if hasattr(module, "add_arguments"):

@@ -77,9 +77,16 @@ def measure(family: str, k: int, n: int) -> dict:
     automaton = translate(parse_ltl(text))
     t1 = time.perf_counter()
     points, labels, start = instance(n, k)
-    record = {"family": family, "k": k, "points": n, "formula": text,
-              "states": automaton.num_states, "edges": len(automaton.edges),
-              "acc": automaton.num_acc, "translate_ms": 1e3 * (t1 - t0)}
+    record = {
+        "family": family,
+        "k": k,
+        "points": n,
+        "formula": text,
+        "states": automaton.num_states,
+        "edges": len(automaton.edges),
+        "acc": automaton.num_acc,
+        "translate_ms": 1e3 * (t1 - t0),
+    }
     try:
         with time_limit(PLAN_LIMIT_S):
             t2, c2 = time.perf_counter(), time.process_time()
@@ -89,9 +96,15 @@ def measure(family: str, k: int, n: int) -> dict:
         return {**record, "status": "timeout", "plan_ms": None, "plan_cpu_ms": None}
     except NoPlanError as exc:
         return {**record, "status": f"no plan: {exc.reason}", "plan_ms": None, "plan_cpu_ms": None}
-    return {**record, "status": "ok", "plan_ms": 1e3 * (t3 - t2), "plan_cpu_ms": 1e3 * (c3 - c2),
-            "prefix_steps": len(plan.prefix),
-            "suffix_steps": len(plan.suffix), "total_cost_m": plan.total_cost}
+    return {
+        **record,
+        "status": "ok",
+        "plan_ms": 1e3 * (t3 - t2),
+        "plan_cpu_ms": 1e3 * (c3 - c2),
+        "prefix_steps": len(plan.prefix),
+        "suffix_steps": len(plan.suffix),
+        "total_cost_m": plan.total_cost,
+    }
 
 
 def _row(rec: dict, first: str) -> list:
@@ -99,12 +112,32 @@ def _row(rec: dict, first: str) -> list:
     cpu_ms = f"{rec['plan_cpu_ms']:.0f}" if rec["plan_cpu_ms"] is not None else ""
     steps = f"{rec['prefix_steps']}+{rec['suffix_steps']}" if rec["status"] == "ok" else ""
     cost = f"{rec['total_cost_m']:.1f}" if rec["status"] == "ok" else ""
-    return [first, rec["points"], rec["states"], rec["edges"], rec["acc"],
-            f"{rec['translate_ms']:.0f}", plan_ms, cpu_ms, steps, cost]
+    return [
+        first,
+        rec["points"],
+        rec["states"],
+        rec["edges"],
+        rec["acc"],
+        f"{rec['translate_ms']:.0f}",
+        plan_ms,
+        cpu_ms,
+        steps,
+        cost,
+    ]
 
 
-HEADERS = ["family k", "points", "states", "edges", "acc", "transl ms", "plan ms", "cpu ms",
-           "steps", "cost m"]
+HEADERS = [
+    "family k",
+    "points",
+    "states",
+    "edges",
+    "acc",
+    "transl ms",
+    "plan ms",
+    "cpu ms",
+    "steps",
+    "cost m",
+]
 
 
 def paper_comparison() -> list[dict]:
@@ -117,15 +150,27 @@ def paper_comparison() -> list[dict]:
     rows = []
     for agent in scenario.agents:
         start = tuple(float(v) for v in agent.initial_position)
-        plan = plan_for_formula(agent.formula, points, agent.labels, start,
-                                beta=scenario.gains.beta, services=agent.services,
-                                agent_id=agent.id)
+        plan = plan_for_formula(
+            agent.formula,
+            points,
+            agent.labels,
+            start,
+            beta=scenario.gains.beta,
+            services=agent.services,
+            agent_id=agent.id,
+        )
         paper = PAPER_PLANS.get(agent.id)
-        record = {"id": agent.id, "formula": agent.formula,
-                  "ours": {"prefix": [s.point for s in plan.prefix],
-                           "suffix": [s.point for s in plan.suffix],
-                           "prefix_cost_m": plan.prefix_cost, "suffix_cost_m": plan.suffix_cost,
-                           "total_cost_m": plan.total_cost}}
+        record = {
+            "id": agent.id,
+            "formula": agent.formula,
+            "ours": {
+                "prefix": [s.point for s in plan.prefix],
+                "suffix": [s.point for s in plan.suffix],
+                "prefix_cost_m": plan.prefix_cost,
+                "suffix_cost_m": plan.suffix_cost,
+                "total_cost_m": plan.total_cost,
+            },
+        }
         if paper is not None:
             pre_pts = [points[p] for p, _ in paper[0]]
             suf_pts = [points[p] for p, _ in paper[1]]
@@ -133,10 +178,13 @@ def paper_comparison() -> list[dict]:
             loop = suf_pts + [suf_pts[0]]
             pre = sum(math.dist(u, v) for u, v in zip(path, path[1:]))  # [m]
             suf = sum(math.dist(u, v) for u, v in zip(loop, loop[1:]))  # [m]
-            record["paper"] = {"prefix": [p for p, _ in paper[0]],
-                               "suffix": [p for p, _ in paper[1]],
-                               "prefix_cost_m": pre, "suffix_cost_m": suf,
-                               "total_cost_m": pre + scenario.gains.beta * suf}
+            record["paper"] = {
+                "prefix": [p for p, _ in paper[0]],
+                "suffix": [p for p, _ in paper[1]],
+                "prefix_cost_m": pre,
+                "suffix_cost_m": suf,
+                "total_cost_m": pre + scenario.gains.beta * suf,
+            }
         rows.append(record)
     return rows
 
@@ -176,13 +224,26 @@ def run(ctx) -> dict:
     lines = []
     for rec in paper:
         ours = rec["ours"]
-        lines.append([rec["id"], _lasso(ours["prefix"], ours["suffix"]),
-                      f"{ours['prefix_cost_m']:.3f}", f"{ours['suffix_cost_m']:.3f}",
-                      f"{ours['total_cost_m']:.3f}"])
+        lines.append(
+            [
+                rec["id"],
+                _lasso(ours["prefix"], ours["suffix"]),
+                f"{ours['prefix_cost_m']:.3f}",
+                f"{ours['suffix_cost_m']:.3f}",
+                f"{ours['total_cost_m']:.3f}",
+            ]
+        )
         if "paper" in rec:
             p = rec["paper"]
-            lines.append(["  paper", _lasso(p["prefix"], p["suffix"]), f"{p['prefix_cost_m']:.3f}",
-                          f"{p['suffix_cost_m']:.3f}", f"{p['total_cost_m']:.3f}"])
+            lines.append(
+                [
+                    "  paper",
+                    _lasso(p["prefix"], p["suffix"]),
+                    f"{p['prefix_cost_m']:.3f}",
+                    f"{p['suffix_cost_m']:.3f}",
+                    f"{p['total_cost_m']:.3f}",
+                ]
+            )
     ctx.out("-- paper scenario: our plans vs the published plans (section IV) --")
     ctx.out(table(["agent", "plan", "prefix m", "suffix m", "total m"], lines))
     return {"vs_points": vs_points, "vs_formula_size": vs_size, "paper": paper}

@@ -34,8 +34,12 @@ DEFAULT_PATTERNS = package_share("ltl_coord_cli") / "ltl-patterns"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--patterns", metavar="DIR", default=None,
-                   help=f"directory of *.ltl pattern files (default {DEFAULT_PATTERNS})")
+    p.add_argument(
+        "--patterns",
+        metavar="DIR",
+        default=None,
+        help=f"directory of *.ltl pattern files (default {DEFAULT_PATTERNS})",
+    )
 
 
 def gf_conjunction(n: int) -> str:
@@ -71,8 +75,9 @@ def _ours(f: s.Formula, timeout: float) -> ToolResult:
         return ToolResult("error", detail=str(exc)[:200])
     seconds = time.perf_counter() - t0
     cpu = time.process_time() - c0
-    return ToolResult("ok", automaton.num_states, len(automaton.edges), automaton.num_acc, seconds,
-                      cpu_seconds=cpu)
+    return ToolResult(
+        "ok", automaton.num_states, len(automaton.edges), automaton.num_acc, seconds, cpu_seconds=cpu
+    )
 
 
 def _has_next(f: s.Formula) -> bool:
@@ -96,12 +101,19 @@ def _cell(r: ToolResult | None) -> list[object]:
 def _row_record(family: str, label: str, text: str, results: dict) -> dict:
     rec = {"family": family, "label": label, "formula": text}
     for tool, r in results.items():
-        rec[tool] = None if r is None else {
-            "status": r.status, "states": r.states, "edges": r.edges, "acc_sets": r.acc_sets,
-            "time_ms": None if r.seconds is None else round(r.seconds * 1e3, 3),
-            "cpu_ms": None if r.cpu_seconds is None else round(r.cpu_seconds * 1e3, 3),
-            **({"detail": r.detail} if r.detail else {}),
-        }
+        rec[tool] = (
+            None
+            if r is None
+            else {
+                "status": r.status,
+                "states": r.states,
+                "edges": r.edges,
+                "acc_sets": r.acc_sets,
+                "time_ms": None if r.seconds is None else round(r.seconds * 1e3, 3),
+                "cpu_ms": None if r.cpu_seconds is None else round(r.cpu_seconds * 1e3, 3),
+                **({"detail": r.detail} if r.detail else {}),
+            }
+        )
     return rec
 
 
@@ -121,8 +133,21 @@ def run(ctx) -> dict:
         ("negated patterns", [(label, f"!({text})") for label, text in patterns]),
     ]
     rows: list[dict] = []
-    headers = ["formula", "ours st", "ed", "acc", "ms", "spin st", "ed", "acc", "ms",
-               "lbt st", "ed", "acc", "ms"]
+    headers = [
+        "formula",
+        "ours st",
+        "ed",
+        "acc",
+        "ms",
+        "spin st",
+        "ed",
+        "acc",
+        "ms",
+        "lbt st",
+        "ed",
+        "acc",
+        "ms",
+    ]
     for family, items in families:
         if not items:
             continue
@@ -134,22 +159,35 @@ def run(ctx) -> dict:
             except ValueError as exc:
                 raise CliError(f"{family} {label}: {exc}") from None
             results = {"ours": _ours(f, ctx.timeout)}
-            results["spin"] = (run_spin(tools["spin"], f, ctx.timeout)
-                               if tools["spin"] and not _has_next(f) else None)
+            results["spin"] = (
+                run_spin(tools["spin"], f, ctx.timeout) if tools["spin"] and not _has_next(f) else None
+            )
             results["lbt"] = run_lbt(tools["lbt"], f, ctx.timeout) if tools["lbt"] else None
             rows.append(_row_record(family, label, text, results))
             shown = text if len(text) <= 44 else text[:41] + "..."
-            lines.append([f"{label} {shown}" if family != "GF-conjunction" and
-                          family != "F-conjunction" else f"{label}"] +
-                         _cell(results["ours"]) + _cell(results["spin"]) + _cell(results["lbt"]))
+            lines.append(
+                [
+                    f"{label} {shown}"
+                    if family != "GF-conjunction" and family != "F-conjunction"
+                    else f"{label}"
+                ]
+                + _cell(results["ours"])
+                + _cell(results["spin"])
+                + _cell(results["lbt"])
+            )
         ctx.out(f"-- {family} --")
         ctx.out(table(headers, lines))
     summary = _summary(rows, gf_max)
     ctx.out("-- summary --")
     for key, value in summary.items():
         ctx.out(f"{key}: {value}")
-    return {"tools": {t: p for t, p in tools.items()}, "tool_versions": tool_versions(tools),
-            "patterns_dir": str(directory), "rows": rows, "summary": summary}
+    return {
+        "tools": {t: p for t, p in tools.items()},
+        "tool_versions": tool_versions(tools),
+        "patterns_dir": str(directory),
+        "rows": rows,
+        "summary": summary,
+    }
 
 
 def _ok(rec: dict, tool: str) -> bool:
@@ -162,19 +200,23 @@ def _summary(rows: list[dict], gf_max: int) -> dict:
     if gf:
         ok = [r for r in gf if _ok(r, "ours")]
         out["GF-conjunction max time ours [ms]"] = (
-            round(max(r["ours"]["time_ms"] for r in ok), 2) if ok else None)
+            round(max(r["ours"]["time_ms"] for r in ok), 2) if ok else None
+        )
         # On a shared machine wall time includes other jobs' load; CPU time is this process's own.
         out["GF-conjunction max CPU time ours [ms]"] = (
-            round(max(r["ours"]["cpu_ms"] for r in ok), 2) if ok else None)
+            round(max(r["ours"]["cpu_ms"] for r in ok), 2) if ok else None
+        )
         out["GF-conjunction states ours (n=1..)"] = [
-            r["ours"]["states"] if _ok(r, "ours") else r["ours"]["status"] for r in gf]
+            r["ours"]["states"] if _ok(r, "ours") else r["ours"]["status"] for r in gf
+        ]
         out["GF-conjunction target met (< 500 ms, <= n+1 states)"] = len(ok) == len(gf) and all(
-            r["ours"]["time_ms"] < 500 and r["ours"]["states"] <= n + 1
-            for n, r in enumerate(gf, 1))
+            r["ours"]["time_ms"] < 500 and r["ours"]["states"] <= n + 1 for n, r in enumerate(gf, 1)
+        )
         for tool in ("spin", "lbt"):
             if any(r.get(tool) for r in gf):
                 out[f"GF-conjunction {tool} states/status (n=1..)"] = [
-                    r[tool]["states"] if _ok(r, tool) else r[tool]["status"] for r in gf]
+                    r[tool]["states"] if _ok(r, tool) else r[tool]["status"] for r in gf
+                ]
     pats = [r for r in rows if r["family"] in ("patterns", "negated patterns")]
     if pats:
         ok = [r for r in pats if _ok(r, "ours")]
@@ -188,7 +230,8 @@ def _summary(rows: list[dict], gf_max: int) -> dict:
             timed = [r for r in pats if _ok(r, tool)]
             if timed:
                 out[f"patterns+negations total time {tool} [ms]"] = round(
-                    sum(r[tool]["time_ms"] for r in timed), 1)
+                    sum(r[tool]["time_ms"] for r in timed), 1
+                )
     compared = [r for r in rows if _ok(r, "ours") and _ok(r, "spin")]
     if compared:
         not_larger = [r for r in compared if r["ours"]["states"] <= r["spin"]["states"]]
@@ -198,14 +241,18 @@ def _summary(rows: list[dict], gf_max: int) -> dict:
         out["size target met (>= 95%)"] = share >= 0.95
         out["ours larger than spin"] = [
             f"{r['label']} {r['formula']}: {r['ours']['states']} vs {r['spin']['states']}"
-            for r in compared if r["ours"]["states"] > r["spin"]["states"]]
+            for r in compared
+            if r["ours"]["states"] > r["spin"]["states"]
+        ]
         out["ours edges <= spin edges"] = (
-            f"{sum(r['ours']['edges'] <= r['spin']['edges'] for r in compared)}/{len(compared)}")
+            f"{sum(r['ours']['edges'] <= r['spin']['edges'] for r in compared)}/{len(compared)}"
+        )
     spin_rows = [r for r in rows if r.get("spin")]
     if spin_rows:
         out["spin timeouts"] = sum(r["spin"]["status"] == "timeout" for r in spin_rows)
     lbt_cmp = [r for r in rows if _ok(r, "ours") and _ok(r, "lbt")]
     if lbt_cmp:
         out["ours states <= lbt states"] = (
-            f"{sum(r['ours']['states'] <= r['lbt']['states'] for r in lbt_cmp)}/{len(lbt_cmp)}")
+            f"{sum(r['ours']['states'] <= r['lbt']['states'] for r in lbt_cmp)}/{len(lbt_cmp)}"
+        )
     return out

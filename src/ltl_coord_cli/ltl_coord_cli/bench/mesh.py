@@ -24,9 +24,17 @@ def mesh_discovery(peers: int, timeout: float = 60.0, extra_env: dict[str, str] 
     with procs.leased_domain() as domain_id:
         env = procs.child_env(domain_id, extra_env)
         t0 = time.time()
-        children = [procs.spawn(f"mesh_{i}", procs.python_module(
-            MODULE, "mesh", "--id", str(i), "--peers", str(peers), "--timeout", f"{timeout:g}"),
-            env, stdin=subprocess.PIPE) for i in range(1, peers + 1)]
+        children = [
+            procs.spawn(
+                f"mesh_{i}",
+                procs.python_module(
+                    MODULE, "mesh", "--id", str(i), "--peers", str(peers), "--timeout", f"{timeout:g}"
+                ),
+                env,
+                stdin=subprocess.PIPE,
+            )
+            for i in range(1, peers + 1)
+        ]
         rows: list[dict] = []
         try:
             # each process prints its line once matched (or at its timeout): read them in turn
@@ -47,8 +55,12 @@ def mesh_discovery(peers: int, timeout: float = 60.0, extra_env: dict[str, str] 
         finally:
             procs.stop(children)
     matched = [r for r in rows if r.get("matched_wall")]
-    return {"peers": peers, "reported": len(rows), "complete": len(matched) == peers,
-            "min_publishers_matched": min((r["publishers_matched"] for r in rows), default=0),
-            "min_subscribers_matched": min((r["subscribers_matched"] for r in rows), default=0),
-            "slowest_match_s": max((r["matched_wall"] - t0 for r in matched), default=None),
-            "rows": rows}
+    return {
+        "peers": peers,
+        "reported": len(rows),
+        "complete": len(matched) == peers,
+        "min_publishers_matched": min((r["publishers_matched"] for r in rows), default=0),
+        "min_subscribers_matched": min((r["subscribers_matched"] for r in rows), default=0),
+        "slowest_match_s": max((r["matched_wall"] - t0 for r in matched), default=None),
+        "rows": rows,
+    }

@@ -48,34 +48,62 @@ UDP_PROFILE = Path(str(resources.files("ltl_coord_cli.bench") / "fastdds" / "udp
 # (UDP + shared memory) and ignores both FASTDDS_BUILTIN_TRANSPORTS and an XML transport list
 # (measured: no socket send per step either way). The UDP-only comparison therefore runs with
 # discovery range SUBNET (our leased domain id keeps it apart) and the profile's UDPv4 transport.
-TRANSPORTS = {"default": {},
-              "udp": {"FASTRTPS_DEFAULT_PROFILES_FILE": str(UDP_PROFILE),
-                      "FASTDDS_DEFAULT_PROFILES_FILE": str(UDP_PROFILE),
-                      "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}}
+TRANSPORTS = {
+    "default": {},
+    "udp": {
+        "FASTRTPS_DEFAULT_PROFILES_FILE": str(UDP_PROFILE),
+        "FASTDDS_DEFAULT_PROFILES_FILE": str(UDP_PROFILE),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+    },
+}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agents", type=int, default=5, metavar="N", help="agent processes (default 5)")
     p.add_argument("--steps", type=int, metavar="K", help="timed steps (default 3000, --quick 300)")
-    p.add_argument("--executor", action="append", choices=EXECUTORS,
-                   help="rclpy executor (repeatable; default both)")
-    p.add_argument("--traffic", action="append", choices=TRAFFIC,
-                   help="minimal: state + command; full: + sensing, /clock, status (default minimal)")
-    p.add_argument("--transport", action="append", choices=tuple(TRANSPORTS),
-                   help="Fast DDS transports: default (UDP + SHM) or udp only (default: default)")
-    p.add_argument("--serialization", action="append", choices=SERIALIZATIONS,
-                   help="objects: rclpy message objects; raw: serialized bytes as the run's nodes "
-                   "send them (repeatable; default both)")
-    p.add_argument("--syscalls", action="store_true",
-                   help="also count an agent's socket send calls per step under strace, per transport")
+    p.add_argument(
+        "--executor", action="append", choices=EXECUTORS, help="rclpy executor (repeatable; default both)"
+    )
+    p.add_argument(
+        "--traffic",
+        action="append",
+        choices=TRAFFIC,
+        help="minimal: state + command; full: + sensing, /clock, status (default minimal)",
+    )
+    p.add_argument(
+        "--transport",
+        action="append",
+        choices=tuple(TRANSPORTS),
+        help="Fast DDS transports: default (UDP + SHM) or udp only (default: default)",
+    )
+    p.add_argument(
+        "--serialization",
+        action="append",
+        choices=SERIALIZATIONS,
+        help="objects: rclpy message objects; raw: serialized bytes as the run's nodes "
+        "send them (repeatable; default both)",
+    )
+    p.add_argument(
+        "--syscalls",
+        action="store_true",
+        help="also count an agent's socket send calls per step under strace, per transport",
+    )
     p.add_argument("--quick", action="store_true", help="few steps (smoke test)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
 
 
-def measure_floor(n: int, steps: int, executor: str = "events", traffic: str = "minimal",
-                  transport: str = "default", warmup: int = 50, timeout: float | None = None,
-                  domain_id: int | None = None, trace_agent: Path | None = None,
-                  serialization: str = "objects") -> dict:
+def measure_floor(
+    n: int,
+    steps: int,
+    executor: str = "events",
+    traffic: str = "minimal",
+    transport: str = "default",
+    warmup: int = 50,
+    timeout: float | None = None,
+    domain_id: int | None = None,
+    trace_agent: Path | None = None,
+    serialization: str = "objects",
+) -> dict:
     """One echo run: steps/s, discovery time, CPU per step; `ok` False on failure.
 
     `trace_agent`: run agent 1 under `strace -f -ttt` writing its socket sends to that file; the
@@ -86,17 +114,23 @@ def measure_floor(n: int, steps: int, executor: str = "events", traffic: str = "
     timeout = timeout if timeout is not None else 60.0 + steps / 20.0
     if domain_id is None:
         with procs.leased_domain() as leased:
-            return measure_floor(n, steps, executor, traffic, transport, warmup, timeout, leased,
-                                 trace_agent, serialization)
-    env = procs.child_env(domain_id, TRANSPORTS[transport],
-                          drop=("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-                          if transport == "default" else ())
+            return measure_floor(
+                n, steps, executor, traffic, transport, warmup, timeout, leased, trace_agent, serialization
+            )
+    env = procs.child_env(
+        domain_id,
+        TRANSPORTS[transport],
+        drop=("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+        if transport == "default"
+        else (),
+    )
     if serialization not in SERIALIZATIONS:
         raise CliError(f"serialization must be one of {', '.join(SERIALIZATIONS)}, got {serialization!r}")
     common = ["--executor", executor, "--traffic", traffic, "--timeout", f"{timeout:g}"]
     if serialization == "raw":
         common.append("--raw")
     spawned = time.time()
+
     def agent_cmd(i: int) -> list[str]:
         cmd = procs.python_module(MODULE, "agent", "--id", str(i), *common)
         if trace_agent is not None and i == 1:
@@ -104,8 +138,13 @@ def measure_floor(n: int, steps: int, executor: str = "events", traffic: str = "
         return cmd
 
     agents = [procs.spawn(f"agent_{i}", agent_cmd(i), env) for i in range(1, n + 1)]
-    sim = procs.spawn("simulator", procs.python_module(
-        MODULE, "sim", "--agents", str(n), "--steps", str(steps), "--warmup", str(warmup), *common), env)
+    sim = procs.spawn(
+        "simulator",
+        procs.python_module(
+            MODULE, "sim", "--agents", str(n), "--steps", str(steps), "--warmup", str(warmup), *common
+        ),
+        env,
+    )
     try:
         deadline = time.monotonic() + timeout + 10.0
         while sim.popen.poll() is None and time.monotonic() < deadline:
@@ -115,8 +154,15 @@ def measure_floor(n: int, steps: int, executor: str = "events", traffic: str = "
     finally:
         procs.stop(agents + [sim])
     result = sim_rows[0] if sim_rows else {"ok": False}
-    record = {"agents": n, "executor": executor, "traffic": traffic, "transport": transport,
-              "serialization": serialization, "ok": bool(result.get("ok")), "steps": steps}
+    record = {
+        "agents": n,
+        "executor": executor,
+        "traffic": traffic,
+        "transport": transport,
+        "serialization": serialization,
+        "ok": bool(result.get("ok")),
+        "steps": steps,
+    }
     if result.get("ready_wall"):
         record["spawn_to_ready_s"] = result["ready_wall"] - spawned
         record["discovery_s"] = result["match_s"]
@@ -139,15 +185,33 @@ def _rows(records: list[dict]) -> list[list[object]]:
     def f(x, fmt):
         return "-" if x is None else format(x, fmt)
 
-    return [[r["executor"], r["traffic"], r["transport"], r.get("serialization", "objects"), r["agents"],
-             f(r.get("steps_per_second"), ".0f") if r["ok"] else "FAILED",
-             f(r.get("discovery_s"), ".2f"), f(r.get("sim_cpu_us_per_step"), ".0f"),
-             f(r.get("agent_cpu_us_per_step"), ".0f")]
-            for r in records]
+    return [
+        [
+            r["executor"],
+            r["traffic"],
+            r["transport"],
+            r.get("serialization", "objects"),
+            r["agents"],
+            f(r.get("steps_per_second"), ".0f") if r["ok"] else "FAILED",
+            f(r.get("discovery_s"), ".2f"),
+            f(r.get("sim_cpu_us_per_step"), ".0f"),
+            f(r.get("agent_cpu_us_per_step"), ".0f"),
+        ]
+        for r in records
+    ]
 
 
-HEADERS = ("executor", "traffic", "transport", "messages", "N", "steps/s", "discovery [s]",
-           "sim cpu [us/step]", "agent cpu [us/step]")
+HEADERS = (
+    "executor",
+    "traffic",
+    "transport",
+    "messages",
+    "N",
+    "steps/s",
+    "discovery [s]",
+    "sim cpu [us/step]",
+    "agent cpu [us/step]",
+)
 
 
 def floor_table(records: list[dict]) -> str:
@@ -178,36 +242,67 @@ def socket_sends_per_step(transport: str, steps: int = 500) -> dict:
             return {"transport": transport, "ok": False, "error": "no strace output"}
     calls = sum(1 for t in stamps if first <= t <= last)
     answered = max(states - 1, 1)
-    return {"transport": transport, "ok": True, "steps": answered, "send_calls": calls,
-            "send_calls_per_step": calls / answered}
+    return {
+        "transport": transport,
+        "ok": True,
+        "steps": answered,
+        "send_calls": calls,
+        "send_calls_per_step": calls / answered,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
     steps = args.steps if args.steps is not None else (300 if args.quick else 3000)
-    record = {"kind": "messaging", "started": datetime.datetime.now(datetime.UTC)
-              .isoformat(timespec="seconds"), "quick": args.quick, "machine": machine(),
-              "load_before": procs.load(), "floors": []}
+    record = {
+        "kind": "messaging",
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "quick": args.quick,
+        "machine": machine(),
+        "load_before": procs.load(),
+        "floors": [],
+    }
     for transport in args.transport or ("default",):
         for traffic in args.traffic or ("minimal",):
             for executor in args.executor or EXECUTORS:
                 for ser in args.serialization or SERIALIZATIONS:
-                    record["floors"].append(measure_floor(args.agents, steps, executor, traffic, transport,
-                                                          warmup=20 if args.quick else 50,
-                                                          serialization=ser))
+                    record["floors"].append(
+                        measure_floor(
+                            args.agents,
+                            steps,
+                            executor,
+                            traffic,
+                            transport,
+                            warmup=20 if args.quick else 50,
+                            serialization=ser,
+                        )
+                    )
     if args.syscalls:
-        record["socket_sends"] = [socket_sends_per_step(t, 200 if args.quick else 500)
-                                  for t in args.transport or TRANSPORTS]
+        record["socket_sends"] = [
+            socket_sends_per_step(t, 200 if args.quick else 500) for t in args.transport or TRANSPORTS
+        ]
     record["load_after"] = procs.load()
     print(f"== messaging floor: simulator + {args.agents} agent processes, {steps} lockstep steps ==")
     print(floor_table(record["floors"]))
-    print(f"(load average {record['load_before']['load_1min']} before, "
-          f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)")
+    print(
+        f"(load average {record['load_before']['load_1min']} before, "
+        f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
+    )
     if args.syscalls:
         print("agent socket sends per step (strace; ~1 = UDP carries the command, ~0 = shared memory):")
-        print(table(("transport", "steps", "sendto+sendmsg", "per step"),
-                    [[r["transport"], r.get("steps", "-"), r.get("send_calls", r.get("error")),
-                      format(r["send_calls_per_step"], ".2f") if "send_calls_per_step" in r else "-"]
-                     for r in record["socket_sends"]]))
+        print(
+            table(
+                ("transport", "steps", "sendto+sendmsg", "per step"),
+                [
+                    [
+                        r["transport"],
+                        r.get("steps", "-"),
+                        r.get("send_calls", r.get("error")),
+                        format(r["send_calls_per_step"], ".2f") if "send_calls_per_step" in r else "-",
+                    ]
+                    for r in record["socket_sends"]
+                ],
+            )
+        )
     write_json(args.out, record)
     return 0 if all(r["ok"] for r in record["floors"]) else 1
 

@@ -29,10 +29,12 @@ TARGET_CPU_PERCENT = 10.0
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="scenario YAML (default: the paper scenario)")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="simulated = wall time [s] (default 60, --quick 8)")
-    p.add_argument("--interval", type=float, default=0.5, metavar="S",
-                   help="sampling period [s] (default 0.5)")
+    p.add_argument(
+        "--duration", type=float, metavar="S", help="simulated = wall time [s] (default 60, --quick 8)"
+    )
+    p.add_argument(
+        "--interval", type=float, default=0.5, metavar="S", help="sampling period [s] (default 0.5)"
+    )
     p.add_argument("--quick", action="store_true", help="short run (smoke test)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
 
@@ -107,21 +109,32 @@ class Sampler:
             t0, c0 = self.first[name]
             if t1 - t0 <= 0:
                 continue
-            out[name] = {"cpu_percent_of_core": 100.0 * (c1 - c0) / (t1 - t0), "window_s": t1 - t0,
-                         "peak_rss_mib": self.hwm[name] / 2**20,
-                         "max_sampled_rss_mib": self.max_rss[name] / 2**20}
+            out[name] = {
+                "cpu_percent_of_core": 100.0 * (c1 - c0) / (t1 - t0),
+                "window_s": t1 - t0,
+                "peak_rss_mib": self.hwm[name] / 2**20,
+                "max_sampled_rss_mib": self.max_rss[name] / 2**20,
+            }
         return out
 
 
 def measure(scenario, duration: float, interval: float, quick: bool = False) -> dict:
-    record = {"kind": "process", "started": datetime.datetime.now(datetime.UTC)
-              .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
-              "load_before": procs.load(), "scenario": scenario.name, "rate": 1.0,
-              "control_hz": 1.0 / scenario.simulation.control_period, "duration_s": duration}
+    record = {
+        "kind": "process",
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "quick": quick,
+        "machine": machine(),
+        "load_before": procs.load(),
+        "scenario": scenario.name,
+        "rate": 1.0,
+        "control_hz": 1.0 / scenario.simulation.control_period,
+        "duration_s": duration,
+    }
     sampler = Sampler(interval)
     with tempfile.TemporaryDirectory(prefix="bench-process-") as tmp:
-        record["run"] = distributed_run(scenario, duration, Path(tmp) / "run", mode="realtime", rate=1.0,
-                                        on_started=sampler.start)
+        record["run"] = distributed_run(
+            scenario, duration, Path(tmp) / "run", mode="realtime", rate=1.0, on_started=sampler.start
+        )
         # the orchestrator stops the agents once the simulator exits: sample until then
     record["processes"] = sampler.finish()
     agents = [v for k, v in record["processes"].items() if k.startswith("agent_")]
@@ -135,26 +148,44 @@ def measure(scenario, duration: float, interval: float, quick: bool = False) -> 
 
 
 def print_record(record: dict) -> None:
-    print(f"== per-process cost: {record['scenario']}, realtime mode at {record['control_hz']:g} Hz control, "
-          f"{record['duration_s']:g} s ==")
+    print(
+        f"== per-process cost: {record['scenario']}, realtime mode at {record['control_hz']:g} Hz control, "
+        f"{record['duration_s']:g} s =="
+    )
     r = record["run"]
     if r.get("blocked"):
         print(f"BLOCKED: {r['blocked']}")
     elif not r.get("ok"):
         print(f"run FAILED (exit {r.get('exit_code')}): {r.get('cause')}")
-    rows = [[name, f"{v['cpu_percent_of_core']:.1f}", f"{v['peak_rss_mib']:.0f}",
-             f"{v['max_sampled_rss_mib']:.0f}", f"{v['window_s']:.1f}"]
-            for name, v in sorted(record["processes"].items())]
-    print(table(("process", "CPU [% of one core]", "peak RSS [MiB]", "max sampled RSS [MiB]", "window [s]"),
-                rows))
+    rows = [
+        [
+            name,
+            f"{v['cpu_percent_of_core']:.1f}",
+            f"{v['peak_rss_mib']:.0f}",
+            f"{v['max_sampled_rss_mib']:.0f}",
+            f"{v['window_s']:.1f}",
+        ]
+        for name, v in sorted(record["processes"].items())
+    ]
+    print(
+        table(
+            ("process", "CPU [% of one core]", "peak RSS [MiB]", "max sampled RSS [MiB]", "window [s]"), rows
+        )
+    )
     if "agent_cpu_percent_mean" in record:
-        print(f"agent mean {record['agent_cpu_percent_mean']:.1f} %, "
-              f"max {record['agent_cpu_percent_max']:.1f} % of one core (target <= {TARGET_CPU_PERCENT:g} %)")
+        print(
+            f"agent mean {record['agent_cpu_percent_mean']:.1f} %, "
+            f"max {record['agent_cpu_percent_max']:.1f} % of one core (target <= {TARGET_CPU_PERCENT:g} %)"
+        )
     if r.get("ok"):
-        print(f"run: {r['steps']} steps in {r['wall_s']:.2f} s wall, "
-              f"real-time factor {r['real_time_factor']:.3f}")
-    print(f"(load average {record['load_before']['load_1min']} before, "
-          f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)")
+        print(
+            f"run: {r['steps']} steps in {r['wall_s']:.2f} s wall, "
+            f"real-time factor {r['real_time_factor']:.3f}"
+        )
+    print(
+        f"(load average {record['load_before']['load_1min']} before, "
+        f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -30,8 +30,9 @@ def leased_domain():
         lease.release()
 
 
-def child_env(domain_id: int, extra: Mapping[str, str] | None = None,
-              drop: Iterable[str] = ()) -> dict[str, str]:
+def child_env(
+    domain_id: int, extra: Mapping[str, str] | None = None, drop: Iterable[str] = ()
+) -> dict[str, str]:
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -54,17 +55,32 @@ class Child:
         return self.popen.pid
 
 
-def spawn(name: str, cmd: list[str], env: Mapping[str, str], log_dir: Path | None = None,
-          stdin=subprocess.DEVNULL) -> Child:
+def spawn(
+    name: str, cmd: list[str], env: Mapping[str, str], log_dir: Path | None = None, stdin=subprocess.DEVNULL
+) -> Child:
     """Start `cmd`; stdout is a pipe (JSON results), stderr goes to `log_dir/<name>.log` or nowhere."""
     log = (log_dir / f"{name}.log") if log_dir is not None else None
     if log is None:
-        popen = subprocess.Popen(cmd, stdin=stdin, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                 env=dict(env), start_new_session=True, text=True)
+        popen = subprocess.Popen(
+            cmd,
+            stdin=stdin,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            env=dict(env),
+            start_new_session=True,
+            text=True,
+        )
         return Child(name, popen, log)
     with open(log, "wb") as err:  # the child keeps its own descriptor of the log
-        popen = subprocess.Popen(cmd, stdin=stdin, stdout=subprocess.PIPE, stderr=err, env=dict(env),
-                                 start_new_session=True, text=True)
+        popen = subprocess.Popen(
+            cmd,
+            stdin=stdin,
+            stdout=subprocess.PIPE,
+            stderr=err,
+            env=dict(env),
+            start_new_session=True,
+            text=True,
+        )
     return Child(name, popen, log)
 
 
@@ -100,5 +116,9 @@ def json_lines(child: Child, timeout: float) -> list[dict]:
 def load() -> dict:
     """Load averages and core count now: the benchmarks share the machine, say how busy it was."""
     one, five, fifteen = os.getloadavg()
-    return {"load_1min": round(one, 2), "load_5min": round(five, 2), "load_15min": round(fifteen, 2),
-            "cores": os.cpu_count()}
+    return {
+        "load_1min": round(one, 2),
+        "load_5min": round(five, 2),
+        "load_15min": round(fifteen, 2),
+        "cores": os.cpu_count(),
+    }

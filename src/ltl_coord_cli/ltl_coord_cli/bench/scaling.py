@@ -31,12 +31,19 @@ SIZES = (2, 5, 10, 20)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--agents", type=int, action="append", metavar="N",
-                   help=f"team size (repeatable; default {', '.join(map(str, SIZES))}; --quick 2, 5)")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="simulated time per run [s] (default 10, --quick 2)")
-    p.add_argument("--floor-steps", type=int, metavar="K",
-                   help="steps of each floor echo (default 1000, --quick 200)")
+    p.add_argument(
+        "--agents",
+        type=int,
+        action="append",
+        metavar="N",
+        help=f"team size (repeatable; default {', '.join(map(str, SIZES))}; --quick 2, 5)",
+    )
+    p.add_argument(
+        "--duration", type=float, metavar="S", help="simulated time per run [s] (default 10, --quick 2)"
+    )
+    p.add_argument(
+        "--floor-steps", type=int, metavar="K", help="steps of each floor echo (default 1000, --quick 200)"
+    )
     p.add_argument("--seed", type=int, default=1, help="seed of the generated scenarios (default 1)")
     p.add_argument("--no-floor", action="store_true", help="skip the messaging floors")
     p.add_argument("--quick", action="store_true", help="small sizes, short runs (smoke test)")
@@ -52,28 +59,37 @@ def bends(sizes: list[int], rates: list[float | None]) -> int | None:
     return None
 
 
-def measure(sizes: list[int], duration: float, floor_steps: int, seed: int, floors: bool,
-            quick: bool = False) -> dict:
+def measure(
+    sizes: list[int], duration: float, floor_steps: int, seed: int, floors: bool, quick: bool = False
+) -> dict:
     from ltl_coord_core.scenario_gen import GeneratorOptions, write_scenario
 
-    record = {"kind": "scaling", "started": datetime.datetime.now(datetime.UTC)
-              .isoformat(timespec="seconds"), "quick": quick, "machine": machine(),
-              "load_before": procs.load(), "seed": seed, "duration_s": duration, "rows": []}
+    record = {
+        "kind": "scaling",
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "quick": quick,
+        "machine": machine(),
+        "load_before": procs.load(),
+        "seed": seed,
+        "duration_s": duration,
+        "rows": [],
+    }
     with tempfile.TemporaryDirectory(prefix="bench-scaling-") as tmp:
         for n in sizes:
             path = Path(tmp) / f"generated-n{n}.yaml"
             scenario = write_scenario(path, n, seed, GeneratorOptions(duration=max(duration, 1.0)))
             row = {"agents": n, "scenario": str(path.name)}
-            row["run"] = distributed_run(scenario, duration, Path(tmp) / f"run-n{n}",
-                                         step_timeout=60.0)
+            row["run"] = distributed_run(scenario, duration, Path(tmp) / f"run-n{n}", step_timeout=60.0)
             if floors:
                 row["floor_events"] = measure_floor(n, floor_steps, "events", warmup=20)
                 row["floor_single"] = measure_floor(n, floor_steps, "single", warmup=20)
             record["rows"].append(row)
     ns = [r["agents"] for r in record["rows"]]
-    for key, get in (("run", lambda r: r["run"].get("steps_per_second")),
-                     ("floor_events", lambda r: r.get("floor_events", {}).get("steps_per_second")),
-                     ("floor_single", lambda r: r.get("floor_single", {}).get("steps_per_second"))):
+    for key, get in (
+        ("run", lambda r: r["run"].get("steps_per_second")),
+        ("floor_events", lambda r: r.get("floor_events", {}).get("steps_per_second")),
+        ("floor_single", lambda r: r.get("floor_single", {}).get("steps_per_second")),
+    ):
         rates = [get(r) for r in record["rows"]]
         base = next(((n, x) for n, x in zip(ns, rates) if x), None)
         for r, x in zip(record["rows"], rates):
@@ -91,8 +107,10 @@ def measure(sizes: list[int], duration: float, floor_steps: int, seed: int, floo
 
 
 def print_record(record: dict) -> None:
-    print(f"== scaling: generated scenarios (seed {record['seed']}), lockstep, {record['duration_s']:g} s "
-          "simulated per run ==")
+    print(
+        f"== scaling: generated scenarios (seed {record['seed']}), lockstep, {record['duration_s']:g} s "
+        "simulated per run =="
+    )
 
     def f(x, fmt):
         return "-" if x is None else format(x, fmt)
@@ -102,27 +120,55 @@ def print_record(record: dict) -> None:
         run, fe, fs = r["run"], r.get("floor_events", {}), r.get("floor_single", {})
         lin = r.get("vs_linear", {})
         status = "" if run.get("ok") else ("BLOCKED" if run.get("blocked") else "FAILED")
-        rows.append([r["agents"], f(run.get("steps_per_second"), ".0f") + (f" {status}" if status else ""),
-                     f(lin.get("run"), ".2f"), f(run.get("discovery_s"), ".2f"),
-                     f(fe.get("steps_per_second"), ".0f"), f(lin.get("floor_events"), ".2f"),
-                     f(fs.get("steps_per_second"), ".0f"), f(lin.get("floor_single"), ".2f"),
-                     f(fe.get("discovery_s"), ".2f")])
-    print(table(("N", "run steps/s", "vs linear", "discovery [s]", "floor events", "vs linear",
-                 "floor single", "vs linear", "floor discovery [s]"), rows))
+        rows.append(
+            [
+                r["agents"],
+                f(run.get("steps_per_second"), ".0f") + (f" {status}" if status else ""),
+                f(lin.get("run"), ".2f"),
+                f(run.get("discovery_s"), ".2f"),
+                f(fe.get("steps_per_second"), ".0f"),
+                f(lin.get("floor_events"), ".2f"),
+                f(fs.get("steps_per_second"), ".0f"),
+                f(lin.get("floor_single"), ".2f"),
+                f(fe.get("discovery_s"), ".2f"),
+            ]
+        )
+    print(
+        table(
+            (
+                "N",
+                "run steps/s",
+                "vs linear",
+                "discovery [s]",
+                "floor events",
+                "vs linear",
+                "floor single",
+                "vs linear",
+                "floor discovery [s]",
+            ),
+            rows,
+        )
+    )
     b = record["bends_at"]
-    print("bends (first N where steps/s fell faster than 1/N): "
-          + ", ".join(f"{k} at N = {v}" if v else f"{k}: none" for k, v in b.items()))
+    print(
+        "bends (first N where steps/s fell faster than 1/N): "
+        + ", ".join(f"{k} at N = {v}" if v else f"{k}: none" for k, v in b.items())
+    )
     mesh = record.get("mesh")
     if mesh:
-        print(f"Fast DDS all-pairs discovery of {mesh['peers']} processes: "
-              + ("complete" if mesh["complete"] else "INCOMPLETE")
-              + f" (each matched >= {mesh['min_publishers_matched']} of {mesh['peers'] - 1}; slowest "
-              + (f"{mesh['slowest_match_s']:.1f} s after spawn)" if mesh["slowest_match_s"] else "-)"))
+        print(
+            f"Fast DDS all-pairs discovery of {mesh['peers']} processes: "
+            + ("complete" if mesh["complete"] else "INCOMPLETE")
+            + f" (each matched >= {mesh['min_publishers_matched']} of {mesh['peers'] - 1}; slowest "
+            + (f"{mesh['slowest_match_s']:.1f} s after spawn)" if mesh["slowest_match_s"] else "-)")
+        )
     for r in record["rows"]:
         if not r["run"].get("ok"):
             print(f"N = {r['agents']}: {r['run'].get('blocked') or r['run'].get('cause') or 'no summary'}")
-    print(f"(load average {record['load_before']['load_1min']} before, "
-          f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)")
+    print(
+        f"(load average {record['load_before']['load_1min']} before, "
+        f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

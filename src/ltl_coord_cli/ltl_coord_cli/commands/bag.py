@@ -15,8 +15,12 @@ from ltl_coord_cli.errors import CliError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bag", help="ROS 2 bags (MCAP): info, record",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "bag",
+        help="ROS 2 bags (MCAP): info, record",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     verbs = p.add_subparsers(dest="verb", metavar="VERB")
     verbs.required = True
     q = verbs.add_parser("info", help="topics, types, counts and duration of a bag")

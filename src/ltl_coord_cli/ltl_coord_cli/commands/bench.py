@@ -13,13 +13,21 @@ KINDS = ("ltl", "messaging", "control", "inprocess", "distributed", "process", "
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="run a benchmark and print its figures",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "bench",
+        help="run a benchmark and print its figures",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     kinds = p.add_subparsers(dest="kind", metavar="KIND")
     kinds.required = True
     for kind in KINDS:
         module = importlib.import_module(f"ltl_coord_cli.bench.{kind}")
-        kp = kinds.add_parser(kind, help=module.HELP, description=module.__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+        kp = kinds.add_parser(
+            kind,
+            help=module.HELP,
+            description=module.__doc__,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
         module.add_arguments(kp)
         kp.set_defaults(func=module.run)

@@ -26,23 +26,41 @@ from ltl_coord_cli.errors import CliError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("campaign", help="randomized safety campaign over generated scenarios",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "campaign",
+        help="randomized safety campaign over generated scenarios",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("--runs", type=int, required=True, metavar="K", help="number of runs")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="campaign seed (default 0)")
-    p.add_argument("--duration", type=float, default=30.0, metavar="T",
-                   help="simulated time per run [s] (default 30)")
-    p.add_argument("--agents", default="2-8", metavar="A-B",
-                   help="team size range, inclusive, or one number (default 2-8)")
-    p.add_argument("--out", metavar="DIR",
-                   help="campaign directory: campaign.json and the run directories of violating "
-                   "runs (default runs/campaign-<timestamp>-s<seed>/)")
+    p.add_argument(
+        "--duration", type=float, default=30.0, metavar="T", help="simulated time per run [s] (default 30)"
+    )
+    p.add_argument(
+        "--agents",
+        default="2-8",
+        metavar="A-B",
+        help="team size range, inclusive, or one number (default 2-8)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="campaign directory: campaign.json and the run directories of violating "
+        "runs (default runs/campaign-<timestamp>-s<seed>/)",
+    )
     p.add_argument("--jobs", type=int, default=2, metavar="J", help="worker processes (default 2)")
-    p.add_argument("--regressions", metavar="DIR",
-                   help="where violating scenarios are saved (default OUT/regressions/)")
-    p.add_argument("--ros-runs", type=int, default=0, metavar="M",
-                   help="also run the first M scenarios with the ROS backend in lockstep and compare "
-                   "them with their in-process runs (default 0)")
+    p.add_argument(
+        "--regressions", metavar="DIR", help="where violating scenarios are saved (default OUT/regressions/)"
+    )
+    p.add_argument(
+        "--ros-runs",
+        type=int,
+        default=0,
+        metavar="M",
+        help="also run the first M scenarios with the ROS backend in lockstep and compare "
+        "them with their in-process runs (default 0)",
+    )
     p.add_argument("--json", action="store_true", help="print the JSON report instead of the table")
     p.set_defaults(func=run)
 
@@ -81,19 +99,36 @@ def run(args: argparse.Namespace) -> int:
     def progress(o) -> None:
         done[0] += 1
         if o.violated or o.error:
-            print(f"campaign: run {o.index} (N={o.n_agents}, seed {o.scenario_seed}): "
-                  f"{o.error or o.first_violation}", file=sys.stderr, flush=True)
+            print(
+                f"campaign: run {o.index} (N={o.n_agents}, seed {o.scenario_seed}): "
+                f"{o.error or o.first_violation}",
+                file=sys.stderr,
+                flush=True,
+            )
         if done[0] % 25 == 0 or done[0] == args.runs:
             print(f"campaign: {done[0]} / {args.runs} runs done", file=sys.stderr, flush=True)
 
     def ros_progress(c) -> None:
-        print(f"campaign: ros run {c.index}: exit {c.exit_code}, "
-              f"{'equal to' if c.ok else 'DIFFERS from'} the in-process run"
-              + (f" ({c.cause or c.first_difference})" if not c.ok else ""), file=sys.stderr, flush=True)
+        print(
+            f"campaign: ros run {c.index}: exit {c.exit_code}, "
+            f"{'equal to' if c.ok else 'DIFFERS from'} the in-process run"
+            + (f" ({c.cause or c.first_difference})" if not c.ok else ""),
+            file=sys.stderr,
+            flush=True,
+        )
 
-    report = campaign.run_campaign(args.seed, args.runs, args.duration, agents, args.jobs,
-                                   regressions, out_dir, progress, ros_runs=args.ros_runs,
-                                   on_ros=ros_progress)
+    report = campaign.run_campaign(
+        args.seed,
+        args.runs,
+        args.duration,
+        agents,
+        args.jobs,
+        regressions,
+        out_dir,
+        progress,
+        ros_runs=args.ros_runs,
+        on_ros=ros_progress,
+    )
     data = report.to_json()
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "campaign.json").write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
@@ -104,7 +139,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"report: {out_dir / 'campaign.json'}")
     if report.violating or report.errors or report.ros_mismatches:
         saved = ", ".join(o.regression for o in report.violating if o.regression)
-        raise CliError(f"{len(report.violating)} violating run(s), {len(report.errors)} failed "
-                       f"run(s), {len(report.ros_mismatches)} ROS run(s) differing from in-process"
-                       + (f"; regression scenarios: {saved}" if saved else ""), code=1)
+        raise CliError(
+            f"{len(report.violating)} violating run(s), {len(report.errors)} failed "
+            f"run(s), {len(report.ros_mismatches)} ROS run(s) differing from in-process"
+            + (f"; regression scenarios: {saved}" if saved else ""),
+            code=1,
+        )
     return 0

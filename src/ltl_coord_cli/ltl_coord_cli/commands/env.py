@@ -13,18 +13,39 @@ import xml.etree.ElementTree as ET
 from ltl_coord_core.package_share import PackageDataMissing, package_share
 
 DISTRIBUTIONS = (
-    "ros-jazzy-rclpy", "ros-rclpy", "ros-rmw-fastrtps-cpp", "ros-fastrtps", "ros-jazzy-common-interfaces",
-    "numpy", "lark", "PyYAML", "matplotlib", "mcap", "mcap-ros2-support", "psutil", "pytest",
-    "hypothesis", "colcon-core",
+    "ros-jazzy-rclpy",
+    "ros-rclpy",
+    "ros-rmw-fastrtps-cpp",
+    "ros-fastrtps",
+    "ros-jazzy-common-interfaces",
+    "numpy",
+    "lark",
+    "PyYAML",
+    "matplotlib",
+    "mcap",
+    "mcap-ros2-support",
+    "psutil",
+    "pytest",
+    "hypothesis",
+    "colcon-core",
 )
-WORKSPACE_PACKAGES = ("ltl_coord_msgs", "ltl_coord_core", "ltl_coord_ros", "ltl_coord_agent", "ltl_coord_sim",
-                      "ltl_coord_cli")
+WORKSPACE_PACKAGES = (
+    "ltl_coord_msgs",
+    "ltl_coord_core",
+    "ltl_coord_ros",
+    "ltl_coord_agent",
+    "ltl_coord_sim",
+    "ltl_coord_cli",
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("env", help="print the ROS 2 / Python environment the project runs in",
-                       description="Print ROS distro, RMW, domain id, discovery range, Python and "
-                       "package versions of the environment set up by scripts/setup.")
+    p = sub.add_parser(
+        "env",
+        help="print the ROS 2 / Python environment the project runs in",
+        description="Print ROS distro, RMW, domain id, discovery range, Python and "
+        "package versions of the environment set up by scripts/setup.",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(func=run)
 
@@ -55,6 +76,7 @@ def _workspace() -> str:
 def _rmw_identifier() -> str:
     try:
         from rclpy.utilities import get_rmw_implementation_identifier
+
         return get_rmw_implementation_identifier()
     except Exception as exc:  # the point of `env` is to report a broken environment, not crash
         return f"unavailable ({type(exc).__name__}: {exc})"

@@ -12,8 +12,12 @@ from ltl_coord_cli.ros_graph import add_domain_argument, observer
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("node", help="list the nodes of a live team",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "node",
+        help="list the nodes of a live team",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     verbs = p.add_subparsers(dest="verb", metavar="VERB")
     verbs.required = True
     q = verbs.add_parser("list", help="full names of the running nodes")

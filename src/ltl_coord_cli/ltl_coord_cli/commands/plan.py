@@ -29,12 +29,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                   help="scenario YAML file (default: scenarios/paper.yaml)")
+    p.add_argument(
+        "scenario", nargs="?", metavar="SCENARIO", help="scenario YAML file (default: scenarios/paper.yaml)"
+    )
     p.add_argument("--agent", type=int, metavar="ID", help="plan only for the agent with this id")
     p.add_argument("--json", action="store_true", help="print the plans as one JSON object")
-    p.add_argument("--beta", type=float, metavar="B",
-                   help="weight of the suffix cost (default: the scenario's gains.beta)")
+    p.add_argument(
+        "--beta",
+        type=float,
+        metavar="B",
+        help="weight of the suffix cost (default: the scenario's gains.beta)",
+    )
     p.set_defaults(func=run)
 
 
@@ -44,8 +49,9 @@ def _plan_agent(agent, points, beta: float):
 
     start = tuple(float(v) for v in agent.initial_position)
     try:
-        return plan_for_formula(agent.formula, points, agent.labels, start, beta=beta,
-                                services=agent.services, agent_id=agent.id)
+        return plan_for_formula(
+            agent.formula, points, agent.labels, start, beta=beta, services=agent.services, agent_id=agent.id
+        )
     except LtlSyntaxError as exc:
         raise CliError(f"agent {agent.id}: bad task formula: {exc}") from None
     except (NoPlanError, PlanInputError) as exc:
@@ -53,8 +59,11 @@ def _plan_agent(agent, points, beta: float):
 
 
 def _step_json(step) -> dict:
-    return {"point": step.point, "position": [float(v) for v in step.position],
-            "services": sorted(step.services)}
+    return {
+        "point": step.point,
+        "position": [float(v) for v in step.position],
+        "services": sorted(step.services),
+    }
 
 
 def plan_record(agent_id: int, formula: str, plan) -> dict:

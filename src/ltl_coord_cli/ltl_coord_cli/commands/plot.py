@@ -13,8 +13,12 @@ from ltl_coord_cli.errors import CliError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("plot", help="PNG figures of a run (paper Figs. 1-4, 3D trajectories)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "plot",
+        help="PNG figures of a run (paper Figs. 1-4, 3D trajectories)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("run_dir", metavar="RUN_DIR", help="run directory written by `ltl-coord run`")
     p.add_argument("--out", metavar="DIR", help="where to write the PNGs (default RUN_DIR/plots)")
     p.set_defaults(func=run)

@@ -31,8 +31,12 @@ from ltl_coord_cli.ros_graph import (
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("topic", help="inspect the topics of a live team (list, info, echo, hz)",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "topic",
+        help="inspect the topics of a live team (list, info, echo, hz)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     verbs = p.add_subparsers(dest="verb", metavar="VERB")
     verbs.required = True
 
@@ -51,17 +55,27 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--once", action="store_true", help="print one message and exit")
     q.add_argument("--count", type=int, metavar="N", help="exit after N messages")
     q.add_argument("--csv", action="store_true", help="one comma-separated line per message")
-    q.add_argument("--timeout", type=float, metavar="S",
-                   help="exit with status 1 if no message arrived for S seconds")
+    q.add_argument(
+        "--timeout", type=float, metavar="S", help="exit with status 1 if no message arrived for S seconds"
+    )
     add_domain_argument(q)
     q.set_defaults(func=run_echo)
 
     q = verbs.add_parser("hz", help="message rate of a topic (min/max/std of the intervals)")
     q.add_argument("name", metavar="NAME")
-    q.add_argument("--window", type=int, default=10000, metavar="N",
-                   help="intervals in the sliding window (default 10000)")
-    q.add_argument("--duration", type=float, metavar="S",
-                   help="stop after S seconds of measuring (default: until Ctrl-C)")
+    q.add_argument(
+        "--window",
+        type=int,
+        default=10000,
+        metavar="N",
+        help="intervals in the sliding window (default 10000)",
+    )
+    q.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="stop after S seconds of measuring (default: until Ctrl-C)",
+    )
     add_domain_argument(q)
     q.set_defaults(func=run_hz)
 
@@ -115,8 +129,10 @@ def _wait_for_publishers(obs, topic: str, wait: float):
             obs.spin_for(0.5)  # let the remaining publishers of the topic appear
             return obs.publishers(topic)
         if time.monotonic() >= deadline:
-            raise CliError(f"no publisher on {topic} in ROS_DOMAIN_ID {obs.domain} after "
-                           f"{wait:g} s (is the team running? see `ltl-coord topic list`)")
+            raise CliError(
+                f"no publisher on {topic} in ROS_DOMAIN_ID {obs.domain} after "
+                f"{wait:g} s (is the team running? see `ltl-coord topic list`)"
+            )
         obs.spin_for(0.05)
 
 
@@ -148,8 +164,7 @@ def _flatten(value, prefix: str, out: list[tuple[str, object]]) -> None:
 def format_yaml(fields: dict) -> str:
     import yaml
 
-    return yaml.safe_dump(fields, sort_keys=False, default_flow_style=False, allow_unicode=True,
-                          width=1000)
+    return yaml.safe_dump(fields, sort_keys=False, default_flow_style=False, allow_unicode=True, width=1000)
 
 
 def format_csv_row(values: list[object]) -> str:
@@ -179,8 +194,9 @@ def run_echo(args: argparse.Namespace) -> int:
             obs.executor.spin_once(timeout_sec=0.05)
             if not received:
                 if args.timeout is not None and time.monotonic() - last > args.timeout:
-                    print(f"ltl-coord topic echo: no message on {topic} for {args.timeout:g} s",
-                          file=sys.stderr)
+                    print(
+                        f"ltl-coord topic echo: no message on {topic} for {args.timeout:g} s", file=sys.stderr
+                    )
                     return 1
                 continue
             last = time.monotonic()

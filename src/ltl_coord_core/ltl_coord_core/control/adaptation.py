@@ -30,7 +30,6 @@ def adaptation_rate(mu_a: float, fbar_scale: float, x: Vector, v: Vector) -> flo
     return mu_a * fbar_scale * math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) * (v0 * v0 + v1 * v1 + v2 * v2)
 
 
-def adapt(a_hat: float, mu_a: float, fbar_scale: float, x: Vector, v: Vector,
-          period: float) -> float:
+def adapt(a_hat: float, mu_a: float, fbar_scale: float, x: Vector, v: Vector, period: float) -> float:
     """``a_hat`` after one control period ``period`` [s] from the sampled ``x`` [m], ``v`` [m/s]."""
     return a_hat + period * adaptation_rate(mu_a, fbar_scale, x, v)

@@ -89,11 +89,11 @@ def connectivity_argument(dist2: ArrayLike, d_con_min: ArrayLike) -> FloatArray:
     return np.square(d_con_min) - np.asarray(dist2, dtype=float)
 
 
-def beta_col(dist2: ArrayLike, radius_sum: ArrayLike, d_con_min: ArrayLike,
-             beta_bar: ArrayLike) -> FloatArray:
+def beta_col(
+    dist2: ArrayLike, radius_sum: ArrayLike, d_con_min: ArrayLike, beta_bar: ArrayLike
+) -> FloatArray:
     """``beta_col(iota)`` for squared centre distances ``dist2`` [m^2]."""
-    return beta(collision_argument(dist2, radius_sum), collision_range(d_con_min, radius_sum),
-                beta_bar)
+    return beta(collision_argument(dist2, radius_sum), collision_range(d_con_min, radius_sum), beta_bar)
 
 
 def beta_con(dist2: ArrayLike, d_con_min: ArrayLike, beta_bar: ArrayLike) -> FloatArray:
@@ -101,8 +101,9 @@ def beta_con(dist2: ArrayLike, d_con_min: ArrayLike, beta_bar: ArrayLike) -> Flo
     return beta(connectivity_argument(dist2, d_con_min), np.square(d_con_min), beta_bar)
 
 
-def pair_barrier_values(positions: ArrayLike, radii: ArrayLike, d_con: ArrayLike,
-                        pairs: ArrayLike, beta_bar: float, kind: str) -> FloatArray:
+def pair_barrier_values(
+    positions: ArrayLike, radii: ArrayLike, d_con: ArrayLike, pairs: ArrayLike, beta_bar: float, kind: str
+) -> FloatArray:
     """``beta_col`` (``kind="col"``) or ``beta_con`` (``kind="con"``) for each pair ``(i, j)``.
 
     ``positions`` (N, 3) [m], ``radii`` (N,) [m], ``d_con`` (N,) [m], ``pairs`` (M, 2) agent

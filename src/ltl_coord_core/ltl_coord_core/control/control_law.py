@@ -93,8 +93,17 @@ class ControlParams:
         if g.shape != (3,) or not np.all(np.isfinite(g)):
             raise ValueError(f"ControlParams.gravity: need 3 finite numbers, got {self.gravity!r}")
         object.__setattr__(self, "gravity", (float(g[0]), float(g[1]), float(g[2])))
-        for name in ("radius", "d_con", "mu_c", "mu", "mu_a", "mu_con", "mu_col",
-                     "beta_col_bar", "beta_con_bar"):
+        for name in (
+            "radius",
+            "d_con",
+            "mu_c",
+            "mu",
+            "mu_a",
+            "mu_con",
+            "mu_col",
+            "beta_col_bar",
+            "beta_con_bar",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"ControlParams.{name}: must be a positive number, got {value!r}")
@@ -104,11 +113,19 @@ class ControlParams:
     @classmethod
     def from_spec(cls, agent: AgentControlSpec, gains: ControlGains) -> ControlParams:
         """Build from a scenario ``AgentSpec`` and ``Gains`` (see `AgentControlSpec`, `ControlGains`)."""
-        return cls(radius=float(agent.radius), d_con=float(agent.d_con),
-                   gravity=tuple(np.asarray(agent.gravity, dtype=float).tolist()), mu_c=float(gains.mu_c),
-                   mu=float(gains.mu), mu_a=float(gains.mu_a), mu_con=float(gains.mu_con),
-                   mu_col=float(gains.mu_col), beta_col_bar=float(gains.beta_col_bar),
-                   beta_con_bar=float(gains.beta_con_bar), fbar_scale=float(agent.fbar_scale))
+        return cls(
+            radius=float(agent.radius),
+            d_con=float(agent.d_con),
+            gravity=tuple(np.asarray(agent.gravity, dtype=float).tolist()),
+            mu_c=float(gains.mu_c),
+            mu=float(gains.mu),
+            mu_a=float(gains.mu_a),
+            mu_con=float(gains.mu_con),
+            mu_col=float(gains.mu_col),
+            beta_col_bar=float(gains.beta_col_bar),
+            beta_con_bar=float(gains.beta_con_bar),
+            fbar_scale=float(agent.fbar_scale),
+        )
 
 
 def fbar(params: ControlParams, x: FloatArray) -> float:
@@ -116,10 +133,19 @@ def fbar(params: ControlParams, x: FloatArray) -> float:
     return params.fbar_scale * math.sqrt(float(x[0]) ** 2 + float(x[1]) ** 2 + float(x[2]) ** 2)
 
 
-def control_input(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: float,
-                  goal: FloatArray, active: bool, nb_positions: FloatArray,
-                  nb_radii: FloatArray, nb_d_con: FloatArray,
-                  nb_initial: NDArray[np.bool_], pairs: PairCache | None = None) -> FloatArray:
+def control_input(
+    params: ControlParams,
+    x: FloatArray,
+    v: FloatArray,
+    a_hat: float,
+    goal: FloatArray,
+    active: bool,
+    nb_positions: FloatArray,
+    nb_radii: FloatArray,
+    nb_d_con: FloatArray,
+    nb_initial: NDArray[np.bool_],
+    pairs: PairCache | None = None,
+) -> FloatArray:
     """Agent i's input ``u_i(c_i, md_i)`` [N], eq. (3), as a new (3,) float array.
 
     ``x``, ``v``: own position [m] and velocity [m/s], float64 (3,); ``a_hat``: own adaptation
@@ -130,15 +156,24 @@ def control_input(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: fl
     limit (eta <= 0) or an input is NaN. ``pairs``: a cache of the per-neighbour constants for
     ``params`` (computed afresh without one).
     """
-    return control_input_and_barriers(params, x, v, a_hat, goal, active, nb_positions, nb_radii,
-                                      nb_d_con, nb_initial, pairs)[0]
+    return control_input_and_barriers(
+        params, x, v, a_hat, goal, active, nb_positions, nb_radii, nb_d_con, nb_initial, pairs
+    )[0]
 
 
-def control_input_and_barriers(params: ControlParams, x: FloatArray, v: FloatArray, a_hat: float,
-                               goal: FloatArray, active: bool, nb_positions: FloatArray,
-                               nb_radii: FloatArray, nb_d_con: FloatArray,
-                               nb_initial: NDArray[np.bool_],
-                               pairs: PairCache | None = None) -> tuple[FloatArray, float, float]:
+def control_input_and_barriers(
+    params: ControlParams,
+    x: FloatArray,
+    v: FloatArray,
+    a_hat: float,
+    goal: FloatArray,
+    active: bool,
+    nb_positions: FloatArray,
+    nb_radii: FloatArray,
+    nb_d_con: FloatArray,
+    nb_initial: NDArray[np.bool_],
+    pairs: PairCache | None = None,
+) -> tuple[FloatArray, float, float]:
     """:func:`control_input` plus the smallest ``beta_col`` over the sensed agents and ``beta_con``
     over the sensed N0(i) (the barrier plateaus when there are none; NaN when u is NaN).
 
@@ -173,8 +208,9 @@ def control_input_and_barriers(params: ControlParams, x: FloatArray, v: FloatArr
         f0 = f1 = f2 = e0 = e1 = e2 = 0.0
         col = params.beta_col_bar
         con = params.beta_con_bar
-        for (y0, y1, y2), (dmin2, top_col, gain_col, top_con, gain_con) in zip(nb_positions.tolist(),
-                                                                             pair.rows):
+        for (y0, y1, y2), (dmin2, top_col, gain_col, top_con, gain_con) in zip(
+            nb_positions.tolist(), pair.rows
+        ):
             d0 = x0 - y0  # x_i - x_j [m]
             d1 = x1 - y1
             d2 = x2 - y2
@@ -235,8 +271,9 @@ class PairCache:
         self._params: ControlParams | None = None
         self._rows: dict[tuple[bytes, bytes, bytes], PairConstants] = {}
 
-    def get(self, params: ControlParams, nb_radii: FloatArray, nb_d_con: FloatArray,
-            nb_initial: NDArray[np.bool_]) -> PairConstants:
+    def get(
+        self, params: ControlParams, nb_radii: FloatArray, nb_d_con: FloatArray, nb_initial: NDArray[np.bool_]
+    ) -> PairConstants:
         """The constants of these sensed neighbours (:func:`_pair_constants`), cached."""
         if params is not self._params:
             if self._params is not None and params != self._params:
@@ -252,8 +289,9 @@ class PairCache:
         return pair
 
 
-def _pair_constants(params: ControlParams, nb_radii: FloatArray, nb_d_con: FloatArray,
-                    nb_initial: NDArray[np.bool_]) -> PairConstants:
+def _pair_constants(
+    params: ControlParams, nb_radii: FloatArray, nb_d_con: FloatArray, nb_initial: NDArray[np.bool_]
+) -> PairConstants:
     """Per-neighbour constants (2, k) of the neighbour terms; they depend only on r_j, d_con,j, N0(i).
 
     With ``dmin2 = d_con_min^2``, ``dcol = d_col_bar``, ``dist2 = ||x_i - x_j||^2``, ``eta = dmin2 -
@@ -272,21 +310,33 @@ def _pair_constants(params: ControlParams, nb_radii: FloatArray, nb_d_con: Float
     # d_col_bar = d_con_min^2 - (r_i + r_j)^2 [m^2]
     dcol = dmin2 - np.square(radii + params.radius)
     if not np.all(dcol > 0):
-        raise ValueError("control_input: need min(d_con,i, d_con,j) > r_i + r_j for every sensed "
-                         f"neighbour (agent radius {params.radius}, d_con {params.d_con}, "
-                         f"neighbour radii {radii.tolist()}, d_con {np.asarray(nb_d_con).tolist()})")
+        raise ValueError(
+            "control_input: need min(d_con,i, d_con,j) > r_i + r_j for every sensed "
+            f"neighbour (agent radius {params.radius}, d_con {params.d_con}, "
+            f"neighbour radii {radii.tolist()}, d_con {np.asarray(nb_d_con).tolist()})"
+        )
     top_col = dcol * dcol
     gain_col = (4.0 * params.mu_col / params.beta_col_bar) * dcol * dcol
     top_con = dmin2 * dmin2
     gain_con = (-4.0 * params.mu_con / params.beta_con_bar) * dmin2 * dmin2
-    return PairConstants([(d, tc, gc, tn if keep else None, gn if keep else 0.0)
-                          for d, tc, gc, tn, gn, keep in zip(dmin2.tolist(), top_col.tolist(),
-                                                             gain_col.tolist(), top_con.tolist(),
-                                                             gain_con.tolist(), initial.tolist())])
+    return PairConstants(
+        [
+            (d, tc, gc, tn if keep else None, gn if keep else 0.0)
+            for d, tc, gc, tn, gn, keep in zip(
+                dmin2.tolist(),
+                top_col.tolist(),
+                gain_col.tolist(),
+                top_con.tolist(),
+                gain_con.tolist(),
+                initial.tolist(),
+            )
+        ]
+    )
 
 
-def initial_neighbours(x: ArrayLike, d_con: float, nb_ids: Iterable[int],
-                       nb_positions: ArrayLike, nb_d_con: ArrayLike) -> frozenset[int]:
+def initial_neighbours(
+    x: ArrayLike, d_con: float, nb_ids: Iterable[int], nb_positions: ArrayLike, nb_d_con: ArrayLike
+) -> frozenset[int]:
     """N0(i) from agent i's first sensing: ids j with ``||x_i - x_j|| <= min(d_con,i, d_con,j)``.
 
     ``x`` own position (3,) [m], ``d_con`` own sensing radius [m]; ``nb_ids``, ``nb_positions``

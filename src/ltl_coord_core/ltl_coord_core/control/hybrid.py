@@ -143,12 +143,26 @@ class HybridAgent:
         self.plan_steps = tuple(self.plan_steps)
 
     @classmethod
-    def from_plan(cls, agent_id: int, priority: int, num_agents: int, radius: float, plan: Any,
-                  priorities: Mapping[int, int] | None = None) -> HybridAgent:
+    def from_plan(
+        cls,
+        agent_id: int,
+        priority: int,
+        num_agents: int,
+        radius: float,
+        plan: Any,
+        priorities: Mapping[int, int] | None = None,
+    ) -> HybridAgent:
         """From a planner `Plan` (fields `prefix`, `suffix`)."""
         steps = tuple(plan.prefix) + tuple(plan.suffix)
-        return cls(agent_id, priority, num_agents, radius, steps, len(plan.prefix),
-                   dict(priorities) if priorities is not None else None)
+        return cls(
+            agent_id,
+            priority,
+            num_agents,
+            radius,
+            steps,
+            len(plan.prefix),
+            dict(priorities) if priorities is not None else None,
+        )
 
     # -- queries -------------------------------------------------------------------------
 
@@ -231,13 +245,15 @@ class HybridAgent:
     def _apply_now(self, event: GoalEvent) -> ApplyResult:
         if self.priorities is not None and self.priorities.get(event.agent) != self.kappa:
             return self._conflict(
-                event, event,
+                event,
+                event,
                 f"turn {event.turn}: event from agent {event.agent}, but kappa {self.kappa} "
                 "makes another agent active",
             )
         if event.agent == self.agent_id and event.plan_index != self.s:
             return self._conflict(
-                event, event,
+                event,
+                event,
                 f"turn {event.turn}: own event at plan index {event.plan_index}, expected {self.s}",
             )
         self._applied[event.turn] = event

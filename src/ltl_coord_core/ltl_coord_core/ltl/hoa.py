@@ -230,7 +230,5 @@ def _parse_one(lines: list[str], i: int, buchi_cls, edge_cls):
             raise HoaError(f"acceptance set out of range in {line!r}", i)
         for pos, neg in _parse_label(label, aps, i):
             edges.append(edge_cls(state, dst, pos, neg, marks))
-    automaton = buchi_cls(
-        aps=aps, num_states=num_states, initial=start, edges=tuple(edges), num_acc=num_acc
-    )
+    automaton = buchi_cls(aps=aps, num_states=num_states, initial=start, edges=tuple(edges), num_acc=num_acc)
     return i, automaton

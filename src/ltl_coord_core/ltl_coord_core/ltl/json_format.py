@@ -1,7 +1,7 @@
 """JSON form of a TGBA (and back): propositions, states, initial state, acceptance sets, edges.
 
-    {"name": "GFa", "aps": ["a"], "states": 1, "initial": 0, "acceptance_sets": 1,
-     "edges": [{"src": 0, "dst": 0, "pos": ["a"], "neg": [], "acc": [0]}, ...]}
+{"name": "GFa", "aps": ["a"], "states": 1, "initial": 0, "acceptance_sets": 1,
+ "edges": [{"src": 0, "dst": 0, "pos": ["a"], "neg": [], "acc": [0]}, ...]}
 """
 
 from __future__ import annotations

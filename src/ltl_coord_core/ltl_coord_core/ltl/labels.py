@@ -11,9 +11,7 @@ from collections.abc import Sequence
 __all__ = ["guard_literals", "guard_text", "hoa_label"]
 
 
-def guard_literals(
-    aps: Sequence[str], pos: frozenset[str], neg: frozenset[str]
-) -> list[tuple[int, bool]]:
+def guard_literals(aps: Sequence[str], pos: frozenset[str], neg: frozenset[str]) -> list[tuple[int, bool]]:
     """The guard as `(ap index, positive?)` pairs sorted by index (positive before negative)."""
     index = {name: i for i, name in enumerate(aps)}
     unknown = sorted((pos | neg) - index.keys())

@@ -178,9 +178,7 @@ def _lark() -> lark.Lark:
     with _GRAMMAR_LOCK:
         if _LARK is None:
             grammar = resources.files("ltl_coord_core.ltl").joinpath("grammar.lark").read_text()
-            _LARK = lark.Lark(
-                grammar, parser="lalr", lexer="basic", start="start", transformer=_Builder()
-            )
+            _LARK = lark.Lark(grammar, parser="lalr", lexer="basic", start="start", transformer=_Builder())
         return _LARK
 
 
@@ -211,8 +209,7 @@ _TOKEN_NAMES = {
 }
 _OPERAND_TOKENS = frozenset({"AP", "QAP", "TRUE", "FALSE", "ONE", "ZERO", "LPAR", "NOT"})
 _BINARY_TOKENS = frozenset(
-    {"_EQUIV", "_IMPLIES", "_XOR_WORD", "_CARET", "_OR", "_AND", "_UNTIL", "_RELEASE", "_WEAK",
-     "_STRONG"}
+    {"_EQUIV", "_IMPLIES", "_XOR_WORD", "_CARET", "_OR", "_AND", "_UNTIL", "_RELEASE", "_WEAK", "_STRONG"}
 )
 
 

@@ -120,8 +120,7 @@ class UnknownPropositionError(PlanInputError):
         who = f"agent {agent_id}" if agent_id is not None else "the agent"
         offered = ", ".join(sorted(self.services)) or "none"
         super().__init__(
-            f"proposition {proposition!r} of the task of {who} is not one of its services "
-            f"({offered})"
+            f"proposition {proposition!r} of the task of {who} is not one of its services ({offered})"
         )
 
 
@@ -349,9 +348,7 @@ def _loop_search(
         if m is None:
             m = states[q] = np.full((nrow, npts), np.inf)
             if record:
-                preds[(layer, q)] = [np.full(npts, -2, dtype=np.int64) for _ in range(3)] + [
-                    [None] * npts
-                ]
+                preds[(layer, q)] = [np.full(npts, -2, dtype=np.int64) for _ in range(3)] + [[None] * npts]
         return m
 
     def update(layer, g, cand, prev_layer, prev_state, prev_point) -> bool:
@@ -536,7 +533,15 @@ def synthesize_plan(
             d_anchor = np.array([c[0] for c in items])
             bound = best.objective if best is not None else upper
             result = _loop_search(
-                prod, scc, qa, anchors, d_anchor, beta, bound, loop_edges_by_state[qa], False,
+                prod,
+                scc,
+                qa,
+                anchors,
+                d_anchor,
+                beta,
+                bound,
+                loop_edges_by_state[qa],
+                False,
                 pentries_by_state[qa],
             )
             for r, choice in enumerate(_best_choice(anchors, result, pentries_by_state[qa], beta)):
@@ -552,9 +557,7 @@ def synthesize_plan(
     return _build_plan(automaton, prod, pre, best, beta)
 
 
-def _build_plan(
-    automaton: Buchi, prod: Product, pre: _Prefix, choice: _Choice, beta: float
-) -> Plan:
+def _build_plan(automaton: Buchi, prod: Product, pre: _Prefix, choice: _Choice, beta: float) -> Plan:
     # Re-run the loop search for the chosen anchor alone, recording back-pointers; the bound is
     # the optimum plus a little slack (labels on an optimal walk stay below it).
     anchors = np.array([choice.anchor], dtype=np.int64)
@@ -661,9 +664,7 @@ def _plan_from_indices(prod: Product, prefix: list, loop: list, beta: float) -> 
         float(prod.dist[u, v]) for u, v in pairwise(path)
     )  # [m]
     cycle = [k for k, _ in loop]
-    suffix_cost = sum(
-        float(prod.dist[u, v]) for u, v in zip(cycle, cycle[1:] + cycle[:1])
-    )  # [m]
+    suffix_cost = sum(float(prod.dist[u, v]) for u, v in zip(cycle, cycle[1:] + cycle[:1]))  # [m]
     return Plan(
         prefix=tuple(step(k, s) for k, s in prefix),
         suffix=tuple(step(k, s) for k, s in loop),

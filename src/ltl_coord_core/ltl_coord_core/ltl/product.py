@@ -67,9 +67,7 @@ class Product:
 
     def supporters(self, letter: frozenset[str]) -> np.ndarray:
         """Indices of the points offering every service of `letter`."""
-        return np.array(
-            [k for k, lab in enumerate(self.point_labels) if letter <= lab], dtype=np.int64
-        )
+        return np.array([k for k, lab in enumerate(self.point_labels) if letter <= lab], dtype=np.int64)
 
     @property
     def full_mask(self) -> int:
@@ -167,4 +165,3 @@ def build_product(
         point_labels=tuple(point_labels),
         edges_into=tuple(tuple(es) for es in edges_into),
     )
-

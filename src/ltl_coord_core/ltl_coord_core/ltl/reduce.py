@@ -24,9 +24,7 @@ Cube = tuple[frozenset[str], frozenset[str]]
 
 
 def _components(g: Graph) -> tuple[list[int], set[int]]:
-    return accepting_components(
-        g.num_states, [(e[0], e[1], e[4]) for e in g.edges], g.num_acc, [g.initial]
-    )
+    return accepting_components(g.num_states, [(e[0], e[1], e[4]) for e in g.edges], g.num_acc, [g.initial])
 
 
 def prune_useless(g: Graph) -> Graph | None:
@@ -53,9 +51,7 @@ def prune_useless(g: Graph) -> Graph | None:
             new_index[s] = count
             count += 1
     edges = [
-        (new_index[e[0]], new_index[e[1]], e[2], e[3], e[4])
-        for e in g.edges
-        if useful[e[0]] and useful[e[1]]
+        (new_index[e[0]], new_index[e[1]], e[2], e[3], e[4]) for e in g.edges if useful[e[0]] and useful[e[1]]
     ]
     return Graph(count, new_index[g.initial], edges, g.num_acc)
 

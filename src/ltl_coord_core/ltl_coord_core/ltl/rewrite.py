@@ -195,7 +195,7 @@ def reduce_conjuncts(items: list[Node]) -> list[Node] | None:
             continue
         kept.append(c)
     for i, c in enumerate(kept):
-        for d in kept[i + 1:]:
+        for d in kept[i + 1 :]:
             if contradicts(c, d):
                 return None
     return kept
@@ -251,7 +251,7 @@ def simplify_or(items: list[Node]) -> Node:
             continue
         kept.append(c)
     for i, c in enumerate(kept):
-        for d in kept[i + 1:]:
+        for d in kept[i + 1 :]:
             if implies(negate(c), d):
                 return TRUE
     return mk_or(kept)

@@ -70,9 +70,7 @@ class TranslationLimitError(ValueError):
     """The automaton of the formula would exceed `MAX_EDGES` edges."""
 
     def __init__(self, what: str):
-        super().__init__(
-            f"formula too large to translate: {what} exceeds the limit of {MAX_EDGES} edges"
-        )
+        super().__init__(f"formula too large to translate: {what} exceeds the limit of {MAX_EDGES} edges")
 
 
 class Expander:
@@ -201,7 +199,7 @@ def reduce_state(obligations: frozenset[Node]) -> frozenset[Node] | None:
             items.add(c)
     ordered = sorted(items, key=_size_order)
     for i, c in enumerate(ordered):
-        for d in ordered[i + 1:]:
+        for d in ordered[i + 1 :]:
             if contradicts(c, d):
                 return None
     kept = [
