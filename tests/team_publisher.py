@@ -26,8 +26,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
-from ltl_coord_ros import qos
 from ltl_coord_msgs import msg as m
+from ltl_coord_ros import qos
 
 PERIOD = 0.02  # [s] state and clock at 50 Hz
 EVENTS = (("c2", ["b1"]), ("c4", ["m2"]), ("c4", ["m3"]))

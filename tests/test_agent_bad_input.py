@@ -13,11 +13,11 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from lockstep_harness import close_step, deliver, samples_of
 from ltl_coord_core.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.sim.inprocess import run_inprocess
 from ltl_coord_core.sim.stepper import TeamStepper
-from lockstep_harness import close_step, deliver, samples_of
 
 DURATION = 46.0  # [s]: covers the paper run's first goal event (44.48 s)
 NAN, INF = float("nan"), float("inf")

@@ -11,9 +11,9 @@ import math
 import numpy as np
 import pytest
 
+from lockstep_harness import close_step, deliver, samples_of
 from ltl_coord_core.agent_core import AgentCore, scenario_initial_neighbours
 from ltl_coord_core.sim.stepper import TeamStepper
-from lockstep_harness import close_step, deliver, samples_of
 
 # The paper run: agent 1 (active) reaches c2 at step 4448 (t = 44.48 s), then agent 2 is active.
 STEPS = 4600

@@ -7,8 +7,6 @@ import json
 
 import pytest
 
-from ltl_coord_core.ltl.parser import parse_ltl
-from ltl_coord_core.ltl.semantics import holds
 from ltl_coord_cli.bench.external_tools import (
     Unsupported,
     count_lbt_automaton,
@@ -17,6 +15,8 @@ from ltl_coord_cli.bench.external_tools import (
     to_spin,
 )
 from ltl_coord_cli.main import main
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.ltl.semantics import holds
 
 SPIN_GFA_GFB = """never  {    /* []<>a && []<>b */
 T0_init:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 
+from ltl_coord_cli.bench import ltl as bench_ltl
+from ltl_coord_cli.bench import ltl_plan
 from ltl_coord_core.ltl.parser import parse_ltl
 from ltl_coord_core.ltl.semantics import holds
 from ltl_coord_core.ltl.syntax import atoms
-from ltl_coord_cli.bench import ltl as bench_ltl
-from ltl_coord_cli.bench import ltl_plan
 
 
 def test_section_is_registered():

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_core.scenario import load_scenario, parse_scenario
 from ltl_coord_cli import campaign
 from ltl_coord_cli.main import main as cli_main
+from ltl_coord_core.scenario import load_scenario, parse_scenario
 from ltl_coord_core.sim.inprocess import run_inprocess
 
 REGRESSIONS = sorted((Path(__file__).parent / "data" / "regressions").glob("*.yaml"))

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_cli import campaign
 from ltl_coord_cli.main import main as cli_main
+from ltl_coord_core.control.hybrid import GoalEvent
 
 NEAR_CONTACT = (Path(__file__).parent / "data" / "near_contact_events.yaml").read_text()
 

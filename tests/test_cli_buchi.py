@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
+from ltl_coord_cli.main import main
 from ltl_coord_core.ltl.automaton import accepts
 from ltl_coord_core.ltl.hoa import parse_hoa, parse_hoa_stream
 from ltl_coord_core.ltl.parser import parse_ltl
 from ltl_coord_core.ltl.semantics import holds
-from ltl_coord_cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
 WRAPPER = ROOT / "scripts" / "ltl-coord"

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from ltl_coord_cli.main import main
 from ltl_coord_core.ltl.parser import parse_ltl
 from ltl_coord_core.ltl.semantics import holds
-from ltl_coord_cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "scenarios" / "paper.yaml"

@@ -17,10 +17,10 @@ import numpy as np
 import psutil
 import pytest
 
+from cli_run import assert_gone, start_run, wait_for_sim_time, wait_for_start
 from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
-from cli_run import assert_gone, start_run, wait_for_sim_time, wait_for_start
 
 pytestmark = pytest.mark.integration
 
@@ -76,9 +76,10 @@ class GraphProbe:
         """One message of each observer topic (best-effort, as RViz would subscribe)."""
         import rclpy
         from geometry_msgs.msg import PoseArray
-        from ltl_coord_ros import qos
-        from ltl_coord_msgs.msg import MonitorStatus
         from visualization_msgs.msg import MarkerArray
+
+        from ltl_coord_msgs.msg import MonitorStatus
+        from ltl_coord_ros import qos
 
         for topic, kind in (("/team/poses", PoseArray), ("/team/markers", MarkerArray),
                             ("/monitor", MonitorStatus)):
@@ -183,7 +184,7 @@ def test_observer_topics_show_the_team(short_run, scenario):
     assert labels == set(scenario.points)
     assert len([m for m in markers if m.ns == "initial_edges"]) == 5  # E(x(0)) of the paper scenario
     monitor = probe.observed["/monitor"]
-    assert 0 < monitor.min_clearance and 0 < monitor.max_edge_ratio < 1 and monitor.collisions == 0
+    assert monitor.min_clearance > 0 and 0 < monitor.max_edge_ratio < 1 and monitor.collisions == 0
 
 
 def _agent_process(children: list[psutil.Process], agent_id: int) -> psutil.Process:

@@ -21,15 +21,24 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from lockstep_harness import close_step, deliver, samples_of
 from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample
-from ltl_coord_core.event_faults import (MAX_CONSECUTIVE_DROPS, MAX_DELAY, REORDER_HOLD,
-                                          REPUBLISH_COPIES, REPUBLISH_PERIOD, EventFaults,
-                                          EventFaultsError, EventInjector, Republisher,
-                                          parse_event_faults, recovery_bound)
+from ltl_coord_core.event_faults import (
+    MAX_CONSECUTIVE_DROPS,
+    MAX_DELAY,
+    REORDER_HOLD,
+    REPUBLISH_COPIES,
+    REPUBLISH_PERIOD,
+    EventFaults,
+    EventFaultsError,
+    EventInjector,
+    Republisher,
+    parse_event_faults,
+    recovery_bound,
+)
 from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
 from ltl_coord_core.sim.stepper import TeamStepper
-from lockstep_harness import close_step, deliver, samples_of
 
 FAST = Path(__file__).resolve().parent / "data" / "fast_events.yaml"
 DURATION = 4.0  # [s]: seven goal events of the fast-events scenario

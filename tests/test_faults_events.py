@@ -20,9 +20,9 @@ from pathlib import Path
 
 import pytest
 
+from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_core.event_faults import recovery_bound
 from ltl_coord_core.scenario import default_scenario_path, load_scenario
-from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 from ltl_coord_core.sim.stepper import HANDOVER_OVERLAP_MAX

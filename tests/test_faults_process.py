@@ -27,13 +27,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_core.scenario import load_scenario
+from cli_run import assert_gone, start_run, wait_for_children, wait_for_sim_time
 from ltl_coord_cli import orchestrate
 from ltl_coord_cli.fault_spec import parse_fault
 from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
+from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
-from cli_run import assert_gone, start_run, wait_for_children, wait_for_sim_time
 
 pytestmark = pytest.mark.integration
 
@@ -246,8 +246,9 @@ def _by_hand_team(scenario, out: Path, state_timeout: float) -> tuple[subprocess
 
 def test_simulator_crash_agents_command_zero_and_exit_within_the_bound(scenario, tmp_path):
     import rclpy
-    from ltl_coord_ros import qos
+
     from ltl_coord_msgs.msg import ControlInput
+    from ltl_coord_ros import qos
 
     out = tmp_path / "run"
     sim, agents = _by_hand_team(scenario, out, STATE_TIMEOUT)

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_core.scenario import default_scenario_path
 from ltl_coord_cli.main import main as cli_main
+from ltl_coord_core.scenario import default_scenario_path
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 
@@ -100,7 +100,7 @@ def test_no_collision_no_connectivity_break_recomputed(short_run, scenario):
         assert dist.max() < 4.0
     s = rundir.read_summary(out)
     assert s["collisions"] == [] and s["connectivity_breaks"] == []
-    assert 0.0 < s["min_clearance"] and s["max_edge_ratio"] < 1.0
+    assert s["min_clearance"] > 0.0 and s["max_edge_ratio"] < 1.0
     assert np.all(t["beta_col"] > 0) and np.all(t["beta_con"] > 0)
 
 

@@ -14,10 +14,10 @@ import random
 import numpy as np
 import pytest
 
+from lockstep_harness import close_step, deliver, samples_of
 from ltl_coord_core.agent_core import AgentCore, InvalidInput, SensingSample, StateSample
 from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
 from ltl_coord_core.sim.stepper import TeamStepper
-from lockstep_harness import close_step, deliver, samples_of
 
 DURATION = 46.0  # [s]: the paper run's first goal event is at 44.48 s
 

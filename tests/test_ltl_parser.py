@@ -13,7 +13,6 @@ from hypothesis import strategies as st
 
 from ltl_coord_core.ltl.errors import LtlSyntaxError
 from ltl_coord_core.ltl.parser import MAX_DEPTH, MAX_LENGTH, parse_ltl
-from ltl_coord_core.package_share import package_share
 from ltl_coord_core.ltl.syntax import (
     Always,
     And,
@@ -34,6 +33,7 @@ from ltl_coord_core.ltl.syntax import (
     atoms,
     to_string,
 )
+from ltl_coord_core.package_share import package_share
 from ltl_strategies import formulas
 
 PATTERN_DIR = str(package_share("ltl_coord_cli") / "ltl-patterns")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import pytest
 from hypothesis import given, settings
@@ -125,7 +125,7 @@ def _oracle(formula, prefix, loop):
     def norm(k):
         return k if k < p else p + (k - p) % len(loop)
 
-    @lru_cache(maxsize=None)
+    @cache
     def ev(f, i):
         window = range(i, i + n)
         if isinstance(f, TrueF):

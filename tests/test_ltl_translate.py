@@ -14,8 +14,7 @@ import os
 import random
 import subprocess
 import sys
-from functools import lru_cache
-from pathlib import Path
+from functools import cache
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -55,7 +54,7 @@ def pattern_formulas() -> list[str]:
     return texts
 
 
-@lru_cache(maxsize=None)
+@cache
 def all_lassos(aps: tuple[str, ...], max_prefix: int, max_loop: int) -> tuple:
     """Every lasso with prefix length <= max_prefix and loop length 1..max_loop over `aps`."""
     letters = [frozenset(c) for r in range(len(aps) + 1) for c in itertools.combinations(aps, r)]

@@ -13,8 +13,14 @@ from hypothesis import strategies as st
 
 from ltl_coord_core.sim.dynamics import team_from_arrays
 from ltl_coord_core.sim.integrator import HeldInputIntegrator
-from ltl_coord_core.sim.sample_hold import (CLEARANCE_FRACTION, HoldGrid, HoldSelector,
-                                       displacement_bound, seconds, whole_ns)
+from ltl_coord_core.sim.sample_hold import (
+    CLEARANCE_FRACTION,
+    HoldGrid,
+    HoldSelector,
+    displacement_bound,
+    seconds,
+    whole_ns,
+)
 
 
 @pytest.mark.parametrize("period, period_ns, halvings", [

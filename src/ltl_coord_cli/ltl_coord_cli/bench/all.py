@@ -176,7 +176,7 @@ RUNNERS = {
 def run(args: argparse.Namespace) -> int:
     record = {
         "kind": "all",
-        "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "quick": args.quick,
         "machine": machine(),
         "load_before": procs.load(),
@@ -192,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
                 part = _distributed(args.quick, args.duration)
             else:
                 part = RUNNERS[name](args.quick)
-        except Exception as exc:  # noqa: BLE001 - one broken part must not lose the others' figures
+        except Exception as exc:
             part = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
             print(f"== {name}: FAILED: {part['error']} ==")
             failed.append(name)

@@ -112,8 +112,8 @@ def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltl_coord_core.scenario import ScenarioError, default_scenario_path, load_scenario
     from ltl_coord_cli.errors import CliError
+    from ltl_coord_core.scenario import ScenarioError, default_scenario_path, load_scenario
     from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
 
     try:

@@ -14,6 +14,7 @@ table compares our plans for the paper's scenario with the paper's published pla
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 
@@ -176,8 +177,8 @@ def paper_comparison() -> list[dict]:
             suf_pts = [points[p] for p, _ in paper[1]]
             path = [start] + pre_pts + [suf_pts[0]]
             loop = suf_pts + [suf_pts[0]]
-            pre = sum(math.dist(u, v) for u, v in zip(path, path[1:]))  # [m]
-            suf = sum(math.dist(u, v) for u, v in zip(loop, loop[1:]))  # [m]
+            pre = sum(math.dist(u, v) for u, v in itertools.pairwise(path))  # [m]
+            suf = sum(math.dist(u, v) for u, v in itertools.pairwise(loop))  # [m]
             record["paper"] = {
                 "prefix": [p for p, _ in paper[0]],
                 "suffix": [p for p, _ in paper[1]],
