@@ -192,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
                 part = _distributed(args.quick, args.duration)
             else:
                 part = RUNNERS[name](args.quick)
-        except Exception as exc:
+        except Exception as exc:  # one broken part must not lose the others' figures
             part = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
             print(f"== {name}: FAILED: {part['error']} ==")
             failed.append(name)
