@@ -19,8 +19,10 @@ Every failure is an `LtlSyntaxError` with the position of the offending place.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from importlib import resources
+from typing import cast
 
 import lark
 
@@ -72,10 +74,26 @@ class _Rejected(Exception):
         self.position = position
 
 
-class _Builder(lark.Transformer):
+_Item = lark.Token | _Part
+
+
+def _token(item: _Item) -> lark.Token:
+    if not isinstance(item, lark.Token):
+        raise TypeError(f"grammar callback expected a token, got {item!r}")
+    return item
+
+
+def _part(item: _Item) -> _Part:
+    if not isinstance(item, _Part):
+        raise TypeError(f"grammar callback expected a subformula, got {item!r}")
+    return item
+
+
+class _Builder(lark.Transformer[_Part]):
     """LALR callbacks building `_Part`s bottom-up while parsing (no recursion over the tree).
 
-    Stateless, so the one module-level Lark instance can share it between threads.
+    Stateless, so the one module-level Lark instance can share it between threads. Lark hands each
+    callback the rule's children: the kept tokens and the `_Part`s of its subformulas.
     """
 
     def _make(self, formula: Formula, kids: list[_Part], start: int) -> _Part:
@@ -84,74 +102,76 @@ class _Builder(lark.Transformer):
             raise _Rejected(f"formula nests deeper than the limit of {MAX_DEPTH} levels", start)
         return _Part(formula, height, start)
 
-    def ap(self, items):
-        (tok,) = items
+    def ap(self, items: list[_Item]) -> _Part:
+        (tok,) = map(_token, items)
         return _Part(Atom(str(tok)), 1, tok.start_pos)
 
-    def qap(self, items):
-        (tok,) = items
+    def qap(self, items: list[_Item]) -> _Part:
+        (tok,) = map(_token, items)
         raw = str(tok)[1:-1]
         name = _unescape(raw)
         if not name:
             raise _Rejected("empty quoted proposition", tok.start_pos)
         return _Part(Atom(name), 1, tok.start_pos)
 
-    def true(self, items):
-        return _Part(_TRUE, 1, items[0].start_pos)
+    def true(self, items: list[_Item]) -> _Part:
+        return _Part(_TRUE, 1, _token(items[0]).start_pos)
 
-    def false(self, items):
-        return _Part(_FALSE, 1, items[0].start_pos)
+    def false(self, items: list[_Item]) -> _Part:
+        return _Part(_FALSE, 1, _token(items[0]).start_pos)
 
-    def paren(self, items):
-        lpar, inner = items
+    def paren(self, items: list[_Item]) -> _Part:
+        lpar, inner = _token(items[0]), _part(items[1])
         return _Part(inner.formula, inner.height, lpar.start_pos)
 
-    def _unary(self, cls, items):
-        tok, arg = items
+    def _unary(self, cls: Callable[[Formula], Formula], items: list[_Item]) -> _Part:
+        tok, arg = _token(items[0]), _part(items[1])
         return self._make(cls(arg.formula), [arg], tok.start_pos)
 
-    def not_(self, items):
+    def not_(self, items: list[_Item]) -> _Part:
         return self._unary(Not, items)
 
-    def next_(self, items):
+    def next_(self, items: list[_Item]) -> _Part:
         return self._unary(Next, items)
 
-    def eventually(self, items):
+    def eventually(self, items: list[_Item]) -> _Part:
         return self._unary(Eventually, items)
 
-    def always(self, items):
+    def always(self, items: list[_Item]) -> _Part:
         return self._unary(Always, items)
 
-    def _binary(self, cls, items):
-        left, right = items
+    def _binary(self, cls: Callable[[Formula, Formula], Formula], items: list[_Item]) -> _Part:
+        left, right = map(_part, items)
         return self._make(cls(left.formula, right.formula), [left, right], left.start)
 
-    def equiv(self, items):
+    def equiv(self, items: list[_Item]) -> _Part:
         return self._binary(Equiv, items)
 
-    def implies(self, items):
+    def implies(self, items: list[_Item]) -> _Part:
         return self._binary(Implies, items)
 
-    def xor(self, items):
+    def xor(self, items: list[_Item]) -> _Part:
         return self._binary(Xor, items)
 
-    def until(self, items):
+    def until(self, items: list[_Item]) -> _Part:
         return self._binary(Until, items)
 
-    def release(self, items):
+    def release(self, items: list[_Item]) -> _Part:
         return self._binary(Release, items)
 
-    def weak_until(self, items):
+    def weak_until(self, items: list[_Item]) -> _Part:
         return self._binary(WeakUntil, items)
 
-    def strong_release(self, items):
+    def strong_release(self, items: list[_Item]) -> _Part:
         return self._binary(StrongRelease, items)
 
-    def and_(self, items):
-        return self._make(And(tuple(i.formula for i in items)), items, items[0].start)
+    def and_(self, items: list[_Item]) -> _Part:
+        parts = [_part(i) for i in items]
+        return self._make(And(tuple(p.formula for p in parts)), parts, parts[0].start)
 
-    def or_(self, items):
-        return self._make(Or(tuple(i.formula for i in items)), items, items[0].start)
+    def or_(self, items: list[_Item]) -> _Part:
+        parts = [_part(i) for i in items]
+        return self._make(Or(tuple(p.formula for p in parts)), parts, parts[0].start)
 
 
 def _unescape(raw: str) -> str:
@@ -178,7 +198,14 @@ def _lark() -> lark.Lark:
     with _GRAMMAR_LOCK:
         if _LARK is None:
             grammar = resources.files("ltl_coord_core.ltl").joinpath("grammar.lark").read_text()
-            _LARK = lark.Lark(grammar, parser="lalr", lexer="basic", start="start", transformer=_Builder())
+            # lark 1.x names the lexer "basic"; the older stubs installed beside it still say "standard".
+            _LARK = lark.Lark(
+                grammar,
+                parser="lalr",
+                lexer="basic",  # type: ignore[arg-type, unused-ignore]
+                start="start",
+                transformer=_Builder(),
+            )
         return _LARK
 
 
@@ -235,7 +262,7 @@ def _open_parens(text: str, pos: int) -> int:
     return depth
 
 
-def _expected(names, text: str, pos: int) -> str:
+def _expected(names: Iterable[str], text: str, pos: int) -> str:
     """Readable list of what the parser would have accepted at `pos`.
 
     LALR default reductions make lark's expected sets too wide (a ')' outside any parenthesis),
@@ -286,7 +313,8 @@ def parse_ltl(text: str) -> Formula:
     if not text.strip():
         raise LtlSyntaxError("empty formula", 0, text)
     try:
-        part = _lark().parse(text)
+        # With a transformer, LALR parsing returns the transformer's result for the start rule.
+        part = cast(_Part, _lark().parse(text))
     except _Rejected as exc:
         raise LtlSyntaxError(exc.message, exc.position, text) from None
     except lark.exceptions.UnexpectedCharacters as exc:
@@ -298,7 +326,8 @@ def parse_ltl(text: str) -> Formula:
             text,
         ) from None
     except lark.exceptions.UnexpectedToken as exc:
-        tok = exc.token
+        # lark sets `token` in an untyped __init__; the older stubs beside it do not declare it.
+        tok: lark.Token = exc.token  # type: ignore[attr-defined, unused-ignore]
         pos = len(text) if tok.type == "$END" else tok.start_pos
         expected = _expected(exc.expected, text, pos)
         if tok.type == "$END":

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import TypeVar, dataclass_transform
 
 __all__ = [
     "Formula",
@@ -39,23 +40,28 @@ __all__ = [
 ]
 
 
-def _cached_hash(cls):
+_F = TypeVar("_F", bound="Formula")
+
+
+def _cached_hash(cls: type[_F]) -> type[_F]:
     """Wrap the dataclass-generated `__hash__` so each node computes its hash only once."""
     generated = cls.__hash__
 
-    def __hash__(self) -> int:
+    def __hash__(self: _F) -> int:
         try:
-            return self.__dict__["_hash"]
+            cached: int = self.__dict__["_hash"]
+            return cached
         except KeyError:
             value = generated(self)
             object.__setattr__(self, "_hash", value)
             return value
 
-    cls.__hash__ = __hash__
+    cls.__hash__ = __hash__  # type: ignore[method-assign,assignment]  # the per-node cache replaces it
     return cls
 
 
-def _node(cls):
+@dataclass_transform(frozen_default=True, eq_default=True)
+def _node(cls: type[_F]) -> type[_F]:
     return _cached_hash(dataclass(frozen=True, repr=True, eq=True)(cls))
 
 
@@ -67,7 +73,7 @@ class Formula:
     def __str__(self) -> str:
         return to_string(self)
 
-    def __getstate__(self) -> dict:
+    def __getstate__(self) -> dict[str, object]:
         state = dict(self.__dict__)
         state.pop("_hash", None)
         return state
@@ -110,7 +116,7 @@ class Always(Formula):
     arg: Formula
 
 
-def _check_nary(node, kind: str) -> None:
+def _check_nary(node: And | Or, kind: str) -> None:
     if not isinstance(node.args, tuple):
         object.__setattr__(node, "args", tuple(node.args))
     if len(node.args) < 2:
@@ -183,8 +189,8 @@ class StrongRelease(Formula):
     right: Formula
 
 
-UNARY_TYPES: tuple[type, ...] = (Not, Next, Eventually, Always)
-BINARY_TYPES: tuple[type, ...] = (Implies, Equiv, Xor, Until, Release, WeakUntil, StrongRelease)
+UNARY_TYPES = (Not, Next, Eventually, Always)
+BINARY_TYPES = (Implies, Equiv, Xor, Until, Release, WeakUntil, StrongRelease)
 
 _UNARY_SYMBOL = {Not: "!", Next: "X", Eventually: "F", Always: "G"}
 _BINARY_SYMBOL = {
