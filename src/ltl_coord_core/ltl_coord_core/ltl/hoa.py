@@ -25,8 +25,12 @@ splits into one edge per disjunct); anything else is a `HoaError` naming the lin
 from __future__ import annotations
 
 import re
+from typing import TYPE_CHECKING
 
 from ltl_coord_core.ltl.labels import hoa_label
+
+if TYPE_CHECKING:
+    from ltl_coord_core.ltl.automaton import Buchi, Edge
 
 __all__ = ["to_hoa", "parse_hoa", "parse_hoa_stream", "HoaError"]
 
@@ -51,7 +55,7 @@ def _acceptance(num_acc: int) -> tuple[str, str]:
     return name, f"{num_acc} {cond}"
 
 
-def to_hoa(buchi, name: str | None = None) -> str:
+def to_hoa(buchi: Buchi, name: str | None = None) -> str:
     """The automaton as one HOA v1 document ending with `--END--` and a newline."""
     acc_name, acceptance = _acceptance(buchi.num_acc)
     lines = ["HOA: v1"]
@@ -107,8 +111,10 @@ def _parse_acceptance(value: str, lineno: int) -> int:
     return count
 
 
-def _parse_label(label: str, aps: tuple[str, ...], lineno: int) -> list[tuple[frozenset, frozenset]]:
-    guards = []
+def _parse_label(
+    label: str, aps: tuple[str, ...], lineno: int
+) -> list[tuple[frozenset[str], frozenset[str]]]:
+    guards: list[tuple[frozenset[str], frozenset[str]]] = []
     for disjunct in label.split("|"):
         disjunct = disjunct.strip()
         if disjunct == "f":
@@ -128,7 +134,7 @@ def _parse_label(label: str, aps: tuple[str, ...], lineno: int) -> list[tuple[fr
     return guards
 
 
-def parse_hoa(text: str):
+def parse_hoa(text: str) -> Buchi:
     """Read one HOA document (as written by `to_hoa`) back into a `Buchi`."""
     automata = parse_hoa_stream(text)
     if len(automata) != 1:
@@ -136,11 +142,11 @@ def parse_hoa(text: str):
     return automata[0]
 
 
-def parse_hoa_stream(text: str) -> list:
+def parse_hoa_stream(text: str) -> list[Buchi]:
     """Read a concatenation of HOA documents, each ending with `--END--`."""
     from ltl_coord_core.ltl.automaton import Buchi, Edge
 
-    result = []
+    result: list[Buchi] = []
     lines = text.splitlines()
     i = 0
     while i < len(lines):
@@ -152,7 +158,7 @@ def parse_hoa_stream(text: str) -> list:
     return result
 
 
-def _parse_one(lines: list[str], i: int, buchi_cls, edge_cls):
+def _parse_one(lines: list[str], i: int, buchi_cls: type[Buchi], edge_cls: type[Edge]) -> tuple[int, Buchi]:
     first = lines[i].strip()
     if first != "HOA: v1":
         raise HoaError(f"expected 'HOA: v1', got {first!r}", i + 1)
@@ -199,8 +205,8 @@ def _parse_one(lines: list[str], i: int, buchi_cls, edge_cls):
         if num_states:
             raise HoaError("Start: is required when there are states", i)
         start = 0
-    edges = []
-    state = None
+    edges: list[Edge] = []
+    state: int | None = None
     seen: set[int] = set()
     while True:
         if i >= len(lines):
@@ -221,8 +227,8 @@ def _parse_one(lines: list[str], i: int, buchi_cls, edge_cls):
         m = _EDGE.match(line)
         if not m or state is None:
             raise HoaError(f"expected 'State: n' or an edge '[label] dst {{sets}}', got {line!r}", i)
-        label, dst, acc = m.groups()
-        dst = int(dst)
+        label, dst_text, acc = m.groups()
+        dst = int(dst_text)
         if dst >= num_states:
             raise HoaError(f"edge target {dst} out of range", i)
         marks = frozenset(int(x) for x in (acc or "").split())

@@ -7,12 +7,33 @@
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING, NotRequired, TypedDict
 
-__all__ = ["to_json_dict", "to_json", "from_json_dict"]
+if TYPE_CHECKING:
+    from ltl_coord_core.ltl.automaton import Buchi
+
+__all__ = ["BuchiJson", "EdgeJson", "to_json_dict", "to_json", "from_json_dict"]
 
 
-def to_json_dict(buchi, name: str | None = None) -> dict:
-    edges = []
+class EdgeJson(TypedDict):
+    src: int
+    dst: int
+    pos: list[str]
+    neg: list[str]
+    acc: list[int]
+
+
+class BuchiJson(TypedDict):
+    name: NotRequired[str]
+    aps: list[str]
+    states: int
+    initial: int
+    acceptance_sets: int
+    edges: list[EdgeJson]
+
+
+def to_json_dict(buchi: Buchi, name: str | None = None) -> BuchiJson:
+    edges: list[EdgeJson] = []
     for state in range(buchi.num_states):
         for e in buchi.out(state):
             edges.append(
@@ -24,24 +45,22 @@ def to_json_dict(buchi, name: str | None = None) -> dict:
                     "acc": sorted(e.acc),
                 }
             )
-    out: dict = {}
-    if name is not None:
-        out["name"] = name
-    out.update(
-        aps=list(buchi.aps),
-        states=buchi.num_states,
-        initial=buchi.initial,
-        acceptance_sets=buchi.num_acc,
-        edges=edges,
-    )
-    return out
+    body: BuchiJson = {
+        "aps": list(buchi.aps),
+        "states": buchi.num_states,
+        "initial": buchi.initial,
+        "acceptance_sets": buchi.num_acc,
+        "edges": edges,
+    }
+    # "name" comes first in the file when there is one.
+    return body if name is None else {"name": name, **body}
 
 
-def to_json(buchi, name: str | None = None) -> str:
+def to_json(buchi: Buchi, name: str | None = None) -> str:
     return json.dumps(to_json_dict(buchi, name), indent=2) + "\n"
 
 
-def from_json_dict(data: dict):
+def from_json_dict(data: BuchiJson) -> Buchi:
     """Rebuild the `Buchi` from `to_json_dict` output."""
     from ltl_coord_core.ltl.automaton import Buchi, Edge
 

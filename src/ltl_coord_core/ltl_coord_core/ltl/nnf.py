@@ -51,6 +51,13 @@ class Node:
         return f"Node({self.key})"
 
     @property
+    def ap(self) -> str:
+        """The proposition of a literal (`p` or `!p`)."""
+        if self.name is None:
+            raise ValueError(f"{self.key} is not a literal")
+        return self.name
+
+    @property
     def suspendable(self) -> bool:
         """Both a pure eventuality and purely universal (`GFa`, `FGa`): `X s = s`."""
         return self.eventual and self.universal
@@ -60,7 +67,7 @@ class Node:
         return self.op in LITERAL_OPS
 
 
-_TABLE: dict[tuple, Node] = {}
+_TABLE: dict[tuple[str, tuple[int, ...], str | None], Node] = {}
 
 
 def _intern(op: str, args: tuple[Node, ...], name: str | None = None) -> Node:
@@ -77,10 +84,10 @@ def _intern(op: str, args: tuple[Node, ...], name: str | None = None) -> Node:
         node.key = "1"
     elif op == FALSE_OP:
         node.key = "0"
-    elif op == AP:
-        node.key = _quoted(name)
-    elif op == NAP:
-        node.key = "!" + _quoted(name)
+    elif op in LITERAL_OPS:
+        if name is None:
+            raise ValueError(f"a literal ({op!r}) needs a proposition name")
+        node.key = ("!" if op == NAP else "") + _quoted(name)
     else:
         node.key = op + "(" + ",".join(a.key for a in args) + ")"
     node.eventual, node.universal = _classes(op, args)
@@ -253,9 +260,9 @@ def negate(f: Node) -> Node:
     elif op == FALSE_OP:
         result = TRUE
     elif op == AP:
-        result = mk_nap(f.name)
+        result = mk_nap(f.ap)
     elif op == NAP:
-        result = mk_ap(f.name)
+        result = mk_ap(f.ap)
     elif op == AND:
         result = mk_or(negate(a) for a in f.args)
     elif op == OR:
@@ -293,9 +300,9 @@ def to_text(f: Node) -> str:
     if op == FALSE_OP:
         return "false"
     if op == AP:
-        return f.name
+        return f.ap
     if op == NAP:
-        return "!" + f.name
+        return "!" + f.ap
     if op in (AND, OR):
         return "(" + f" {op} ".join(to_text(a) for a in f.args) + ")"
     if op in (NEXT, EVENTUALLY, ALWAYS):

@@ -21,6 +21,10 @@ from .simulation import simulation_reduce
 _PAIRWISE_LIMIT = 300
 
 Cube = tuple[frozenset[str], frozenset[str]]
+# (pos, neg, acc) of an edge: its guard and its acceptance marks.
+_Label = tuple[frozenset[str], frozenset[str], frozenset[int]]
+# Sort key of a label: literal count, then the sorted positive, negative and mark lists.
+_LabelKey = tuple[int, tuple[str, ...], tuple[str, ...], tuple[int, ...]]
 
 
 def _components(g: Graph) -> tuple[list[int], set[int]]:
@@ -112,8 +116,8 @@ def bisimulation_quotient(g: Graph) -> Graph:
     cls = [0] * g.num_states
     count = 1
     while True:
-        ids: dict[tuple, int] = {}
-        new_cls = []
+        ids: dict[tuple[int, frozenset[tuple[frozenset[str], frozenset[str], frozenset[int], int]]], int] = {}
+        new_cls: list[int] = []
         for s in range(g.num_states):
             sig = (cls[s], frozenset((e[2], e[3], e[4], cls[e[1]]) for e in out[s]))
             new_cls.append(ids.setdefault(sig, len(ids)))
@@ -123,7 +127,7 @@ def bisimulation_quotient(g: Graph) -> Graph:
         count = len(ids)
     if count == g.num_states:
         return g
-    seen: set[tuple] = set()
+    seen: set[RawEdge] = set()
     edges: list[RawEdge] = []
     done = [False] * count
     for s in range(g.num_states):
@@ -161,11 +165,11 @@ def _merge_cubes(cubes: list[Cube]) -> list[Cube]:
     """Combine `c & p` with `c & !p` into `c` until no pair combines (first pair in list order)."""
     current = cubes
     while len(current) > 1:
-        partner: dict[tuple[frozenset[str], frozenset[str], str], tuple] = {}
+        partner: dict[tuple[frozenset[str], frozenset[str], str], Cube] = {}
         for pos, neg in current:
             for v in pos:
                 partner[(pos - {v}, neg, v)] = (pos, neg)
-        found = None
+        found: tuple[Cube, Cube, Cube] | None = None
         for pos, neg in current:
             for v in sorted(neg):
                 other = partner.get((pos, neg - {v}, v))
@@ -183,12 +187,12 @@ def _merge_cubes(cubes: list[Cube]) -> list[Cube]:
     return current
 
 
-def _drop_subsumed(items: list[tuple[frozenset[str], frozenset[str], frozenset[int]]]) -> list:
+def _drop_subsumed(items: list[_Label]) -> list[_Label]:
     """Drop (pos, neg, acc) when another item has a weaker guard and at least the same marks."""
     if len(items) > _PAIRWISE_LIMIT:
         return items
     items = sorted(dict.fromkeys(items), key=lambda x: (len(x[0]) + len(x[1]), -len(x[2])))
-    kept: list[tuple[frozenset[str], frozenset[str], frozenset[int]]] = []
+    kept: list[_Label] = []
     for pos, neg, acc in items:
         if any(kp <= pos and kn <= neg and ka >= acc for kp, kn, ka in kept):
             continue
@@ -198,8 +202,8 @@ def _drop_subsumed(items: list[tuple[frozenset[str], frozenset[str], frozenset[i
 
 def renumber_bfs(g: Graph) -> Graph:
     """States renumbered breadth-first from the initial state (0); edges sorted canonically."""
-    keys: dict[tuple, tuple] = {}
-    out: list[list[tuple[tuple, RawEdge]]] = [[] for _ in range(g.num_states)]
+    keys: dict[_Label, _LabelKey] = {}
+    out: list[list[tuple[_LabelKey, RawEdge]]] = [[] for _ in range(g.num_states)]
     for e in g.edges:
         label = (e[2], e[3], e[4])
         key = keys.get(label)
@@ -225,7 +229,7 @@ def renumber_bfs(g: Graph) -> Graph:
     return Graph(len(order), 0, edges, g.num_acc)
 
 
-def _guard_key(e: RawEdge) -> tuple:
+def _guard_key(e: RawEdge) -> _LabelKey:
     return (len(e[2]) + len(e[3]), tuple(sorted(e[2])), tuple(sorted(e[3])), tuple(sorted(e[4])))
 
 

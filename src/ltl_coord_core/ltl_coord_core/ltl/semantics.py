@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable, Sequence
 
 from ltl_coord_core.ltl.syntax import (
+    BINARY_TYPES,
     Always,
     And,
     Atom,
@@ -98,6 +99,8 @@ def _node_values(
     if isinstance(node, Always):
         # G f = greatest x with x_i = f_i & x_succ(i)
         return _fixpoint(values[node.arg], values[node.arg], succ, True, lambda f, g, x: f and x)
+    if not isinstance(node, BINARY_TYPES):
+        raise TypeError(f"not an LTL formula: {node!r}")
     left, right = values[node.left], values[node.right]
     if isinstance(node, Implies):
         return tuple((not a) or b for a, b in zip(left, right))

@@ -16,6 +16,7 @@ A `G F φ` conjunct with a bounded φ only waits while a match of φ is running 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Never
 
 from .implication import contradicts, implies
 from .nnf import (
@@ -58,7 +59,8 @@ class TableauGraph:
     eventualities: list[Node]
 
 
-_EMPTY: frozenset = frozenset()
+# Covariant frozenset: the one empty set serves as a set of names and as a set of nodes.
+_EMPTY: frozenset[Never] = frozenset()
 _TRUE_TERM = Term(_EMPTY, _EMPTY, _EMPTY, _EMPTY)
 _PRUNE_LIMIT = 160
 MAX_EDGES = 400_000
@@ -78,7 +80,7 @@ class Expander:
 
     def __init__(self, recurrences: dict[Node, frozenset[Node]] | None = None) -> None:
         self._expansions: dict[int, tuple[Term, ...]] = {}
-        self._normal: dict[frozenset, frozenset | None] = {}
+        self._normal: dict[frozenset[Node], frozenset[Node] | None] = {}
         self._recurrences = recurrences or {}
 
     def normalize(self, obligations: frozenset[Node]) -> frozenset[Node] | None:
@@ -87,9 +89,10 @@ class Expander:
             if FALSE in obligations:
                 return None
             return obligations
-        cached = self._normal.get(obligations, 0)
-        if cached != 0:
-            return cached
+        try:
+            return self._normal[obligations]
+        except KeyError:
+            pass
         result = reduce_state(obligations)
         self._normal[obligations] = result
         return result
@@ -122,9 +125,9 @@ class Expander:
         if op == FALSE_OP:
             return ()
         if op == AP:
-            return (Term(frozenset((f.name,)), _EMPTY, _EMPTY, _EMPTY),)
+            return (Term(frozenset((f.ap,)), _EMPTY, _EMPTY, _EMPTY),)
         if op == NAP:
-            return (Term(_EMPTY, frozenset((f.name,)), _EMPTY, _EMPTY),)
+            return (Term(_EMPTY, frozenset((f.ap,)), _EMPTY, _EMPTY),)
         if op == AND:
             terms: tuple[Term, ...] = (_TRUE_TERM,)
             for a in sorted(f.args, key=_expansion_order):
@@ -189,7 +192,7 @@ def reduce_state(obligations: frozenset[Node]) -> frozenset[Node] | None:
       of `R`) of another kept member, which expands it with the same promise (`GF a & F a = GF a`);
     - drop c when a strictly smaller member implies it (syntactic implication).
     """
-    items = set()
+    items: set[Node] = set()
     for c in obligations:
         if c is FALSE:
             return None

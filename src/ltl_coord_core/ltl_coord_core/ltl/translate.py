@@ -16,6 +16,7 @@ from contextlib import contextmanager
 from . import syntax as s
 from .automaton import Buchi, Edge
 from .graph import Graph
+from .nnf import Node
 from .reduce import reduce
 from .rewrite import simplify, to_nnf
 from .tableau import MAX_EDGES, TranslationLimitError, build
@@ -48,7 +49,7 @@ def _translate_graph(formula: s.Formula) -> Graph | None:
     if tableau is None:
         return None
     num_acc = len(tableau.eventualities)
-    marks: dict[frozenset, frozenset[int]] = {}
+    marks: dict[frozenset[Node], frozenset[int]] = {}
     edges = []
     for src, dst, pos, neg, prom in tableau.edges:
         acc = marks.get(prom)
