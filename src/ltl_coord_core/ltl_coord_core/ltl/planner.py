@@ -75,10 +75,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import Literal, overload
 
 import numpy as np
+import numpy.typing as npt
 
-from .automaton import Buchi, accepts, is_empty
+from .automaton import Buchi, Edge, accepts, is_empty
 from .product import MoveGroup, Product, build_product
 from .scc import acceptance_mask, accepting_mask_components
 
@@ -162,7 +164,29 @@ class Plan:
 # --------------------------------------------------------------------------- helpers
 
 
-def _minplus(labels: np.ndarray, dist: np.ndarray, with_arg: bool = False):
+_FloatArray = npt.NDArray[np.float64]
+_IntArray = npt.NDArray[np.int64]
+# One plan step while the plan is assembled: (point index, letter provided there).
+_Step = tuple[int, frozenset[str]]
+# Back-pointers of one loop-search label matrix, per point: layer, state, point, move group.
+_Preds = tuple[_IntArray, _IntArray, _IntArray, list[MoveGroup | None]]
+
+
+@overload
+def _minplus(
+    labels: _FloatArray, dist: _FloatArray, with_arg: Literal[True]
+) -> tuple[_FloatArray, _IntArray]: ...
+@overload
+def _minplus(
+    labels: _FloatArray, dist: _FloatArray, with_arg: Literal[False] = ...
+) -> tuple[_FloatArray, None]: ...
+@overload
+def _minplus(
+    labels: _FloatArray, dist: _FloatArray, with_arg: bool
+) -> tuple[_FloatArray, _IntArray | None]: ...
+def _minplus(
+    labels: _FloatArray, dist: _FloatArray, with_arg: bool = False
+) -> tuple[_FloatArray, _IntArray | None]:
     """out[r, x] = min_p labels[r, p] + dist[p, x] over the finite columns p (rows = anchors)."""
     rows, _ = labels.shape
     cols = np.flatnonzero(np.isfinite(labels).any(axis=0))
@@ -176,7 +200,7 @@ def _minplus(labels: np.ndarray, dist: np.ndarray, with_arg: bool = False):
     step = max(1, _MINPLUS_BLOCK // (cols.size * width))
     for lo in range(0, rows, step):
         block = sub[lo : lo + step, :, None] + dsub[None, :, :]
-        if with_arg:
+        if arg is not None:
             k = block.argmin(axis=1)
             arg[lo : lo + step] = cols[k]
             out[lo : lo + step] = np.take_along_axis(block, k[:, None, :], axis=1)[:, 0, :]
@@ -185,7 +209,9 @@ def _minplus(labels: np.ndarray, dist: np.ndarray, with_arg: bool = False):
     return out, arg
 
 
-def _letter_at(group: MoveGroup, point: int) -> frozenset[str]:
+def _letter_at(group: MoveGroup | None, point: int) -> frozenset[str]:
+    if group is None:
+        raise ValueError(f"no move into point {point} was recorded on the search's path")
     j = int(np.searchsorted(group.targets, point))
     return group.letters[j]
 
@@ -207,7 +233,9 @@ def _prefix_search(prod: Product) -> _Prefix:
     pred_point = np.full((nq, npts), -1, dtype=np.int64)
     pred_group: list[list[MoveGroup | None]] = [[None] * npts for _ in range(nq)]
 
-    def relax(q_from: int, cand_all: np.ndarray, arg: np.ndarray | None, heap: list) -> None:
+    def relax(
+        q_from: int, cand_all: np.ndarray, arg: np.ndarray | None, heap: list[tuple[float, int]]
+    ) -> None:
         for g in prod.groups_from[q_from]:
             idx = g.targets
             cand = cand_all[idx]
@@ -246,9 +274,12 @@ class _Entry:
     layer: int  # acceptance layer before the move (loop entries only)
 
 
-def _entry_edges(prod: Product, qa: int, scc: frozenset[int] | None) -> dict[int, list]:
+_EntryEdges = dict[int, list[tuple[Edge, np.ndarray]]]
+
+
+def _entry_edges(prod: Product, qa: int, scc: frozenset[int] | None) -> _EntryEdges:
     """Usable edges into qa (from inside `scc` if given) by source state: {q: [(edge, points)]}."""
-    result: dict[int, list] = {}
+    result: _EntryEdges = {}
     for e, where in prod.edges_into[qa]:
         if scc is None or e.src in scc:
             result.setdefault(e.src, []).append((e, where))
@@ -259,13 +290,13 @@ def _prefix_entries(prod: Product, pre: _Prefix, qa: int) -> dict[int, list[_Ent
     """For each point a: the cheapest prefix ending with each distinct guard into (a, qa)."""
     best: dict[tuple[int, frozenset[str], frozenset[str]], _Entry] = {}
     for q, items in _entry_edges(prod, qa, None).items():
-        sources = []
+        sources: list[tuple[np.ndarray, np.ndarray | None]] = []
         if q == prod.initial:
             sources.append((prod.dist_start, None))
         if q in prod.reachable and np.isfinite(pre.dist[q]).any():
             out, arg = _minplus(pre.dist[q][None, :], prod.dist, with_arg=True)
             sources.append((out[0], arg[0]))
-        for cand_all, arg in sources:
+        for cand_all, via in sources:
             for e, where in items:
                 for a in where.tolist():
                     cost = float(cand_all[a])
@@ -273,8 +304,8 @@ def _prefix_entries(prod: Product, pre: _Prefix, qa: int) -> dict[int, list[_Ent
                         continue
                     key = (a, frozenset(e.pos), frozenset(e.neg))
                     if key not in best or cost < best[key].cost:
-                        src_state = -1 if arg is None else q
-                        src_point = -1 if arg is None else int(arg[a])
+                        src_state = -1 if via is None else q
+                        src_point = -1 if via is None else int(via[a])
                         best[key] = _Entry(cost, key[1], key[2], src_state, src_point, 0)
     per_point: dict[int, list[_Entry]] = {}
     for (a, _, _), entry in best.items():
@@ -285,7 +316,7 @@ def _prefix_entries(prod: Product, pre: _Prefix, qa: int) -> dict[int, list[_Ent
 @dataclass
 class _LoopResult:
     entries: list[dict[tuple[frozenset[str], frozenset[str]], _Entry]]  # per anchor row
-    preds: dict | None  # (layer, state) -> (prev layer, prev state, prev point, group) arrays
+    preds: dict[tuple[int, int], _Preds] | None  # (layer, state) -> back-pointers (recorded runs)
 
 
 def _loop_search(
@@ -296,7 +327,7 @@ def _loop_search(
     d_anchor: np.ndarray,
     beta: float,
     upper: float,
-    entry_edges: dict[int, list],
+    entry_edges: _EntryEdges,
     record: bool,
     prefix_entries: dict[int, list[_Entry]] | None = None,
 ) -> _LoopResult:
@@ -311,9 +342,9 @@ def _loop_search(
     back = prod.dist[anchors]  # (nrow, P): |p - a| [m], lower bound of the way home
     rows = np.arange(nrow)
     layers: dict[int, dict[int, np.ndarray]] = {}
-    preds: dict[tuple[int, int], list[np.ndarray]] = {}
+    preds: dict[tuple[int, int], _Preds] = {}
     pending: list[int] = []
-    entries: list[dict] = [dict() for _ in range(nrow)]
+    entries: list[dict[tuple[frozenset[str], frozenset[str]], _Entry]] = [dict() for _ in range(nrow)]
     groups = {q: [g for g in prod.groups_from[q] if g.dst in scc] for q in scc}
     # detour[j][r, p]: min over points x where a move of acceptance set j can end of
     # |p - x| + |x - a_r| [m], a lower bound of any way home from p that still takes set j.
@@ -348,10 +379,22 @@ def _loop_search(
         if m is None:
             m = states[q] = np.full((nrow, npts), np.inf)
             if record:
-                preds[(layer, q)] = [np.full(npts, -2, dtype=np.int64) for _ in range(3)] + [[None] * npts]
+                preds[(layer, q)] = (
+                    np.full(npts, -2, dtype=np.int64),
+                    np.full(npts, -2, dtype=np.int64),
+                    np.full(npts, -2, dtype=np.int64),
+                    [None] * npts,
+                )
         return m
 
-    def update(layer, g, cand, prev_layer, prev_state, prev_point) -> bool:
+    def update(
+        layer: int,
+        g: MoveGroup,
+        cand: np.ndarray,
+        prev_layer: int,
+        prev_state: int,
+        prev_point: np.ndarray | None,
+    ) -> bool:
         m = matrix(layer, g.dst)
         view = m[:, g.targets]
         better = cand < view
@@ -403,7 +446,7 @@ def _loop_search(
                     key = (frozenset(e.pos), frozenset(e.neg))
                     old = entries[r].get(key)
                     if old is None or cost < old.cost:
-                        src_point = int(arg[r, anchors[r]]) if record else -1
+                        src_point = int(arg[r, anchors[r]]) if arg is not None else -1
                         entries[r][key] = _Entry(cost, key[0], key[1], q, src_point, layer)
                         if prefix_entries is not None and not record:
                             for pe in prefix_entries.get(int(anchors[r]), ()):
@@ -411,7 +454,7 @@ def _loop_search(
                                     upper = min(upper, pe.cost + beta * cost)
             for g in groups[q]:
                 target = layer | g.acc
-                prev_point = arg[0, g.targets] if record else None
+                prev_point = arg[0, g.targets] if arg is not None else None
                 changed = update(target, g, out[:, g.targets], layer, q, prev_point)
                 if changed and target == layer and g.dst != q and g.dst not in queued:
                     work.append(g.dst)
@@ -464,10 +507,11 @@ class _Choice:
 
 def _best_choice(
     rows: np.ndarray, result: _LoopResult, pentries: dict[int, list[_Entry]], beta: float
-) -> list[_Choice | None]:
-    out = []
+) -> list[tuple[float, _Entry, _Entry] | None]:
+    """Per anchor row: the cheapest compatible (objective, prefix entry, loop entry), if any."""
+    out: list[tuple[float, _Entry, _Entry] | None] = []
     for r, a in enumerate(rows.tolist()):
-        best = None
+        best: tuple[float, _Entry, _Entry] | None = None
         for le in result.entries[r].values():
             for pe in pentries.get(a, ()):
                 if (pe.pos | le.pos) & (pe.neg | le.neg):
@@ -510,7 +554,7 @@ def synthesize_plan(
     # Candidate anchors (a, qa), cheapest prefix first.
     candidates: list[tuple[float, int, int, frozenset[int]]] = []
     pentries_by_state: dict[int, dict[int, list[_Entry]]] = {}
-    loop_edges_by_state: dict[int, dict[int, list]] = {}
+    loop_edges_by_state: dict[int, _EntryEdges] = {}
     for scc in sccs:
         for qa in sorted(scc):
             pentries = _prefix_entries(prod, pre, qa)
@@ -524,7 +568,7 @@ def synthesize_plan(
 
     def run(batch: list[tuple[float, int, int, frozenset[int]]], upper: float) -> None:
         nonlocal best
-        by_state: dict[int, list] = {}
+        by_state: dict[int, list[tuple[float, int, int, frozenset[int]]]] = {}
         for c in batch:
             by_state.setdefault(c[1], []).append(c)
         for qa, items in sorted(by_state.items()):
@@ -584,9 +628,10 @@ def _build_plan(automaton: Buchi, prod: Product, pre: _Prefix, choice: _Choice, 
     first_letter = pe.pos | le.pos
 
     # Loop: walk the back-pointers from the closing move's source to the anchor's first move.
-    loop_steps: list[tuple[int, frozenset[str]]] = [(a, first_letter)]
+    loop_steps: list[_Step] = [(a, first_letter)]
     layer, q, p = le.layer, le.src_state, le.src_point
     preds = result.preds
+    assert preds is not None, "a recorded loop search keeps its back-pointers"
     while q != -1:
         pl, ps, pp, pg = preds[(layer, q)]
         loop_steps.append((p, _letter_at(pg[p], p)))
@@ -594,7 +639,7 @@ def _build_plan(automaton: Buchi, prod: Product, pre: _Prefix, choice: _Choice, 
     loop_steps = [loop_steps[0]] + loop_steps[:0:-1]
 
     # Prefix: the entry move into the anchor, then back-pointers of the prefix search.
-    prefix_steps: list[tuple[int, frozenset[str]]] = []
+    prefix_steps: list[_Step] = []
     q, p = pe.src_state, pe.src_point
     while q != -1:
         prefix_steps.append((p, _letter_at(pre.pred_group[q][p], p)))
@@ -607,8 +652,8 @@ def _build_plan(automaton: Buchi, prod: Product, pre: _Prefix, choice: _Choice, 
 
 
 def _drop_redundant(
-    automaton: Buchi, prod: Product, prefix: list, loop: list, beta: float
-) -> tuple[list, list]:
+    automaton: Buchi, prod: Product, prefix: list[_Step], loop: list[_Step], beta: float
+) -> tuple[list[_Step], list[_Step]]:
     """Remove steps whose removal keeps the word accepted (e.g. a repeated visit of a point).
 
     Dropping a step never costs more (the legs around it are replaced by the straight line), so
@@ -619,7 +664,7 @@ def _drop_redundant(
     if steps > _MAX_REDUCED_STEPS or steps * steps * len(automaton.edges) > _MAX_REDUCTION_WORK:
         return prefix, loop
 
-    def cost(pre: list, lp: list) -> float:
+    def cost(pre: list[_Step], lp: list[_Step]) -> float:
         plan = _plan_from_indices(prod, pre, lp, beta)
         return plan.total_cost
 
@@ -641,7 +686,7 @@ def _drop_redundant(
     return prefix, loop
 
 
-def _fold(prefix: list, loop: list) -> tuple[list, list]:
+def _fold(prefix: list[_Step], loop: list[_Step]) -> tuple[list[_Step], list[_Step]]:
     """Shorten the plan without changing its word (see the module docstring)."""
     while prefix and prefix[-1] == loop[-1]:
         prefix = prefix[:-1]
@@ -654,7 +699,7 @@ def _fold(prefix: list, loop: list) -> tuple[list, list]:
     return prefix, loop
 
 
-def _plan_from_indices(prod: Product, prefix: list, loop: list, beta: float) -> Plan:
+def _plan_from_indices(prod: Product, prefix: list[_Step], loop: list[_Step], beta: float) -> Plan:
     def step(k: int, letter: frozenset[str]) -> PlanStep:
         x, y, z = (float(v) for v in prod.positions[k])
         return PlanStep(prod.names[k], (x, y, z), frozenset(letter))
