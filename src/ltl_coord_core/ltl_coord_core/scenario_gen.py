@@ -176,7 +176,8 @@ def _task(rng: np.random.Generator, services: list[str]) -> str:
     return f"G F {picked[0]} & G F ({picked[1]} & X {picked[2]})"
 
 
-def _document(n_agents: int, seed: int, opt: GeneratorOptions) -> dict:
+def _document(n_agents: int, seed: int, opt: GeneratorOptions) -> dict[str, object]:
+    """The scenario as the YAML tree `generate_scenario` dumps (keys as in scenarios/paper.yaml)."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, n_agents]))
     radii = rng.uniform(*opt.radius, size=n_agents)
     d_con = rng.uniform(*opt.d_con, size=n_agents)
@@ -188,7 +189,7 @@ def _document(n_agents: int, seed: int, opt: GeneratorOptions) -> dict:
     }
     names = list(points)
     priorities = [int(p) + 1 for p in rng.permutation(n_agents)]
-    agents = []
+    agents: list[dict[str, object]] = []
     for i in range(n_agents):
         agent_id = i + 1
         m = int(rng.integers(2, n_points + 1))
@@ -235,7 +236,7 @@ class _FlowListDumper(yaml.SafeDumper):
     """Short numeric lists ([x, y, z], matrix rows, service lists) in flow style, like paper.yaml."""
 
 
-def _represent_list(dumper: yaml.SafeDumper, data: list):
+def _represent_list(dumper: yaml.SafeDumper, data: list[object]) -> yaml.SequenceNode:
     flow = all(not isinstance(x, (dict, list)) for x in data)
     return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flow)
 

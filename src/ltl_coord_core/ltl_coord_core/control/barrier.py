@@ -44,17 +44,19 @@ FloatArray = NDArray[np.float64]
 
 def beta(x: ArrayLike, d: ArrayLike, beta_bar: ArrayLike) -> FloatArray:
     """Barrier value ``beta(x)`` in ``[0, beta_bar]`` (NaN for ``x < 0``)."""
-    x = np.asarray(x, dtype=float)
+    x = np.asarray(x, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
     s = np.minimum(x, d) / d
-    value = beta_bar * s * (2.0 - s)
+    value = np.asarray(beta_bar, dtype=np.float64) * s * (2.0 - s)
     return np.where(x < 0.0, np.nan, value)
 
 
 def beta_slope(x: ArrayLike, d: ArrayLike, beta_bar: ArrayLike) -> FloatArray:
     """``d beta / dx``: ``2 beta_bar (1 - x/d) / d`` on ``[0, d)``, 0 beyond (NaN for ``x < 0``)."""
-    x = np.asarray(x, dtype=float)
+    x = np.asarray(x, dtype=np.float64)
+    d = np.asarray(d, dtype=np.float64)
     s = np.minimum(x, d) / d
-    slope = 2.0 * beta_bar * (1.0 - s) / d
+    slope = 2.0 * np.asarray(beta_bar, dtype=np.float64) * (1.0 - s) / d
     return np.where(x < 0.0, np.nan, slope)
 
 
@@ -67,26 +69,29 @@ def inv_beta(x: ArrayLike, d: ArrayLike, beta_bar: ArrayLike) -> FloatArray:
 
 def inv_beta_slope(x: ArrayLike, d: ArrayLike, beta_bar: ArrayLike) -> FloatArray:
     """The paper's ``beta' = d(1/beta)/dx`` (<= 0; 0 for ``x >= d``; NaN for ``x <= 0``)."""
-    x = np.asarray(x, dtype=float)
-    y = np.where(x <= 0.0, np.nan, np.minimum(x, d))
-    q = y * (2.0 * d - y)
+    xa = np.asarray(x, dtype=np.float64)
+    da = np.asarray(d, dtype=np.float64)
+    y: FloatArray = np.where(xa <= 0.0, np.nan, np.minimum(xa, da))
+    q = y * (2.0 * da - y)
     # d(1/beta)/dx = -theta'/theta^2 with theta = beta_bar * y (2d - y) / d^2
-    return -2.0 * np.square(d) * (d - y) / (beta_bar * q * q)
+    return -2.0 * np.square(da) * (da - y) / (np.asarray(beta_bar, dtype=np.float64) * q * q)
 
 
 def collision_argument(dist2: ArrayLike, radius_sum: ArrayLike) -> FloatArray:
     """``iota = ||x_i - x_j||^2 - (r_i + r_j)^2`` [m^2]."""
-    return np.asarray(dist2, dtype=float) - np.square(radius_sum)
+    return np.asarray(dist2, dtype=np.float64) - np.square(np.asarray(radius_sum, dtype=np.float64))
 
 
 def collision_range(d_con_min: ArrayLike, radius_sum: ArrayLike) -> FloatArray:
     """``d_col_bar = d_con_min^2 - (r_i + r_j)^2`` [m^2] (where ``beta_col`` reaches ``beta_bar``)."""
-    return np.square(d_con_min) - np.square(radius_sum)
+    return np.square(np.asarray(d_con_min, dtype=np.float64)) - np.square(
+        np.asarray(radius_sum, dtype=np.float64)
+    )
 
 
 def connectivity_argument(dist2: ArrayLike, d_con_min: ArrayLike) -> FloatArray:
     """``eta = d_con_min^2 - ||x_i - x_j||^2`` [m^2]."""
-    return np.square(d_con_min) - np.asarray(dist2, dtype=float)
+    return np.square(np.asarray(d_con_min, dtype=np.float64)) - np.asarray(dist2, dtype=np.float64)
 
 
 def beta_col(
@@ -109,9 +114,9 @@ def pair_barrier_values(
     ``positions`` (N, 3) [m], ``radii`` (N,) [m], ``d_con`` (N,) [m], ``pairs`` (M, 2) agent
     indices (rows of the arrays). For logging (trajectory files, plots), not the control hot path.
     """
-    positions = np.asarray(positions, dtype=float)
-    radii = np.asarray(radii, dtype=float)
-    d_con = np.asarray(d_con, dtype=float)
+    positions = np.asarray(positions, dtype=np.float64)
+    radii = np.asarray(radii, dtype=np.float64)
+    d_con = np.asarray(d_con, dtype=np.float64)
     pairs = np.asarray(pairs, dtype=np.intp).reshape(-1, 2)
     i, j = pairs[:, 0], pairs[:, 1]
     diff = positions[i] - positions[j]
