@@ -14,11 +14,14 @@ from __future__ import annotations
 import os
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from ltl_coord_cli.fault_spec import KillAgent, KillSimulator
+
+if TYPE_CHECKING:
+    from ltl_coord_cli.orchestrate import Child
 
 
 @dataclass
@@ -33,7 +36,9 @@ class _Pending:
 class ProcessFaultInjector:
     """Kills (and restarts) the children named by the faults; see the module doc."""
 
-    def __init__(self, faults, respawn: Callable[[int, int], object], stream: IO[str] | None = None) -> None:
+    def __init__(
+        self, faults: Iterable[object], respawn: Callable[[int, int], Child], stream: IO[str] | None = None
+    ) -> None:
         """`respawn(agent_id, n)` starts agent `agent_id` again (n-th restart) and returns its Child."""
         self.pending = [
             _Pending(f, f"agent_{f.agent_id}" if isinstance(f, KillAgent) else "simulator")
@@ -43,7 +48,7 @@ class ProcessFaultInjector:
         self.respawn = respawn
         self.stream = stream
         self.log: list[str] = []  # one line per injected fault / restart
-        self.killed: list[object] = []  # the killed Child objects (reaped)
+        self.killed: list[Child] = []  # the killed children (reaped)
         self.restarts = 0
 
     def _note(self, line: str) -> None:
@@ -52,7 +57,7 @@ class ProcessFaultInjector:
             self.stream.write(f"\nrun: {line}\n")
             self.stream.flush()
 
-    def tick(self, sim_time: float, children: list) -> None:
+    def tick(self, sim_time: float, children: list[Child]) -> None:
         now = time.monotonic()
         for p in self.pending:
             if p.killed_at is None and sim_time >= p.fault.at:
@@ -73,7 +78,13 @@ class ProcessFaultInjector:
                 restart = getattr(p.fault, "restart_after", None)
                 if restart is not None:
                     p.restart_at = now + restart
-            elif p.restart_at is not None and not p.restarted and now >= p.restart_at:
+            elif (
+                isinstance(p.fault, KillAgent)
+                and p.killed_at is not None
+                and p.restart_at is not None
+                and not p.restarted
+                and now >= p.restart_at
+            ):
                 self.restarts += 1
                 new = self.respawn(p.fault.agent_id, self.restarts)
                 index = next(i for i, c in enumerate(children) if c.name == p.target)
@@ -84,7 +95,7 @@ class ProcessFaultInjector:
                     f"{now - p.killed_at:.2f} s after the kill"
                 )
 
-    def expected_dead(self, child) -> bool:
+    def expected_dead(self, child: Child) -> bool:
         """True for a child this injector killed (its death is part of the fault, not a failure)."""
         return child.name != "simulator" and any(child is k for k in self.killed)
 

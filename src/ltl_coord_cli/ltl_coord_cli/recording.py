@@ -23,9 +23,13 @@ import threading
 import time
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ltl_coord_cli.msg_definition import MsgDefinitionError, full_definition
 from ltl_coord_cli.ros_graph import compatible_qos
+
+if TYPE_CHECKING:
+    from rclpy.subscription import Subscription
 
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE [ns]
 READER_DEPTH = 20000  # samples queued per topic while the recorder catches up (bursts, load)
@@ -86,7 +90,7 @@ class Recorder:
         self.counts: dict[str, int] = {}
         self.skipped: dict[str, str] = {}  # topic -> why it is not recorded
         self._channels: dict[str, int] = {}
-        self._subscriptions: dict[str, object] = {}
+        self._subscriptions: dict[str, Subscription] = {}
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._thread: threading.Thread | None = None

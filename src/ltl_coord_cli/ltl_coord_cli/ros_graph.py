@@ -15,8 +15,14 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ltl_coord_cli.errors import CliError
+
+if TYPE_CHECKING:
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
 
 DISCOVERY_SETTLE = 1.5  # [s] the graph must stay unchanged this long
 DISCOVERY_MIN = 1.0  # [s] always wait at least this long for discovery
@@ -52,9 +58,9 @@ def domain_id(requested: int | None) -> int:
 
 @dataclass
 class Observer:
-    node: object
-    context: object
-    executor: object
+    node: Node
+    context: Context
+    executor: SingleThreadedExecutor
     domain: int
 
     @property

@@ -23,16 +23,44 @@ publisher; then it stays up until stdin closes, so that late processes can still
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import sys
 import time
+from dataclasses import dataclass
 
 STOP_STEP = 2**63
 MARK = 0x0123456789ABCDEF  # step value that locates the step field in a serialized template
 RESEND_AFTER = 0.5  # [s] wall without progress before the current step is published again
 EXECUTORS = ("single", "events")
 TRAFFIC = ("minimal", "full")
+
+
+@dataclass
+class _SimProgress:
+    """The simulator side's progress, shared by its callbacks."""
+
+    k: int = 0  # current step
+    count: int = 0  # answers of step k received
+    started: bool = False
+    t0: float = 0.0  # [s] perf_counter at the first measured step
+    t1: float = 0.0  # [s] perf_counter at the last step
+    cpu0: float = 0.0  # [s] process CPU at t0
+    cpu1: float = 0.0  # [s] process CPU at t1
+    last: float = 0.0  # [s] perf_counter of the last progress
+    resends: int = 0
+    ready: float = 0.0  # [s] wall time when every endpoint matched (0: not yet)
+
+
+@dataclass
+class _EchoProgress:
+    """An echoing agent's count of the states it answered."""
+
+    n: int = 0
+    cpu0: float | None = None  # [s] process CPU at the first state
+    first: float | None = None  # [s] wall time of the first state
+    last: float | None = None  # [s] wall time of the last state
 
 
 def _executor(name: str):
@@ -54,7 +82,7 @@ def run_sim(a: argparse.Namespace) -> int:
     import rclpy
     from rclpy.node import Node
     from rclpy.task import Future
-    from rosgraph_msgs.msg import Clock as ClockMsg
+    from rosgraph_msgs.msg import Clock as ClockMsg  # type: ignore[import-untyped, unused-ignore]  # no stubs
 
     from ltl_coord_msgs.msg import AgentState, AgentStatus, ControlInput, SensedNeighbors
     from ltl_coord_ros import qos
@@ -78,16 +106,7 @@ def run_sim(a: argparse.Namespace) -> int:
     )
     clock_pub = node.create_publisher(ClockMsg, qos.CLOCK_TOPIC, qos.CLOCK) if full else None
     got = [False] * n
-    box = {
-        "k": 0,
-        "count": 0,
-        "started": False,
-        "t0": 0.0,
-        "cpu0": 0.0,
-        "last": 0.0,
-        "resends": 0,
-        "ready": 0.0,
-    }
+    box = _SimProgress()
     total = a.warmup + a.steps
     done = Future()
 
@@ -121,7 +140,7 @@ def run_sim(a: argparse.Namespace) -> int:
                     sb, soff = raw_sensing[r]
                     struct.pack_into("<Q", sb, soff, k)
                     sensing_pubs[r].publish(bytes(sb))
-            box["last"] = time.perf_counter()
+            box.last = time.perf_counter()
             return
         for r, i in enumerate(ids):
             m = AgentState(agent_id=i, step=k, radius=1.0, turns_completed=0)
@@ -140,28 +159,28 @@ def run_sim(a: argparse.Namespace) -> int:
                 )
                 s.header.frame_id = "world"
                 sensing_pubs[r].publish(s)
-        box["last"] = time.perf_counter()
+        box.last = time.perf_counter()
 
     def on_control(r: int, m) -> None:
-        k = box["k"]
+        k = box.k
         step = struct.unpack_from("<Q", m, ctl_off)[0] if a.raw else m.step
-        if step != k or got[r] or not box["started"]:
+        if step != k or got[r] or not box.started:
             return
         got[r] = True
-        box["count"] += 1
-        if box["count"] < n:
+        box.count += 1
+        if box.count < n:
             return
-        box["count"] = 0
+        box.count = 0
         for q in range(n):
             got[q] = False
         k += 1
-        box["k"] = k
+        box.k = k
         if k == a.warmup:
-            box["t0"] = time.perf_counter()
-            box["cpu0"] = _cpu()
+            box.t0 = time.perf_counter()
+            box.cpu0 = _cpu()
         if k >= total:
-            box["t1"] = time.perf_counter()
-            box["cpu1"] = _cpu()
+            box.t1 = time.perf_counter()
+            box.cpu1 = _cpu()
             done.set_result(True)
             return
         publish(k)
@@ -170,7 +189,7 @@ def run_sim(a: argparse.Namespace) -> int:
         node.create_subscription(
             ControlInput,
             qos.agent_topic(i, qos.CONTROL_TOPIC),
-            lambda m, r=r: on_control(r, m),
+            functools.partial(on_control, r),
             qos.COMMAND,
             raw=a.raw,
         )
@@ -193,18 +212,18 @@ def run_sim(a: argparse.Namespace) -> int:
         )
 
     def tick() -> None:
-        if not box["started"]:
+        if not box.started:
             if matched():
-                box["started"] = True
-                box["ready"] = time.time()
+                box.started = True
+                box.ready = time.time()
                 if a.warmup == 0:
-                    box["t0"] = time.perf_counter()
-                    box["cpu0"] = _cpu()
+                    box.t0 = time.perf_counter()
+                    box.cpu0 = _cpu()
                 publish(0)
             return
-        if not done.done() and time.perf_counter() - box["last"] > RESEND_AFTER:
-            box["resends"] += 1
-            publish(box["k"])
+        if not done.done() and time.perf_counter() - box.last > RESEND_AFTER:
+            box.resends += 1
+            publish(box.k)
 
     node.create_timer(0.02, tick)
     executor = _executor(a.executor)
@@ -224,16 +243,14 @@ def run_sim(a: argparse.Namespace) -> int:
         "executor": a.executor,
         "traffic": a.traffic,
         "init_wall": t_init,
-        "ready_wall": box["ready"] or None,
-        "match_s": (box["ready"] - t_init) if box["ready"] else None,
-        "steps_done": box["k"],
-        "resends": box["resends"],
+        "ready_wall": box.ready or None,
+        "match_s": (box.ready - t_init) if box.ready else None,
+        "steps_done": box.k,
+        "resends": box.resends,
     }
     if ok:
-        wall = box["t1"] - box["t0"]
-        out.update(
-            steps=a.steps, wall_s=wall, steps_per_second=a.steps / wall, sim_cpu_s=box["cpu1"] - box["cpu0"]
-        )
+        wall = box.t1 - box.t0
+        out.update(steps=a.steps, wall_s=wall, steps_per_second=a.steps / wall, sim_cpu_s=box.cpu1 - box.cpu0)
     print(json.dumps(out), flush=True)
     executor.shutdown()
     node.destroy_node()
@@ -255,7 +272,7 @@ def run_agent(a: argparse.Namespace) -> int:
     control_pub = node.create_publisher(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND)
     status_pub = node.create_publisher(AgentStatus, qos.STATUS_TOPIC, qos.STATUS) if full else None
     stop = Future()
-    seen = {"n": 0, "cpu0": None, "first": None, "last": None}
+    seen = _EchoProgress()
 
     if a.raw:
         import struct
@@ -278,11 +295,11 @@ def run_agent(a: argparse.Namespace) -> int:
             if not stop.done():
                 stop.set_result(True)
             return False
-        if seen["cpu0"] is None:
-            seen["cpu0"] = _cpu()
-            seen["first"] = time.time()
-        seen["last"] = time.time()
-        seen["n"] += 1
+        if seen.cpu0 is None:
+            seen.cpu0 = _cpu()
+            seen.first = time.time()
+        seen.last = time.time()
+        seen.n += 1
         return True
 
     def on_raw_state(m) -> None:
@@ -307,7 +324,7 @@ def run_agent(a: argparse.Namespace) -> int:
         AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, qos.STATE, raw=a.raw
     )
     if full:
-        from rosgraph_msgs.msg import Clock as ClockMsg
+        from rosgraph_msgs.msg import Clock as ClockMsg  # type: ignore[import-untyped, unused-ignore]  # no stubs
 
         from ltl_coord_msgs.msg import SensedNeighbors
 
@@ -320,16 +337,16 @@ def run_agent(a: argparse.Namespace) -> int:
         executor.spin_until_future_complete(stop, timeout_sec=a.timeout)
     except KeyboardInterrupt:
         pass
-    cpu = _cpu() - seen["cpu0"] if seen["cpu0"] is not None else 0.0
+    cpu = _cpu() - seen.cpu0 if seen.cpu0 is not None else 0.0
     print(
         json.dumps(
             {
                 "role": "agent",
                 "id": a.id,
-                "states": seen["n"],
+                "states": seen.n,
                 "cpu_s": cpu,
-                "first_state_wall": seen["first"],
-                "last_state_wall": seen["last"],
+                "first_state_wall": seen.first,
+                "last_state_wall": seen.last,
             }
         ),
         flush=True,

@@ -96,6 +96,8 @@ def to_spin(f: s.Formula) -> str:
     if isinstance(f, (s.And, s.Or)):
         op = " && " if isinstance(f, s.And) else " || "
         return "(" + op.join(to_spin(a) for a in f.args) + ")"
+    if not isinstance(f, s.BINARY_TYPES):
+        raise Unsupported(f"unknown node {type(f).__name__}")
     left, right = to_spin(f.left), to_spin(f.right)
     if isinstance(f, s.Implies):
         return f"(({left}) -> ({right}))"
@@ -123,12 +125,14 @@ def to_lbt(f: s.Formula, names: dict[str, str]) -> str:
     if isinstance(f, s.Atom):
         return names.setdefault(f.name, f"p{len(names)}")
     unary = {s.Not: "!", s.Next: "X", s.Eventually: "F", s.Always: "G"}
-    if type(f) in unary:
+    if isinstance(f, s.UNARY_TYPES):
         return f"{unary[type(f)]} {to_lbt(f.arg, names)}"
     if isinstance(f, (s.And, s.Or)):
         op = "&" if isinstance(f, s.And) else "|"
         args = [to_lbt(a, names) for a in f.args]
         return f"{op} " * (len(args) - 1) + " ".join(args)
+    if not isinstance(f, s.BINARY_TYPES):
+        raise Unsupported(f"unknown node {type(f).__name__}")
     left, right = to_lbt(f.left, names), to_lbt(f.right, names)
     binary = {s.Implies: "i", s.Equiv: "e", s.Xor: "^", s.Until: "U", s.Release: "V"}
     if type(f) in binary:
