@@ -147,10 +147,11 @@ def paper_comparison() -> list[dict]:
     from ltl_coord_core.scenario import default_scenario_path, load_scenario
 
     scenario = load_scenario(default_scenario_path())
-    points = {name: tuple(float(v) for v in p) for name, p in scenario.points.items()}
+    points = {name: (float(p[0]), float(p[1]), float(p[2])) for name, p in scenario.points.items()}
     rows = []
     for agent in scenario.agents:
-        start = tuple(float(v) for v in agent.initial_position)
+        x, y, z = (float(v) for v in agent.initial_position)
+        start = (x, y, z)
         plan = plan_for_formula(
             agent.formula,
             points,

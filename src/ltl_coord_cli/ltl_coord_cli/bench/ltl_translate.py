@@ -95,11 +95,13 @@ def _cell(r: ToolResult | None) -> list[object]:
         return ["", "", "", ""]
     if r.status != "ok":
         return [{"timeout": "t/o", "unsupported": "-", "error": "err"}[r.status], "", "", ""]
-    return [r.states, r.edges, r.acc_sets, f"{r.seconds * 1e3:.1f}"]
+    return [r.states, r.edges, r.acc_sets, "" if r.seconds is None else f"{r.seconds * 1e3:.1f}"]
 
 
-def _row_record(family: str, label: str, text: str, results: dict) -> dict:
-    rec = {"family": family, "label": label, "formula": text}
+def _row_record(
+    family: str, label: str, text: str, results: dict[str, ToolResult | None]
+) -> dict[str, object]:
+    rec: dict[str, object] = {"family": family, "label": label, "formula": text}
     for tool, r in results.items():
         rec[tool] = (
             None
@@ -158,7 +160,7 @@ def run(ctx) -> dict:
                 f = parse_ltl(text)
             except ValueError as exc:
                 raise CliError(f"{family} {label}: {exc}") from None
-            results = {"ours": _ours(f, ctx.timeout)}
+            results: dict[str, ToolResult | None] = {"ours": _ours(f, ctx.timeout)}
             results["spin"] = (
                 run_spin(tools["spin"], f, ctx.timeout) if tools["spin"] and not _has_next(f) else None
             )

@@ -19,8 +19,12 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ltl_coord_cli.errors import CliError
+
+if TYPE_CHECKING:
+    from ltl_coord_core.ltl.syntax import Formula
 
 FORMATS = ("hoa", "dot", "json", "text")
 
@@ -52,7 +56,7 @@ class Job:
     """One formula to translate: its text, its parsed tree and where it came from."""
 
     text: str
-    formula: object
+    formula: Formula
     origin: str
 
 

@@ -43,11 +43,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _plan_agent(agent, points, beta: float):
+def _plan_agent(agent, points: dict[str, tuple[float, float, float]], beta: float):
     from ltl_coord_core.ltl.errors import LtlSyntaxError
     from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError, plan_for_formula
 
-    start = tuple(float(v) for v in agent.initial_position)
+    x, y, z = (float(v) for v in agent.initial_position)
+    start = (x, y, z)
     try:
         return plan_for_formula(
             agent.formula, points, agent.labels, start, beta=beta, services=agent.services, agent_id=agent.id
@@ -109,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
         if not agents:
             ids = ", ".join(str(a.id) for a in scenario.agents)
             raise CliError(f"no agent with id {args.agent} in the scenario (agent ids: {ids})")
-    points = {name: tuple(float(v) for v in p) for name, p in scenario.points.items()}
+    points = {name: (float(p[0]), float(p[1]), float(p[2])) for name, p in scenario.points.items()}
     records, blocks = [], []
     for agent in agents:
         plan = _plan_agent(agent, points, beta)
