@@ -91,23 +91,30 @@ def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
     """CPU microseconds per step of the message loop alone (TeamStepper + AgentCore plumbing:
     sensing, samples, validation, event barrier, Algorithm 1, records): control law, integrator
     and adaptation replaced by no-ops for a short run (the monitor still observes the state)."""
+    import contextlib
+    from unittest import mock
+
     import ltl_coord_core.agent_core as agent_core
     import ltl_coord_core.sim.inprocess as inprocess
     from ltl_coord_core.sim.integrator import HeldInputIntegrator
 
     zero = np.zeros(3)
-    saved = (agent_core.control_input_and_barriers, agent_core.adapt, HeldInputIntegrator.advance)
-    agent_core.control_input_and_barriers = lambda *a: (zero, 1.0, 1.0)
-    agent_core.adapt = lambda a_hat, *rest: a_hat
-    HeldInputIntegrator.advance = lambda self, t, state, u, observer=None, hold=None: state
-    try:
+    with contextlib.ExitStack() as patches:
+        # The names as agent_core looks them up at call time; restored on leaving the block.
+        patches.enter_context(
+            mock.patch.object(agent_core, "control_input_and_barriers", lambda *a: (zero, 1.0, 1.0))
+        )
+        patches.enter_context(mock.patch.object(agent_core, "adapt", lambda a_hat, *rest: a_hat))
+        patches.enter_context(
+            mock.patch.object(
+                HeldInputIntegrator, "advance", lambda self, t, state, u, observer=None, hold=None: state
+            )
+        )
         best = math.inf
         for _ in range(3):
             cpu0 = time.process_time()
             result = inprocess.run_inprocess(scenario, duration=duration, plans=plans)
             best = min(best, (time.process_time() - cpu0) / result.summary["steps"])
-    finally:
-        agent_core.control_input_and_barriers, agent_core.adapt, HeldInputIntegrator.advance = saved
     return best * 1e6
 
 

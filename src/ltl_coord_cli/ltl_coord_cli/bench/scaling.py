@@ -19,6 +19,7 @@ import argparse
 import datetime
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from ltl_coord_cli.bench import processes as procs
 from ltl_coord_cli.bench.distributed import distributed_run
@@ -64,7 +65,7 @@ def measure(
 ) -> dict:
     from ltl_coord_core.scenario_gen import GeneratorOptions, write_scenario
 
-    record = {
+    record: dict[str, Any] = {
         "kind": "scaling",
         "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "quick": quick,
