@@ -34,7 +34,7 @@ EVENTS = (("c2", ["b1"]), ("c4", ["m2"]), ("c4", ["m3"]))
 
 
 def _stamp(t: float) -> Time:
-    return Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)) % 1_000_000_000)
+    return Time(sec=int(t), nanosec=round((t - int(t)) * 1e9) % 1_000_000_000)
 
 
 def main() -> None:

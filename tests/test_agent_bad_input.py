@@ -177,7 +177,7 @@ def test_team_run_with_injected_bad_messages_equals_reference(scenario, plans):
                     continue
                 for out in outs:
                     answers[aid] = out
-        for aid, out in answers.items():
+        for out in answers.values():
             if out.event is not None:
                 published.append((out.step, out.event))
         if close_step(sim, answers):

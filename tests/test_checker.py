@@ -44,12 +44,12 @@ def _check(capsys, run_dir: Path) -> tuple[int, str, str]:
 
 
 def _verdict(out: str, name: str) -> str:
-    line = next(l for l in out.splitlines() if l.startswith(name))
+    line = next(ln for ln in out.splitlines() if ln.startswith(name))
     return line[len(name):].split()[0]
 
 
 def _events(run_dir: Path) -> list[dict]:
-    return [json.loads(l) for l in (run_dir / "events.jsonl").read_text().splitlines() if l]
+    return [json.loads(ln) for ln in (run_dir / "events.jsonl").read_text().splitlines() if ln]
 
 
 def _write_events(run_dir: Path, events: list[dict]) -> None:
@@ -210,7 +210,7 @@ def test_two_active_agents_are_caught_in_realtime_too(capsys, copy):
 
 def test_a_late_handover_in_realtime_allows_only_the_previous_agent(capsys, copy):
     events = _events(copy)
-    step = int(round(events[0]["time"] / 0.01)) + 1  # first sample after turn 0 was applied
+    step = round(events[0]["time"] / 0.01) + 1  # first sample after turn 0 was applied
 
     def lagging(a):
         a["mode"][step:step + 3, :] = 0
@@ -235,7 +235,7 @@ def test_a_short_handover_overlap_in_realtime_is_allowed_a_long_one_is_not(capsy
 
     assert HANDOVER_OVERLAP_MAX == SIMULATOR_BOUND == 0.5
     events = _events(copy)
-    step = int(round(events[0]["time"] / 0.01)) + 1  # first sample after turn 0 was applied
+    step = round(events[0]["time"] / 0.01) + 1  # first sample after turn 0 was applied
 
     def short(a):
         a["mode"][step:step + 3, 0] = 1  # agent 1 still held active beside agent 2: 0.03 s

@@ -56,7 +56,7 @@ def team(tmp_path_factory):
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
     # the recorder's graph node is up before the team starts: it sees every topic appear
     wait_for_nodes(lambda names: any(n.endswith(f"_{recorder.pid}") for n in names))
-    log = open(base / "run.log", "w")
+    log = open(base / "run.log", "w")  # noqa: SIM115 - closed in the finally below, after the run
     run = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", "--mode", "realtime",
                             "--rate", str(RATE), "--duration", str(DURATION), "--out", str(out),
                             "--quiet"],
@@ -83,7 +83,7 @@ def finished(team):
     code = team["run"].wait(timeout=600)
     assert code == 0, team["log"].read_text()
     team["recorder"].send_signal(signal.SIGINT)
-    out, err = team["recorder"].communicate(timeout=60)
+    _out, err = team["recorder"].communicate(timeout=60)
     assert team["recorder"].returncode == 0, err
     return team
 
@@ -122,8 +122,8 @@ def test_topic_info_of_the_event_and_control_topics(team):
                   "topic", "info", "/agent_2/control")
     lines = r.stdout.splitlines()
     assert "Publisher count: 1" in lines  # the simulator subscribes, and so does the recorder
-    assert any(l.startswith("  /agent_2/agent  QoS: RELIABLE, VOLATILE") for l in lines)
-    assert any(l.startswith("  /simulator  QoS: RELIABLE, VOLATILE") for l in lines)
+    assert any(ln.startswith("  /agent_2/agent  QoS: RELIABLE, VOLATILE") for ln in lines)
+    assert any(ln.startswith("  /simulator  QoS: RELIABLE, VOLATILE") for ln in lines)
 
 
 def test_echo_shows_the_latched_plan_and_live_poses(team):
@@ -165,7 +165,7 @@ def test_bag_matches_the_runs_own_log(finished):
 
     out = finished["out"]
     summary = json.loads((out / "summary.json").read_text())
-    events = [l for l in (out / "events.jsonl").read_text().splitlines() if l.strip()]
+    events = [ln for ln in (out / "events.jsonl").read_text().splitlines() if ln.strip()]
     with np.load(out / "trajectory.npz") as data:
         x, ids = data["x"], list(data["agent_ids"])
     states: dict[int, list[tuple[int, tuple[float, float, float]]]] = {a: [] for a in AGENTS}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from pathlib import Path
@@ -57,8 +58,8 @@ def test_json_output_of_the_paper_scenario(capsys):
         path = [starts[agent["id"]]] + [s["position"] for s in agent["prefix"]]
         path.append(agent["suffix"][0]["position"])
         loop = [s["position"] for s in agent["suffix"]] + [agent["suffix"][0]["position"]]
-        pre = sum(_dist(u, v) for u, v in zip(path, path[1:]))
-        suf = sum(_dist(u, v) for u, v in zip(loop, loop[1:]))
+        pre = sum(_dist(u, v) for u, v in itertools.pairwise(path))
+        suf = sum(_dist(u, v) for u, v in itertools.pairwise(loop))
         assert agent["cost"]["prefix"] == pytest.approx(pre)
         assert agent["cost"]["suffix"] == pytest.approx(suf)
         assert agent["cost"]["total"] == pytest.approx(pre + suf)

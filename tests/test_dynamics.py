@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -87,8 +88,8 @@ def run_open_loop(step: float, period: float = 0.05, duration: float = 5.0) -> n
 
 def test_rk4_converges_with_order_four() -> None:
     runs = [run_open_loop(0.05 / m) for m in (1, 2, 4, 8)]
-    errors = [float(np.abs(a - b).max()) for a, b in zip(runs, runs[1:])]
-    orders = [math.log2(e1 / e2) for e1, e2 in zip(errors, errors[1:])]
+    errors = [float(np.abs(a - b).max()) for a, b in itertools.pairwise(runs)]
+    orders = [math.log2(e1 / e2) for e1, e2 in itertools.pairwise(errors)]
     assert all(3.6 < p < 4.4 for p in orders), (errors, orders)
     # stated tolerance: halving h = 6.25 ms changes the 5 s trajectory by < 1e-7 (m, m/s)
     assert errors[-1] < 1e-7, errors

@@ -84,7 +84,7 @@ def test_parse_errors_name_the_key_and_the_allowed_range(text, key, message):
 
 
 def test_the_dataclass_checks_its_ranges_too():
-    with pytest.raises(EventFaultsError, match="drop=1.0 is out of range"):
+    with pytest.raises(EventFaultsError, match=r"drop=1.0 is out of range"):
         EventFaults(drop=1.0)
     with pytest.raises(EventFaultsError, match="seed=True is not an integer"):
         EventFaults(seed=True)
@@ -236,7 +236,7 @@ def fast_reference(fast, fast_plans):
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_application_order_does_not_depend_on_delivery_order(fast, fast_plans, fast_reference, data):
-    events = [(int(round(e.time / 0.01)), e) for e in fast_reference.events]
+    events = [(round(e.time / 0.01), e) for e in fast_reference.events]
     assert len(events) >= 4
     order = data.draw(st.permutations(events + data.draw(st.lists(st.sampled_from(events), max_size=6))))
     aid = data.draw(st.sampled_from([1, 2, 3]))
@@ -429,7 +429,7 @@ def test_realtime_hand_overs_keep_at_most_one_active_agent_and_end_within_the_bo
     now, reached_at, gap_start, longest_gap, emitted = 0.0, {}, None, 0.0, 0
     while emitted < len(dwell) or any(len(q) for q in links.values()) or any(len(r) for r in repubs.values()):
         now += tick
-        for aid, r in repubs.items():
+        for r in repubs.values():
             for ev in r.due(now):
                 send(now, ev)
         for aid, link in links.items():

@@ -196,9 +196,9 @@ def test_random_interleavings_converge(data):
     events = []
     for t in range(turns):
         owner = by_priority[t % n + 1]
-        l, suffix = plans[owner]
-        k = closed_form_index(advances[owner], l, l + suffix)
-        step = make_plan(l + suffix, owner)[k]
+        n_pre, suffix = plans[owner]
+        k = closed_form_index(advances[owner], n_pre, n_pre + suffix)
+        step = make_plan(n_pre + suffix, owner)[k]
         events.append(GoalEvent(t, 0.1 * t, owner, step.point, step.services, k, (0.0, 0.0, 0.0)))
         advances[owner] += 1
     agents = {
@@ -212,9 +212,9 @@ def test_random_interleavings_converge(data):
     assert {a.kappa for a in agents.values()} == {expected_kappa}
     assert sum(a.active for a in agents.values()) == 1
     for i, a in agents.items():
-        l, suffix = plans[i]
+        n_pre, suffix = plans[i]
         assert a.turn == turns and not a.conflicts and a.pending_turns == ()
-        assert a.s == closed_form_index(advances[i], l, l + suffix)
+        assert a.s == closed_form_index(advances[i], n_pre, n_pre + suffix)
 
 
 @settings(max_examples=50, deadline=None)

@@ -30,7 +30,7 @@ def short_run(scenario, plans, tmp_path_factory):
 
 
 def test_run_directory_has_the_documented_files_and_keys(short_run):
-    result, out = short_run
+    _result, out = short_run
     assert sorted(p.name for p in out.iterdir()) == ["events.jsonl", "scenario.yaml", "summary.json",
                                                      "trajectory.npz"]
     assert (out / "scenario.yaml").read_bytes() == default_scenario_path().read_bytes()
@@ -73,7 +73,7 @@ def test_initial_edges_found_by_sensing_are_the_papers(short_run):
 
 
 def test_first_goal_is_agent_1s_first_plan_point(short_run, plans):
-    result, out = short_run
+    _result, out = short_run
     first_step = (plans[1].prefix + plans[1].suffix)[0]
     ev = rundir.read_events(out)[0]
     assert (ev["turn"], ev["agent"], ev["point"], ev["plan_index"]) == (0, 1, first_step.point, 0)
@@ -88,7 +88,7 @@ def test_first_goal_is_agent_1s_first_plan_point(short_run, plans):
 
 
 def test_no_collision_no_connectivity_break_recomputed(short_run, scenario):
-    result, out = short_run
+    _result, out = short_run
     t = rundir.read_trajectory(out)
     x = t["x"]
     for a, b in itertools.combinations(range(5), 2):
@@ -131,10 +131,10 @@ def test_a_hat_follows_eq_4_bounded_and_nondecreasing(short_run, scenario):
 
 
 def test_goal_distance_and_events_consistent(short_run, plans):
-    result, out = short_run
+    _result, out = short_run
     t = rundir.read_trajectory(out)
     for e in rundir.read_events(out):
-        k = int(round(e["time"] / 0.01))
+        k = round(e["time"] / 0.01)
         r = t["agent_ids"].tolist().index(e["agent"])
         assert t["mode"][k, r] == 1 and t["goal_distance"][k, r] < 1.0
         assert t["plan_index"][k, r] == e["plan_index"]
@@ -145,7 +145,7 @@ def test_goal_distance_and_events_consistent(short_run, plans):
 
 
 def test_behaviours_are_provided_services(short_run, plans):
-    result, out = short_run
+    _result, out = short_run
     s = rundir.read_summary(out)
     for agent, word in s["behaviours"].items():
         steps = plans[int(agent)].prefix + plans[int(agent)].suffix

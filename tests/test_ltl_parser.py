@@ -6,6 +6,7 @@ import glob
 import os
 import pickle
 import re
+from typing import ClassVar
 
 import pytest
 from hypothesis import given, settings
@@ -258,7 +259,7 @@ class _Reference:
     TOKEN = re.compile(
         r'\s+|<->|<=>|->|=>|&&|\|\||\[\]|<>|[&|!()^]|"(?:[^"\\\n]|\\.)*"|[a-z_][a-z0-9_]*|[A-Z]|[01]'
     )
-    LEVELS = [  # lowest first: (operators, associativity, node)
+    LEVELS: ClassVar = [  # lowest first: (operators, associativity, node)
         ({"<->", "<=>"}, "right", Equiv),
         ({"->", "=>"}, "right", Implies),
         ({"xor", "^"}, "left", Xor),
@@ -266,8 +267,8 @@ class _Reference:
         ({"&", "&&"}, "nary", And),
         ({"U", "R", "V", "W", "M"}, "right", None),
     ]
-    TEMPORAL = {"U": Until, "R": Release, "V": Release, "W": WeakUntil, "M": StrongRelease}
-    UNARY = {"!": Not, "X": Next, "F": Eventually, "<>": Eventually, "G": Always, "[]": Always}
+    TEMPORAL: ClassVar = {"U": Until, "R": Release, "V": Release, "W": WeakUntil, "M": StrongRelease}
+    UNARY: ClassVar = {"!": Not, "X": Next, "F": Eventually, "<>": Eventually, "G": Always, "[]": Always}
 
     def __init__(self, text):
         self.toks, i = [], 0

@@ -50,9 +50,9 @@ def euclid(p, q) -> float:
 def lasso_costs(start, prefix_pos, suffix_pos) -> tuple[float, float]:
     """Hand-rolled costs: start -> prefix -> first suffix step; one loop of the suffix."""
     path = [start] + list(prefix_pos) + [suffix_pos[0]]
-    pre = sum(euclid(u, v) for u, v in zip(path, path[1:]))
+    pre = sum(euclid(u, v) for u, v in itertools.pairwise(path))
     cyc = list(suffix_pos) + [suffix_pos[0]]
-    suf = sum(euclid(u, v) for u, v in zip(cyc, cyc[1:]))
+    suf = sum(euclid(u, v) for u, v in itertools.pairwise(cyc))
     return pre, suf
 
 
@@ -232,7 +232,7 @@ def test_paper_agent_1_plan_by_hand():
     assert plan.prefix_cost == pytest.approx(math.sqrt(50.0))
     loop = ["c1", "c3", "c4", "c2", "c1"]
     assert plan.suffix_cost == pytest.approx(
-        sum(euclid(PAPER_POINTS[u], PAPER_POINTS[v]) for u, v in zip(loop, loop[1:]))
+        sum(euclid(PAPER_POINTS[u], PAPER_POINTS[v]) for u, v in itertools.pairwise(loop))
     )
 
 
@@ -381,7 +381,7 @@ def test_empty_formula_is_a_clear_error(text):
 
 def test_huge_formula_is_a_clear_error():
     text = " & ".join("F r1" for _ in range(250))  # 501 syntax tree nodes
-    with pytest.raises(PlanInputError, match="too large.*at most"):
+    with pytest.raises(PlanInputError, match=r"too large.*at most"):
         plan_for_formula(text, PAPER_POINTS, paper_labels(1), PAPER_STARTS[1], agent_id=1)
 
 

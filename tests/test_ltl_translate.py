@@ -149,7 +149,7 @@ def test_intersect_by_hand():
     sometimes_b = Buchi(("b",), 1, 0, (Edge(0, 0, E, E, E),), 0)
     word = accepting_lasso(intersect(aut, sometimes_b))
     assert word is not None
-    prefix, loop = word
+    _prefix, loop = word
     assert any("a" in x for x in loop) and any("b" in x for x in loop)
 
 
@@ -230,7 +230,7 @@ def test_too_large_formula_is_a_clear_error(monkeypatch):
     from ltl_coord_core.ltl.translate import TranslationLimitError
 
     monkeypatch.setattr(tableau, "MAX_EDGES", 100)
-    with pytest.raises(TranslationLimitError, match="too large.*limit of 100 edges"):
+    with pytest.raises(TranslationLimitError, match=r"too large.*limit of 100 edges"):
         translate(parse_ltl(" & ".join(f"GF p{i}" for i in range(8))))  # 256 edges in one state
     assert translate(parse_ltl("GF p0 & GF p1")).num_states == 1
 

@@ -42,7 +42,7 @@ def test_full_definition_lists_each_dependency_once_depth_first():
 
 
 def test_unknown_type_names_the_problem():
-    with pytest.raises(MsgDefinitionError, match="no nosuch_msgs/msg/Thing.msg"):
+    with pytest.raises(MsgDefinitionError, match=r"no nosuch_msgs/msg/Thing.msg"):
         full_definition("nosuch_msgs/msg/Thing")
     with pytest.raises(MsgDefinitionError, match="not a message type name"):
         full_definition("justaname")

@@ -54,7 +54,7 @@ def test_plot_to_another_directory(capsys, run_dir, tmp_path):
 
 def test_plot_of_a_missing_directory_is_a_clean_error(capsys, tmp_path):
     code = main(["plot", str(tmp_path / "nothing")])
-    out, err = capsys.readouterr()
+    _out, err = capsys.readouterr()
     assert code == 2
     assert "does not exist" in err and "Traceback" not in err
 

@@ -24,7 +24,7 @@ def _hold(sim: TeamStepper, modes, realtime: bool = True) -> str:
 def test_a_short_overlap_is_counted_a_long_one_stops_the_run():
     sim = _stepper()
     period = sim.period
-    steps_allowed = int(round(HANDOVER_OVERLAP_MAX / period))
+    steps_allowed = round(HANDOVER_OVERLAP_MAX / period)
     assert _hold(sim, [1, 0, 0, 0, 0]) == ""
     for _ in range(3):
         assert _hold(sim, [1, 1, 0, 0, 0]) == ""
