@@ -15,7 +15,6 @@ then also gives the wall time projected for the full duration at the measured ra
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import tempfile
 import time
@@ -23,7 +22,7 @@ import traceback
 from pathlib import Path
 
 from ltl_coord_cli.bench import processes as procs
-from ltl_coord_cli.bench.measure import machine, table
+from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import write_json
 
 HELP = "every benchmark (messaging, inprocess, distributed, process, scaling, ltl) in one run"
@@ -175,11 +174,7 @@ RUNNERS = {
 
 def run(args: argparse.Namespace) -> int:
     record = {
-        "kind": "all",
-        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "quick": args.quick,
-        "machine": machine(),
-        "load_before": procs.load(),
+        **record_header("all", args.quick),
         "parts": {},
     }
     failed = []

@@ -13,7 +13,6 @@ factor, discovery time (processes spawned -> time started) and the run's ratio t
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
 import tempfile
@@ -21,7 +20,7 @@ import time
 from pathlib import Path
 
 from ltl_coord_cli.bench import processes as procs
-from ltl_coord_cli.bench.measure import machine, table
+from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import floor_table, measure_floor, write_json
 from ltl_coord_cli.errors import CliError
 
@@ -181,11 +180,7 @@ def measure(
 ) -> dict:
     n = len(scenario.agents)
     record = {
-        "kind": "distributed",
-        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "quick": quick,
-        "machine": machine(),
-        "load_before": procs.load(),
+        **record_header("distributed", quick),
         "scenario": scenario.name,
         "floors": [],
     }

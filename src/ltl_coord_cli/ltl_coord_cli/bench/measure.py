@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import os
 import platform
 import signal
@@ -9,6 +10,7 @@ import sys
 import threading
 from collections.abc import Sequence
 from contextlib import contextmanager
+from typing import Any
 
 
 class TimeLimitExceeded(Exception):
@@ -54,6 +56,19 @@ def machine() -> dict:
         "cores": os.cpu_count(),
         "os": platform.platform(),
         "python": sys.version.split()[0],
+    }
+
+
+def record_header(kind: str, quick: bool) -> dict[str, Any]:
+    """The first keys of every benchmark's JSON record: kind, start (UTC), quick, machine, load."""
+    from ltl_coord_cli.bench.processes import load
+
+    return {
+        "kind": kind,
+        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "quick": quick,
+        "machine": machine(),
+        "load_before": load(),
     }
 
 

@@ -25,7 +25,6 @@ their presence proves nothing).
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import re
 import time
@@ -33,7 +32,7 @@ from importlib import resources
 from pathlib import Path
 
 from ltl_coord_cli.bench import processes as procs
-from ltl_coord_cli.bench.measure import machine, table
+from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.errors import CliError
 
 HELP = "messaging floor: lockstep echo, simulator + N agent processes, steps/s per executor"
@@ -254,11 +253,7 @@ def socket_sends_per_step(transport: str, steps: int = 500) -> dict:
 def run(args: argparse.Namespace) -> int:
     steps = args.steps if args.steps is not None else (300 if args.quick else 3000)
     record = {
-        "kind": "messaging",
-        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "quick": args.quick,
-        "machine": machine(),
-        "load_before": procs.load(),
+        **record_header("messaging", args.quick),
         "floors": [],
     }
     for transport in args.transport or ("default",):

@@ -12,7 +12,6 @@ same for the simulator for comparison. The target is <= 10 % of one core per age
 from __future__ import annotations
 
 import argparse
-import datetime
 import tempfile
 import threading
 import time
@@ -20,7 +19,7 @@ from pathlib import Path
 
 from ltl_coord_cli.bench import processes as procs
 from ltl_coord_cli.bench.distributed import distributed_run, load
-from ltl_coord_cli.bench.measure import machine, table
+from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import write_json
 
 HELP = "per-process cost in realtime mode at 100 Hz: CPU share of a core, peak RSS (psutil)"
@@ -120,11 +119,7 @@ class Sampler:
 
 def measure(scenario, duration: float, interval: float, quick: bool = False) -> dict:
     record = {
-        "kind": "process",
-        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "quick": quick,
-        "machine": machine(),
-        "load_before": procs.load(),
+        **record_header("process", quick),
         "scenario": scenario.name,
         "rate": 1.0,
         "control_hz": 1.0 / scenario.simulation.control_period,

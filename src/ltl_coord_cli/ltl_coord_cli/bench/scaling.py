@@ -16,14 +16,13 @@ N + 2 processes (simulator, agents, the orchestrator's observer) all discover ea
 from __future__ import annotations
 
 import argparse
-import datetime
 import tempfile
 from pathlib import Path
 from typing import Any
 
 from ltl_coord_cli.bench import processes as procs
 from ltl_coord_cli.bench.distributed import distributed_run
-from ltl_coord_cli.bench.measure import machine, table
+from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import measure_floor, write_json
 from ltl_coord_cli.errors import CliError
 
@@ -66,11 +65,7 @@ def measure(
     from ltl_coord_core.scenario_gen import GeneratorOptions, write_scenario
 
     record: dict[str, Any] = {
-        "kind": "scaling",
-        "started": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "quick": quick,
-        "machine": machine(),
-        "load_before": procs.load(),
+        **record_header("scaling", quick),
         "seed": seed,
         "duration_s": duration,
         "rows": [],
