@@ -26,15 +26,15 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
-from ltl_coord_ros import qos
 from ltl_coord_msgs import msg as m
+from ltl_coord_ros import qos
 
 PERIOD = 0.02  # [s] state and clock at 50 Hz
 EVENTS = (("c2", ["b1"]), ("c4", ["m2"]), ("c4", ["m3"]))
 
 
 def _stamp(t: float) -> Time:
-    return Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)) % 1_000_000_000)
+    return Time(sec=int(t), nanosec=round((t - int(t)) * 1e9) % 1_000_000_000)
 
 
 def main() -> None:

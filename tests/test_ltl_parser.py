@@ -6,6 +6,7 @@ import glob
 import os
 import pickle
 import re
+from typing import ClassVar
 
 import pytest
 from hypothesis import given, settings
@@ -13,7 +14,6 @@ from hypothesis import strategies as st
 
 from ltl_coord_core.ltl.errors import LtlSyntaxError
 from ltl_coord_core.ltl.parser import MAX_DEPTH, MAX_LENGTH, parse_ltl
-from ltl_coord_core.package_share import package_share
 from ltl_coord_core.ltl.syntax import (
     Always,
     And,
@@ -34,6 +34,7 @@ from ltl_coord_core.ltl.syntax import (
     atoms,
     to_string,
 )
+from ltl_coord_core.package_share import package_share
 from ltl_strategies import formulas
 
 PATTERN_DIR = str(package_share("ltl_coord_cli") / "ltl-patterns")
@@ -258,7 +259,7 @@ class _Reference:
     TOKEN = re.compile(
         r'\s+|<->|<=>|->|=>|&&|\|\||\[\]|<>|[&|!()^]|"(?:[^"\\\n]|\\.)*"|[a-z_][a-z0-9_]*|[A-Z]|[01]'
     )
-    LEVELS = [  # lowest first: (operators, associativity, node)
+    LEVELS: ClassVar = [  # lowest first: (operators, associativity, node)
         ({"<->", "<=>"}, "right", Equiv),
         ({"->", "=>"}, "right", Implies),
         ({"xor", "^"}, "left", Xor),
@@ -266,8 +267,8 @@ class _Reference:
         ({"&", "&&"}, "nary", And),
         ({"U", "R", "V", "W", "M"}, "right", None),
     ]
-    TEMPORAL = {"U": Until, "R": Release, "V": Release, "W": WeakUntil, "M": StrongRelease}
-    UNARY = {"!": Not, "X": Next, "F": Eventually, "<>": Eventually, "G": Always, "[]": Always}
+    TEMPORAL: ClassVar = {"U": Until, "R": Release, "V": Release, "W": WeakUntil, "M": StrongRelease}
+    UNARY: ClassVar = {"!": Not, "X": Next, "F": Eventually, "<>": Eventually, "G": Always, "[]": Always}
 
     def __init__(self, text):
         self.toks, i = [], 0

@@ -29,12 +29,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                   help="scenario YAML file (default: scenarios/paper.yaml)")
+    p.add_argument(
+        "scenario", nargs="?", metavar="SCENARIO", help="scenario YAML file (default: scenarios/paper.yaml)"
+    )
     p.add_argument("--agent", type=int, metavar="ID", help="plan only for the agent with this id")
     p.add_argument("--json", action="store_true", help="print the plans as one JSON object")
-    p.add_argument("--beta", type=float, metavar="B",
-                   help="weight of the suffix cost (default: the scenario's gains.beta)")
+    p.add_argument(
+        "--beta",
+        type=float,
+        metavar="B",
+        help="weight of the suffix cost (default: the scenario's gains.beta)",
+    )
     p.set_defaults(func=run)
 
 
@@ -52,8 +57,11 @@ def _plan_agent(scenario, agent_id: int, beta: float):
 
 
 def _step_json(step) -> dict:
-    return {"point": step.point, "position": [float(v) for v in step.position],
-            "services": sorted(step.services)}
+    return {
+        "point": step.point,
+        "position": [float(v) for v in step.position],
+        "services": sorted(step.services),
+    }
 
 
 def plan_record(agent_id: int, formula: str, plan) -> dict:
