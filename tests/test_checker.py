@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ltl_coord_cli.checker import CHECKS
 from ltl_coord_cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -67,7 +68,7 @@ def _edit_trajectory(run_dir: Path, edit) -> None:
 def test_untouched_run_passes_every_check(capsys, paper_run):
     code, out, err = _check(capsys, paper_run)
     assert code == 0, out + err
-    assert out.splitlines()[-1] == "verdict: PASS (7/7 checks passed)"
+    assert out.splitlines()[-1] == f"verdict: PASS ({len(CHECKS)}/{len(CHECKS)} checks passed)"
     summary = json.loads((paper_run / "summary.json").read_text())
     # the monitor saw every sub-step, so its minimum is at most the minimum over the samples
     shown = float(out.split("min clearance ")[1].split(" m")[0])

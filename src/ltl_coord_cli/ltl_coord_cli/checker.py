@@ -16,17 +16,27 @@ for "the plan word satisfies the formula". Checks:
 - goals: at each event the agent's centre is within r_i of the event's point (Definition 1);
 - services: each agent's provided-services word (its events in order) is a prefix of its plan word
   (same points, same services, same plan indices), and matches `summary.behaviours`;
-- plans: every plan word prefix . suffix^omega satisfies the agent's formula.
+- plans: every plan word prefix . suffix^omega satisfies the agent's formula;
+- summary: every headline figure of summary.json recomputed from the trajectory and events
+  (`ltl_coord_cli.checker_figures`);
+- kinematics: positions follow the recorded velocities and velocities the recorded inputs within
+  the bound eq. (1) and the scenario's uncertainty parameters give, step by step;
+- commands: the inputs the simulator applied against the agents' own recorded outputs (run.mcap of
+  a `--record` run), the count of those that differ.
+
+With `scenario` (`check RUN_DIR --scenario FILE`) the run is checked against the user's own
+scenario instead of the copy inside the run directory (which the run could have altered).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ltl_coord_cli.check_result import CheckResult
+from ltl_coord_cli.checker_figures import FIGURE_CHECKS
 from ltl_coord_cli.run_files import RunFiles, load_run
 
 # [s] realtime: how long the previous and the next agent may both be active during a hand-over
@@ -37,12 +47,7 @@ HANDOVER_OVERLAP_MAX = 0.5
 MAX_MESSAGES = 5
 
 
-@dataclass(frozen=True)
-class CheckResult:
-    name: str
-    ok: bool
-    detail: str
-    violations: tuple[str, ...] = field(default=())
+__all__ = ["CHECKS", "CheckResult", "check_run", "format_table", "load_checked_run"]
 
 
 def _fmt_set(services) -> str:
@@ -319,12 +324,19 @@ CHECKS: tuple[Callable[[RunFiles], CheckResult], ...] = (
     check_goals_reached,
     check_services,
     check_plans_satisfy,
+    *FIGURE_CHECKS,
 )
 
 
-def check_run(run_dir: str | Path) -> list[CheckResult]:
-    """Every check on the run directory (RunDirError if a file or key is missing)."""
-    run = load_run(run_dir)
+def load_checked_run(run_dir: str | Path, scenario: str | Path | None = None) -> RunFiles:
+    """The run's files (RunDirError if one is missing or malformed)."""
+    return load_run(run_dir, scenario)
+
+
+def check_run(run_dir: str | Path, scenario: str | Path | None = None) -> list[CheckResult]:
+    """Every check on the run directory (RunDirError if a file or key is missing), against
+    `scenario` when given, else the run's own copy."""
+    run = load_run(run_dir, scenario)
     return [check(run) for check in CHECKS]
 
 

@@ -1,0 +1,284 @@
+"""Checks of a run that trust nothing they can recompute: summary.json's headline figures from the
+trajectory and events, the kinematics step by step from eq. (1), the applied commands against the
+agents' own recorded outputs.
+
+Like `ltl_coord_cli.checker` this uses no control or simulator code: only the arrays, the
+scenario's constants and the paper's equations restated here.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ltl_coord_cli.check_result import CheckResult
+from ltl_coord_cli.run_files import RunFiles
+
+# relative and absolute slack of a recomputed figure against summary.json (float64 round trips)
+REL_TOL = 1e-9
+ABS_TOL = 1e-9
+# eq. (1) bounds hold along the continuous trajectory; between two samples ||x|| ||v|| is taken as
+# at most this factor times its larger end value (holds are short against the motion's time scale)
+INTERIOR_FACTOR = 1.5
+
+
+def _close(a: float, b: float, scale: float = 1.0) -> bool:
+    return abs(a - b) <= ABS_TOL * scale + REL_TOL * max(abs(a), abs(b))
+
+
+def _pair_distances(run: RunFiles) -> tuple[list[tuple[int, int]], np.ndarray]:
+    x = np.asarray(run.trajectory["x"], dtype=float)
+    n = len(run.agents)
+    pairs = [(a, b) for a in range(n) for b in range(a + 1, n)]
+    if not pairs:
+        return pairs, np.zeros((len(x), 0))
+    return pairs, np.stack([np.linalg.norm(x[:, a] - x[:, b], axis=1) for a, b in pairs], axis=1)
+
+
+def _figure_mismatches(run: RunFiles) -> list[str]:
+    s = run.summary
+    t = np.asarray(run.trajectory["time"], dtype=float)
+    ids = [a.id for a in run.agents]
+    out: list[str] = []
+
+    def compare(key: str, recomputed: float | int | None, claimed: object, how: str) -> None:
+        if recomputed is None or claimed is None:
+            if recomputed is not claimed and not (recomputed is None and claimed is None):
+                out.append(f"{key} = {claimed!r}, but {how} gives {recomputed!r}")
+            return
+        if isinstance(recomputed, int) and not isinstance(recomputed, bool):
+            if claimed != recomputed:
+                out.append(f"{key} = {claimed!r}, but {how} gives {recomputed}")
+        elif not isinstance(claimed, (int, float)) or not _close(float(claimed), float(recomputed)):
+            out.append(f"{key} = {claimed!r}, but {how} gives {recomputed:.9g}")
+
+    compare("steps", len(t) - 1, s["steps"], f"{len(t)} recorded samples")
+    compare("sim_time", float(t[-1]), s["sim_time"], "the last recorded time")
+    if s["sim_time"] > s["duration"] * (1 + REL_TOL) + ABS_TOL:
+        out.append(f"sim_time {s['sim_time']!r} s exceeds duration {s['duration']!r} s")
+    compare("goals_reached", len(run.events), s["goals_reached"], "events.jsonl")
+    recorded_goals = [(g.get("turn"), g.get("agent"), g.get("point")) if isinstance(g, dict) else g
+                      for g in s["goal_times"]]
+    if recorded_goals != [(e["turn"], e["agent"], e["point"]) for e in run.events]:
+        out.append("goal_times differ from events.jsonl (turn, agent, point)")
+    else:
+        for g, e in zip(s["goal_times"], run.events):
+            if not isinstance(g.get("time"), (int, float)) or not _close(float(g["time"]), e["time"]):
+                out.append(f"goal_times turn {e['turn']}: time {g.get('time')!r}, events.jsonl {e['time']!r}")
+    first: dict[str, float | None] = {str(i): None for i in ids}
+    order: list[int] = []
+    for e in run.events:
+        if first.get(str(e["agent"]), 0.0) is None:
+            first[str(e["agent"])] = e["time"]
+            order.append(e["agent"])
+    if s["first_goal_order"] != order:
+        out.append(f"first_goal_order = {s['first_goal_order']!r}, events.jsonl gives {order}")
+    for agent, when in first.items():
+        claimed = s["first_goal_times"].get(agent)
+        compare(f"first_goal_times[{agent}]", when, claimed, "events.jsonl")
+
+    # clearance ||x_i - x_j|| - (r_i + r_j) [m] and initial-edge ratio ||x_i - x_j|| / d_con [1]
+    pairs, dist = _pair_distances(run)
+    radii = np.array([a.radius for a in run.agents])
+    d_con = np.array([a.d_con for a in run.agents])
+    sampled_only = s["substeps"] == 1  # the monitor saw exactly the recorded samples
+    if pairs:
+        clearance = dist - np.array([radii[a] + radii[b] for a, b in pairs])
+        low = float(np.nanmin(clearance))
+        claimed = s["min_clearance"]
+        if claimed is None or claimed > low + ABS_TOL + REL_TOL * abs(low) or (
+                sampled_only and not _close(claimed, low)):
+            out.append(f"min_clearance = {claimed!r} m, but the recorded positions give {low:.9g} m")
+        overlaps = int(np.count_nonzero(clearance < 0))
+        if overlaps and not s["collisions"]:
+            out.append(f"collisions is empty, but the recorded positions overlap at {overlaps} samples")
+        if sampled_only and not overlaps and s["collisions"]:
+            out.append(f"{len(s['collisions'])} collisions claimed, but no recorded sample overlaps")
+    x0 = np.asarray(run.trajectory["x"][0], dtype=float)
+    edges = [(a, b) for a, b in pairs if np.linalg.norm(x0[a] - x0[b]) < min(d_con[a], d_con[b])]
+    claimed_edges = sorted(sorted(e) for e in s["initial_edges"] if isinstance(e, list))
+    if claimed_edges != sorted(sorted((ids[a], ids[b])) for a, b in edges):
+        out.append(f"initial_edges = {s['initial_edges']!r}, but x(0) gives "
+                   f"{[[ids[a], ids[b]] for a, b in edges]}")
+    if edges:
+        cols = [pairs.index(e) for e in edges]
+        ratio = dist[:, cols] / np.array([min(d_con[a], d_con[b]) for a, b in edges])
+        high = float(np.nanmax(ratio))
+        claimed = s["max_edge_ratio"]
+        if claimed is None or claimed < high - ABS_TOL - REL_TOL * high or (
+                sampled_only and not _close(claimed, high)):
+            out.append(f"max_edge_ratio = {claimed!r}, but the recorded positions give {high:.9g}")
+        broken = int(np.count_nonzero(ratio >= 1.0))
+        if broken and not s["connectivity_breaks"]:
+            out.append(f"connectivity_breaks is empty, but initial edges are broken at {broken} samples")
+
+    # holds T_k = t_{k+1} - t_k [s]: shorter than T are counted in short_holds, the least in min_hold
+    holds = np.diff(t)
+    period = run.control_period
+    short = holds < period * (1 - 1e-6)
+    compare("short_holds", int(np.count_nonzero(short)), s["short_holds"], "the recorded times")
+    compare("min_hold", float(holds[short].min()) if short.any() else period, s["min_hold"],
+            "the recorded times")
+    if np.any(holds > period * (1 + 1e-6)):
+        out.append(f"a recorded hold exceeds control_period {period:g} s: {float(holds.max()):.9g} s")
+
+    a_hat = run.trajectory.get("a_hat")
+    if a_hat is not None:
+        a_hat = np.asarray(a_hat, dtype=float)
+        finite = np.isfinite(a_hat)
+        compare("a_hat_max", float(np.max(a_hat[finite])) if finite.any() else None, s["a_hat_max"],
+                "the recorded a_hat")
+        for c, agent in enumerate(ids):
+            last = float(a_hat[-1, c])
+            compare(f"a_hat_final[{agent}]", last if math.isfinite(last) else None,
+                    s["a_hat_final"].get(str(agent)), "the last recorded a_hat")
+
+    violations = (len(s["collisions"]) + len(s["connectivity_breaks"]) + len(s["non_finite"])
+                  + len(s["hybrid_violations"]))
+    if s["ok"] and (violations or s["stop_reason"]):
+        out.append(f"ok is true, but the summary lists {violations} violations"
+                   + (f" and stop_reason {s['stop_reason']!r}" if s["stop_reason"] else ""))
+    return out
+
+
+def check_summary_figures(run: RunFiles) -> CheckResult:
+    mismatches = _figure_mismatches(run)
+    return CheckResult("summary matches the record", not mismatches,
+                       "steps, times, goals, clearance, edges, holds and a_hat recomputed"
+                       if not mismatches else f"{len(mismatches)} figures differ from the record",
+                       tuple(mismatches))
+
+
+def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
+    """(violations, steps checked) of eq. (1) between consecutive samples k, k+1 (hold h):
+
+    velocity: ||B_i (v_{k+1} - v_k) / h - (u_k - g_i)|| <= max ||f_i|| over the hold, with
+    ||f_i|| = alpha_i ||x_i|| |sin(.)| ||v_i|| <= alpha_i ||x_i|| ||v_i|| (the uncertainty model);
+    position: ||x_{k+1} - x_k - h v_k|| <= h^2 / 2 max ||dv/dt||, with
+    ||dv/dt|| <= ||B_i^-1|| (||u_k - g_i|| + max ||f_i||) (Taylor with integral remainder).
+    """
+    traj = run.trajectory
+    if "v" not in traj or "u" not in traj or not run.dynamics:
+        return ["trajectory.npz lacks the 'v' or 'u' array (no kinematics to check)"], 0
+    t = np.asarray(traj["time"], dtype=float)
+    x = np.asarray(traj["x"], dtype=float)
+    v = np.asarray(traj["v"], dtype=float)
+    u = np.asarray(traj["u"], dtype=float)
+    h = np.diff(t)[:, None]  # [s]
+    out: list[str] = []
+    if len(t) < 2:
+        return out, 0
+    u_k = u[:-1]
+    missing = ~np.isfinite(u_k).all(axis=2)
+    if missing.any():
+        k, c = map(int, np.argwhere(missing)[0])
+        out.append(f"agent {run.agents[c].id}: no finite input recorded for the hold at t = {t[k]:.4f} s "
+                   f"({int(missing.sum())} holds)")
+    inertia = np.array([d.inertia for d in run.dynamics])  # (N, 3, 3) [kg]
+    gravity = np.array([d.gravity for d in run.dynamics])  # (N, 3) [N]
+    alpha = np.array([d.alpha for d in run.dynamics])  # (N,) [1/s]
+    inv_norm = np.array([np.linalg.norm(np.linalg.inv(b), 2) for b in inertia])  # ||B^-1|| [1/kg]
+    xv = np.linalg.norm(x, axis=2) * np.linalg.norm(v, axis=2)  # ||x_i|| ||v_i|| (K+1, N)
+    # max ||f_i|| over the hold [N] (eq. (1)'s uncertainty bound, `INTERIOR_FACTOR` for the interior)
+    f_max = alpha * INTERIOR_FACTOR * np.maximum(xv[:-1], xv[1:])
+    drive = u_k - gravity  # u_k - g_i [N]
+    scale = np.linalg.norm(drive, axis=2) + f_max + 1.0
+    with np.errstate(invalid="ignore"):
+        # eq. (1): B_i dv_i/dt = u_i - f_i - g_i, averaged over the hold
+        residual_v = np.linalg.norm(np.einsum("nij,knj->kni", inertia, v[1:] - v[:-1]) / h[:, :, None]
+                                    - drive, axis=2)
+        bad_v = (residual_v > f_max + 1e-6 * scale) & ~missing
+        accel = inv_norm * (np.linalg.norm(drive, axis=2) + f_max)  # [m/s^2]
+        residual_x = np.linalg.norm(x[1:] - x[:-1] - h[:, :, None] * v[:-1], axis=2)
+        bound_x = 0.5 * h * h * accel
+        bad_x = (residual_x > bound_x + 1e-9 * (1.0 + np.linalg.norm(x[1:], axis=2))) & ~missing
+    for name, bad, resid, bound, unit in (("velocity", bad_v, residual_v, f_max, "N"),
+                                          ("position", bad_x, residual_x, bound_x, "m")):
+        if bad.any():
+            k, c = map(int, np.argwhere(bad)[0])
+            out.append(f"agent {run.agents[c].id}: {name} from t = {t[k]:.4f} s to {t[k + 1]:.4f} s does not "
+                       f"follow eq. (1): residual {resid[k, c]:.6g} {unit} > bound {bound[k, c]:.6g} {unit} "
+                       f"({int(bad.sum())} steps)")
+    return out, int((~missing).sum())
+
+
+def check_kinematics(run: RunFiles) -> CheckResult:
+    violations, checked = kinematic_residuals(run)
+    return CheckResult("kinematics follow eq. (1)", not violations,
+                       f"{checked} agent-steps: positions from velocities, velocities from inputs",
+                       tuple(violations))
+
+
+RECORDING_FILE = "run.mcap"
+
+
+def recorded_commands(path: Path) -> dict[int, dict[int, np.ndarray]]:
+    """agent id -> step -> force (3,) [N] of every ControlInput on `/agent_<id>/control` in the bag."""
+    from mcap.reader import make_reader
+
+    from ltl_coord_ros.cdr_wire import decode_control_input
+
+    out: dict[int, dict[int, np.ndarray]] = {}
+    with open(path, "rb") as stream:
+        for _schema, channel, message in make_reader(stream).iter_messages():
+            parts = channel.topic.strip("/").split("/")
+            if len(parts) != 2 or parts[1] != "control" or not parts[0].startswith("agent_"):
+                continue
+            m = decode_control_input(message.data)
+            out.setdefault(int(m.agent_id), {})[int(m.step)] = np.array(m.force, dtype=float)
+    return out
+
+
+def check_commands(run: RunFiles) -> CheckResult:
+    """Every applied input u_k (trajectory 'u') is a command its agent published (run.mcap)."""
+    from mcap.exceptions import McapError
+
+    from ltl_coord_ros.cdr_wire import WireError
+
+    path = run.run_dir / RECORDING_FILE
+    if not path.is_file():
+        return CheckResult("applied commands are the agents'", True,
+                           f"not checked: no {RECORDING_FILE} (run without --record)")
+    try:
+        commands = recorded_commands(path)
+    except (McapError, WireError, struct.error, ValueError, OSError, EOFError) as exc:
+        return CheckResult("applied commands are the agents'", False, f"{path}: unreadable",
+                           (f"{path}: cannot read its commands ({type(exc).__name__}: {exc})",))
+    u = np.asarray(run.trajectory["u"], dtype=float)
+    realtime = run.summary.get("mode") == "realtime"
+    forged = compared = 0
+    first = ""
+    for c, agent in enumerate(run.agents):
+        mine = commands.get(agent.id, {})
+        steps = sorted(mine)
+        for k in range(len(u) - 1):
+            if not np.isfinite(u[k, c]).all():
+                continue
+            if realtime:
+                # the simulator holds the latest command: one of those with step <= k
+                candidates = [mine[s] for s in steps if s <= k]
+            else:
+                candidates = [mine[k]] if k in mine else []
+            if not candidates:
+                continue
+            compared += 1
+            if not any(np.array_equal(u[k, c], f) for f in candidates):
+                forged += 1
+                first = first or (f"agent {agent.id} at step {k}: applied {u[k, c].tolist()} N is not a "
+                                  "command the agent published")
+    violations = (f"{forged} of {compared} applied commands differ from the agents' recorded outputs; "
+                  f"first: {first}",) if forged else ()
+    return CheckResult("applied commands are the agents'", not forged,
+                       f"{compared} applied commands compared with {RECORDING_FILE}, {forged} differ",
+                       violations)
+
+
+FIGURE_CHECKS: tuple[Callable[[RunFiles], CheckResult], ...] = (
+    check_summary_figures,
+    check_kinematics,
+    check_commands,
+)
