@@ -353,7 +353,7 @@ def test_lockstep_team_with_event_faults_equals_the_fault_free_run(fast, fast_pl
         assert not core.conflicts, core.conflicts
         assert traces[aid][:needed] == list(range(needed)), (aid, traces[aid])
         assert traces[aid] == list(range(len(traces[aid])))
-    summary = sim.summary(1.0, fast_plans, {})
+    summary = sim.summary(1.0, fast_plans, {}, backend="inprocess")
     assert summary["kappa_divergence"] == 0 and summary["active_overlap_steps"] == 0
 
 

@@ -84,7 +84,7 @@ def test_shuffled_lockstep_equals_inprocess_run(scenario, reference, seed):
         np.testing.assert_array_equal(traj[key], ref[key], err_msg=key)
     for key in ("beta_col", "beta_con"):  # derived from x; both sides may round differently
         np.testing.assert_allclose(traj[key], ref[key], rtol=1e-12, atol=1e-15, err_msg=key)
-    summary = sim.summary(1.0, plan_team(scenario), {})
+    summary = sim.summary(1.0, plan_team(scenario), {}, backend="inprocess")
     for key in ("goals_reached", "goal_times", "behaviours", "first_goal_order", "min_clearance",
                 "max_edge_ratio", "collisions", "connectivity_breaks", "initial_edges", "steps"):
         assert summary[key] == reference.summary[key], key

@@ -660,9 +660,9 @@ class SimulatorNode(Node):
             "real_time_factor": sim.time / wall if wall > 0 else None,
         }
         plans = {a: _PlanView(m) for a, m in self.plans.items()}
-        summary = sim.summary(wall, plans, extra)
+        summary = sim.summary(wall, plans, extra, backend="ros")
         if self.params.out_dir:
-            summary = sim.write(self.params.out_dir, wall, plans, extra)
+            summary = sim.write(self.params.out_dir, wall, plans, extra, backend="ros")
             self.get_logger().info(f"run directory written: {self.params.out_dir}")
         if self.exit_code == EXIT_OK and not summary["ok"]:
             self.exit_code = EXIT_VIOLATION

@@ -29,6 +29,7 @@ import numpy as np
 
 from ltl_coord_core.agent_core import AgentCore, SensingSample, StateSample, StepOutput
 from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.ltl.budget import Budget
 from ltl_coord_core.scenario import Scenario
 from ltl_coord_core.sim.monitors import Violation
 from ltl_coord_core.sim.stepper import TeamStepper
@@ -54,7 +55,7 @@ class RunResult:
     events: list[GoalEvent]
     violations: list[Violation]
     out_dir: Path | None
-    trajectory: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    trajectory: Mapping[str, np.ndarray] = field(repr=False, default_factory=dict)
 
     @property
     def message(self) -> str:
@@ -66,8 +67,9 @@ class RunResult:
         return f"{v.kind.replace('_', ' ')} at t = {v.time:.4f} s (agents {who}, value {v.value:.6g})"
 
 
-def plan_team(scenario: Scenario) -> dict[int, Any]:
-    """Each agent's plan from its own formula, labels and start (the planner of the LTL layer)."""
+def plan_team(scenario: Scenario, budget: Budget | None = None) -> dict[int, Any]:
+    """Each agent's plan from its own formula, labels and start (the planner of the LTL layer),
+    each translation within `budget` (default `Budget()`)."""
     from ltl_coord_core.ltl.planner import plan_for_formula
 
     points = {name: (float(p[0]), float(p[1]), float(p[2])) for name, p in scenario.points.items()}
@@ -76,7 +78,7 @@ def plan_team(scenario: Scenario) -> dict[int, Any]:
         start = (float(a.initial_position[0]), float(a.initial_position[1]),
                  float(a.initial_position[2]))
         plans[a.id] = plan_for_formula(a.formula, points, a.labels, start, beta=scenario.gains.beta,
-                                       services=a.services, agent_id=a.id)
+                                       services=a.services, agent_id=a.id, budget=budget)
     return plans
 
 
@@ -103,6 +105,8 @@ def run_inprocess(
     """Simulate `scenario` for `duration` [s] (default: the scenario's) and write `out_dir`."""
     wall0 = wallclock.perf_counter()
     sim = TeamStepper(scenario, duration=duration)
+    if out_dir is not None:
+        sim.stream_to(out_dir)  # bounded memory however long the run
     if plans is None:
         plans = plan_team(scenario)
     cores = [AgentCore.from_scenario(scenario, aid, plans[aid]) for aid in sim.ids]
@@ -137,13 +141,12 @@ def run_inprocess(
                 progress(Progress(sim.time, sim.duration, len(sim.events), last_event, now - wall0))
 
     wall_time = wallclock.perf_counter() - wall0
-    trajectory = sim.trajectory()
-    extra = {"backend": "inprocess"}
     out_path = Path(out_dir) if out_dir is not None else None
     if out_path is not None:
-        summary = sim.write(out_path, wall_time, plans, extra, trajectory=trajectory)
+        summary = sim.write(out_path, wall_time, plans, {}, backend="inprocess")
     else:
-        summary = sim.summary(wall_time, plans, extra)
+        summary = sim.summary(wall_time, plans, {}, backend="inprocess")
+    trajectory = sim.trajectory()
     mon = sim.monitor
     violations = mon.collisions + mon.connectivity_breaks + mon.non_finite + sim.hybrid_violations
     violations.sort(key=lambda v: v.time)

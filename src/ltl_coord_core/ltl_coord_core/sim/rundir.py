@@ -14,7 +14,7 @@ reader never sees a half-written file and an error leaves no partial file behind
   (K+1, N) ||x_i - c_{i s_i}|| [m]; `pairs` (Mbar, 2) agent ids of every pair i < j and
   `beta_col` (K+1, Mbar); `initial_edges` (M0, 2) agent ids of E(x(0)) and `beta_con` (K+1, M0).
   A run stopped early by a violation has fewer rows (up to the last completed step).
-- `summary.json`: figures of the run (see `ltl_coord_core.sim.stepper` for the keys).
+- `summary.json`: figures of the run, a `ltl_coord_core.runformat.Summary` (`format_version` first).
 - `scenario.yaml`: a byte copy of the scenario file the run used (its random draws are seeded, so
   the copy alone reproduces the run and lets `ltl-coord check`/`plot` work after the original moved).
 """
@@ -24,23 +24,30 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import tempfile
-from collections.abc import Iterable, Mapping
+import zipfile
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-EVENTS_FILE = "events.jsonl"
-TRAJECTORY_FILE = "trajectory.npz"
-SUMMARY_FILE = "summary.json"
-SCENARIO_FILE = "scenario.yaml"
-
-EVENT_KEYS = ("turn", "time", "agent", "point", "services", "plan_index", "position")
-TRAJECTORY_KEYS = (
-    "time", "agent_ids", "x", "v", "u", "a_hat", "mode", "kappa", "plan_index", "goal_distance",
-    "pairs", "beta_col", "initial_edges", "beta_con",
+from ltl_coord_core.runformat import (
+    EVENT_KEYS,
+    EVENTS_FILE,
+    FORMAT_VERSION,
+    SCENARIO_FILE,
+    SUMMARY_FILE,
+    TRAJECTORY_FILE,
+    TRAJECTORY_KEYS,
 )
+
+__all__ = [
+    "EVENT_KEYS", "EVENTS_FILE", "SCENARIO_FILE", "SUMMARY_FILE", "TRAJECTORY_FILE", "TRAJECTORY_KEYS",
+    "TrajectoryFile", "TrajectorySpool", "json_safe", "read_events", "read_summary", "read_trajectory", "write_events", "write_scenario_copy",
+    "write_summary", "write_trajectory",
+]
 
 
 def _atomic_write(path: Path, write) -> None:
@@ -100,8 +107,10 @@ def write_trajectory(out_dir: str | Path, arrays: Mapping[str, np.ndarray]) -> P
 
 
 def write_summary(out_dir: str | Path, summary: Mapping[str, Any]) -> Path:
+    """summary.json with `format_version` as its first key."""
     path = Path(out_dir) / SUMMARY_FILE
-    text = json.dumps(json_safe(summary), allow_nan=False, indent=2) + "\n"
+    versioned = {"format_version": FORMAT_VERSION, **{k: v for k, v in summary.items() if k != "format_version"}}
+    text = json.dumps(json_safe(versioned), allow_nan=False, indent=2) + "\n"
     _atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
     return path
 
@@ -118,3 +127,92 @@ def read_summary(run_dir: str | Path) -> dict[str, Any]:
 def read_trajectory(run_dir: str | Path) -> dict[str, np.ndarray]:
     with np.load(Path(run_dir) / TRAJECTORY_FILE) as data:
         return {k: data[k] for k in data.files}
+
+
+SPOOL_COPY_BLOCK = 1 << 24  # [bytes] copied at a time from a spool file into trajectory.npz
+
+
+class TrajectorySpool:
+    """trajectory.npz written in chunks of rows: each per-sample array is appended to a raw spool
+    file beside it (`.trajectory.<key>.part`), and `finish` assembles the archive from them in
+    blocks, so a run of any length needs memory for one chunk only.
+
+    The archive is the one `np.savez` writes (uncompressed zip of `<key>.npy` entries, zip64 for
+    large entries), so `np.load` reads it unchanged."""
+
+    def __init__(self, out_dir: str | Path) -> None:
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.rows = 0
+        self._files: dict[str, tuple[Path, np.dtype, tuple[int, ...]]] = {}
+
+    def _part(self, key: str) -> Path:
+        return self.out_dir / f".trajectory.{key}.part"
+
+    def append(self, chunk: Mapping[str, np.ndarray]) -> None:
+        """The next rows: every key with the same number of rows, dtype and row shape each time."""
+        rows = {len(a) for a in chunk.values()}
+        if len(rows) != 1:
+            raise ValueError(f"chunk arrays differ in rows: {sorted(rows)}")
+        for key, arr in chunk.items():
+            arr = np.ascontiguousarray(arr)
+            known = self._files.get(key)
+            if known is None:
+                known = self._files[key] = (self._part(key), arr.dtype, arr.shape[1:])
+                known[0].write_bytes(b"")
+            elif (arr.dtype, arr.shape[1:]) != known[1:]:
+                raise ValueError(f"chunk array {key!r}: {arr.dtype} {arr.shape[1:]}, expected {known[1:]}")
+            with open(known[0], "ab") as fh:
+                fh.write(arr.tobytes())
+        self.rows += rows.pop()
+
+    def finish(self, static: Mapping[str, np.ndarray], order: Iterable[str] = TRAJECTORY_KEYS) -> Path:
+        """Write trajectory.npz (atomically) from the spooled rows and the `static` arrays, keys in
+        `order` first; remove the spool files."""
+        keys = [k for k in order if k in self._files or k in static]
+        keys += [k for k in (*self._files, *static) if k not in keys]
+
+        def write(fh) -> None:
+            with zipfile.ZipFile(fh, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
+                for key in keys:
+                    with zf.open(f"{key}.npy", "w", force_zip64=True) as entry:
+                        if key in static:
+                            np.lib.format.write_array(entry, np.asarray(static[key]), allow_pickle=False)
+                            continue
+                        path, dtype, row = self._files[key]
+                        header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
+                                  "shape": (self.rows, *row)}
+                        np.lib.format.write_array_header_2_0(entry, header)
+                        with open(path, "rb") as part:
+                            shutil.copyfileobj(part, entry, SPOOL_COPY_BLOCK)
+
+        path = self.out_dir / TRAJECTORY_FILE
+        _atomic_write(path, write)
+        self.discard()
+        return path
+
+    def discard(self) -> None:
+        for part, _, _ in self._files.values():
+            part.unlink(missing_ok=True)
+        self._files.clear()
+
+
+class TrajectoryFile(Mapping[str, np.ndarray]):
+    """trajectory.npz of a run directory as a read-only mapping: each array is read on access."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        with np.load(self.path) as data:
+            self._keys = tuple(data.files)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._keys:
+            raise KeyError(key)
+        with np.load(self.path) as data:
+            return data[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)

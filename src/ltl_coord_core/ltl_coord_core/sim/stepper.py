@@ -7,7 +7,9 @@ sample-and-hold rule of `ltl_coord_core.sim.sample_hold` (T_k = T / 2^j, shorter
 pair near contact or an initial edge near d_con could otherwise be crossed within the hold), so
 t_{k+1} = t_k + T_k and t_k = k T as long as no hold is shortened. `advance(..., fixed_hold=True)`
 (realtime mode) always holds T. The record rows follow the exchanges (grown as needed);
-`trajectory()["time"]` holds every t_k.
+`trajectory()["time"]` holds every t_k. After `stream_to(out_dir)` the record is a window of
+`RECORD_WINDOW` rows: older rows go to disk in chunks (`rundir.TrajectorySpool`), so memory stays
+bounded however long the run; the newest `RECORD_KEEP` rows stay in memory for late statuses.
 
 The one implementation of these for both backends: the simulator node drives it from messages,
 the in-process reference run (`ltl_coord_core.sim.inprocess`) from a loop over the agents' `AgentCore`
@@ -16,7 +18,7 @@ monitor) are where both ends have the other in their N0 (what each senses at t0)
 quantities (u, mode, a_hat, kappa, plan index, goal distance) arrive in their answers and are
 recorded per step.
 
-`summary.json` keys: backend, scenario, scenario_name, seed, duration, control_period,
+`summary.json` keys (`ltl_coord_core.runformat.Summary`): format_version, backend, scenario, scenario_name, seed, duration, control_period,
 integration_step, substeps, steps, sim_time [s], wall_time [s], steps_per_second, ok,
 stop_reason, goals_reached, goal_times (list of {turn, time, agent, point}), first_goal_times
 (agent -> time or null), first_goal_order (agent ids in the order of their first goals),
@@ -41,11 +43,12 @@ import numpy as np
 from ltl_coord_core.control.barrier import beta_col, beta_con
 from ltl_coord_core.control.control_law import initial_neighbours
 from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.runformat import BACKENDS, FORMAT_VERSION
 from ltl_coord_core.scenario import Scenario
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.dynamics import DynamicsParams
 from ltl_coord_core.sim.integrator import HeldInputIntegrator
-from ltl_coord_core.sim.kappa_divergence import divergence_summary
+from ltl_coord_core.sim.kappa_divergence import DivergenceTracker
 from ltl_coord_core.sim.monitors import InvariantMonitor, Violation
 from ltl_coord_core.sim.sample_hold import HoldSelector, seconds
 
@@ -53,6 +56,8 @@ from ltl_coord_core.sim.sample_hold import HoldSelector, seconds
 # [s] realtime: the longest two agents may both be active in the commands the simulator holds
 HANDOVER_OVERLAP_MAX = 0.5
 SENSED_CACHE_SIZE = 4096  # distinct team sensing patterns kept (a handful in a typical run)
+RECORD_WINDOW = 16384  # record rows in memory when streaming to disk
+RECORD_KEEP = 1024  # newest rows kept in memory at a flush (statuses and events may arrive late)
 
 
 class Sensed(NamedTuple):
@@ -153,6 +158,12 @@ class TeamStepper:
         self.rec_t = np.zeros(rows, dtype=np.int64)  # t_k [ns]
         self.k = 0
         self.recorded = 0
+        self._base = 0  # exchange of record row 0 (> 0 once rows were streamed to disk)
+        self._spool: rundir.TrajectorySpool | None = None
+        self._spilled_all = False  # write() moved every row of a streamed record to disk
+        self._flushed = DivergenceTracker(n, self.period)  # over the rows already on disk
+        self._flushed_a_max = -np.inf  # max a_hat of the rows already on disk
+        self._event_where: dict[int, tuple[int, tuple[float, float, float]]] = {}  # turn -> (t_ns, x)
         self.events_emitted = 0  # events announced in the commands of steps < k
         self.events: dict[int, GoalEvent] = {}
         self.event_steps: dict[int, int] = {}  # turn -> exchange it was emitted at
@@ -216,8 +227,8 @@ class TeamStepper:
         return self.t_ns >= self.end_ns or bool(self.stop_reason)
 
     def step_time(self, step: int) -> float:
-        """t of a recorded exchange [s]."""
-        return int(self.rec_t[step]) / 1e9
+        """t of a recorded exchange still in memory [s]."""
+        return int(self.rec_t[step - self._base]) / 1e9
 
     # -- recording ---------------------------------------------------------------------------
 
@@ -232,45 +243,89 @@ class TeamStepper:
             fill = np.nan if arr.dtype.kind == "f" else 0
             setattr(self, name, np.concatenate((arr, np.full((extra,) + arr.shape[1:], fill, dtype=arr.dtype))))
 
+    def stream_to(self, out_dir: str | Path) -> None:
+        """Write the record to `out_dir` in chunks from now on (call before the first `advance`)."""
+        if self.k or self._spool is not None:
+            raise RuntimeError("stream_to must be called once, before the first step")
+        self._spool = rundir.TrajectorySpool(out_dir)
+        for name in self._RECORDS:
+            arr = getattr(self, name)
+            window = np.empty((RECORD_WINDOW,) + arr.shape[1:], dtype=arr.dtype)
+            window[:1] = arr[:1]
+            window[1:] = np.nan if arr.dtype.kind == "f" else 0
+            setattr(self, name, window)
+
+    def _flush(self) -> None:
+        """Move all but the newest `RECORD_KEEP` window rows to the spool."""
+        assert self._spool is not None
+        count = len(self.rec_t) - RECORD_KEEP
+        self._spill(count)
+        for name in self._RECORDS:
+            arr = getattr(self, name)
+            arr[:RECORD_KEEP] = arr[count:]
+            arr[RECORD_KEEP:] = np.nan if arr.dtype.kind == "f" else 0
+        self._base += count
+
+    def _spill(self, count: int) -> None:
+        """Window rows [0, count) to the spool, with the running summary figures."""
+        assert self._spool is not None
+        if count <= 0:
+            return
+        self._spool.append(self._rows(0, count))
+        self._flushed.update(self.rec_kappa[:count], self.rec_mode[:count])
+        a = self.rec_a[:count]
+        if np.isfinite(a).any():
+            self._flushed_a_max = max(self._flushed_a_max, float(np.nanmax(a)))
+
     def _record_state(self) -> None:
         k = self.k
-        if k >= len(self.rec_t):
-            self._grow_records()
-        self.rec_t[k] = self.t_ns
-        self.rec_x[k] = self.state[0]
-        self.rec_v[k] = self.state[1]
-        self.rec_d2[k] = self._pair_d2
+        if k - self._base >= len(self.rec_t):
+            if self._spool is not None:
+                self._flush()
+            else:
+                self._grow_records()
+        i = k - self._base
+        self.rec_t[i] = self.t_ns
+        self.rec_x[i] = self.state[0]
+        self.rec_v[i] = self.state[1]
+        self.rec_d2[i] = self._pair_d2
         self.recorded = k + 1
 
     def record_status(self, r: int, step: int, mode: int, a_hat: float, kappa: int, plan_index: int,
                       goal_distance: float) -> bool:
-        """An agent's AgentStatus of `step` (False when the step is outside the record)."""
-        if not 0 <= step < self.recorded:
+        """An agent's AgentStatus of `step` (False when the step is outside the record or already
+        streamed to disk)."""
+        if not self._base <= step < self.recorded:
             return False
-        self.rec_mode[step, r] = mode
-        self.rec_a[step, r] = a_hat
-        self.rec_kappa[step, r] = kappa
-        self.rec_s[step, r] = plan_index
-        self.rec_gd[step, r] = goal_distance
+        i = step - self._base
+        self.rec_mode[i, r] = mode
+        self.rec_a[i, r] = a_hat
+        self.rec_kappa[i, r] = kappa
+        self.rec_s[i, r] = plan_index
+        self.rec_gd[i, r] = goal_distance
         return True
 
     def record_statuses(self, step: int, answers) -> None:
         """Every agent's answer to `step` at once (the in-process run: StepOutput-like rows with
         active, a_hat, kappa, plan_index, goal_distance, in row order)."""
-        self.rec_mode[step] = [o.active for o in answers]
-        self.rec_a[step] = [o.a_hat for o in answers]
-        self.rec_kappa[step] = [o.kappa for o in answers]
-        self.rec_s[step] = [o.plan_index for o in answers]
-        self.rec_gd[step] = [o.goal_distance for o in answers]
+        i = step - self._base
+        self.rec_mode[i] = [o.active for o in answers]
+        self.rec_a[i] = [o.a_hat for o in answers]
+        self.rec_kappa[i] = [o.kappa for o in answers]
+        self.rec_s[i] = [o.plan_index for o in answers]
+        self.rec_gd[i] = [o.goal_distance for o in answers]
 
     def record_event(self, event: GoalEvent, step: int) -> bool:
         """A goal event from the event topic; kept once per turn, only for steps < the last one
         (a recorded exchange before the end time)."""
-        if (event.turn in self.events or not 0 <= step < self.recorded or event.agent not in self.row
-                or self.rec_t[step] >= self.end_ns):
+        if (event.turn in self.events or not self._base <= step < self.recorded
+                or event.agent not in self.row or self.rec_t[step - self._base] >= self.end_ns):
             return False
         self.events[event.turn] = event
         self.event_steps[event.turn] = step
+        x = self.rec_x[step - self._base, self.row[event.agent]]
+        self._event_where[event.turn] = (int(self.rec_t[step - self._base]),
+                                         (float(x[0]), float(x[1]), float(x[2])))
         return True
 
     # -- stepping ----------------------------------------------------------------------------
@@ -293,7 +348,7 @@ class TeamStepper:
         """
         k = self.k
         t = self.time
-        self.rec_mode[k] = modes
+        self.rec_mode[k - self._base] = modes
         active = int(np.count_nonzero(modes))
         if allow_handover and active == 2:
             self.overlap_steps += 1
@@ -313,7 +368,7 @@ class TeamStepper:
             else:
                 self.stop_reason = f"{active} agents active at t = {t:g} s (exactly one expected)"
             return self.stop_reason
-        self.rec_u[k] = u
+        self.rec_u[k - self._base] = u
         # a NaN/inf anywhere makes the sum non-finite (cheaper than isfinite(u).all() for a handful)
         if not math.isfinite(float(np.add.reduce(u, axis=None))):
             bad = tuple(self.ids[r] for r in range(self.n) if not np.isfinite(u[r]).all())
@@ -369,47 +424,66 @@ class TeamStepper:
         out = []
         for turn in sorted(self.events):
             e = self.events[turn]
-            step = self.event_steps[turn]
-            if step >= self.recorded:
+            if self.event_steps[turn] >= self.recorded:
                 continue
-            x = self.rec_x[step, self.row[e.agent]]
-            out.append(GoalEvent(e.turn, self.step_time(step), e.agent, e.point, e.services,
-                                 e.plan_index, (float(x[0]), float(x[1]), float(x[2]))))
+            t_ns, x = self._event_where[turn]
+            out.append(GoalEvent(e.turn, t_ns / 1e9, e.agent, e.point, e.services, e.plan_index, x))
         return out
 
-    def trajectory(self) -> dict[str, np.ndarray]:
-        n_rec = self.recorded
+    def _static(self) -> dict[str, np.ndarray]:
+        """The trajectory arrays that are not per sample."""
+        ids = self.ids
+        return {
+            "agent_ids": np.array(ids),
+            "pairs": np.array([(ids[a], ids[b]) for a, b in zip(self.pair_i, self.pair_j)],
+                              dtype=np.int64).reshape(-1, 2),
+            "initial_edges": np.array([(ids[a], ids[b]) for a, b in self.initial_edges],
+                                      dtype=np.int64).reshape(-1, 2),
+        }
+
+    def _rows(self, a: int, b: int) -> dict[str, np.ndarray]:
+        """The per-sample trajectory arrays of window rows [a, b)."""
         pi, pj = self.pair_i, self.pair_j
         d_con = self.d_con
         edges = self.initial_edges
         edge_i = np.array([e[0] for e in edges], dtype=np.intp)
         edge_j = np.array([e[1] for e in edges], dtype=np.intp)
-        cols = [int(np.flatnonzero((pi == a) & (pj == b))[0]) for a, b in edges]
-        ids = self.ids
+        cols = [int(np.flatnonzero((pi == p) & (pj == q))[0]) for p, q in edges]
         gains = self.scenario.gains
+        d2 = self.rec_d2[a:b]
         with np.errstate(invalid="ignore"):
             return {
-                "time": self.rec_t[:n_rec] / 1e9,
-                "agent_ids": np.array(ids),
-                "x": self.rec_x[:n_rec],
-                "v": self.rec_v[:n_rec],
-                "u": self.rec_u[:n_rec],
-                "a_hat": self.rec_a[:n_rec],
-                "mode": self.rec_mode[:n_rec],
-                "kappa": self.rec_kappa[:n_rec],
-                "plan_index": self.rec_s[:n_rec],
-                "goal_distance": self.rec_gd[:n_rec],
-                "pairs": np.array([(ids[a], ids[b]) for a, b in zip(pi, pj)], dtype=np.int64).reshape(-1, 2),
-                "beta_col": beta_col(self.rec_d2[:n_rec], self.radii[pi] + self.radii[pj],
-                                     np.minimum(d_con[pi], d_con[pj]), gains.beta_col_bar),
-                "initial_edges": np.array([(ids[a], ids[b]) for a, b in edges],
-                                          dtype=np.int64).reshape(-1, 2),
-                "beta_con": beta_con(self.rec_d2[:n_rec][:, cols], np.minimum(d_con[edge_i], d_con[edge_j]),
+                "time": self.rec_t[a:b] / 1e9,
+                "x": self.rec_x[a:b],
+                "v": self.rec_v[a:b],
+                "u": self.rec_u[a:b],
+                "a_hat": self.rec_a[a:b],
+                "mode": self.rec_mode[a:b],
+                "kappa": self.rec_kappa[a:b],
+                "plan_index": self.rec_s[a:b],
+                "goal_distance": self.rec_gd[a:b],
+                "beta_col": beta_col(d2, self.radii[pi] + self.radii[pj], np.minimum(d_con[pi], d_con[pj]),
+                                     gains.beta_col_bar),
+                "beta_con": beta_con(d2[:, cols], np.minimum(d_con[edge_i], d_con[edge_j]),
                                      gains.beta_con_bar),
             }
 
-    def summary(self, wall_time: float, plans: Mapping[int, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-        """summary.json (keys: module doc) plus `extra` (which may override `backend`)."""
+    def trajectory(self) -> Mapping[str, np.ndarray]:
+        """Every array of trajectory.npz (`rundir`): in memory, or, once a streamed run was written,
+        read from its file on access."""
+        if self._spool is not None:
+            if not self._spilled_all:
+                raise RuntimeError("a record streamed to disk is readable only after write()")
+            return rundir.TrajectoryFile(self._spool.out_dir / rundir.TRAJECTORY_FILE)
+        rows = self._rows(0, self.recorded)
+        static = self._static()
+        return {key: (rows[key] if key in rows else static[key]) for key in rundir.TRAJECTORY_KEYS}
+
+    def summary(self, wall_time: float, plans: Mapping[int, Any], extra: Mapping[str, Any], *,
+                backend: str) -> dict[str, Any]:
+        """summary.json (keys: module doc; `backend` one of `runformat.BACKENDS`) plus `extra`."""
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         sim = self.scenario.simulation
         ids = self.ids
         events = self.event_list()
@@ -422,10 +496,16 @@ class TeamStepper:
             if first_goal[ev.agent] is None:
                 first_goal[ev.agent] = ev.time
                 order.append(ev.agent)
-        a_rec = self.rec_a[:self.recorded]
+        window = self.recorded - self._base
+        a_rec = self.rec_a[:window]
         last_a = a_rec[-1] if len(a_rec) else np.full(self.n, np.nan)
+        a_max = max([self._flushed_a_max] + ([float(np.nanmax(a_rec))] if np.isfinite(a_rec).any() else []))
+        divergence = self._flushed.copy()
+        if not self._spilled_all:
+            divergence.update(self.rec_kappa[:window], self.rec_mode[:window])
         return {
-            "backend": "ros",
+            "format_version": FORMAT_VERSION,
+            "backend": backend,
             "scenario": str(self.scenario.path) if self.scenario.path is not None else None,
             "scenario_name": getattr(self.scenario, "name", None),
             "seed": sim.seed,
@@ -455,23 +535,31 @@ class TeamStepper:
             **mon.summary(),
             "hybrid_violations": [v.to_dict() for v in self.hybrid_violations],
             "a_hat_final": {str(i): float(a) for i, a in zip(ids, last_a)},
-            "a_hat_max": float(np.nanmax(a_rec)) if np.isfinite(a_rec).any() else None,
+            "a_hat_max": a_max if math.isfinite(a_max) else None,
             "shrunk_steps": self.shrunk_steps,
             "short_holds": self.short_holds,
             "saturated_holds": self.saturated_holds,
             "min_hold": seconds(self.min_hold_ns),
-            **divergence_summary(self.rec_kappa[:self.recorded], self.rec_mode[:self.recorded],
-                                 self.period),
+            **divergence.summary(),
             **extra,
         }
 
     def write(self, out_dir: str | Path, wall_time: float, plans: Mapping[int, Any],
-              extra: Mapping[str, Any], trajectory: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
+              extra: Mapping[str, Any], *, backend: str,
+              trajectory: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
         """Write events.jsonl, trajectory.npz and summary.json (via `rundir`); returns the summary.
 
         `trajectory`: `self.trajectory()` when the caller already has it."""
-        summary = self.summary(wall_time, plans, extra)
-        rundir.write_trajectory(out_dir, dict(self.trajectory() if trajectory is None else trajectory))
+        summary = self.summary(wall_time, plans, extra, backend=backend)
+        if self._spool is not None:
+            if Path(out_dir) != self._spool.out_dir:
+                raise ValueError(f"a record streamed to {self._spool.out_dir} is written there, not to {out_dir}")
+            if not self._spilled_all:
+                self._spill(self.recorded - self._base)
+                self._spilled_all = True
+            self._spool.finish(self._static())
+        else:
+            rundir.write_trajectory(out_dir, dict(self.trajectory() if trajectory is None else trajectory))
         rundir.write_events(out_dir, [e.to_json() for e in self.event_list()])
         rundir.write_summary(out_dir, summary)
         if self.scenario.path:
