@@ -30,6 +30,15 @@ Keys (units in brackets; `scenarios/paper.yaml` is a commented example):
     simulation: {duration [s], control_period [s], integration_step [s] (divides the period),
                  seed: int >= 0, a_hat0: number (default 0)}
 
+Every number has a stated physically sensible range (the error names it): coordinates within
++-1e4 m, radius (0, 100] m, d_con (0, 1e4] m, inertia [1e-3, 1e4] kg (eigenvalues of a matrix),
+gravity forces within +-1e6 N or accelerations within +-1e3 m/s^2, alpha [0, 1e3] 1/s, w1 within
++-1e4 rad/s, w2 within +-1e4 rad, fbar_scale (0, 1e3], gains (0, 1e6], duration (0, 1e6] s,
+control_period and integration_step [1e-6, 10] s with at most 1e4 sub-steps, seed and agent ids
+uint32 (ids >= 1: the messages carry them as uint32), priorities int32, a_hat0 [0, 1e6] (the
+adaptation estimate starts non-negative). A scenario file is a regular file of at most
+`MAX_SCENARIO_BYTES` (1 MiB).
+
 Checked beyond the types: Assumption 2 at t0 (no two agents touch or overlap, no pair exactly at
 min(d_con,i, d_con,j), the graph of edges ||x_i - x_j|| <= min(d_con,i, d_con,j) connected),
 the sensing-radius condition, label points and services defined, formulas parse and use only the
@@ -49,6 +58,7 @@ import numpy as np
 import yaml
 
 from ltl_coord_core.package_share import package_share
+from ltl_coord_core.textfile import InputFileError, read_input_text
 
 __all__ = [
     "AgentSpec",
@@ -179,13 +189,19 @@ _UniqueKeyLoader.add_constructor(
 )
 
 
+MAX_SCENARIO_BYTES = 1 << 20
+"""Largest scenario file read [bytes] (a generated 1000-agent team is about 250 KB)."""
+
+
 def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; raises `ScenarioError` naming the key path."""
+    """Read and validate a scenario file; raises `ScenarioError` naming the key path.
+
+    Only a regular file of at most `MAX_SCENARIO_BYTES` is read."""
     file = Path(path)
     try:
-        text = file.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError("", f"cannot read scenario file: {exc.strerror or exc}", str(file)) from None
+        text = read_input_text(file, MAX_SCENARIO_BYTES)
+    except InputFileError as exc:
+        raise ScenarioError("", f"cannot read scenario file: {exc.reason}", str(file)) from None
     try:
         return parse_scenario(text, path=file)
     except ScenarioError as exc:
@@ -275,17 +291,52 @@ def _positive(value: Any, key: str) -> float:
     return out
 
 
+def _in_range(value: float, key: str, lo: float, hi: float, unit: str, open_lo: bool = False) -> float:
+    """`value` within [lo, hi] (or (lo, hi]); the message states the range and its unit."""
+    if open_lo and lo == 0.0 and value <= 0.0:
+        raise ScenarioError(key, f"must be > 0, got {_fmt(value)}")
+    if not ((lo < value) if open_lo else (lo <= value)) or not value <= hi:
+        bracket = "(" if open_lo else "["
+        raise ScenarioError(key, f"must be in {bracket}{_fmt(lo)}, {_fmt(hi)}]{unit}, got {_fmt(value)}")
+    return value
+
+
+def _ranged(value: Any, key: str, rng: tuple[float, float, str], open_lo: bool = False) -> float:
+    return _in_range(_real(value, key), key, rng[0], rng[1], rng[2], open_lo)
+
+
+# Physically sensible ranges of every number (lo, hi, unit). Beyond them the dynamics or the
+# control law overflow double precision long before the run could say anything useful.
+COORDINATE = (-1e4, 1e4, " m")
+RADIUS = (0.0, 100.0, " m")
+D_CON = (0.0, 1e4, " m")
+INERTIA = (1e-3, 1e4, " kg")
+FORCE = (-1e6, 1e6, " N")
+ACCELERATION = (-1e3, 1e3, " m/s^2")
+ALPHA = (0.0, 1e3, " 1/s")
+W1 = (-1e4, 1e4, " rad/s")
+W2 = (-1e4, 1e4, " rad")
+FBAR_SCALE = (0.0, 1e3, "")
+GAIN = (0.0, 1e6, "")
+DURATION = (0.0, 1e6, " s")
+PERIOD = (1e-6, 10.0, " s")
+A_HAT0 = (0.0, 1e6, "")
+MAX_SUBSTEPS = 10_000
+UINT32_MAX = 2**32 - 1
+PRIORITY = (-(2**31), 2**31 - 1, "")
+
+
 def _integer(value: Any, key: str) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ScenarioError(key, f"must be an integer, got {_type_name(value)}")
     return int(value)
 
 
-def _vec3(value: Any, key: str) -> np.ndarray:
+def _vec3(value: Any, key: str, rng: tuple[float, float, str] = COORDINATE) -> np.ndarray:
     if not isinstance(value, list) or len(value) != 3:
         raise ScenarioError(key, f"must be a list of 3 numbers [x, y, z], got {_type_name(value)}"
                             + (f" of length {len(value)}" if isinstance(value, list) else ""))
-    out = np.array([_real(v, _join(key, k)) for k, v in enumerate(value)], dtype=float)
+    out = np.array([_ranged(v, _join(key, k), rng) for k, v in enumerate(value)], dtype=float)
     out.setflags(write=False)
     return out
 
@@ -355,9 +406,11 @@ class _Builder:
         key = "simulation"
         m = _mapping(value, key)
         _check_keys(m, key, _SIM_REQUIRED, _SIM_OPTIONAL)
-        duration = _positive(m["duration"], "simulation.duration")
-        period = _positive(m["control_period"], "simulation.control_period")
-        step = _positive(m["integration_step"], "simulation.integration_step")
+        duration = _ranged(m["duration"], "simulation.duration", DURATION, open_lo=True)
+        period = _in_range(_positive(m["control_period"], "simulation.control_period"),
+                           "simulation.control_period", *PERIOD)
+        step = _in_range(_positive(m["integration_step"], "simulation.integration_step"),
+                         "simulation.integration_step", *PERIOD)
         if abs(period * 1e9 - round(period * 1e9)) > 1e-3:
             # the simulator keeps time in whole ns (adaptive sample-and-hold, ltl_coord_core.sim.sample_hold)
             raise ScenarioError("simulation.control_period",
@@ -369,6 +422,10 @@ class _Builder:
                 f"control_period {_fmt(period)} s must be an integer multiple of "
                 f"integration_step {_fmt(step)} s",
             )
+        if round(ratio) > MAX_SUBSTEPS:
+            raise ScenarioError("simulation.integration_step",
+                                f"control_period / integration_step = {round(ratio)} sub-steps, over the "
+                                f"limit of {MAX_SUBSTEPS}")
         if duration < period:
             raise ScenarioError(
                 "simulation.duration",
@@ -377,15 +434,18 @@ class _Builder:
         seed = _integer(m["seed"], "simulation.seed")
         if seed < 0:
             raise ScenarioError("simulation.seed", f"must be >= 0, got {seed}")
-        a_hat0 = _real(m.get("a_hat0", 0.0), "simulation.a_hat0")
+        if seed > UINT32_MAX:
+            raise ScenarioError("simulation.seed", f"must be in [0, {UINT32_MAX}], got {seed}")
+        # a_hat_i(t0) >= 0: the adaptive estimate of the paper starts non-negative and only grows
+        a_hat0 = _ranged(m.get("a_hat0", 0.0), "simulation.a_hat0", A_HAT0)
         return SimulationSpec(duration, period, step, seed, a_hat0)
 
     def _gains(self, value: Any) -> Gains:
         key = "gains"
         m = _mapping(value, key)
         _check_keys(m, key, _GAIN_KEYS, ("beta",))
-        vals = {k: _positive(m[k], _join(key, k)) for k in _GAIN_KEYS}
-        beta = _positive(m.get("beta", 1.0), "gains.beta")
+        vals = {k: _ranged(m[k], _join(key, k), GAIN, open_lo=True) for k in _GAIN_KEYS}
+        beta = _ranged(m.get("beta", 1.0), "gains.beta", GAIN, open_lo=True)
         return Gains(beta=beta, **vals)
 
     def _points(self, value: Any) -> dict[str, np.ndarray]:
@@ -423,12 +483,18 @@ class _Builder:
             agent_id = _integer(m["id"], _join(key, "id"))
             if agent_id < 1:
                 raise ScenarioError(_join(key, "id"), f"must be >= 1, got {agent_id}")
+            if agent_id > UINT32_MAX:
+                # the messages carry ids as uint32
+                raise ScenarioError(_join(key, "id"), f"must be in [1, {UINT32_MAX}] (uint32), got {agent_id}")
             if agent_id in ids:
                 raise ScenarioError(
                     _join(key, "id"), f"duplicate agent id {agent_id} (also agents[{ids[agent_id]}])"
                 )
             ids[agent_id] = index
             priority = _integer(m["priority"], _join(key, "priority"))
+            if not PRIORITY[0] <= priority <= PRIORITY[1]:
+                raise ScenarioError(_join(key, "priority"),
+                                    f"must be in [{PRIORITY[0]}, {PRIORITY[1]}], got {priority}")
             if priority in priorities:
                 raise ScenarioError(
                     _join(key, "priority"),
@@ -464,14 +530,14 @@ class _Builder:
                 return m[name], _join(key, name)
             return defaults[name]
 
-        radius = _positive(*field("radius"))
-        d_con = _positive(*field("d_con"))
+        radius = _ranged(*field("radius"), RADIUS, open_lo=True)
+        d_con = _ranged(*field("d_con"), D_CON, open_lo=True)
         position = _vec3(m["initial_position"], _join(key, "initial_position"))
         inertia = self._inertia(*field("inertia"), agent_id, seed)
         gravity_value, gravity_key = field("gravity")
         gravity = self._gravity(gravity_value, gravity_key, inertia)
         alpha, w1, w2 = self._uncertainty(*field("uncertainty"), agent_id, seed)
-        fbar_scale = _positive(*field("fbar_scale"))
+        fbar_scale = _ranged(*field("fbar_scale"), FBAR_SCALE, open_lo=True)
         labels = self._labels(m["labels"], _join(key, "labels"), points)
         label_services = frozenset().union(*labels.values()) if labels else frozenset()
         if "services" in m:
@@ -514,12 +580,15 @@ class _Builder:
             lo, hi = _random_range(value, key)
             if lo <= 0.0:
                 raise ScenarioError(_join(key, "random"), f"inertia range must be positive, got lo = {_fmt(lo)}")
+            _in_range(lo, _join(_join(key, "random"), 0), *INERTIA)
+            _in_range(hi, _join(_join(key, "random"), 1), *INERTIA)
             return _draw_uniform(seed, agent_id, "inertia", lo, hi) * np.eye(3)
         if isinstance(value, list):
             if len(value) != 3 or not all(isinstance(row, list) and len(row) == 3 for row in value):
                 raise ScenarioError(key, "must be a scalar, a 3x3 list of rows or {random: [lo, hi]}")
             matrix = np.array(
-                [[_real(x, f"{key}[{r}][{c}]") for c, x in enumerate(row)] for r, row in enumerate(value)]
+                [[_ranged(x, f"{key}[{r}][{c}]", (-INERTIA[1], INERTIA[1], INERTIA[2])) for c, x in enumerate(row)]
+                 for r, row in enumerate(value)]
             )
             if not np.allclose(matrix, matrix.T, rtol=1e-12, atol=1e-12):
                 raise ScenarioError(key, f"agent {agent_id}: B_i must be symmetric")
@@ -529,21 +598,25 @@ class _Builder:
                     key,
                     f"agent {agent_id}: B_i must be positive definite, smallest eigenvalue is {smallest:.6g}",
                 )
+            if smallest < INERTIA[0]:
+                raise ScenarioError(key, f"agent {agent_id}: smallest eigenvalue of B_i is {smallest:.6g}, "
+                                    f"below the smallest inertia {_fmt(INERTIA[0])} kg")
             return matrix
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(key, f"must be a scalar, a 3x3 list of rows or {{random: [lo, hi]}}, got {_type_name(value)}")
         b = _real(value, key)
         if b <= 0.0:
             raise ScenarioError(key, f"agent {agent_id}: B_i = b I_3 must be positive definite, got b = {_fmt(b)}")
+        _in_range(b, key, *INERTIA)
         return b * np.eye(3)
 
     def _gravity(self, value: Any, key: str, inertia: np.ndarray) -> np.ndarray:
         if isinstance(value, dict):
             _check_keys(value, key, ("acceleration",))
-            acc = _vec3(value["acceleration"], _join(key, "acceleration"))
+            acc = _vec3(value["acceleration"], _join(key, "acceleration"), ACCELERATION)
             # g_i = B_i a_g [N]: gravity force of an agent of inertia B_i
             return inertia @ acc
-        return np.array(_vec3(value, key))
+        return np.array(_vec3(value, key, FORCE))
 
     def _uncertainty(self, value: Any, key: str, agent_id: int, seed: int) -> tuple[float, float, float]:
         m = _mapping(value, key)
@@ -552,15 +625,19 @@ class _Builder:
         for name in _UNCERTAINTY_KEYS:
             k = _join(key, name)
             v = m[name]
+            rng = {"alpha": ALPHA, "w1": W1, "w2": W2}[name]
             if isinstance(v, dict):
                 lo, hi = _random_range(v, k)
-                x = _draw_uniform(seed, agent_id, name, lo, hi)
                 if name == "alpha" and lo < 0.0:
                     raise ScenarioError(_join(k, "random"), f"alpha range must be >= 0, got lo = {_fmt(lo)}")
+                _in_range(lo, _join(_join(k, "random"), 0), *rng)
+                _in_range(hi, _join(_join(k, "random"), 1), *rng)
+                x = _draw_uniform(seed, agent_id, name, lo, hi)
             else:
                 x = _real(v, k)
                 if name == "alpha" and x < 0.0:
                     raise ScenarioError(k, f"must be >= 0 (Assumption 1), got {_fmt(x)}")
+                _in_range(x, k, *rng)
             out.append(x)
         return out[0], out[1], out[2]
 
