@@ -78,6 +78,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .automaton import Buchi, accepts
+from .budget import Budget
 from .product import MoveGroup, Product, build_product, strongly_connected_components
 
 __all__ = [
@@ -723,8 +724,10 @@ def plan_for_formula(
     beta: float = 1.0,
     services: frozenset[str] | None = None,
     agent_id: int | None = None,
+    budget: Budget | None = None,
 ) -> Plan:
-    """Parse, check the propositions against the agent's services, translate and plan.
+    """Parse, check the propositions against the agent's services, translate (within `budget`,
+    `TranslationLimitError` beyond it) and plan.
 
     `services` defaults to every service offered at some point. Raises `LtlSyntaxError`,
     `UnknownPropositionError`, `PlanInputError` (empty or too large task) or `NoPlanError`
@@ -752,7 +755,7 @@ def plan_for_formula(
     for name in sorted(atoms(formula)):
         if name not in offered:
             raise UnknownPropositionError(name, agent_id, offered)
-    automaton = translate(formula)
+    automaton = translate(formula, budget)
     try:
         return synthesize_plan(automaton, points, labels, start, beta)
     except NoPlanError as exc:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .budget import DEFAULT_MAX_EDGES, Budget
 from .implication import contradicts, implies
 from .recurrence import bounded_recurrences
 from .nnf import TRUE as TRUE_NODE
@@ -60,17 +61,17 @@ class TableauGraph:
 _EMPTY: frozenset = frozenset()
 _TRUE_TERM = Term(_EMPTY, _EMPTY, _EMPTY, _EMPTY)
 _PRUNE_LIMIT = 160
-MAX_EDGES = 400_000
-"""Bound on the tableau's edges (and on the terms of one expansion): beyond it the translation stops
+MAX_EDGES = DEFAULT_MAX_EDGES
+"""Default bound on the tableau's edges (and on the terms of one expansion): beyond it the translation stops
 with `TranslationLimitError` instead of exhausting memory (`GF p1 & ... & GF p18` has 2^18)."""
 
 
 class TranslationLimitError(ValueError):
-    """The automaton of the formula would exceed `MAX_EDGES` edges."""
+    """The translation would exceed its budget (`MAX_EDGES` per expansion, `Budget` overall)."""
 
-    def __init__(self, what: str):
+    def __init__(self, what: str, reason: str = ""):
         super().__init__(
-            f"formula too large to translate: {what} exceeds the limit of {MAX_EDGES} edges"
+            f"formula too large to translate: {reason or f'{what} exceeds the limit of {MAX_EDGES} edges'}"
         )
 
 
@@ -276,8 +277,11 @@ def _prune(terms: list[Term]) -> tuple[Term, ...]:
     return tuple(kept)
 
 
-def build(formula: Node) -> TableauGraph | None:
-    """Explore the tableau of `formula` breadth-first; None when the formula reduces to false."""
+def build(formula: Node, budget: Budget | None = None) -> TableauGraph | None:
+    """Explore the tableau of `formula` breadth-first; None when the formula reduces to false.
+
+    `TranslationLimitError` as soon as the states, edges or seconds exceed `budget`."""
+    clock = (budget or Budget()).clock()
     expander = Expander(bounded_recurrences(formula))
     init = expander.normalize(frozenset(conjuncts(formula))) if formula is not FALSE else None
     if init is None:
@@ -296,7 +300,8 @@ def build(formula: Node) -> TableauGraph | None:
                 states.append(t.nxt)
             edges.append((i, j, t.pos, t.neg, t.prom))
             eventualities.update(t.prom)
-        if len(edges) > MAX_EDGES:
-            raise TranslationLimitError("the tableau")
+        over = clock.over(len(states), len(edges))
+        if over:
+            raise TranslationLimitError("the tableau", over)
         i += 1
     return TableauGraph(states, edges, sort_nodes(eventualities))

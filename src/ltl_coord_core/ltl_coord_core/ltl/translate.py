@@ -18,19 +18,21 @@ from .automaton import Buchi, Edge
 from .graph import Graph
 from .reduce import reduce
 from .rewrite import simplify, to_nnf
+from .budget import Budget
 from .tableau import MAX_EDGES, TranslationLimitError, build
 
 __all__ = ["translate", "empty_automaton", "TranslationLimitError", "MAX_EDGES"]
 
 
-def translate(formula: s.Formula) -> Buchi:
+def translate(formula: s.Formula, budget: Budget | None = None) -> Buchi:
     """A TGBA accepting exactly the words satisfying `formula`; its APs are the formula's atoms.
 
-    Raises `TranslationLimitError` (a ValueError) when the automaton would exceed `MAX_EDGES`.
+    Raises `TranslationLimitError` (a ValueError) when the tableau would exceed `budget` (default
+    `Budget()`: states, `MAX_EDGES` edges, seconds).
     """
     aps = tuple(sorted(s.atoms(formula)))
     with _gc_paused():
-        graph = _translate_graph(formula)
+        graph = _translate_graph(formula, budget)
     if graph is None:
         return empty_automaton(aps)
     return Buchi(
@@ -42,9 +44,9 @@ def translate(formula: s.Formula) -> Buchi:
     )
 
 
-def _translate_graph(formula: s.Formula) -> Graph | None:
+def _translate_graph(formula: s.Formula, budget: Budget | None) -> Graph | None:
     node = simplify(to_nnf(formula))
-    tableau = build(node)
+    tableau = build(node, budget)
     if tableau is None:
         return None
     num_acc = len(tableau.eventualities)
