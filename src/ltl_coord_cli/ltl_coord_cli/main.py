@@ -7,7 +7,7 @@ import importlib
 import sys
 
 from ltl_coord_cli.commands import COMMANDS
-from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.errors import EXIT_BAD_INPUT, CliError, one_line, user_error_types
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,6 +25,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. Every error bad input can cause (`CliError` and the types of
+    `user_error_types`) is one line on stderr and exit status 2 (a `CliError` may carry another
+    code); any other exception is a bug and propagates with its traceback."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -32,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     except CliError as exc:
         print(f"ltl-coord {args.command}: error: {exc}", file=sys.stderr)
         return exc.code
+    except user_error_types() as exc:
+        print(f"ltl-coord {args.command}: error: {one_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"ltl-coord {args.command}: interrupted", file=sys.stderr)
         return 130

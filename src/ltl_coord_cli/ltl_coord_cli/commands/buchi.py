@@ -20,7 +20,10 @@ import sys
 import time
 from dataclasses import dataclass
 
+from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
 from ltl_coord_cli.errors import CliError
+
+MAX_FORMULA_FILE_BYTES = 1 << 20  # [bytes] largest --from-file read
 
 FORMATS = ("hoa", "dot", "json", "text")
 
@@ -44,6 +47,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="F",
         help="translate every line of F (one formula per line; '#' comments, blank lines skipped)",
     )
+    add_budget_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -69,13 +73,12 @@ def _parse_jobs(args: argparse.Namespace) -> list[Job]:
             return [Job(args.formula.strip(), parse_ltl(args.formula), "argument")]
         except LtlSyntaxError as exc:
             raise CliError(f"bad formula: {exc}") from None
+    from ltl_coord_core.textfile import InputFileError, read_input_text
+
     try:
-        with open(args.from_file, encoding="utf-8") as fh:
-            lines = fh.read().splitlines()
-    except OSError as exc:
-        raise CliError(f"cannot read {args.from_file}: {exc.strerror}") from None
-    except UnicodeDecodeError as exc:
-        raise CliError(f"{args.from_file} is not UTF-8 text: {exc.reason}") from None
+        lines = read_input_text(args.from_file, MAX_FORMULA_FILE_BYTES).splitlines()
+    except InputFileError as exc:
+        raise CliError(f"cannot read {exc.path}: {exc.reason}") from None
     jobs: list[Job] = []
     problems: list[str] = []
     for lineno, line in enumerate(lines, 1):
@@ -123,6 +126,7 @@ def stats_line(name: str, automaton, seconds: float) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    budget = budget_from_args(args)
     jobs = _parse_jobs(args)
     try:
         from ltl_coord_core.ltl.translate import translate
@@ -134,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     for job in jobs:
         t0 = time.perf_counter()
         try:
-            automaton = translate(job.formula)
+            automaton = translate(job.formula, budget)
         except (ValueError, RecursionError) as exc:
             raise CliError(f"{job.origin}: cannot translate {job.text!r}: {exc}") from None
         seconds = time.perf_counter() - t0

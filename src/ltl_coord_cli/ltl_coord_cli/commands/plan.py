@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 
+from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
 from ltl_coord_cli.errors import CliError
 from ltl_coord_cli.scenario_arg import load_scenario_arg
 
@@ -35,21 +36,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the plans as one JSON object")
     p.add_argument("--beta", type=float, metavar="B",
                    help="weight of the suffix cost (default: the scenario's gains.beta)")
+    add_budget_arguments(p)
     p.set_defaults(func=run)
 
 
-def _plan_agent(agent, points, beta: float):
+def _plan_agent(agent, points, beta: float, budget):
     from ltl_coord_core.ltl.errors import LtlSyntaxError
     from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError, plan_for_formula
+    from ltl_coord_core.ltl.translate import TranslationLimitError
 
     start = tuple(float(v) for v in agent.initial_position)
     try:
         return plan_for_formula(agent.formula, points, agent.labels, start, beta=beta,
-                                services=agent.services, agent_id=agent.id)
+                                services=agent.services, agent_id=agent.id, budget=budget)
     except LtlSyntaxError as exc:
         raise CliError(f"agent {agent.id}: bad task formula: {exc}") from None
-    except (NoPlanError, PlanInputError) as exc:
-        raise CliError(str(exc)) from None
+    except (NoPlanError, PlanInputError, TranslationLimitError) as exc:
+        raise CliError(f"agent {agent.id}: {exc}") from None
 
 
 def _step_json(step) -> dict:
@@ -103,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     points = {name: tuple(float(v) for v in p) for name, p in scenario.points.items()}
     records, blocks = [], []
     for agent in agents:
-        plan = _plan_agent(agent, points, beta)
+        plan = _plan_agent(agent, points, beta, budget_from_args(args))
         records.append(plan_record(agent.id, agent.formula, plan))
         blocks.append(_human(agent.id, agent.formula, plan, beta))
     if args.json:

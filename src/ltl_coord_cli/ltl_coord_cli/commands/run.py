@@ -11,13 +11,17 @@ or an agent stopped answering (named in the message), 130 on Ctrl-C.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import re
 import sys
 from datetime import datetime, timezone
+from collections.abc import Iterator
 from pathlib import Path
 
+from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
 from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.run_output import StagedRunDir
 from ltl_coord_cli.scenario_arg import load_scenario_arg
 
 
@@ -33,7 +37,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated time [s] (default: the scenario's simulation.duration)")
     p.add_argument("--out", metavar="DIR",
-                   help="run directory (default: runs/<timestamp>-<scenario-name>/)")
+                   help="run directory (default: runs/<timestamp>-<scenario-name>/); must not exist or be "
+                   "empty unless --overwrite")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace a non-empty --out directory (only once the new run is complete)")
+    add_budget_arguments(p)
     p.add_argument("--backend", choices=("ros", "inprocess"), default="ros",
                    help="ros: one ROS 2 node per agent (default); inprocess: the whole team in "
                    "this process")
@@ -114,9 +122,18 @@ def _plot(args: argparse.Namespace, out_dir: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
+    from ltl_coord_cli.run_output import stage_run_dir
+    from ltl_coord_core.scenario import DURATION
+
+    if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= DURATION[1]):
+        raise CliError(f"--duration must be in (0, {DURATION[1]:g}] s, got {args.duration:g}")
+    if args.out is not None and not args.out:
+        raise CliError("--out: an empty path is not a run directory")
     scenario = load_scenario_arg(args.scenario)
+    if args.backend == "ros":
+        from ltl_coord_cli.team_size import check_ros_team
+
+        check_ros_team(len(scenario.agents), args.record)
     _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
     _event_faults(args)
     if args.duration is not None and args.duration < scenario.simulation.control_period:
@@ -127,15 +144,18 @@ def run(args: argparse.Namespace) -> int:
     from ltl_coord_core.sim.inprocess import plan_team, run_inprocess
 
     try:
-        plans = plan_team(scenario)
+        plans = plan_team(scenario, budget_from_args(args))
     except (NoPlanError, PlanInputError, LtlSyntaxError) as exc:
         raise CliError(f"planning failed: {exc}") from None
     out_dir = Path(args.out) if args.out else default_run_dir(scenario.name)
+    staged = stage_run_dir(out_dir, args.overwrite)
     if args.backend == "ros":
-        return _run_ros(args, scenario, out_dir)
+        return _run_ros(args, scenario, staged)
     progress = None if args.quiet else (lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
-    result = run_inprocess(scenario, duration=args.duration, out_dir=out_dir, plans=plans,
-                           progress=progress)
+    with _write_errors(staged):
+        result = run_inprocess(scenario, duration=args.duration, out_dir=staged.staging, plans=plans,
+                               progress=progress)
+        staged.commit()
     _print_summary(result.summary, out_dir)
     _plot(args, out_dir)
     if not result.ok:
@@ -170,7 +190,21 @@ def _process_faults(args: argparse.Namespace, scenario) -> tuple:
     return process
 
 
-def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
+@contextlib.contextmanager
+def _write_errors(staged: StagedRunDir) -> Iterator[None]:
+    """An OSError the choice of --out causes (no space, read-only) as one line naming --out."""
+    from ltl_coord_cli.run_output import write_error
+
+    try:
+        yield
+    except OSError as exc:
+        error = write_error(staged, exc)
+        if error is None:
+            raise
+        raise error from None
+
+
+def _run_ros(args: argparse.Namespace, scenario, staged: StagedRunDir) -> int:
     """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent."""
     from ltl_coord_cli.orchestrate import EXIT_VIOLATION, RunOptions, run_distributed
     from ltl_coord_core.sim import rundir
@@ -179,14 +213,17 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         raise CliError(f"--rate must be a positive number, got {args.rate:g}")
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0):
         raise CliError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
+    out_dir = staged.final
     options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out_dir.resolve(),
+                         out_dir=staged.staging.resolve(),
                          duration=args.duration if args.duration is not None else scenario.simulation.duration,
                          mode=args.mode, rate=args.rate,
                          step_timeout=args.step_timeout, progress=not args.quiet,
                          record=args.record, faults=_process_faults(args, scenario),
                          event_faults=_event_faults(args))
-    outcome = run_distributed(options)
+    with _write_errors(staged):
+        outcome = run_distributed(options)
+        staged.commit()
     for line in outcome.faults:
         print(line)
     summary_path = out_dir / rundir.SUMMARY_FILE
