@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import re
 import sys
 import time
 
@@ -66,11 +67,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     q.set_defaults(func=run_hz)
 
 
+# a fully qualified ROS 2 topic name: '/'-separated tokens of letters, digits and '_', none
+# starting with a digit (rcl's topic name rules)
+_TOPIC_NAME = re.compile(r"(/[A-Za-z_][A-Za-z0-9_]*)+")
+
+
 def _topic_name(name: str) -> str:
     name = name.strip()
     if not name:
         raise CliError("topic name is empty")
-    return name if name.startswith("/") else "/" + name
+    full = name if name.startswith("/") else "/" + name
+    if not _TOPIC_NAME.fullmatch(full):
+        raise CliError(f"{name!r} is not a valid ROS topic name ('/'-separated tokens of letters, digits "
+                       "and '_', not starting with a digit)")
+    return full
 
 
 def run_list(args: argparse.Namespace) -> int:

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .budget import DEFAULT_MAX_EDGES, Budget
+from .budget import DEFAULT_MAX_EDGES, Budget, BudgetClock
 from .implication import contradicts, implies
 from .recurrence import bounded_recurrences
 from .nnf import TRUE as TRUE_NODE
@@ -78,10 +78,12 @@ class TranslationLimitError(ValueError):
 class Expander:
     """Caches the normal forms of nodes and the reduced form of obligation sets."""
 
-    def __init__(self, recurrences: dict[Node, frozenset[Node]] | None = None) -> None:
+    def __init__(self, recurrences: dict[Node, frozenset[Node]] | None = None,
+                 clock: BudgetClock | None = None) -> None:
         self._expansions: dict[int, tuple[Term, ...]] = {}
         self._normal: dict[frozenset, frozenset | None] = {}
         self._recurrences = recurrences or {}
+        self._clock = clock  # the translation's budget, checked while one state expands
 
     def normalize(self, obligations: frozenset[Node]) -> frozenset[Node] | None:
         """The reduced obligation set equivalent to `obligations`; None when contradictory."""
@@ -175,6 +177,9 @@ class Expander:
                 out.append(Term(pos, neg, nxt, x.prom | y.prom))
             if len(out) > MAX_EDGES:
                 raise TranslationLimitError("the expansion of one state")
+            over = self._clock.over(0, len(out)) if self._clock is not None else ""
+            if over:
+                raise TranslationLimitError("the expansion of one state", over)
         return _prune(out)
 
 
@@ -282,7 +287,7 @@ def build(formula: Node, budget: Budget | None = None) -> TableauGraph | None:
 
     `TranslationLimitError` as soon as the states, edges or seconds exceed `budget`."""
     clock = (budget or Budget()).clock()
-    expander = Expander(bounded_recurrences(formula))
+    expander = Expander(bounded_recurrences(formula), clock)
     init = expander.normalize(frozenset(conjuncts(formula))) if formula is not FALSE else None
     if init is None:
         return None
