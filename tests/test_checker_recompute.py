@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from ltl_coord_cli.main import main
+from test_checker import _edit_trajectory, _verdict
 
 DURATION = 50.0  # [s] of the paper run: agent 1's first goal (t ~ 44 s)
 
@@ -41,24 +42,11 @@ def _check(capsys, *argv: str) -> tuple[int, str, str]:
     return code, out, err
 
 
-def _verdict(out: str, name: str) -> str:
-    line = next(line for line in out.splitlines() if line.startswith(name))
-    return line[len(name):].split()[0]
-
-
 def _edit_summary(run_dir: Path, edit) -> None:
     path = run_dir / "summary.json"
     summary = json.loads(path.read_text())
     edit(summary)
     path.write_text(json.dumps(summary))
-
-
-def _edit_trajectory(run_dir: Path, edit) -> None:
-    path = run_dir / "trajectory.npz"
-    with np.load(path) as data:
-        arrays = {k: data[k].copy() for k in data.files}
-    edit(arrays)
-    np.savez(path, **arrays)
 
 
 def test_the_untouched_run_passes_and_warns_about_its_own_copy(capsys, paper_run):

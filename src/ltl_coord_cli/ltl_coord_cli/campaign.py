@@ -28,7 +28,7 @@ import math
 import multiprocessing
 import os
 import time as wallclock
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -106,28 +106,29 @@ def scenario_text(spec: RunSpec) -> str:
     return text
 
 
-def _summary_outcome(spec: RunSpec, name: str, summary: dict[str, Any], ok: bool,
+def _summary_outcome(spec: RunSpec, name: str, summary: Mapping[str, Any], ok: bool,
                      first: str, wall: float) -> RunOutcome:
+    """The outcome row of a run's summary (`ltl_coord_core.runformat.Summary`: every key present)."""
     def num(key: str) -> float | None:
-        value = summary.get(key)
+        value = summary[key]
         return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
 
     return RunOutcome(
         index=spec.index, n_agents=spec.n_agents, scenario_seed=spec.scenario_seed,
         scenario_name=name, ok=ok, error="",
-        collisions=len(summary.get("collisions") or ()),
-        connectivity_breaks=len(summary.get("connectivity_breaks") or ()),
-        non_finite=len(summary.get("non_finite") or ()),
-        hybrid_violations=len(summary.get("hybrid_violations") or ()),
-        goals_reached=int(summary.get("goals_reached") or 0),
-        min_clearance=num("min_clearance"), min_clearance_pair=summary.get("min_clearance_pair"),
+        collisions=len(summary["collisions"]),
+        connectivity_breaks=len(summary["connectivity_breaks"]),
+        non_finite=len(summary["non_finite"]),
+        hybrid_violations=len(summary["hybrid_violations"]),
+        goals_reached=int(summary["goals_reached"]),
+        min_clearance=num("min_clearance"), min_clearance_pair=summary["min_clearance_pair"],
         min_clearance_time=num("min_clearance_time"),
-        max_edge_ratio=num("max_edge_ratio"), max_edge_ratio_edge=summary.get("max_edge_ratio_edge"),
+        max_edge_ratio=num("max_edge_ratio"), max_edge_ratio_edge=summary["max_edge_ratio_edge"],
         max_edge_ratio_time=num("max_edge_ratio_time"),
-        sim_time=float(summary.get("sim_time") or 0.0), wall_time=wall, first_violation=first,
-        steps=int(summary.get("steps") or 0), shrunk_steps=int(summary.get("shrunk_steps") or 0),
-        short_holds=int(summary.get("short_holds") or 0),
-        saturated_holds=int(summary.get("saturated_holds") or 0), min_hold=num("min_hold"))
+        sim_time=float(summary["sim_time"]), wall_time=wall, first_violation=first,
+        steps=int(summary["steps"]), shrunk_steps=int(summary["shrunk_steps"]),
+        short_holds=int(summary["short_holds"]),
+        saturated_holds=int(summary["saturated_holds"]), min_hold=num("min_hold"))
 
 
 def _error_outcome(spec: RunSpec, message: str, wall: float) -> RunOutcome:
@@ -168,7 +169,7 @@ def run_one(spec: RunSpec, keep_dir: str | None = None) -> tuple[RunOutcome, str
         return _error_outcome(spec, f"{type(exc).__name__}: {exc}",
                               wallclock.perf_counter() - wall0), ""
     outcome = _summary_outcome(spec, scenario.name, result.summary, result.ok,
-                               result.message or (result.summary.get("stop_reason") or ""),
+                               result.message or (result.summary["stop_reason"] or ""),
                                wallclock.perf_counter() - wall0)
     if outcome.violated and keep_dir is not None:
         target = Path(keep_dir) / f"run-{spec.index:05d}"
@@ -285,7 +286,7 @@ def ros_check(spec: RunSpec, text: str, work_dir: Path, step_timeout: float = 30
         events_equal, traj_equal, max_dx, diff = compare_runs(reference.events, reference.trajectory,
                                                               got, traj)
     return RosCheck(spec.index, outcome.exit_code, outcome.cause, len(reference.events), events_equal,
-                    traj_equal, max_dx, int(reference.summary.get("shrunk_steps") or 0), diff, wall, str(run_dir))
+                    traj_equal, max_dx, int(reference.summary["shrunk_steps"]), diff, wall, str(run_dir))
 
 
 @dataclass(frozen=True)

@@ -125,8 +125,10 @@ def run(args: argparse.Namespace) -> int:
     from ltl_coord_cli.run_output import stage_run_dir
     from ltl_coord_core.scenario import DURATION
 
-    if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= DURATION[1]):
-        raise CliError(f"--duration must be in (0, {DURATION[1]:g}] s, got {args.duration:g}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
+    if args.duration is not None and args.duration > DURATION[1]:
+        raise CliError(f"--duration must be at most {DURATION[1]:g} s (the scenario limit), got {args.duration:g}")
     if args.out is not None and not args.out:
         raise CliError("--out: an empty path is not a run directory")
     scenario = load_scenario_arg(args.scenario)
