@@ -116,7 +116,8 @@ def test_out_on_a_read_only_or_full_file_system(capsys, tmp_path, monkeypatch, n
     code, _, err = _cli(capsys, "run", "--backend", "inprocess", "--duration", "0.1", "--out", str(out),
                         "--no-plot", "--quiet")
     _one_line_error(code, err, f"--out {out}", words, "partial")
-    assert not out.exists()
+    names = {p.name for p in out.iterdir()}
+    assert "PARTIAL" in names and "summary.json" not in names  # clearly marked, never complete-looking
 
 
 def test_topic_echo_bad_name(capsys):

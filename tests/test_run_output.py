@@ -1,6 +1,7 @@
-"""`run --out DIR`: a non-empty DIR is refused unless --overwrite, an empty path is an error, and
-the run is written beside DIR and renamed at the end, so a run that dies leaves the complete old
-DIR or a directory clearly marked partial, never a mix of two runs."""
+"""`run --out DIR`: a non-empty DIR is refused unless --overwrite, an empty path is an error; a
+new DIR is marked PARTIAL until the run finished, and an overwritten one is written beside and
+renamed at the end, so a run that dies leaves the complete old DIR or a directory clearly marked
+partial, never a mix of two runs."""
 
 from __future__ import annotations
 
@@ -86,3 +87,19 @@ def test_check_refuses_a_partial_directory(capsys, old_run):
     (old_run / PARTIAL_MARKER).write_text("")
     code, err = _cli(capsys, "check", str(old_run))
     assert code == 2 and "is a partial run directory" in err
+
+
+def test_a_new_directory_is_marked_partial_until_the_run_finished(capsys, tmp_path, monkeypatch):
+    from ltl_coord_core.sim import inprocess
+
+    out = tmp_path / "new"
+    seen: list[bool] = []
+    original = inprocess.run_inprocess
+
+    def watched(scenario, duration=None, out_dir=None, **kwargs):
+        seen.append(Path(out_dir) == out and (out / PARTIAL_MARKER).is_file())
+        return original(scenario, duration=duration, out_dir=out_dir, **kwargs)
+
+    monkeypatch.setattr(inprocess, "run_inprocess", watched)
+    assert _cli(capsys, *RUN, "--duration", "0.2", "--out", str(out))[0] == 0
+    assert seen == [True] and not (out / PARTIAL_MARKER).exists() and _duration(out) == 0.2

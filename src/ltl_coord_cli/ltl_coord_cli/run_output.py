@@ -1,10 +1,12 @@
 """The run directory of `ltl-coord run --out DIR`: refused when unsafe, written beside, renamed at the end.
 
-A run is written into a staging directory `.<name>.partial-<pid>` beside DIR that holds a
-`PARTIAL` marker (`ltl_coord_core.runformat.PARTIAL_MARKER`) until the run finished; `commit`
-removes the marker and renames the staging directory to DIR (an old DIR, allowed only with
-`--overwrite`, is renamed aside first and removed after). So a run that dies leaves either the
-complete old DIR or a clearly marked partial directory, never a mix of two runs.
+A new (absent or empty) DIR is written in place and holds a `PARTIAL` marker
+(`ltl_coord_core.runformat.PARTIAL_MARKER`) until the run finished, so its logs can be followed
+live. A non-empty DIR (allowed only with `--overwrite`) stays untouched while the run is written
+into `.<name>.partial-<pid>` beside it, with the same marker; `commit` removes the marker and
+renames the staging directory over DIR (the old one renamed aside first, then removed). So a run
+that dies leaves either the complete old DIR or a clearly marked partial directory, never a mix of
+two runs.
 """
 
 from __future__ import annotations
@@ -31,6 +33,8 @@ class StagedRunDir:
     def commit(self) -> None:
         """Make the staged run the run directory DIR (atomically replacing an old one)."""
         (self.staging / PARTIAL_MARKER).unlink(missing_ok=True)
+        if self.staging == self.final:
+            return
         old = None
         if self.final.is_dir() and any(self.final.iterdir()):
             old = self.final.with_name(f".{self.final.name}.old-{os.getpid()}")
@@ -57,12 +61,13 @@ def stage_run_dir(out: Path, overwrite: bool, option: str = "--out") -> StagedRu
                            "to replace it")
     if not out.name or out.name in (".", ".."):
         raise CliError(f"{option} {out}: name a run directory, not {out.name or '/'!r}")
-    staging = out.with_name(f".{out.name}.partial-{os.getpid()}")
+    fresh = not out.exists() or not any(out.iterdir())
+    staging = out if fresh else out.with_name(f".{out.name}.partial-{os.getpid()}")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        if staging.exists():
+        if not fresh and staging.exists():
             shutil.rmtree(staging)
-        staging.mkdir(mode=0o755)
+        staging.mkdir(mode=0o755, exist_ok=fresh)
         (staging / PARTIAL_MARKER).write_text(
             f"run directory being written by process {os.getpid()}; if this file remains, the run did "
             f"not finish and this directory is incomplete (final name: {out.name})\n", encoding="utf-8")
