@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 
+from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
 from ltl_coord_cli.errors import CliError
 from ltl_coord_cli.scenario_arg import load_scenario_arg
 
@@ -40,20 +41,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="B",
         help="weight of the suffix cost (default: the scenario's gains.beta)",
     )
+    add_budget_arguments(p)
     p.set_defaults(func=run)
 
 
-def _plan_agent(scenario, agent_id: int, beta: float):
+def _plan_agent(scenario, agent_id: int, beta: float, budget):
     from ltl_coord_core.ltl.errors import LtlSyntaxError
     from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
+    from ltl_coord_core.ltl.translate import TranslationLimitError
     from ltl_coord_core.planning import plan_agent
 
     try:
-        return plan_agent(scenario, agent_id, beta)
+        return plan_agent(scenario, agent_id, beta, budget)
     except LtlSyntaxError as exc:
         raise CliError(f"agent {agent_id}: bad task formula: {exc}") from None
-    except (NoPlanError, PlanInputError) as exc:
-        raise CliError(str(exc)) from None
+    except (NoPlanError, PlanInputError, TranslationLimitError) as exc:
+        raise CliError(f"agent {agent_id}: {exc}") from None
 
 
 def _step_json(step) -> dict:
@@ -109,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"no agent with id {args.agent} in the scenario (agent ids: {ids})")
     records, blocks = [], []
     for agent in agents:
-        plan = _plan_agent(scenario, agent.id, beta)
+        plan = _plan_agent(scenario, agent.id, beta, budget_from_args(args))
         records.append(plan_record(agent.id, agent.formula, plan))
         blocks.append(_human(agent.id, agent.formula, plan, beta))
     if args.json:

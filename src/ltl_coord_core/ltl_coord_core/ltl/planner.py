@@ -81,6 +81,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .automaton import Buchi, Edge, accepts, is_empty
+from .budget import Budget
 from .product import MoveGroup, Product, build_product
 from .scc import acceptance_mask, accepting_mask_components
 
@@ -730,8 +731,10 @@ def plan_for_formula(
     beta: float = 1.0,
     services: frozenset[str] | None = None,
     agent_id: int | None = None,
+    budget: Budget | None = None,
 ) -> Plan:
-    """Parse, check the propositions against the agent's services, translate and plan.
+    """Parse, check the propositions against the agent's services, translate (within `budget`,
+    `TranslationLimitError` beyond it) and plan.
 
     `services` defaults to every service offered at some point. Raises `LtlSyntaxError`,
     `UnknownPropositionError`, `PlanInputError` (empty or too large task) or `NoPlanError`
@@ -759,7 +762,7 @@ def plan_for_formula(
     for name in sorted(atoms(formula)):
         if name not in offered:
             raise UnknownPropositionError(name, agent_id, offered)
-    automaton = translate(formula)
+    automaton = translate(formula, budget)
     try:
         return synthesize_plan(automaton, points, labels, start, beta)
     except NoPlanError as exc:

@@ -63,7 +63,7 @@ class RunResult:
     events: list[GoalEvent]
     violations: list[Violation]
     out_dir: Path | None
-    trajectory: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    trajectory: Mapping[str, np.ndarray] = field(repr=False, default_factory=dict)
     exit_code: ExitCode = ExitCode.OK
 
     @property
@@ -153,6 +153,8 @@ def run_inprocess(
     wall0 = wallclock.perf_counter()
     team = InProcessTeam(scenario, duration, plans)
     sim = team.sim
+    if out_dir is not None:
+        sim.stream_to(out_dir)  # bounded memory however long the run
     last_report = wall0
     last_event: GoalEvent | None = None
     while team.running:
@@ -170,9 +172,13 @@ def run_inprocess(
 def result_of(team: InProcessTeam, out_dir: str | Path | None = None) -> RunResult:
     """The finished team's summary (written to `out_dir` when given), events and violations."""
     sim = team.sim
-    trajectory = sim.trajectory()
     out_path = Path(out_dir) if out_dir is not None else None
-    summary, code = team.finish(out_path, trajectory)
+    if sim.streaming:  # a streamed record is readable once written
+        summary, code = team.finish(out_path)
+        trajectory = sim.trajectory()
+    else:
+        trajectory = sim.trajectory()
+        summary, code = team.finish(out_path, trajectory)
     mon = sim.monitor
     violations = mon.collisions + mon.connectivity_breaks + mon.non_finite + sim.hybrid_violations
     violations.sort(key=lambda v: v.time)

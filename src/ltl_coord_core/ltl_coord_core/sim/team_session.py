@@ -394,7 +394,6 @@ class TeamSession:
         sim = self.sim
         wall = self.wall_time()
         extra: dict[str, Any] = {
-            "backend": self.config.backend,
             "mode": self.config.mode,
             "rate": self.config.rate if not self.lockstep else None,
             "late_commands": self.late_commands,
@@ -409,9 +408,9 @@ class TeamSession:
             "real_time_factor": sim.time / wall if wall > 0 else None,
         }
         if out_dir:
-            summary = sim.write(out_dir, wall, plans, extra, trajectory=trajectory)
+            summary = sim.write(out_dir, wall, plans, extra, backend=self.config.backend, trajectory=trajectory)
         else:
-            summary = sim.summary(wall, plans, extra)
+            summary = sim.summary(wall, plans, extra, backend=self.config.backend)
         if self.exit_code == ExitCode.OK and not summary["ok"]:
             self.exit_code = ExitCode.VIOLATION
         return Outcome(summary, self.exit_code)
