@@ -19,8 +19,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def start_run(*args: str) -> subprocess.Popen:
     """`python -m ltl_coord_cli.main run ARGS` from the repository root, output captured."""
-    return subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", *args], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "ltl_coord_cli.main", "run", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def wait_for_children(cli: subprocess.Popen, count: int = 6, timeout: float = 90.0) -> list[psutil.Process]:
@@ -91,8 +96,12 @@ def wait_for_sim_time(t: float, timeout: float = 90.0) -> None:
 
     with _probe("clock_probe") as (node, executor):
         now = [0.0]
-        node.create_subscription(Clock, qos.CLOCK_TOPIC,
-                                 lambda m: now.__setitem__(0, m.clock.sec + m.clock.nanosec * 1e-9), qos.CLOCK)
+        node.create_subscription(
+            Clock,
+            qos.CLOCK_TOPIC,
+            lambda m: now.__setitem__(0, m.clock.sec + m.clock.nanosec * 1e-9),
+            qos.CLOCK,
+        )
         deadline = time.monotonic() + timeout
         while now[0] < t:
             assert time.monotonic() < deadline, f"the run's clock did not reach {t:g} s (at {now[0]:g} s)"

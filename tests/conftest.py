@@ -19,6 +19,7 @@ _LEASE = None
 def scenario():
     """The paper scenario (`scenarios/paper.yaml`); a module that needs another overrides it."""
     from ltl_coord_core.scenario import default_scenario_path, load_scenario
+
     return load_scenario(default_scenario_path())
 
 
@@ -26,12 +27,17 @@ def scenario():
 def plans(scenario):
     """The offline plan of every agent of `scenario`, agent id -> plan."""
     from ltl_coord_core.planning import plan_team
+
     return plan_team(scenario)
 
 
 def pytest_addoption(parser):
-    parser.addoption("--run-slow", action="store_true", default=False,
-                     help="also run tests marked slow (realtime soak, long fuzz and translator runs)")
+    parser.addoption(
+        "--run-slow",
+        action="store_true",
+        default=False,
+        help="also run tests marked slow (realtime soak, long fuzz and translator runs)",
+    )
 
 
 def pytest_configure(config):
@@ -44,9 +50,11 @@ def pytest_configure(config):
 
 
 def pytest_report_header(config):
-    return (f"ltl-coord: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
-            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')} "
-            f"RMW_IMPLEMENTATION={os.environ.get('RMW_IMPLEMENTATION', 'default')}")
+    return (
+        f"ltl-coord: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
+        f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')} "
+        f"RMW_IMPLEMENTATION={os.environ.get('RMW_IMPLEMENTATION', 'default')}"
+    )
 
 
 def pytest_collection_modifyitems(config, items):

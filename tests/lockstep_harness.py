@@ -33,8 +33,7 @@ def samples_of(sim: TeamStepper, r: int) -> tuple[StateSample, SensingSample]:
     k = sim.k
     aid = sim.ids[r]
     s = sim.sensed(r)
-    state = StateSample(aid, k, sim.state[0][r].copy(), sim.state[1][r].copy(), sim.events_emitted,
-                        sim.t_ns)
+    state = StateSample(aid, k, sim.state[0][r].copy(), sim.state[1][r].copy(), sim.events_emitted, sim.t_ns)
     sensing = SensingSample(aid, k, s.ids, s.positions.copy(), s.radii.copy(), s.d_con.copy())
     return state, sensing
 

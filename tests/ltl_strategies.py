@@ -48,6 +48,4 @@ def formulas(names=("a", "b", "c"), max_leaves: int = 12):
 def lassos(names=("a", "b", "c"), max_prefix: int = 4, max_loop: int = 4):
     """(prefix, loop) pairs of letters (frozensets of true propositions), loop non-empty."""
     letter = st.frozensets(st.sampled_from(tuple(names)))
-    return st.tuples(
-        st.lists(letter, max_size=max_prefix), st.lists(letter, min_size=1, max_size=max_loop)
-    )
+    return st.tuples(st.lists(letter, max_size=max_prefix), st.lists(letter, min_size=1, max_size=max_loop))

@@ -1,9 +1,9 @@
 """A separate process for the DDS exchange test.
 
-    python msg_exchange_node.py pub     publish every sample message on /exchange/<Type> (reliable,
-                                        transient-local) and stay up until stdin closes
-    python msg_exchange_node.py sub N   wait (at most N s) for one message of every type and print
-                                        {type: fields} as one JSON line
+python msg_exchange_node.py pub     publish every sample message on /exchange/<Type> (reliable,
+                                    transient-local) and stay up until stdin closes
+python msg_exchange_node.py sub N   wait (at most N s) for one message of every type and print
+                                    {type: fields} as one JSON line
 """
 
 from __future__ import annotations
@@ -38,8 +38,12 @@ def subscribe(timeout: float) -> None:
     received: dict[str, dict] = {}
     samples = sample_messages()
     for name, msg in samples.items():
-        node.create_subscription(type(msg), f"/exchange/{name}",
-                                 lambda m, name=name: received.setdefault(name, message_to_dict(m)), QOS)
+        node.create_subscription(
+            type(msg),
+            f"/exchange/{name}",
+            lambda m, name=name: received.setdefault(name, message_to_dict(m)),
+            QOS,
+        )
     deadline = time.monotonic() + timeout
     while len(received) < len(samples) and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)

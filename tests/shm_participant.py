@@ -35,8 +35,9 @@ def main() -> int:
                 rclpy.spin_once(node, timeout_sec=0.1)
         got: list[str] = []
         token = f"ping-{os.getpid()}"
-        node.create_subscription(String, "/shm_test/pong",
-                                 lambda m: got.append(m.data) if m.data == token else None, 10)
+        node.create_subscription(
+            String, "/shm_test/pong", lambda m: got.append(m.data) if m.data == token else None, 10
+        )
         ping = node.create_publisher(String, "/shm_test/ping", 10)
         deadline = time.monotonic() + float(sys.argv[2])
         while not got and time.monotonic() < deadline:

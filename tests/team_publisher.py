@@ -51,14 +51,30 @@ def main() -> None:
     monitor_pub = sim.create_publisher(m.MonitorStatus, qos.MONITOR_TOPIC, qos.OBSERVER)
     clock_pub = sim.create_publisher(Clock, qos.CLOCK_TOPIC, qos.CLOCK)
     for turn, (point, services) in enumerate(EVENTS):
-        events_pub.publish(m.GoalReached(
-            header=Header(stamp=_stamp(10.0 * (turn + 1)), frame_id="world"), agent_id=turn + 1,
-            turn=turn, step=1000 * (turn + 1), plan_index=0, point=point,
-            position=Point(x=float(turn), y=-1.5, z=2.25), services=services))
-    plan_pub.publish(m.Plan(
-        header=Header(frame_id="world"), agent_id=1, formula="G F (r1 & X (g1 & X (m1 & X b1)))",
-        suffix=[m.PlanStep(point="c2", position=Point(x=-5.0, y=0.0, z=5.0), services=["b1"])],
-        prefix_cost=7.07, suffix_cost=0.0, total_cost=7.07, beta=1.0))
+        events_pub.publish(
+            m.GoalReached(
+                header=Header(stamp=_stamp(10.0 * (turn + 1)), frame_id="world"),
+                agent_id=turn + 1,
+                turn=turn,
+                step=1000 * (turn + 1),
+                plan_index=0,
+                point=point,
+                position=Point(x=float(turn), y=-1.5, z=2.25),
+                services=services,
+            )
+        )
+    plan_pub.publish(
+        m.Plan(
+            header=Header(frame_id="world"),
+            agent_id=1,
+            formula="G F (r1 & X (g1 & X (m1 & X b1)))",
+            suffix=[m.PlanStep(point="c2", position=Point(x=-5.0, y=0.0, z=5.0), services=["b1"])],
+            prefix_cost=7.07,
+            suffix_cost=0.0,
+            total_cost=7.07,
+            beta=1.0,
+        )
+    )
     executor = SingleThreadedExecutor()
     executor.add_node(agent)
     executor.add_node(sim)
@@ -72,23 +88,36 @@ def main() -> None:
         periodic = (state_pub, monitor_pub, clock_pub)
         while not done.is_set() and any(p.get_subscription_count() == 0 for p in periodic):
             time.sleep(0.01)
-    sent = {"/events": len(EVENTS), "/agent_1/plan": 1, "/agent_1/state": 0, "/monitor": 0,
-            "/clock": 0}
+    sent = {"/events": len(EVENTS), "/agent_1/plan": 1, "/agent_1/state": 0, "/monitor": 0, "/clock": 0}
     k = 0
     start = time.monotonic()
     while not done.is_set() and (args.count is None or k < args.count):
         t = k * PERIOD
         clock_pub.publish(Clock(clock=_stamp(t)))
-        state_pub.publish(m.AgentState(
-            header=Header(stamp=_stamp(t), frame_id="world"), agent_id=1, step=k,
-            position=Point(x=0.01 * k, y=0.0, z=0.0), velocity=Vector3(x=0.5, y=0.0, z=0.0),
-            radius=1.0, turns_completed=0))
+        state_pub.publish(
+            m.AgentState(
+                header=Header(stamp=_stamp(t), frame_id="world"),
+                agent_id=1,
+                step=k,
+                position=Point(x=0.01 * k, y=0.0, z=0.0),
+                velocity=Vector3(x=0.5, y=0.0, z=0.0),
+                radius=1.0,
+                turns_completed=0,
+            )
+        )
         sent["/clock"] += 1
         sent["/agent_1/state"] += 1
         if k % 5 == 0:
-            monitor_pub.publish(m.MonitorStatus(
-                header=Header(stamp=_stamp(t)), step=k, min_clearance=0.5,
-                min_clearance_pair=[1, 3], max_edge_ratio=0.75, max_edge_pair=[1, 2]))
+            monitor_pub.publish(
+                m.MonitorStatus(
+                    header=Header(stamp=_stamp(t)),
+                    step=k,
+                    min_clearance=0.5,
+                    min_clearance_pair=[1, 3],
+                    max_edge_ratio=0.75,
+                    max_edge_pair=[1, 2],
+                )
+            )
             sent["/monitor"] += 1
         k += 1
         time.sleep(max(0.0, start + k * PERIOD - time.monotonic()))

@@ -29,9 +29,14 @@ def _core(scenario, plans, agent_id=2):
 
 def _sensing(aid, step, ids, positions, radii=None, d_con=None):
     k = len(ids)
-    return SensingSample(aid, step, tuple(ids), np.asarray(positions, dtype=float).reshape(-1, 3),
-                         np.full(k, 1.0) if radii is None else np.asarray(radii, dtype=float),
-                         np.full(k, 4.0) if d_con is None else np.asarray(d_con, dtype=float))
+    return SensingSample(
+        aid,
+        step,
+        tuple(ids),
+        np.asarray(positions, dtype=float).reshape(-1, 3),
+        np.full(k, 1.0) if radii is None else np.asarray(radii, dtype=float),
+        np.full(k, 4.0) if d_con is None else np.asarray(d_con, dtype=float),
+    )
 
 
 def _event(turn=0, time=0.5, agent=1, plan_index=0, position=(-5.0, 0.0, 5.0)):
@@ -56,8 +61,11 @@ SENSING_CASES = [
     ("d_con zero", lambda: _sensing(2, 0, [1], [[0, 0, 0]], d_con=[0.0]), "invalid"),
     ("radii too short", lambda: _sensing(2, 0, [1, 3], [[0, 0, 0], [1, 1, 1]], radii=[1.0]), "wrong_size"),
     ("d_con too long", lambda: _sensing(2, 0, [1], [[0, 0, 0]], d_con=[4.0, 4.0]), "wrong_size"),
-    ("positions (k,2)", lambda: SensingSample(2, 0, (1,), np.zeros((1, 2)), np.ones(1), np.full(1, 4.0)),
-     "wrong_size"),
+    (
+        "positions (k,2)",
+        lambda: SensingSample(2, 0, (1,), np.zeros((1, 2)), np.ones(1), np.full(1, 4.0)),
+        "wrong_size",
+    ),
 ]
 EVENT_CASES = [
     ("unknown agent", lambda: (_event(agent=42), 50), "invalid"),
@@ -73,7 +81,9 @@ def _answers_step0_like_a_fresh_core(scenario, plans, core) -> None:
     """After a rejection the core answers step 0 exactly as a core that never saw bad input."""
     x0 = np.array(scenario.agent(2).initial_position, dtype=float)
     fresh = _core(scenario, plans)
-    expected = fresh.offer_state(StateSample(2, 0, x0, np.zeros(3), 0)) + fresh.offer_sensing(_sensing(2, 0, [], []))
+    expected = fresh.offer_state(StateSample(2, 0, x0, np.zeros(3), 0)) + fresh.offer_sensing(
+        _sensing(2, 0, [], [])
+    )
     got = core.offer_state(StateSample(2, 0, x0, np.zeros(3), 0)) + core.offer_sensing(_sensing(2, 0, [], []))
     assert len(got) == len(expected) == 1
     np.testing.assert_array_equal(got[0].u, expected[0].u)

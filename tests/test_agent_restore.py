@@ -17,10 +17,12 @@ from ltl_coord_core.sim.stepper import TeamStepper
 
 # The paper run: agent 1 (active) reaches c2 at step 4448 (t = 44.48 s), then agent 2 is active.
 STEPS = 4600
-RESTARTS = {1000: 3,  # a passive agent, before any event
-            2000: 1,  # the active agent, before any event
-            4460: 1,  # agent 1 again, after its own goal: kappa_1 and s_1 come from the history
-            4500: 2}  # the newly active agent, after the hand-over
+RESTARTS = {
+    1000: 3,  # a passive agent, before any event
+    2000: 1,  # the active agent, before any event
+    4460: 1,  # agent 1 again, after its own goal: kappa_1 and s_1 come from the history
+    4500: 2,
+}  # the newly active agent, after the hand-over
 
 
 def _team_run(scenario, plans, restarts: dict[int, int]):
@@ -40,8 +42,7 @@ def _team_run(scenario, plans, restarts: dict[int, int]):
             # what the last command the simulator accepted carried: step k - 1, its stamp and
             # a_hat_next (the a_hat the old core holds after answering it)
             stamp_ns = round(outputs[aid][-1].time * 1e9)
-            assert new.restore(k - 1, old.a_hat, scenario_initial_neighbours(scenario, aid),
-                               stamp_ns) == []
+            assert new.restore(k - 1, old.a_hat, scenario_initial_neighbours(scenario, aid), stamp_ns) == []
             cores[aid] = new
         answers = {}
         for r, aid in enumerate(sim.ids):
@@ -121,8 +122,12 @@ def test_restore_drops_buffered_samples_of_answered_steps(scenario, plans):
 def _without(sensing, agent_id: int):
     """`sensing` as if agent `agent_id` were out of range."""
     keep = [n for n, j in enumerate(sensing.ids) if j != agent_id]
-    return sensing._replace(ids=tuple(sensing.ids[n] for n in keep), positions=sensing.positions[keep],
-                            radii=sensing.radii[keep], d_con=sensing.d_con[keep])
+    return sensing._replace(
+        ids=tuple(sensing.ids[n] for n in keep),
+        positions=sensing.positions[keep],
+        radii=sensing.radii[keep],
+        d_con=sensing.d_con[keep],
+    )
 
 
 def test_fresh_start_takes_n0_from_the_scenario_not_from_the_first_sensing(scenario, plans):

@@ -102,8 +102,7 @@ def test_quick_run_without_reference_tools(tmp_path, monkeypatch, capsys):
     patterns.mkdir()
     (patterns / "x.ltl").write_text("G(p0 -> Fp1)\n# comment\n\np0 U p1\n")
     out = tmp_path / "bench.json"
-    code = main(["bench", "ltl", "--quick", "--no-install", "--patterns", str(patterns),
-                 "--out", str(out)])
+    code = main(["bench", "ltl", "--quick", "--no-install", "--patterns", str(patterns), "--out", str(out)])
     stdout, stderr = capsys.readouterr()
     assert code == 0
     assert "spin not available" in stderr

@@ -46,7 +46,6 @@ def test_paper_comparison_is_never_worse_than_the_paper():
         # The paper's plan as recorded here satisfies the agent's task.
         i = r["id"]
         prefix, suffix = ltl_plan.PAPER_PLANS[i]
-        word = ([frozenset({f"{s}{i}"}) for _, s in prefix],
-                [frozenset({f"{s}{i}"}) for _, s in suffix])
+        word = ([frozenset({f"{s}{i}"}) for _, s in prefix], [frozenset({f"{s}{i}"}) for _, s in suffix])
         assert holds(parse_ltl(r["formula"]), *word)
         assert math.isfinite(r["paper"]["prefix_cost_m"])

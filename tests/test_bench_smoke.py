@@ -18,22 +18,49 @@ pytestmark = pytest.mark.integration
 
 def _cli(*args: str, timeout: float) -> subprocess.CompletedProcess:
     env = dict(os.environ)
-    return subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", *args], capture_output=True,
-                          text=True, timeout=timeout, env=env, cwd=ROOT)
+    return subprocess.run(
+        [sys.executable, "-m", "ltl_coord_cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=env,
+        cwd=ROOT,
+    )
 
 
 def test_messaging_floor_writes_positive_figures(tmp_path):
     out = tmp_path / "floor.json"
-    proc = _cli("bench", "messaging", "--quick", "--agents", "3", "--steps", "300",
-                "--executor", "single", "--executor", "events", "--serialization", "objects",
-                "--serialization", "raw", "--out", str(out), timeout=90)
+    proc = _cli(
+        "bench",
+        "messaging",
+        "--quick",
+        "--agents",
+        "3",
+        "--steps",
+        "300",
+        "--executor",
+        "single",
+        "--executor",
+        "events",
+        "--serialization",
+        "objects",
+        "--serialization",
+        "raw",
+        "--out",
+        str(out),
+        timeout=90,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     record = json.loads(out.read_text())
     assert record["kind"] == "messaging"
     assert record["machine"]["cores"] >= 1
     floors = record["floors"]
     assert [(f["executor"], f["serialization"]) for f in floors] == [
-        ("single", "objects"), ("single", "raw"), ("events", "objects"), ("events", "raw")]
+        ("single", "objects"),
+        ("single", "raw"),
+        ("events", "objects"),
+        ("events", "raw"),
+    ]
     for f in floors:
         assert f["ok"] is True
         assert f["agents"] == 3 and f["steps"] == 300

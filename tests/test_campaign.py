@@ -21,12 +21,34 @@ REGRESSIONS = sorted((Path(__file__).parent / "data" / "regressions").glob("*.ya
 # sampled loop leaves the barrier's basin and the pair's edge or contact invariant breaks.
 PLANTED = (Path(__file__).parent / "data" / "planted_unstable.yaml").read_text()
 
-RUN_KEYS = {"index", "n_agents", "scenario_seed", "scenario_name", "ok", "error", "collisions",
-            "connectivity_breaks", "non_finite", "hybrid_violations", "goals_reached",
-            "min_clearance", "min_clearance_pair", "min_clearance_time", "max_edge_ratio",
-            "max_edge_ratio_edge", "max_edge_ratio_time", "sim_time", "wall_time",
-            "first_violation", "regression", "steps", "shrunk_steps", "short_holds",
-            "saturated_holds", "min_hold"}
+RUN_KEYS = {
+    "index",
+    "n_agents",
+    "scenario_seed",
+    "scenario_name",
+    "ok",
+    "error",
+    "collisions",
+    "connectivity_breaks",
+    "non_finite",
+    "hybrid_violations",
+    "goals_reached",
+    "min_clearance",
+    "min_clearance_pair",
+    "min_clearance_time",
+    "max_edge_ratio",
+    "max_edge_ratio_edge",
+    "max_edge_ratio_time",
+    "sim_time",
+    "wall_time",
+    "first_violation",
+    "regression",
+    "steps",
+    "shrunk_steps",
+    "short_holds",
+    "saturated_holds",
+    "min_hold",
+}
 
 
 def test_run_specs_depend_only_on_seed_and_index():
@@ -41,8 +63,24 @@ def test_run_specs_depend_only_on_seed_and_index():
 def test_small_campaign_has_no_violation_and_the_documented_json(tmp_path, capsys):
     out = tmp_path / "camp"
     reg = tmp_path / "reg"
-    code = cli_main(["campaign", "--runs", "6", "--seed", "3", "--duration", "4", "--jobs", "2",
-                     "--out", str(out), "--regressions", str(reg), "--json"])
+    code = cli_main(
+        [
+            "campaign",
+            "--runs",
+            "6",
+            "--seed",
+            "3",
+            "--duration",
+            "4",
+            "--jobs",
+            "2",
+            "--out",
+            str(out),
+            "--regressions",
+            str(reg),
+            "--json",
+        ]
+    )
     printed = json.loads(capsys.readouterr().out)
     assert code == 0
     data = json.loads((out / "campaign.json").read_text())
@@ -74,8 +112,9 @@ def test_campaign_figures_match_a_direct_run_of_the_same_scenario(tmp_path):
     pairs = [(a, b) for a in range(3) for b in range(a + 1, 3)]
     radii = np.array([a.radius for a in parse_scenario(campaign.scenario_text(spec)).agents])
     # clearance at the control steps (the monitor also sees RK4 sub-steps, so it can only be <=)
-    sampled = min(float(np.min(np.linalg.norm(x[:, a] - x[:, b], axis=1) - radii[a] - radii[b]))
-                  for a, b in pairs)
+    sampled = min(
+        float(np.min(np.linalg.norm(x[:, a] - x[:, b], axis=1) - radii[a] - radii[b])) for a, b in pairs
+    )
     o = report.outcomes[0]
     assert o.min_clearance <= sampled + 1e-12
     assert o.min_clearance == pytest.approx(sampled, abs=1e-3)
@@ -85,8 +124,23 @@ def test_planted_violation_is_saved_as_regression_and_exits_nonzero(tmp_path, mo
     monkeypatch.setattr(campaign, "scenario_text", lambda spec: PLANTED)
     out = tmp_path / "camp"
     reg = tmp_path / "reg"
-    code = cli_main(["campaign", "--runs", "1", "--seed", "5", "--duration", "20", "--jobs", "1",
-                     "--out", str(out), "--regressions", str(reg)])
+    code = cli_main(
+        [
+            "campaign",
+            "--runs",
+            "1",
+            "--seed",
+            "5",
+            "--duration",
+            "20",
+            "--jobs",
+            "1",
+            "--out",
+            str(out),
+            "--regressions",
+            str(reg),
+        ]
+    )
     captured = capsys.readouterr()
     assert code == 1
     assert "1 violating run(s)" in captured.err
@@ -106,8 +160,13 @@ def test_planted_violation_is_saved_as_regression_and_exits_nonzero(tmp_path, mo
 
 
 def test_bad_arguments_are_clean_errors(tmp_path, capsys):
-    for argv in (["--runs", "0"], ["--runs", "2", "--agents", "1-3"], ["--runs", "2", "--agents", "x"],
-                 ["--runs", "2", "--duration", "-1"], ["--runs", "2", "--jobs", "0"]):
+    for argv in (
+        ["--runs", "0"],
+        ["--runs", "2", "--agents", "1-3"],
+        ["--runs", "2", "--agents", "x"],
+        ["--runs", "2", "--duration", "-1"],
+        ["--runs", "2", "--jobs", "0"],
+    ):
         assert cli_main(["campaign", *argv, "--out", str(tmp_path)]) == 2
         err = capsys.readouterr().err
         assert err.startswith("ltl-coord campaign: error: ") and "Traceback" not in err
@@ -156,12 +215,21 @@ def _fixed_hold_run(scenario, duration):
         outs = []
         for r, core in enumerate(cores):
             s = sim.sensed(r)
-            outs.append(core.answer(StateSample(sim.ids[r], k, sim.state[0][r], sim.state[1][r],
-                                                sim.events_emitted, sim.t_ns),
-                                    SensingSample(sim.ids[r], k, s.ids, s.positions, s.radii, s.d_con)))
+            outs.append(
+                core.answer(
+                    StateSample(
+                        sim.ids[r], k, sim.state[0][r], sim.state[1][r], sim.events_emitted, sim.t_ns
+                    ),
+                    SensingSample(sim.ids[r], k, s.ids, s.positions, s.radii, s.d_con),
+                )
+            )
         events = [o.event for o in outs if o.event is not None]
-        sim.advance(np.array([o.u for o in outs]), np.array([int(o.active) for o in outs]), len(events),
-                    fixed_hold=True)
+        sim.advance(
+            np.array([o.u for o in outs]),
+            np.array([int(o.active) for o in outs]),
+            len(events),
+            fixed_hold=True,
+        )
         for event in events:
             for core in cores:
                 core.offer_event(event, k)
@@ -190,5 +258,7 @@ def test_near_contact_regressions_break_with_a_fixed_hold_and_not_with_the_adapt
     x = result.trajectory["x"]
     radii = np.array([a.radius for a in scenario.agents])
     n = len(radii)
-    clear0 = min(np.linalg.norm(x[0, a] - x[0, b]) - radii[a] - radii[b] for a in range(n) for b in range(a + 1, n))
+    clear0 = min(
+        np.linalg.norm(x[0, a] - x[0, b]) - radii[a] - radii[b] for a in range(n) for b in range(a + 1, n)
+    )
     assert s["min_clearance"] >= 0.9 * clear0

@@ -19,8 +19,12 @@ NEAR_CONTACT = (Path(__file__).parent / "data" / "near_contact_events.yaml").rea
 
 
 def _traj(rows=4):
-    return {"time": np.arange(rows) * 0.01, "x": np.arange(rows * 6, dtype=float).reshape(rows, 2, 3),
-            "v": np.zeros((rows, 2, 3)), "mode": np.zeros((rows, 2), dtype=np.int8)}
+    return {
+        "time": np.arange(rows) * 0.01,
+        "x": np.arange(rows * 6, dtype=float).reshape(rows, 2, 3),
+        "v": np.zeros((rows, 2, 3)),
+        "mode": np.zeros((rows, 2), dtype=np.int8),
+    }
 
 
 def test_comparison_finds_an_event_and_a_single_bit_of_difference():
@@ -42,12 +46,32 @@ def test_comparison_finds_an_event_and_a_single_bit_of_difference():
 @pytest.mark.integration
 def test_ros_subset_equals_the_inprocess_runs(tmp_path, monkeypatch, capsys):
     generated = campaign.scenario_text
-    monkeypatch.setattr(campaign, "scenario_text",
-                        lambda spec: NEAR_CONTACT if spec.index == 0 else generated(spec))
+    monkeypatch.setattr(
+        campaign, "scenario_text", lambda spec: NEAR_CONTACT if spec.index == 0 else generated(spec)
+    )
     out = tmp_path / "camp"
-    code = cli_main(["campaign", "--runs", "2", "--ros-runs", "2", "--seed", "3", "--duration", "2",
-                     "--agents", "2-3", "--jobs", "1", "--out", str(out), "--regressions",
-                     str(tmp_path / "reg"), "--json"])
+    code = cli_main(
+        [
+            "campaign",
+            "--runs",
+            "2",
+            "--ros-runs",
+            "2",
+            "--seed",
+            "3",
+            "--duration",
+            "2",
+            "--agents",
+            "2-3",
+            "--jobs",
+            "1",
+            "--out",
+            str(out),
+            "--regressions",
+            str(tmp_path / "reg"),
+            "--json",
+        ]
+    )
     data = json.loads(capsys.readouterr().out)
     assert code == 0, data["ros_detail"]
     assert data["ok"] and data["totals"]["ros_runs"] == 2 and data["totals"]["ros_mismatches"] == 0

@@ -47,7 +47,7 @@ def _equal_but_padding(ours: bytes, oracle: bytes, fields) -> None:
     """Fast CDR leaves alignment padding uninitialised: every other byte must be equal. rmw_fastrtps
     may append unused bytes (its size estimate pads for the elements of empty sequences)."""
     assert len(ours) <= len(oracle) <= len(ours) + 8 * sum(k.startswith("seq_") for _, k in fields)
-    oracle = oracle[:len(ours)]
+    oracle = oracle[: len(ours)]
     lengths = cdr_wire._lengths(fields, oracle)
     pads = _padding(cdr_wire._struct(fields, lengths).format)
     diff = [i for i in range(len(ours)) if ours[i] != oracle[i] and i - 4 not in pads]
@@ -56,13 +56,24 @@ def _equal_but_padding(ours: bytes, oracle: bytes, fields) -> None:
 
 
 def test_field_lists_are_the_generated_classes():
-    kinds = {"uint8": "u8", "uint32": "u32", "uint64": "u64", "int64": "i64", "double": "f64",
-             "std_msgs/Header": "header", "geometry_msgs/Point": "vec3", "geometry_msgs/Vector3": "vec3",
-             "sequence<uint32>": "seq_u32", "sequence<double>": "seq_f64",
-             "sequence<geometry_msgs/Point>": "seq_vec3"}
-    for cls, fields in ((msgs.AgentState, cdr_wire.AGENT_STATE_FIELDS),
-                        (msgs.SensedNeighbors, cdr_wire.SENSED_NEIGHBORS_FIELDS),
-                        (msgs.ControlInput, cdr_wire.CONTROL_INPUT_FIELDS)):
+    kinds = {
+        "uint8": "u8",
+        "uint32": "u32",
+        "uint64": "u64",
+        "int64": "i64",
+        "double": "f64",
+        "std_msgs/Header": "header",
+        "geometry_msgs/Point": "vec3",
+        "geometry_msgs/Vector3": "vec3",
+        "sequence<uint32>": "seq_u32",
+        "sequence<double>": "seq_f64",
+        "sequence<geometry_msgs/Point>": "seq_vec3",
+    }
+    for cls, fields in (
+        (msgs.AgentState, cdr_wire.AGENT_STATE_FIELDS),
+        (msgs.SensedNeighbors, cdr_wire.SENSED_NEIGHBORS_FIELDS),
+        (msgs.ControlInput, cdr_wire.CONTROL_INPUT_FIELDS),
+    ):
         generated = [(name, kinds[t]) for name, t in cls.get_fields_and_field_types().items()]
         assert generated == list(fields), cls.__name__
 
@@ -86,8 +97,14 @@ def test_agent_state_bytes_and_fields(stamp, frame, aid, step, x, v, r, turns):
 
 
 @settings(max_examples=200, deadline=None)
-@given(stamp=stamps, frame=frames, aid=u32, step=u64, rad=f64,
-       rows=st.lists(st.tuples(u32, vec, f64, f64), max_size=9))
+@given(
+    stamp=stamps,
+    frame=frames,
+    aid=u32,
+    step=u64,
+    rad=f64,
+    rows=st.lists(st.tuples(u32, vec, f64, f64), max_size=9),
+)
 def test_sensed_neighbors_bytes_and_fields(stamp, frame, aid, step, rad, rows):
     m = msgs.SensedNeighbors(agent_id=aid, step=step, sensing_radius=rad)
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
@@ -98,34 +115,85 @@ def test_sensed_neighbors_bytes_and_fields(stamp, frame, aid, step, rad, rows):
     m.sensing_radii = [r[3] for r in rows]
     oracle = serialize_message(m)
     flat = [c for r in rows for c in r[1]]
-    ours = cdr_wire.encode_sensed_neighbors(stamp[0], stamp[1], frame.encode(), aid, step, rad,
-                                            [r[0] for r in rows], flat, [r[2] for r in rows],
-                                            [r[3] for r in rows])
+    ours = cdr_wire.encode_sensed_neighbors(
+        stamp[0],
+        stamp[1],
+        frame.encode(),
+        aid,
+        step,
+        rad,
+        [r[0] for r in rows],
+        flat,
+        [r[2] for r in rows],
+        [r[3] for r in rows],
+    )
     _equal_but_padding(ours, oracle, cdr_wire.SENSED_NEIGHBORS_FIELDS)
     assert deserialize_message(ours, msgs.SensedNeighbors) == m
     d = cdr_wire.decode_sensed_neighbors(oracle)
-    assert d == ((stamp, frame), aid, step, rad, tuple(r[0] for r in rows), tuple(r[1] for r in rows),
-                 tuple(r[2] for r in rows), tuple(r[3] for r in rows), tuple(flat))
+    assert d == (
+        (stamp, frame),
+        aid,
+        step,
+        rad,
+        tuple(r[0] for r in rows),
+        tuple(r[1] for r in rows),
+        tuple(r[2] for r in rows),
+        tuple(r[3] for r in rows),
+        tuple(flat),
+    )
     assert [(q.x, q.y, q.z) for q in d.positions] == [r[1] for r in rows]
     _equal_but_padding(cdr_wire.sensed_neighbors_bytes(m), oracle, cdr_wire.SENSED_NEIGHBORS_FIELDS)
 
 
 @settings(max_examples=200, deadline=None)
-@given(stamp=stamps, frame=frames, aid=u32, step=u64, f=vec, mode=st.integers(0, 255), turn=i64,
-       a=f64, kappa=u32, s=u32, gd=f64, a_next=f64)
+@given(
+    stamp=stamps,
+    frame=frames,
+    aid=u32,
+    step=u64,
+    f=vec,
+    mode=st.integers(0, 255),
+    turn=i64,
+    a=f64,
+    kappa=u32,
+    s=u32,
+    gd=f64,
+    a_next=f64,
+)
 def test_control_input_bytes_and_fields(stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next):
-    m = msgs.ControlInput(agent_id=aid, step=step, mode=mode, event_turn=turn, a_hat=a, kappa=kappa,
-                          plan_index=s, goal_distance=gd, a_hat_next=a_next)
+    m = msgs.ControlInput(
+        agent_id=aid,
+        step=step,
+        mode=mode,
+        event_turn=turn,
+        a_hat=a,
+        kappa=kappa,
+        plan_index=s,
+        goal_distance=gd,
+        a_hat_next=a_next,
+    )
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
     m.header.frame_id = frame
     m.force.x, m.force.y, m.force.z = f
     oracle = serialize_message(m)
-    ours = cdr_wire.encode_control_input(stamp[0], stamp[1], frame.encode(), aid, step, f, mode, turn, a,
-                                         kappa, s, gd, a_next)
+    ours = cdr_wire.encode_control_input(
+        stamp[0], stamp[1], frame.encode(), aid, step, f, mode, turn, a, kappa, s, gd, a_next
+    )
     _equal_but_padding(ours, oracle, cdr_wire.CONTROL_INPUT_FIELDS)
     assert deserialize_message(ours, msgs.ControlInput) == m
-    assert cdr_wire.decode_control_input(oracle) == ((stamp, frame), aid, step, f, mode, turn, a, kappa,
-                                                     s, gd, a_next)
+    assert cdr_wire.decode_control_input(oracle) == (
+        (stamp, frame),
+        aid,
+        step,
+        f,
+        mode,
+        turn,
+        a,
+        kappa,
+        s,
+        gd,
+        a_next,
+    )
     _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
 
 
@@ -143,8 +211,14 @@ def test_non_finite_values_survive():
 
 @pytest.mark.parametrize("cut", [0, 3, 10, 20, 40])
 def test_truncated_or_foreign_bytes_are_a_wire_error(cut):
-    m = msgs.SensedNeighbors(agent_id=1, step=5, neighbor_ids=[2, 3], radii=[1.0, 1.0],
-                             sensing_radii=[4.0, 4.0], positions=[Point(), Point()])
+    m = msgs.SensedNeighbors(
+        agent_id=1,
+        step=5,
+        neighbor_ids=[2, 3],
+        radii=[1.0, 1.0],
+        sensing_radii=[4.0, 4.0],
+        positions=[Point(), Point()],
+    )
     b = serialize_message(m)
     with pytest.raises(cdr_wire.WireError):
         cdr_wire.decode_sensed_neighbors(b[:cut])

@@ -46,7 +46,7 @@ def _check(capsys, run_dir: Path) -> tuple[int, str, str]:
 
 def _verdict(out: str, name: str) -> str:
     line = next(ln for ln in out.splitlines() if ln.startswith(name))
-    return line[len(name):].split()[0]
+    return line[len(name) :].split()[0]
 
 
 def _events(run_dir: Path) -> list[dict]:
@@ -150,8 +150,10 @@ def test_a_wrong_service_is_caught(capsys, copy):
 def test_a_plan_that_misses_its_task_is_caught(capsys, copy):
     summary = json.loads((copy / "summary.json").read_text())
     # agent 2's task F m2 & G F r2 & G F b2: a plan that never provides b2 misses it
-    summary["plans"]["2"] = {"prefix": [{"point": "c4", "services": ["m2"]}],
-                             "suffix": [{"point": "c1", "services": ["r2"]}]}
+    summary["plans"]["2"] = {
+        "prefix": [{"point": "c4", "services": ["m2"]}],
+        "suffix": [{"point": "c1", "services": ["r2"]}],
+    }
     (copy / "summary.json").write_text(json.dumps(summary))
     code, out, _ = _check(capsys, copy)
     assert code == 1
@@ -171,11 +173,13 @@ def test_the_checker_imports_no_control_or_simulator_code():
     cli = ROOT / "src" / "ltl_coord_cli" / "ltl_coord_cli"
     tree = ast.parse((cli / "checker.py").read_text())
     tree_files = ast.parse((cli / "run_files.py").read_text())
-    names = [n.module for t in (tree, tree_files) for n in ast.walk(t)
-             if isinstance(n, ast.ImportFrom)]
-    names += [a.name for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.Import)
-              for a in n.names]
-    assert not [m for m in names if m.startswith(("ltl_coord_sim", "ltl_coord_core.sim", "ltl_coord_core.control"))]
+    names = [n.module for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.ImportFrom)]
+    names += [
+        a.name for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.Import) for a in n.names
+    ]
+    assert not [
+        m for m in names if m.startswith(("ltl_coord_sim", "ltl_coord_core.sim", "ltl_coord_core.control"))
+    ]
 
 
 def _as_realtime(run_dir: Path) -> None:
@@ -214,15 +218,17 @@ def test_a_late_handover_in_realtime_allows_only_the_previous_agent(capsys, copy
     step = round(events[0]["time"] / 0.01) + 1  # first sample after turn 0 was applied
 
     def lagging(a):
-        a["mode"][step:step + 3, :] = 0
-        a["mode"][step:step + 3, 0] = 1  # agent 1 (turn 0's agent) still held active
+        a["mode"][step : step + 3, :] = 0
+        a["mode"][step : step + 3, 0] = 1  # agent 1 (turn 0's agent) still held active
+
     _edit_trajectory(copy, lagging)
     _as_realtime(copy)
     assert _check(capsys, copy)[0] == 0
 
     def wrong(a):
-        a["mode"][step:step + 3, :] = 0
-        a["mode"][step:step + 3, 3] = 1  # agent 4: neither the new nor the previous turn's agent
+        a["mode"][step : step + 3, :] = 0
+        a["mode"][step : step + 3, 3] = 1  # agent 4: neither the new nor the previous turn's agent
+
     _edit_trajectory(copy, wrong)
     code, out, _ = _check(capsys, copy)
     assert code == 1 and "agent 4 active at" in out
@@ -239,7 +245,8 @@ def test_a_short_handover_overlap_in_realtime_is_allowed_a_long_one_is_not(capsy
     step = round(events[0]["time"] / 0.01) + 1  # first sample after turn 0 was applied
 
     def short(a):
-        a["mode"][step:step + 3, 0] = 1  # agent 1 still held active beside agent 2: 0.03 s
+        a["mode"][step : step + 3, 0] = 1  # agent 1 still held active beside agent 2: 0.03 s
+
     _edit_trajectory(copy, short)
     _as_realtime(copy)
     code, out, _ = _check(capsys, copy)
@@ -247,7 +254,8 @@ def test_a_short_handover_overlap_in_realtime_is_allowed_a_long_one_is_not(capsy
     assert "3 with both the previous and the next one" in out
 
     def long(a):
-        a["mode"][step:step + 60, 0] = 1  # 0.60 s
+        a["mode"][step : step + 60, 0] = 1  # 0.60 s
+
     _edit_trajectory(copy, long)
     code, out, _ = _check(capsys, copy)
     assert code == 1 and "two agents active during a hand-over for 0.60 s (at most 0.5 s allowed)" in out

@@ -89,8 +89,10 @@ def test_a_sim_time_beyond_the_record_fails(capsys, copy):
     assert f"sim_time 1000.0 s exceeds duration {DURATION!r} s" in out
 
 
-@pytest.mark.parametrize("key, value", [("steps", 4), ("goals_reached", 3), ("a_hat_max", 0.0),
-                                        ("short_holds", 12), ("first_goal_order", [2])])
+@pytest.mark.parametrize(
+    "key, value",
+    [("steps", 4), ("goals_reached", 3), ("a_hat_max", 0.0), ("short_holds", 12), ("first_goal_order", [2])],
+)
 def test_each_recomputed_figure_is_compared(capsys, copy, key, value):
     _edit_summary(copy, lambda s: s.update({key: value}))
     code, out, _ = _check(capsys, str(copy))
@@ -106,8 +108,10 @@ def test_a_weakened_formula_in_the_run_copy_fails_against_the_users_scenario(cap
     scenario["agents"][0]["formula"] = "G F b1"
     (copy / "scenario.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
     first = json.loads((copy / "events.jsonl").read_text().splitlines()[0])
-    forged = {"prefix": [{"point": first["point"], "services": first["services"]}],
-              "suffix": [{"point": "c2", "services": ["b1"]}]}
+    forged = {
+        "prefix": [{"point": first["point"], "services": first["services"]}],
+        "suffix": [{"point": "c2", "services": ["b1"]}],
+    }
     _edit_summary(copy, lambda s: s["plans"].update({"1": forged}))
     code, out, _ = _check(capsys, str(copy))
     assert code == 0, out
@@ -160,8 +164,9 @@ def _write_bag(path: Path, commands: dict[int, np.ndarray]) -> None:
         for agent, forces in commands.items():
             channel = writer.register_channel(f"/agent_{agent}/control", "cdr", schema)
             for step, force in enumerate(forces):
-                data = encode_control_input(0, 0, b"", agent, step, tuple(float(f) for f in force), 0, -1,
-                                            0.0, 1, 0, 0.0, 0.0)
+                data = encode_control_input(
+                    0, 0, b"", agent, step, tuple(float(f) for f in force), 0, -1, 0.0, 1, 0, 0.0, 0.0
+                )
                 writer.add_message(channel, step, data, step)
         writer.finish()
 

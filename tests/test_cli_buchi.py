@@ -58,9 +58,7 @@ def test_other_formats(capsys):
     assert code == 0 and out.startswith("TGBA for a U b: ")
 
 
-STATS = re.compile(
-    r"states (\d+), edges (\d+), acceptance sets (\d+), time (\d+\.\d+) ms: (.*)"
-)
+STATS = re.compile(r"states (\d+), edges (\d+), acceptance sets (\d+), time (\d+\.\d+) ms: (.*)")
 
 
 def test_stats_alone_prints_one_line_per_formula(capsys):
@@ -71,7 +69,9 @@ def test_stats_alone_prints_one_line_per_formula(capsys):
     _, hoa, _ = _run(capsys, "GFa & GFb")
     automaton = parse_hoa(hoa)
     assert (int(m.group(1)), int(m.group(2)), int(m.group(3))) == (
-        automaton.num_states, len(automaton.edges), automaton.num_acc
+        automaton.num_states,
+        len(automaton.edges),
+        automaton.num_acc,
     )
 
 
@@ -93,9 +93,7 @@ def test_from_file_prints_a_stream(capsys, tmp_path):
     code, out, _ = _run(capsys, "--from-file", str(path), "--format", "json")
     assert [json.loads(line)["name"] for line in out.splitlines()] == ["GFa", "a U b", "G(b -> Fa)"]
     code, out, _ = _run(capsys, "--from-file", str(path), "--stats")
-    assert [STATS.fullmatch(line).group(5) for line in out.splitlines()] == [
-        "GFa", "a U b", "G(b -> Fa)"
-    ]
+    assert [STATS.fullmatch(line).group(5) for line in out.splitlines()] == ["GFa", "a U b", "G(b -> Fa)"]
 
 
 def test_bad_formula_is_a_clean_error_with_a_caret(capsys):
@@ -144,12 +142,12 @@ def test_file_without_formulas_is_an_error(capsys, tmp_path):
 def test_wrapper_script_runs_buchi():
     result = subprocess.run(
         [str(WRAPPER), "buchi", "GFp0 & GFp1", "--stats"],
-        capture_output=True, text=True, timeout=600,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert result.returncode == 0, result.stderr
     m = STATS.fullmatch(result.stdout.strip())
     assert m and m.group(5) == "GFp0 & GFp1"
-    bad = subprocess.run(
-        [str(WRAPPER), "buchi", "a &"], capture_output=True, text=True, timeout=600
-    )
+    bad = subprocess.run([str(WRAPPER), "buchi", "a &"], capture_output=True, text=True, timeout=600)
     assert bad.returncode == 2 and "Traceback" not in bad.stderr and "^" in bad.stderr

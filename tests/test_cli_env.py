@@ -12,8 +12,13 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_env_json_reports_distro_rmw_domain_and_versions():
     env = dict(os.environ, ROS_DOMAIN_ID="117")
-    proc = subprocess.run([str(ROOT / "scripts" / "ltl-coord"), "env", "--json"], capture_output=True,
-                          text=True, env=env, timeout=120)
+    proc = subprocess.run(
+        [str(ROOT / "scripts" / "ltl-coord"), "env", "--json"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     info = json.loads(proc.stdout)
     assert info["ros_distro"] == "jazzy"
@@ -28,8 +33,10 @@ def test_env_json_reports_distro_rmw_domain_and_versions():
 
 def test_every_subcommand_has_help():
     from ltl_coord_cli.commands import COMMANDS
+
     for name in COMMANDS:
-        proc = subprocess.run([str(ROOT / "scripts" / "ltl-coord"), name, "--help"], capture_output=True,
-                              text=True, timeout=120)
+        proc = subprocess.run(
+            [str(ROOT / "scripts" / "ltl-coord"), name, "--help"], capture_output=True, text=True, timeout=120
+        )
         assert proc.returncode == 0, f"{name} --help failed: {proc.stderr}"
         assert "usage: ltl-coord " + name in proc.stdout

@@ -74,8 +74,9 @@ def test_translation_over_its_limit(capsys, tmp_path, command):
 
 
 def test_duration_1e308(capsys, tmp_path):
-    code, _, err = _cli(capsys, "run", "--backend", "inprocess", "--duration", "1e308",
-                        "--out", str(tmp_path / "r"))
+    code, _, err = _cli(
+        capsys, "run", "--backend", "inprocess", "--duration", "1e308", "--out", str(tmp_path / "r")
+    )
     _one_line_error(code, err, "--duration", "1e+06")
 
 
@@ -94,13 +95,15 @@ def test_out_dev_null(capsys):
 
 def test_out_inside_a_file(capsys, tmp_path):
     (tmp_path / "file").write_text("")
-    code, _, err = _cli(capsys, "run", "--backend", "inprocess", "--duration", "0.1",
-                        "--out", str(tmp_path / "file" / "run"))
+    code, _, err = _cli(
+        capsys, "run", "--backend", "inprocess", "--duration", "0.1", "--out", str(tmp_path / "file" / "run")
+    )
     _one_line_error(code, err, "--out", "cannot create the run directory")
 
 
-@pytest.mark.parametrize("number, words", [(errno.EROFS, "Read-only file system"),
-                                           (errno.ENOSPC, "No space left on device")])
+@pytest.mark.parametrize(
+    "number, words", [(errno.EROFS, "Read-only file system"), (errno.ENOSPC, "No space left on device")]
+)
 def test_out_on_a_read_only_or_full_file_system(capsys, tmp_path, monkeypatch, number, words):
     """The write of the run fails as a read-only or full file system makes it fail (errno set by
     the OS; here raised where the run directory's files are written)."""
@@ -113,8 +116,18 @@ def test_out_on_a_read_only_or_full_file_system(capsys, tmp_path, monkeypatch, n
 
     monkeypatch.setattr(rundir, "_atomic_write", failing)
     out = tmp_path / "r"
-    code, _, err = _cli(capsys, "run", "--backend", "inprocess", "--duration", "0.1", "--out", str(out),
-                        "--no-plot", "--quiet")
+    code, _, err = _cli(
+        capsys,
+        "run",
+        "--backend",
+        "inprocess",
+        "--duration",
+        "0.1",
+        "--out",
+        str(out),
+        "--no-plot",
+        "--quiet",
+    )
     _one_line_error(code, err, f"--out {out}", words, "partial")
     names = {p.name for p in out.iterdir()}
     assert "PARTIAL" in names and "summary.json" not in names  # clearly marked, never complete-looking
@@ -131,8 +144,10 @@ def test_topic_echo_bad_name(capsys):
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("short") / "run"
-    assert main(["run", "--backend", "inprocess", "--duration", "1", "--out", str(out), "--no-plot",
-                 "--quiet"]) == 0
+    assert (
+        main(["run", "--backend", "inprocess", "--duration", "1", "--out", str(out), "--no-plot", "--quiet"])
+        == 0
+    )
     return out
 
 
@@ -163,18 +178,24 @@ def test_check_npy_under_the_npz_name(capsys, run_copy):
     _one_line_error(code, err, "trajectory.npz", "not an .npz archive")
 
 
-@pytest.mark.parametrize("field, value, words", [
-    ("turn", "zero", "turn must be an integer"),
-    ("turn", None, "turn must be an integer"),
-    ("time", 1e999, "time must be a finite number"),
-    ("services", 5, "services must be a list"),
-    ("point", ["c2"], "point must be a string"),
-    ("agent", True, "agent must be an integer"),
-])
+@pytest.mark.parametrize(
+    "field, value, words",
+    [
+        ("turn", "zero", "turn must be an integer"),
+        ("turn", None, "turn must be an integer"),
+        ("time", 1e999, "time must be a finite number"),
+        ("services", 5, "services must be a list"),
+        ("point", ["c2"], "point must be a string"),
+        ("agent", True, "agent must be an integer"),
+    ],
+)
 def test_check_event_fields_of_the_wrong_type(capsys, run_copy, field, value, words):
     lines = (run_copy / "events.jsonl").read_text().splitlines()
-    event = json.loads(lines[0]) if lines else {"turn": 0, "time": 0.5, "agent": 1, "point": "c1",
-                                                "services": ["r1"]}
+    event = (
+        json.loads(lines[0])
+        if lines
+        else {"turn": 0, "time": 0.5, "agent": 1, "point": "c1", "services": ["r1"]}
+    )
     event[field] = value
     text = json.dumps(event).replace("Infinity", "1e999")
     (run_copy / "events.jsonl").write_text(text + "\n" + "\n".join(lines[1:]))
@@ -211,8 +232,10 @@ def test_check_summary_that_is_a_list(capsys, run_copy):
     _one_line_error(code, err, "summary.json", "must be a JSON object")
 
 
-@pytest.mark.parametrize("key, value", [("steps", "many"), ("min_clearance", "far"), ("plans", []),
-                                        ("ok", 1), ("format_version", 99)])
+@pytest.mark.parametrize(
+    "key, value",
+    [("steps", "many"), ("min_clearance", "far"), ("plans", []), ("ok", 1), ("format_version", 99)],
+)
 def test_check_summary_fields_of_the_wrong_type(capsys, run_copy, key, value):
     path = run_copy / "summary.json"
     summary = json.loads(path.read_text())

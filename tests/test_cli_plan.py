@@ -41,10 +41,13 @@ def test_json_output_of_the_paper_scenario(capsys):
     doc = json.loads(out)
     assert list(doc) == ["agents"]
     assert [a["id"] for a in doc["agents"]] == [1, 2, 3, 4, 5]
-    points = {"c1": [10.0, 10.0, 10.0], "c2": [-5.0, 0.0, 5.0], "c3": [5.0, -2.0, -7.0],
-              "c4": [0.0, -6.0, 2.0]}
-    starts = {1: [0, 0, 0], 2: [-2.1, -2.3, 2], 3: [1.3, 1.3, 1.5], 4: [-2, 3.25, 2.2],
-              5: [2, 2.4, -0.15]}
+    points = {
+        "c1": [10.0, 10.0, 10.0],
+        "c2": [-5.0, 0.0, 5.0],
+        "c3": [5.0, -2.0, -7.0],
+        "c4": [0.0, -6.0, 2.0],
+    }
+    starts = {1: [0, 0, 0], 2: [-2.1, -2.3, 2], 3: [1.3, 1.3, 1.5], 4: [-2, 3.25, 2.2], 5: [2, 2.4, -0.15]}
     for agent in doc["agents"]:
         assert list(agent) == ["id", "formula", "prefix", "suffix", "cost"]
         assert list(agent["cost"]) == ["prefix", "suffix", "total"]
@@ -90,8 +93,7 @@ def test_unknown_agent(capsys):
 
 
 def test_unknown_proposition_names_it_and_the_agent(capsys, tmp_path):
-    path = _paper_yaml_with(tmp_path, 'formula: "F m3 & G F r3 & G F b3"',
-                            'formula: "F m3 & G F z3"')
+    path = _paper_yaml_with(tmp_path, 'formula: "F m3 & G F r3 & G F b3"', 'formula: "F m3 & G F z3"')
     code, _, err = _run(capsys, str(path))
     assert code == 2
     assert "'z3'" in err and "agent 3" in err
@@ -99,8 +101,7 @@ def test_unknown_proposition_names_it_and_the_agent(capsys, tmp_path):
 
 
 def test_task_without_plan(capsys, tmp_path):
-    path = _paper_yaml_with(tmp_path, 'formula: "F m2 & G F r2 & G F b2"',
-                            'formula: "G F r2 & G !r2"')
+    path = _paper_yaml_with(tmp_path, 'formula: "F m2 & G F r2 & G F b2"', 'formula: "G F r2 & G !r2"')
     code, _, err = _run(capsys, str(path), "--agent", "2")
     assert code == 2
     assert "no plan satisfies the task of agent 2" in err and "unsatisfiable" in err
@@ -129,8 +130,13 @@ def test_plans_do_not_depend_on_the_hash_seed():
     outputs = []
     for seed in ("1", "2"):
         env = dict(os.environ, PYTHONHASHSEED=seed)
-        done = subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", "plan", "--json"],
-                              capture_output=True, text=True, env=env, timeout=300)
+        done = subprocess.run(
+            [sys.executable, "-m", "ltl_coord_cli.main", "plan", "--json"],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+        )
         assert done.returncode == 0, done.stderr
         outputs.append(done.stdout)
     assert outputs[0] == outputs[1]

@@ -27,8 +27,14 @@ def _env(**extra) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def team():
-    proc = subprocess.Popen([sys.executable, str(PUBLISHER)], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    proc = subprocess.Popen(
+        [sys.executable, str(PUBLISHER)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
     try:
         assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
         wait_for_nodes(lambda names: {"/agent_1/agent", "/simulator"} <= names)
@@ -43,8 +49,13 @@ def team():
 
 
 def cli(*argv: str, env: dict[str, str] | None = None, timeout: float = 60.0):
-    return subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", *argv], capture_output=True,
-                          text=True, env=env or _env(), timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "ltl_coord_cli.main", *argv],
+        capture_output=True,
+        text=True,
+        env=env or _env(),
+        timeout=timeout,
+    )
 
 
 def _documents(out: str) -> list[dict]:
@@ -63,9 +74,13 @@ def test_topic_list_with_types(team):
     r = cli("topic", "list", "-t")
     assert r.returncode == 0, r.stderr
     lines = set(r.stdout.splitlines())
-    for line in ("/events [ltl_coord_msgs/msg/GoalReached]", "/agent_1/plan [ltl_coord_msgs/msg/Plan]",
-                 "/agent_1/state [ltl_coord_msgs/msg/AgentState]",
-                 "/monitor [ltl_coord_msgs/msg/MonitorStatus]", "/clock [rosgraph_msgs/msg/Clock]"):
+    for line in (
+        "/events [ltl_coord_msgs/msg/GoalReached]",
+        "/agent_1/plan [ltl_coord_msgs/msg/Plan]",
+        "/agent_1/state [ltl_coord_msgs/msg/AgentState]",
+        "/monitor [ltl_coord_msgs/msg/MonitorStatus]",
+        "/clock [rosgraph_msgs/msg/Clock]",
+    ):
         assert line in lines
     plain = cli("topic", "list")
     assert "/events" in plain.stdout.split() and "[" not in plain.stdout
@@ -87,7 +102,10 @@ def test_echo_replays_the_event_history_in_turn_order(team):
     assert r.returncode == 0, r.stderr
     docs = _documents(r.stdout)
     assert [(d["turn"], d["agent_id"], d["point"], d["services"]) for d in docs] == [
-        (0, 1, "c2", ["b1"]), (1, 2, "c4", ["m2"]), (2, 3, "c4", ["m3"])]
+        (0, 1, "c2", ["b1"]),
+        (1, 2, "c4", ["m2"]),
+        (2, 3, "c4", ["m3"]),
+    ]
     assert docs[1]["header"]["stamp"] == {"sec": 20, "nanosec": 0}
     assert docs[2]["position"] == {"x": 2.0, "y": -1.5, "z": 2.25}
 
@@ -98,8 +116,9 @@ def test_echo_once_of_a_latched_plan(team):
     (plan,) = _documents(r.stdout)
     assert plan["formula"] == "G F (r1 & X (g1 & X (m1 & X b1)))"
     assert plan["prefix"] == []
-    assert plan["suffix"] == [{"point": "c2", "position": {"x": -5.0, "y": 0.0, "z": 5.0},
-                               "services": ["b1"]}]
+    assert plan["suffix"] == [
+        {"point": "c2", "position": {"x": -5.0, "y": 0.0, "z": 5.0}, "services": ["b1"]}
+    ]
 
 
 def test_echo_of_a_best_effort_topic(team):

@@ -47,8 +47,9 @@ def _planted_inprocess(out: Path) -> tuple[RunResult, GoalEvent]:
         for event in team.step():
             if event.turn == 0:
                 first = event
-                team.relay(dataclasses.replace(event, point=_forged_point(event.point)),
-                           team.sim.event_steps[0])
+                team.relay(
+                    dataclasses.replace(event, point=_forged_point(event.point)), team.sim.event_steps[0]
+                )
     assert first is not None, "no goal event in the run"
     return result_of(team, out), first
 
@@ -101,8 +102,14 @@ def outcomes(tmp_path_factory):
     forger.start()
     assert forger.ready.wait(30.0)
     scenario = load_scenario(FAST)
-    options = RunOptions(scenario=FAST, agent_ids=tuple(a.id for a in scenario.agents), out_dir=base / "ros",
-                         duration=DURATION, mode="lockstep", progress=False)
+    options = RunOptions(
+        scenario=FAST,
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=base / "ros",
+        duration=DURATION,
+        mode="lockstep",
+        progress=False,
+    )
     try:
         outcome = run_distributed(options)
     finally:

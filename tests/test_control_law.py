@@ -23,16 +23,37 @@ from ltl_coord_core.sim.dynamics import team_from_arrays
 from ltl_coord_core.sim.integrator import HeldInputIntegrator
 
 # paper section IV initial positions [m]
-PAPER_X0 = np.array([[0.0, 0.0, 0.0], [-2.1, -2.3, 2.0], [1.3, 1.3, 1.5], [-2.0, 3.25, 2.2],
-                     [2.0, 2.4, -0.15]])
+PAPER_X0 = np.array(
+    [[0.0, 0.0, 0.0], [-2.1, -2.3, 2.0], [1.3, 1.3, 1.5], [-2.0, 3.25, 2.2], [2.0, 2.4, -0.15]]
+)
 
 
-def make_params(radius: float = 1.0, d_con: float = 4.0, gravity=(0.0, 0.0, 0.0), mu_c: float = 3.0,
-                mu: float = 25.0, mu_a: float = 0.1, mu_con: float = 0.1, mu_col: float = 0.1,
-                bcol: float = 1.0, bcon: float = 1.0, fbar_scale: float = 1.0) -> ControlParams:
-    return ControlParams(radius=radius, d_con=d_con, gravity=gravity, mu_c=mu_c, mu=mu, mu_a=mu_a,
-                         mu_con=mu_con, mu_col=mu_col, beta_col_bar=bcol, beta_con_bar=bcon,
-                         fbar_scale=fbar_scale)
+def make_params(
+    radius: float = 1.0,
+    d_con: float = 4.0,
+    gravity=(0.0, 0.0, 0.0),
+    mu_c: float = 3.0,
+    mu: float = 25.0,
+    mu_a: float = 0.1,
+    mu_con: float = 0.1,
+    mu_col: float = 0.1,
+    bcol: float = 1.0,
+    bcon: float = 1.0,
+    fbar_scale: float = 1.0,
+) -> ControlParams:
+    return ControlParams(
+        radius=radius,
+        d_con=d_con,
+        gravity=gravity,
+        mu_c=mu_c,
+        mu=mu,
+        mu_a=mu_a,
+        mu_con=mu_con,
+        mu_col=mu_col,
+        beta_col_bar=bcol,
+        beta_con_bar=bcon,
+        fbar_scale=fbar_scale,
+    )
 
 
 def sense(i: int, x: np.ndarray, radii: np.ndarray, d_con: np.ndarray):
@@ -48,8 +69,9 @@ def team_inputs(params: list[ControlParams], x, v, a_hat, goals, active, n0):
     u = np.empty_like(x)
     for i, p in enumerate(params):
         ids, pos, r, d = sense(i, x, radii, d_con)
-        u[i] = control_input(p, x[i], v[i], a_hat[i], goals[i], i == active, pos, r, d,
-                             initial_mask(n0[i], ids))
+        u[i] = control_input(
+            p, x[i], v[i], a_hat[i], goals[i], i == active, pos, r, d, initial_mask(n0[i], ids)
+        )
     return u
 
 
@@ -83,8 +105,9 @@ def barrier_potential(p: ControlParams, xi, pos, radii, d_con, initial) -> float
     dist2 = np.sum((pos - xi) ** 2, axis=1)
     dmin = np.minimum(d_con, p.d_con)
     rsum = radii + p.radius
-    col = barrier.inv_beta(barrier.collision_argument(dist2, rsum),
-                           barrier.collision_range(dmin, rsum), p.beta_col_bar)
+    col = barrier.inv_beta(
+        barrier.collision_argument(dist2, rsum), barrier.collision_range(dmin, rsum), p.beta_col_bar
+    )
     con = barrier.inv_beta(barrier.connectivity_argument(dist2, dmin), dmin**2, p.beta_con_bar)
     return float(p.mu_col * col.sum() + p.mu_con * con[initial].sum())
 
@@ -113,8 +136,13 @@ def neighbourhoods(draw):
 
 
 @settings(max_examples=150, deadline=None)
-@given(hood=neighbourhoods(), mu_col=st.floats(0.01, 5.0), mu_con=st.floats(0.01, 5.0),
-       bcol=st.floats(0.1, 10.0), bcon=st.floats(0.1, 10.0))
+@given(
+    hood=neighbourhoods(),
+    mu_col=st.floats(0.01, 5.0),
+    mu_con=st.floats(0.01, 5.0),
+    bcol=st.floats(0.1, 10.0),
+    bcon=st.floats(0.1, 10.0),
+)
 def test_neighbour_terms_are_minus_gradient_of_barrier_potential(hood, mu_col, mu_con, bcol, bcon):
     r_i, d_i, pos, radii, dcon, initial = hood
     p = make_params(radius=r_i, d_con=d_i, mu_col=mu_col, mu_con=mu_con, bcol=bcol, bcon=bcon)
@@ -128,8 +156,10 @@ def test_neighbour_terms_are_minus_gradient_of_barrier_potential(hood, mu_col, m
     for a in range(3):
         e = np.zeros(3)
         e[a] = h
-        grad[a] = (barrier_potential(p, xi + e, pos, radii, dcon, initial)
-                   - barrier_potential(p, xi - e, pos, radii, dcon, initial)) / (2 * h)
+        grad[a] = (
+            barrier_potential(p, xi + e, pos, radii, dcon, initial)
+            - barrier_potential(p, xi - e, pos, radii, dcon, initial)
+        ) / (2 * h)
     scale = max(1.0, float(np.abs(grad).max()))
     np.testing.assert_allclose(u, -grad, rtol=1e-4, atol=1e-6 * scale)
 
@@ -161,13 +191,15 @@ def vector_form(params, x, v, a_hat, goals, active, edges0, edges_bar):
         slope = barrier.inv_beta_slope(dist2 - rsum**2, dmin**2 - rsum**2, p0.beta_col_bar)
         beta_col.append(slope * 2.0 * (x[tail] - x[head]))  # beta'_col,m * d iota_m / d x_m1
     eye = np.eye(3)
-    u = (np.kron(incidence(edges0, n), eye) @ (p0.mu_con * np.concatenate(beta_con))
-         + np.kron(incidence(edges_bar, n), eye) @ (p0.mu_col * np.concatenate(beta_col)))
+    u = np.kron(incidence(edges0, n), eye) @ (p0.mu_con * np.concatenate(beta_con)) + np.kron(
+        incidence(edges_bar, n), eye
+    ) @ (p0.mu_col * np.concatenate(beta_col))
     gamma = np.zeros(3 * n)
-    gamma[3 * active:3 * active + 3] = p0.mu_c * (x[active] - goals[active])
+    gamma[3 * active : 3 * active + 3] = p0.mu_c * (x[active] - goals[active])
     g = np.concatenate([np.asarray(p.gravity) for p in params])
-    hdiag = np.repeat([a_hat[i] * params[i].fbar_scale * np.linalg.norm(x[i]) + params[i].mu
-                       for i in range(n)], 3)
+    hdiag = np.repeat(
+        [a_hat[i] * params[i].fbar_scale * np.linalg.norm(x[i]) + params[i].mu for i in range(n)], 3
+    )
     return (u - gamma + g - hdiag * v.reshape(-1)).reshape(n, 3)
 
 
@@ -176,8 +208,18 @@ def test_sum_of_per_agent_laws_equals_vector_form(seed: int) -> None:
     rng = np.random.default_rng(seed)
     n = 5
     d_con = np.array([4.0, 4.5, 4.0, 5.0, 4.2])
-    params = [make_params(d_con=d_con[i], gravity=rng.normal(size=3), fbar_scale=1.0,
-                          bcol=1.5, bcon=0.7, mu_col=0.3, mu_con=0.2) for i in range(n)]
+    params = [
+        make_params(
+            d_con=d_con[i],
+            gravity=rng.normal(size=3),
+            fbar_scale=1.0,
+            bcol=1.5,
+            bcon=0.7,
+            mu_col=0.3,
+            mu_con=0.2,
+        )
+        for i in range(n)
+    ]
     x0 = PAPER_X0
     n0 = team_n0(x0, d_con)
     # move the team a bit, keeping it collision-free and the initial edges intact
@@ -195,8 +237,9 @@ def test_sum_of_per_agent_laws_equals_vector_form(seed: int) -> None:
     edges0 = sorted({(min(i, j), max(i, j)) for i in range(n) for j in n0[i]})
     # orient some edges head-first: eq. (5) must not depend on the arbitrary tail/head choice
     edges0 = [(b, a) if m % 2 else (a, b) for m, (a, b) in enumerate(edges0)]
-    edges_bar = edges0 + [e for e in itertools.combinations(range(n), 2)
-                          if e not in edges0 and e[::-1] not in edges0]
+    edges_bar = edges0 + [
+        e for e in itertools.combinations(range(n), 2) if e not in edges0 and e[::-1] not in edges0
+    ]
     u_agents = team_inputs(params, x, v, a_hat, goals, active, n0)
     u_vec = vector_form(params, x, v, a_hat, goals, active, edges0, edges_bar)
     np.testing.assert_allclose(u_agents, u_vec, rtol=1e-10, atol=1e-10)
@@ -206,16 +249,13 @@ def test_overlap_or_edge_break_gives_nan_never_a_finite_input() -> None:
     p = make_params()
     zero = np.zeros(3)
     near = np.array([[1.9, 0.0, 0.0]])  # r_i + r_j = 2: overlap
-    u = control_input(p, zero, zero, 0.0, zero, False, near, np.ones(1), np.full(1, 4.0),
-                      np.array([False]))
+    u = control_input(p, zero, zero, 0.0, zero, False, near, np.ones(1), np.full(1, 4.0), np.array([False]))
     assert np.all(np.isnan(u))
     far = np.array([[3.9, 0.0, 0.0]])  # initial edge with the neighbour's d_con = 3.5 < 3.9
-    u = control_input(p, zero, zero, 0.0, zero, False, far, np.ones(1), np.full(1, 3.5),
-                      np.array([True]))
+    u = control_input(p, zero, zero, 0.0, zero, False, far, np.ones(1), np.full(1, 3.5), np.array([True]))
     assert np.all(np.isnan(u))
     # the same neighbour, not an initial one: no connectivity term, collision term on its plateau
-    u = control_input(p, zero, zero, 0.0, zero, False, far, np.ones(1), np.full(1, 3.5),
-                      np.array([False]))
+    u = control_input(p, zero, zero, 0.0, zero, False, far, np.ones(1), np.full(1, 3.5), np.array([False]))
     np.testing.assert_array_equal(u, zero)
 
 
@@ -240,8 +280,18 @@ def test_params_reject_bad_values() -> None:
         make_params(gravity=(1.0, 2.0))
     p = make_params(radius=1.0, d_con=4.0)
     with pytest.raises(ValueError, match="d_con"):
-        control_input(p, np.zeros(3), np.zeros(3), 0.0, np.zeros(3), False,
-                      np.array([[2.5, 0, 0]]), np.array([1.0]), np.array([1.8]), np.array([False]))
+        control_input(
+            p,
+            np.zeros(3),
+            np.zeros(3),
+            0.0,
+            np.zeros(3),
+            False,
+            np.array([[2.5, 0, 0]]),
+            np.array([1.0]),
+            np.array([1.8]),
+            np.array([False]),
+        )
 
 
 def test_adaptation_step() -> None:
@@ -282,8 +332,10 @@ def test_lyapunov_function_does_not_increase_along_closed_loop() -> None:
     w1, w2 = rng.uniform(1, 2, size=n), rng.uniform(1, 2, size=n)
     gravity = np.tile([0.0, 0.0, -9.81], (n, 1)) * b[:, None]
     fbar_scale = 1.0
-    params = [make_params(gravity=tuple(gravity[i]), mu=2.0, mu_col=0.5, mu_con=0.5,
-                          fbar_scale=fbar_scale) for i in range(n)]
+    params = [
+        make_params(gravity=tuple(gravity[i]), mu=2.0, mu_col=0.5, mu_con=0.5, fbar_scale=fbar_scale)
+        for i in range(n)
+    ]
     dyn = team_from_arrays(b, gravity, alpha, w1, w2)
     period = 0.002
     integ = HeldInputIntegrator(dyn, period, period / 2)
@@ -307,11 +359,9 @@ def test_lyapunov_function_does_not_increase_along_closed_loop() -> None:
         #                  = -sum_i (mu_i + alpha_i ||x_i|| (1 + sin(w1_i t + w2_i))) ||v_i||^2
         rate = params[0].mu + alpha * np.linalg.norm(x, axis=1) * (1 + np.sin(w1 * k * period + w2))
         dissipated += period * float(rate @ np.sum(v * v, axis=1))
-        a_hat = np.array([adapt(a_hat[i], params[i].mu_a, fbar_scale, x[i], v[i], period)
-                          for i in range(n)])
+        a_hat = np.array([adapt(a_hat[i], params[i].mu_a, fbar_scale, x[i], v[i], period) for i in range(n)])
         state = integ.advance(k * period, state, u)
-        values.append(lyapunov(params, inertia, a_true, state[0], state[1], a_hat, goals[active],
-                               active, n0))
+        values.append(lyapunov(params, inertia, a_true, state[0], state[1], a_hat, goals[active], active, n0))
     values = np.array(values)
     assert np.all(np.isfinite(values))
     increments = np.diff(values)
@@ -327,13 +377,16 @@ def test_params_from_scenario_like_spec() -> None:
     from types import SimpleNamespace
 
     agent = SimpleNamespace(radius=0.5, d_con=3.0, gravity=np.array([0.0, 0.0, -2.0]), fbar_scale=2.0)
-    gains = SimpleNamespace(mu_c=3.0, mu=25.0, mu_a=0.1, mu_con=0.2, mu_col=0.3, beta_col_bar=1.5,
-                            beta_con_bar=2.5)
+    gains = SimpleNamespace(
+        mu_c=3.0, mu=25.0, mu_a=0.1, mu_con=0.2, mu_col=0.3, beta_col_bar=1.5, beta_con_bar=2.5
+    )
     p = ControlParams.from_spec(agent, gains)
     assert (p.radius, p.d_con, p.gravity, p.fbar_scale) == (0.5, 3.0, (0.0, 0.0, -2.0), 2.0)
     assert (p.mu_c, p.mu, p.mu_a, p.mu_con, p.mu_col) == (3.0, 25.0, 0.1, 0.2, 0.3)
     assert (p.beta_col_bar, p.beta_con_bar) == (1.5, 2.5)
-    assert p == ControlParams.from_spec(agent, gains) and hash(p) == hash(ControlParams.from_spec(agent, gains))
+    assert p == ControlParams.from_spec(agent, gains) and hash(p) == hash(
+        ControlParams.from_spec(agent, gains)
+    )
 
 
 def test_pair_cache_gives_the_uncached_input_and_serves_one_agent() -> None:
@@ -345,8 +398,12 @@ def test_pair_cache_gives_the_uncached_input_and_serves_one_agent() -> None:
     sets = {}
     for k in (1, 2, 3):
         angles = rng.uniform(0, 2 * np.pi, k)
-        sets[k] = (np.stack([3.0 * np.cos(angles), 3.0 * np.sin(angles), np.zeros(k)], axis=1),
-                   rng.uniform(0.5, 1.0, k), np.full(k, 4.0), np.arange(k) % 2 == 0)
+        sets[k] = (
+            np.stack([3.0 * np.cos(angles), 3.0 * np.sin(angles), np.zeros(k)], axis=1),
+            rng.uniform(0.5, 1.0, k),
+            np.full(k, 4.0),
+            np.arange(k) % 2 == 0,
+        )
     for k in (1, 2, 3, 2, 1, 3):  # the second time a sensed set comes from the cache
         pos, radii, d_con, mask = sets[k]
         fresh = control_input(p, x, v, 0.7, np.ones(3), True, pos, radii, d_con, mask)

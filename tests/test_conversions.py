@@ -44,8 +44,9 @@ def test_restore_round_trip():
 
 
 def test_status_carries_the_newest_conflict():
-    out = StepOutput(10, 0.1, np.zeros(3), True, None, 0.2, 1, 0, 0, "c2", (1.0, 2.0, 3.0), 4.0, 0.9, 0.8,
-                     frozenset())
+    out = StepOutput(
+        10, 0.1, np.zeros(3), True, None, 0.2, 1, 0, 0, "c2", (1.0, 2.0, 3.0), 4.0, 0.9, 0.8, frozenset()
+    )
     none = conversions.fill_status(AgentStatus(), StatusReport(out, 2, 0, None))
     assert conversions.status_conflict(none) is None
     assert none.mode == MODE_ACTIVE and none.dropped_messages == 2

@@ -16,8 +16,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CORE = ROOT / "src" / "ltl_coord_core"
 
-FORBIDDEN = ("rclpy", "rosidl", "rcl_interfaces", "builtin_interfaces", "rosgraph_msgs", "std_msgs",
-             "ltl_coord_msgs", "ltl_coord_ros", "ament_index_python")
+FORBIDDEN = (
+    "rclpy",
+    "rosidl",
+    "rcl_interfaces",
+    "builtin_interfaces",
+    "rosgraph_msgs",
+    "std_msgs",
+    "ltl_coord_msgs",
+    "ltl_coord_ros",
+    "ament_index_python",
+)
 
 PROBE = r"""
 import importlib, importlib.abc, json, pkgutil, sys
@@ -46,27 +55,43 @@ print(json.dumps({"file": ltl_coord_core.__file__, "modules": modules, "refused"
 
 
 def test_every_core_module_imports_without_ros() -> None:
-    result = subprocess.run([sys.executable, "-I", "-c", PROBE, str(CORE), json.dumps(FORBIDDEN)],
-                            capture_output=True, text=True, cwd="/", timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-I", "-c", PROBE, str(CORE), json.dumps(FORBIDDEN)],
+        capture_output=True,
+        text=True,
+        cwd="/",
+        timeout=120,
+    )
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert Path(report["file"]).resolve().is_relative_to(CORE.resolve())
     expected = {
         "ltl_coord_core." + ".".join(p.relative_to(CORE / "ltl_coord_core").with_suffix("").parts)
-        for p in (CORE / "ltl_coord_core").rglob("*.py") if p.name != "__init__.py"}
+        for p in (CORE / "ltl_coord_core").rglob("*.py")
+        if p.name != "__init__.py"
+    }
     assert expected <= set(report["modules"]), sorted(expected - set(report["modules"]))
     assert report["refused"] == [] and report["loaded"] == []
 
 
 def test_the_probe_notices_a_ros_import() -> None:
     probe = PROBE.replace("import ltl_coord_core\n", "import ltl_coord_core\nimport rclpy\n", 1)
-    result = subprocess.run([sys.executable, "-I", "-c", probe, str(CORE), json.dumps(FORBIDDEN)],
-                            capture_output=True, text=True, cwd="/", timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-I", "-c", probe, str(CORE), json.dumps(FORBIDDEN)],
+        capture_output=True,
+        text=True,
+        cwd="/",
+        timeout=120,
+    )
     assert result.returncode != 0 and "rclpy is not importable in the pure core" in result.stderr
 
 
 def test_no_core_source_mentions_rclpy() -> None:
-    hits = [f"{p.relative_to(ROOT)}:{n}" for p in sorted(CORE.rglob("*"))
-            if p.is_file() and "__pycache__" not in p.parts
-            for n, line in enumerate(p.read_text(errors="replace").splitlines(), 1) if "rclpy" in line]
+    hits = [
+        f"{p.relative_to(ROOT)}:{n}"
+        for p in sorted(CORE.rglob("*"))
+        if p.is_file() and "__pycache__" not in p.parts
+        for n, line in enumerate(p.read_text(errors="replace").splitlines(), 1)
+        if "rclpy" in line
+    ]
     assert hits == []

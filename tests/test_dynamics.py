@@ -55,8 +55,9 @@ def test_constant_input_without_uncertainty_is_exact_parabola() -> None:
     # alpha = 0, u held: x(t) = x0 + v0 t + B^-1 (u - g) t^2 / 2, a polynomial RK4 integrates exactly
     rng = np.random.default_rng(1)
     b = np.array([random_spd(rng), random_spd(rng)])
-    params = DynamicsParams(inertia=b, gravity=rng.normal(size=(2, 3)), alpha=np.zeros(2),
-                            w1=np.ones(2), w2=np.ones(2))
+    params = DynamicsParams(
+        inertia=b, gravity=rng.normal(size=(2, 3)), alpha=np.zeros(2), w1=np.ones(2), w2=np.ones(2)
+    )
     x0, v0, u = rng.normal(size=(2, 3)), rng.normal(size=(2, 3)), rng.normal(size=(2, 3))
     integ = HeldInputIntegrator(params, 0.5, 0.1)
     state = np.stack((x0, v0))
@@ -72,8 +73,13 @@ def run_open_loop(step: float, period: float = 0.05, duration: float = 5.0) -> n
     """Team with uncertainty and a fixed piecewise-constant input sequence; positions at t_k."""
     rng = np.random.default_rng(7)
     n = 3
-    params = team_from_arrays(rng.uniform(1, 2, n), rng.normal(size=(n, 3)),
-                              rng.uniform(0.5, 1.5, n), rng.uniform(1, 2, n), rng.uniform(1, 2, n))
+    params = team_from_arrays(
+        rng.uniform(1, 2, n),
+        rng.normal(size=(n, 3)),
+        rng.uniform(0.5, 1.5, n),
+        rng.uniform(1, 2, n),
+        rng.uniform(1, 2, n),
+    )
     steps = round(duration / period)
     inputs = rng.normal(scale=5.0, size=(steps, n, 3))
     integ = HeldInputIntegrator(params, period, step)
@@ -126,8 +132,7 @@ def test_monitor_finds_planted_collision_and_edge_break_at_substep_resolution() 
     assert [(v.kind, v.agents) for v in monitor.collisions] == [("collision", (10, 11))]
     assert monitor.collisions[0].time == pytest.approx(2.01, abs=1e-9)
     assert monitor.collisions[0].value == pytest.approx(6.005 - 2 * 2.01 - 2.0)
-    assert [(v.kind, v.agents) for v in monitor.connectivity_breaks] == [
-        ("connectivity_break", (12, 13))]
+    assert [(v.kind, v.agents) for v in monitor.connectivity_breaks] == [("connectivity_break", (12, 13))]
     assert monitor.connectivity_breaks[0].time == pytest.approx(2.49, abs=1e-9)
     assert monitor.min_clearance == pytest.approx(6.005 - 2 * 2.6 - 2.0)
     assert monitor.min_clearance_pair == (10, 11)
@@ -161,13 +166,15 @@ def test_held_input_advance_equals_generic_rk4_on_eq1(scalar: bool) -> None:
     rng = np.random.default_rng(5)
     n = 4
     inertia = rng.uniform(1, 2, n) if scalar else np.array([random_spd(rng) for _ in range(n)])
-    params = team_from_arrays(inertia, rng.normal(size=(n, 3)), rng.uniform(0.5, 1.5, n),
-                              rng.uniform(1, 2, n), rng.uniform(1, 2, n))
+    params = team_from_arrays(
+        inertia, rng.normal(size=(n, 3)), rng.uniform(0.5, 1.5, n), rng.uniform(1, 2, n), rng.uniform(1, 2, n)
+    )
     state = np.stack((rng.normal(size=(n, 3)), rng.normal(size=(n, 3))))
     u = rng.normal(size=(n, 3))
     seen: list[tuple[float, np.ndarray]] = []
     fast = HeldInputIntegrator(params, 0.05, 0.01).advance(
-        0.7, state, u, lambda t, s: seen.append((t, s.copy())))
+        0.7, state, u, lambda t, s: seen.append((t, s.copy()))
+    )
     ref = state
     for s in range(5):
         ref = rk4_step(0.7 + 0.01 * s, ref, u, 0.01, params)

@@ -36,8 +36,8 @@ from ltl_coord_core.event_faults import (
     parse_event_faults,
     recovery_bound,
 )
-from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.planning import plan_team
+from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim.inprocess import run_inprocess
 from ltl_coord_core.sim.stepper import TeamStepper
 
@@ -59,23 +59,34 @@ def test_parse_accepts_any_subset_in_any_order():
     assert not parse_event_faults("seed=5").active
 
 
-@pytest.mark.parametrize("text, key, message", [
-    ("drop=1", "drop", "event faults: drop=1.0 is out of range; allowed: 0 <= drop < 1"),
-    ("drop=-0.1", "drop", "event faults: drop=-0.1 is out of range; allowed: 0 <= drop < 1"),
-    ("drop=nan", "drop", "event faults: drop=nan is out of range; allowed: 0 <= drop < 1"),
-    ("delay=1.5", "delay", "event faults: delay=1.5 is out of range; allowed: 0 <= delay <= 1 [s]"),
-    ("delay=inf", "delay", "event faults: delay=inf is out of range; allowed: 0 <= delay <= 1 [s]"),
-    ("dup=2", "dup", "event faults: dup=2.0 is out of range; allowed: 0 <= dup <= 1"),
-    ("reorder=-1", "reorder", "event faults: reorder=-1.0 is out of range; allowed: 0 <= reorder <= 1"),
-    ("seed=-1", "seed", "event faults: seed=-1 is out of range; allowed: integer 0 <= seed <= 4294967295"),
-    ("seed=1.5", "seed", "event faults: seed='1.5' is not an integer; allowed: integer 0 <= seed <= 4294967295"),
-    ("drop=lots", "drop", "event faults: drop='lots' is not a number; allowed: 0 <= drop < 1"),
-    ("lag=0.1", "lag", "event faults: unknown key 'lag' (keys: delay, drop, dup, reorder, seed)"),
-    ("drop=0.1,drop=0.2", "drop", "event faults: key 'drop' given twice"),
-    ("drop", "", "event faults: 'drop' is not key=value (keys: delay, drop, dup, reorder, seed)"),
-    ("drop=0.1,", "", "event faults: '' is not key=value (keys: delay, drop, dup, reorder, seed)"),
-    ("=3", "", "event faults: '=3' is not key=value (keys: delay, drop, dup, reorder, seed)"),
-])
+@pytest.mark.parametrize(
+    "text, key, message",
+    [
+        ("drop=1", "drop", "event faults: drop=1.0 is out of range; allowed: 0 <= drop < 1"),
+        ("drop=-0.1", "drop", "event faults: drop=-0.1 is out of range; allowed: 0 <= drop < 1"),
+        ("drop=nan", "drop", "event faults: drop=nan is out of range; allowed: 0 <= drop < 1"),
+        ("delay=1.5", "delay", "event faults: delay=1.5 is out of range; allowed: 0 <= delay <= 1 [s]"),
+        ("delay=inf", "delay", "event faults: delay=inf is out of range; allowed: 0 <= delay <= 1 [s]"),
+        ("dup=2", "dup", "event faults: dup=2.0 is out of range; allowed: 0 <= dup <= 1"),
+        ("reorder=-1", "reorder", "event faults: reorder=-1.0 is out of range; allowed: 0 <= reorder <= 1"),
+        (
+            "seed=-1",
+            "seed",
+            "event faults: seed=-1 is out of range; allowed: integer 0 <= seed <= 4294967295",
+        ),
+        (
+            "seed=1.5",
+            "seed",
+            "event faults: seed='1.5' is not an integer; allowed: integer 0 <= seed <= 4294967295",
+        ),
+        ("drop=lots", "drop", "event faults: drop='lots' is not a number; allowed: 0 <= drop < 1"),
+        ("lag=0.1", "lag", "event faults: unknown key 'lag' (keys: delay, drop, dup, reorder, seed)"),
+        ("drop=0.1,drop=0.2", "drop", "event faults: key 'drop' given twice"),
+        ("drop", "", "event faults: 'drop' is not key=value (keys: delay, drop, dup, reorder, seed)"),
+        ("drop=0.1,", "", "event faults: '' is not key=value (keys: delay, drop, dup, reorder, seed)"),
+        ("=3", "", "event faults: '=3' is not key=value (keys: delay, drop, dup, reorder, seed)"),
+    ],
+)
 def test_parse_errors_name_the_key_and_the_allowed_range(text, key, message):
     with pytest.raises(EventFaultsError) as err:
         parse_event_faults(text)
@@ -168,11 +179,18 @@ def test_one_message_is_never_lost_more_than_the_fair_loss_bound_in_a_row():
 
 
 @settings(max_examples=60, deadline=None)
-@given(drop=st.floats(0.0, 0.999), delay=st.floats(0.0, MAX_DELAY), dup=st.floats(0.0, 1.0),
-       reorder=st.floats(0.0, 1.0), seed=st.integers(0, 2**32 - 1), stream=st.integers(1, 8),
-       gaps=st.lists(st.floats(0.0, 0.3), min_size=1, max_size=12))
-def test_every_message_arrives_at_least_once_after_re_publication(drop, delay, dup, reorder, seed,
-                                                                   stream, gaps):
+@given(
+    drop=st.floats(0.0, 0.999),
+    delay=st.floats(0.0, MAX_DELAY),
+    dup=st.floats(0.0, 1.0),
+    reorder=st.floats(0.0, 1.0),
+    seed=st.integers(0, 2**32 - 1),
+    stream=st.integers(1, 8),
+    gaps=st.lists(st.floats(0.0, 0.3), min_size=1, max_size=12),
+)
+def test_every_message_arrives_at_least_once_after_re_publication(
+    drop, delay, dup, reorder, seed, stream, gaps
+):
     faults = EventFaults(delay=delay, drop=drop, dup=dup, reorder=reorder, seed=seed)
     link: EventInjector[int] = EventInjector(faults, stream)
     repub: Republisher[int] = Republisher()
@@ -328,12 +346,17 @@ def _lockstep_with_faults(scenario, plans, faults: EventFaults, duration: float,
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(delay=st.floats(0.0, 0.3), drop=st.floats(0.0, 0.9), dup=st.floats(0.0, 1.0),
-       reorder=st.floats(0.0, 1.0), seed=st.integers(0, 2**32 - 1),
-       step_wall=st.sampled_from([0.0005, 0.002, 0.01]))
-def test_lockstep_team_with_event_faults_equals_the_fault_free_run(fast, fast_plans, fast_reference,
-                                                                  delay, drop, dup, reorder, seed,
-                                                                  step_wall):
+@given(
+    delay=st.floats(0.0, 0.3),
+    drop=st.floats(0.0, 0.9),
+    dup=st.floats(0.0, 1.0),
+    reorder=st.floats(0.0, 1.0),
+    seed=st.integers(0, 2**32 - 1),
+    step_wall=st.sampled_from([0.0005, 0.002, 0.01]),
+)
+def test_lockstep_team_with_event_faults_equals_the_fault_free_run(
+    fast, fast_plans, fast_reference, delay, drop, dup, reorder, seed, step_wall
+):
     faults = EventFaults(delay=delay, drop=drop, dup=dup, reorder=reorder, seed=seed)
     sim, cores, traces, _ = _lockstep_with_faults(fast, fast_plans, faults, DURATION, step_wall)
     ref = fast_reference
@@ -371,12 +394,16 @@ def test_fault_spec_events_kind_and_its_errors():
     assert f.faults == EventFaults(delay=0.05, drop=0.2, dup=0.1, reorder=0.1, seed=3)
     assert parse_event_faults(f.parameter) == f.faults
     for text, message in (
-            ("events:drop=1", "--fault 'events:drop=1': event faults: drop=1.0 is out of range; "
-                              "allowed: 0 <= drop < 1"),
-            ("events", "--fault 'events': expected events:delay=S,drop=P,dup=P,reorder=P,seed=N "
-                       "(any subset)"),
-            ("events:lag=2", "--fault 'events:lag=2': event faults: unknown key 'lag' (keys: delay, "
-                             "drop, dup, reorder, seed)")):
+        (
+            "events:drop=1",
+            "--fault 'events:drop=1': event faults: drop=1.0 is out of range; allowed: 0 <= drop < 1",
+        ),
+        ("events", "--fault 'events': expected events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset)"),
+        (
+            "events:lag=2",
+            "--fault 'events:lag=2': event faults: unknown key 'lag' (keys: delay, drop, dup, reorder, seed)",
+        ),
+    ):
         with pytest.raises(CliError) as err:
             parse_fault(text)
         assert str(err.value) == message
@@ -388,19 +415,25 @@ def test_agent_command_passes_the_event_faults_parameter_only_when_set():
     plain = agent_command(2, Path("/s.yaml"), "realtime")
     assert not any("event_faults" in a for a in plain)
     with_faults = agent_command(2, Path("/s.yaml"), "realtime", event_faults="drop=0.2,seed=1")
-    assert with_faults[:len(plain)] == plain
-    assert with_faults[len(plain):] == ["-p", "event_faults:='drop=0.2,seed=1'"]
+    assert with_faults[: len(plain)] == plain
+    assert with_faults[len(plain) :] == ["-p", "event_faults:='drop=0.2,seed=1'"]
 
 
 # -- realtime hand-over (no barrier) -------------------------------------------------------------
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(delay=st.floats(0.0, MAX_DELAY), drop=st.floats(0.0, 0.95), dup=st.floats(0.0, 1.0),
-       reorder=st.floats(0.0, 1.0), seed=st.integers(0, 2**32 - 1),
-       dwell=st.lists(st.floats(0.0, 0.5), min_size=6, max_size=6))
+@given(
+    delay=st.floats(0.0, MAX_DELAY),
+    drop=st.floats(0.0, 0.95),
+    dup=st.floats(0.0, 1.0),
+    reorder=st.floats(0.0, 1.0),
+    seed=st.integers(0, 2**32 - 1),
+    dwell=st.lists(st.floats(0.0, 0.5), min_size=6, max_size=6),
+)
 def test_realtime_hand_overs_keep_at_most_one_active_agent_and_end_within_the_bound(
-        fast, fast_plans, delay, drop, dup, reorder, seed, dwell):
+    fast, fast_plans, delay, drop, dup, reorder, seed, dwell
+):
     """Algorithm 1 without the lockstep barrier: the agent that holds the turn reaches its goal
     after a dwell [s] and emits the event (applied by itself at once), the others receive it through
     their faulty links and the emitter's re-publications. At every instant at most one agent is
@@ -411,8 +444,10 @@ def test_realtime_hand_overs_keep_at_most_one_active_agent_and_end_within_the_bo
     faults = EventFaults(delay=delay, drop=drop, dup=dup, reorder=reorder, seed=seed)
     n = len(fast.agents)
     priorities = {a.id: a.priority for a in fast.agents}
-    agents = {a.id: HybridAgent.from_plan(a.id, a.priority, n, a.radius, fast_plans[a.id], priorities)
-              for a in fast.agents}
+    agents = {
+        a.id: HybridAgent.from_plan(a.id, a.priority, n, a.radius, fast_plans[a.id], priorities)
+        for a in fast.agents
+    }
     traces = {aid: [] for aid in agents}
     links = {aid: EventInjector(faults, stream=aid) for aid in agents}
     repubs = {aid: Republisher() for aid in agents}

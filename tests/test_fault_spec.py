@@ -14,9 +14,11 @@ IDS = (1, 2, 3, 4, 5)
 def test_kill_agent_without_and_with_restart():
     assert parse_fault("kill-agent:3@12.5") == KillAgent("kill-agent:3@12.5", 3, 12.5, None)
     assert parse_fault("kill-agent:1@0,restart-after:2") == KillAgent(
-        "kill-agent:1@0,restart-after:2", 1, 0.0, 2.0)
+        "kill-agent:1@0,restart-after:2", 1, 0.0, 2.0
+    )
     assert parse_fault(" kill-agent:2@1e1,restart-after:0.5 ") == KillAgent(
-        "kill-agent:2@1e1,restart-after:0.5", 2, 10.0, 0.5)
+        "kill-agent:2@1e1,restart-after:0.5", 2, 10.0, 0.5
+    )
 
 
 def test_kill_sim():
@@ -30,20 +32,27 @@ def test_faults_are_frozen_values():
     assert hash(f) == hash(KillSimulator("kill-sim@1", 1.0))
 
 
-@pytest.mark.parametrize("spec, message", [
-    ("kill-agent:3@-1", "--fault 'kill-agent:3@-1': time T must not be negative, got -1"),
-    ("kill-sim@-0.5", "--fault 'kill-sim@-0.5': time T must not be negative, got -0.5"),
-    ("kill-sim@soon", "--fault 'kill-sim@soon': time T 'soon' is not a number"),
-    ("kill-sim@inf", "--fault 'kill-sim@inf': time T must be finite, got 'inf'"),
-    ("kill-sim:3", "--fault 'kill-sim:3': expected kill-sim@T"),
-    ("kill-agent@3", "--fault 'kill-agent@3': expected kill-agent:ID@T[,restart-after:S]"),
-    ("kill-agent:3", "--fault 'kill-agent:3': no time: expected kill-agent:ID@T[,restart-after:S]"),
-    ("kill-agent:x@3", "--fault 'kill-agent:x@3': agent id 'x' is not a non-negative integer"),
-    ("kill-agent:3@1,restart-after:-2",
-     "--fault 'kill-agent:3@1,restart-after:-2': restart-after must not be negative, got -2"),
-    ("kill-agent:3@1,again:2",
-     "--fault 'kill-agent:3@1,again:2': unknown option 'again:2': expected kill-agent:ID@T[,restart-after:S]"),
-])
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("kill-agent:3@-1", "--fault 'kill-agent:3@-1': time T must not be negative, got -1"),
+        ("kill-sim@-0.5", "--fault 'kill-sim@-0.5': time T must not be negative, got -0.5"),
+        ("kill-sim@soon", "--fault 'kill-sim@soon': time T 'soon' is not a number"),
+        ("kill-sim@inf", "--fault 'kill-sim@inf': time T must be finite, got 'inf'"),
+        ("kill-sim:3", "--fault 'kill-sim:3': expected kill-sim@T"),
+        ("kill-agent@3", "--fault 'kill-agent@3': expected kill-agent:ID@T[,restart-after:S]"),
+        ("kill-agent:3", "--fault 'kill-agent:3': no time: expected kill-agent:ID@T[,restart-after:S]"),
+        ("kill-agent:x@3", "--fault 'kill-agent:x@3': agent id 'x' is not a non-negative integer"),
+        (
+            "kill-agent:3@1,restart-after:-2",
+            "--fault 'kill-agent:3@1,restart-after:-2': restart-after must not be negative, got -2",
+        ),
+        (
+            "kill-agent:3@1,again:2",
+            "--fault 'kill-agent:3@1,again:2': unknown option 'again:2': expected kill-agent:ID@T[,restart-after:S]",
+        ),
+    ],
+)
 def test_bad_specs_name_the_spec_and_the_problem(spec, message):
     with pytest.raises(CliError) as err:
         parse_fault(spec)
@@ -56,7 +65,9 @@ def test_unknown_kind_lists_the_kinds(spec, kind):
     with pytest.raises(CliError) as err:
         parse_fault(spec)
     # the list of kinds grows with other modules' kinds (events); ours are first
-    assert str(err.value).startswith(f"--fault {spec!r}: unknown fault kind {kind} (kinds: kill-agent, kill-sim")
+    assert str(err.value).startswith(
+        f"--fault {spec!r}: unknown fault kind {kind} (kinds: kill-agent, kill-sim"
+    )
 
 
 def test_unknown_agent_id():
@@ -69,20 +80,35 @@ def test_restart_must_come_before_the_step_timeout():
     check_faults([parse_fault("kill-agent:2@1,restart-after:9.5")], IDS, step_timeout=10.0)
     with pytest.raises(CliError) as err:
         check_faults([parse_fault("kill-agent:2@1,restart-after:10")], IDS, step_timeout=10.0)
-    assert str(err.value) == ("--fault 'kill-agent:2@1,restart-after:10': restart-after 10 s is not "
-                              "shorter than the step timeout 10 s: the simulator would stop the run "
-                              "before the agent is back (raise --step-timeout)")
+    assert str(err.value) == (
+        "--fault 'kill-agent:2@1,restart-after:10': restart-after 10 s is not "
+        "shorter than the step timeout 10 s: the simulator would stop the run "
+        "before the agent is back (raise --step-timeout)"
+    )
 
 
 def test_a_process_is_killed_again_only_after_a_restart():
-    check_faults([parse_fault("kill-agent:2@1"), parse_fault("kill-agent:3@1"), parse_fault("kill-sim@5"),
-                  parse_fault("kill-agent:1@9,restart-after:1"), parse_fault("kill-agent:1@3,restart-after:1"),
-                  parse_fault("kill-agent:1@20")], IDS, step_timeout=10.0)
+    check_faults(
+        [
+            parse_fault("kill-agent:2@1"),
+            parse_fault("kill-agent:3@1"),
+            parse_fault("kill-sim@5"),
+            parse_fault("kill-agent:1@9,restart-after:1"),
+            parse_fault("kill-agent:1@3,restart-after:1"),
+            parse_fault("kill-agent:1@20"),
+        ],
+        IDS,
+        step_timeout=10.0,
+    )
     with pytest.raises(CliError) as err:
         check_faults([parse_fault("kill-sim@5"), parse_fault("kill-sim@1")], IDS, step_timeout=10.0)
     assert str(err.value) == "--fault 'kill-sim@5': simulator is already killed (no restart) by 'kill-sim@1'"
     with pytest.raises(CliError) as err:  # in sim-time order, whatever the order on the command line
-        check_faults([parse_fault("kill-agent:4@7,restart-after:1"), parse_fault("kill-agent:4@2")], IDS,
-                     step_timeout=10.0)
-    assert str(err.value) == ("--fault 'kill-agent:4@7,restart-after:1': agent_4 is already killed "
-                              "(no restart) by 'kill-agent:4@2'")
+        check_faults(
+            [parse_fault("kill-agent:4@7,restart-after:1"), parse_fault("kill-agent:4@2")],
+            IDS,
+            step_timeout=10.0,
+        )
+    assert str(err.value) == (
+        "--fault 'kill-agent:4@7,restart-after:1': agent_4 is already killed (no restart) by 'kill-agent:4@2'"
+    )

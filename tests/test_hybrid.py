@@ -165,8 +165,15 @@ def test_event_from_wrong_agent_is_conflict_when_priorities_known():
 def test_event_json_round_trip():
     ev = GoalEvent(3, 12.5, 4, "c3", frozenset({"g4", "x"}), 5, (1.0, 2.0, 3.0))
     data = ev.to_json()
-    assert data == {"turn": 3, "time": 12.5, "agent": 4, "point": "c3", "services": ["g4", "x"],
-                    "plan_index": 5, "position": [1.0, 2.0, 3.0]}
+    assert data == {
+        "turn": 3,
+        "time": 12.5,
+        "agent": 4,
+        "point": "c3",
+        "services": ["g4", "x"],
+        "plan_index": 5,
+        "position": [1.0, 2.0, 3.0],
+    }
     assert GoalEvent.from_json(data) == ev
 
 
@@ -201,10 +208,7 @@ def test_random_interleavings_converge(data):
         step = make_plan(n_pre + suffix, owner)[k]
         events.append(GoalEvent(t, 0.1 * t, owner, step.point, step.services, k, (0.0, 0.0, 0.0)))
         advances[owner] += 1
-    agents = {
-        i: HybridAgent(i, prio[i], n, 1.0, make_plan(sum(plans[i]), i), plans[i][0], prio)
-        for i in ids
-    }
+    agents = {i: HybridAgent(i, prio[i], n, 1.0, make_plan(sum(plans[i]), i), plans[i][0], prio) for i in ids}
     for i, order in deliveries.items():
         for e in order:
             assert agents[i].apply_event(events[e]) is not ApplyResult.CONFLICT

@@ -31,17 +31,32 @@ def short_run(scenario, plans, tmp_path_factory):
 
 def test_run_directory_has_the_documented_files_and_keys(short_run):
     _result, out = short_run
-    assert sorted(p.name for p in out.iterdir()) == ["events.jsonl", "scenario.yaml", "summary.json",
-                                                     "trajectory.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "events.jsonl",
+        "scenario.yaml",
+        "summary.json",
+        "trajectory.npz",
+    ]
     assert (out / "scenario.yaml").read_bytes() == default_scenario_path().read_bytes()
     events = rundir.read_events(out)
     assert events and all(list(e) == list(rundir.EVENT_KEYS) for e in events)
     traj = rundir.read_trajectory(out)
     assert set(traj) == set(rundir.TRAJECTORY_KEYS)
     summary = rundir.read_summary(out)
-    for key in ("goals_reached", "behaviours", "min_clearance", "max_edge_ratio", "collisions",
-                "connectivity_breaks", "sim_time", "wall_time", "steps", "scenario", "seed",
-                "goal_times"):
+    for key in (
+        "goals_reached",
+        "behaviours",
+        "min_clearance",
+        "max_edge_ratio",
+        "collisions",
+        "connectivity_breaks",
+        "sim_time",
+        "wall_time",
+        "steps",
+        "scenario",
+        "seed",
+        "goal_times",
+    ):
         assert key in summary
     assert summary["scenario"] == str(default_scenario_path())
     assert summary["seed"] == 1 and summary["ok"] is True
@@ -138,7 +153,10 @@ def test_goal_distance_and_events_consistent(short_run, plans):
         r = t["agent_ids"].tolist().index(e["agent"])
         assert t["mode"][k, r] == 1 and t["goal_distance"][k, r] < 1.0
         assert t["plan_index"][k, r] == e["plan_index"]
-        prefix, total = len(plans[e["agent"]].prefix), len(plans[e["agent"]].prefix + plans[e["agent"]].suffix)
+        prefix, total = (
+            len(plans[e["agent"]].prefix),
+            len(plans[e["agent"]].prefix + plans[e["agent"]].suffix),
+        )
         following = e["plan_index"] + 1 if e["plan_index"] + 1 < total else prefix
         assert t["plan_index"][k + 1, r] == following
         assert t["mode"][k + 1, r] == 0  # the next priority takes over at step k + 1
@@ -164,8 +182,10 @@ def test_write_is_atomic_on_error(tmp_path, monkeypatch):
 
 
 def test_json_has_no_nan():
-    assert rundir.json_safe({"a": float("inf"), "b": [np.float64(1.5), float("nan")]}) == \
-        {"a": None, "b": [1.5, None]}
+    assert rundir.json_safe({"a": float("inf"), "b": [np.float64(1.5), float("nan")]}) == {
+        "a": None,
+        "b": [1.5, None],
+    }
 
 
 def test_invariant_violation_writes_files_and_cli_exits_1(tmp_path, capsys):
@@ -211,8 +231,21 @@ def test_cli_rejects_nonpositive_duration(capsys):
 def test_full_paper_run_first_goals_in_priority_order(scenario, plans, tmp_path):
     result = run_inprocess(scenario, out_dir=tmp_path, plans=plans)
     s = result.summary
-    print(json.dumps({k: s[k] for k in ("goal_times", "wall_time", "steps_per_second",
-                                         "min_clearance", "max_edge_ratio", "a_hat_max")}))
+    print(
+        json.dumps(
+            {
+                k: s[k]
+                for k in (
+                    "goal_times",
+                    "wall_time",
+                    "steps_per_second",
+                    "min_clearance",
+                    "max_edge_ratio",
+                    "a_hat_max",
+                )
+            }
+        )
+    )
     assert result.ok
     assert s["first_goal_order"] == [1, 2, 3, 4, 5]
     assert all(math.isfinite(v) for v in s["first_goal_times"].values())

@@ -18,18 +18,22 @@ from ltl_coord_core.sim.kappa_divergence import divergence_summary, turns_applie
 def test_a_hand_example():
     # N = 3; agent 1 emits turn 0 at step 1 and applies it at once (kappa 2 at step 2), agent 2
     # receives it two steps late, agent 3 does not answer steps 2..3 (0 in the record)
-    kappa = np.array([[1, 1, 1],
-                      [1, 1, 1],
-                      [2, 1, 0],
-                      [2, 1, 0],
-                      [2, 2, 2],
-                      [3, 3, 3]])
+    kappa = np.array([[1, 1, 1], [1, 1, 1], [2, 1, 0], [2, 1, 0], [2, 2, 2], [3, 3, 3]])
     mode = np.array([[1, 0, 0], [1, 0, 0], [0, 0, 0], [0, 0, 0], [0, 1, 0], [0, 0, 1]])
-    assert turns_applied(kappa, 3).tolist() == [[0, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0],
-                                                [1, 1, 1], [2, 2, 2]]
+    assert turns_applied(kappa, 3).tolist() == [
+        [0, 0, 0],
+        [0, 0, 0],
+        [1, 0, 0],
+        [1, 0, 0],
+        [1, 1, 1],
+        [2, 2, 2],
+    ]
     assert divergence_summary(kappa, mode, 0.01) == {
-        "kappa_divergence": 1, "kappa_divergence_time": 0.02, "active_overlap_steps": 0,
-        "longest_no_active_steps": 2}
+        "kappa_divergence": 1,
+        "kappa_divergence_time": 0.02,
+        "active_overlap_steps": 0,
+        "longest_no_active_steps": 2,
+    }
 
 
 def test_wrap_around_and_overlap():
@@ -47,8 +51,12 @@ def test_lockstep_record_has_no_divergence():
     mode = np.zeros_like(kappa)
     mode[:, 0] = 1
     out = divergence_summary(kappa, mode, 0.01)
-    assert out == {"kappa_divergence": 0, "kappa_divergence_time": None, "active_overlap_steps": 0,
-                   "longest_no_active_steps": 0}
+    assert out == {
+        "kappa_divergence": 0,
+        "kappa_divergence_time": None,
+        "active_overlap_steps": 0,
+        "longest_no_active_steps": 0,
+    }
 
 
 def test_an_agent_that_never_answered_is_left_out():

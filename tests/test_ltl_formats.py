@@ -42,7 +42,11 @@ def _edge_set(automaton: Buchi):
 
 def _same(x: Buchi, y: Buchi) -> bool:
     return (x.aps, x.num_states, x.initial, x.num_acc, _edge_set(x)) == (
-        y.aps, y.num_states, y.initial, y.num_acc, _edge_set(y)
+        y.aps,
+        y.num_states,
+        y.initial,
+        y.num_acc,
+        _edge_set(y),
     )
 
 
@@ -123,8 +127,17 @@ def test_hoa_stream_of_several_automata():
 
 def test_hoa_reader_splits_disjunctive_labels():
     text = "\n".join(
-        ["HOA: v1", "States: 1", "Start: 0", 'AP: 2 "a" "b"', "Acceptance: 1 Inf(0)",
-         "--BODY--", "State: 0", "[0 | !1] 0 {0}", "--END--"]
+        [
+            "HOA: v1",
+            "States: 1",
+            "Start: 0",
+            'AP: 2 "a" "b"',
+            "Acceptance: 1 Inf(0)",
+            "--BODY--",
+            "State: 0",
+            "[0 | !1] 0 {0}",
+            "--END--",
+        ]
     )
     got = parse_hoa(text)
     assert _edge_set(got) == [(0, 0, [], ["b"], [0]), (0, 0, ["a"], [], [0])]
@@ -178,8 +191,11 @@ def test_dot_form():
 @pytest.mark.skipif(shutil.which("dot") is None, reason="Graphviz `dot` not installed")
 def test_dot_output_is_accepted_by_graphviz():
     result = subprocess.run(
-        ["dot", "-Tsvg"], input=to_dot(_gf_a_and_gf_b(), "GFa & GFb"), text=True,
-        capture_output=True, timeout=30,
+        ["dot", "-Tsvg"],
+        input=to_dot(_gf_a_and_gf_b(), "GFa & GFb"),
+        text=True,
+        capture_output=True,
+        timeout=30,
     )
     assert result.returncode == 0, result.stderr
     assert "<svg" in result.stdout

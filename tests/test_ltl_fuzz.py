@@ -28,10 +28,65 @@ PATTERNS = tuple(
 
 # Pieces that stress the lexer and the grammar: every operator spelling, brackets, quotes and
 # escapes, keywords, digits, uppercase non-operators, whitespace and control characters, non-ASCII.
-TOKENS = ("!", "X", "F", "G", "U", "R", "V", "W", "M", "[]", "<>", "&", "&&", "|", "||", "->", "=>",
-          "<->", "<=>", "^", "xor", "true", "false", "1", "0", "(", ")", "[", "]", "<", ">", "-",
-          "=", '"', '\\"', "\\\\", "\\", '""', "p0", "a_b", "_", "A", "Y", "Door", "9x", " ", "\t",
-          "\n", "\r", "\x00", "\x7f", "\u00e9", "\u2192", "\u25a1", "\U0001f600", "\ud800", "\ufeff")
+TOKENS = (
+    "!",
+    "X",
+    "F",
+    "G",
+    "U",
+    "R",
+    "V",
+    "W",
+    "M",
+    "[]",
+    "<>",
+    "&",
+    "&&",
+    "|",
+    "||",
+    "->",
+    "=>",
+    "<->",
+    "<=>",
+    "^",
+    "xor",
+    "true",
+    "false",
+    "1",
+    "0",
+    "(",
+    ")",
+    "[",
+    "]",
+    "<",
+    ">",
+    "-",
+    "=",
+    '"',
+    '\\"',
+    "\\\\",
+    "\\",
+    '""',
+    "p0",
+    "a_b",
+    "_",
+    "A",
+    "Y",
+    "Door",
+    "9x",
+    " ",
+    "\t",
+    "\n",
+    "\r",
+    "\x00",
+    "\x7f",
+    "\u00e9",
+    "\u2192",
+    "\u25a1",
+    "\U0001f600",
+    "\ud800",
+    "\ufeff",
+)
 
 
 @st.composite
@@ -42,8 +97,11 @@ def mutated(draw) -> str:
         n = len(text)
         i = draw(st.integers(0, n))
         j = draw(st.integers(i, n))
-        op = draw(st.sampled_from(("delete", "insert", "replace", "duplicate", "swap", "truncate",
-                                   "nest", "random")))
+        op = draw(
+            st.sampled_from(
+                ("delete", "insert", "replace", "duplicate", "swap", "truncate", "nest", "random")
+            )
+        )
         if op == "delete":
             text = text[:i] + text[j:]
         elif op == "insert":
@@ -69,15 +127,21 @@ def mutated(draw) -> str:
 
 
 def _decoded(raw: bytes) -> st.SearchStrategy[str]:
-    return st.sampled_from((raw.decode("latin-1"), raw.decode("utf-8", errors="replace"),
-                            raw.decode("utf-8", errors="surrogateescape")))
+    return st.sampled_from(
+        (
+            raw.decode("latin-1"),
+            raw.decode("utf-8", errors="replace"),
+            raw.decode("utf-8", errors="surrogateescape"),
+        )
+    )
 
 
 RANDOM_BYTES = st.binary(max_size=200).flatmap(_decoded)
 RANDOM_UNICODE = st.text(alphabet=st.characters(blacklist_categories=()), max_size=200)  # surrogates too
 TOKEN_SOUP = st.lists(st.sampled_from(TOKENS), max_size=40).map("".join)
 LONG = st.tuples(st.sampled_from(PATTERNS), st.integers(MAX_LENGTH // 40, MAX_LENGTH // 10 + 2)).map(
-    lambda pk: " & ".join([f"({pk[0]})"] * pk[1]))  # straddles MAX_LENGTH
+    lambda pk: " & ".join([f"({pk[0]})"] * pk[1])
+)  # straddles MAX_LENGTH
 INPUTS = RANDOM_BYTES | RANDOM_UNICODE | TOKEN_SOUP | mutated() | LONG
 
 
@@ -93,9 +157,11 @@ def check_parse(text: str) -> None:
     assert parse_ltl(to_string(formula)) == formula
 
 
-_COMMON = dict(deadline=timedelta(seconds=2), database=None,
-               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                      HealthCheck.filter_too_much])
+_COMMON = dict(
+    deadline=timedelta(seconds=2),
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much],
+)
 
 
 def test_patterns_themselves_parse():

@@ -88,8 +88,10 @@ p0, p1, p2, p3 = (Atom(f"p{i}") for i in range(4))
         ("a <=> b", Equiv(a, b)),
         ("true | false | 1 | 0", Or((TrueF(), FalseF(), TrueF(), FalseF()))),
         ("trueish & xor_1", And((Atom("trueish"), Atom("xor_1")))),
-        ('"r_1" & "true" & "Door open" & "a\\"b"',
-         And((Atom("r_1"), Atom("true"), Atom("Door open"), Atom('a"b')))),
+        (
+            '"r_1" & "true" & "Door open" & "a\\"b"',
+            And((Atom("r_1"), Atom("true"), Atom("Door open"), Atom('a"b'))),
+        ),
         ("  a\n  U\tb  ", Until(a, b)),
     ],
 )
@@ -101,20 +103,32 @@ def test_parse_gives_the_intended_tree(text, tree):
     "text, tree",
     [
         # Spot's readings of pattern formulas (checked by hand against spot's precedence table)
-        ("<>p2 -> (p0 -> (!p2 U (p3 & !p2))) U p2",
-         Implies(Eventually(p2), Until(Implies(p0, Until(Not(p2), And((p3, Not(p2))))), p2))),
-        ("(GFp1 & GFp0) -> GFp2",
-         Implies(And((Always(Eventually(p1)), Always(Eventually(p0)))), Always(Eventually(p2)))),
-        ("[] (p3 & X<> p4 -> X(<>(p4 & <> p0)))",
-         Always(Implies(And((p3, Next(Eventually(Atom("p4"))))),
-                        Next(Eventually(And((Atom("p4"), Eventually(p0)))))))),
-        ("!(!(p0 | p1) U p2) & G(p3 -> !(!(p0 | p1) U p2))",
-         And((Not(Until(Not(Or((p0, p1))), p2)),
-              Always(Implies(p3, Not(Until(Not(Or((p0, p1))), p2))))))),
-        ("(Xp0 U Xp1) | !X(p0 U p1)",
-         Or((Until(Next(p0), Next(p1)), Not(Next(Until(p0, p1)))))),
-        ("(G(p1 | X(G p0))) & (G (p2 | X(G !p0)))",
-         And((Always(Or((p1, Next(Always(p0))))), Always(Or((p2, Next(Always(Not(p0))))))))),
+        (
+            "<>p2 -> (p0 -> (!p2 U (p3 & !p2))) U p2",
+            Implies(Eventually(p2), Until(Implies(p0, Until(Not(p2), And((p3, Not(p2))))), p2)),
+        ),
+        (
+            "(GFp1 & GFp0) -> GFp2",
+            Implies(And((Always(Eventually(p1)), Always(Eventually(p0)))), Always(Eventually(p2))),
+        ),
+        (
+            "[] (p3 & X<> p4 -> X(<>(p4 & <> p0)))",
+            Always(
+                Implies(
+                    And((p3, Next(Eventually(Atom("p4"))))),
+                    Next(Eventually(And((Atom("p4"), Eventually(p0))))),
+                )
+            ),
+        ),
+        (
+            "!(!(p0 | p1) U p2) & G(p3 -> !(!(p0 | p1) U p2))",
+            And((Not(Until(Not(Or((p0, p1))), p2)), Always(Implies(p3, Not(Until(Not(Or((p0, p1))), p2)))))),
+        ),
+        ("(Xp0 U Xp1) | !X(p0 U p1)", Or((Until(Next(p0), Next(p1)), Not(Next(Until(p0, p1)))))),
+        (
+            "(G(p1 | X(G p0))) & (G (p2 | X(G !p0)))",
+            And((Always(Or((p1, Next(Always(p0))))), Always(Or((p2, Next(Always(Not(p0)))))))),
+        ),
     ],
 )
 def test_pattern_formulas_read_as_spot_does(text, tree):
@@ -243,7 +257,7 @@ def test_error_is_a_value_error_and_pickles():
     assert (again.position, again.text, str(again)) == (err.position, err.text, str(err))
 
 
-@given(st.text(alphabet="ab!&|()UXFG<->[] \"", max_size=20))
+@given(st.text(alphabet='ab!&|()UXFG<->[] "', max_size=20))
 @settings(max_examples=300, deadline=None)
 def test_parser_never_raises_anything_but_syntax_errors(text):
     try:
@@ -358,8 +372,39 @@ def test_every_pattern_formula_gives_the_reference_tree():
         assert parse_ltl(text) == _reference(text), f"{name}:{lineno}: {text}"
 
 
-TOKENS = ["a", "b", "c", "!", "X", "F", "G", "[]", "<>", "U", "R", "V", "W", "M", "&", "&&", "|",
-          "||", "->", "=>", "<->", "<=>", "xor", "^", "(", "(", ")", ")", "true", "0", '"q r"']
+TOKENS = [
+    "a",
+    "b",
+    "c",
+    "!",
+    "X",
+    "F",
+    "G",
+    "[]",
+    "<>",
+    "U",
+    "R",
+    "V",
+    "W",
+    "M",
+    "&",
+    "&&",
+    "|",
+    "||",
+    "->",
+    "=>",
+    "<->",
+    "<=>",
+    "xor",
+    "^",
+    "(",
+    "(",
+    ")",
+    ")",
+    "true",
+    "0",
+    '"q r"',
+]
 
 
 @settings(max_examples=1500, deadline=None)
@@ -370,8 +415,11 @@ def test_random_token_strings_agree_with_the_reference_reader(tokens):
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.lists(st.sampled_from(["a", "b", "!", "X", "F", "G", "U", "W", "&", "|", "(", ")"]),
-                min_size=1, max_size=12))
+@given(
+    st.lists(
+        st.sampled_from(["a", "b", "!", "X", "F", "G", "U", "W", "&", "|", "(", ")"]), min_size=1, max_size=12
+    )
+)
 def test_unspaced_token_strings_agree_with_the_reference_reader(tokens):
     text = "".join(tokens)
     assert _ours_or_none(text) == _reference(text)

@@ -63,9 +63,7 @@ def check_plan_consistent(plan: Plan, points, labels, start, beta) -> None:
     for step in plan.steps:
         assert step.position == tuple(float(v) for v in points[step.point])
         assert step.services <= labels.get(step.point, frozenset())
-    pre, suf = lasso_costs(
-        start, [s.position for s in plan.prefix], [s.position for s in plan.suffix]
-    )
+    pre, suf = lasso_costs(start, [s.position for s in plan.prefix], [s.position for s in plan.suffix])
     assert plan.prefix_cost == pytest.approx(pre, abs=1e-9)
     assert plan.suffix_cost == pytest.approx(suf, abs=1e-9)
     assert plan.total_cost == pytest.approx(pre + beta * suf, abs=1e-9)
@@ -85,8 +83,12 @@ def brute_force(formula: Formula, points, labels, start, beta: float, bound: int
     """
     names = list(points)
     letters = sorted(
-        {frozenset(c) for n in names for r in range(len(labels[n]) + 1)
-         for c in itertools.combinations(sorted(labels[n]), r)},
+        {
+            frozenset(c)
+            for n in names
+            for r in range(len(labels[n]) + 1)
+            for c in itertools.combinations(sorted(labels[n]), r)
+        },
         key=lambda s: (len(s), sorted(s)),
     )
     best, best_plan = math.inf, None
@@ -136,9 +138,7 @@ def random_instance(seed: int):
     aps = ["a", "b"]
     npts = rng.choice([1, 2, 3])
     points = {f"c{k}": tuple(float(rng.randint(-3, 3)) for _ in range(3)) for k in range(npts)}
-    labels = {
-        name: frozenset(ap for ap in aps if rng.random() < 0.6) for name in points
-    }
+    labels = {name: frozenset(ap for ap in aps if rng.random() < 0.6) for name in points}
     start = tuple(float(rng.randint(-3, 3)) for _ in range(3))
     beta = rng.choice([1.0, 1.0, 0.5, 2.0])
     formula = random_formula(rng, aps, rng.choice([2, 3]))
@@ -201,8 +201,12 @@ PAPER_PLANS = {
 
 
 def paper_labels(i: int) -> dict[str, frozenset[str]]:
-    return {"c1": frozenset({f"r{i}"}), "c2": frozenset({f"b{i}"}), "c3": frozenset({f"g{i}"}),
-            "c4": frozenset({f"m{i}"})}
+    return {
+        "c1": frozenset({f"r{i}"}),
+        "c2": frozenset({f"b{i}"}),
+        "c3": frozenset({f"g{i}"}),
+        "c4": frozenset({f"m{i}"}),
+    }
 
 
 @pytest.mark.parametrize("agent", sorted(PAPER_FORMULAS))
@@ -210,8 +214,10 @@ def test_paper_plans_satisfy_their_tasks_and_ours_is_no_costlier(agent):
     formula = parse_ltl(PAPER_FORMULAS[agent])
     start = PAPER_STARTS[agent]
     prefix, suffix = PAPER_PLANS[agent]
-    paper_word = ([frozenset({f"{s}{agent}"}) for _, s in prefix],
-                  [frozenset({f"{s}{agent}"}) for _, s in suffix])
+    paper_word = (
+        [frozenset({f"{s}{agent}"}) for _, s in prefix],
+        [frozenset({f"{s}{agent}"}) for _, s in suffix],
+    )
     assert holds(formula, *paper_word)
     paper_pre, paper_suf = lasso_costs(
         start, [PAPER_POINTS[p] for p, _ in prefix], [PAPER_POINTS[p] for p, _ in suffix]
@@ -276,7 +282,9 @@ def test_first_suffix_step_need_not_be_an_accepting_edge_target():
     e = frozenset()
     a, n = frozenset({"a"}), frozenset({"n"})
     alt = Buchi(
-        ("a", "n"), 2, 0,
+        ("a", "n"),
+        2,
+        0,
         (Edge(0, 1, a, e, frozenset({0})), Edge(1, 0, n, e, frozenset())),
         1,
     )
@@ -291,9 +299,10 @@ def test_first_suffix_step_need_not_be_an_accepting_edge_target():
     # Now let the run start in state 2, whose only edge provides n and leads to state 0: the loop
     # (N, n) (A, a) is entered at N (by 2 -> 0 from the start, by 1 -> 0 around the loop): 1 + 18.
     free = Buchi(
-        ("a", "n"), 3, 2,
-        (Edge(0, 1, a, e, frozenset({0})), Edge(1, 0, n, e, frozenset()),
-         Edge(2, 0, n, e, frozenset())),
+        ("a", "n"),
+        3,
+        2,
+        (Edge(0, 1, a, e, frozenset({0})), Edge(1, 0, n, e, frozenset()), Edge(2, 0, n, e, frozenset())),
         1,
     )
     plan = synthesize_plan(free, points, labels, (0.0, 0.0, 0.0), beta=1.0)
@@ -309,9 +318,15 @@ def test_loop_that_the_automaton_unrolls_is_folded():
     e = frozenset()
     a, b = frozenset({"a"}), frozenset({"b"})
     counter = Buchi(
-        ("a", "b"), 4, 0,
-        (Edge(0, 1, a, e, frozenset()), Edge(1, 2, b, e, frozenset()),
-         Edge(2, 3, a, e, frozenset()), Edge(3, 0, b, e, frozenset({0}))),
+        ("a", "b"),
+        4,
+        0,
+        (
+            Edge(0, 1, a, e, frozenset()),
+            Edge(1, 2, b, e, frozenset()),
+            Edge(2, 3, a, e, frozenset()),
+            Edge(3, 0, b, e, frozenset({0})),
+        ),
         1,
     )
     points = {"A": (0.0, 0.0, 0.0), "B": (5.0, 0.0, 0.0)}
@@ -339,8 +354,7 @@ def test_beta_trades_prefix_against_suffix():
 
 def test_unknown_proposition_names_it_and_the_agent():
     with pytest.raises(UnknownPropositionError) as info:
-        plan_for_formula("G F r1 & F x9", PAPER_POINTS, paper_labels(1), PAPER_STARTS[1],
-                         agent_id=1)
+        plan_for_formula("G F r1 & F x9", PAPER_POINTS, paper_labels(1), PAPER_STARTS[1], agent_id=1)
     text = str(info.value)
     assert "'x9'" in text and "agent 1" in text
     assert info.value.proposition == "x9" and info.value.agent_id == 1
@@ -348,8 +362,7 @@ def test_unknown_proposition_names_it_and_the_agent():
 
 def test_unsatisfiable_task_is_reported_as_an_empty_automaton():
     with pytest.raises(NoPlanError) as info:
-        plan_for_formula("G F r1 & G !r1", PAPER_POINTS, paper_labels(1), PAPER_STARTS[1],
-                         agent_id=1)
+        plan_for_formula("G F r1 & G !r1", PAPER_POINTS, paper_labels(1), PAPER_STARTS[1], agent_id=1)
     text = str(info.value)
     assert text.startswith("no plan satisfies the task of agent 1")
     assert "unsatisfiable" in text and "accepts no word" in text
@@ -357,8 +370,7 @@ def test_unsatisfiable_task_is_reported_as_an_empty_automaton():
 
 def test_two_services_at_two_points_in_one_step_has_no_plan():
     with pytest.raises(NoPlanError) as info:
-        plan_for_formula("G F (r3 & b3)", PAPER_POINTS, paper_labels(3), PAPER_STARTS[3],
-                         agent_id=3)
+        plan_for_formula("G F (r3 & b3)", PAPER_POINTS, paper_labels(3), PAPER_STARTS[3], agent_id=3)
     text = str(info.value)
     assert text.startswith("no plan satisfies the task of agent 3")
     assert "no accepting cycle is reachable" in text
@@ -368,8 +380,9 @@ def test_two_services_at_two_points_in_one_step_has_no_plan():
 def test_service_offered_nowhere_has_no_plan():
     labels = {"c1": frozenset({"r1"}), "c2": frozenset(), "c3": frozenset(), "c4": frozenset()}
     with pytest.raises(NoPlanError) as info:
-        plan_for_formula("F b1", PAPER_POINTS, labels, PAPER_STARTS[1],
-                         services=frozenset({"r1", "b1"}), agent_id=1)
+        plan_for_formula(
+            "F b1", PAPER_POINTS, labels, PAPER_STARTS[1], services=frozenset({"r1", "b1"}), agent_id=1
+        )
     assert "no point offers b1" in str(info.value)
 
 
@@ -395,8 +408,7 @@ def test_bad_arguments():
     with pytest.raises(PlanInputError, match="beta"):
         synthesize_plan(one_state_gf_ab(), {"A": (0.0, 0.0, 0.0)}, {}, (0.0, 0.0, 0.0), beta=-1.0)
     with pytest.raises(PlanInputError, match="Z"):
-        synthesize_plan(one_state_gf_ab(), {"A": (0.0, 0.0, 0.0)}, {"Z": frozenset()},
-                        (0.0, 0.0, 0.0))
+        synthesize_plan(one_state_gf_ab(), {"A": (0.0, 0.0, 0.0)}, {"Z": frozenset()}, (0.0, 0.0, 0.0))
     with pytest.raises(NoPlanError, match="no points"):
         synthesize_plan(one_state_gf_ab(), {}, {}, (0.0, 0.0, 0.0))
 
@@ -512,8 +524,12 @@ def test_larger_instances_against_textbook_search(seed):
 def test_alternating_task_with_two_states_in_one_layer_terminates():
     # Regression: two automaton states updating each other within one acceptance layer while the
     # upper bound masked their labels used to ping-pong forever (G F (p0 & X p1), 4 points).
-    points = {"c0": (10.0, 0.0, 0.0), "c1": (0.0, 10.0, 0.0), "c2": (-10.0, 0.0, 0.0),
-              "c3": (0.0, -10.0, 0.0)}
+    points = {
+        "c0": (10.0, 0.0, 0.0),
+        "c1": (0.0, 10.0, 0.0),
+        "c2": (-10.0, 0.0, 0.0),
+        "c3": (0.0, -10.0, 0.0),
+    }
     labels = {name: frozenset({f"p{k % 2}"}) for k, name in enumerate(points)}
     formula = parse_ltl("G F (p0 & X p1)")
     plan = synthesize_plan(translate(formula), points, labels, (0.0, 0.0, 0.0))

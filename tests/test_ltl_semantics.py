@@ -85,10 +85,18 @@ AB = frozenset({"a", "b"})
         ("true W false", [], [A], True),
         ("F false -> G a", [], [E], True),
         # the paper's task phi1 on its published plan: r1 g1 m1 b1 repeated from c1
-        ("G F (r1 & X (g1 & X (m1 & X b1)))", [frozenset()],
-         [frozenset({"r1"}), frozenset({"g1"}), frozenset({"m1"}), frozenset({"b1"})], True),
-        ("G F (r1 & X (g1 & X (m1 & X b1)))", [frozenset()],
-         [frozenset({"r1"}), frozenset({"m1"}), frozenset({"g1"}), frozenset({"b1"})], False),
+        (
+            "G F (r1 & X (g1 & X (m1 & X b1)))",
+            [frozenset()],
+            [frozenset({"r1"}), frozenset({"g1"}), frozenset({"m1"}), frozenset({"b1"})],
+            True,
+        ),
+        (
+            "G F (r1 & X (g1 & X (m1 & X b1)))",
+            [frozenset()],
+            [frozenset({"r1"}), frozenset({"m1"}), frozenset({"g1"}), frozenset({"b1"})],
+            False,
+        ),
     ],
 )
 def test_holds_matches_hand_derived_values(text, prefix, loop, expected):
@@ -154,9 +162,7 @@ def _oracle(formula, prefix, loop):
             return all(ev(f.arg, norm(k)) for k in window)
 
         def until(lhs, rhs):
-            return any(
-                rhs(norm(k)) and all(lhs(norm(j)) for j in range(i, k)) for k in window
-            )
+            return any(rhs(norm(k)) and all(lhs(norm(j)) for j in range(i, k)) for k in window)
 
         def release(lhs, rhs):
             return all(rhs(norm(k)) or any(lhs(norm(j)) for j in range(i, k)) for k in window)
@@ -194,9 +200,7 @@ def test_duality_laws_hold(f, word):
     g = Atom("b")
     assert holds(Not(Eventually(f)), prefix, loop) == holds(Always(Not(f)), prefix, loop)
     assert holds(Release(f, g), prefix, loop) == holds(Not(Until(Not(f), Not(g))), prefix, loop)
-    assert holds(WeakUntil(f, g), prefix, loop) == holds(
-        Or((Until(f, g), Always(f))), prefix, loop
-    )
+    assert holds(WeakUntil(f, g), prefix, loop) == holds(Or((Until(f, g), Always(f))), prefix, loop)
     assert holds(StrongRelease(f, g), prefix, loop) == holds(
         And((Release(f, g), Eventually(f))), prefix, loop
     )

@@ -26,8 +26,11 @@ float64[] values  # trailing comment Foo
 
 def test_field_types_skip_primitives_constants_and_comments():
     assert field_types(TEXT, "ltl_coord_msgs") == [
-        ("std_msgs", "Header"), ("ltl_coord_msgs", "PlanStep"), ("geometry_msgs", "Point"),
-        ("geometry_msgs", "Vector3")]
+        ("std_msgs", "Header"),
+        ("ltl_coord_msgs", "PlanStep"),
+        ("geometry_msgs", "Point"),
+        ("geometry_msgs", "Vector3"),
+    ]
 
 
 @pytest.mark.skipif(not os.environ.get("AMENT_PREFIX_PATH"), reason="needs the ROS environment")
@@ -35,8 +38,12 @@ def test_full_definition_lists_each_dependency_once_depth_first():
     text = full_definition("ltl_coord_msgs/msg/Plan")
     headers = [line for line in text.splitlines() if line.startswith("MSG: ")]
     # Plan: Header (-> Time), PlanStep (-> Point); each type once, in first-use order
-    assert headers == ["MSG: std_msgs/Header", "MSG: builtin_interfaces/Time",
-                       "MSG: ltl_coord_msgs/PlanStep", "MSG: geometry_msgs/Point"]
+    assert headers == [
+        "MSG: std_msgs/Header",
+        "MSG: builtin_interfaces/Time",
+        "MSG: ltl_coord_msgs/PlanStep",
+        "MSG: geometry_msgs/Point",
+    ]
     assert text.count(SEPARATOR + "\nMSG: ") == 4
     assert text.startswith("# An agent's plan")
 

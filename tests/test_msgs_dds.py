@@ -26,12 +26,18 @@ def _env() -> dict[str, str]:
 
 
 def test_every_message_type_round_trips_between_processes():
-    pub = subprocess.Popen([sys.executable, str(NODE), "pub"], stdin=subprocess.PIPE,
-                           stdout=subprocess.PIPE, text=True, env=_env())
+    pub = subprocess.Popen(
+        [sys.executable, str(NODE), "pub"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
     try:
         assert pub.stdout.readline().strip() == "published"
-        sub = subprocess.run([sys.executable, str(NODE), "sub", "30"], capture_output=True, text=True,
-                             env=_env(), timeout=60)
+        sub = subprocess.run(
+            [sys.executable, str(NODE), "sub", "30"], capture_output=True, text=True, env=_env(), timeout=60
+        )
         assert sub.returncode == 0, sub.stderr
         received = json.loads(sub.stdout.strip().splitlines()[-1])
     finally:
@@ -63,8 +69,12 @@ def test_message_fields_carry_units_in_their_definitions():
             words = line.split()
             if not words or words[0].startswith("#") or "=" in line:
                 continue
-            if words[0] in numeric or words[0] in ("geometry_msgs/Point", "geometry_msgs/Vector3",
-                                                   "geometry_msgs/Point[]", "float64[]"):
+            if words[0] in numeric or words[0] in (
+                "geometry_msgs/Point",
+                "geometry_msgs/Vector3",
+                "geometry_msgs/Point[]",
+                "float64[]",
+            ):
                 comment = lines[i - 1] if i else ""
                 if "[" not in comment:
                     missing.append(f"{path.name}: {line.strip()}")

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from ltl_coord_cli.main import main
 
 DURATION = 50.0  # [s]: agent 1's first goal (t ~ 44 s) and the switch to agent 2
-EXPECTED = ["distance_errors.png", "beta_con.png", "beta_col.png", "a_hat.png",
-            "trajectories_3d.png"]
+EXPECTED = ["distance_errors.png", "beta_con.png", "beta_col.png", "a_hat.png", "trajectories_3d.png"]
 
 
 @pytest.fixture(scope="module")

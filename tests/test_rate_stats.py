@@ -57,8 +57,10 @@ def test_bad_window():
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.floats(min_value=1e-4, max_value=10.0), min_size=1, max_size=60),
-       st.integers(min_value=1, max_value=80))
+@given(
+    st.lists(st.floats(min_value=1e-4, max_value=10.0), min_size=1, max_size=60),
+    st.integers(min_value=1, max_value=80),
+)
 def test_matches_numpy(intervals, window):
     s = RateStats(window=window)
     stamps = np.concatenate([[0.0], np.cumsum(intervals)])

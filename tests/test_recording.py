@@ -30,16 +30,22 @@ def recorded(tmp_path_factory):
     env = dict(os.environ)
     recorder = Recorder(out, domain=int(os.environ["ROS_DOMAIN_ID"]))
     recorder.start()
-    proc = subprocess.Popen([sys.executable, str(PUBLISHER), "--gate", "--count", str(STATES)],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, str(PUBLISHER), "--gate", "--count", str(STATES)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         assert proc.stdout.readline().strip() == "ready", proc.stderr.read()
-        assert recorder.wait_for_topics(["/events", "/agent_1/plan", "/agent_1/state", "/monitor",
-                                         "/clock"], timeout=30)
+        assert recorder.wait_for_topics(
+            ["/events", "/agent_1/plan", "/agent_1/state", "/monitor", "/clock"], timeout=30
+        )
         line = proc.stdout.readline()
         assert line.startswith("sent "), line + proc.stderr.read()
-        sent = json.loads(line[len("sent "):])
+        sent = json.loads(line[len("sent ") :])
     finally:
         counts = recorder.stop()
         proc.stdin.close()
@@ -78,7 +84,10 @@ def test_read_back_with_two_decoders(recorded):
         assert message.publish_time <= message.log_time
     events = [typed for _, typed, _ in per_topic["/events"]]
     assert [(e["turn"], e["point"], e["services"]) for e in events] == [
-        (0, "c2", ["b1"]), (1, "c4", ["m2"]), (2, "c4", ["m3"])]
+        (0, "c2", ["b1"]),
+        (1, "c4", ["m2"]),
+        (2, "c4", ["m3"]),
+    ]
     (plan,) = [decoded for decoded, _, _ in per_topic["/agent_1/plan"]]
     assert plan.suffix[0].point == "c2" and list(plan.suffix[0].services) == ["b1"]
 
@@ -93,19 +102,32 @@ def test_file_follows_the_ros2_profile_with_rosbag2_metadata(recorded):
         summary = reader.get_summary()
     assert header.profile == "ros2"
     channels = {c.topic: c for c in summary.channels.values()}
-    qos = {t: yaml.safe_load(c.metadata["offered_qos_profiles"]) for t, c in channels.items()
-           if t in ("/events", "/monitor", "/agent_1/state")}
+    qos = {
+        t: yaml.safe_load(c.metadata["offered_qos_profiles"])
+        for t, c in channels.items()
+        if t in ("/events", "/monitor", "/agent_1/state")
+    }
     assert (qos["/events"][0]["reliability"], qos["/events"][0]["durability"]) == (
-        "reliable", "transient_local")
+        "reliable",
+        "transient_local",
+    )
     assert qos["/monitor"][0]["reliability"] == "best_effort"
     assert qos["/agent_1/state"][0]["durability"] == "volatile"
     assert set(qos["/events"][0]) == {
-        "history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
-        "liveliness_lease_duration", "avoid_ros_namespace_conventions"}
+        "history",
+        "depth",
+        "reliability",
+        "durability",
+        "deadline",
+        "lifespan",
+        "liveliness",
+        "liveliness_lease_duration",
+        "avoid_ros_namespace_conventions",
+    }
     schema = summary.schemas[channels["/events"].schema_id]
     text = schema.data.decode()
     assert schema.name == "ltl_coord_msgs/msg/GoalReached"
-    assert text.startswith("# \"Goal reached\" event")
+    assert text.startswith('# "Goal reached" event')
     for dep in ("std_msgs/Header", "builtin_interfaces/Time", "geometry_msgs/Point"):
         assert f"\n{'=' * 80}\nMSG: {dep}\n" in text
 
@@ -115,8 +137,11 @@ def test_bag_info_prints_topics_types_counts_duration(recorded, capsys):
     assert main(["bag", "info", str(out)]) == 0
     text = capsys.readouterr().out
     assert f"Messages:          {sum(sent.values())}" in text
-    lines = {line.split("|")[0].split("Topic:")[1].strip(): line for line in text.splitlines()
-             if line.strip().startswith("Topic:")}
+    lines = {
+        line.split("|")[0].split("Topic:")[1].strip(): line
+        for line in text.splitlines()
+        if line.strip().startswith("Topic:")
+    }
     assert "Type: ltl_coord_msgs/msg/AgentState" in lines["/agent_1/state"]
     assert f"Count: {STATES:>7}" in lines["/agent_1/state"]
     duration = float(text.split("Duration:")[1].split("s")[0])

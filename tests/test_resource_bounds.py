@@ -114,7 +114,7 @@ def test_a_nested_until_chain_stops_inside_the_budget(depth):
     formula = "p0"
     for i in range(1, depth):
         formula = f"({formula}) U p{i}"
-    with pytest.raises(TranslationLimitError, match="exceed the limit|longer than the limit"):
+    with pytest.raises(TranslationLimitError, match=r"exceed the limit|longer than the limit"):
         translate(parse_ltl(formula), Budget(max_states=500, max_edges=5000, seconds=1e-9))
 
 
@@ -125,8 +125,9 @@ def test_a_raised_budget_translates_what_the_default_refuses():
     assert translate(formula, Budget(max_edges=100_000)).num_states >= 1
 
 
-@pytest.mark.parametrize("option, value", [("--max-states", "0"), ("--max-edges", "-5"),
-                                           ("--plan-seconds", "nan")])
+@pytest.mark.parametrize(
+    "option, value", [("--max-states", "0"), ("--max-edges", "-5"), ("--plan-seconds", "nan")]
+)
 def test_budget_options_must_be_positive(capsys, option, value):
     code, err = _cli(capsys, "buchi", "F a", option, value)
     assert code == 2 and option in err
@@ -193,7 +194,17 @@ def test_a_streamed_record_keeps_a_fixed_window_and_equals_the_in_memory_one(tmp
     for key, arr in reference.trajectory.items():
         assert on_disk[key].dtype == arr.dtype and np.array_equal(on_disk[key], arr, equal_nan=True), key
     summary = read_summary(tmp_path)
-    for key in ("steps", "sim_time", "a_hat_max", "a_hat_final", "kappa_divergence", "active_overlap_steps",
-                "longest_no_active_steps", "goal_times", "min_clearance", "max_edge_ratio"):
+    for key in (
+        "steps",
+        "sim_time",
+        "a_hat_max",
+        "a_hat_final",
+        "kappa_divergence",
+        "active_overlap_steps",
+        "longest_no_active_steps",
+        "goal_times",
+        "min_clearance",
+        "max_edge_ratio",
+    ):
         assert summary[key] == streamed.summary[key] == reference.summary[key], key
     assert not list(Path(tmp_path).glob(".trajectory.*"))  # spool files removed

@@ -75,7 +75,7 @@ def test_a_run_that_dies_leaves_the_old_directory_and_a_marked_partial_one(capsy
         raise KeyboardInterrupt
 
     monkeypatch.setattr(inprocess, "run_inprocess", dying)
-    code, err = _cli(capsys, *RUN, "--duration", "0.2", "--out", str(old_run), "--overwrite")
+    code, _err = _cli(capsys, *RUN, "--duration", "0.2", "--out", str(old_run), "--overwrite")
     assert code == 130
     assert {p.name: p.read_bytes() for p in old_run.iterdir()} == before
     partial = [p for p in old_run.parent.iterdir() if p.name.startswith(".run.partial-")]

@@ -16,9 +16,22 @@ pytestmark = pytest.mark.integration
 
 def test_recorded_bag_holds_every_command_and_the_plans(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.run([str(ROOT / "scripts" / "ltl-coord"), "run", "--duration", "3", "--record",
-                           "--no-plot", "--quiet", "--out", str(out)],
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [
+            str(ROOT / "scripts" / "ltl-coord"),
+            "run",
+            "--duration",
+            "3",
+            "--record",
+            "--no-plot",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     info = read_bag_info(out / "run.mcap")

@@ -23,17 +23,20 @@ from ltl_coord_core.sim.sample_hold import (
 )
 
 
-@pytest.mark.parametrize("period, period_ns, halvings", [
-    (0.01, 10_000_000, 7),  # 10^7 = 2^7 5^7
-    (0.005, 5_000_000, 6),  # 5 10^6 = 2^6 5^7
-    (0.2, 200_000_000, 7),  # 2^9 5^8, capped at 7
-    (3e-9, 3, 0),
-    (0.001, 1_000_000, 6),  # 2^6 5^6
-])
+@pytest.mark.parametrize(
+    "period, period_ns, halvings",
+    [
+        (0.01, 10_000_000, 7),  # 10^7 = 2^7 5^7
+        (0.005, 5_000_000, 6),  # 5 10^6 = 2^6 5^7
+        (0.2, 200_000_000, 7),  # 2^9 5^8, capped at 7
+        (3e-9, 3, 0),
+        (0.001, 1_000_000, 6),  # 2^6 5^6
+    ],
+)
 def test_grid_in_whole_nanoseconds(period, period_ns, halvings):
     grid = HoldGrid.from_period(period)
     assert (grid.period_ns, grid.halvings) == (period_ns, halvings)
-    assert grid.hold_ns(grid.halvings) * 2 ** grid.halvings == period_ns
+    assert grid.hold_ns(grid.halvings) * 2**grid.halvings == period_ns
 
 
 @pytest.mark.parametrize("bad", [1.5e-9, 0.0, -0.01, math.nan, math.inf])
@@ -157,8 +160,12 @@ def test_shortcut_equals_pairwise_and_the_hold_is_the_longest_admissible(data):
     state = np.array([x, v])
     # eq. (1) by hand: a_i = (u_i - g_i - alpha_i ||x_i|| sin(w1_i t + w2_i) v_i) / b_i
     t = t_ns / 1e9
-    a = np.array([(u[i] - g[i] - alpha[i] * np.linalg.norm(x[i]) * math.sin(w1[i] * t + w2[i]) * v[i])
-                  / mass[i] for i in range(n)])
+    a = np.array(
+        [
+            (u[i] - g[i] - alpha[i] * np.linalg.norm(x[i]) * math.sin(w1[i] * t + w2[i]) * v[i]) / mass[i]
+            for i in range(n)
+        ]
+    )
     choice = sel.select(t_ns, state, u)
     assert choice == sel.select_pairwise(t_ns, x, v, a)
 
@@ -166,7 +173,10 @@ def test_shortcut_equals_pairwise_and_the_hold_is_the_longest_admissible(data):
         for i in range(n):
             for j in range(i + 1, n):
                 dist = float(np.linalg.norm(x[i] - x[j]))
-                move = float(np.linalg.norm(v[i] - v[j])) * tau + 0.5 * float(np.linalg.norm(a[i] - a[j])) * tau * tau
+                move = (
+                    float(np.linalg.norm(v[i] - v[j])) * tau
+                    + 0.5 * float(np.linalg.norm(a[i] - a[j])) * tau * tau
+                )
                 if move > CLEARANCE_FRACTION * (dist - 0.4):
                     return False
                 if (i, j) in edges and move > CLEARANCE_FRACTION * (4.0 - dist):
@@ -183,13 +193,13 @@ def test_shortcut_equals_pairwise_and_the_hold_is_the_longest_admissible(data):
             assert not admissible(seconds(2 * choice.hold_ns))
 
 
-@pytest.mark.parametrize("hold_ns, substeps", [(10_000_000, 4), (5_000_000, 2), (2_500_000, 1),
-                                               (78_125, 1)])
+@pytest.mark.parametrize("hold_ns, substeps", [(10_000_000, 4), (5_000_000, 2), (2_500_000, 1), (78_125, 1)])
 def test_integrator_holds_any_dyadic_hold_exactly(hold_ns, substeps):
     """alpha = 0: under a held input the motion is x0 + v0 t + B^-1 (u - g) t^2 / 2 (RK4 is exact
     for it); the sub-step count keeps every sub-step within integration_step (2.5 ms)."""
-    params = team_from_arrays([2.0, 0.5], [[0.0, 0.0, -9.81], [0.0, 0.0, -4.0]], [0.0, 0.0],
-                              [1.0, 1.0], [0.0, 0.0])
+    params = team_from_arrays(
+        [2.0, 0.5], [[0.0, 0.0, -9.81], [0.0, 0.0, -4.0]], [0.0, 0.0], [1.0, 1.0], [0.0, 0.0]
+    )
     integ = HeldInputIntegrator(params, 0.01, 0.0025)
     state = np.array([[[1.0, 2.0, 3.0], [-1.0, 0.0, 0.5]], [[0.3, -0.2, 0.1], [0.0, 1.0, -2.0]]])
     u = np.array([[4.0, -2.0, 0.0], [1.0, 1.0, 1.0]])
@@ -210,5 +220,6 @@ def test_integrator_default_hold_is_unchanged_bit_for_bit():
     assert np.array_equal(integ.advance(1.23, state, u), integ.advance(1.23, state, u, hold=0.01))
     # two holds of T/2 (one 5 ms sub-step each) = one period of two 5 ms sub-steps, up to rounding
     mid = integ.advance(1.23, state, u, hold=0.005)
-    assert np.allclose(integ.advance(1.235, mid, u, hold=0.005), integ.advance(1.23, state, u),
-                       rtol=0, atol=1e-13)
+    assert np.allclose(
+        integ.advance(1.235, mid, u, hold=0.005), integ.advance(1.23, state, u), rtol=0, atol=1e-13
+    )

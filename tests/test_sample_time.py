@@ -73,11 +73,14 @@ def test_event_time_is_the_sample_time_on_the_regular_grid(scenario):
 def test_control_period_must_be_a_whole_number_of_nanoseconds(tmp_path):
     from ltl_coord_core.scenario import ScenarioError
 
-    text = default_scenario_path().read_text().replace("control_period: 0.01 ", "control_period: 0.0100000005 ")
+    text = (
+        default_scenario_path().read_text().replace("control_period: 0.01 ", "control_period: 0.0100000005 ")
+    )
     assert "0.0100000005" in text
     bad = tmp_path / "bad.yaml"
     bad.write_text(text)
     with pytest.raises(ScenarioError) as err:
         load_scenario(bad)
-    assert str(err.value) == (f"{bad}: simulation.control_period: must be a whole number of "
-                              "nanoseconds, got 0.0100000005 s")
+    assert str(err.value) == (
+        f"{bad}: simulation.control_period: must be a whole number of nanoseconds, got 0.0100000005 s"
+    )

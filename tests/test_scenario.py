@@ -21,8 +21,10 @@ from ltl_coord_core.scenario import (
 )
 
 TOP_ALLOWED = "points, agents, gains, simulation, name, description, agent_defaults"
-AGENT_ALLOWED = ("id, priority, initial_position, labels, formula, radius, d_con, inertia, "
-                 "gravity, uncertainty, fbar_scale, services")
+AGENT_ALLOWED = (
+    "id, priority, initial_position, labels, formula, radius, d_con, inertia, "
+    "gravity, uncertainty, fbar_scale, services"
+)
 
 
 def base() -> dict:
@@ -39,14 +41,32 @@ def base() -> dict:
             "fbar_scale": 1.0,
         },
         "agents": [
-            {"id": i, "priority": i, "initial_position": [3.0 * (i - 1), 0.0, 0.0],
-             "labels": {"c1": [f"r{i}"], "c2": [f"b{i}"]}, "formula": f"G F r{i} & G F b{i}"}
+            {
+                "id": i,
+                "priority": i,
+                "initial_position": [3.0 * (i - 1), 0.0, 0.0],
+                "labels": {"c1": [f"r{i}"], "c2": [f"b{i}"]},
+                "formula": f"G F r{i} & G F b{i}",
+            }
             for i in (1, 2, 3)
         ],
-        "gains": {"mu_c": 3.0, "mu": 25.0, "mu_a": 0.1, "mu_con": 0.1, "mu_col": 0.1,
-                  "beta_col_bar": 1.0, "beta_con_bar": 1.0, "beta": 1.0},
-        "simulation": {"duration": 10.0, "control_period": 0.01, "integration_step": 0.005,
-                       "seed": 7, "a_hat0": 0.0},
+        "gains": {
+            "mu_c": 3.0,
+            "mu": 25.0,
+            "mu_a": 0.1,
+            "mu_con": 0.1,
+            "mu_col": 0.1,
+            "beta_col_bar": 1.0,
+            "beta_con_bar": 1.0,
+            "beta": 1.0,
+        },
+        "simulation": {
+            "duration": 10.0,
+            "control_period": 0.01,
+            "integration_step": 0.005,
+            "seed": 7,
+            "a_hat0": 0.0,
+        },
     }
 
 
@@ -118,7 +138,10 @@ def test_duplicate_yaml_key_rejected():
     with pytest.raises(ScenarioError) as info:
         parse_scenario(text)
     line = text.splitlines().index("  mu: 2.0") + 1
-    assert (info.value.key, info.value.message) == ("mu", f"duplicate key at line {line} (first at line {line - 1})")
+    assert (info.value.key, info.value.message) == (
+        "mu",
+        f"duplicate key at line {line} (first at line {line - 1})",
+    )
 
 
 def test_top_level_must_be_mapping():
@@ -162,8 +185,9 @@ def test_file_errors_name_the_file_and_key(tmp_path):
 # ---------------------------------------------------------------- numbers, gains and steps
 
 
-@pytest.mark.parametrize("gain", ["mu_c", "mu", "mu_a", "mu_con", "mu_col", "beta_col_bar",
-                                  "beta_con_bar", "beta"])
+@pytest.mark.parametrize(
+    "gain", ["mu_c", "mu", "mu_a", "mu_con", "mu_col", "beta_col_bar", "beta_con_bar", "beta"]
+)
 def test_gains_positive(gain):
     d = base()
     d["gains"][gain] = 0.0
@@ -229,8 +253,10 @@ def test_seed_integer():
 def test_position_needs_three_numbers():
     d = base()
     d["agents"][2]["initial_position"] = [1.0, 2.0]
-    assert error_of(d) == ("agents[2].initial_position",
-                           "must be a list of 3 numbers [x, y, z], got a list of length 2")
+    assert error_of(d) == (
+        "agents[2].initial_position",
+        "must be a list of 3 numbers [x, y, z], got a list of length 2",
+    )
 
 
 def test_point_coordinate_must_be_number():
@@ -341,8 +367,10 @@ def test_d_con_must_exceed_largest_radius_sum():
 def test_inertia_matrix_not_positive_definite():
     d = base()
     d["agents"][0]["inertia"] = [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]
-    assert error_of(d) == ("agents[0].inertia",
-                           "agent 1: B_i must be positive definite, smallest eigenvalue is -1")
+    assert error_of(d) == (
+        "agents[0].inertia",
+        "agent 1: B_i must be positive definite, smallest eigenvalue is -1",
+    )
 
 
 def test_inertia_matrix_not_symmetric():
@@ -354,8 +382,7 @@ def test_inertia_matrix_not_symmetric():
 def test_inertia_scalar_nonpositive():
     d = base()
     d["agents"][2]["inertia"] = 0
-    assert error_of(d) == ("agents[2].inertia",
-                           "agent 3: B_i = b I_3 must be positive definite, got b = 0")
+    assert error_of(d) == ("agents[2].inertia", "agent 3: B_i = b I_3 must be positive definite, got b = 0")
 
 
 def test_inertia_random_range_positive():
@@ -400,7 +427,10 @@ def random_base() -> dict:
     d = base()
     d["agent_defaults"]["inertia"] = {"random": [1.0, 2.0]}
     d["agent_defaults"]["uncertainty"] = {
-        "alpha": {"random": [0.5, 0.75]}, "w1": {"random": [1.0, 2.0]}, "w2": {"random": [1.0, 2.0]}}
+        "alpha": {"random": [0.5, 0.75]},
+        "w1": {"random": [1.0, 2.0]},
+        "w2": {"random": [1.0, 2.0]},
+    }
     return d
 
 
@@ -431,8 +461,9 @@ def test_random_draw_independent_of_other_parameters_being_random():
     reference = draws(parse(d))
     d["agent_defaults"]["uncertainty"]["w1"] = 1.25
     changed = draws(parse(d))
-    assert {i: (v[0], v[1], v[3]) for i, v in changed.items()} == \
-        {i: (v[0], v[1], v[3]) for i, v in reference.items()}
+    assert {i: (v[0], v[1], v[3]) for i, v in changed.items()} == {
+        i: (v[0], v[1], v[3]) for i, v in reference.items()
+    }
 
 
 def test_random_draws_change_with_seed():
@@ -471,8 +502,10 @@ def test_services_may_extend_labels():
 def test_formula_proposition_must_be_a_service():
     d = base()
     d["agents"][0]["formula"] = "G F r1 & F q"
-    assert error_of(d) == ("agents[0].formula",
-                           "agent 1: proposition 'q' is not a service of this agent (services: b1, r1)")
+    assert error_of(d) == (
+        "agents[0].formula",
+        "agent 1: proposition 'q' is not a service of this agent (services: b1, r1)",
+    )
 
 
 def test_formula_must_parse():
@@ -493,7 +526,10 @@ def test_formula_must_be_string():
 
 
 PAPER_POSITIONS = {
-    1: [0.0, 0.0, 0.0], 2: [-2.1, -2.3, 2.0], 3: [1.3, 1.3, 1.5], 4: [-2.0, 3.25, 2.2],
+    1: [0.0, 0.0, 0.0],
+    2: [-2.1, -2.3, 2.0],
+    3: [1.3, 1.3, 1.5],
+    4: [-2.0, 3.25, 2.2],
     5: [2.0, 2.4, -0.15],
 }
 PAPER_FORMULAS = {
@@ -517,7 +553,11 @@ def test_paper_scenario_matches_section_iv():
     sc = load_scenario(default_scenario_path())
     assert sc.name == "paper"
     assert {k: v.tolist() for k, v in sc.points.items()} == {
-        "c1": [10.0, 10.0, 10.0], "c2": [-5.0, 0.0, 5.0], "c3": [5.0, -2.0, -7.0], "c4": [0.0, -6.0, 2.0]}
+        "c1": [10.0, 10.0, 10.0],
+        "c2": [-5.0, 0.0, 5.0],
+        "c3": [5.0, -2.0, -7.0],
+        "c4": [0.0, -6.0, 2.0],
+    }
     assert [a.id for a in sc.agents] == [1, 2, 3, 4, 5]
     for a in sc.agents:
         assert a.priority == a.id

@@ -21,12 +21,18 @@ from ltl_coord_core.scenario import ScenarioError, parse_scenario
 from test_scenario import base
 
 LEAVES = st.one_of(
-    st.none(), st.booleans(), st.integers(min_value=-(2**70), max_value=2**70),
+    st.none(),
+    st.booleans(),
+    st.integers(min_value=-(2**70), max_value=2**70),
     st.floats(allow_nan=True, allow_infinity=True),
     st.sampled_from([0.0, -0.0, 1e308, -1e308, 1e-308, 5e-324, 2**32, 2**32 - 1, -1, 1e6, 1e4 + 1]),
-    st.text(max_size=12), st.lists(st.floats(allow_nan=False), max_size=4),
-    st.dictionaries(st.sampled_from(["random", "acceleration", "x"]),
-                    st.lists(st.floats(allow_nan=False, width=32), max_size=3), max_size=2),
+    st.text(max_size=12),
+    st.lists(st.floats(allow_nan=False), max_size=4),
+    st.dictionaries(
+        st.sampled_from(["random", "acceleration", "x"]),
+        st.lists(st.floats(allow_nan=False, width=32), max_size=3),
+        max_size=2,
+    ),
 )
 
 
@@ -63,9 +69,14 @@ def mutated(draw) -> str:
     return yaml.safe_dump(doc, sort_keys=False)
 
 
-RAW = st.one_of(st.text(max_size=200),
-                st.builds(lambda a, b: a + b, st.sampled_from(["points: ", "agents:\n  - ", "{", "[", "&a x: *a\n",
-                                                               "simulation: {seed: "]), st.text(max_size=40)))
+RAW = st.one_of(
+    st.text(max_size=200),
+    st.builds(
+        lambda a, b: a + b,
+        st.sampled_from(["points: ", "agents:\n  - ", "{", "[", "&a x: *a\n", "simulation: {seed: "]),
+        st.text(max_size=40),
+    ),
+)
 
 
 def _within(value: float, rng: tuple[float, float, str]) -> bool:
@@ -84,13 +95,19 @@ def _check(text: str) -> None:
         assert 1 <= a.id <= sc.UINT32_MAX and 0 < a.radius <= sc.RADIUS[1] and 0 < a.d_con <= sc.D_CON[1]
         assert _within(a.alpha, sc.ALPHA) and _within(a.w1, sc.W1) and _within(a.w2, sc.W2)
         assert all(_within(float(c), sc.COORDINATE) for c in a.initial_position)
-        assert all(math.isfinite(float(g)) and abs(float(g)) <= sc.FORCE[1] * sc.INERTIA[1] for g in a.gravity)
+        assert all(
+            math.isfinite(float(g)) and abs(float(g)) <= sc.FORCE[1] * sc.INERTIA[1] for g in a.gravity
+        )
     for gain in vars(s.gains).values():
         assert 0 < gain <= sc.GAIN[1]
 
 
-_SETTINGS = dict(deadline=timedelta(seconds=5), suppress_health_check=[HealthCheck.too_slow],
-                 derandomize=True, database=None)
+_SETTINGS = dict(
+    deadline=timedelta(seconds=5),
+    suppress_health_check=[HealthCheck.too_slow],
+    derandomize=True,
+    database=None,
+)
 
 
 @settings(max_examples=1500, **_SETTINGS)

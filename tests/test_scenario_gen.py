@@ -97,8 +97,9 @@ def test_plans_exist_for_generated_tasks():
         scenario = generate_scenario(n, seed)[1]
         points = {k: tuple(float(c) for c in v) for k, v in scenario.points.items()}
         for a in scenario.agents:
-            plan = plan_for_formula(a.formula, points, a.labels, tuple(a.initial_position),
-                                    services=a.services, agent_id=a.id)
+            plan = plan_for_formula(
+                a.formula, points, a.labels, tuple(a.initial_position), services=a.services, agent_id=a.id
+            )
             assert plan.suffix
 
 

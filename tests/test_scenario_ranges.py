@@ -46,28 +46,49 @@ def test_seed_above_uint32_is_refused():
     assert key == "simulation.seed" and "[0, 4294967295]" in message
 
 
-@pytest.mark.parametrize("gain", ["mu_c", "mu", "mu_a", "mu_con", "mu_col", "beta_col_bar", "beta_con_bar",
-                                  "beta"])
+@pytest.mark.parametrize(
+    "gain", ["mu_c", "mu", "mu_a", "mu_con", "mu_col", "beta_col_bar", "beta_con_bar", "beta"]
+)
 def test_huge_gains_are_refused(gain):
     d = base()
     d["gains"][gain] = 1e308
     assert error_of(d) == (f"gains.{gain}", "must be in (0, 1e+06], got 1e+308")
 
 
-@pytest.mark.parametrize("key, value, where, message", [
-    ("gravity", [0.0, 0.0, 1e308], "agent_defaults.gravity[2]", "must be in [-1e+06, 1e+06] N, got 1e+308"),
-    ("gravity", {"acceleration": [0.0, 0.0, -1e308]}, "agent_defaults.gravity.acceleration[2]",
-     "must be in [-1000, 1000] m/s^2, got -1e+308"),
-    ("d_con", 1e308, "agent_defaults.d_con", "must be in (0, 10000] m, got 1e+308"),
-    ("radius", 1e308, "agent_defaults.radius", "must be in (0, 100] m, got 1e+308"),
-    ("inertia", 1e308, "agent_defaults.inertia", "must be in [0.001, 10000] kg, got 1e+308"),
-    ("inertia", 1e-9, "agent_defaults.inertia", "must be in [0.001, 10000] kg, got 1e-09"),
-    ("fbar_scale", 1e308, "agent_defaults.fbar_scale", "must be in (0, 1000], got 1e+308"),
-    ("uncertainty", {"alpha": 1e308, "w1": 1.0, "w2": 1.0}, "agent_defaults.uncertainty.alpha",
-     "must be in [0, 1000] 1/s, got 1e+308"),
-    ("uncertainty", {"alpha": 1.0, "w1": {"random": [1.0, 1e308]}, "w2": 1.0},
-     "agent_defaults.uncertainty.w1.random[1]", "must be in [-10000, 10000] rad/s, got 1e+308"),
-])
+@pytest.mark.parametrize(
+    "key, value, where, message",
+    [
+        (
+            "gravity",
+            [0.0, 0.0, 1e308],
+            "agent_defaults.gravity[2]",
+            "must be in [-1e+06, 1e+06] N, got 1e+308",
+        ),
+        (
+            "gravity",
+            {"acceleration": [0.0, 0.0, -1e308]},
+            "agent_defaults.gravity.acceleration[2]",
+            "must be in [-1000, 1000] m/s^2, got -1e+308",
+        ),
+        ("d_con", 1e308, "agent_defaults.d_con", "must be in (0, 10000] m, got 1e+308"),
+        ("radius", 1e308, "agent_defaults.radius", "must be in (0, 100] m, got 1e+308"),
+        ("inertia", 1e308, "agent_defaults.inertia", "must be in [0.001, 10000] kg, got 1e+308"),
+        ("inertia", 1e-9, "agent_defaults.inertia", "must be in [0.001, 10000] kg, got 1e-09"),
+        ("fbar_scale", 1e308, "agent_defaults.fbar_scale", "must be in (0, 1000], got 1e+308"),
+        (
+            "uncertainty",
+            {"alpha": 1e308, "w1": 1.0, "w2": 1.0},
+            "agent_defaults.uncertainty.alpha",
+            "must be in [0, 1000] 1/s, got 1e+308",
+        ),
+        (
+            "uncertainty",
+            {"alpha": 1.0, "w1": {"random": [1.0, 1e308]}, "w2": 1.0},
+            "agent_defaults.uncertainty.w1.random[1]",
+            "must be in [-10000, 10000] rad/s, got 1e+308",
+        ),
+    ],
+)
 def test_huge_agent_numbers_are_refused_with_their_range(key, value, where, message):
     assert error_of(_agent_default(key, value)) == (where, message)
 

@@ -21,8 +21,10 @@ def test_a_hat0_finite():
 def test_unknown_simulation_key():
     d = base()
     d["simulation"]["dt"] = 0.01
-    assert error_of(d) == ("simulation.dt", "unknown key (allowed: duration, control_period, "
-                           "integration_step, seed, a_hat0)")
+    assert error_of(d) == (
+        "simulation.dt",
+        "unknown key (allowed: duration, control_period, integration_step, seed, a_hat0)",
+    )
 
 
 def test_name_must_be_string():
@@ -94,9 +96,10 @@ def test_priority_integer():
 def test_unknown_agent_default_key():
     d = base()
     d["agent_defaults"]["colour"] = "red"
-    assert error_of(d) == ("agent_defaults.colour",
-                           "unknown key (allowed: radius, d_con, inertia, gravity, uncertainty, "
-                           "fbar_scale)")
+    assert error_of(d) == (
+        "agent_defaults.colour",
+        "unknown key (allowed: radius, d_con, inertia, gravity, uncertainty, fbar_scale)",
+    )
 
 
 def test_random_range_must_be_pair():
@@ -114,8 +117,7 @@ def test_random_range_unknown_key():
 def test_inertia_matrix_shape():
     d = base()
     d["agents"][0]["inertia"] = [[1.0, 0.0], [0.0, 1.0]]
-    assert error_of(d) == ("agents[0].inertia",
-                           "must be a scalar, a 3x3 list of rows or {random: [lo, hi]}")
+    assert error_of(d) == ("agents[0].inertia", "must be a scalar, a 3x3 list of rows or {random: [lo, hi]}")
 
 
 def test_inertia_matrix_entries_numbers():
@@ -127,8 +129,10 @@ def test_inertia_matrix_entries_numbers():
 def test_inertia_wrong_type():
     d = base()
     d["agents"][0]["inertia"] = "heavy"
-    assert error_of(d) == ("agents[0].inertia", "must be a scalar, a 3x3 list of rows or "
-                           "{random: [lo, hi]}, got string 'heavy'")
+    assert error_of(d) == (
+        "agents[0].inertia",
+        "must be a scalar, a 3x3 list of rows or {random: [lo, hi]}, got string 'heavy'",
+    )
 
 
 def test_gravity_unknown_key():
@@ -140,8 +144,10 @@ def test_gravity_unknown_key():
 def test_gravity_acceleration_vector():
     d = base()
     d["agents"][1]["gravity"] = {"acceleration": [0.0, -9.81]}
-    assert error_of(d) == ("agents[1].gravity.acceleration",
-                           "must be a list of 3 numbers [x, y, z], got a list of length 2")
+    assert error_of(d) == (
+        "agents[1].gravity.acceleration",
+        "must be a list of 3 numbers [x, y, z], got a list of length 2",
+    )
 
 
 def test_alpha_random_range_nonnegative():

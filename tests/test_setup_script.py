@@ -27,7 +27,9 @@ def _path_with_only(tmp_path: Path, *tools: str) -> str:
     bindir = tmp_path / "bin"
     bindir.mkdir()
     for tool in tools:
-        real = subprocess.run(["bash", "-c", f"command -v {tool}"], capture_output=True, text=True).stdout.strip()
+        real = subprocess.run(
+            ["bash", "-c", f"command -v {tool}"], capture_output=True, text=True
+        ).stdout.strip()
         if real:
             (bindir / tool).symlink_to(real)
     return str(bindir)
@@ -51,9 +53,11 @@ def test_only_cmake_missing_names_only_cmake(tmp_path):
 
 def test_network_failure_is_reported_as_unreachable_index():
     setup = _load_setup_module()
-    pip_output = ("WARNING: Retrying (Retry(total=4...)) after connection broken by "
-                  "'NewConnectionError(...: Failed to establish a new connection: [Errno -3] "
-                  "Temporary failure in name resolution')'\nERROR: No matching distribution found for numpy==2.4.6\n")
+    pip_output = (
+        "WARNING: Retrying (Retry(total=4...)) after connection broken by "
+        "'NewConnectionError(...: Failed to establish a new connection: [Errno -3] "
+        "Temporary failure in name resolution')'\nERROR: No matching distribution found for numpy==2.4.6\n"
+    )
     message = setup.pip_hint(pip_output)
     assert message.startswith("cannot reach the Python package index")
 

@@ -48,8 +48,12 @@ class _Holder:
     """A child process that holds `path` (flock exclusive/shared, or an mmap) until closed."""
 
     def __init__(self, mode: str, path: Path):
-        self.proc = subprocess.Popen([sys.executable, "-c", HOLDER, mode, str(path)],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", HOLDER, mode, str(path)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
         assert self.proc.stdout.readline().strip() == "held"
 
     def close(self) -> None:
@@ -65,14 +69,36 @@ def test_only_unheld_old_fastrtps_families_are_removed(tmp_path):
     mapped = "fastrtps_port7413"
     young = "fastrtps_port7415"
     dead_port = "fastrtps_port7417"
-    _make(d, dead, dead + "_el", locked, locked + "_el", shared, shared + "_sl", mapped,
-          "sem.fastrtps_port7413_mutex", dead_port, dead_port + "_el", "sem.fastrtps_port7417_mutex")
+    _make(
+        d,
+        dead,
+        dead + "_el",
+        locked,
+        locked + "_el",
+        shared,
+        shared + "_sl",
+        mapped,
+        "sem.fastrtps_port7413_mutex",
+        dead_port,
+        dead_port + "_el",
+        "sem.fastrtps_port7417_mutex",
+    )
     _make(d, young, young + "_el", age=0.0)
-    others = ("fastrtps_notours", "fastrtps_port12x", "fastrtps_0123", "sem.other_mutex",
-              "cyclonedds_x", "fastrtps_0123456789abcdef_xx", "lttng-ust-wait-6")
+    others = (
+        "fastrtps_notours",
+        "fastrtps_port12x",
+        "fastrtps_0123",
+        "sem.other_mutex",
+        "cyclonedds_x",
+        "fastrtps_0123456789abcdef_xx",
+        "lttng-ust-wait-6",
+    )
     _make(d, *others)
-    holders = [_Holder("lock", d / (locked + "_el")), _Holder("shlock", d / (shared + "_sl")),
-               _Holder("map", d / mapped)]
+    holders = [
+        _Holder("lock", d / (locked + "_el")),
+        _Holder("shlock", d / (shared + "_sl")),
+        _Holder("map", d / mapped),
+    ]
     try:
         preview = shm_cleanup.cleanup(d, grace=5.0, dry_run=True)
         report = shm_cleanup.cleanup(d, grace=5.0)
@@ -80,18 +106,31 @@ def test_only_unheld_old_fastrtps_families_are_removed(tmp_path):
     finally:
         for h in holders:
             h.close()
-    expected_removed = sorted([dead, dead + "_el", dead_port, dead_port + "_el",
-                               "sem.fastrtps_port7417_mutex"])
+    expected_removed = sorted(
+        [dead, dead + "_el", dead_port, dead_port + "_el", "sem.fastrtps_port7417_mutex"]
+    )
     assert sorted(preview.removed) == expected_removed
     assert sorted(report.removed) == expected_removed
     assert sorted(report.kept_live) == sorted([locked, shared, mapped])
     assert report.kept_young == (young,)
-    assert left == sorted(set(others) | {locked, locked + "_el", shared, shared + "_sl", mapped,
-                                          "sem.fastrtps_port7413_mutex", young, young + "_el"})
+    assert left == sorted(
+        set(others)
+        | {
+            locked,
+            locked + "_el",
+            shared,
+            shared + "_sl",
+            mapped,
+            "sem.fastrtps_port7413_mutex",
+            young,
+            young + "_el",
+        }
+    )
     # once the holders are gone, the same families are dead and go too; strangers still stay
     again = shm_cleanup.cleanup(d, grace=5.0)
-    assert sorted(again.removed) == sorted([locked, locked + "_el", shared, shared + "_sl", mapped,
-                                            "sem.fastrtps_port7413_mutex"])
+    assert sorted(again.removed) == sorted(
+        [locked, locked + "_el", shared, shared + "_sl", mapped, "sem.fastrtps_port7413_mutex"]
+    )
     assert sorted(p.name for p in d.iterdir()) == sorted(set(others) | {young, young + "_el"})
 
 
@@ -117,9 +156,14 @@ def _ros_env() -> dict[str, str]:
 
 
 def _start(mode: str, *extra: str) -> subprocess.Popen:
-    proc = subprocess.Popen([sys.executable, str(PARTICIPANT), mode, *extra], env=_ros_env(),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, str(PARTICIPANT), mode, *extra],
+        env=_ros_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     line = proc.stdout.readline().strip()
     assert line == f"ready {proc.pid}", proc.stderr.read() if proc.poll() is not None else line
     return proc
@@ -187,8 +231,13 @@ def test_kill9_leaves_segments_cleanup_removes_exactly_them():
         assert not live_files & set(report.removed)
         assert live.poll() is None
         # the live participant still works, and a fresh participant exchanges messages with it
-        ping = subprocess.run([sys.executable, str(PARTICIPANT), "ping", "30"], env=_ros_env(),
-                              capture_output=True, text=True, timeout=60)
+        ping = subprocess.run(
+            [sys.executable, str(PARTICIPANT), "ping", "30"],
+            env=_ros_env(),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert ping.returncode == 0 and "pong" in ping.stdout, ping.stdout + ping.stderr
     finally:
         for proc in (victim, live):

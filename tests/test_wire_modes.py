@@ -25,8 +25,15 @@ def _run(tmp_path: Path, monkeypatch, messages: str) -> Path:
     monkeypatch.setenv("LTL_COORD_MESSAGES", messages)
     scenario = load_scenario(SCENARIO)
     out = tmp_path / messages
-    outcome = run_distributed(RunOptions(scenario=SCENARIO.resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                                         out_dir=out, duration=DURATION, progress=False))
+    outcome = run_distributed(
+        RunOptions(
+            scenario=SCENARIO.resolve(),
+            agent_ids=tuple(a.id for a in scenario.agents),
+            out_dir=out,
+            duration=DURATION,
+            progress=False,
+        )
+    )
     assert outcome.exit_code == 0, outcome.cause
     return out
 
@@ -41,5 +48,6 @@ def test_serialized_and_object_messages_give_the_same_run(tmp_path, monkeypatch)
         for key in ("time", "x", "v", "u", "mode", "a_hat"):
             assert np.array_equal(traj[key], reference.trajectory[key], equal_nan=True), (messages, key)
         events = rundir.read_events(out)
-        assert [(e["turn"], e["time"], e["agent"], e["point"]) for e in events] == \
-            [(e["turn"], e["time"], e["agent"], e["point"]) for e in ref_events], messages
+        assert [(e["turn"], e["time"], e["agent"], e["point"]) for e in events] == [
+            (e["turn"], e["time"], e["agent"], e["point"]) for e in ref_events
+        ], messages

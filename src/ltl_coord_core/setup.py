@@ -16,6 +16,7 @@ setup(
     zip_safe=False,
     maintainer="ltl-coord maintainers",
     maintainer_email="maintainers@users.noreply.ltlcoord.example",
-    description="Pure core of ltl-coord (no ROS): LTL plan synthesis, control law, hybrid switching, simulation.",
+    description="Pure core of ltl-coord (no ROS): LTL plan synthesis, control law, hybrid switching, "
+    "simulation.",
     license="Apache-2.0",
 )

@@ -14,6 +14,7 @@ setup(
     zip_safe=False,
     maintainer="ltl-coord maintainers",
     maintainer_email="maintainers@users.noreply.ltlcoord.example",
-    description="ROS 2 helpers of ltl-coord: QoS profiles and topic names, the CDR wire codec, stamps, conversions, spinning.",
+    description="ROS 2 helpers of ltl-coord: QoS profiles and topic names, the CDR wire codec, stamps, "
+    "conversions, spinning.",
     license="Apache-2.0",
 )

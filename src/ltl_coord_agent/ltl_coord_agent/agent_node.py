@@ -74,18 +74,26 @@ class AgentNode(Node):
         super().__init__("agent", start_parameter_services=False)
         self.params = p = declare_parameters(self)
         if self.get_namespace() != qos.agent_namespace(p.agent_id):
-            raise ValueError(f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` "
-                             f"(got namespace {self.get_namespace()!r}, agent_id {p.agent_id})")
+            raise ValueError(
+                f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` "
+                f"(got namespace {self.get_namespace()!r}, agent_id {p.agent_id})"
+            )
         scenario = load_scenario(p.scenario)
         spec = agent_spec(scenario, p.agent_id)
         plan = plan_agent(scenario, p.agent_id)
-        self.session = AgentSession.from_scenario(scenario, p.agent_id, plan, SteadyClock(),
-                                                  latest_only=p.mode == "realtime",
-                                                  state_timeout=p.state_timeout)
+        self.session = AgentSession.from_scenario(
+            scenario,
+            p.agent_id,
+            plan,
+            SteadyClock(),
+            latest_only=p.mode == "realtime",
+            state_timeout=p.state_timeout,
+        )
         self.done: Future = Future()
         self.exit_code = ExitCode.OK
         self.cmd = ControlInput(agent_id=p.agent_id)  # reused (objects mode)
         self.status = AgentStatus(agent_id=p.agent_id, priority=spec.priority)  # reused
+
         def pub(msg_type: Any, topic: str, profile: Any) -> Any:
             return self.create_publisher(msg_type, topic, profile, event_callbacks=qos.NO_PUB_EVENTS)
 
@@ -97,21 +105,40 @@ class AgentNode(Node):
         # state and sensing arrive serialized and are decoded by `cdr_wire` (same fields, a
         # fraction of rclpy's conversion cost per step)
         raw = cdr_wire.SERIALIZED_IO
-        self._subscribe(AgentState, qos.STATE_TOPIC, raw, cdr_wire.decode_agent_state,
-                        conversions.state_sample, self.session.offer_state)
-        self._subscribe(SensedNeighbors, qos.SENSING_TOPIC, raw, cdr_wire.decode_sensed_neighbors,
-                        conversions.sensing_sample, self.session.offer_sensing)
-        self.create_subscription(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS,
-                                 event_callbacks=qos.NO_SUB_EVENTS)
+        self._subscribe(
+            AgentState,
+            qos.STATE_TOPIC,
+            raw,
+            cdr_wire.decode_agent_state,
+            conversions.state_sample,
+            self.session.offer_state,
+        )
+        self._subscribe(
+            SensedNeighbors,
+            qos.SENSING_TOPIC,
+            raw,
+            cdr_wire.decode_sensed_neighbors,
+            conversions.sensing_sample,
+            self.session.offer_sensing,
+        )
+        self.create_subscription(
+            GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS, event_callbacks=qos.NO_SUB_EVENTS
+        )
         self.restore_sub = self.create_subscription(
-            RestoreMsg, qos.RESTORE_TOPIC,
+            RestoreMsg,
+            qos.RESTORE_TOPIC,
             lambda m: self._publish(self.session.offer_restore(conversions.restore_of_msg(m))),
-            qos.COMMAND, event_callbacks=qos.NO_SUB_EVENTS)
+            qos.COMMAND,
+            event_callbacks=qos.NO_SUB_EVENTS,
+        )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.resume_timer = self.create_timer(RESUME_REQUEST_PERIOD, self._request_resume, clock=steady)
         self.create_timer(WATCHDOG_PERIOD, self._check_watchdog, clock=steady)
-        self.fault_link = (FaultyEventLink(self, p.event_faults, p.agent_id, steady, self.events_pub,
-                                           self._offer_event) if p.event_faults.active else None)
+        self.fault_link = (
+            FaultyEventLink(self, p.event_faults, p.agent_id, steady, self.events_pub, self._offer_event)
+            if p.event_faults.active
+            else None
+        )
         self._request_resume()
         msg = conversions.plan_msg(p.agent_id, spec.formula, plan, scenario.gains.beta)
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -119,11 +146,20 @@ class AgentNode(Node):
         self.get_logger().info(
             f"agent {p.agent_id} (priority {spec.priority}) task {spec.formula!r}: plan "
             f"prefix [{_plan_word(plan.prefix)}] suffix [{_plan_word(plan.suffix)}] cost "
-            f"{plan.total_cost:.3f} m; mode {p.mode}")
+            f"{plan.total_cost:.3f} m; mode {p.mode}"
+        )
 
-    def _subscribe(self, msg_type: Any, topic: str, raw: bool, decode: Callable[[bytes], Any],
-                   sample: Callable[[Any], Any], offer: Callable[[Any], AgentReply]) -> None:
+    def _subscribe(
+        self,
+        msg_type: Any,
+        topic: str,
+        raw: bool,
+        decode: Callable[[bytes], Any],
+        sample: Callable[[Any], Any],
+        offer: Callable[[Any], AgentReply],
+    ) -> None:
         """Message (or its bytes, decoded) -> sample -> session -> published reply."""
+
         def on_message(m: Any) -> None:
             try:
                 s = sample(decode(m) if raw else m)
@@ -131,8 +167,10 @@ class AgentNode(Node):
                 self._publish(self.session.drop(InvalidInput("malformed", f"{topic}: {exc}")))
                 return
             self._publish(offer(s))
-        self.create_subscription(msg_type, topic, on_message, qos.STATE, event_callbacks=qos.NO_SUB_EVENTS,
-                                 raw=raw)
+
+        self.create_subscription(
+            msg_type, topic, on_message, qos.STATE, event_callbacks=qos.NO_SUB_EVENTS, raw=raw
+        )
 
     # -- events, restart and watchdog --------------------------------------------------------
 
@@ -161,7 +199,8 @@ class AgentNode(Node):
         self.get_logger().error(
             f"no state or sensing for {self.session.silence():.2f} s (state_timeout "
             f"{self.params.state_timeout:g} s) after step {core.last_step} "
-            f"(t = {core.last_time_ns / 1e9:.2f} s): the simulator is gone; commanded zero force, exiting")
+            f"(t = {core.last_time_ns / 1e9:.2f} s): the simulator is gone; commanded zero force, exiting"
+        )
         self.exit_code = ExitCode.FAULT
         self.done.set_result(self.exit_code)
 
@@ -170,8 +209,10 @@ class AgentNode(Node):
     def _publish(self, reply: AgentReply) -> None:
         log = self.get_logger()
         if reply.dropped is not None:
-            log.warn(f"dropped input ({reply.dropped.kind}, {self.session.dropped_total} so far): "
-                     f"{reply.dropped}", throttle_duration_sec=WARN_THROTTLE)
+            log.warn(
+                f"dropped input ({reply.dropped.kind}, {self.session.dropped_total} so far): {reply.dropped}",
+                throttle_duration_sec=WARN_THROTTLE,
+            )
         for note in reply.notes:
             log.info(note)
         for conflict in reply.conflicts:
@@ -189,17 +230,24 @@ class AgentNode(Node):
                 if self.fault_link is not None:
                     self.fault_link.published(msg)
                 ev = out.event
-                log.info(f"t = {out.time:.2f} s: reached {ev.point} (plan step {ev.plan_index}), provided "
-                         f"services {{{', '.join(sorted(ev.services))}}}, turn {ev.turn}")
+                log.info(
+                    f"t = {out.time:.2f} s: reached {ev.point} (plan step {ev.plan_index}), provided "
+                    f"services {{{', '.join(sorted(ev.services))}}}, turn {ev.turn}"
+                )
             while status is not None and status.output is out:
                 self.status_pub.publish(conversions.fill_status(self.status, status))
                 status = next(statuses, None)
             if out.missing_initial:
-                log.warn(f"initial neighbours {sorted(out.missing_initial)} not sensed at "
-                         f"t = {out.time:.2f} s", throttle_duration_sec=WARN_THROTTLE)
+                log.warn(
+                    f"initial neighbours {sorted(out.missing_initial)} not sensed at t = {out.time:.2f} s",
+                    throttle_duration_sec=WARN_THROTTLE,
+                )
             # serialized straight from the numbers (cdr_wire): no message object per step
-            self.control_pub.publish(conversions.command_bytes(cmd) if cdr_wire.SERIALIZED_IO
-                                     else conversions.fill_control_input(self.cmd, cmd))
+            self.control_pub.publish(
+                conversions.command_bytes(cmd)
+                if cdr_wire.SERIALIZED_IO
+                else conversions.fill_control_input(self.cmd, cmd)
+            )
         for rest in ([status] if status is not None else []) + list(statuses):
             self.status_pub.publish(conversions.fill_status(self.status, rest))
 

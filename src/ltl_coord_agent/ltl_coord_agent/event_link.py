@@ -19,8 +19,15 @@ FAULT_TICK = 0.005  # [s] steady time between two looks at the injected-fault qu
 
 
 class FaultyEventLink:
-    def __init__(self, node: Node, faults: EventFaults, agent_id: int, clock: Clock, events_pub: Any,
-                 deliver: Callable[[GoalReached], None]) -> None:
+    def __init__(
+        self,
+        node: Node,
+        faults: EventFaults,
+        agent_id: int,
+        clock: Clock,
+        events_pub: Any,
+        deliver: Callable[[GoalReached], None],
+    ) -> None:
         self.node = node
         self.clock = clock
         self.events_pub = events_pub
@@ -29,8 +36,10 @@ class FaultyEventLink:
         self.republisher: Republisher[GoalReached] | None = Republisher() if faults.drop > 0 else None
         self.timer = node.create_timer(FAULT_TICK, self.tick, clock=clock)
         self.timer.cancel()
-        node.get_logger().info(f"injecting event faults {faults.to_text()}"
-                               + ("; re-publishing own events" if self.republisher else ""))
+        node.get_logger().info(
+            f"injecting event faults {faults.to_text()}"
+            + ("; re-publishing own events" if self.republisher else "")
+        )
 
     def now(self) -> float:
         return self.clock.now().nanoseconds * 1e-9  # [s] steady
@@ -53,13 +62,19 @@ class FaultyEventLink:
         stats = self.link.stats
         before = (stats.dropped, stats.duplicated, stats.held)
         self.link.push(self.now(), m, key=(m.turn, m.agent_id, m.step))
-        what = [name for name, b, a in zip(("dropped", "duplicated", "held back"), before,
-                                          (stats.dropped, stats.duplicated, stats.held)) if a > b]
+        what = [
+            name
+            for name, b, a in zip(
+                ("dropped", "duplicated", "held back"), before, (stats.dropped, stats.duplicated, stats.held)
+            )
+            if a > b
+        ]
         if what:
             self.node.get_logger().info(
                 f"event fault: {' and '.join(what)} a delivery of turn {m.turn} (so far "
                 f"{stats.dropped} dropped, {stats.duplicated} duplicated, {stats.held} held back "
-                f"of {stats.received} received)")
+                f"of {stats.received} received)"
+            )
         self.tick()
 
     def published(self, msg: GoalReached) -> None:

@@ -23,29 +23,47 @@ class AgentParameters:
 
 
 def declare_parameters(node: Node) -> AgentParameters:
-    agent_id = int_param(node, "agent_id", 0, "Id of this agent in the scenario file [1]; the namespace "
-                                              "must be /agent_<id>", 0, 2**31 - 1)
-    scenario = string_param(node, "scenario", "", "Path of the scenario YAML file (the same file the "
-                                                  "simulator loads)")
+    agent_id = int_param(
+        node,
+        "agent_id",
+        0,
+        "Id of this agent in the scenario file [1]; the namespace must be /agent_<id>",
+        0,
+        2**31 - 1,
+    )
+    scenario = string_param(
+        node, "scenario", "", "Path of the scenario YAML file (the same file the simulator loads)"
+    )
     mode = mode_param(node, "lockstep: answer every step in order; realtime: answer only the newest step")
     # Default 15 s: in lockstep the simulator legitimately holds a step for up to its step_timeout
     # (10 s by default: a slow or restarting agent) before it stops the run itself, and after the
     # last step it needs a few seconds (FINAL_WAIT 3 s + writing the run directory) before the
     # orchestrator stops the agents; a shorter watchdog would turn those into a team-wide stop.
-    state_timeout = float_param(node, "state_timeout", DEFAULT_STATE_TIMEOUT,
-                                "Wall time without state or sensing, once the first state arrived, after "
-                                "which the agent commands zero force and exits with code 3 (simulator "
-                                "gone) [s]", 0.1, 3600.0)
-    faults = string_param(node, "event_faults", "",
-                          "Faults injected on the goal events this agent receives, e.g. "
-                          "'delay=0.05,drop=0.2,dup=0.1,reorder=0.1,seed=3' ('' = none; "
-                          "ltl_coord_core.event_faults)",
-                          "keys delay (0..1 s), drop [0, 1), dup, reorder (0..1), seed")
+    state_timeout = float_param(
+        node,
+        "state_timeout",
+        DEFAULT_STATE_TIMEOUT,
+        "Wall time without state or sensing, once the first state arrived, after "
+        "which the agent commands zero force and exits with code 3 (simulator "
+        "gone) [s]",
+        0.1,
+        3600.0,
+    )
+    faults = string_param(
+        node,
+        "event_faults",
+        "",
+        "Faults injected on the goal events this agent receives, e.g. "
+        "'delay=0.05,drop=0.2,dup=0.1,reorder=0.1,seed=3' ('' = none; "
+        "ltl_coord_core.event_faults)",
+        "keys delay (0..1 s), drop [0, 1), dup, reorder (0..1), seed",
+    )
     try:
         event_faults = parse_event_faults(faults)
     except ValueError as exc:
         raise ValueError(f"parameter event_faults: {exc}") from None
     if agent_id <= 0:
-        raise ValueError(f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` "
-                         f"(got agent_id {agent_id})")
+        raise ValueError(
+            f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` (got agent_id {agent_id})"
+        )
     return AgentParameters(agent_id, Path(scenario), mode, state_timeout, event_faults)

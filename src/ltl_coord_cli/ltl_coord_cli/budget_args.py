@@ -11,12 +11,27 @@ from ltl_coord_cli.errors import CliError
 def add_budget_arguments(p: argparse.ArgumentParser) -> None:
     from ltl_coord_core.ltl.budget import DEFAULT_MAX_EDGES, DEFAULT_MAX_STATES, DEFAULT_SECONDS
 
-    p.add_argument("--max-states", type=int, default=DEFAULT_MAX_STATES, metavar="N",
-                   help=f"LTL budget: most tableau states of one formula (default {DEFAULT_MAX_STATES})")
-    p.add_argument("--max-edges", type=int, default=DEFAULT_MAX_EDGES, metavar="N",
-                   help=f"LTL budget: most tableau edges of one formula (default {DEFAULT_MAX_EDGES})")
-    p.add_argument("--plan-seconds", type=float, default=DEFAULT_SECONDS, metavar="S",
-                   help=f"LTL budget: most wall seconds to translate one formula (default {DEFAULT_SECONDS:g})")
+    p.add_argument(
+        "--max-states",
+        type=int,
+        default=DEFAULT_MAX_STATES,
+        metavar="N",
+        help=f"LTL budget: most tableau states of one formula (default {DEFAULT_MAX_STATES})",
+    )
+    p.add_argument(
+        "--max-edges",
+        type=int,
+        default=DEFAULT_MAX_EDGES,
+        metavar="N",
+        help=f"LTL budget: most tableau edges of one formula (default {DEFAULT_MAX_EDGES})",
+    )
+    p.add_argument(
+        "--plan-seconds",
+        type=float,
+        default=DEFAULT_SECONDS,
+        metavar="S",
+        help=f"LTL budget: most wall seconds to translate one formula (default {DEFAULT_SECONDS:g})",
+    )
 
 
 def budget_from_args(args: argparse.Namespace):

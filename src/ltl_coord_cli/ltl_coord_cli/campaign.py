@@ -102,44 +102,71 @@ def scenario_text(spec: RunSpec) -> str:
     """The generated YAML of `spec` (deterministic)."""
     from ltl_coord_core.scenario_gen import GeneratorOptions, generate_scenario
 
-    text, _ = generate_scenario(spec.n_agents, spec.scenario_seed,
-                                GeneratorOptions(duration=spec.duration))
+    text, _ = generate_scenario(spec.n_agents, spec.scenario_seed, GeneratorOptions(duration=spec.duration))
     return text
 
 
-def _summary_outcome(spec: RunSpec, name: str, summary: Mapping[str, Any], ok: bool,
-                     first: str, wall: float) -> RunOutcome:
+def _summary_outcome(
+    spec: RunSpec, name: str, summary: Mapping[str, Any], ok: bool, first: str, wall: float
+) -> RunOutcome:
     """The outcome row of a run's summary (`ltl_coord_core.runformat.Summary`: every key present)."""
+
     def num(key: str) -> float | None:
         value = summary[key]
         return float(value) if isinstance(value, (int, float)) and math.isfinite(value) else None
 
     return RunOutcome(
-        index=spec.index, n_agents=spec.n_agents, scenario_seed=spec.scenario_seed,
-        scenario_name=name, ok=ok, error="",
+        index=spec.index,
+        n_agents=spec.n_agents,
+        scenario_seed=spec.scenario_seed,
+        scenario_name=name,
+        ok=ok,
+        error="",
         collisions=len(summary["collisions"]),
         connectivity_breaks=len(summary["connectivity_breaks"]),
         non_finite=len(summary["non_finite"]),
         hybrid_violations=len(summary["hybrid_violations"]),
         goals_reached=int(summary["goals_reached"]),
-        min_clearance=num("min_clearance"), min_clearance_pair=summary["min_clearance_pair"],
+        min_clearance=num("min_clearance"),
+        min_clearance_pair=summary["min_clearance_pair"],
         min_clearance_time=num("min_clearance_time"),
-        max_edge_ratio=num("max_edge_ratio"), max_edge_ratio_edge=summary["max_edge_ratio_edge"],
+        max_edge_ratio=num("max_edge_ratio"),
+        max_edge_ratio_edge=summary["max_edge_ratio_edge"],
         max_edge_ratio_time=num("max_edge_ratio_time"),
-        sim_time=float(summary["sim_time"]), wall_time=wall, first_violation=first,
-        steps=int(summary["steps"]), shrunk_steps=int(summary["shrunk_steps"]),
+        sim_time=float(summary["sim_time"]),
+        wall_time=wall,
+        first_violation=first,
+        steps=int(summary["steps"]),
+        shrunk_steps=int(summary["shrunk_steps"]),
         short_holds=int(summary["short_holds"]),
-        saturated_holds=int(summary["saturated_holds"]), min_hold=num("min_hold"))
+        saturated_holds=int(summary["saturated_holds"]),
+        min_hold=num("min_hold"),
+    )
 
 
 def _error_outcome(spec: RunSpec, message: str, wall: float) -> RunOutcome:
     return RunOutcome(
-        index=spec.index, n_agents=spec.n_agents, scenario_seed=spec.scenario_seed,
-        scenario_name=f"generated-n{spec.n_agents}-s{spec.scenario_seed}", ok=False, error=message,
-        collisions=0, connectivity_breaks=0, non_finite=0, hybrid_violations=0, goals_reached=0,
-        min_clearance=None, min_clearance_pair=None, min_clearance_time=None,
-        max_edge_ratio=None, max_edge_ratio_edge=None, max_edge_ratio_time=None,
-        sim_time=0.0, wall_time=wall, first_violation="")
+        index=spec.index,
+        n_agents=spec.n_agents,
+        scenario_seed=spec.scenario_seed,
+        scenario_name=f"generated-n{spec.n_agents}-s{spec.scenario_seed}",
+        ok=False,
+        error=message,
+        collisions=0,
+        connectivity_breaks=0,
+        non_finite=0,
+        hybrid_violations=0,
+        goals_reached=0,
+        min_clearance=None,
+        min_clearance_pair=None,
+        min_clearance_time=None,
+        max_edge_ratio=None,
+        max_edge_ratio_edge=None,
+        max_edge_ratio_time=None,
+        sim_time=0.0,
+        wall_time=wall,
+        first_violation="",
+    )
 
 
 def simulate(scenario, duration: float, out_dir: Path | None):
@@ -167,11 +194,15 @@ def run_one(spec: RunSpec, keep_dir: str | None = None) -> tuple[RunOutcome, str
         scenario = parse_scenario(text)
         result = simulate(scenario, spec.duration, None)
     except (GenerationError, ScenarioError, NoPlanError, PlanInputError, LtlSyntaxError) as exc:
-        return _error_outcome(spec, f"{type(exc).__name__}: {exc}",
-                              wallclock.perf_counter() - wall0), ""
-    outcome = _summary_outcome(spec, scenario.name, result.summary, result.ok,
-                               result.message or (result.summary["stop_reason"] or ""),
-                               wallclock.perf_counter() - wall0)
+        return _error_outcome(spec, f"{type(exc).__name__}: {exc}", wallclock.perf_counter() - wall0), ""
+    outcome = _summary_outcome(
+        spec,
+        scenario.name,
+        result.summary,
+        result.ok,
+        result.message or (result.summary["stop_reason"] or ""),
+        wallclock.perf_counter() - wall0,
+    )
     if outcome.violated and keep_dir is not None:
         target = Path(keep_dir) / f"run-{spec.index:05d}"
         rundir.write_trajectory(target, result.trajectory)
@@ -187,14 +218,17 @@ def _run_one_packed(packed: tuple[RunSpec, str | None]) -> tuple[RunOutcome, str
 def save_regression(directory: Path, spec: RunSpec, outcome: RunOutcome, text: str) -> Path:
     """Write the violating scenario with a header naming its seeds and the violation."""
     directory.mkdir(parents=True, exist_ok=True)
-    path = directory / (f"campaign-s{spec.campaign_seed}-r{spec.index}-n{spec.n_agents}"
-                        f"-g{spec.scenario_seed}.yaml")
-    header = (f"# Regression scenario kept by `ltl-coord campaign` (campaign seed "
-              f"{spec.campaign_seed}, run {spec.index}, n_agents {spec.n_agents}, scenario seed "
-              f"{spec.scenario_seed}, duration {spec.duration:g} s).\n"
-              f"# First violation: {outcome.first_violation or 'see counts'}; collisions "
-              f"{outcome.collisions}, connectivity breaks {outcome.connectivity_breaks}, non-finite "
-              f"{outcome.non_finite}, hybrid {outcome.hybrid_violations}.\n")
+    path = directory / (
+        f"campaign-s{spec.campaign_seed}-r{spec.index}-n{spec.n_agents}-g{spec.scenario_seed}.yaml"
+    )
+    header = (
+        f"# Regression scenario kept by `ltl-coord campaign` (campaign seed "
+        f"{spec.campaign_seed}, run {spec.index}, n_agents {spec.n_agents}, scenario seed "
+        f"{spec.scenario_seed}, duration {spec.duration:g} s).\n"
+        f"# First violation: {outcome.first_violation or 'see counts'}; collisions "
+        f"{outcome.collisions}, connectivity breaks {outcome.connectivity_breaks}, non-finite "
+        f"{outcome.non_finite}, hybrid {outcome.hybrid_violations}.\n"
+    )
     path.write_text(header + text, encoding="utf-8")
     return path
 
@@ -225,16 +259,28 @@ def _event_rows(events: Iterable[Any]) -> list[tuple]:
     rows = []
     for e in events:
         get = e.get if isinstance(e, dict) else (lambda k, e=e: getattr(e, k))
-        rows.append((int(get("turn")), float(get("time")), int(get("agent")), str(get("point")),
-                     tuple(sorted(get("services"))), int(get("plan_index"))))
+        rows.append(
+            (
+                int(get("turn")),
+                float(get("time")),
+                int(get("agent")),
+                str(get("point")),
+                tuple(sorted(get("services"))),
+                int(get("plan_index")),
+            )
+        )
     return rows
 
 
 TRAJECTORY_KEYS = ("time", "x", "v", "mode")
 
 
-def compare_runs(ref_events: Iterable[Any], ref_traj: dict[str, np.ndarray], events: Iterable[Any],
-                 traj: dict[str, np.ndarray]) -> tuple[bool, bool, float | None, str]:
+def compare_runs(
+    ref_events: Iterable[Any],
+    ref_traj: dict[str, np.ndarray],
+    events: Iterable[Any],
+    traj: dict[str, np.ndarray],
+) -> tuple[bool, bool, float | None, str]:
     """(events equal, trajectories equal bit for bit on `TRAJECTORY_KEYS`, max |dx| [m] or None
     when the shapes differ, the first difference in words ('' when equal)) of two runs."""
     want, got = _event_rows(ref_events), _event_rows(events)
@@ -242,18 +288,26 @@ def compare_runs(ref_events: Iterable[Any], ref_traj: dict[str, np.ndarray], eve
     events_equal = got == want
     if not events_equal:
         first = next((k for k, (a, b) in enumerate(zip(got, want)) if a != b), min(len(got), len(want)))
-        diff = (f"event {first}: ros {got[first] if first < len(got) else None}, in-process "
-                f"{want[first] if first < len(want) else None}")
-    traj_equal = all(traj[k].shape == ref_traj[k].shape and np.array_equal(traj[k], ref_traj[k])
-                     for k in TRAJECTORY_KEYS)
+        diff = (
+            f"event {first}: ros {got[first] if first < len(got) else None}, in-process "
+            f"{want[first] if first < len(want) else None}"
+        )
+    traj_equal = all(
+        traj[k].shape == ref_traj[k].shape and np.array_equal(traj[k], ref_traj[k]) for k in TRAJECTORY_KEYS
+    )
     max_dx = None
     if traj["x"].shape == ref_traj["x"].shape:
         max_dx = float(np.max(np.abs(traj["x"] - ref_traj["x"]))) if traj["x"].size else 0.0
     if not traj_equal and not diff:
-        bad = [k for k in TRAJECTORY_KEYS
-               if traj[k].shape != ref_traj[k].shape or not np.array_equal(traj[k], ref_traj[k])]
-        diff = (f"trajectories differ in {', '.join(bad)} (ros {traj['x'].shape[0]} rows, in-process "
-                f"{ref_traj['x'].shape[0]}; max |dx| {max_dx} m)")
+        bad = [
+            k
+            for k in TRAJECTORY_KEYS
+            if traj[k].shape != ref_traj[k].shape or not np.array_equal(traj[k], ref_traj[k])
+        ]
+        diff = (
+            f"trajectories differ in {', '.join(bad)} (ros {traj['x'].shape[0]} rows, in-process "
+            f"{ref_traj['x'].shape[0]}; max |dx| {max_dx} m)"
+        )
     return events_equal, traj_equal, max_dx, diff
 
 
@@ -270,9 +324,15 @@ def ros_check(spec: RunSpec, text: str, work_dir: Path, step_timeout: float = 30
     path.write_text(text, encoding="utf-8")
     scenario = load_scenario(path)
     reference = run_inprocess(scenario, duration=spec.duration)
-    options = RunOptions(scenario=path.resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=(run_dir / "ros").resolve(), duration=spec.duration, mode="lockstep",
-                         step_timeout=step_timeout, progress=False)
+    options = RunOptions(
+        scenario=path.resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=(run_dir / "ros").resolve(),
+        duration=spec.duration,
+        mode="lockstep",
+        step_timeout=step_timeout,
+        progress=False,
+    )
     wall0 = wallclock.perf_counter()
     with open(os.devnull, "w", encoding="utf-8") as quiet:
         outcome = run_distributed(options, stream=quiet)
@@ -284,10 +344,22 @@ def ros_check(spec: RunSpec, text: str, work_dir: Path, step_timeout: float = 30
         events_equal, traj_equal, max_dx = False, False, None
         diff = f"no run directory from the distributed run: {exc}"
     else:
-        events_equal, traj_equal, max_dx, diff = compare_runs(reference.events, reference.trajectory,
-                                                              got, traj)
-    return RosCheck(spec.index, outcome.exit_code, outcome.cause, len(reference.events), events_equal,
-                    traj_equal, max_dx, int(reference.summary["shrunk_steps"]), diff, wall, str(run_dir))
+        events_equal, traj_equal, max_dx, diff = compare_runs(
+            reference.events, reference.trajectory, got, traj
+        )
+    return RosCheck(
+        spec.index,
+        outcome.exit_code,
+        outcome.cause,
+        len(reference.events),
+        events_equal,
+        traj_equal,
+        max_dx,
+        int(reference.summary["shrunk_steps"]),
+        diff,
+        wall,
+        str(run_dir),
+    )
 
 
 @dataclass(frozen=True)
@@ -330,8 +402,10 @@ class CampaignReport:
             "min_clearance_run": worst_c.index if worst_c else None,
             "max_edge_ratio": worst_r.max_edge_ratio if worst_r else None,
             "max_edge_ratio_run": worst_r.index if worst_r else None,
-            "agents_histogram": {str(n): sum(1 for o in self.outcomes if o.n_agents == n)
-                                 for n in range(self.agents[0], self.agents[1] + 1)},
+            "agents_histogram": {
+                str(n): sum(1 for o in self.outcomes if o.n_agents == n)
+                for n in range(self.agents[0], self.agents[1] + 1)
+            },
             "steps": sum(o.steps for o in fine),
             "shrunk_steps": sum(o.shrunk_steps for o in fine),
             "short_holds": sum(o.short_holds for o in fine),
@@ -358,11 +432,18 @@ class CampaignReport:
         }
 
 
-def run_campaign(campaign_seed: int, runs: int, duration: float, agents: tuple[int, int] = (2, 8),
-                 jobs: int = 2, regression_dir: Path | None = None,
-                 keep_dir: Path | None = None,
-                 on_outcome: Callable[[RunOutcome], None] | None = None, ros_runs: int = 0,
-                 on_ros: Callable[[RosCheck], None] | None = None) -> CampaignReport:
+def run_campaign(
+    campaign_seed: int,
+    runs: int,
+    duration: float,
+    agents: tuple[int, int] = (2, 8),
+    jobs: int = 2,
+    regression_dir: Path | None = None,
+    keep_dir: Path | None = None,
+    on_outcome: Callable[[RunOutcome], None] | None = None,
+    ros_runs: int = 0,
+    on_ros: Callable[[RosCheck], None] | None = None,
+) -> CampaignReport:
     """Run the campaign; violating scenarios go to `regression_dir` (None: not saved). The first
     `ros_runs` scenarios are then also run with the ROS backend (`ros_check`, in `keep_dir/ros`)."""
     specs = run_specs(campaign_seed, runs, agents, duration)
@@ -398,8 +479,16 @@ def run_campaign(campaign_seed: int, runs: int, duration: float, agents: tuple[i
             checks.append(check)
             if on_ros is not None:
                 on_ros(check)
-    return CampaignReport(campaign_seed, runs, duration, agents, max(1, jobs),
-                          wallclock.perf_counter() - wall0, tuple(outcomes), tuple(checks))
+    return CampaignReport(
+        campaign_seed,
+        runs,
+        duration,
+        agents,
+        max(1, jobs),
+        wallclock.perf_counter() - wall0,
+        tuple(outcomes),
+        tuple(checks),
+    )
 
 
 def _fmt(value: float | None, digits: int) -> str:
@@ -408,17 +497,21 @@ def _fmt(value: float | None, digits: int) -> str:
 
 def format_table(report: CampaignReport) -> str:
     """Per-run rows, then the totals."""
-    head = (f"{'run':>5} {'N':>2} {'scen.seed':>10} {'coll':>4} {'conn':>4} {'nan':>3} {'hyb':>3} "
-            f"{'goals':>5} {'min clr [m]':>11} {'max ratio':>9} {'wall [s]':>8}  note")
+    head = (
+        f"{'run':>5} {'N':>2} {'scen.seed':>10} {'coll':>4} {'conn':>4} {'nan':>3} {'hyb':>3} "
+        f"{'goals':>5} {'min clr [m]':>11} {'max ratio':>9} {'wall [s]':>8}  note"
+    )
     lines = [head, "-" * len(head)]
     for o in report.outcomes:
         note = o.error or o.first_violation or ""
         if o.regression:
             note += f" -> {o.regression}"
-        lines.append(f"{o.index:>5} {o.n_agents:>2} {o.scenario_seed:>10} {o.collisions:>4} "
-                     f"{o.connectivity_breaks:>4} {o.non_finite:>3} {o.hybrid_violations:>3} "
-                     f"{o.goals_reached:>5} {_fmt(o.min_clearance, 4):>11} "
-                     f"{_fmt(o.max_edge_ratio, 4):>9} {o.wall_time:>8.2f}  {note}")
+        lines.append(
+            f"{o.index:>5} {o.n_agents:>2} {o.scenario_seed:>10} {o.collisions:>4} "
+            f"{o.connectivity_breaks:>4} {o.non_finite:>3} {o.hybrid_violations:>3} "
+            f"{o.goals_reached:>5} {_fmt(o.min_clearance, 4):>11} "
+            f"{_fmt(o.max_edge_ratio, 4):>9} {o.wall_time:>8.2f}  {note}"
+        )
     t = report.totals()
     lines += [
         "-" * len(head),
@@ -436,9 +529,12 @@ def format_table(report: CampaignReport) -> str:
         f"{_fmt(t['min_hold'] * 1e3 if t['min_hold'] is not None else None, 4)} ms",
     ]
     for c in report.ros:
-        lines.append(f"ros run {c.index}: exit {c.exit_code}, {c.events} events "
-                     f"{'equal' if c.events_equal else 'DIFFER'}, trajectory "
-                     f"{'bit-identical' if c.trajectory_equal else 'DIFFERS'}, {c.shrunk_steps} shrunk "
-                     f"steps, {c.wall_time:.1f} s wall" + (f"; {c.cause}" if c.cause else "")
-                     + (f"; {c.first_difference}" if c.first_difference else ""))
+        lines.append(
+            f"ros run {c.index}: exit {c.exit_code}, {c.events} events "
+            f"{'equal' if c.events_equal else 'DIFFER'}, trajectory "
+            f"{'bit-identical' if c.trajectory_equal else 'DIFFERS'}, {c.shrunk_steps} shrunk "
+            f"steps, {c.wall_time:.1f} s wall"
+            + (f"; {c.cause}" if c.cause else "")
+            + (f"; {c.first_difference}" if c.first_difference else "")
+        )
     return "\n".join(lines)

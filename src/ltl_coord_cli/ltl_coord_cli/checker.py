@@ -59,7 +59,7 @@ def _event_step(run: RunFiles, time: float) -> int:
     sample-and-hold shortened holds), so the row whose time is closest."""
     times = np.asarray(run.trajectory["time"], dtype=float)
     if not len(times):
-        return int(round(float(time) / run.control_period))
+        return round(float(time) / run.control_period)
     return int(np.argmin(np.abs(times - float(time))))
 
 
@@ -84,10 +84,15 @@ def check_no_overlap(run: RunFiles) -> CheckResult:
                 violations.append(
                     f"agents {ids[a]} and {ids[b]} overlap at t = {time[k0]:.2f} s: distance "
                     f"{clearance[k0] + radii[a] + radii[b]:.4f} m < r_{ids[a]} + r_{ids[b]} = "
-                    f"{radii[a] + radii[b]:g} m ({bad.size} samples)")
+                    f"{radii[a] + radii[b]:g} m ({bad.size} samples)"
+                )
     clearance, pair, when = worst
-    detail = (f"min clearance {clearance:.4f} m (agents {pair[0]}-{pair[1]}, t = {when:.2f} s) "
-              f"over {len(time)} samples" if pair else "fewer than two agents")
+    detail = (
+        f"min clearance {clearance:.4f} m (agents {pair[0]}-{pair[1]}, t = {when:.2f} s) "
+        f"over {len(time)} samples"
+        if pair
+        else "fewer than two agents"
+    )
     return CheckResult("no overlap", not violations, detail, tuple(violations))
 
 
@@ -95,8 +100,12 @@ def initial_edges(run: RunFiles) -> list[tuple[int, int]]:
     """Column pairs (a, b), a < b, of E(x(0)): ||x_a - x_b|| < min(d_con,a, d_con,b) at t0."""
     x0 = np.asarray(run.trajectory["x"][0], dtype=float)
     n = len(run.agents)
-    return [(a, b) for a in range(n) for b in range(a + 1, n)
-            if np.linalg.norm(x0[a] - x0[b]) < min(run.agents[a].d_con, run.agents[b].d_con)]
+    return [
+        (a, b)
+        for a in range(n)
+        for b in range(a + 1, n)
+        if np.linalg.norm(x0[a] - x0[b]) < min(run.agents[a].d_con, run.agents[b].d_con)
+    ]
 
 
 def check_connectivity(run: RunFiles) -> CheckResult:
@@ -110,8 +119,7 @@ def check_connectivity(run: RunFiles) -> CheckResult:
         mine = {(ids[a], ids[b]) for a, b in edges}
         theirs = {tuple(sorted(int(v) for v in e)) for e in np.asarray(recorded).reshape(-1, 2)}
         if mine != theirs:
-            violations.append(f"recorded initial edges {sorted(theirs)} differ from E(x(0)) = "
-                              f"{sorted(mine)}")
+            violations.append(f"recorded initial edges {sorted(theirs)} differ from E(x(0)) = {sorted(mine)}")
     worst = (-np.inf, None, None)
     for a, b in edges:
         limit = min(run.agents[a].d_con, run.agents[b].d_con)
@@ -124,10 +132,15 @@ def check_connectivity(run: RunFiles) -> CheckResult:
             k0 = int(bad[0])
             violations.append(
                 f"initial edge ({ids[a]}, {ids[b]}) broken at t = {time[k0]:.2f} s: distance "
-                f"{ratio[k0] * limit:.4f} m >= d_con = {limit:g} m ({bad.size} samples)")
+                f"{ratio[k0] * limit:.4f} m >= d_con = {limit:g} m ({bad.size} samples)"
+            )
     ratio, edge, when = worst
-    detail = (f"{len(edges)} initial edges, max length/d_con {ratio:.4f} (edge {edge[0]}-{edge[1]}, "
-              f"t = {when:.2f} s)" if edge else "no initial edges")
+    detail = (
+        f"{len(edges)} initial edges, max length/d_con {ratio:.4f} (edge {edge[0]}-{edge[1]}, "
+        f"t = {when:.2f} s)"
+        if edge
+        else "no initial edges"
+    )
     return CheckResult("connectivity", not violations, detail, tuple(violations))
 
 
@@ -140,30 +153,42 @@ def check_turns(run: RunFiles) -> CheckResult:
     for expected, event in enumerate(run.events):
         turn, agent, time = int(event["turn"]), int(event["agent"]), float(event["time"])
         if turn != expected:
-            what = (f"turn {expected} skipped" if turn > expected else f"turn {turn} repeated")
-            violations.append(f"{what}: event {expected} of events.jsonl has turn {turn} "
-                              f"(agent {agent}, t = {time:.2f} s)")
+            what = f"turn {expected} skipped" if turn > expected else f"turn {turn} repeated"
+            violations.append(
+                f"{what}: event {expected} of events.jsonl has turn {turn} (agent {agent}, t = {time:.2f} s)"
+            )
         if agent not in priority:
             violations.append(f"turn {turn}: agent {agent} is not in the team")
             continue
         want = expected % n + 1
         if priority[agent] != want:
-            violations.append(f"turn {turn} taken by agent {agent} (priority {priority[agent]}); "
-                              f"priority order wants priority {want} (agent {by_priority.get(want)})")
+            violations.append(
+                f"turn {turn} taken by agent {agent} (priority {priority[agent]}); "
+                f"priority order wants priority {want} (agent {by_priority.get(want)})"
+            )
         if time < last_time:
-            violations.append(f"turn {turn} at t = {time:.2f} s is earlier than the turn before "
-                              f"(t = {last_time:.2f} s)")
+            violations.append(
+                f"turn {turn} at t = {time:.2f} s is earlier than the turn before (t = {last_time:.2f} s)"
+            )
         last_time = time
     order = " ".join(str(int(e["agent"])) for e in run.events) or "none"
-    return CheckResult("turns in priority order", not violations,
-                       f"{len(run.events)} turns, agents {order}", tuple(violations))
+    return CheckResult(
+        "turns in priority order",
+        not violations,
+        f"{len(run.events)} turns, agents {order}",
+        tuple(violations),
+    )
 
 
 def check_active_agent(run: RunFiles) -> CheckResult:
     mode = run.trajectory.get("mode")
     if mode is None:
-        return CheckResult("one active agent", False, "trajectory.npz has no 'mode' array",
-                           ("trajectory.npz lacks the 'mode' array (md_i per sample)",))
+        return CheckResult(
+            "one active agent",
+            False,
+            "trajectory.npz has no 'mode' array",
+            ("trajectory.npz lacks the 'mode' array (md_i per sample)",),
+        )
     mode = np.asarray(mode)
     time = np.asarray(run.trajectory["time"], dtype=float)
     n = len(run.agents)
@@ -182,25 +207,30 @@ def check_active_agent(run: RunFiles) -> CheckResult:
     # being applied before step k + 1
     applied = np.zeros(len(time), dtype=np.int64)
     for event in run.events:
-        applied[_event_step(run, event["time"]) + 1:] += 1
+        applied[_event_step(run, event["time"]) + 1 :] += 1
     expected = np.array([column_of_priority[int(a) % n + 1] for a in applied])
     overlap = np.zeros(len(time), dtype=bool)
     if realtime:
         previous_col = np.array([column_of_priority[(int(a) - 1) % n + 1] for a in applied])
         rows = np.arange(len(time))
         # (before the first event there is no previous turn, so no hand-over to overlap)
-        overlap = ((counts == 2) & (applied > 0) & (mode[rows, expected] != 0)
-                   & (mode[rows, previous_col] != 0))
+        overlap = (
+            (counts == 2) & (applied > 0) & (mode[rows, expected] != 0) & (mode[rows, previous_col] != 0)
+        )
         longest = _longest_run(overlap, time)
         if longest > HANDOVER_OVERLAP_MAX:
-            violations.append(f"two agents active during a hand-over for {longest:.2f} s "
-                              f"(at most {HANDOVER_OVERLAP_MAX:g} s allowed)")
+            violations.append(
+                f"two agents active during a hand-over for {longest:.2f} s "
+                f"(at most {HANDOVER_OVERLAP_MAX:g} s allowed)"
+            )
     wrong_count = np.flatnonzero(((counts > 1) & ~overlap) if realtime else counts != 1)
     if wrong_count.size:
         k = int(wrong_count[0])
         active = [ids[c] for c in np.flatnonzero(mode[k])]
-        violations.append(f"{counts[k]} agents active at t = {time[k]:.2f} s (agents {active}); "
-                          f"exactly one expected ({wrong_count.size} samples)")
+        violations.append(
+            f"{counts[k]} agents active at t = {time[k]:.2f} s (agents {active}); "
+            f"exactly one expected ({wrong_count.size} samples)"
+        )
     single = counts == 1
     actual = np.where(single, np.argmax(mode != 0, axis=1), -1)
     wrong = actual != expected
@@ -210,13 +240,17 @@ def check_active_agent(run: RunFiles) -> CheckResult:
     wrong_agent = np.flatnonzero(single & wrong)
     if wrong_agent.size:
         k = int(wrong_agent[0])
-        violations.append(f"agent {ids[actual[k]]} active at t = {time[k]:.2f} s, but after "
-                          f"{applied[k]} turns agent {ids[expected[k]]} should be "
-                          f"({wrong_agent.size} samples)")
+        violations.append(
+            f"agent {ids[actual[k]]} active at t = {time[k]:.2f} s, but after "
+            f"{applied[k]} turns agent {ids[expected[k]]} should be "
+            f"({wrong_agent.size} samples)"
+        )
     detail = f"{len(time)} samples, {len(run.events)} switches"
     if realtime:
-        detail += (f", realtime: {handovers} handover samples with no active agent, "
-                   f"{int(overlap.sum())} with both the previous and the next one")
+        detail += (
+            f", realtime: {handovers} handover samples with no active agent, "
+            f"{int(overlap.sum())} with both the previous and the next one"
+        )
     return CheckResult("one active agent", not violations, detail, tuple(violations))
 
 
@@ -228,7 +262,9 @@ def _longest_run(flags: np.ndarray, time: np.ndarray) -> float:
             start = k
         if start is not None and (not flag or k == len(flags) - 1):
             end = k if not flag else k + 1
-            stop = time[end] if end < len(time) else time[-1] + (time[-1] - time[-2] if len(time) > 1 else 0.0)
+            stop = (
+                time[end] if end < len(time) else time[-1] + (time[-1] - time[-2] if len(time) > 1 else 0.0)
+            )
             longest = max(longest, float(stop - time[start]))
             start = None
     return longest
@@ -254,10 +290,16 @@ def check_goals_reached(run: RunFiles) -> CheckResult:
         dist = float(np.linalg.norm(x[k, col] - run.points[point]))
         radius = run.agents[col].radius
         if not dist < radius:
-            violations.append(f"turn {turn}: agent {agent} is {dist:.4f} m from {point} at "
-                              f"t = {float(event['time']):.2f} s, not within r = {radius:g} m")
-    return CheckResult("goal reached at events", not violations,
-                       f"{len(run.events)} events within r_i of their point", tuple(violations))
+            violations.append(
+                f"turn {turn}: agent {agent} is {dist:.4f} m from {point} at "
+                f"t = {float(event['time']):.2f} s, not within r = {radius:g} m"
+            )
+    return CheckResult(
+        "goal reached at events",
+        not violations,
+        f"{len(run.events)} events within r_i of their point",
+        tuple(violations),
+    )
 
 
 def check_services(run: RunFiles) -> CheckResult:
@@ -275,10 +317,13 @@ def check_services(run: RunFiles) -> CheckResult:
         if got != services or event["point"] != point:
             violations.append(
                 f"agent {agent} turn {turn}: provided {_fmt_set(got)} at {event['point']}, plan "
-                f"step {plan.index(j)} says {_fmt_set(services)} at {point}")
+                f"step {plan.index(j)} says {_fmt_set(services)} at {point}"
+            )
         if "plan_index" in event and int(event["plan_index"]) != plan.index(j):
-            violations.append(f"agent {agent} turn {turn}: plan_index {event['plan_index']}, "
-                              f"expected {plan.index(j)} (its goal number {j})")
+            violations.append(
+                f"agent {agent} turn {turn}: plan_index {event['plan_index']}, "
+                f"expected {plan.index(j)} (its goal number {j})"
+            )
     behaviours = run.summary.get("behaviours")
     if behaviours is not None:
         for agent, word in taken.items():
@@ -286,10 +331,12 @@ def check_services(run: RunFiles) -> CheckResult:
             if recorded != word:
                 violations.append(
                     f"agent {agent}: summary behaviour {' '.join(map(_fmt_set, recorded)) or '-'} "
-                    f"differs from its events {' '.join(map(_fmt_set, word)) or '-'}")
+                    f"differs from its events {' '.join(map(_fmt_set, word)) or '-'}"
+                )
     words = ", ".join(f"{a}: {len(w)}" for a, w in taken.items())
-    return CheckResult("services prefix of plan", not violations,
-                       f"letters provided per agent {words}", tuple(violations))
+    return CheckResult(
+        "services prefix of plan", not violations, f"letters provided per agent {words}", tuple(violations)
+    )
 
 
 def check_plans_satisfy(run: RunFiles) -> CheckResult:
@@ -308,12 +355,14 @@ def check_plans_satisfy(run: RunFiles) -> CheckResult:
         prefix = [services for _, services in plan.prefix]
         suffix = [services for _, services in plan.suffix]
         if not holds(formula, prefix, suffix):
-            word = (" ".join(map(_fmt_set, prefix)) + " (" + " ".join(map(_fmt_set, suffix))
-                    + ")^w")
-            violations.append(f"agent {agent.id}: plan word {word.strip()} does not satisfy "
-                              f"{agent.formula}")
-    return CheckResult("plans satisfy formulas", not violations,
-                       f"{len(run.agents)} plans checked by LTL semantics", tuple(violations))
+            word = " ".join(map(_fmt_set, prefix)) + " (" + " ".join(map(_fmt_set, suffix)) + ")^w"
+            violations.append(f"agent {agent.id}: plan word {word.strip()} does not satisfy {agent.formula}")
+    return CheckResult(
+        "plans satisfy formulas",
+        not violations,
+        f"{len(run.agents)} plans checked by LTL semantics",
+        tuple(violations),
+    )
 
 
 CHECKS: tuple[Callable[[RunFiles], CheckResult], ...] = (
@@ -350,6 +399,7 @@ def format_table(results: list[CheckResult]) -> str:
         if len(r.violations) > len(shown):
             lines.append(f"{'':<{width}}    - ... {len(r.violations) - len(shown)} more")
     failed = sum(not r.ok for r in results)
-    lines.append(f"verdict: {'PASS' if not failed else 'FAIL'} ({len(results) - failed}/"
-                 f"{len(results)} checks passed)")
+    lines.append(
+        f"verdict: {'PASS' if not failed else 'FAIL'} ({len(results) - failed}/{len(results)} checks passed)"
+    )
     return "\n".join(lines)

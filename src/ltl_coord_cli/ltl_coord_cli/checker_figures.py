@@ -61,8 +61,9 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
     if s["sim_time"] > s["duration"] * (1 + REL_TOL) + ABS_TOL:
         out.append(f"sim_time {s['sim_time']!r} s exceeds duration {s['duration']!r} s")
     compare("goals_reached", len(run.events), s["goals_reached"], "events.jsonl")
-    recorded_goals = [(g.get("turn"), g.get("agent"), g.get("point")) if isinstance(g, dict) else g
-                      for g in s["goal_times"]]
+    recorded_goals = [
+        (g.get("turn"), g.get("agent"), g.get("point")) if isinstance(g, dict) else g for g in s["goal_times"]
+    ]
     if recorded_goals != [(e["turn"], e["agent"], e["point"]) for e in run.events]:
         out.append("goal_times differ from events.jsonl (turn, agent, point)")
     else:
@@ -90,8 +91,11 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
         clearance = dist - np.array([radii[a] + radii[b] for a, b in pairs])
         low = float(np.nanmin(clearance))
         claimed = s["min_clearance"]
-        if claimed is None or claimed > low + ABS_TOL + REL_TOL * abs(low) or (
-                sampled_only and not _close(claimed, low)):
+        if (
+            claimed is None
+            or claimed > low + ABS_TOL + REL_TOL * abs(low)
+            or (sampled_only and not _close(claimed, low))
+        ):
             out.append(f"min_clearance = {claimed!r} m, but the recorded positions give {low:.9g} m")
         overlaps = int(np.count_nonzero(clearance < 0))
         if overlaps and not s["collisions"]:
@@ -102,15 +106,19 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
     edges = [(a, b) for a, b in pairs if np.linalg.norm(x0[a] - x0[b]) < min(d_con[a], d_con[b])]
     claimed_edges = sorted(sorted(e) for e in s["initial_edges"] if isinstance(e, list))
     if claimed_edges != sorted(sorted((ids[a], ids[b])) for a, b in edges):
-        out.append(f"initial_edges = {s['initial_edges']!r}, but x(0) gives "
-                   f"{[[ids[a], ids[b]] for a, b in edges]}")
+        out.append(
+            f"initial_edges = {s['initial_edges']!r}, but x(0) gives {[[ids[a], ids[b]] for a, b in edges]}"
+        )
     if edges:
         cols = [pairs.index(e) for e in edges]
         ratio = dist[:, cols] / np.array([min(d_con[a], d_con[b]) for a, b in edges])
         high = float(np.nanmax(ratio))
         claimed = s["max_edge_ratio"]
-        if claimed is None or claimed < high - ABS_TOL - REL_TOL * high or (
-                sampled_only and not _close(claimed, high)):
+        if (
+            claimed is None
+            or claimed < high - ABS_TOL - REL_TOL * high
+            or (sampled_only and not _close(claimed, high))
+        ):
             out.append(f"max_edge_ratio = {claimed!r}, but the recorded positions give {high:.9g}")
         broken = int(np.count_nonzero(ratio >= 1.0))
         if broken and not s["connectivity_breaks"]:
@@ -121,8 +129,9 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
     period = run.control_period
     short = holds < period * (1 - 1e-6)
     compare("short_holds", int(np.count_nonzero(short)), s["short_holds"], "the recorded times")
-    compare("min_hold", float(holds[short].min()) if short.any() else period, s["min_hold"],
-            "the recorded times")
+    compare(
+        "min_hold", float(holds[short].min()) if short.any() else period, s["min_hold"], "the recorded times"
+    )
     if np.any(holds > period * (1 + 1e-6)):
         out.append(f"a recorded hold exceeds control_period {period:g} s: {float(holds.max()):.9g} s")
 
@@ -130,27 +139,45 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
     if a_hat is not None:
         a_hat = np.asarray(a_hat, dtype=float)
         finite = np.isfinite(a_hat)
-        compare("a_hat_max", float(np.max(a_hat[finite])) if finite.any() else None, s["a_hat_max"],
-                "the recorded a_hat")
+        compare(
+            "a_hat_max",
+            float(np.max(a_hat[finite])) if finite.any() else None,
+            s["a_hat_max"],
+            "the recorded a_hat",
+        )
         for c, agent in enumerate(ids):
             last = float(a_hat[-1, c])
-            compare(f"a_hat_final[{agent}]", last if math.isfinite(last) else None,
-                    s["a_hat_final"].get(str(agent)), "the last recorded a_hat")
+            compare(
+                f"a_hat_final[{agent}]",
+                last if math.isfinite(last) else None,
+                s["a_hat_final"].get(str(agent)),
+                "the last recorded a_hat",
+            )
 
-    violations = (len(s["collisions"]) + len(s["connectivity_breaks"]) + len(s["non_finite"])
-                  + len(s["hybrid_violations"]))
+    violations = (
+        len(s["collisions"])
+        + len(s["connectivity_breaks"])
+        + len(s["non_finite"])
+        + len(s["hybrid_violations"])
+    )
     if s["ok"] and (violations or s["stop_reason"]):
-        out.append(f"ok is true, but the summary lists {violations} violations"
-                   + (f" and stop_reason {s['stop_reason']!r}" if s["stop_reason"] else ""))
+        out.append(
+            f"ok is true, but the summary lists {violations} violations"
+            + (f" and stop_reason {s['stop_reason']!r}" if s["stop_reason"] else "")
+        )
     return out
 
 
 def check_summary_figures(run: RunFiles) -> CheckResult:
     mismatches = _figure_mismatches(run)
-    return CheckResult("summary matches the record", not mismatches,
-                       "steps, times, goals, clearance, edges, holds and a_hat recomputed"
-                       if not mismatches else f"{len(mismatches)} figures differ from the record",
-                       tuple(mismatches))
+    return CheckResult(
+        "summary matches the record",
+        not mismatches,
+        "steps, times, goals, clearance, edges, holds and a_hat recomputed"
+        if not mismatches
+        else f"{len(mismatches)} figures differ from the record",
+        tuple(mismatches),
+    )
 
 
 def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
@@ -176,8 +203,10 @@ def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
     missing = ~np.isfinite(u_k).all(axis=2)
     if missing.any():
         k, c = map(int, np.argwhere(missing)[0])
-        out.append(f"agent {run.agents[c].id}: no finite input recorded for the hold at t = {t[k]:.4f} s "
-                   f"({int(missing.sum())} holds)")
+        out.append(
+            f"agent {run.agents[c].id}: no finite input recorded for the hold at t = {t[k]:.4f} s "
+            f"({int(missing.sum())} holds)"
+        )
     inertia = np.array([d.inertia for d in run.dynamics])  # (N, 3, 3) [kg]
     gravity = np.array([d.gravity for d in run.dynamics])  # (N, 3) [N]
     alpha = np.array([d.alpha for d in run.dynamics])  # (N,) [1/s]
@@ -189,28 +218,36 @@ def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
     scale = np.linalg.norm(drive, axis=2) + f_max + 1.0
     with np.errstate(invalid="ignore"):
         # eq. (1): B_i dv_i/dt = u_i - f_i - g_i, averaged over the hold
-        residual_v = np.linalg.norm(np.einsum("nij,knj->kni", inertia, v[1:] - v[:-1]) / h[:, :, None]
-                                    - drive, axis=2)
+        residual_v = np.linalg.norm(
+            np.einsum("nij,knj->kni", inertia, v[1:] - v[:-1]) / h[:, :, None] - drive, axis=2
+        )
         bad_v = (residual_v > f_max + 1e-6 * scale) & ~missing
         accel = inv_norm * (np.linalg.norm(drive, axis=2) + f_max)  # [m/s^2]
         residual_x = np.linalg.norm(x[1:] - x[:-1] - h[:, :, None] * v[:-1], axis=2)
         bound_x = 0.5 * h * h * accel
         bad_x = (residual_x > bound_x + 1e-9 * (1.0 + np.linalg.norm(x[1:], axis=2))) & ~missing
-    for name, bad, resid, bound, unit in (("velocity", bad_v, residual_v, f_max, "N"),
-                                          ("position", bad_x, residual_x, bound_x, "m")):
+    for name, bad, resid, bound, unit in (
+        ("velocity", bad_v, residual_v, f_max, "N"),
+        ("position", bad_x, residual_x, bound_x, "m"),
+    ):
         if bad.any():
             k, c = map(int, np.argwhere(bad)[0])
-            out.append(f"agent {run.agents[c].id}: {name} from t = {t[k]:.4f} s to {t[k + 1]:.4f} s does not "
-                       f"follow eq. (1): residual {resid[k, c]:.6g} {unit} > bound {bound[k, c]:.6g} {unit} "
-                       f"({int(bad.sum())} steps)")
+            out.append(
+                f"agent {run.agents[c].id}: {name} from t = {t[k]:.4f} s to {t[k + 1]:.4f} s does not "
+                f"follow eq. (1): residual {resid[k, c]:.6g} {unit} > bound {bound[k, c]:.6g} {unit} "
+                f"({int(bad.sum())} steps)"
+            )
     return out, int((~missing).sum())
 
 
 def check_kinematics(run: RunFiles) -> CheckResult:
     violations, checked = kinematic_residuals(run)
-    return CheckResult("kinematics follow eq. (1)", not violations,
-                       f"{checked} agent-steps: positions from velocities, velocities from inputs",
-                       tuple(violations))
+    return CheckResult(
+        "kinematics follow eq. (1)",
+        not violations,
+        f"{checked} agent-steps: positions from velocities, velocities from inputs",
+        tuple(violations),
+    )
 
 
 RECORDING_FILE = "run.mcap"
@@ -241,13 +278,20 @@ def check_commands(run: RunFiles) -> CheckResult:
 
     path = run.run_dir / RECORDING_FILE
     if not path.is_file():
-        return CheckResult("applied commands are the agents'", True,
-                           f"not checked: no {RECORDING_FILE} (run without --record)")
+        return CheckResult(
+            "applied commands are the agents'",
+            True,
+            f"not checked: no {RECORDING_FILE} (run without --record)",
+        )
     try:
         commands = recorded_commands(path)
     except (McapError, WireError, struct.error, ValueError, OSError, EOFError) as exc:
-        return CheckResult("applied commands are the agents'", False, f"{path}: unreadable",
-                           (f"{path}: cannot read its commands ({type(exc).__name__}: {exc})",))
+        return CheckResult(
+            "applied commands are the agents'",
+            False,
+            f"{path}: unreadable",
+            (f"{path}: cannot read its commands ({type(exc).__name__}: {exc})",),
+        )
     u = np.asarray(run.trajectory["u"], dtype=float)
     realtime = run.summary.get("mode") == "realtime"
     forged = compared = 0
@@ -258,23 +302,28 @@ def check_commands(run: RunFiles) -> CheckResult:
         for k in range(len(u) - 1):
             if not np.isfinite(u[k, c]).all():
                 continue
-            if realtime:
-                # the simulator holds the latest command: one of those with step <= k
-                candidates = [mine[s] for s in steps if s <= k]
-            else:
-                candidates = [mine[k]] if k in mine else []
+            # realtime: the simulator holds the latest command, one of those with step <= k
+            candidates = [mine[s] for s in steps if s <= k] if realtime else ([mine[k]] if k in mine else [])
             if not candidates:
                 continue
             compared += 1
             if not any(np.array_equal(u[k, c], f) for f in candidates):
                 forged += 1
-                first = first or (f"agent {agent.id} at step {k}: applied {u[k, c].tolist()} N is not a "
-                                  "command the agent published")
-    violations = (f"{forged} of {compared} applied commands differ from the agents' recorded outputs; "
-                  f"first: {first}",) if forged else ()
-    return CheckResult("applied commands are the agents'", not forged,
-                       f"{compared} applied commands compared with {RECORDING_FILE}, {forged} differ",
-                       violations)
+                first = first or (
+                    f"agent {agent.id} at step {k}: applied {u[k, c].tolist()} N is not a "
+                    "command the agent published"
+                )
+    violations = (
+        (f"{forged} of {compared} applied commands differ from the agents' recorded outputs; first: {first}",)
+        if forged
+        else ()
+    )
+    return CheckResult(
+        "applied commands are the agents'",
+        not forged,
+        f"{compared} applied commands compared with {RECORDING_FILE}, {forged} differ",
+        violations,
+    )
 
 
 FIGURE_CHECKS: tuple[Callable[[RunFiles], CheckResult], ...] = (

@@ -53,11 +53,15 @@ def lock_dir() -> Path:
     if stat.S_ISLNK(info.st_mode) or not stat.S_ISDIR(info.st_mode):
         raise LeaseError(f"domain lock directory {path} is not a directory (a symlink?): refusing it")
     if info.st_uid != os.getuid():
-        raise LeaseError(f"domain lock directory {path} belongs to uid {info.st_uid}, not to you "
-                         f"(uid {os.getuid()}): refusing it")
+        raise LeaseError(
+            f"domain lock directory {path} belongs to uid {info.st_uid}, not to you "
+            f"(uid {os.getuid()}): refusing it"
+        )
     if stat.S_IMODE(info.st_mode) & 0o077:
-        raise LeaseError(f"domain lock directory {path} has mode {stat.S_IMODE(info.st_mode):o}, "
-                         "readable or writable by others (must be 700): refusing it")
+        raise LeaseError(
+            f"domain lock directory {path} has mode {stat.S_IMODE(info.st_mode):o}, "
+            "readable or writable by others (must be 700): refusing it"
+        )
     return path
 
 
@@ -105,5 +109,7 @@ def acquire_domain_id(candidates: range = DEFAULT_RANGE) -> DomainLease:
         if created or os.fstat(fd).st_size <= PID_LINE:
             os.pwrite(fd, f"{os.getpid():>10}\n".encode(), 0)
         return DomainLease(domain_id, fd)
-    raise RuntimeError(f"every ROS_DOMAIN_ID in {candidates.start}..{candidates.stop - 1} is leased "
-                       f"by another ltl-coord run on this host (locks in {directory})")
+    raise RuntimeError(
+        f"every ROS_DOMAIN_ID in {candidates.start}..{candidates.stop - 1} is leased "
+        f"by another ltl-coord run on this host (locks in {directory})"
+    )

@@ -25,8 +25,15 @@ def user_error_types() -> tuple[type[BaseException], ...]:
     from ltl_coord_core.runformat import RunFormatError
     from ltl_coord_core.scenario import ScenarioError
 
-    return (ScenarioError, RunFormatError, LtlSyntaxError, TranslationLimitError, NoPlanError,
-            PlanInputError, LeaseError)
+    return (
+        ScenarioError,
+        RunFormatError,
+        LtlSyntaxError,
+        TranslationLimitError,
+        NoPlanError,
+        PlanInputError,
+        LeaseError,
+    )
 
 
 def one_line(exc: BaseException) -> str:

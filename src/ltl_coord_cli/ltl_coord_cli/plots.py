@@ -46,8 +46,9 @@ def _mark_events(ax, run: RunFiles, plt) -> None:
             col = run.column(int(event["agent"]))
         except ValueError:
             continue
-        ax.axvline(float(event["time"]), color=_agent_colour(plt, col), linestyle=":",
-                   linewidth=1.0, alpha=0.8)
+        ax.axvline(
+            float(event["time"]), color=_agent_colour(plt, col), linestyle=":", linewidth=1.0, alpha=0.8
+        )
 
 
 def _time_figure(plt, run: RunFiles, title: str, ylabel: str):
@@ -60,10 +61,24 @@ def _time_figure(plt, run: RunFiles, title: str, ylabel: str):
 
 
 def _finish(fig, ax, path: Path, legend_title: str, ncol: int = 1) -> Path:
-    ax.legend(title=legend_title, loc="upper left", bbox_to_anchor=(1.01, 1.0), ncol=ncol,
-              fontsize="small", title_fontsize="small", frameon=False)
-    fig.text(0.99, 0.01, "dotted lines: goal events (colour of the agent)", ha="right",
-             va="bottom", fontsize="x-small", color="0.4")
+    ax.legend(
+        title=legend_title,
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        ncol=ncol,
+        fontsize="small",
+        title_fontsize="small",
+        frameon=False,
+    )
+    fig.text(
+        0.99,
+        0.01,
+        "dotted lines: goal events (colour of the agent)",
+        ha="right",
+        va="bottom",
+        fontsize="x-small",
+        color="0.4",
+    )
     fig.tight_layout()
     fig.savefig(path)
     return path
@@ -75,18 +90,28 @@ def _plot_distance_errors(plt, run: RunFiles, out: Path) -> Path:
     step = _stride(len(t))
     # Fig. 1: ||md_i gamma_i|| with gamma_i = mu_c (x_i - c_i), eq. (3) [N]
     values = np.asarray(traj["mode"], dtype=float) * run.mu_c * np.asarray(traj["goal_distance"])
-    fig, ax = _time_figure(plt, run, "Distance errors of the active agents (paper Fig. 1)",
-                           r"$\|md_i\,\gamma_i\| = md_i\,\mu_c\,\|x_i - c_i\|$ [N]")
+    fig, ax = _time_figure(
+        plt,
+        run,
+        "Distance errors of the active agents (paper Fig. 1)",
+        r"$\|md_i\,\gamma_i\| = md_i\,\mu_c\,\|x_i - c_i\|$ [N]",
+    )
     for col, agent in enumerate(run.agents):
-        ax.plot(t[::step], values[::step, col], color=_agent_colour(plt, col), linewidth=1.2,
-                label=f"agent {agent.id}")
+        ax.plot(
+            t[::step],
+            values[::step, col],
+            color=_agent_colour(plt, col),
+            linewidth=1.2,
+            label=f"agent {agent.id}",
+        )
     _mark_events(ax, run, plt)
     ax.set_ylim(bottom=0.0)
     return _finish(fig, ax, out / "distance_errors.png", "agent")
 
 
-def _plot_barrier(plt, run: RunFiles, out: Path, key: str, pairs_key: str, title: str,
-                  symbol: str, filename: str) -> Path | None:
+def _plot_barrier(
+    plt, run: RunFiles, out: Path, key: str, pairs_key: str, title: str, symbol: str, filename: str
+) -> Path | None:
     traj = run.trajectory
     if key not in traj or pairs_key not in traj:
         return None
@@ -97,8 +122,9 @@ def _plot_barrier(plt, run: RunFiles, out: Path, key: str, pairs_key: str, title
     fig, ax = _time_figure(plt, run, title, f"{symbol} [1]")
     cmap = plt.get_cmap("tab10" if len(pairs) <= 10 else "tab20")
     for m, (i, j) in enumerate(pairs):
-        ax.plot(t[::step], values[::step, m], color=cmap(m % cmap.N), linewidth=1.2,
-                label=f"({int(i)}, {int(j)})")
+        ax.plot(
+            t[::step], values[::step, m], color=cmap(m % cmap.N), linewidth=1.2, label=f"({int(i)}, {int(j)})"
+        )
     _mark_events(ax, run, plt)
     ax.set_ylim(bottom=0.0)
     return _finish(fig, ax, out / filename, "agent pair", ncol=1 if len(pairs) <= 12 else 2)
@@ -111,11 +137,15 @@ def _plot_a_hat(plt, run: RunFiles, out: Path) -> Path | None:
     t = np.asarray(traj["time"])
     step = _stride(len(t))
     values = np.asarray(traj["a_hat"])
-    fig, ax = _time_figure(plt, run, "Adaptation estimates (paper Fig. 4)",
-                           r"$\hat a_i$ [N$\cdot$s/m$^2$]")
+    fig, ax = _time_figure(plt, run, "Adaptation estimates (paper Fig. 4)", r"$\hat a_i$ [N$\cdot$s/m$^2$]")
     for col, agent in enumerate(run.agents):
-        ax.plot(t[::step], values[::step, col], color=_agent_colour(plt, col), linewidth=1.2,
-                label=f"agent {agent.id}")
+        ax.plot(
+            t[::step],
+            values[::step, col],
+            color=_agent_colour(plt, col),
+            linewidth=1.2,
+            label=f"agent {agent.id}",
+        )
     _mark_events(ax, run, plt)
     return _finish(fig, ax, out / "a_hat.png", "agent")
 
@@ -130,8 +160,7 @@ def _plot_3d(plt, run: RunFiles, out: Path) -> Path:
     for col, agent in enumerate(run.agents):
         colour = _agent_colour(plt, col)
         path = x[::step, col]
-        ax.plot(path[:, 0], path[:, 1], path[:, 2], color=colour, linewidth=1.3,
-                label=f"agent {agent.id}")
+        ax.plot(path[:, 0], path[:, 1], path[:, 2], color=colour, linewidth=1.3, label=f"agent {agent.id}")
         ax.scatter(*x[0, col], color=colour, marker="o", s=40, edgecolors="k", linewidths=0.5)
         ax.scatter(*x[-1, col], color=colour, marker="s", s=40, edgecolors="k", linewidths=0.5)
     for name, p in run.points.items():
@@ -145,15 +174,23 @@ def _plot_3d(plt, run: RunFiles, out: Path) -> Path:
             continue
         # the record row at the event's sample time (t_k is not k T after shortened holds)
         k = min(len(x) - 1, int(np.argmin(np.abs(traj_time - float(event["time"])))))
-        ax.scatter(*x[k, col], color=_agent_colour(plt, col), marker="X", s=90, edgecolors="k",
-                   linewidths=0.6)
+        ax.scatter(
+            *x[k, col], color=_agent_colour(plt, col), marker="X", s=90, edgecolors="k", linewidths=0.6
+        )
         turns_at.setdefault(event["point"], []).append(str(int(event["turn"])))
     # one label per point listing its turns, so that labels of repeated visits do not overlap
     for name, turns in turns_at.items():
         p = run.points.get(name)
         if p is not None:
-            ax.text(p[0], p[1], p[2] - 2.2, ("turn " if len(turns) == 1 else "turns ")
-                    + ", ".join(turns), fontsize=8, ha="center", color="0.15")
+            ax.text(
+                p[0],
+                p[1],
+                p[2] - 2.2,
+                ("turn " if len(turns) == 1 else "turns ") + ", ".join(turns),
+                fontsize=8,
+                ha="center",
+                color="0.15",
+            )
     every = np.concatenate([x.reshape(-1, 3), np.array(list(run.points.values())).reshape(-1, 3)])
     span = np.nanmax(every, axis=0) - np.nanmin(every, axis=0)
     ax.set_box_aspect(np.maximum(span, 1e-3))  # equal scale on the three axes [m]
@@ -162,11 +199,12 @@ def _plot_3d(plt, run: RunFiles, out: Path) -> Path:
     ax.set_zlabel("z [m]")
     handles, labels = ax.get_legend_handles_labels()
     marker = plt.Line2D
-    handles += [marker([], [], color="k", marker="*", linestyle="", markersize=12),
-                marker([], [], color="0.5", marker="o", linestyle="", markeredgecolor="k"),
-                marker([], [], color="0.5", marker="s", linestyle="", markeredgecolor="k"),
-                marker([], [], color="0.5", marker="X", linestyle="", markeredgecolor="k",
-                       markersize=9)]
+    handles += [
+        marker([], [], color="k", marker="*", linestyle="", markersize=12),
+        marker([], [], color="0.5", marker="o", linestyle="", markeredgecolor="k"),
+        marker([], [], color="0.5", marker="s", linestyle="", markeredgecolor="k"),
+        marker([], [], color="0.5", marker="X", linestyle="", markeredgecolor="k", markersize=9),
+    ]
     labels += ["point of interest", "start", "end", "goal event"]
     ax.legend(handles, labels, loc="upper left", fontsize="small", frameon=False)
     fig.tight_layout()
@@ -187,13 +225,30 @@ def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Pat
     written: list[Path | None] = []
     try:
         written.append(_plot_distance_errors(plt, run, out))
-        written.append(_plot_barrier(
-            plt, run, out, "beta_con", "initial_edges",
-            "Connectivity barrier of the initial edges (paper Fig. 2)",
-            r"$\beta_{con,m}$", "beta_con.png"))
-        written.append(_plot_barrier(
-            plt, run, out, "beta_col", "pairs", "Collision barrier of all pairs (paper Fig. 3)",
-            r"$\beta_{col,m}$", "beta_col.png"))
+        written.append(
+            _plot_barrier(
+                plt,
+                run,
+                out,
+                "beta_con",
+                "initial_edges",
+                "Connectivity barrier of the initial edges (paper Fig. 2)",
+                r"$\beta_{con,m}$",
+                "beta_con.png",
+            )
+        )
+        written.append(
+            _plot_barrier(
+                plt,
+                run,
+                out,
+                "beta_col",
+                "pairs",
+                "Collision barrier of all pairs (paper Fig. 3)",
+                r"$\beta_{col,m}$",
+                "beta_col.png",
+            )
+        )
         written.append(_plot_a_hat(plt, run, out))
         written.append(_plot_3d(plt, run, out))
     finally:

@@ -59,7 +59,9 @@ class PlanWord:
 
     def step(self, j: int) -> tuple[str, frozenset[str]]:
         """The j-th plan step (0-based, suffix looping) and its plan index."""
-        return self.prefix[j] if j < len(self.prefix) else self.suffix[(j - len(self.prefix)) % len(self.suffix)]
+        return (
+            self.prefix[j] if j < len(self.prefix) else self.suffix[(j - len(self.prefix)) % len(self.suffix)]
+        )
 
     def index(self, j: int) -> int:
         """Plan index s (0-based over prefix then suffix) of the j-th step taken."""
@@ -182,8 +184,9 @@ def load_run(run_dir: str | Path, scenario_path: str | Path | None = None) -> Ru
     if not root.is_dir():
         raise RunDirError(f"run directory {root} does not exist")
     if (root / PARTIAL_MARKER).exists():
-        raise RunDirError(f"{root} is a partial run directory (its writer did not finish: "
-                          f"{root / PARTIAL_MARKER})")
+        raise RunDirError(
+            f"{root} is a partial run directory (its writer did not finish: {root / PARTIAL_MARKER})"
+        )
     summary_path = root / SUMMARY_FILE
     summary = read_summary(summary_path)
     events = read_events(root / EVENTS_FILE)
@@ -203,8 +206,10 @@ def load_run(run_dir: str | Path, scenario_path: str | Path | None = None) -> Ru
                 raise RunDirError(f"{root} has no {SCENARIO_COPY} and summary.json names no scenario")
             source = Path(recorded)
             if not source.is_file():
-                raise RunDirError(f"scenario {source} named by {summary_path} does not exist "
-                                  f"(and {root} has no {SCENARIO_COPY})")
+                raise RunDirError(
+                    f"scenario {source} named by {summary_path} does not exist "
+                    f"(and {root} has no {SCENARIO_COPY})"
+                )
     try:
         scenario = load_scenario(source)
     except ScenarioError as exc:
@@ -218,11 +223,18 @@ def load_run(run_dir: str | Path, scenario_path: str | Path | None = None) -> Ru
     missing = sorted(set(specs) - set(ids))
     if missing:
         raise RunDirError(f"scenario {source} has agents {missing} that the trajectory does not record")
-    agents = tuple(AgentFacts(i, int(specs[i].priority), float(specs[i].radius),
-                              float(specs[i].d_con), specs[i].formula) for i in ids)
-    dynamics = tuple(Uncertainty(np.asarray(specs[i].inertia, dtype=float),
-                                 np.asarray(specs[i].gravity, dtype=float), float(specs[i].alpha))
-                     for i in ids)
+    agents = tuple(
+        AgentFacts(i, int(specs[i].priority), float(specs[i].radius), float(specs[i].d_con), specs[i].formula)
+        for i in ids
+    )
+    dynamics = tuple(
+        Uncertainty(
+            np.asarray(specs[i].inertia, dtype=float),
+            np.asarray(specs[i].gravity, dtype=float),
+            float(specs[i].alpha),
+        )
+        for i in ids
+    )
 
     raw_plans = summary["plans"]
     plans = {}
@@ -231,7 +243,17 @@ def load_run(run_dir: str | Path, scenario_path: str | Path | None = None) -> Ru
             raise RunDirError(f"{summary_path}: 'plans' has no plan for agent {i}")
         plans[i] = _plan_word(str(i), raw_plans[str(i)], str(summary_path))
 
-    return RunFiles(root, events, summary, trajectory, agents,
-                    {k: np.asarray(v, dtype=float) for k, v in scenario.points.items()}, plans,
-                    float(scenario.gains.mu_c), float(summary["control_period"]), source, dynamics,
-                    is_copy)
+    return RunFiles(
+        root,
+        events,
+        summary,
+        trajectory,
+        agents,
+        {k: np.asarray(v, dtype=float) for k, v in scenario.points.items()},
+        plans,
+        float(scenario.gains.mu_c),
+        float(summary["control_period"]),
+        source,
+        dynamics,
+        is_copy,
+    )

@@ -21,8 +21,19 @@ from ltl_coord_cli.errors import CliError
 from ltl_coord_core.runformat import PARTIAL_MARKER
 
 # errors of writing that the user's choice of --out causes (no space, read-only, no permission)
-USER_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM,
-                               errno.ENOTDIR, errno.EEXIST, errno.EISDIR, errno.ENAMETOOLONG})
+USER_WRITE_ERRNOS = frozenset(
+    {
+        errno.ENOSPC,
+        errno.EDQUOT,
+        errno.EROFS,
+        errno.EACCES,
+        errno.EPERM,
+        errno.ENOTDIR,
+        errno.EEXIST,
+        errno.EISDIR,
+        errno.ENAMETOOLONG,
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -57,8 +68,9 @@ def stage_run_dir(out: Path, overwrite: bool, option: str = "--out") -> StagedRu
         if not out.is_dir():
             raise CliError(f"{option} {out}: exists and is not a directory")
         if any(out.iterdir()) and not overwrite:
-            raise CliError(f"{option} {out}: directory is not empty (an earlier run?); pass --overwrite "
-                           "to replace it")
+            raise CliError(
+                f"{option} {out}: directory is not empty (an earlier run?); pass --overwrite to replace it"
+            )
     if not out.name or out.name in (".", ".."):
         raise CliError(f"{option} {out}: name a run directory, not {out.name or '/'!r}")
     fresh = not out.exists() or not any(out.iterdir())
@@ -70,7 +82,9 @@ def stage_run_dir(out: Path, overwrite: bool, option: str = "--out") -> StagedRu
         staging.mkdir(mode=0o755, exist_ok=fresh)
         (staging / PARTIAL_MARKER).write_text(
             f"run directory being written by process {os.getpid()}; if this file remains, the run did "
-            f"not finish and this directory is incomplete (final name: {out.name})\n", encoding="utf-8")
+            f"not finish and this directory is incomplete (final name: {out.name})\n",
+            encoding="utf-8",
+        )
     except OSError as exc:
         raise _fail(option, out, exc) from None
     return StagedRunDir(out, staging)
@@ -80,5 +94,7 @@ def write_error(staged: StagedRunDir, exc: OSError) -> CliError | None:
     """A CliError for an OSError the choice of DIR causes while the run is written (None: a bug)."""
     if exc.errno not in USER_WRITE_ERRNOS:
         return None
-    return CliError(f"--out {staged.final}: writing the run failed: {exc.strerror or exc}; the partial run "
-                    f"is left in {staged.staging}")
+    return CliError(
+        f"--out {staged.final}: writing the run failed: {exc.strerror or exc}; the partial run "
+        f"is left in {staged.staging}"
+    )

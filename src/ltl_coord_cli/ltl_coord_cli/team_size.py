@@ -24,7 +24,9 @@ def check_ros_team(agents: int, record: bool, foxglove: bool = False) -> None:
     if needed > MAX_PARTICIPANTS:
         most = MAX_PARTICIPANTS - ros_participants(0, record, foxglove)
         extra = (", recorder" if record else "") + (", live-view bridge" if foxglove else "")
-        raise CliError(f"a ROS team of {agents} agents needs {needed} DDS participants ({agents} agents, "
-                       f"simulator, observer{extra}); Fast DDS on localhost "
-                       f"starts at most {MAX_PARTICIPANTS} per domain, so at most {most} agents: use "
-                       "--backend inprocess for larger teams")
+        raise CliError(
+            f"a ROS team of {agents} agents needs {needed} DDS participants ({agents} agents, "
+            f"simulator, observer{extra}); Fast DDS on localhost "
+            f"starts at most {MAX_PARTICIPANTS} per domain, so at most {most} agents: use "
+            "--backend inprocess for larger teams"
+        )

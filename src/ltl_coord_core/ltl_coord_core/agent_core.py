@@ -34,8 +34,13 @@ from numpy.typing import NDArray
 
 from ltl_coord_core.commands import EventConflict
 from ltl_coord_core.control.adaptation import adapt
-from ltl_coord_core.control.control_law import (ControlParams, PairCache, control_input_and_barriers,
-                                                  initial_mask, initial_neighbours)
+from ltl_coord_core.control.control_law import (
+    ControlParams,
+    PairCache,
+    control_input_and_barriers,
+    initial_mask,
+    initial_neighbours,
+)
 from ltl_coord_core.control.hybrid import ApplyResult, GoalEvent, HybridAgent
 
 FloatArray = NDArray[np.float64]
@@ -116,11 +121,13 @@ class AgentCore:
     _fed: set[int] = field(default_factory=set, repr=False)
     # sensed ids -> (N0(i) mask over them, initial neighbours not among them); N0 is fixed once found
     _masks: dict[tuple[int, ...], tuple[NDArray[np.bool_], frozenset[int]]] = field(
-        default_factory=dict, repr=False)
+        default_factory=dict, repr=False
+    )
     _pairs: PairCache = field(default_factory=PairCache, repr=False)
     # plan index -> c as (3,) array [m], list and tuple, and its point name
     _goals: dict[int, tuple[FloatArray, list[float], tuple[float, float, float], str]] = field(
-        default_factory=dict, repr=False)
+        default_factory=dict, repr=False
+    )
 
     @classmethod
     def from_scenario(cls, scenario, agent_id: int, plan, latest_only: bool = False) -> AgentCore:
@@ -131,11 +138,16 @@ class AgentCore:
         n = len(scenario.agents)
         priorities = {a.id: a.priority for a in scenario.agents}
         hybrid = HybridAgent.from_plan(spec.id, spec.priority, n, spec.radius, plan, priorities)
-        return cls(agent_id=spec.id, params=ControlParams.from_spec(spec, scenario.gains),
-                   hybrid=hybrid, known_ids=frozenset(a.id for a in scenario.agents),
-                   control_period=scenario.simulation.control_period,
-                   a_hat=float(scenario.simulation.a_hat0), mu_a=float(scenario.gains.mu_a),
-                   latest_only=latest_only)
+        return cls(
+            agent_id=spec.id,
+            params=ControlParams.from_spec(spec, scenario.gains),
+            hybrid=hybrid,
+            known_ids=frozenset(a.id for a in scenario.agents),
+            control_period=scenario.simulation.control_period,
+            a_hat=float(scenario.simulation.a_hat0),
+            mu_a=float(scenario.gains.mu_a),
+            latest_only=latest_only,
+        )
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -149,10 +161,14 @@ class AgentCore:
             raise InvalidInput("non_finite", f"non-finite state at step {sample.step}")
         if sample.turns_completed < 0:
             raise InvalidInput("invalid", f"negative turns_completed {sample.turns_completed}")
-        if sample.time_ns is not None and (sample.time_ns < 0 or (
-                self.last_step >= 0 and sample.time_ns <= self.last_time_ns)):
-            raise InvalidInput("invalid", f"state of step {sample.step} stamped {sample.time_ns} ns, "
-                                          f"not after step {self.last_step} ({self.last_time_ns} ns)")
+        if sample.time_ns is not None and (
+            sample.time_ns < 0 or (self.last_step >= 0 and sample.time_ns <= self.last_time_ns)
+        ):
+            raise InvalidInput(
+                "invalid",
+                f"state of step {sample.step} stamped {sample.time_ns} ns, "
+                f"not after step {self.last_step} ({self.last_time_ns} ns)",
+            )
         self._states[sample.step] = sample
         return self._advance()
 
@@ -162,17 +178,23 @@ class AgentCore:
         self._check_step(sample.step, "sensing")
         k = len(sample.ids)
         if sample.positions.shape != (k, 3) or sample.radii.shape != (k,) or sample.d_con.shape != (k,):
-            raise InvalidInput("wrong_size", f"sensing arrays of step {sample.step} differ in length "
-                                             f"({k} ids, positions {sample.positions.shape}, radii "
-                                             f"{sample.radii.shape}, sensing radii {sample.d_con.shape})")
+            raise InvalidInput(
+                "wrong_size",
+                f"sensing arrays of step {sample.step} differ in length "
+                f"({k} ids, positions {sample.positions.shape}, radii "
+                f"{sample.radii.shape}, sensing radii {sample.d_con.shape})",
+            )
         radii = sample.radii.tolist()
         d_con = sample.d_con.tolist()
         if not _all_finite(sample.positions.ravel().tolist() + radii + d_con):
             raise InvalidInput("non_finite", f"non-finite sensing at step {sample.step}")
         ids = set(sample.ids)
         if len(ids) != k or self.agent_id in ids or not ids <= self.known_ids:
-            raise InvalidInput("invalid", f"sensing of step {sample.step} lists ids {list(sample.ids)} "
-                                          f"(duplicates, myself or unknown agents)")
+            raise InvalidInput(
+                "invalid",
+                f"sensing of step {sample.step} lists ids {list(sample.ids)} "
+                f"(duplicates, myself or unknown agents)",
+            )
         if k and not (min(radii) > 0 and min(d_con) > 0):
             raise InvalidInput("invalid", f"sensing of step {sample.step} has non-positive radii")
         self._sensing[sample.step] = sample
@@ -183,16 +205,23 @@ class AgentCore:
         if event.agent not in self.known_ids:
             raise InvalidInput("invalid", f"event of turn {event.turn} from unknown agent {event.agent}")
         if event.turn < 0 or step < 0 or event.plan_index < 0:
-            raise InvalidInput("invalid", f"event with negative turn/step/plan index ({event.turn}, "
-                                          f"{step}, {event.plan_index})")
+            raise InvalidInput(
+                "invalid",
+                f"event with negative turn/step/plan index ({event.turn}, {step}, {event.plan_index})",
+            )
         if not (all(math.isfinite(c) for c in event.position) and math.isfinite(event.time)):
             raise InvalidInput("non_finite", f"non-finite event of turn {event.turn}")
         seen = self._events.get(event.turn)
         if seen is not None:
             if _identity(*seen) != _identity(step, event):
-                self.conflicts.append(EventConflict(
-                    event.turn, event.agent, event.time,
-                    f"turn {event.turn}: {event} differs from {seen[1]} (step {seen[0]})"))
+                self.conflicts.append(
+                    EventConflict(
+                        event.turn,
+                        event.agent,
+                        event.time,
+                        f"turn {event.turn}: {event} differs from {seen[1]} (step {seen[0]})",
+                    )
+                )
             return []
         self._events[event.turn] = (step, event)
         return self._advance()
@@ -201,7 +230,9 @@ class AgentCore:
         if step < 0:
             raise InvalidInput("invalid", f"{what} with negative step {step}")
         if step <= self.last_step:
-            raise InvalidInput("stale", f"{what} of step {step} arrived after step {self.last_step} was answered")
+            raise InvalidInput(
+                "stale", f"{what} of step {step} arrived after step {self.last_step} was answered"
+            )
         # Lockstep: the simulator sends step k + 1 only after every answer to step k, so once
         # step k is answered nothing beyond k + 1 can be genuine.
         if not self.latest_only and self.last_step >= 0 and step > self.last_step + 1:
@@ -218,13 +249,17 @@ class AgentCore:
         """
         k = state.step
         if k != self.last_step + 1 or sensing.step != k:
-            raise RuntimeError(f"agent {self.agent_id}: step {k} (sensing {sensing.step}) offered "
-                               f"after step {self.last_step}")
+            raise RuntimeError(
+                f"agent {self.agent_id}: step {k} (sensing {sensing.step}) offered "
+                f"after step {self.last_step}"
+            )
         if len(self._fed) != len(self._events):
             self._feed_events_before(k)
         if self.hybrid.turn < state.turns_completed:
-            raise RuntimeError(f"agent {self.agent_id}: step {k} needs {state.turns_completed} "
-                               f"events, {self.hybrid.turn} applied")
+            raise RuntimeError(
+                f"agent {self.agent_id}: step {k} needs {state.turns_completed} "
+                f"events, {self.hybrid.turn} applied"
+            )
         return self._compute(state, sensing)
 
     # -- stepping ----------------------------------------------------------------------------
@@ -243,8 +278,9 @@ class AgentCore:
             result = self.hybrid.apply_event(event)
             if result is ApplyResult.CONFLICT:
                 c = self.hybrid.conflicts[-1]
-                self.conflicts.append(EventConflict(c.rejected.turn, c.rejected.agent, c.rejected.time,
-                                                    c.reason))
+                self.conflicts.append(
+                    EventConflict(c.rejected.turn, c.rejected.agent, c.rejected.time, c.reason)
+                )
 
     def _advance(self) -> list[StepOutput]:
         outputs: list[StepOutput] = []
@@ -303,9 +339,19 @@ class AgentCore:
             nb = self._masks[ids] = (initial_mask(self.n0, ids), self.n0.difference(ids))
         a_hat = self.a_hat
         # eq. (3): u_i(c_{i s_i}, md_i) from own state and the agents sensed at t_k
-        u, col, con = control_input_and_barriers(self.params, x, v, a_hat, goal, active,
-                                                 sensing.positions, sensing.radii, sensing.d_con, nb[0],
-                                                 self._pairs)
+        u, col, con = control_input_and_barriers(
+            self.params,
+            x,
+            v,
+            a_hat,
+            goal,
+            active,
+            sensing.positions,
+            sensing.radii,
+            sensing.d_con,
+            nb[0],
+            self._pairs,
+        )
         xl = x.tolist()
         event = h.make_event(t, xl) if active and h.goal_reached(xl) else None
         if event is not None:
@@ -319,13 +365,29 @@ class AgentCore:
         # positional, in field order (step, time, u, active, event, a_hat, kappa, plan_index,
         # turns_applied, goal_point, goal_position, goal_distance, min_beta_col, min_beta_con,
         # missing_initial)
-        return StepOutput(k, t, u, active, event, a_hat, h.kappa, s, h.turn, goal_point, goal_tuple,
-                          math.dist(xl, goal_list), col, con, nb[1])
+        return StepOutput(
+            k,
+            t,
+            u,
+            active,
+            event,
+            a_hat,
+            h.kappa,
+            s,
+            h.turn,
+            goal_point,
+            goal_tuple,
+            math.dist(xl, goal_list),
+            col,
+            con,
+            nb[1],
+        )
 
     # -- restart -----------------------------------------------------------------------------
 
-    def restore(self, last_step: int, a_hat: float, n0: frozenset[int],
-                last_time_ns: int | None = None) -> list[StepOutput]:
+    def restore(
+        self, last_step: int, a_hat: float, n0: frozenset[int], last_time_ns: int | None = None
+    ) -> list[StepOutput]:
         """Resume a restarted agent where its previous process stopped (issue 8, fault 1).
 
         `last_step` is the last step the simulator accepted a command of this agent for,
@@ -344,8 +406,11 @@ class AgentCore:
             raise ValueError(f"agent {self.agent_id}: restore with non-finite a_hat {a_hat}")
         self._set_n0(n0, "restore")
         self.last_step = int(last_step)
-        self.last_time_ns = (int(last_time_ns) if last_time_ns is not None
-                             else self.last_step * round(self.control_period * 1e9))
+        self.last_time_ns = (
+            int(last_time_ns)
+            if last_time_ns is not None
+            else self.last_step * round(self.control_period * 1e9)
+        )
         self.a_hat = float(a_hat)
         for table in (self._states, self._sensing):
             for k in [k for k in table if k <= last_step]:
@@ -388,5 +453,6 @@ def scenario_initial_neighbours(scenario, agent_id: int) -> frozenset[int]:
     x = np.asarray(spec.initial_position, dtype=float)
     # sensing rule at t0: ||x_i - x_j|| <= d_con,i (a superset of N0(i), which also needs d_con,j)
     sensed = [r for r, q in enumerate(positions) if float(np.linalg.norm(q - x)) <= spec.d_con]
-    return initial_neighbours(x, spec.d_con, [others[r].id for r in sensed], positions[sensed],
-                              [others[r].d_con for r in sensed])
+    return initial_neighbours(
+        x, spec.d_con, [others[r].id for r in sensed], positions[sensed], [others[r].d_con for r in sensed]
+    )

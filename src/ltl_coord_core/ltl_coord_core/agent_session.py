@@ -50,10 +50,19 @@ _Sample = TypeVar("_Sample", StateSample, SensingSample, GoalEvent)
 def command_of(agent_id: int, out: StepOutput, a_hat_next: float) -> Command:
     """The command of one answered step; `a_hat_next` = a_hat_i(t_{k+1}) [N*s/m^2 for fbar in m]."""
     u = out.u.tolist()
-    return Command(agent_id, out.step, round(out.time * 1e9), (u[0], u[1], u[2]),
-                   MODE_ACTIVE if out.active else MODE_PASSIVE,
-                   out.event.turn if out.event is not None else NO_EVENT, out.a_hat, out.kappa,
-                   out.plan_index, out.goal_distance, a_hat_next)
+    return Command(
+        agent_id,
+        out.step,
+        round(out.time * 1e9),
+        (u[0], u[1], u[2]),
+        MODE_ACTIVE if out.active else MODE_PASSIVE,
+        out.event.turn if out.event is not None else NO_EVENT,
+        out.a_hat,
+        out.kappa,
+        out.plan_index,
+        out.goal_distance,
+        a_hat_next,
+    )
 
 
 class StatusReport(NamedTuple):
@@ -92,8 +101,13 @@ class AgentSession:
     """See the module doc. `n0_restart`: N0(i) from the scenario's initial positions (what the agent
     sensed at t0), used on a restore or a fresh start."""
 
-    def __init__(self, core: AgentCore, n0_restart: frozenset[int], clock: Clock,
-                 state_timeout: float = DEFAULT_STATE_TIMEOUT) -> None:
+    def __init__(
+        self,
+        core: AgentCore,
+        n0_restart: frozenset[int],
+        clock: Clock,
+        state_timeout: float = DEFAULT_STATE_TIMEOUT,
+    ) -> None:
         self.core = core
         self.n0_restart = n0_restart
         self.clock = clock
@@ -110,9 +124,15 @@ class AgentSession:
         self._last_output: StepOutput | None = None
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, agent_id: int, plan: Plan, clock: Clock,
-                      latest_only: bool = False, state_timeout: float = DEFAULT_STATE_TIMEOUT
-                      ) -> AgentSession:
+    def from_scenario(
+        cls,
+        scenario: Scenario,
+        agent_id: int,
+        plan: Plan,
+        clock: Clock,
+        latest_only: bool = False,
+        state_timeout: float = DEFAULT_STATE_TIMEOUT,
+    ) -> AgentSession:
         core = AgentCore.from_scenario(scenario, agent_id, plan, latest_only=latest_only)
         return cls(core, scenario_initial_neighbours(scenario, agent_id), clock, state_timeout)
 
@@ -178,16 +198,21 @@ class AgentSession:
             reply = self._reply([])
             reply.notes.append("time runs and no command of this agent was accepted yet: fresh start")
         else:
-            reply = self._reply(self.core.restore(restore.step, restore.a_hat_next, self.n0_restart,
-                                                  restore.time_ns))
+            reply = self._reply(
+                self.core.restore(restore.step, restore.a_hat_next, self.n0_restart, restore.time_ns)
+            )
             reply.notes.append(
                 f"restarted: resuming after step {restore.step} (a_hat {restore.a_hat_next:.6g}, kappa "
-                f"{restore.kappa}, plan index {restore.plan_index} at that step)")
+                f"{restore.kappa}, plan index {restore.plan_index} at that step)"
+            )
         held, self.held = self.held, []
         for sample in held:
             if sample.step > self.core.last_step:
-                reply.extend(self.offer_state(sample) if isinstance(sample, StateSample)
-                             else self.offer_sensing(sample))
+                reply.extend(
+                    self.offer_state(sample)
+                    if isinstance(sample, StateSample)
+                    else self.offer_sensing(sample)
+                )
         return reply
 
     # -- outputs -----------------------------------------------------------------------------
@@ -242,6 +267,16 @@ class AgentSession:
         self.watchdog_fired = True
         core = self.core
         k = core.last_step + 1
-        return Command(core.agent_id, k, round(k * core.control_period * 1e9), (0.0, 0.0, 0.0),
-                       MODE_PASSIVE, NO_EVENT, core.a_hat, core.hybrid.kappa, core.hybrid.s,
-                       math.nan, core.a_hat)
+        return Command(
+            core.agent_id,
+            k,
+            round(k * core.control_period * 1e9),
+            (0.0, 0.0, 0.0),
+            MODE_PASSIVE,
+            NO_EVENT,
+            core.a_hat,
+            core.hybrid.kappa,
+            core.hybrid.s,
+            math.nan,
+            core.a_hat,
+        )

@@ -44,8 +44,9 @@ def restore_of(command: Command | None, agent_id: int) -> Restore:
     """What a restarted agent gets back: its last accepted command, or a fresh start."""
     if command is None:
         return Restore(agent_id, True)
-    return Restore(agent_id, False, command.step, command.time_ns, command.a_hat_next, command.kappa,
-                   command.plan_index)
+    return Restore(
+        agent_id, False, command.step, command.time_ns, command.a_hat_next, command.kappa, command.plan_index
+    )
 
 
 class EventConflict(NamedTuple):

@@ -135,9 +135,13 @@ def parse_event_faults(text: str) -> EventFaults:
                 values[key] = float(raw)
             except ValueError:
                 raise EventFaultsError(key, f"{key}={raw!r} is not a number; allowed: {allowed}") from None
-    return EventFaults(delay=float(values.get("delay", 0.0)), drop=float(values.get("drop", 0.0)),
-                       dup=float(values.get("dup", 0.0)), reorder=float(values.get("reorder", 0.0)),
-                       seed=int(values.get("seed", 0)))
+    return EventFaults(
+        delay=float(values.get("delay", 0.0)),
+        drop=float(values.get("drop", 0.0)),
+        dup=float(values.get("dup", 0.0)),
+        reorder=float(values.get("reorder", 0.0)),
+        seed=int(values.get("seed", 0)),
+    )
 
 
 def recovery_bound() -> float:

@@ -18,4 +18,5 @@ def package_share(package: str) -> Path:
     except PackageNotFoundError as exc:
         raise PackageDataMissing(
             f"package {package!r} is not in the ament index; build the workspace (scripts/setup) "
-            "and source scripts/env.sh") from exc
+            "and source scripts/env.sh"
+        ) from exc

@@ -28,16 +28,27 @@ def agent_spec(scenario: Scenario, agent_id: int) -> AgentSpec:
     return spec
 
 
-def plan_agent(scenario: Scenario, agent_id: int, beta: float | None = None,
-               budget: Budget | None = None) -> Plan:
+def plan_agent(
+    scenario: Scenario, agent_id: int, beta: float | None = None, budget: Budget | None = None
+) -> Plan:
     """Agent `agent_id`'s cheapest prefix-suffix plan; `beta` defaults to the scenario's gains.beta;
     the translation stays within `budget` (default `Budget()`, else `TranslationLimitError`)."""
     spec = agent_spec(scenario, agent_id)
-    start = (float(spec.initial_position[0]), float(spec.initial_position[1]),
-             float(spec.initial_position[2]))
-    return plan_for_formula(spec.formula, scenario_points(scenario), spec.labels, start,
-                            beta=scenario.gains.beta if beta is None else beta,
-                            services=spec.services, agent_id=spec.id, budget=budget)
+    start = (
+        float(spec.initial_position[0]),
+        float(spec.initial_position[1]),
+        float(spec.initial_position[2]),
+    )
+    return plan_for_formula(
+        spec.formula,
+        scenario_points(scenario),
+        spec.labels,
+        start,
+        beta=scenario.gains.beta if beta is None else beta,
+        services=spec.services,
+        agent_id=spec.id,
+        budget=budget,
+    )
 
 
 def plan_team(scenario: Scenario, beta: float | None = None, budget: Budget | None = None) -> dict[int, Plan]:

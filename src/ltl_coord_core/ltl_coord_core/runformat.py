@@ -35,14 +35,32 @@ PARTIAL_MARKER = "PARTIAL"
 EVENT_KEYS = ("turn", "time", "agent", "point", "services", "plan_index", "position")
 EVENT_REQUIRED = ("turn", "time", "agent", "point", "services")
 TRAJECTORY_KEYS = (
-    "time", "agent_ids", "x", "v", "u", "a_hat", "mode", "kappa", "plan_index", "goal_distance",
-    "pairs", "beta_col", "initial_edges", "beta_con",
+    "time",
+    "agent_ids",
+    "x",
+    "v",
+    "u",
+    "a_hat",
+    "mode",
+    "kappa",
+    "plan_index",
+    "goal_distance",
+    "pairs",
+    "beta_col",
+    "initial_edges",
+    "beta_con",
 )
 TRAJECTORY_REQUIRED = ("time", "agent_ids", "x")
 # per-sample arrays and the shape of one row (N = number of agents)
 _ROW_SHAPES: dict[str, tuple[str, ...]] = {
-    "x": ("N", "3"), "v": ("N", "3"), "u": ("N", "3"), "a_hat": ("N",), "mode": ("N",),
-    "kappa": ("N",), "plan_index": ("N",), "goal_distance": ("N",),
+    "x": ("N", "3"),
+    "v": ("N", "3"),
+    "u": ("N", "3"),
+    "a_hat": ("N",),
+    "mode": ("N",),
+    "kappa": ("N",),
+    "plan_index": ("N",),
+    "goal_distance": ("N",),
 }
 
 BACKENDS = ("inprocess", "ros")
@@ -147,6 +165,7 @@ class Summary(TypedDict):
 
 # --------------------------------------------------------------------------- field checks
 
+
 def _where(source: str, key: str) -> str:
     return f"{source}: {key}" if key else source
 
@@ -156,8 +175,7 @@ def _is_int(value: object) -> bool:
 
 
 def _is_number(value: object) -> bool:
-    return (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(float(value)))
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(float(value))
 
 
 def want_int(data: Mapping[str, Any], key: str, source: str, minimum: int = 0) -> int:
@@ -214,6 +232,7 @@ def want_services(value: object, where: str) -> list[str]:
 
 # --------------------------------------------------------------------------- readers
 
+
 def event_of(obj: object, source: str) -> EventRecord:
     """One line of events.jsonl, every field checked (`source`: 'file:line')."""
     if not isinstance(obj, dict):
@@ -221,10 +240,13 @@ def event_of(obj: object, source: str) -> EventRecord:
     missing = [k for k in EVENT_REQUIRED if k not in obj]
     if missing:
         raise RunFormatError(f"{source}: event lacks key(s) {', '.join(missing)}")
-    event = EventRecord(turn=want_int(obj, "turn", source), time=want_number(obj, "time", source),
-                        agent=want_int(obj, "agent", source, minimum=1),
-                        point=str(want_str(obj, "point", source)),
-                        services=want_services(obj["services"], f"{source}: services"))
+    event = EventRecord(
+        turn=want_int(obj, "turn", source),
+        time=want_number(obj, "time", source),
+        agent=want_int(obj, "agent", source, minimum=1),
+        point=str(want_str(obj, "point", source)),
+        services=want_services(obj["services"], f"{source}: services"),
+    )
     if event["time"] < 0:
         raise RunFormatError(f"{source}: time must be >= 0, got {event['time']!r}")
     if "plan_index" in obj:
@@ -240,8 +262,15 @@ def event_of(obj: object, source: str) -> EventRecord:
 _SUMMARY_INTS = ("steps", "substeps", "goals_reached", "shrunk_steps", "short_holds", "saturated_holds")
 _SUMMARY_NUMBERS = ("duration", "control_period", "sim_time", "wall_time", "min_hold")
 _SUMMARY_OPTIONAL_NUMBERS = ("min_clearance", "max_edge_ratio", "a_hat_max")
-_SUMMARY_LISTS = ("goal_times", "first_goal_order", "initial_edges", "collisions", "connectivity_breaks",
-                  "non_finite", "hybrid_violations")
+_SUMMARY_LISTS = (
+    "goal_times",
+    "first_goal_order",
+    "initial_edges",
+    "collisions",
+    "connectivity_breaks",
+    "non_finite",
+    "hybrid_violations",
+)
 _SUMMARY_MAPPINGS = ("first_goal_times", "behaviours", "plans", "a_hat_final")
 
 
@@ -251,8 +280,10 @@ def summary_of(data: object, source: str) -> Summary:
         raise RunFormatError(f"{source}: must be a JSON object, got {type(data).__name__}")
     version = data.get("format_version")
     if version != FORMAT_VERSION:
-        raise RunFormatError(f"{source}: format_version is {version!r}, this program reads version "
-                             f"{FORMAT_VERSION} (write the run again with this version)")
+        raise RunFormatError(
+            f"{source}: format_version is {version!r}, this program reads version "
+            f"{FORMAT_VERSION} (write the run again with this version)"
+        )
     backend = want_str(data, "backend", source)
     if backend not in BACKENDS:
         raise RunFormatError(f"{source}: backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -291,8 +322,10 @@ def check_trajectory(arrays: Mapping[str, np.ndarray], source: str) -> None:
     if time.ndim != 1 or time.size == 0:
         raise RunFormatError(f"{source}: 'time' must be a non-empty 1-d array, got shape {time.shape}")
     if ids.ndim != 1 or ids.size == 0 or ids.dtype.kind not in "iu":
-        raise RunFormatError(f"{source}: 'agent_ids' must be a non-empty 1-d integer array, "
-                             f"got shape {ids.shape} dtype {ids.dtype}")
+        raise RunFormatError(
+            f"{source}: 'agent_ids' must be a non-empty 1-d integer array, "
+            f"got shape {ids.shape} dtype {ids.dtype}"
+        )
     if len(set(ids.tolist())) != ids.size:
         raise RunFormatError(f"{source}: 'agent_ids' has duplicates: {ids.tolist()}")
     if not np.all(np.isfinite(time)) or np.any(np.diff(time) <= 0):
@@ -304,8 +337,10 @@ def check_trajectory(arrays: Mapping[str, np.ndarray], source: str) -> None:
             continue
         want = (rows,) + tuple(dims[d] for d in row)
         if arrays[key].shape != want:
-            raise RunFormatError(f"{source}: array {key!r} has shape {arrays[key].shape}, expected {want} "
-                                 f"({rows} samples, {n} agents)")
+            raise RunFormatError(
+                f"{source}: array {key!r} has shape {arrays[key].shape}, expected {want} "
+                f"({rows} samples, {n} agents)"
+            )
     for key in ("pairs", "initial_edges"):
         if key in arrays and (arrays[key].ndim != 2 or arrays[key].shape[1] != 2):
             raise RunFormatError(f"{source}: array {key!r} must have shape (M, 2), got {arrays[key].shape}")

@@ -176,16 +176,12 @@ def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, 
             continue
         line = key_node.start_mark.line + 1
         if key in seen:
-            raise ScenarioError(
-                str(key), f"duplicate key at line {line} (first at line {seen[key]})"
-            )
+            raise ScenarioError(str(key), f"duplicate key at line {line} (first at line {seen[key]})")
         seen[key] = line
     return loader.construct_mapping(node, deep=deep)
 
 
-_UniqueKeyLoader.add_constructor(
-    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping
-)
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_unique_mapping)
 
 
 MAX_SCENARIO_BYTES = 1 << 20
@@ -333,8 +329,11 @@ def _integer(value: Any, key: str) -> int:
 
 def _vec3(value: Any, key: str, rng: tuple[float, float, str] = COORDINATE) -> np.ndarray:
     if not isinstance(value, list) or len(value) != 3:
-        raise ScenarioError(key, f"must be a list of 3 numbers [x, y, z], got {_type_name(value)}"
-                            + (f" of length {len(value)}" if isinstance(value, list) else ""))
+        raise ScenarioError(
+            key,
+            f"must be a list of 3 numbers [x, y, z], got {_type_name(value)}"
+            + (f" of length {len(value)}" if isinstance(value, list) else ""),
+        )
     out = np.array([_ranged(v, _join(key, k), rng) for k, v in enumerate(value)], dtype=float)
     out.setflags(write=False)
     return out
@@ -406,14 +405,19 @@ class _Builder:
         m = _mapping(value, key)
         _check_keys(m, key, _SIM_REQUIRED, _SIM_OPTIONAL)
         duration = _ranged(m["duration"], "simulation.duration", DURATION, open_lo=True)
-        period = _in_range(_positive(m["control_period"], "simulation.control_period"),
-                           "simulation.control_period", *PERIOD)
-        step = _in_range(_positive(m["integration_step"], "simulation.integration_step"),
-                         "simulation.integration_step", *PERIOD)
+        period = _in_range(
+            _positive(m["control_period"], "simulation.control_period"), "simulation.control_period", *PERIOD
+        )
+        step = _in_range(
+            _positive(m["integration_step"], "simulation.integration_step"),
+            "simulation.integration_step",
+            *PERIOD,
+        )
         if abs(period * 1e9 - round(period * 1e9)) > 1e-3:
             # the simulator keeps time in whole ns (adaptive sample-and-hold, ltl_coord_core.sim.sample_hold)
-            raise ScenarioError("simulation.control_period",
-                                f"must be a whole number of nanoseconds, got {period!r} s")
+            raise ScenarioError(
+                "simulation.control_period", f"must be a whole number of nanoseconds, got {period!r} s"
+            )
         ratio = period / step
         if step > period * (1 + 1e-12) or abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio):
             raise ScenarioError(
@@ -422,9 +426,11 @@ class _Builder:
                 f"integration_step {_fmt(step)} s",
             )
         if round(ratio) > MAX_SUBSTEPS:
-            raise ScenarioError("simulation.integration_step",
-                                f"control_period / integration_step = {round(ratio)} sub-steps, over the "
-                                f"limit of {MAX_SUBSTEPS}")
+            raise ScenarioError(
+                "simulation.integration_step",
+                f"control_period / integration_step = {round(ratio)} sub-steps, over the "
+                f"limit of {MAX_SUBSTEPS}",
+            )
         if duration < period:
             raise ScenarioError(
                 "simulation.duration",
@@ -484,7 +490,9 @@ class _Builder:
                 raise ScenarioError(_join(key, "id"), f"must be >= 1, got {agent_id}")
             if agent_id > UINT32_MAX:
                 # the messages carry ids as uint32
-                raise ScenarioError(_join(key, "id"), f"must be in [1, {UINT32_MAX}] (uint32), got {agent_id}")
+                raise ScenarioError(
+                    _join(key, "id"), f"must be in [1, {UINT32_MAX}] (uint32), got {agent_id}"
+                )
             if agent_id in ids:
                 raise ScenarioError(
                     _join(key, "id"), f"duplicate agent id {agent_id} (also agents[{ids[agent_id]}])"
@@ -492,8 +500,9 @@ class _Builder:
             ids[agent_id] = index
             priority = _integer(m["priority"], _join(key, "priority"))
             if not PRIORITY[0] <= priority <= PRIORITY[1]:
-                raise ScenarioError(_join(key, "priority"),
-                                    f"must be in [{PRIORITY[0]}, {PRIORITY[1]}], got {priority}")
+                raise ScenarioError(
+                    _join(key, "priority"), f"must be in [{PRIORITY[0]}, {PRIORITY[1]}], got {priority}"
+                )
             if priority in priorities:
                 raise ScenarioError(
                     _join(key, "priority"),
@@ -578,7 +587,9 @@ class _Builder:
         if isinstance(value, dict):
             lo, hi = _random_range(value, key)
             if lo <= 0.0:
-                raise ScenarioError(_join(key, "random"), f"inertia range must be positive, got lo = {_fmt(lo)}")
+                raise ScenarioError(
+                    _join(key, "random"), f"inertia range must be positive, got lo = {_fmt(lo)}"
+                )
             _in_range(lo, _join(_join(key, "random"), 0), *INERTIA)
             _in_range(hi, _join(_join(key, "random"), 1), *INERTIA)
             return _draw_uniform(seed, agent_id, "inertia", lo, hi) * np.eye(3)
@@ -586,8 +597,13 @@ class _Builder:
             if len(value) != 3 or not all(isinstance(row, list) and len(row) == 3 for row in value):
                 raise ScenarioError(key, "must be a scalar, a 3x3 list of rows or {random: [lo, hi]}")
             matrix = np.array(
-                [[_ranged(x, f"{key}[{r}][{c}]", (-INERTIA[1], INERTIA[1], INERTIA[2])) for c, x in enumerate(row)]
-                 for r, row in enumerate(value)]
+                [
+                    [
+                        _ranged(x, f"{key}[{r}][{c}]", (-INERTIA[1], INERTIA[1], INERTIA[2]))
+                        for c, x in enumerate(row)
+                    ]
+                    for r, row in enumerate(value)
+                ]
             )
             if not np.allclose(matrix, matrix.T, rtol=1e-12, atol=1e-12):
                 raise ScenarioError(key, f"agent {agent_id}: B_i must be symmetric")
@@ -598,15 +614,21 @@ class _Builder:
                     f"agent {agent_id}: B_i must be positive definite, smallest eigenvalue is {smallest:.6g}",
                 )
             if smallest < INERTIA[0]:
-                raise ScenarioError(key, f"agent {agent_id}: smallest eigenvalue of B_i is {smallest:.6g}, "
-                                    f"below the smallest inertia {_fmt(INERTIA[0])} kg")
+                raise ScenarioError(
+                    key,
+                    f"agent {agent_id}: smallest eigenvalue of B_i is {smallest:.6g}, "
+                    f"below the smallest inertia {_fmt(INERTIA[0])} kg",
+                )
             return matrix
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(key, "must be a scalar, a 3x3 list of rows or {random: [lo, hi]}, "
-                                     f"got {_type_name(value)}")
+            raise ScenarioError(
+                key, f"must be a scalar, a 3x3 list of rows or {{random: [lo, hi]}}, got {_type_name(value)}"
+            )
         b = _real(value, key)
         if b <= 0.0:
-            raise ScenarioError(key, f"agent {agent_id}: B_i = b I_3 must be positive definite, got b = {_fmt(b)}")
+            raise ScenarioError(
+                key, f"agent {agent_id}: B_i = b I_3 must be positive definite, got b = {_fmt(b)}"
+            )
         _in_range(b, key, *INERTIA)
         return b * np.eye(3)
 
@@ -734,4 +756,3 @@ def _check_assumption_2(agents: list[AgentSpec], keys: dict[int, str]) -> None:
             f"{', '.join(map(str, rest))} cannot be reached from agent {start} "
             "through edges ||x_i - x_j|| <= min(d_con_i, d_con_j)",
         )
-

@@ -7,7 +7,8 @@ Python object for every nested Header, Time, Point, Vector3) is about half of a 
 with one `struct` call per message, so the nodes publish `bytes` (rclpy's `publish` accepts a
 serialized message) and subscribe with `raw=True`. Decoded messages are NamedTuples with the
 message's field names and nesting (`m.header.stamp.sec`, `m.position.x`), so node code reads them
-as it reads message objects; `*_bytes(m)` serialize a filled message object. The wire format is unchanged — any ROS tool
+as it reads message objects; `*_bytes(m)` serialize a filled message object. The wire format is
+unchanged — any ROS tool
 (`ltl-coord topic echo`, bag recording, a C++ node) sees ordinary messages.
 
 Format: the ROS 2 / Fast DDS default, plain CDR (XCDR1) little endian: a 4-byte encapsulation
@@ -15,7 +16,8 @@ header ``00 01 00 00`` then the fields in .msg order, each primitive aligned to 
 8) relative to the first byte after the header; a string is a uint32 length (NUL included), the
 bytes and a NUL; a sequence is a uint32 count and its elements. (rmw_fastrtps sizes a serialized
 message by an estimate that also pads for the elements of an empty sequence, so its buffers may
-end with a few unused bytes; readers ignore them, and these encoders write the exact length.) `tests/test_cdr_wire.py` checks
+end with a few unused bytes; readers ignore them, and these encoders write the exact length.)
+`tests/test_cdr_wire.py` checks
 every function byte for byte against `rclpy.serialization` for random messages, and that the field
 lists below are the generated classes' (a .msg change fails that test until this module follows).
 
@@ -37,17 +39,47 @@ _BASE = len(ENCAPSULATION)
 
 # (field name, kind) in .msg order; `header` = std_msgs/Header (int32 sec, uint32 nanosec, string),
 # `vec3` = geometry_msgs/Point or Vector3 (3 float64), `seq_*` = unbounded sequences
-AGENT_STATE_FIELDS = (("header", "header"), ("agent_id", "u32"), ("step", "u64"), ("position", "vec3"),
-                      ("velocity", "vec3"), ("radius", "f64"), ("turns_completed", "u32"))
-SENSED_NEIGHBORS_FIELDS = (("header", "header"), ("agent_id", "u32"), ("step", "u64"),
-                           ("sensing_radius", "f64"), ("neighbor_ids", "seq_u32"),
-                           ("positions", "seq_vec3"), ("radii", "seq_f64"), ("sensing_radii", "seq_f64"))
-CONTROL_INPUT_FIELDS = (("header", "header"), ("agent_id", "u32"), ("step", "u64"), ("force", "vec3"),
-                        ("mode", "u8"), ("event_turn", "i64"), ("a_hat", "f64"), ("kappa", "u32"),
-                        ("plan_index", "u32"), ("goal_distance", "f64"), ("a_hat_next", "f64"))
+AGENT_STATE_FIELDS = (
+    ("header", "header"),
+    ("agent_id", "u32"),
+    ("step", "u64"),
+    ("position", "vec3"),
+    ("velocity", "vec3"),
+    ("radius", "f64"),
+    ("turns_completed", "u32"),
+)
+SENSED_NEIGHBORS_FIELDS = (
+    ("header", "header"),
+    ("agent_id", "u32"),
+    ("step", "u64"),
+    ("sensing_radius", "f64"),
+    ("neighbor_ids", "seq_u32"),
+    ("positions", "seq_vec3"),
+    ("radii", "seq_f64"),
+    ("sensing_radii", "seq_f64"),
+)
+CONTROL_INPUT_FIELDS = (
+    ("header", "header"),
+    ("agent_id", "u32"),
+    ("step", "u64"),
+    ("force", "vec3"),
+    ("mode", "u8"),
+    ("event_turn", "i64"),
+    ("a_hat", "f64"),
+    ("kappa", "u32"),
+    ("plan_index", "u32"),
+    ("goal_distance", "f64"),
+    ("a_hat_next", "f64"),
+)
 
-_PRIMITIVE = {"u8": ("B", 1), "u32": ("I", 4), "i32": ("i", 4), "u64": ("Q", 8), "i64": ("q", 8),
-              "f64": ("d", 8)}
+_PRIMITIVE = {
+    "u8": ("B", 1),
+    "u32": ("I", 4),
+    "i32": ("i", 4),
+    "u64": ("Q", 8),
+    "i64": ("q", 8),
+    "f64": ("d", 8),
+}
 
 
 class WireError(ValueError):
@@ -149,6 +181,7 @@ def _frame(raw: bytes) -> str:
 
 # -- decoded values: the message's field names, nested as in the message --------------------
 
+
 class Stamp(NamedTuple):
     sec: int  # [s]
     nanosec: int  # [ns]
@@ -209,20 +242,40 @@ def _header(v: tuple) -> HeaderWire:
 
 # -- AgentState ------------------------------------------------------------------------------
 
-def encode_agent_state(sec: int, nanosec: int, frame_id: bytes, agent_id: int, step: int,
-                       position, velocity, radius: float, turns_completed: int) -> bytes:
+
+def encode_agent_state(
+    sec: int,
+    nanosec: int,
+    frame_id: bytes,
+    agent_id: int,
+    step: int,
+    position,
+    velocity,
+    radius: float,
+    turns_completed: int,
+) -> bytes:
     """Serialized AgentState; `frame_id` as bytes without the NUL; position/velocity 3 floats."""
     frame = frame_id + b"\x00"
     s = _struct(AGENT_STATE_FIELDS, (len(frame),))
-    return ENCAPSULATION + s.pack(sec, nanosec, len(frame), frame, agent_id, step, *position, *velocity,
-                                  radius, turns_completed)
+    return ENCAPSULATION + s.pack(
+        sec, nanosec, len(frame), frame, agent_id, step, *position, *velocity, radius, turns_completed
+    )
 
 
 def agent_state_bytes(m) -> bytes:
     """A filled AgentState message object, serialized."""
     st, p, v = m.header.stamp, m.position, m.velocity
-    return encode_agent_state(st.sec, st.nanosec, m.header.frame_id.encode(), m.agent_id, m.step,
-                              (p.x, p.y, p.z), (v.x, v.y, v.z), m.radius, m.turns_completed)
+    return encode_agent_state(
+        st.sec,
+        st.nanosec,
+        m.header.frame_id.encode(),
+        m.agent_id,
+        m.step,
+        (p.x, p.y, p.z),
+        (v.x, v.y, v.z),
+        m.radius,
+        m.turns_completed,
+    )
 
 
 def decode_agent_state(buf: bytes) -> AgentStateWire:
@@ -232,26 +285,63 @@ def decode_agent_state(buf: bytes) -> AgentStateWire:
 
 # -- SensedNeighbors -------------------------------------------------------------------------
 
-def encode_sensed_neighbors(sec: int, nanosec: int, frame_id: bytes, agent_id: int, step: int,
-                            sensing_radius: float, neighbor_ids, positions_flat, radii,
-                            sensing_radii) -> bytes:
+
+def encode_sensed_neighbors(
+    sec: int,
+    nanosec: int,
+    frame_id: bytes,
+    agent_id: int,
+    step: int,
+    sensing_radius: float,
+    neighbor_ids,
+    positions_flat,
+    radii,
+    sensing_radii,
+) -> bytes:
     """Serialized SensedNeighbors; `positions_flat` = the neighbours' x, y, z one after another."""
     frame = frame_id + b"\x00"
     k = len(neighbor_ids)
     if len(positions_flat) != 3 * k or len(radii) != k or len(sensing_radii) != k:
-        raise ValueError(f"SensedNeighbors: {k} ids but {len(positions_flat)} coordinates, "
-                         f"{len(radii)} radii, {len(sensing_radii)} sensing radii")
+        raise ValueError(
+            f"SensedNeighbors: {k} ids but {len(positions_flat)} coordinates, "
+            f"{len(radii)} radii, {len(sensing_radii)} sensing radii"
+        )
     s = _struct(SENSED_NEIGHBORS_FIELDS, (len(frame), k, k, k, k))
-    return ENCAPSULATION + s.pack(sec, nanosec, len(frame), frame, agent_id, step, sensing_radius,
-                                  k, *neighbor_ids, k, *positions_flat, k, *radii, k, *sensing_radii)
+    return ENCAPSULATION + s.pack(
+        sec,
+        nanosec,
+        len(frame),
+        frame,
+        agent_id,
+        step,
+        sensing_radius,
+        k,
+        *neighbor_ids,
+        k,
+        *positions_flat,
+        k,
+        *radii,
+        k,
+        *sensing_radii,
+    )
 
 
 def sensed_neighbors_bytes(m) -> bytes:
     """A filled SensedNeighbors message object, serialized."""
     st = m.header.stamp
     flat = [c for q in m.positions for c in (q.x, q.y, q.z)]
-    return encode_sensed_neighbors(st.sec, st.nanosec, m.header.frame_id.encode(), m.agent_id, m.step,
-                                   m.sensing_radius, m.neighbor_ids, flat, m.radii, m.sensing_radii)
+    return encode_sensed_neighbors(
+        st.sec,
+        st.nanosec,
+        m.header.frame_id.encode(),
+        m.agent_id,
+        m.step,
+        m.sensing_radius,
+        m.neighbor_ids,
+        flat,
+        m.radii,
+        m.sensing_radii,
+    )
 
 
 def decode_sensed_neighbors(buf: bytes) -> SensedNeighborsWire:
@@ -259,37 +349,77 @@ def decode_sensed_neighbors(buf: bytes) -> SensedNeighborsWire:
     v = _struct(SENSED_NEIGHBORS_FIELDS, lengths).unpack_from(buf, _BASE)
     _, n_ids, n_pos, n_r, n_d = lengths
     i = 7  # sec, nanosec, frame length, frame, agent_id, step, sensing_radius
-    ids = v[i + 1:i + 1 + n_ids]
+    ids = v[i + 1 : i + 1 + n_ids]
     i += 1 + n_ids
-    flat = v[i + 1:i + 1 + 3 * n_pos]
+    flat = v[i + 1 : i + 1 + 3 * n_pos]
     i += 1 + 3 * n_pos
-    radii = v[i + 1:i + 1 + n_r]
+    radii = v[i + 1 : i + 1 + n_r]
     i += 1 + n_r
-    d_con = v[i + 1:i + 1 + n_d]
-    points = tuple(Vec3(*flat[j:j + 3]) for j in range(0, len(flat), 3))
+    d_con = v[i + 1 : i + 1 + n_d]
+    points = tuple(Vec3(*flat[j : j + 3]) for j in range(0, len(flat), 3))
     return SensedNeighborsWire(_header(v), v[4], v[5], v[6], ids, points, radii, d_con, flat)
 
 
 # -- ControlInput ----------------------------------------------------------------------------
 
-def encode_control_input(sec: int, nanosec: int, frame_id: bytes, agent_id: int, step: int, force,
-                         mode: int, event_turn: int, a_hat: float, kappa: int, plan_index: int,
-                         goal_distance: float, a_hat_next: float) -> bytes:
+
+def encode_control_input(
+    sec: int,
+    nanosec: int,
+    frame_id: bytes,
+    agent_id: int,
+    step: int,
+    force,
+    mode: int,
+    event_turn: int,
+    a_hat: float,
+    kappa: int,
+    plan_index: int,
+    goal_distance: float,
+    a_hat_next: float,
+) -> bytes:
     frame = frame_id + b"\x00"
     s = _struct(CONTROL_INPUT_FIELDS, (len(frame),))
-    return ENCAPSULATION + s.pack(sec, nanosec, len(frame), frame, agent_id, step, *force, mode,
-                                  event_turn, a_hat, kappa, plan_index, goal_distance, a_hat_next)
+    return ENCAPSULATION + s.pack(
+        sec,
+        nanosec,
+        len(frame),
+        frame,
+        agent_id,
+        step,
+        *force,
+        mode,
+        event_turn,
+        a_hat,
+        kappa,
+        plan_index,
+        goal_distance,
+        a_hat_next,
+    )
 
 
 def control_input_bytes(m) -> bytes:
     """A filled ControlInput message object, serialized."""
     st, f = m.header.stamp, m.force
-    return encode_control_input(st.sec, st.nanosec, m.header.frame_id.encode(), m.agent_id, m.step,
-                                (f.x, f.y, f.z), m.mode, m.event_turn, m.a_hat, m.kappa, m.plan_index,
-                                m.goal_distance, m.a_hat_next)
+    return encode_control_input(
+        st.sec,
+        st.nanosec,
+        m.header.frame_id.encode(),
+        m.agent_id,
+        m.step,
+        (f.x, f.y, f.z),
+        m.mode,
+        m.event_turn,
+        m.a_hat,
+        m.kappa,
+        m.plan_index,
+        m.goal_distance,
+        m.a_hat_next,
+    )
 
 
 def decode_control_input(buf: bytes) -> ControlInputWire:
     v = _unpack(CONTROL_INPUT_FIELDS, buf)
-    return ControlInputWire(_header(v), v[4], v[5], Vec3(*v[6:9]), v[9], v[10], v[11], v[12], v[13],
-                            v[14], v[15])
+    return ControlInputWire(
+        _header(v), v[4], v[5], Vec3(*v[6:9]), v[9], v[10], v[11], v[12], v[13], v[14], v[15]
+    )

@@ -26,9 +26,14 @@ WORLD = "world"
 def state_sample(m: Any) -> StateSample:
     """An AgentState (or `cdr_wire.AgentStateWire`); t_k [ns] from the stamp."""
     p, v = m.position, m.velocity
-    return StateSample(agent_id=m.agent_id, step=m.step, x=np.array((p.x, p.y, p.z)),
-                       v=np.array((v.x, v.y, v.z)), turns_completed=m.turns_completed,
-                       time_ns=stamp_ns(m.header.stamp))
+    return StateSample(
+        agent_id=m.agent_id,
+        step=m.step,
+        x=np.array((p.x, p.y, p.z)),
+        v=np.array((v.x, v.y, v.z)),
+        turns_completed=m.turns_completed,
+        time_ns=stamp_ns(m.header.stamp),
+    )
 
 
 def sensing_sample(m: Any) -> SensingSample:
@@ -37,23 +42,52 @@ def sensing_sample(m: Any) -> SensingSample:
         positions = np.array(m.positions_flat, dtype=float)
     else:
         positions = np.array([(q.x, q.y, q.z) for q in m.positions], dtype=float)
-    return SensingSample(agent_id=m.agent_id, step=m.step, ids=tuple(int(i) for i in m.neighbor_ids),
-                         positions=positions.reshape(-1, 3), radii=np.array(m.radii, dtype=float),
-                         d_con=np.array(m.sensing_radii, dtype=float))
+    return SensingSample(
+        agent_id=m.agent_id,
+        step=m.step,
+        ids=tuple(int(i) for i in m.neighbor_ids),
+        positions=positions.reshape(-1, 3),
+        radii=np.array(m.radii, dtype=float),
+        d_con=np.array(m.sensing_radii, dtype=float),
+    )
 
 
 def command_of(m: Any) -> Command:
     """A ControlInput (or `cdr_wire.ControlInputWire`) as a `Command`."""
     f = m.force
-    return Command(m.agent_id, m.step, stamp_ns(m.header.stamp), (f.x, f.y, f.z), m.mode, m.event_turn,
-                   m.a_hat, m.kappa, m.plan_index, m.goal_distance, m.a_hat_next)
+    return Command(
+        m.agent_id,
+        m.step,
+        stamp_ns(m.header.stamp),
+        (f.x, f.y, f.z),
+        m.mode,
+        m.event_turn,
+        m.a_hat,
+        m.kappa,
+        m.plan_index,
+        m.goal_distance,
+        m.a_hat_next,
+    )
 
 
 def command_bytes(c: Command) -> bytes:
     """A `Command` as a serialized ControlInput (`cdr_wire`, no message object)."""
     sec, nanosec = split_ns(c.time_ns)
-    return cdr_wire.encode_control_input(sec, nanosec, b"", c.agent_id, c.step, c.u, c.mode, c.event_turn,
-                                         c.a_hat, c.kappa, c.plan_index, c.goal_distance, c.a_hat_next)
+    return cdr_wire.encode_control_input(
+        sec,
+        nanosec,
+        b"",
+        c.agent_id,
+        c.step,
+        c.u,
+        c.mode,
+        c.event_turn,
+        c.a_hat,
+        c.kappa,
+        c.plan_index,
+        c.goal_distance,
+        c.a_hat_next,
+    )
 
 
 def fill_control_input(msg: ControlInput, c: Command) -> ControlInput:
@@ -75,14 +109,27 @@ def fill_control_input(msg: ControlInput, c: Command) -> ControlInput:
 def goal_event(m: GoalReached) -> GoalEvent:
     """GoalReached -> GoalEvent: time t_k from the stamp, position the point's."""
     q = m.position
-    return GoalEvent(turn=m.turn, time=stamp_seconds(m.header.stamp), agent=m.agent_id, point=m.point,
-                     services=frozenset(m.services), plan_index=m.plan_index, position=(q.x, q.y, q.z))
+    return GoalEvent(
+        turn=m.turn,
+        time=stamp_seconds(m.header.stamp),
+        agent=m.agent_id,
+        point=m.point,
+        services=frozenset(m.services),
+        plan_index=m.plan_index,
+        position=(q.x, q.y, q.z),
+    )
 
 
 def goal_reached(event: GoalEvent, step: int, position: tuple[float, float, float]) -> GoalReached:
     """The GoalReached of `event` (emitted at `step`; `position` the point's [m])."""
-    msg = GoalReached(agent_id=event.agent, turn=event.turn, step=step, plan_index=event.plan_index,
-                      point=event.point, services=sorted(event.services))
+    msg = GoalReached(
+        agent_id=event.agent,
+        turn=event.turn,
+        step=step,
+        plan_index=event.plan_index,
+        point=event.point,
+        services=sorted(event.services),
+    )
     set_stamp(msg.header.stamp, event.time)
     msg.header.frame_id = WORLD
     msg.position.x, msg.position.y, msg.position.z = position
@@ -90,15 +137,22 @@ def goal_reached(event: GoalEvent, step: int, position: tuple[float, float, floa
 
 
 def restore_msg(r: Restore) -> RestoreMsg:
-    msg = RestoreMsg(agent_id=r.agent_id, fresh_start=r.fresh_start, step=r.step, a_hat_next=r.a_hat_next,
-                     kappa=r.kappa, plan_index=r.plan_index)
+    msg = RestoreMsg(
+        agent_id=r.agent_id,
+        fresh_start=r.fresh_start,
+        step=r.step,
+        a_hat_next=r.a_hat_next,
+        kappa=r.kappa,
+        plan_index=r.plan_index,
+    )
     set_stamp_ns(msg.header.stamp, r.time_ns)
     return msg
 
 
 def restore_of_msg(m: RestoreMsg) -> Restore:
-    return Restore(m.agent_id, m.fresh_start, m.step, stamp_ns(m.header.stamp), m.a_hat_next, m.kappa,
-                   m.plan_index)
+    return Restore(
+        m.agent_id, m.fresh_start, m.step, stamp_ns(m.header.stamp), m.a_hat_next, m.kappa, m.plan_index
+    )
 
 
 def fill_status(msg: AgentStatus, report: StatusReport) -> AgentStatus:
@@ -143,9 +197,16 @@ def plan_steps(steps: Any) -> list[PlanStep]:
 
 
 def plan_msg(agent_id: int, formula: str, plan: CorePlan, beta: float) -> Plan:
-    msg = Plan(agent_id=agent_id, formula=formula, prefix=plan_steps(plan.prefix),
-               suffix=plan_steps(plan.suffix), prefix_cost=float(plan.prefix_cost),
-               suffix_cost=float(plan.suffix_cost), total_cost=float(plan.total_cost), beta=float(beta))
+    msg = Plan(
+        agent_id=agent_id,
+        formula=formula,
+        prefix=plan_steps(plan.prefix),
+        suffix=plan_steps(plan.suffix),
+        prefix_cost=float(plan.prefix_cost),
+        suffix_cost=float(plan.suffix_cost),
+        total_cost=float(plan.total_cost),
+        beta=float(beta),
+    )
     msg.header.frame_id = WORLD
     return msg
 

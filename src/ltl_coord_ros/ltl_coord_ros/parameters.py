@@ -9,29 +9,53 @@ MODES = ("lockstep", "realtime")  # the run modes every node takes as parameter 
 
 
 def float_param(node: Node, name: str, default: float, description: str, lo: float, hi: float) -> float:
-    node.declare_parameter(name, default, ParameterDescriptor(
-        type=ParameterType.PARAMETER_DOUBLE, read_only=True, description=description,
-        floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]))
+    node.declare_parameter(
+        name,
+        default,
+        ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE,
+            read_only=True,
+            description=description,
+            floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)],
+        ),
+    )
     return float(node.get_parameter(name).value)
 
 
 def int_param(node: Node, name: str, default: int, description: str, lo: int, hi: int) -> int:
-    node.declare_parameter(name, default, ParameterDescriptor(
-        type=ParameterType.PARAMETER_INTEGER, read_only=True, description=description,
-        integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)]))
+    node.declare_parameter(
+        name,
+        default,
+        ParameterDescriptor(
+            type=ParameterType.PARAMETER_INTEGER,
+            read_only=True,
+            description=description,
+            integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)],
+        ),
+    )
     return int(node.get_parameter(name).value)
 
 
 def string_param(node: Node, name: str, default: str, description: str, constraints: str = "") -> str:
-    node.declare_parameter(name, default, ParameterDescriptor(
-        type=ParameterType.PARAMETER_STRING, read_only=True, description=description,
-        additional_constraints=constraints))
+    node.declare_parameter(
+        name,
+        default,
+        ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING,
+            read_only=True,
+            description=description,
+            additional_constraints=constraints,
+        ),
+    )
     return str(node.get_parameter(name).value)
 
 
 def bool_param(node: Node, name: str, default: bool, description: str) -> bool:
-    node.declare_parameter(name, default, ParameterDescriptor(
-        type=ParameterType.PARAMETER_BOOL, read_only=True, description=description))
+    node.declare_parameter(
+        name,
+        default,
+        ParameterDescriptor(type=ParameterType.PARAMETER_BOOL, read_only=True, description=description),
+    )
     return bool(node.get_parameter(name).value)
 
 

@@ -35,16 +35,19 @@ class TeamPublishers:
         self.clock_msg = ClockMsg()
         self.clock_step = -CLOCK_EVERY  # step of the last /clock message
         self.state_msgs = [AgentState(agent_id=a, radius=float(sim.radii[r])) for r, a in enumerate(sim.ids)]
-        self.sensing_msgs = [SensedNeighbors(agent_id=a, sensing_radius=float(sim.d_con[r]))
-                             for r, a in enumerate(sim.ids)]
+        self.sensing_msgs = [
+            SensedNeighbors(agent_id=a, sensing_radius=float(sim.d_con[r])) for r, a in enumerate(sim.ids)
+        ]
         for m in self.state_msgs + self.sensing_msgs:
             m.header.frame_id = conversions.WORLD
         self.clock = self._pub(ClockMsg, qos.CLOCK_TOPIC, qos.CLOCK)
         self.state = [self._pub(AgentState, qos.agent_topic(a, qos.STATE_TOPIC), qos.STATE) for a in sim.ids]
-        self.sensing = [self._pub(SensedNeighbors, qos.agent_topic(a, qos.SENSING_TOPIC), qos.STATE)
-                        for a in sim.ids]
-        self.restore = [self._pub(RestoreMsg, qos.agent_topic(a, qos.RESTORE_TOPIC), qos.COMMAND)
-                        for a in sim.ids]
+        self.sensing = [
+            self._pub(SensedNeighbors, qos.agent_topic(a, qos.SENSING_TOPIC), qos.STATE) for a in sim.ids
+        ]
+        self.restore = [
+            self._pub(RestoreMsg, qos.agent_topic(a, qos.RESTORE_TOPIC), qos.COMMAND) for a in sim.ids
+        ]
         self.events: Any = None  # created at the first re-publication of events
         self.poses = self._pub(PoseArray, qos.POSES_TOPIC, qos.OBSERVER)
         self.markers = self._pub(MarkerArray, qos.MARKERS_TOPIC, qos.OBSERVER)
@@ -78,11 +81,25 @@ class TeamPublishers:
         sim = self.session.sim
         k, aid, turns = sim.k, sim.ids[r], self.session.turns_completed
         if cdr_wire.SERIALIZED_IO:
-            self.state[r].publish(cdr_wire.encode_agent_state(
-                stamp.sec, stamp.nanosec, b"world", aid, k, x, v, float(sim.radii[r]), turns))
-            self.sensing[r].publish(cdr_wire.encode_sensed_neighbors(
-                stamp.sec, stamp.nanosec, b"world", aid, k, float(sim.d_con[r]), s.ids,
-                s.positions.ravel().tolist(), s.radii.tolist(), s.d_con.tolist()))
+            self.state[r].publish(
+                cdr_wire.encode_agent_state(
+                    stamp.sec, stamp.nanosec, b"world", aid, k, x, v, float(sim.radii[r]), turns
+                )
+            )
+            self.sensing[r].publish(
+                cdr_wire.encode_sensed_neighbors(
+                    stamp.sec,
+                    stamp.nanosec,
+                    b"world",
+                    aid,
+                    k,
+                    float(sim.d_con[r]),
+                    s.ids,
+                    s.positions.ravel().tolist(),
+                    s.radii.tolist(),
+                    s.d_con.tolist(),
+                )
+            )
             return
         m = self.state_msgs[r]
         m.step, m.turns_completed, m.header.stamp = k, turns, stamp
@@ -105,5 +122,6 @@ class TeamPublishers:
         self.restore[r].publish(conversions.restore_msg(answer.restore))
         if answer.resend_state:
             sim = self.session.sim
-            self.send_state(r, sim.state[0][r].tolist(), sim.state[1][r].tolist(), sim.sensed(r),
-                            stamp_of_ns(sim.t_ns))
+            self.send_state(
+                r, sim.state[0][r].tolist(), sim.state[1][r].tolist(), sim.sensed(r), stamp_of_ns(sim.t_ns)
+            )

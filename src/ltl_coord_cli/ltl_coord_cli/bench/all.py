@@ -81,8 +81,8 @@ def _messaging(quick: bool) -> dict:
 
 
 def _inprocess(quick: bool) -> dict:
-    from ltl_coord_core.scenario import default_scenario_path, load_scenario
     from ltl_coord_core.planning import plan_team
+    from ltl_coord_core.scenario import default_scenario_path, load_scenario
     from ltl_coord_core.sim.inprocess import run_inprocess
 
     scenario = load_scenario(default_scenario_path())

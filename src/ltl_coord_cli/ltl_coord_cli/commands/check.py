@@ -18,11 +18,18 @@ from ltl_coord_cli.errors import CliError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("check", help="independently re-verify a finished run directory",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        "check",
+        help="independently re-verify a finished run directory",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("run_dir", metavar="RUN_DIR", help="run directory written by `ltl-coord run`")
-    p.add_argument("--scenario", metavar="FILE",
-                   help="check against this scenario file (default: the run's copy, RUN_DIR/scenario.yaml)")
+    p.add_argument(
+        "--scenario",
+        metavar="FILE",
+        help="check against this scenario file (default: the run's copy, RUN_DIR/scenario.yaml)",
+    )
     p.set_defaults(func=run)
 
 
@@ -39,8 +46,11 @@ def run(args: argparse.Namespace) -> int:
     except RunFormatError as exc:
         raise CliError(str(exc)) from None
     if run_files.scenario_is_copy:
-        print(f"ltl-coord check: warning: checking against the run's own copy {run_files.scenario_source}; "
-              "pass --scenario FILE to check against your scenario", file=sys.stderr)
+        print(
+            f"ltl-coord check: warning: checking against the run's own copy {run_files.scenario_source}; "
+            "pass --scenario FILE to check against your scenario",
+            file=sys.stderr,
+        )
     results = [check(run_files) for check in CHECKS]
     print(format_table(results))
     return 0 if all(r.ok for r in results) else 1

@@ -92,8 +92,10 @@ def _topic_name(name: str) -> str:
         raise CliError("topic name is empty")
     full = name if name.startswith("/") else "/" + name
     if not _TOPIC_NAME.fullmatch(full):
-        raise CliError(f"{name!r} is not a valid ROS topic name ('/'-separated tokens of letters, digits "
-                       "and '_', not starting with a digit)")
+        raise CliError(
+            f"{name!r} is not a valid ROS topic name ('/'-separated tokens of letters, digits "
+            "and '_', not starting with a digit)"
+        )
     return full
 
 

@@ -45,6 +45,5 @@ class BudgetClock:
         if edges > b.max_edges:
             return f"{edges} tableau edges exceed the limit of {b.max_edges} (raise it with --max-edges)"
         if time.monotonic() > self.deadline:
-            return (f"translation took longer than the limit of {b.seconds:g} s "
-                    "(raise it with --plan-seconds)")
+            return f"translation took longer than the limit of {b.seconds:g} s (raise it with --plan-seconds)"
         return ""

@@ -81,8 +81,9 @@ class TranslationLimitError(ValueError):
 class Expander:
     """Caches the normal forms of nodes and the reduced form of obligation sets."""
 
-    def __init__(self, recurrences: dict[Node, frozenset[Node]] | None = None,
-                 clock: BudgetClock | None = None) -> None:
+    def __init__(
+        self, recurrences: dict[Node, frozenset[Node]] | None = None, clock: BudgetClock | None = None
+    ) -> None:
         self._expansions: dict[int, tuple[Term, ...]] = {}
         self._normal: dict[frozenset[Node], frozenset[Node] | None] = {}
         self._recurrences = recurrences or {}

@@ -15,11 +15,11 @@ from contextlib import contextmanager
 
 from . import syntax as s
 from .automaton import Buchi, Edge
+from .budget import Budget
 from .graph import Graph
 from .nnf import Node
 from .reduce import reduce
 from .rewrite import simplify, to_nnf
-from .budget import Budget
 from .tableau import MAX_EDGES, TranslationLimitError, build
 
 __all__ = ["translate", "empty_automaton", "TranslationLimitError", "MAX_EDGES"]

@@ -82,11 +82,13 @@ class DynamicsParams:
     @classmethod
     def from_agents(cls, agents: Sequence[AgentDynamicsSpec]) -> DynamicsParams:
         """From scenario ``AgentSpec`` objects (fields inertia, gravity, alpha, w1, w2)."""
-        return cls(inertia=np.array([np.asarray(a.inertia, dtype=float) for a in agents]),
-                   gravity=np.array([np.asarray(a.gravity, dtype=float) for a in agents]),
-                   alpha=np.array([float(a.alpha) for a in agents]),
-                   w1=np.array([float(a.w1) for a in agents]),
-                   w2=np.array([float(a.w2) for a in agents]))
+        return cls(
+            inertia=np.array([np.asarray(a.inertia, dtype=float) for a in agents]),
+            gravity=np.array([np.asarray(a.gravity, dtype=float) for a in agents]),
+            alpha=np.array([float(a.alpha) for a in agents]),
+            w1=np.array([float(a.w1) for a in agents]),
+            w2=np.array([float(a.w2) for a in agents]),
+        )
 
 
 def uncertainty(t: float, x: FloatArray, v: FloatArray, params: DynamicsParams) -> FloatArray:
@@ -112,12 +114,17 @@ def dynamics(t: float, state: FloatArray, u: FloatArray, params: DynamicsParams)
     return out
 
 
-def team_from_arrays(inertia: ArrayLike, gravity: ArrayLike, alpha: ArrayLike, w1: ArrayLike,
-                     w2: ArrayLike) -> DynamicsParams:
+def team_from_arrays(
+    inertia: ArrayLike, gravity: ArrayLike, alpha: ArrayLike, w1: ArrayLike, w2: ArrayLike
+) -> DynamicsParams:
     """Build :class:`DynamicsParams`; ``inertia`` may be (N,) scalars (B_i = b_i I_3) or (N, 3, 3)."""
     b = np.asarray(inertia, dtype=float)
     if b.ndim == 1:
         b = b[:, None, None] * np.eye(3)
-    return DynamicsParams(inertia=b, gravity=np.asarray(gravity, dtype=float),
-                          alpha=np.asarray(alpha, dtype=float), w1=np.asarray(w1, dtype=float),
-                          w2=np.asarray(w2, dtype=float))
+    return DynamicsParams(
+        inertia=b,
+        gravity=np.asarray(gravity, dtype=float),
+        alpha=np.asarray(alpha, dtype=float),
+        w1=np.asarray(w1, dtype=float),
+        w2=np.asarray(w2, dtype=float),
+    )

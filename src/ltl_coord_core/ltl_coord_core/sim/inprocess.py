@@ -80,14 +80,20 @@ class InProcessTeam:
     """The whole team in this process: a lockstep `TeamSession` and one `AgentSession` per agent,
     exchanging samples instead of messages. `step` runs one exchange; `relay` is the event topic."""
 
-    def __init__(self, scenario: Scenario, duration: float | None = None,
-                 plans: Mapping[int, Plan] | None = None, clock: Clock | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        duration: float | None = None,
+        plans: Mapping[int, Plan] | None = None,
+        clock: Clock | None = None,
+    ) -> None:
         clock = clock if clock is not None else SteadyClock()
         self.sim = TeamStepper(scenario, duration=duration)
         self.plans = dict(plans) if plans is not None else plan_team(scenario)
         self.session = TeamSession(self.sim, SessionConfig(backend="inprocess"), clock)
-        self.agents = [AgentSession.from_scenario(scenario, aid, self.plans[aid], clock)
-                       for aid in self.sim.ids]
+        self.agents = [
+            AgentSession.from_scenario(scenario, aid, self.plans[aid], clock) for aid in self.sim.ids
+        ]
         self.session.start()
 
     @property
@@ -106,9 +112,13 @@ class InProcessTeam:
         t_ns = sim.t_ns
         events: list[GoalEvent] = []
         try:
-            replies = [agent.answer(StateSample(aid, k, xr, vr, turns, t_ns),
-                                    SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con))
-                       for agent, aid, xr, vr, s in zip(self.agents, sim.ids, x, v, sim.sensed_all())]
+            replies = [
+                agent.answer(
+                    StateSample(aid, k, xr, vr, turns, t_ns),
+                    SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con),
+                )
+                for agent, aid, xr, vr, s in zip(self.agents, sim.ids, x, v, sim.sensed_all())
+            ]
         except RuntimeError:
             if not sim.stop_reason:
                 raise
@@ -136,8 +146,9 @@ class InProcessTeam:
         for conflict in reply.conflicts:
             self.session.offer_conflict(r, conflict)
 
-    def finish(self, out_dir: str | Path | None = None,
-               trajectory: Mapping[str, np.ndarray] | None = None) -> Outcome:
+    def finish(
+        self, out_dir: str | Path | None = None, trajectory: Mapping[str, np.ndarray] | None = None
+    ) -> Outcome:
         return self.session.finish(self.plans, out_dir, trajectory)
 
 

@@ -33,13 +33,21 @@ def substeps_per_period(control_period: float, integration_step: float) -> int:
         raise ValueError(f"integration_step must be a positive number [s], got {integration_step!r}")
     n = round(control_period / integration_step)
     if n < 1 or abs(n * integration_step - control_period) > 1e-9 * control_period:
-        raise ValueError(f"control_period {control_period!r} s must be an integer multiple of "
-                         f"integration_step {integration_step!r} s")
+        raise ValueError(
+            f"control_period {control_period!r} s must be an integer multiple of "
+            f"integration_step {integration_step!r} s"
+        )
     return int(n)
 
 
-def rk4_step(t: float, state: FloatArray, u: FloatArray, h: float, params: DynamicsParams,
-             rhs: RightHandSide = dynamics) -> FloatArray:
+def rk4_step(
+    t: float,
+    state: FloatArray,
+    u: FloatArray,
+    h: float,
+    params: DynamicsParams,
+    rhs: RightHandSide = dynamics,
+) -> FloatArray:
     """One classical RK4 step of ``d state/dt = rhs(t, state, u, params)`` with ``u`` held."""
     half = 0.5 * h
     k1 = rhs(t, state, u, params)
@@ -58,8 +66,13 @@ def rk4_step(t: float, state: FloatArray, u: FloatArray, h: float, params: Dynam
 class HeldInputIntegrator:
     """Advances the team state over one control period with u held constant (RK4 sub-steps)."""
 
-    def __init__(self, params: DynamicsParams, control_period: float, integration_step: float,
-                 rhs: RightHandSide = dynamics) -> None:
+    def __init__(
+        self,
+        params: DynamicsParams,
+        control_period: float,
+        integration_step: float,
+        rhs: RightHandSide = dynamics,
+    ) -> None:
         self.params = params
         self.control_period = float(control_period)
         self.substeps = substeps_per_period(self.control_period, float(integration_step))
@@ -70,9 +83,16 @@ class HeldInputIntegrator:
         binv = params.scalar_inertia_inv
         self._agents: list[_AgentConstants] | None = None
         if rhs is dynamics and binv is not None:
-            self._agents = [(b, a * b, w1, w2, (g[0], g[1], g[2])) for b, a, w1, w2, g in zip(
-                binv[:, 0].tolist(), params.alpha.tolist(), params.w1.tolist(), params.w2.tolist(),
-                params.gravity.tolist())]
+            self._agents = [
+                (b, a * b, w1, w2, (g[0], g[1], g[2]))
+                for b, a, w1, w2, g in zip(
+                    binv[:, 0].tolist(),
+                    params.alpha.tolist(),
+                    params.w1.tolist(),
+                    params.w2.tolist(),
+                    params.gravity.tolist(),
+                )
+            ]
 
     def substeps_for(self, hold: float) -> int:
         """Sub-steps of a hold [s]: ``substeps`` for the control period, else the fewest (>= 1)
@@ -81,8 +101,14 @@ class HeldInputIntegrator:
             return self.substeps
         return max(1, math.ceil(hold / self.step - 1e-9))
 
-    def advance(self, t0: float, state: FloatArray, u: FloatArray,
-                observer: Observer | None = None, hold: float | None = None) -> FloatArray:
+    def advance(
+        self,
+        t0: float,
+        state: FloatArray,
+        u: FloatArray,
+        observer: Observer | None = None,
+        hold: float | None = None,
+    ) -> FloatArray:
         """State (2, N, 3) at ``t0 + hold`` from ``state`` at ``t0`` under held ``u`` (N, 3).
 
         ``hold`` [s] defaults to ``control_period``. ``observer(t, state)`` (e.g. the invariant
@@ -107,8 +133,9 @@ class HeldInputIntegrator:
                 observer(t0 + (s + 1) * h, state)
         return state
 
-    def _advance_eq1_scalar(self, t0: float, state: FloatArray, u: FloatArray,
-                            observer: Observer | None, h: float, n_sub: int) -> FloatArray:
+    def _advance_eq1_scalar(
+        self, t0: float, state: FloatArray, u: FloatArray, observer: Observer | None, h: float, n_sub: int
+    ) -> FloatArray:
         """The fast path: :func:`rk4_step` on :func:`dynamics` for B_i = b_i I_3, agent by agent on
         plain floats (a handful of agents: a few hundred float operations are cheaper than ~60 tiny
         numpy calls). A test holds it to the reference within rounding.
@@ -129,7 +156,8 @@ class HeldInputIntegrator:
             new_x = []
             new_v = []
             for (x0, x1, x2), (v0, v1, v2), (u0, u1, u2), (binv, a_s, w1, w2, (g0, g1, g2)) in zip(
-                    xs, vs, us, self._agents):
+                xs, vs, us, self._agents
+            ):
                 # c = B^-1 (u - g), constant over the period
                 c0 = (u0 - g0) * binv
                 c1 = (u1 - g1) * binv
@@ -157,12 +185,20 @@ class HeldInputIntegrator:
                 k = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2) * s3
                 a40, a41, a42 = c0 - k * r0, c1 - k * r1, c2 - k * r2
                 # RK4: y + h/6 (k1 + 2 k2 + 2 k3 + k4), k = (v, a)
-                new_x.append((x0 + sixth * (v0 + 2.0 * (p0 + q0) + r0),
-                              x1 + sixth * (v1 + 2.0 * (p1 + q1) + r1),
-                              x2 + sixth * (v2 + 2.0 * (p2 + q2) + r2)))
-                new_v.append((v0 + sixth * (a10 + 2.0 * (a20 + a30) + a40),
-                              v1 + sixth * (a11 + 2.0 * (a21 + a31) + a41),
-                              v2 + sixth * (a12 + 2.0 * (a22 + a32) + a42)))
+                new_x.append(
+                    (
+                        x0 + sixth * (v0 + 2.0 * (p0 + q0) + r0),
+                        x1 + sixth * (v1 + 2.0 * (p1 + q1) + r1),
+                        x2 + sixth * (v2 + 2.0 * (p2 + q2) + r2),
+                    )
+                )
+                new_v.append(
+                    (
+                        v0 + sixth * (a10 + 2.0 * (a20 + a30) + a40),
+                        v1 + sixth * (a11 + 2.0 * (a21 + a31) + a41),
+                        v2 + sixth * (a12 + 2.0 * (a22 + a32) + a42),
+                    )
+                )
             xs = new_x
             vs = new_v
             if observer is not None or sub == n_sub - 1:

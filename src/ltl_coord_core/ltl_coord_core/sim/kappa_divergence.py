@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 
 
-def _chunk_turns(kappa: np.ndarray, num_agents: int, last_kappa: np.ndarray,
-                 last_turns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _chunk_turns(
+    kappa: np.ndarray, num_agents: int, last_kappa: np.ndarray, last_turns: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """T of the rows of `kappa` (steps, N), given each agent's last answer before them
     (`last_kappa` 0 = none yet, `last_turns` its T, -1 before any); returns T and the new carry."""
     steps, n = kappa.shape
@@ -86,8 +87,9 @@ class DivergenceTracker:
         steps = kappa.shape[0]
         if not steps:
             return
-        turns, self._last_kappa, self._last_turns = _chunk_turns(kappa, self.n, self._last_kappa,
-                                                                 self._last_turns)
+        turns, self._last_kappa, self._last_turns = _chunk_turns(
+            kappa, self.n, self._last_kappa, self._last_turns
+        )
         known = turns >= 0
         hi = np.where(known, turns, np.iinfo(np.int64).min).max(axis=1)
         lo = np.where(known, turns, np.iinfo(np.int64).max).min(axis=1)
@@ -113,8 +115,12 @@ class DivergenceTracker:
 
     def summary(self) -> dict[str, Any]:
         at = float(self.worst_row * self.period) if self.worst > 0 and self.worst_row is not None else None
-        return {"kappa_divergence": self.worst, "kappa_divergence_time": at,
-                "active_overlap_steps": self.overlap, "longest_no_active_steps": self.longest_none}
+        return {
+            "kappa_divergence": self.worst,
+            "kappa_divergence_time": at,
+            "active_overlap_steps": self.overlap,
+            "longest_no_active_steps": self.longest_none,
+        }
 
 
 def divergence_summary(kappa: np.ndarray, mode: np.ndarray, period: float) -> dict[str, Any]:

@@ -34,8 +34,7 @@ class Violation:
     value: float  # clearance [m], edge ratio, or NaN for non_finite
 
     def to_dict(self) -> dict[str, object]:
-        return {"kind": self.kind, "time": self.time, "agents": list(self.agents),
-                "value": self.value}
+        return {"kind": self.kind, "time": self.time, "agents": list(self.agents), "value": self.value}
 
 
 def communication_edges(positions: ArrayLike, d_con: ArrayLike) -> tuple[tuple[int, int], ...]:
@@ -52,8 +51,13 @@ def communication_edges(positions: ArrayLike, d_con: ArrayLike) -> tuple[tuple[i
 class InvariantMonitor:
     """Tracks clearance, initial-edge ratio and finiteness; use :meth:`observe` as integrator observer."""
 
-    def __init__(self, agent_ids: Sequence[int], radii: ArrayLike, d_con: ArrayLike,
-                 initial_edges: Iterable[tuple[int, int]]) -> None:
+    def __init__(
+        self,
+        agent_ids: Sequence[int],
+        radii: ArrayLike,
+        d_con: ArrayLike,
+        initial_edges: Iterable[tuple[int, int]],
+    ) -> None:
         """``initial_edges``: row-index pairs of E(x(0)) (e.g. from :func:`communication_edges`)."""
         self.agent_ids = tuple(int(a) for a in agent_ids)
         n = len(self.agent_ids)
@@ -101,8 +105,9 @@ class InvariantMonitor:
         # a NaN/Inf anywhere makes the sum non-finite (a Python-level check: cheap for small N)
         if not math.isfinite(float(np.add.reduce(state, axis=None))):
             if not self._non_finite:
-                rows = np.asarray(~np.isfinite(state.reshape(-1, len(self.agent_ids), 3)).all(axis=(0, 2)),
-                                  dtype=bool)
+                rows = np.asarray(
+                    ~np.isfinite(state.reshape(-1, len(self.agent_ids), 3)).all(axis=(0, 2)), dtype=bool
+                )
                 agents = tuple(a for a, bad in zip(self.agent_ids, rows.tolist()) if bad)
                 self.non_finite.append(Violation("non_finite", float(t), agents, float("nan")))
             self._non_finite = True
@@ -134,8 +139,7 @@ class InvariantMonitor:
         if c_min <= 0.0 or self._in_collision:
             colliding = np.array(clearance) <= 0.0
             for p in np.flatnonzero(colliding & ~self._colliding):
-                self.collisions.append(Violation("collision", float(t), self._ids(int(p)),
-                                                 clearance[p]))
+                self.collisions.append(Violation("collision", float(t), self._ids(int(p)), clearance[p]))
             self._colliding = colliding
             self._in_collision = bool(colliding.any())
         if self._has_edges:
@@ -149,8 +153,9 @@ class InvariantMonitor:
             if r_max >= 1.0 or self._in_break:
                 broken = np.array(ratio) >= 1.0
                 for q in np.flatnonzero(broken & ~self._broken):
-                    self.connectivity_breaks.append(Violation(
-                        "connectivity_break", float(t), self._ids(int(self._edge[q])), ratio[q]))
+                    self.connectivity_breaks.append(
+                        Violation("connectivity_break", float(t), self._ids(int(self._edge[q])), ratio[q])
+                    )
                 self._broken = broken
                 self._in_break = bool(broken.any())
 

@@ -8,7 +8,8 @@ reader never sees a half-written file and an error leaves no partial file behind
   `position` ([x, y, z] of the agent at the event [m]).
 - `trajectory.npz`: numpy arrays sampled at every control step (exchange) t_k, k = 0..K (K =
   steps; t_k = k T unless the adaptive sample-and-hold of `ltl_coord_core.sim.sample_hold` shortened
-  holds: then more rows than duration / T, every multiple of T still among them): `time` (K+1,) [s]; `agent_ids` (N,); `x`, `v` (K+1, N, 3) [m], [m/s]; `u` (K+1, N, 3) [N], the
+  holds: then more rows than duration / T, every multiple of T still among them): `time` (K+1,)
+  [s]; `agent_ids` (N,); `x`, `v` (K+1, N, 3) [m], [m/s]; `u` (K+1, N, 3) [N], the
   input held over [t_k, t_{k+1}) (last row NaN: the run ends at t_K); `a_hat` (K+1, N), the value
   used by u(k); `mode` (K+1, N) md_i in {0, 1}; `kappa`, `plan_index` (K+1, N); `goal_distance`
   (K+1, N) ||x_i - c_{i s_i}|| [m]; `pairs` (Mbar, 2) agent ids of every pair i < j and
@@ -44,9 +45,22 @@ from ltl_coord_core.runformat import (
 )
 
 __all__ = [
-    "EVENT_KEYS", "EVENTS_FILE", "SCENARIO_FILE", "SUMMARY_FILE", "TRAJECTORY_FILE", "TRAJECTORY_KEYS",
-    "TrajectoryFile", "TrajectorySpool", "json_safe", "read_events", "read_summary", "read_trajectory", "write_events", "write_scenario_copy",
-    "write_summary", "write_trajectory",
+    "EVENT_KEYS",
+    "EVENTS_FILE",
+    "SCENARIO_FILE",
+    "SUMMARY_FILE",
+    "TRAJECTORY_FILE",
+    "TRAJECTORY_KEYS",
+    "TrajectoryFile",
+    "TrajectorySpool",
+    "json_safe",
+    "read_events",
+    "read_summary",
+    "read_trajectory",
+    "write_events",
+    "write_scenario_copy",
+    "write_summary",
+    "write_trajectory",
 ]
 
 
@@ -109,7 +123,10 @@ def write_trajectory(out_dir: str | Path, arrays: Mapping[str, np.ndarray]) -> P
 def write_summary(out_dir: str | Path, summary: Mapping[str, Any]) -> Path:
     """summary.json with `format_version` as its first key."""
     path = Path(out_dir) / SUMMARY_FILE
-    versioned = {"format_version": FORMAT_VERSION, **{k: v for k, v in summary.items() if k != "format_version"}}
+    versioned = {
+        "format_version": FORMAT_VERSION,
+        **{k: v for k, v in summary.items() if k != "format_version"},
+    }
     text = json.dumps(json_safe(versioned), allow_nan=False, indent=2) + "\n"
     _atomic_write(path, lambda fh: fh.write(text.encode("utf-8")))
     return path
@@ -180,8 +197,11 @@ class TrajectorySpool:
                             np.lib.format.write_array(entry, np.asarray(static[key]), allow_pickle=False)
                             continue
                         path, dtype, row = self._files[key]
-                        header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
-                                  "shape": (self.rows, *row)}
+                        header = {
+                            "descr": np.lib.format.dtype_to_descr(dtype),
+                            "fortran_order": False,
+                            "shape": (self.rows, *row),
+                        }
                         np.lib.format.write_array_header_2_0(entry, header)
                         with open(path, "rb") as part:
                             shutil.copyfileobj(part, entry, SPOOL_COPY_BLOCK)

@@ -120,9 +120,16 @@ class HoldChoice:
 class HoldSelector:
     """The rule of the module doc for one team (rows in the order of `params`)."""
 
-    def __init__(self, period: float, radii: ArrayLike, d_con: ArrayLike,
-                 initial_edges: Iterable[tuple[int, int]], params: DynamicsParams,
-                 fraction: float = CLEARANCE_FRACTION, max_halvings: int = MAX_HALVINGS) -> None:
+    def __init__(
+        self,
+        period: float,
+        radii: ArrayLike,
+        d_con: ArrayLike,
+        initial_edges: Iterable[tuple[int, int]],
+        params: DynamicsParams,
+        fraction: float = CLEARANCE_FRACTION,
+        max_halvings: int = MAX_HALVINGS,
+    ) -> None:
         if not (math.isfinite(fraction) and 0 < fraction <= 1):
             raise ValueError(f"fraction must be in (0, 1], got {fraction!r}")
         self.grid = HoldGrid.from_period(period, max_halvings)
@@ -145,8 +152,9 @@ class HoldSelector:
         self._margin_select = np.zeros((n_pairs + len(edges), n_pairs))
         self._margin_select[np.arange(n_pairs), np.arange(n_pairs)] = 1.0
         self._margin_select[n_pairs + np.arange(len(edges)), edge_pairs] = -1.0
-        self._margin_offset = np.concatenate((-(r[self._pi] + r[self._pj]),
-                                              np.minimum(d[self._ei], d[self._ej])))
+        self._margin_offset = np.concatenate(
+            (-(r[self._pi] + r[self._pj]), np.minimum(d[self._ei], d[self._ej]))
+        )
         # ||B_i^-1|| = 1 / lambda_min(B_i), and max_i ||B_i^-1|| |alpha_i| (the uncertainty bound)
         inv_norm = 1.0 / np.linalg.eigvalsh(params.inertia)[:, 0]
         self._inv_alpha = float(np.max(inv_norm * np.abs(params.alpha)))
@@ -167,8 +175,9 @@ class HoldSelector:
         out: FloatArray = self._margin_select @ pair_dist + self._margin_offset
         return out
 
-    def select(self, t_ns: int, state: FloatArray, u: FloatArray,
-               pair_dist: FloatArray | None = None) -> HoldChoice:
+    def select(
+        self, t_ns: int, state: FloatArray, u: FloatArray, pair_dist: FloatArray | None = None
+    ) -> HoldChoice:
         """The hold from t_k = ``t_ns`` for ``state`` (2, N, 3) and the held ``u`` (N, 3) [N]
         (the module doc's rule); ``pair_dist`` (pairs in ``numpy.triu_indices`` order) [m]."""
         grid = self.grid
@@ -187,8 +196,9 @@ class HoldSelector:
                 least = edge
         xs, vs = state.tolist()
         v2 = x2 = a2 = 0.0
-        for (x0, x1, x2_), (v0, v1, v2_), (u0, u1, u2), ((g0, g1, g2), inv2) in zip(xs, vs, u.tolist(),
-                                                                                 self._agent_consts):
+        for (x0, x1, x2_), (v0, v1, v2_), (u0, u1, u2), ((g0, g1, g2), inv2) in zip(
+            xs, vs, u.tolist(), self._agent_consts
+        ):
             q = v0 * v0 + v1 * v1 + v2_ * v2_
             if q > v2:
                 v2 = q
@@ -209,8 +219,9 @@ class HoldSelector:
         a = dynamics(t_ns / 1e9, state, u, self.params)[1]
         return self.select_pairwise(t_ns, x, v, a, self.margins(x, pair_dist))
 
-    def select_pairwise(self, t_ns: int, x: FloatArray, v: FloatArray, a: FloatArray,
-                        margins: FloatArray | None = None) -> HoldChoice:
+    def select_pairwise(
+        self, t_ns: int, x: FloatArray, v: FloatArray, a: FloatArray, margins: FloatArray | None = None
+    ) -> HoldChoice:
         """The rule checked pair by pair with the accelerations ``a`` (N, 3) [m/s^2] at t_k."""
         grid = self.grid
         if margins is None:

@@ -18,7 +18,8 @@ monitor) are where both ends have the other in their N0 (what each senses at t0)
 quantities (u, mode, a_hat, kappa, plan index, goal distance) arrive in their answers and are
 recorded per step.
 
-`summary.json` keys (`ltl_coord_core.runformat.Summary`): format_version, backend, scenario, scenario_name, seed, duration, control_period,
+`summary.json` keys (`ltl_coord_core.runformat.Summary`): format_version, backend, scenario,
+scenario_name, seed, duration, control_period,
 integration_step, substeps, steps, sim_time [s], wall_time [s], steps_per_second, ok,
 stop_reason, goals_reached, goal_times (list of {turn, time, agent, point}), first_goal_times
 (agent -> time or null), first_goal_order (agent ids in the order of their first goals),
@@ -33,6 +34,7 @@ active_overlap_steps (`ltl_coord_core.sim.kappa_divergence`), then the caller's 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -51,7 +53,6 @@ from ltl_coord_core.sim.integrator import HeldInputIntegrator
 from ltl_coord_core.sim.kappa_divergence import DivergenceTracker
 from ltl_coord_core.sim.monitors import InvariantMonitor, Violation
 from ltl_coord_core.sim.sample_hold import HoldSelector, seconds
-
 
 # [s] realtime: the longest two agents may both be active in the commands the simulator holds
 HANDOVER_OVERLAP_MAX = 0.5
@@ -84,7 +85,7 @@ class _SensedTable(NamedTuple):
             rows.append((tuple(ids[j] for j in sensed), sensed, radii[sensed], d_con[sensed]))
         bounds = np.cumsum([0] + [len(r[1]) for r in rows]).tolist()
         gather = np.concatenate([r[1] for r in rows]).astype(np.intp)
-        return cls(rows, gather, list(zip(bounds[:-1], bounds[1:])))
+        return cls(rows, gather, list(itertools.pairwise(bounds)))
 
 
 class TeamStepper:
@@ -102,9 +103,10 @@ class TeamStepper:
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
         # regular steps of T in the run; the run ends at end_ns = steps T (holds never cross it)
-        self.steps = int(math.floor(self.duration / self.period + 1e-9))
-        self.integrator = HeldInputIntegrator(DynamicsParams.from_agents(agents), self.period,
-                                              sim.integration_step)
+        self.steps = math.floor(self.duration / self.period + 1e-9)
+        self.integrator = HeldInputIntegrator(
+            DynamicsParams.from_agents(agents), self.period, sim.integration_step
+        )
         self.radii = np.array([a.radius for a in agents])
         self.d_con = np.array([a.d_con for a in agents])
         self._d_con2 = self.d_con * self.d_con
@@ -127,15 +129,18 @@ class TeamStepper:
         n0_rows = []
         for r in range(n):
             seen = self._sensed_rows(r)[1]
-            n0 = initial_neighbours(x0[r], self.d_con[r], [self.ids[j] for j in seen], x0[seen],
-                                    self.d_con[seen])
+            n0 = initial_neighbours(
+                x0[r], self.d_con[r], [self.ids[j] for j in seen], x0[seen], self.d_con[seen]
+            )
             n0_rows.append({self.row[j] for j in n0})
-        self.initial_edges = [(r, c) for r in range(n) for c in range(r + 1, n)
-                              if c in n0_rows[r] and r in n0_rows[c]]
+        self.initial_edges = [
+            (r, c) for r in range(n) for c in range(r + 1, n) if c in n0_rows[r] and r in n0_rows[c]
+        ]
         self.monitor = InvariantMonitor(self.ids, self.radii, self.d_con, self.initial_edges)
         self.monitor.observe(0.0, self.state)
-        self.hold = HoldSelector(self.period, self.radii, self.d_con, self.initial_edges,
-                                 self.integrator.params)
+        self.hold = HoldSelector(
+            self.period, self.radii, self.d_con, self.initial_edges, self.integrator.params
+        )
         self.period_ns = self.hold.grid.period_ns
         self.end_ns = self.steps * self.period_ns
         self.t_ns = 0  # t_k [ns]
@@ -197,8 +202,9 @@ class TeamStepper:
             if table is None:
                 if len(self._sensed_cache) >= SENSED_CACHE_SIZE:
                     self._sensed_cache.clear()
-                table = self._sensed_cache[key] = _SensedTable.of(self._sensed_mask, self.ids, self.radii,
-                                                                  self.d_con)
+                table = self._sensed_cache[key] = _SensedTable.of(
+                    self._sensed_mask, self.ids, self.radii, self.d_con
+                )
             self._sensed_table = table
         return table
 
@@ -214,8 +220,10 @@ class TeamStepper:
         """`sensed(r)` of every row (the positions gathered with one index operation)."""
         table = self._table()
         positions = self.state[0][table.gather]
-        return [Sensed(ids, positions[a:b], radii, d_con)
-                for (ids, _, radii, d_con), (a, b) in zip(table.rows, table.spans)]
+        return [
+            Sensed(ids, positions[a:b], radii, d_con)
+            for (ids, _, radii, d_con), (a, b) in zip(table.rows, table.spans)
+        ]
 
     @property
     def time(self) -> float:
@@ -232,8 +240,18 @@ class TeamStepper:
 
     # -- recording ---------------------------------------------------------------------------
 
-    _RECORDS = ("rec_x", "rec_v", "rec_u", "rec_a", "rec_mode", "rec_kappa", "rec_s", "rec_gd", "rec_d2",
-                "rec_t")
+    _RECORDS = (
+        "rec_x",
+        "rec_v",
+        "rec_u",
+        "rec_a",
+        "rec_mode",
+        "rec_kappa",
+        "rec_s",
+        "rec_gd",
+        "rec_d2",
+        "rec_t",
+    )
 
     def _grow_records(self) -> None:
         """More record rows (shortened holds: more exchanges than duration / T)."""
@@ -241,7 +259,9 @@ class TeamStepper:
         for name in self._RECORDS:
             arr = getattr(self, name)
             fill = np.nan if arr.dtype.kind == "f" else 0
-            setattr(self, name, np.concatenate((arr, np.full((extra,) + arr.shape[1:], fill, dtype=arr.dtype))))
+            setattr(
+                self, name, np.concatenate((arr, np.full((extra,) + arr.shape[1:], fill, dtype=arr.dtype)))
+            )
 
     @property
     def streaming(self) -> bool:
@@ -296,8 +316,9 @@ class TeamStepper:
         self.rec_d2[i] = self._pair_d2
         self.recorded = k + 1
 
-    def record_status(self, r: int, step: int, mode: int, a_hat: float, kappa: int, plan_index: int,
-                      goal_distance: float) -> bool:
+    def record_status(
+        self, r: int, step: int, mode: int, a_hat: float, kappa: int, plan_index: int, goal_distance: float
+    ) -> bool:
         """An agent's AgentStatus of `step` (False when the step is outside the record or already
         streamed to disk)."""
         if not self._base <= step < self.recorded:
@@ -323,22 +344,34 @@ class TeamStepper:
     def record_event(self, event: GoalEvent, step: int) -> bool:
         """A goal event from the event topic; kept once per turn, only for steps < the last one
         (a recorded exchange before the end time)."""
-        if (event.turn in self.events or not self._base <= step < self.recorded
-                or event.agent not in self.row or self.rec_t[step - self._base] >= self.end_ns):
+        if (
+            event.turn in self.events
+            or not self._base <= step < self.recorded
+            or event.agent not in self.row
+            or self.rec_t[step - self._base] >= self.end_ns
+        ):
             return False
         self.events[event.turn] = event
         self.event_steps[event.turn] = step
         x = self.rec_x[step - self._base, self.row[event.agent]]
-        self._event_where[event.turn] = (int(self.rec_t[step - self._base]),
-                                         (float(x[0]), float(x[1]), float(x[2])))
+        self._event_where[event.turn] = (
+            int(self.rec_t[step - self._base]),
+            (float(x[0]), float(x[1]), float(x[2])),
+        )
         return True
 
     # -- stepping ----------------------------------------------------------------------------
 
     # Over 60 lines, about half of it the docstring: the active-count rule, the input check and the
     # integration of one exchange, in the order they must run.
-    def advance(self, u: np.ndarray, modes: np.ndarray, events: int, allow_handover: bool = False,
-                fixed_hold: bool = False) -> str:
+    def advance(
+        self,
+        u: np.ndarray,
+        modes: np.ndarray,
+        events: int,
+        allow_handover: bool = False,
+        fixed_hold: bool = False,
+    ) -> str:
         """Hold `u` (N, 3) [N] over [t_k, t_{k+1}) and move to step k + 1.
 
         The hold T_k is the adaptive sample-and-hold rule's (`ltl_coord_core.sim.sample_hold`, from the
@@ -365,13 +398,16 @@ class TeamStepper:
             self._overlap_since = None
         if active == 0 and allow_handover:
             self.handover_steps += 1
-        elif active != 1 and not (active == 2 and allow_handover
-                                  and t - self._overlap_since < HANDOVER_OVERLAP_MAX):
+        elif active != 1 and not (
+            active == 2 and allow_handover and t - self._overlap_since < HANDOVER_OVERLAP_MAX
+        ):
             who = tuple(self.ids[r] for r in range(self.n) if modes[r])
             self.hybrid_violations.append(Violation("active_count", t, who, float(active)))
             if active == 2 and allow_handover:
-                self.stop_reason = (f"agents {who[0]} and {who[1]} both active from t = {self._overlap_since:g} s "
-                                    f"to {t:g} s (a hand-over may overlap at most {HANDOVER_OVERLAP_MAX:g} s)")
+                self.stop_reason = (
+                    f"agents {who[0]} and {who[1]} both active from t = {self._overlap_since:g} s "
+                    f"to {t:g} s (a hand-over may overlap at most {HANDOVER_OVERLAP_MAX:g} s)"
+                )
             else:
                 self.stop_reason = f"{active} agents active at t = {t:g} s (exactly one expected)"
             return self.stop_reason
@@ -442,10 +478,12 @@ class TeamStepper:
         ids = self.ids
         return {
             "agent_ids": np.array(ids),
-            "pairs": np.array([(ids[a], ids[b]) for a, b in zip(self.pair_i, self.pair_j)],
-                              dtype=np.int64).reshape(-1, 2),
-            "initial_edges": np.array([(ids[a], ids[b]) for a, b in self.initial_edges],
-                                      dtype=np.int64).reshape(-1, 2),
+            "pairs": np.array(
+                [(ids[a], ids[b]) for a, b in zip(self.pair_i, self.pair_j)], dtype=np.int64
+            ).reshape(-1, 2),
+            "initial_edges": np.array(
+                [(ids[a], ids[b]) for a, b in self.initial_edges], dtype=np.int64
+            ).reshape(-1, 2),
         }
 
     def _rows(self, a: int, b: int) -> dict[str, np.ndarray]:
@@ -469,10 +507,12 @@ class TeamStepper:
                 "kappa": self.rec_kappa[a:b],
                 "plan_index": self.rec_s[a:b],
                 "goal_distance": self.rec_gd[a:b],
-                "beta_col": beta_col(d2, self.radii[pi] + self.radii[pj], np.minimum(d_con[pi], d_con[pj]),
-                                     gains.beta_col_bar),
-                "beta_con": beta_con(d2[:, cols], np.minimum(d_con[edge_i], d_con[edge_j]),
-                                     gains.beta_con_bar),
+                "beta_col": beta_col(
+                    d2, self.radii[pi] + self.radii[pj], np.minimum(d_con[pi], d_con[pj]), gains.beta_col_bar
+                ),
+                "beta_con": beta_con(
+                    d2[:, cols], np.minimum(d_con[edge_i], d_con[edge_j]), gains.beta_con_bar
+                ),
             }
 
     def trajectory(self) -> Mapping[str, np.ndarray]:
@@ -486,8 +526,9 @@ class TeamStepper:
         static = self._static()
         return {key: (rows[key] if key in rows else static[key]) for key in rundir.TRAJECTORY_KEYS}
 
-    def summary(self, wall_time: float, plans: Mapping[int, Any], extra: Mapping[str, Any], *,
-                backend: str) -> dict[str, Any]:
+    def summary(
+        self, wall_time: float, plans: Mapping[int, Any], extra: Mapping[str, Any], *, backend: str
+    ) -> dict[str, Any]:
         """summary.json (keys: module doc; `backend` one of `runformat.BACKENDS`) plus `extra`."""
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -527,16 +568,21 @@ class TeamStepper:
             "ok": not violations and not self.stop_reason,
             "stop_reason": self.stop_reason or None,
             "goals_reached": len(events),
-            "goal_times": [{"turn": e.turn, "time": e.time, "agent": e.agent, "point": e.point}
-                           for e in events],
+            "goal_times": [
+                {"turn": e.turn, "time": e.time, "agent": e.agent, "point": e.point} for e in events
+            ],
             "first_goal_times": {str(i): first_goal[i] for i in ids},
             "first_goal_order": order,
             "behaviours": {str(i): [sorted(e.services) for e in events if e.agent == i] for i in ids},
             "plans": {
-                str(i): {part: [{"point": s.point, "services": sorted(s.services)}
-                                for s in getattr(plans[i], part)]
-                         for part in ("prefix", "suffix")}
-                for i in ids if i in plans
+                str(i): {
+                    part: [
+                        {"point": s.point, "services": sorted(s.services)} for s in getattr(plans[i], part)
+                    ]
+                    for part in ("prefix", "suffix")
+                }
+                for i in ids
+                if i in plans
             },
             "initial_edges": [[ids[a], ids[b]] for a, b in self.initial_edges],
             **mon.summary(),
@@ -551,16 +597,25 @@ class TeamStepper:
             **extra,
         }
 
-    def write(self, out_dir: str | Path, wall_time: float, plans: Mapping[int, Any],
-              extra: Mapping[str, Any], *, backend: str,
-              trajectory: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
+    def write(
+        self,
+        out_dir: str | Path,
+        wall_time: float,
+        plans: Mapping[int, Any],
+        extra: Mapping[str, Any],
+        *,
+        backend: str,
+        trajectory: Mapping[str, np.ndarray] | None = None,
+    ) -> dict[str, Any]:
         """Write events.jsonl, trajectory.npz and summary.json (via `rundir`); returns the summary.
 
         `trajectory`: `self.trajectory()` when the caller already has it."""
         summary = self.summary(wall_time, plans, extra, backend=backend)
         if self._spool is not None:
             if Path(out_dir) != self._spool.out_dir:
-                raise ValueError(f"a record streamed to {self._spool.out_dir} is written there, not to {out_dir}")
+                raise ValueError(
+                    f"a record streamed to {self._spool.out_dir} is written there, not to {out_dir}"
+                )
             if not self._spilled_all:
                 self._spill(self.recorded - self._base)
                 self._spilled_all = True
