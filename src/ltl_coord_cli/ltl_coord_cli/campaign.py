@@ -31,6 +31,7 @@ import os
 import time as wallclock
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -254,11 +255,11 @@ class RosCheck:
         return self.exit_code in (0, 1) and not self.cause and self.events_equal and self.trajectory_equal
 
 
-def _event_rows(events: Iterable[Any]) -> list[tuple]:
+def _event_rows(events: Iterable[Any]) -> list[tuple[Any, ...]]:
     """(turn, time, agent, point, services, plan index) of GoalEvent objects or events.jsonl dicts."""
     rows = []
     for e in events:
-        get = e.get if isinstance(e, dict) else (lambda k, e=e: getattr(e, k))
+        get: Callable[[str], Any] = e.__getitem__ if isinstance(e, dict) else partial(getattr, e)
         rows.append(
             (
                 int(get("turn")),
@@ -277,9 +278,9 @@ TRAJECTORY_KEYS = ("time", "x", "v", "mode")
 
 def compare_runs(
     ref_events: Iterable[Any],
-    ref_traj: dict[str, np.ndarray],
+    ref_traj: Mapping[str, np.ndarray],
     events: Iterable[Any],
-    traj: dict[str, np.ndarray],
+    traj: Mapping[str, np.ndarray],
 ) -> tuple[bool, bool, float | None, str]:
     """(events equal, trajectories equal bit for bit on `TRAJECTORY_KEYS`, max |dx| [m] or None
     when the shapes differ, the first difference in words ('' when equal)) of two runs."""
@@ -389,8 +390,8 @@ class CampaignReport:
         fine = [o for o in self.outcomes if not o.error]
         clear = [o for o in fine if o.min_clearance is not None]
         ratio = [o for o in fine if o.max_edge_ratio is not None]
-        worst_c = min(clear, key=lambda o: o.min_clearance) if clear else None
-        worst_r = max(ratio, key=lambda o: o.max_edge_ratio) if ratio else None
+        worst_c = min(clear, key=lambda o: o.min_clearance or 0.0) if clear else None
+        worst_r = max(ratio, key=lambda o: o.max_edge_ratio or 0.0) if ratio else None
         return {
             "runs": len(self.outcomes),
             "violating_runs": len(self.violating),

@@ -70,7 +70,7 @@ def check_no_overlap(run: RunFiles) -> CheckResult:
     ids = [a.id for a in run.agents]
     n = len(ids)
     violations = []
-    worst = (np.inf, None, None)
+    worst: tuple[float, tuple[int, int] | None, float | None] = (np.inf, None, None)
     for a in range(n):
         for b in range(a + 1, n):
             # clearance ||x_i - x_j|| - (r_i + r_j) [m]
@@ -120,7 +120,7 @@ def check_connectivity(run: RunFiles) -> CheckResult:
         theirs = {tuple(sorted(int(v) for v in e)) for e in np.asarray(recorded).reshape(-1, 2)}
         if mine != theirs:
             violations.append(f"recorded initial edges {sorted(theirs)} differ from E(x(0)) = {sorted(mine)}")
-    worst = (-np.inf, None, None)
+    worst: tuple[float, tuple[int, int] | None, float | None] = (-np.inf, None, None)
     for a, b in edges:
         limit = min(run.agents[a].d_con, run.agents[b].d_con)
         ratio = np.linalg.norm(x[:, a] - x[:, b], axis=1) / limit  # [1]

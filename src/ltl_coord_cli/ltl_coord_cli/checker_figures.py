@@ -145,12 +145,12 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
             s["a_hat_max"],
             "the recorded a_hat",
         )
-        for c, agent in enumerate(ids):
-            last = float(a_hat[-1, c])
+        for col, aid in enumerate(ids):
+            last = float(a_hat[-1, col])
             compare(
-                f"a_hat_final[{agent}]",
+                f"a_hat_final[{aid}]",
                 last if math.isfinite(last) else None,
-                s["a_hat_final"].get(str(agent)),
+                s["a_hat_final"].get(str(aid)),
                 "the last recorded a_hat",
             )
 

@@ -180,12 +180,12 @@ def _plot_3d(plt, run: RunFiles, out: Path) -> Path:
         turns_at.setdefault(event["point"], []).append(str(int(event["turn"])))
     # one label per point listing its turns, so that labels of repeated visits do not overlap
     for name, turns in turns_at.items():
-        p = run.points.get(name)
-        if p is not None:
+        point = run.points.get(name)
+        if point is not None:
             ax.text(
-                p[0],
-                p[1],
-                p[2] - 2.2,
+                point[0],
+                point[1],
+                point[2] - 2.2,
                 ("turn " if len(turns) == 1 else "turns ") + ", ".join(turns),
                 fontsize=8,
                 ha="center",
@@ -208,9 +208,9 @@ def _plot_3d(plt, run: RunFiles, out: Path) -> Path:
     labels += ["point of interest", "start", "end", "goal event"]
     ax.legend(handles, labels, loc="upper left", fontsize="small", frameon=False)
     fig.tight_layout()
-    path = out / "trajectories_3d.png"
-    fig.savefig(path)
-    return path
+    png = out / "trajectories_3d.png"
+    fig.savefig(png)
+    return png
 
 
 def plot_run(run_dir: str | Path, out_dir: str | Path | None = None) -> list[Path]:

@@ -165,7 +165,9 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     """SafeLoader that refuses duplicate mapping keys (a silent overwrite hides typos)."""
 
 
-def _construct_unique_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
+def _construct_unique_mapping(
+    loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False
+) -> dict[Any, Any]:
     loader.flatten_mapping(node)
     seen: dict[Any, int] = {}
     for key_node, _ in node.value:
@@ -235,7 +237,7 @@ def _fmt(value: float) -> str:
     return f"{value:g}"
 
 
-def _mapping(value: Any, key: str) -> dict:
+def _mapping(value: Any, key: str) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise ScenarioError(key, f"must be a mapping, got {_type_name(value)}")
     for k in value:
@@ -260,7 +262,9 @@ def _type_name(value: Any) -> str:
     return type(value).__name__
 
 
-def _check_keys(m: dict, key: str, required: tuple[str, ...], optional: tuple[str, ...] = ()) -> None:
+def _check_keys(
+    m: dict[str, Any], key: str, required: tuple[str, ...], optional: tuple[str, ...] = ()
+) -> None:
     allowed = required + optional
     for k in m:
         if k not in allowed:
@@ -345,7 +349,7 @@ def _string(value: Any, key: str) -> str:
     return value
 
 
-def _random_range(value: dict, key: str) -> tuple[float, float]:
+def _random_range(value: dict[str, Any], key: str) -> tuple[float, float]:
     _check_keys(value, key, ("random",))
     rk = _join(key, "random")
     bounds = value["random"]
@@ -526,7 +530,7 @@ class _Builder:
         self,
         index: int,
         key: str,
-        m: dict,
+        m: dict[str, Any],
         agent_id: int,
         priority: int,
         defaults: dict[str, tuple[Any, str]],
@@ -637,7 +641,7 @@ class _Builder:
             _check_keys(value, key, ("acceleration",))
             acc = _vec3(value["acceleration"], _join(key, "acceleration"), ACCELERATION)
             # g_i = B_i a_g [N]: gravity force of an agent of inertia B_i
-            return inertia @ acc
+            return np.asarray(inertia @ acc, dtype=np.float64)
         return np.array(_vec3(value, key, FORCE))
 
     def _uncertainty(self, value: Any, key: str, agent_id: int, seed: int) -> tuple[float, float, float]:

@@ -28,9 +28,9 @@ import os
 import shutil
 import tempfile
 import zipfile
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -64,7 +64,7 @@ __all__ = [
 ]
 
 
-def _atomic_write(path: Path, write) -> None:
+def _atomic_write(path: Path, write: Callable[[IO[bytes]], object]) -> None:
     """Write through `write(file)` into a temporary sibling, then rename over `path`."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -116,7 +116,8 @@ def write_events(out_dir: str | Path, events: Iterable[Mapping[str, Any]]) -> Pa
 
 def write_trajectory(out_dir: str | Path, arrays: Mapping[str, np.ndarray]) -> Path:
     path = Path(out_dir) / TRAJECTORY_FILE
-    _atomic_write(path, lambda fh: np.savez(fh, **{k: np.asarray(v) for k, v in arrays.items()}))
+    named: dict[str, Any] = {k: np.asarray(v) for k, v in arrays.items()}
+    _atomic_write(path, lambda fh: np.savez(fh, **named))
     return path
 
 
@@ -138,7 +139,8 @@ def read_events(run_dir: str | Path) -> list[dict[str, Any]]:
 
 
 def read_summary(run_dir: str | Path) -> dict[str, Any]:
-    return json.loads((Path(run_dir) / SUMMARY_FILE).read_text(encoding="utf-8"))
+    data: dict[str, Any] = json.loads((Path(run_dir) / SUMMARY_FILE).read_text(encoding="utf-8"))
+    return data
 
 
 def read_trajectory(run_dir: str | Path) -> dict[str, np.ndarray]:
@@ -189,7 +191,7 @@ class TrajectorySpool:
         keys = [k for k in order if k in self._files or k in static]
         keys += [k for k in (*self._files, *static) if k not in keys]
 
-        def write(fh) -> None:
+        def write(fh: IO[bytes]) -> None:
             with zipfile.ZipFile(fh, "w", zipfile.ZIP_STORED, allowZip64=True) as zf:
                 for key in keys:
                     with zf.open(f"{key}.npy", "w", force_zip64=True) as entry:
@@ -229,7 +231,8 @@ class TrajectoryFile(Mapping[str, np.ndarray]):
         if key not in self._keys:
             raise KeyError(key)
         with np.load(self.path) as data:
-            return data[key]
+            array: np.ndarray = data[key]
+            return array
 
     def __iter__(self) -> Iterator[str]:
         return iter(self._keys)
