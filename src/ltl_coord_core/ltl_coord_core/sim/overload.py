@@ -1,0 +1,384 @@
+"""Realtime overload rules of the simulator, without ROS: what it does when the team cannot answer
+at the pace of the wall clock.
+
+- `HeldAgeBound`: a held command has a bounded age. At step k the command of agent i answers step
+  j <= k; when k - j exceeds the bound the simulator applies the agent's passive, zero-force command
+  instead (what the agent's own watchdog commands) and counts it.
+- `CommandWindow`: per agent, over the last seconds of wall time, how many integrated steps had no
+  command of their own step (missing), how many commands arrived after their step (late) and how
+  many arrived at all.
+- `RealtimePace`: the step the wall clock asks for, at a rate that may be lowered during the run,
+  with the history of rate changes (the real-time factor reported is the one that happened).
+- `OverloadGuard`: the three together with an injected clock; `check` gives the response to an
+  overloaded team: `slow` lowers the rate to what the slow agents are measured to answer, and
+  raises it again (never above the requested rate, nor 90% of the lowest rate that overloaded) once
+  the team keeps up; `stop` ends the run naming the slow agents.
+
+An agent that sent nothing at all in the window is silent, not slow: the step-timeout rule names it
+(lowering the rate would not bring it back) and its held command expires meanwhile.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+OVERLOAD_RESPONSES = ("slow", "stop")
+# `slow` keeps the run going and safe (the rate follows what the team answers) and is what a user
+# who asked for "as fast as it goes" wants; `stop` is for runs that are only worth the requested rate.
+DEFAULT_RESPONSE = "slow"
+SHARE_THRESHOLD = 0.05  # [1] share of missing commands above which the team is overloaded (and warned)
+WINDOW = 2.0  # [s] wall: the shares cover this much of the past
+BUCKET = 0.1  # [s] wall: granularity of the window
+# steps integrated between two decisions (and since the last rate change): a few tenths of a
+# second of sim time, so a team far behind is caught before it moved far on held or zero commands
+MIN_DECISION_STEPS = 25
+DECREASE_MAX = 0.7  # [1] a slow-down lowers the rate at least to this fraction of the current one
+DECREASE_MIN = 0.1  # [1] ... and at most to this fraction in one decision
+# [1] the new rate asks for at most this fraction of the steps/s the slowest agent answered: its
+# answer must come within 3/4 of a period (the tick is a quarter period), with room for jitter
+ANSWER_MARGIN = 0.6
+INCREASE = 1.25  # [1] factor of a raise after a full window without overload
+RAISE_CEILING = 0.9  # [1] a raise stays below this fraction of the lowest rate that overloaded
+RATE_FLOOR_FRACTION = 1.0 / 64.0  # [1] the lowest rate `slow` uses, a fraction of the requested one
+HELD_AGE_MAX = 0.05  # [s] sim: the longest a command is held before it expires (5 periods of 0.01 s)
+
+BoolArray = NDArray[np.bool_]
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class HeldAgeBound:
+    """Held commands older than `max_age_steps` steps are replaced by the passive zero command."""
+
+    max_age_steps: int
+
+    @classmethod
+    def of(cls, max_age: float, period: float) -> HeldAgeBound:
+        """From the bound [s] sim and the control period T [s]: whole periods, at least 0."""
+        if not (math.isfinite(max_age) and max_age >= 0):
+            raise ValueError(f"held command age bound must be >= 0 s, got {max_age!r}")
+        return cls(int(math.floor(max_age / period + 1e-9)))
+
+    def expired(self, cmd_step: IntArray, k: int) -> BoolArray:
+        """Rows whose held command (of step `cmd_step[r]`, -1 = none yet) is too old at step `k`."""
+        return (k - cmd_step) > self.max_age_steps
+
+    def apply(self, u: FloatArray, modes: NDArray[np.int8], expired: BoolArray) -> tuple[FloatArray, NDArray[np.int8]]:
+        """Copies of the held `u` (N, 3) [N] and `modes` (N,) with the expired rows passive and zero."""
+        u_out = u.copy()
+        m_out = modes.copy()
+        u_out[expired] = 0.0
+        m_out[expired] = 0
+        return u_out, m_out
+
+
+@dataclass
+class _Bucket:
+    start: float  # [s] wall
+    steps: int
+    missing: IntArray
+    late: IntArray
+    arrivals: IntArray
+
+
+@dataclass(frozen=True)
+class WindowStats:
+    """Counts over `span` [s] of wall time: `steps` integrated; per agent row `missing` (steps with no
+    command of their own step), `late` (commands that arrived after their step) and `arrivals`
+    (commands received, late ones included)."""
+
+    span: float
+    steps: int
+    missing: IntArray
+    late: IntArray
+    arrivals: IntArray
+
+    @property
+    def expected(self) -> int:
+        """Commands the steps needed (one per agent per step)."""
+        return self.steps * len(self.missing)
+
+    @property
+    def missing_share(self) -> float:
+        return float(self.missing.sum()) / self.expected if self.expected else 0.0
+
+    @property
+    def late_share(self) -> float:
+        return float(self.late.sum()) / self.expected if self.expected else 0.0
+
+    def agent_missing_share(self) -> FloatArray:
+        """Per row, the share of the steps without a command of its own [1]."""
+        return self.missing / self.steps if self.steps else np.zeros(len(self.missing))
+
+
+class CommandWindow:
+    """Missing, late and received commands per agent over the last `window` [s] of wall time, in
+    buckets of `bucket` [s]; `cut` starts a new bucket (a rate change: later stats can leave out
+    what came before)."""
+
+    def __init__(self, n: int, window: float = WINDOW, bucket: float = BUCKET) -> None:
+        if not (window > 0 and 0 < bucket <= window):
+            raise ValueError(f"need 0 < bucket <= window, got bucket {bucket!r}, window {window!r}")
+        self.n = n
+        self.window = window
+        self.bucket = bucket
+        self._buckets: deque[_Bucket] = deque()
+
+    def _current(self, now: float) -> _Bucket:
+        b = self._buckets[-1] if self._buckets else None
+        if b is None or now >= b.start + self.bucket:
+            b = _Bucket(now, 0, np.zeros(self.n, np.int64), np.zeros(self.n, np.int64),
+                        np.zeros(self.n, np.int64))
+            self._buckets.append(b)
+        while self._buckets[0].start < now - self.window - self.bucket:
+            self._buckets.popleft()
+        return b
+
+    def cut(self, now: float) -> None:
+        """The next counts go to a bucket that starts at `now`."""
+        self._buckets.append(_Bucket(now, 0, np.zeros(self.n, np.int64), np.zeros(self.n, np.int64),
+                                     np.zeros(self.n, np.int64)))
+        self._current(now)
+
+    def step(self, now: float, missing: BoolArray) -> None:
+        """One integrated step; `missing` (N,): rows without a command of that step."""
+        b = self._current(now)
+        b.steps += 1
+        b.missing += missing
+
+    def arrival(self, now: float, row: int, late: bool) -> None:
+        """A command of row `row` arrived (`late`: after its step was integrated)."""
+        b = self._current(now)
+        b.arrivals[row] += 1
+        if late:
+            b.late[row] += 1
+
+    def stats(self, now: float, since: float = -math.inf) -> WindowStats:
+        """Counts of the buckets that started within the window and at or after `since` [s]."""
+        lo = max(now - self.window, since)
+        chosen = [b for b in self._buckets if b.start >= lo]
+        zeros = np.zeros(self.n, np.int64)
+        if not chosen:
+            return WindowStats(0.0, 0, zeros, zeros.copy(), zeros.copy())
+        return WindowStats(span=max(now - chosen[0].start, 0.0), steps=sum(b.steps for b in chosen),
+                           missing=sum((b.missing for b in chosen), zeros.copy()),
+                           late=sum((b.late for b in chosen), zeros.copy()),
+                           arrivals=sum((b.arrivals for b in chosen), zeros.copy()))
+
+
+@dataclass(frozen=True)
+class RateChange:
+    """From wall time `wall` [s] (since the start) and step `step` on, `rate` [1] sim s per wall s."""
+
+    wall: float
+    step: int
+    rate: float
+
+
+class RealtimePace:
+    """Which step the wall clock asks for: `rate` sim seconds per wall second from the anchor of the
+    latest rate change (a change re-anchors at the step reached, so a team that fell behind is not
+    made to catch up). `period` [s] sim per step."""
+
+    def __init__(self, rate: float, period: float) -> None:
+        if not (math.isfinite(rate) and rate > 0 and period > 0):
+            raise ValueError(f"need a positive rate and period, got rate {rate!r}, period {period!r}")
+        self.requested = rate
+        self.period = period
+        self.wall0 = 0.0
+        self.changes: list[RateChange] = [RateChange(0.0, 0, rate)]
+
+    @property
+    def rate(self) -> float:
+        return self.changes[-1].rate
+
+    def start(self, now: float) -> None:
+        self.wall0 = now
+
+    def target(self, now: float) -> int:
+        """The step the clock asks for at wall time `now` [s]."""
+        c = self.changes[-1]
+        return c.step + int((now - self.wall0 - c.wall) * c.rate / self.period + 1e-9)
+
+    def set_rate(self, now: float, step: int, rate: float) -> None:
+        self.changes.append(RateChange(now - self.wall0, step, rate))
+
+    def sim_time_expected(self, now: float) -> float:
+        """[s] sim the rate history asks for by `now`: the integral of the rate over wall time."""
+        total = 0.0
+        for c, nxt in zip(self.changes, self.changes[1:] + [None]):
+            end = (now - self.wall0) if nxt is None else nxt.wall
+            total += max(end - c.wall, 0.0) * c.rate
+        return total
+
+
+@dataclass(frozen=True)
+class Slowed:
+    """`slow`: the rate went from `old` to `new` [1]; `agents` were behind."""
+
+    old: float
+    new: float
+    agents: tuple[int, ...]
+    missing_share: float
+
+
+@dataclass(frozen=True)
+class Raised:
+    """`slow`: the team kept up for a full window; the rate went from `old` to `new` [1]."""
+
+    old: float
+    new: float
+
+
+@dataclass(frozen=True)
+class Stop:
+    """End the run (exit code 3): `agents` were behind (`stop`, or `slow` at its floor rate)."""
+
+    agents: tuple[int, ...]
+    missing_share: float
+    reason: str
+
+
+OverloadAction = Slowed | Raised | Stop
+
+
+@dataclass
+class OverloadGuard:
+    """The overload rules of one realtime run; times from `clock` [s] (steady wall clock)."""
+
+    ids: Sequence[int]
+    period: float  # [s] sim per step
+    rate: float  # [1] requested sim seconds per wall second
+    response: str
+    clock: Callable[[], float]
+    held_age: float = HELD_AGE_MAX  # [s] sim
+    threshold: float = SHARE_THRESHOLD
+    window: float = WINDOW
+    pace: RealtimePace = field(init=False)
+    commands: CommandWindow = field(init=False)
+    bound: HeldAgeBound = field(init=False)
+    expired_commands: int = field(init=False, default=0)
+    slowdowns: int = field(init=False, default=0)
+    overloaded_agents: tuple[int, ...] = field(init=False, default=())
+    _since: float = field(init=False, default=0.0)
+    _steps_since: int = field(init=False, default=0)
+    _ceiling: float = field(init=False, default=math.inf)
+
+    def __post_init__(self) -> None:
+        if self.response not in OVERLOAD_RESPONSES:
+            raise ValueError(f"overload response {self.response!r} is not one of {', '.join(OVERLOAD_RESPONSES)}")
+        self.pace = RealtimePace(self.rate, self.period)
+        self.commands = CommandWindow(len(self.ids), self.window)
+        self.bound = HeldAgeBound.of(self.held_age, self.period)
+
+    @property
+    def floor(self) -> float:
+        return self.rate * RATE_FLOOR_FRACTION
+
+    def start(self) -> None:
+        now = self.clock()
+        self.pace.start(now)
+        self._since = now
+
+    def target_step(self) -> int:
+        return self.pace.target(self.clock())
+
+    def on_command(self, row: int, late: bool) -> None:
+        self.commands.arrival(self.clock(), row, late)
+
+    def on_step(self, k: int, u: FloatArray, modes: NDArray[np.int8],
+                cmd_step: IntArray) -> tuple[FloatArray, NDArray[np.int8]]:
+        """Step `k` is integrated with the held `u`, `modes` of the commands of steps `cmd_step`:
+        counts it and returns what to apply (expired commands replaced by passive zero)."""
+        self.commands.step(self.clock(), cmd_step != k)
+        self._steps_since += 1
+        expired = self.bound.expired(cmd_step, k)
+        count = int(np.count_nonzero(expired))
+        if not count:
+            return u.copy(), modes.copy()
+        self.expired_commands += count
+        return self.bound.apply(u, modes, expired)
+
+    def shares(self) -> WindowStats:
+        """The counts of the last `window` seconds (what the progress line shows)."""
+        return self.commands.stats(self.clock())
+
+    def slow_agents(self, stats: WindowStats) -> tuple[int, ...]:
+        """Agents above the threshold that did send commands (a silent one is the timeout's)."""
+        share = stats.agent_missing_share()
+        return tuple(int(self.ids[r]) for r in range(len(self.ids))
+                     if share[r] > self.threshold and stats.arrivals[r] > 0)
+
+    def check(self, k: int) -> OverloadAction | None:
+        """The response to the window since the last rate change, if one is due (at step `k`):
+        evaluated once per `MIN_DECISION_STEPS` integrated steps."""
+        if self._steps_since < MIN_DECISION_STEPS:
+            return None
+        self._steps_since = 0
+        now = self.clock()
+        stats = self.commands.stats(now, since=self._since)
+        slow = self.slow_agents(stats)
+        current = self.pace.rate
+        if slow:
+            self.overloaded_agents = tuple(sorted(set(self.overloaded_agents) | set(slow)))
+            share = stats.missing_share
+            if self.response == "stop" or current <= self.floor * (1 + 1e-9):
+                return Stop(slow, share, self._stop_reason(slow, stats, current))
+            new = max(self.floor, min(current * DECREASE_MAX,
+                                      max(current * DECREASE_MIN, self._answerable_rate(slow, stats))))
+            self._ceiling = min(self._ceiling, current * RAISE_CEILING)
+            self._change(now, k, new)
+            self.slowdowns += 1
+            return Slowed(current, new, slow, share)
+        if (current < self.rate and now - self._since >= self.window
+                and stats.missing_share < self.threshold / 2):
+            new = min(self.rate, self._ceiling, current * INCREASE)
+            if new > current * (1 + 1e-9):
+                self._change(now, k, new)
+                return Raised(current, new)
+        return None
+
+    def _answerable_rate(self, slow: tuple[int, ...], stats: WindowStats) -> float:
+        """[1] the rate whose steps/s are ANSWER_MARGIN of what the slowest agent answered per second."""
+        if stats.span <= 0:
+            return 0.0
+        rows = [list(self.ids).index(a) for a in slow]
+        answered = float(min(stats.arrivals[r] for r in rows)) / stats.span  # [1/s]
+        # rate = steps/s x T: the slowest agent's answers per second, with the margin
+        return ANSWER_MARGIN * answered * self.period
+
+    def _change(self, now: float, k: int, rate: float) -> None:
+        self.pace.set_rate(now, k, rate)
+        self.commands.cut(now)
+        self._since = now
+        self._steps_since = 0
+
+    def _stop_reason(self, slow: tuple[int, ...], stats: WindowStats, rate: float) -> str:
+        share = stats.agent_missing_share()
+        rows = {int(a): r for r, a in enumerate(self.ids)}
+        parts = ", ".join(f"agent_{a} {share[rows[a]]:.0%}" for a in slow)
+        floor = "" if self.response == "stop" else f" at the lowest rate {rate:g}"
+        return (f"{parts} of the steps without a command of their own over the last {stats.span:.1f} s "
+                f"(rate {rate:g}{floor}, threshold {self.threshold:.0%}): the team does not keep up")
+
+    def summary(self) -> dict[str, object]:
+        """summary.json keys of the overload rules (`rate_changes`: [wall s, step, rate] rows)."""
+        rates = [c.rate for c in self.pace.changes]
+        return {
+            "on_overload": self.response,
+            "rate_requested": self.rate,
+            "rate_final": self.pace.rate,
+            "rate_min": min(rates),
+            "rate_changes": [[c.wall, c.step, c.rate] for c in self.pace.changes],
+            "slowdowns": self.slowdowns,
+            "held_age_max": self.bound.max_age_steps * self.period,
+            "expired_commands": self.expired_commands,
+            "overloaded_agents": list(self.overloaded_agents),
+        }

@@ -1,0 +1,269 @@
+"""The realtime overload rules (`ltl_coord_core.sim.overload`) with a fake clock: held-command age
+bound, the sliding window of missing/late commands, the pace under rate changes, and the `slow` /
+`stop` responses. Expected values are counted by hand from the scripted inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ltl_coord_core.sim import overload
+from ltl_coord_core.sim.overload import (CommandWindow, HeldAgeBound, OverloadGuard, Raised, RealtimePace,
+                                         Slowed, Stop)
+
+T = 0.01  # [s] control period
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+# -- held-command age ------------------------------------------------------------------------
+
+def test_age_bound_in_whole_periods():
+    assert HeldAgeBound.of(0.05, T).max_age_steps == 5
+    assert HeldAgeBound.of(0.0, T).max_age_steps == 0
+    assert HeldAgeBound.of(0.015, T).max_age_steps == 1
+    with pytest.raises(ValueError, match="age bound"):
+        HeldAgeBound.of(-1.0, T)
+
+
+def test_expired_rows_are_passive_and_zero():
+    bound = HeldAgeBound(5)
+    cmd_step = np.array([10, 4, 5, -1], dtype=np.int64)
+    # at step 10: ages 0, 6, 5, 11 -> rows 1 and 3 older than 5 steps
+    expired = bound.expired(cmd_step, 10)
+    assert expired.tolist() == [False, True, False, True]
+    u = np.arange(12, dtype=float).reshape(4, 3) + 1.0
+    modes = np.array([0, 1, 0, 0], dtype=np.int8)
+    u_out, m_out = bound.apply(u, modes, expired)
+    assert u_out.tolist() == [[1.0, 2.0, 3.0], [0.0, 0.0, 0.0], [7.0, 8.0, 9.0], [0.0, 0.0, 0.0]]
+    assert m_out.tolist() == [0, 0, 0, 0]
+    assert u[1].tolist() == [4.0, 5.0, 6.0] and modes[1] == 1  # the inputs are not changed
+
+
+# -- window ----------------------------------------------------------------------------------
+
+def test_window_shares_and_eviction():
+    w = CommandWindow(2, window=2.0, bucket=0.1)
+    # 10 steps at t = 0.0 .. 0.9: row 1 misses steps 0, 2, 4; row 0 none; 2 late arrivals of row 1
+    for i in range(10):
+        w.step(i * 0.1, np.array([False, i in (0, 2, 4)]))
+        w.arrival(i * 0.1, 0, late=False)
+        if i in (4, 5):  # at 0.45 and 0.55 (the clock only goes forward)
+            w.arrival(i * 0.1 + 0.05, 1, late=True)
+    s = w.stats(0.95)
+    assert s.steps == 10 and s.missing.tolist() == [0, 3] and s.late.tolist() == [0, 2]
+    assert s.arrivals.tolist() == [10, 2]
+    assert s.missing_share == pytest.approx(3 / 20) and s.late_share == pytest.approx(2 / 20)
+    assert s.agent_missing_share().tolist() == pytest.approx([0.0, 0.3])
+    assert s.span == pytest.approx(0.95)
+    # at t = 2.35 the buckets that started before 0.35 are out of the window: steps 4..9 remain
+    s = w.stats(2.35)
+    assert s.steps == 6 and s.missing.tolist() == [0, 1] and s.late.tolist() == [0, 2]
+    # `since` leaves out what came before it
+    s = w.stats(0.95, since=0.5)
+    assert s.steps == 5 and s.missing.tolist() == [0, 0] and s.late.tolist() == [0, 1]
+
+
+def test_empty_window():
+    s = CommandWindow(3).stats(5.0)
+    assert s.steps == 0 and s.missing_share == 0.0 and s.late_share == 0.0 and s.span == 0.0
+    assert s.agent_missing_share().tolist() == [0.0, 0.0, 0.0]
+
+
+def test_cut_starts_a_bucket():
+    w = CommandWindow(1, window=2.0, bucket=0.5)
+    w.step(0.0, np.array([True]))
+    w.cut(0.2)
+    w.step(0.3, np.array([False]))
+    assert w.stats(0.4, since=0.2).steps == 1
+    assert w.stats(0.4).steps == 2
+
+
+# -- pace --------------------------------------------------------------------------------------
+
+def test_pace_follows_the_rate_history():
+    pace = RealtimePace(rate=2.0, period=T)
+    pace.start(10.0)
+    assert pace.target(10.0) == 0
+    assert pace.target(10.5) == 100  # 0.5 s wall x 2 = 1 s sim = 100 steps
+    # the team only reached step 80 by then: the new rate counts from there, no catch-up
+    pace.set_rate(10.5, 80, 0.5)
+    assert pace.target(11.5) == 80 + 50  # 1 s wall x 0.5 = 0.5 s sim
+    # integral of the rate: 0.5 s x 2 + 1 s x 0.5
+    assert pace.sim_time_expected(11.5) == pytest.approx(1.5)
+    assert [c.rate for c in pace.changes] == [2.0, 0.5]
+
+
+# -- guard: slow and stop ----------------------------------------------------------------------
+
+def _guard(response: str, rate: float = 1.0, ids=(1, 2, 3)) -> tuple[OverloadGuard, FakeClock]:
+    clock = FakeClock()
+    g = OverloadGuard(list(ids), T, rate, response, clock)
+    g.start()
+    return g, clock
+
+
+def _steps(g: OverloadGuard, clock: FakeClock, k0: int, count: int, dt: float, miss_rows=(),
+           answer_rows=(0, 1, 2)) -> int:
+    """`count` steps from k0, `dt` [s] wall apart; rows in `miss_rows` answer one step late."""
+    n = len(g.ids)
+    u = np.ones((n, 3))
+    modes = np.array([1] + [0] * (n - 1), dtype=np.int8)
+    k = k0
+    for _ in range(count):
+        cmd = np.full(n, k, dtype=np.int64)
+        for r in miss_rows:
+            cmd[r] = k - 1
+        for r in answer_rows:
+            g.on_command(r, late=r in miss_rows)
+        g.on_step(k, u, modes, cmd)
+        clock.now += dt
+        k += 1
+    return k
+
+
+def test_keeping_up_changes_nothing():
+    g, clock = _guard("slow")
+    k = _steps(g, clock, 0, 200, 0.01)
+    assert g.check(k) is None
+    assert g.pace.rate == 1.0 and g.slowdowns == 0 and g.expired_commands == 0
+
+
+def test_decision_waits_for_enough_steps():
+    g, clock = _guard("stop")
+    k = _steps(g, clock, 0, overload.MIN_DECISION_STEPS - 1, 0.01, miss_rows=(1,))
+    assert g.check(k) is None
+    k = _steps(g, clock, k, 1, 0.01, miss_rows=(1,))
+    assert isinstance(g.check(k), Stop)
+
+
+def test_stop_names_the_slow_agents():
+    g, clock = _guard("stop", ids=(4, 7, 9))
+    k = _steps(g, clock, 0, 30, 0.01, miss_rows=(1, 2))
+    action = g.check(k)
+    assert isinstance(action, Stop)
+    assert action.agents == (7, 9)
+    assert action.missing_share == pytest.approx(2 / 3)
+    assert "agent_7 100%" in action.reason and "agent_9 100%" in action.reason and "agent_4" not in action.reason
+    assert g.summary()["overloaded_agents"] == [7, 9]
+
+
+def test_a_silent_agent_is_not_slow():
+    """No command at all in the window: the step timeout's case, not the overload's."""
+    g, clock = _guard("stop")
+    k = _steps(g, clock, 0, 30, 0.01, miss_rows=(2,), answer_rows=(0, 1))
+    assert g.check(k) is None
+
+
+def test_slow_lowers_to_what_the_slowest_agent_answers():
+    g, clock = _guard("slow", rate=4.0)
+    # 25 steps over 0.25 s wall; row 1 answers each step late: 25 answers in 0.25 s = 100 /s
+    k = _steps(g, clock, 0, 25, 0.01, miss_rows=(1,))
+    action = g.check(k)
+    assert isinstance(action, Slowed) and action.agents == (2,)
+    # ANSWER_MARGIN x 100 answers/s x T = 0.6, below 0.7 x 4 and above 0.1 x 4
+    assert action.new == pytest.approx(overload.ANSWER_MARGIN * 100 * T)
+    assert g.pace.rate == pytest.approx(0.6) and g.slowdowns == 1
+    s = g.summary()
+    assert s["rate_requested"] == 4.0 and s["rate_final"] == pytest.approx(0.6)
+    assert s["rate_changes"][1][1] == k
+
+
+def test_slow_lowers_at_least_by_the_decrease_factor():
+    g, clock = _guard("slow", rate=1.0)
+    # row 2 answers late but often: 2 answers per step, 25 steps in 0.025 s = 2000 answers/s
+    n = 3
+    k = 0
+    for _ in range(25):
+        cmd = np.array([k, k, k - 1])
+        g.on_command(0, False)
+        g.on_command(1, False)
+        g.on_command(2, True)
+        g.on_command(2, True)
+        g.on_step(k, np.zeros((n, 3)), np.zeros(n, np.int8), cmd)
+        clock.now += 0.001
+        k += 1
+    action = g.check(k)
+    assert isinstance(action, Slowed) and action.new == pytest.approx(overload.DECREASE_MAX * 1.0)
+
+
+def test_slow_raises_again_below_the_rate_that_overloaded():
+    g, clock = _guard("slow", rate=2.0)
+    k = _steps(g, clock, 0, 25, 0.01, miss_rows=(0,))
+    slowed = g.check(k)
+    assert isinstance(slowed, Slowed)
+    low = slowed.new
+    # the team keeps up: no raise before a full window since the change, then x INCREASE, never
+    # above 90% of the rate that overloaded (2.0)
+    k = _steps(g, clock, k, 25, 0.01)
+    assert g.check(k) is None  # 0.25 s < WINDOW
+    rates = [low]
+    for _ in range(40):
+        k = _steps(g, clock, k, 25, overload.WINDOW / 25 + 1e-3)
+        action = g.check(k)
+        if isinstance(action, Raised):
+            assert action.old == pytest.approx(rates[-1])
+            rates.append(action.new)
+    assert rates[1] == pytest.approx(low * overload.INCREASE)
+    assert max(rates) == pytest.approx(overload.RAISE_CEILING * 2.0)
+
+
+def test_slow_stops_at_the_floor():
+    g, clock = _guard("slow", rate=1.0)
+    k = 0
+    actions = []
+    for _ in range(200):
+        # every row late, answering one command per step: the rate falls until the floor
+        k = _steps(g, clock, k, 25, 0.01, miss_rows=(0, 1, 2))
+        action = g.check(k)
+        if action is not None:
+            actions.append(action)
+        if isinstance(action, Stop):
+            break
+    assert isinstance(actions[-1], Stop) and "lowest rate" in actions[-1].reason
+    assert all(isinstance(a, Slowed) for a in actions[:-1])
+    assert g.pace.rate == pytest.approx(1.0 * overload.RATE_FLOOR_FRACTION)
+
+
+def test_expired_commands_are_counted():
+    g, clock = _guard("slow")
+    n = 3
+    u = np.ones((n, 3))
+    modes = np.array([1, 0, 0], np.int8)
+    # row 0 last answered step 0; at steps 1..10 its age is 1..10: expired at 6..10 (5 steps)
+    for k in range(1, 11):
+        out_u, out_m = g.on_step(k, u, modes, np.array([0, k, k]))
+        assert (out_u[0] == 0).all() == (k > 5) and (out_m[0] == 0) == (k > 5)
+    assert g.expired_commands == 5
+    assert g.summary()["held_age_max"] == pytest.approx(0.05)
+
+
+def test_bad_response():
+    with pytest.raises(ValueError, match="not one of slow, stop"):
+        OverloadGuard([1], T, 1.0, "hold", FakeClock())
+
+
+def test_rate_history_integral_matches_the_sim_time():
+    """Honest accounting: sim time reached = integral of the rate over wall time (while kept up)."""
+    g, clock = _guard("slow", rate=2.0)
+    k = 0
+    # run at the pace (one step per T / rate of wall), slowed once
+    while k < 25:
+        while g.target_step() <= k:
+            clock.now += 0.0005
+        k = _steps(g, clock, k, 1, 0.0, miss_rows=(1,))
+    g.check(k)
+    while k < 125:
+        while g.target_step() <= k:
+            clock.now += 0.0005
+        k = _steps(g, clock, k, 1, 0.0)
+    expected = g.pace.sim_time_expected(clock.now)
+    assert math.isclose(k * T, expected, abs_tol=2 * T)
