@@ -57,7 +57,7 @@ def team(tmp_path_factory):
     log = open(base / "run.log", "w")
     run = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", "--mode", "realtime",
                             "--rate", str(RATE), "--duration", str(DURATION), "--out", str(out),
-                            "--quiet"],
+                            "--quiet", "--force-rate"],
                            stdout=log, stderr=subprocess.STDOUT, env=_env())
     try:
         started = cli("topic", "echo", "/clock", "--once", "--wait", "60", "--timeout", "60", timeout=150)

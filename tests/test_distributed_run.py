@@ -265,7 +265,9 @@ REALTIME_RATE = "0.5"
 def _realtime_run(tmp_path, duration: float) -> dict:
     out = tmp_path / "run"
     t0 = time.monotonic()
-    cli = start_run("--mode", "realtime", "--rate", REALTIME_RATE, "--duration", str(duration), "--out", str(out))
+    # --force-rate: the budget check is test_realtime_overload's; the rate is low for a loaded host
+    cli = start_run("--mode", "realtime", "--rate", REALTIME_RATE, "--force-rate", "--duration",
+                    str(duration), "--out", str(out))
     _, stderr = cli.communicate(timeout=60 + 3 * duration / float(REALTIME_RATE))
     wall = time.monotonic() - t0
     assert cli.returncode == 0, stderr

@@ -75,7 +75,8 @@ def test_realtime_run_with_event_faults_keeps_one_active_agent_and_reports_the_d
     out = tmp_path / "run"
     cli = subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", "run", str(FAST), "--mode",
                           "realtime", "--rate", "0.5", "--duration", str(REALTIME_DURATION), "--out",
-                          str(out), "--quiet", "--no-plot", "--fault", f"events:{REALTIME_FAULTS}"],
+                          str(out), "--quiet", "--no-plot", "--force-rate",
+                          "--fault", f"events:{REALTIME_FAULTS}"],
                          cwd=ROOT, capture_output=True, text=True, timeout=240)
     assert cli.returncode == 0, cli.stderr
     summary = rundir.read_summary(out)

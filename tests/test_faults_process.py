@@ -200,7 +200,8 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
 ])
 def test_kill_without_restart_stops_the_run_naming_the_agent(mode, silent, sim_time_range, tmp_path):
     out = tmp_path / "run"
-    realtime = ("--mode", "realtime", "--rate", "0.5") if mode == "realtime" else ()
+    # --force-rate: no calibration team (its processes would be taken for the run's)
+    realtime = ("--mode", "realtime", "--rate", "0.5", "--force-rate") if mode == "realtime" else ()
     cli = start_run("--no-plot", *realtime, "--duration", "1000", "--out", str(out), "--step-timeout", "2",
                     "--fault", "kill-agent:3@1")
     try:
@@ -228,7 +229,8 @@ def test_realtime_restart_after_goal_events_rebuilds_the_turns(tmp_path):
     no hybrid violation, no silent agent."""
     scenario = load_scenario(FAST_WIDE)
     out = tmp_path / "run"
-    cli = start_run(str(FAST_WIDE), "--no-plot", "--mode", "realtime", "--rate", "0.5", "--duration",
+    cli = start_run(str(FAST_WIDE), "--no-plot", "--mode", "realtime", "--rate", "0.5", "--force-rate",
+                    "--duration",
                     str(REALTIME_RESTART_DURATION), "--out", str(out), "--step-timeout", f"{RESTART_STEP_TIMEOUT:g}",
                     "--fault", "kill-agent:2@3,restart-after:0.5")
     stdout, stderr = cli.communicate(timeout=300)

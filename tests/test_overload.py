@@ -14,6 +14,7 @@ from ltl_coord_core.sim.overload import (CommandWindow, HeldAgeBound, OverloadGu
                                          Slowed, Stop)
 
 T = 0.01  # [s] control period
+M = overload.MIN_DECISION_STEPS
 
 
 class FakeClock:
@@ -137,9 +138,21 @@ def test_keeping_up_changes_nothing():
     assert g.pace.rate == 1.0 and g.slowdowns == 0 and g.expired_commands == 0
 
 
+def test_a_short_pause_is_warned_of_but_needs_no_response():
+    """Every agent misses 5 of M steps (a pause of the simulator): above the warning's share,
+    below the response's."""
+    g, clock = _guard("stop")
+    k = _steps(g, clock, 0, M - 5, 0.01)
+    k = _steps(g, clock, k, 5, 0.01, miss_rows=(0, 1, 2))
+    assert 5 / M > overload.SHARE_THRESHOLD and 5 / M < overload.RESPONSE_THRESHOLD
+    assert g.shares().missing_share == pytest.approx(5 / M)
+    assert g.slow_agents(g.shares(), overload.SHARE_THRESHOLD) == (1, 2, 3)
+    assert g.check(k) is None
+
+
 def test_decision_waits_for_enough_steps():
     g, clock = _guard("stop")
-    k = _steps(g, clock, 0, overload.MIN_DECISION_STEPS - 1, 0.01, miss_rows=(1,))
+    k = _steps(g, clock, 0, M - 1, 0.01, miss_rows=(1,))
     assert g.check(k) is None
     k = _steps(g, clock, k, 1, 0.01, miss_rows=(1,))
     assert isinstance(g.check(k), Stop)
@@ -147,26 +160,27 @@ def test_decision_waits_for_enough_steps():
 
 def test_stop_names_the_slow_agents():
     g, clock = _guard("stop", ids=(4, 7, 9))
-    k = _steps(g, clock, 0, 30, 0.01, miss_rows=(1, 2))
+    k = _steps(g, clock, 0, M, 0.01, miss_rows=(1, 2))
     action = g.check(k)
     assert isinstance(action, Stop)
     assert action.agents == (7, 9)
     assert action.missing_share == pytest.approx(2 / 3)
-    assert "agent_7 100%" in action.reason and "agent_9 100%" in action.reason and "agent_4" not in action.reason
+    assert "agent_7 100%" in action.reason and "agent_9 100%" in action.reason
+    assert "agent_4" not in action.reason
     assert g.summary()["overloaded_agents"] == [7, 9]
 
 
 def test_a_silent_agent_is_not_slow():
     """No command at all in the window: the step timeout's case, not the overload's."""
     g, clock = _guard("stop")
-    k = _steps(g, clock, 0, 30, 0.01, miss_rows=(2,), answer_rows=(0, 1))
+    k = _steps(g, clock, 0, M, 0.01, miss_rows=(2,), answer_rows=(0, 1))
     assert g.check(k) is None
 
 
 def test_slow_lowers_to_what_the_slowest_agent_answers():
     g, clock = _guard("slow", rate=4.0)
-    # 25 steps over 0.25 s wall; row 1 answers each step late: 25 answers in 0.25 s = 100 /s
-    k = _steps(g, clock, 0, 25, 0.01, miss_rows=(1,))
+    # M steps 0.01 s wall apart; row 1 answers each step late: 100 answers per second
+    k = _steps(g, clock, 0, overload.MIN_DECISION_STEPS, 0.01, miss_rows=(1,))
     action = g.check(k)
     assert isinstance(action, Slowed) and action.agents == (2,)
     # ANSWER_MARGIN x 100 answers/s x T = 0.6, below 0.7 x 4 and above 0.1 x 4
@@ -179,10 +193,10 @@ def test_slow_lowers_to_what_the_slowest_agent_answers():
 
 def test_slow_lowers_at_least_by_the_decrease_factor():
     g, clock = _guard("slow", rate=1.0)
-    # row 2 answers late but often: 2 answers per step, 25 steps in 0.025 s = 2000 answers/s
+    # row 2 answers late but often: 2 answers per step, a step per 0.001 s = 2000 answers/s
     n = 3
     k = 0
-    for _ in range(25):
+    for _ in range(M):
         cmd = np.array([k, k, k - 1])
         g.on_command(0, False)
         g.on_command(1, False)
@@ -197,17 +211,17 @@ def test_slow_lowers_at_least_by_the_decrease_factor():
 
 def test_slow_raises_again_below_the_rate_that_overloaded():
     g, clock = _guard("slow", rate=2.0)
-    k = _steps(g, clock, 0, 25, 0.01, miss_rows=(0,))
+    k = _steps(g, clock, 0, M, 0.01, miss_rows=(0,))
     slowed = g.check(k)
     assert isinstance(slowed, Slowed)
     low = slowed.new
     # the team keeps up: no raise before a full window since the change, then x INCREASE, never
     # above 90% of the rate that overloaded (2.0)
-    k = _steps(g, clock, k, 25, 0.01)
-    assert g.check(k) is None  # 0.25 s < WINDOW
+    k = _steps(g, clock, k, M, 0.01)
+    assert g.check(k) is None  # M x 0.01 s < WINDOW
     rates = [low]
     for _ in range(40):
-        k = _steps(g, clock, k, 25, overload.WINDOW / 25 + 1e-3)
+        k = _steps(g, clock, k, M, overload.WINDOW / M + 1e-3)
         action = g.check(k)
         if isinstance(action, Raised):
             assert action.old == pytest.approx(rates[-1])
@@ -222,7 +236,7 @@ def test_slow_stops_at_the_floor():
     actions = []
     for _ in range(200):
         # every row late, answering one command per step: the rate falls until the floor
-        k = _steps(g, clock, k, 25, 0.01, miss_rows=(0, 1, 2))
+        k = _steps(g, clock, k, M, 0.01, miss_rows=(0, 1, 2))
         action = g.check(k)
         if action is not None:
             actions.append(action)
@@ -256,12 +270,12 @@ def test_rate_history_integral_matches_the_sim_time():
     g, clock = _guard("slow", rate=2.0)
     k = 0
     # run at the pace (one step per T / rate of wall), slowed once
-    while k < 25:
+    while k < M:
         while g.target_step() <= k:
             clock.now += 0.0005
         k = _steps(g, clock, k, 1, 0.0, miss_rows=(1,))
     g.check(k)
-    while k < 125:
+    while k < 5 * M:
         while g.target_step() <= k:
             clock.now += 0.0005
         k = _steps(g, clock, k, 1, 0.0)

@@ -37,6 +37,7 @@ class RunOptions:
     duration: float | None = None  # [s] sim; None = the scenario's
     mode: str = "lockstep"
     rate: float = 1.0  # realtime: sim seconds per wall second
+    on_overload: str = "slow"  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
     step_timeout: float = 10.0  # [s] wall, lockstep
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
@@ -110,7 +111,8 @@ def simulator_command(options: RunOptions) -> list[str]:
     cmd = _executable("ltl_coord_sim", "simulator_node", "ltl_coord_sim.simulator_node") + [
         "--ros-args", "-r", "__node:=simulator", "-p", f"scenario:={options.scenario}",
         "-p", f"mode:={options.mode}", "-p", f"out_dir:={options.out_dir}", "-p", "autostart:=false",
-        "-p", f"step_timeout:={float(options.step_timeout)}", "-p", f"rate:={float(options.rate)}"]
+        "-p", f"step_timeout:={float(options.step_timeout)}", "-p", f"rate:={float(options.rate)}",
+        "-p", f"on_overload:={options.on_overload}"]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]
     return cmd
@@ -164,7 +166,7 @@ class _Observer:
         from rclpy.signals import SignalHandlerOptions
 
         from ltl_coord_ros import qos
-        from ltl_coord_msgs.msg import GoalReached
+        from ltl_coord_msgs.msg import GoalReached, MonitorStatus
         from rosgraph_msgs.msg import Clock
         from std_srvs.srv import Trigger
 
@@ -179,8 +181,13 @@ class _Observer:
         self.node.create_subscription(Clock, qos.CLOCK_TOPIC, self._on_clock, qos.CLOCK)
         self.node.create_subscription(GoalReached, qos.EVENTS_TOPIC,
                                       lambda m: self.events.setdefault(m.turn, m), qos.EVENTS)
+        self.monitor: MonitorStatus | None = None  # the latest: realtime late/missing shares, rate
+        self.node.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER)
         self.start_client = self.node.create_client(Trigger, qos.START_SERVICE)
         self.trigger = Trigger
+
+    def _on_monitor(self, m) -> None:
+        self.monitor = m
 
     def _on_clock(self, m) -> None:
         self.sim_time = m.clock.sec + m.clock.nanosec * 1e-9
@@ -211,17 +218,51 @@ class _Observer:
 
 
 class _Progress:
-    """One rewritten line on a TTY, a plain line every few seconds otherwise."""
+    """One rewritten line on a TTY, a plain line every few seconds otherwise; in realtime the
+    shares of late and missing commands over the last seconds (from `/monitor`) and a warning line
+    (also with `--quiet`) whenever the missing share crosses the overload threshold."""
 
-    def __init__(self, stream: IO[str], duration: float, enabled: bool) -> None:
+    def __init__(self, stream: IO[str], duration: float, enabled: bool, rate: float | None = None) -> None:
+        from ltl_coord_core.sim.overload import SHARE_THRESHOLD
+
         self.stream = stream
         self.duration = duration
         self.enabled = enabled
+        self.rate = rate  # realtime: the requested rate; None in lockstep
+        self.threshold = SHARE_THRESHOLD
+        self.above = False
         self.tty = stream.isatty()
         self.last = 0.0
         self.width = 0
 
-    def show(self, sim_time: float, wall: float, events: dict, force: bool = False) -> None:
+    def _shares(self, monitor) -> str:
+        if self.rate is None or monitor is None:
+            return ""
+        slowed = (f"  rate {monitor.rate:.3g} (asked {self.rate:g})" if monitor.rate < self.rate * (1 - 1e-9)
+                  else "")
+        return (f"  last {monitor.share_window:.0f} s: missing {monitor.missing_share:5.1%} "
+                f"late {monitor.late_share:5.1%}{slowed}")
+
+    def warn(self, monitor) -> None:
+        """A warning line when the missing share goes above the threshold (once per crossing)."""
+        if self.rate is None or monitor is None:
+            return
+        above = monitor.missing_share > self.threshold
+        if above and not self.above:
+            who = ", ".join(f"agent_{a}" for a in monitor.slow_agents) or "no single agent"
+            line = (f"run: warning: {monitor.missing_share:.1%} of the commands missing and "
+                    f"{monitor.late_share:.1%} late over the last {monitor.share_window:.1f} s "
+                    f"(above {self.threshold:.0%}; behind: {who}; rate {monitor.rate:.3g}, "
+                    f"{monitor.expired_commands} held commands expired so far)")
+            if self.tty and self.width:
+                line = "\n" + line
+                self.width = 0
+            self.stream.write(line + "\n")
+            self.stream.flush()
+        self.above = above
+
+    def show(self, sim_time: float, wall: float, events: dict, force: bool = False, monitor=None) -> None:
+        self.warn(monitor)
         if not self.enabled:
             return
         now = time.monotonic()
@@ -234,8 +275,8 @@ class _Progress:
             e = events[max(events)]
             t = e.header.stamp.sec + e.header.stamp.nanosec * 1e-9
             last = f"turn {e.turn}: agent {e.agent_id} at {e.point} {{{','.join(e.services)}}} t={t:.2f}s"
-        line = (f"run: t = {sim_time:8.2f} / {self.duration:g} s sim  {rtf} real time  "
-                f"goals {len(events)}  last: {last}")
+        line = (f"run: t = {sim_time:8.2f} / {self.duration:g} s sim  {rtf} real time"
+                f"{self._shares(monitor)}  goals {len(events)}  last: {last}")
         if self.tty:
             pad = max(0, self.width - len(line))
             self.stream.write("\r" + line + " " * pad)
@@ -297,7 +338,8 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
     observer = None
     outcome = RunOutcome(EXIT_FAILURE, "", out_dir, children)
     duration = options.duration
-    progress = _Progress(stream, duration if duration is not None else float("nan"), options.progress)
+    progress = _Progress(stream, duration if duration is not None else float("nan"), options.progress,
+                         rate=options.rate if options.mode == "realtime" else None)
     recorder = None
     try:
         # Fast DDS shared-memory segments left by processes killed earlier (kill -9, crashes).
@@ -350,7 +392,8 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
         injector = _fault_injector(options, env, out_dir, stream, outcome)
         while True:
             observer.spin(0.1)
-            progress.show(observer.sim_time, time.monotonic() - wall0, observer.events)
+            progress.show(observer.sim_time, time.monotonic() - wall0, observer.events,
+                          monitor=observer.monitor)
             if injector is not None:
                 injector.tick(observer.sim_time, children)
             dead = next((c for c in children if c.popen.poll() is not None
@@ -359,7 +402,8 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
                 continue
             if dead is sim:
                 outcome.sim_code = sim.popen.returncode
-                progress.show(observer.sim_time, time.monotonic() - wall0, observer.events, force=True)
+                progress.show(observer.sim_time, time.monotonic() - wall0, observer.events, force=True,
+                              monitor=observer.monitor)
                 if sim.popen.returncode in (EXIT_OK, EXIT_VIOLATION):
                     outcome.exit_code = sim.popen.returncode
                 else:

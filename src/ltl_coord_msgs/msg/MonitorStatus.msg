@@ -23,3 +23,16 @@ uint32 nonfinite
 uint32 late_commands
 # Steps integrated with a missing command held from before (realtime mode) since start.
 uint32 missing_commands
+# Realtime, over the last share_window seconds of wall time: share of the expected commands (one per
+# agent per step) that were missing at their step [1] ...
+float64 missing_share
+# ... and that arrived after their step [1].
+float64 late_share
+# Wall time the two shares cover [s].
+float64 share_window
+# Agents missing more than 5% of the steps in that window (while sending commands) [id].
+uint32[] slow_agents
+# Held commands replaced by the passive zero-force command since start (older than the bound).
+uint32 expired_commands
+# Sim seconds per wall second the simulator runs at now (realtime; lowered on overload) [1].
+float64 rate

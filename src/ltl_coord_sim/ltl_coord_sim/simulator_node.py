@@ -21,8 +21,12 @@ Modes:
   computes u_i(k) only after applying that many events — the brief's contract. An agent that does
   not answer within `step_timeout` is named and the run stops (exit code 3): no silent hold.
 - `realtime`: the simulator advances with the wall clock (`rate` sim seconds per wall second),
-  holds each agent's latest u_i (zero before the first) and counts late and missing commands;
-  an agent that sends no command for `step_timeout` is named and the run stops (exit code 3).
+  holds each agent's latest u_i (zero before the first) for at most `held_age_max` [s] sim (then
+  the agent's passive zero-force command, counted) and counts late and missing commands over the
+  last seconds (`ltl_coord_core.sim.overload`); when agents miss more than 20% of the steps,
+  `on_overload` = `slow` lowers the rate to what they answer (raised again once they keep up) and
+  `stop` stops the run naming them (exit code 3); an agent that sends no command for
+  `step_timeout` is named and the run stops (exit code 3).
   Holds are always the control period T (fixed_hold); lockstep uses the adaptive sample-and-hold
   of `ltl_coord_core.sim.sample_hold` (as the in-process run), every AgentState stamped with its t_k.
 
@@ -37,7 +41,10 @@ Start: when `autostart` is true, as soon as every agent's topics are matched; ot
 of the `/simulator/start` service (std_srvs/Trigger; it fails, naming the agents, until they are).
 At the end the run directory is written through `ltl_coord_core.sim.rundir` (same files and keys as
 the in-process backend, `backend` = "ros", plus `mode`, `rate`, `real_time_factor`,
-`late_commands`, `missing_commands`, `invalid_commands`, `handover_steps`, `handover_overlap_steps`
+`late_commands`, `missing_commands`, `invalid_commands`, the overload keys (realtime:
+`on_overload`, `rate_requested`, `rate_final`, `rate_min`, `rate_changes`, `slowdowns`,
+`held_age_max`, `expired_commands`, `overloaded_agents`; `OverloadGuard.summary`), `handover_steps`,
+`handover_overlap_steps`
 and `longest_handover_overlap` [s] (realtime: samples with two active agents in the held commands,
 `TeamStepper.advance`), `timed_out_agents` and
 `dropped_messages` per agent) and the node exits: 0 = run fine, 1 = invariant broken, 3 = an agent did not
@@ -72,6 +79,7 @@ from ltl_coord_core.scenario import load_scenario
 from ltl_coord_ros.spinning import spin_until_done
 from ltl_coord_msgs.msg import (AgentState, AgentStatus, ControlInput, GoalReached, MonitorStatus,
                                 Plan, SensedNeighbors)
+from ltl_coord_core.sim import overload
 from ltl_coord_core.sim.stepper import TeamStepper
 
 MODES = ("lockstep", "realtime")
@@ -92,6 +100,8 @@ class SimulatorParameters:
     rate: float  # [1] sim seconds per wall second, realtime
     autostart: bool
     observer_period: float  # [s] sim time between /team/poses, /team/markers, /monitor
+    on_overload: str = overload.DEFAULT_RESPONSE  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
+    held_age_max: float = overload.HELD_AGE_MAX  # [s] sim: realtime, a held command expires after this
 
 
 def _float_param(node: Node, name: str, default: float, description: str, lo: float, hi: float) -> float:
@@ -114,6 +124,11 @@ def declare_parameters(node: Node) -> SimulatorParameters:
     node.declare_parameter("autostart", True, ParameterDescriptor(
         type=ParameterType.PARAMETER_BOOL, read_only=True,
         description="Start as soon as every agent is matched (false: wait for /simulator/start)"))
+    node.declare_parameter("on_overload", overload.DEFAULT_RESPONSE, ParameterDescriptor(
+        type=ParameterType.PARAMETER_STRING, read_only=True,
+        description="Realtime, when agents miss more than 20% of the steps: slow = lower the rate until "
+                    "the team keeps up, stop = stop the run naming them (exit code 3)",
+        additional_constraints="one of: " + ", ".join(overload.OVERLOAD_RESPONSES)))
     return SimulatorParameters(
         scenario=Path(node.get_parameter("scenario").value),
         mode=node.get_parameter("mode").value,
@@ -127,6 +142,11 @@ def declare_parameters(node: Node) -> SimulatorParameters:
         observer_period=_float_param(node, "observer_period", 0.1,
                                      "Sim time between observer messages (poses, markers, monitor) [s]",
                                      0.0, 1e6),
+        on_overload=node.get_parameter("on_overload").value,
+        held_age_max=_float_param(node, "held_age_max", overload.HELD_AGE_MAX,
+                                  "Realtime: sim time a held command is applied after its step; older, "
+                                  "the agent's passive zero-force command is applied (counted) [s]",
+                                  0.0, 1e6),
     )
 
 
@@ -153,12 +173,19 @@ class SimulatorNode(Node):
         self.params = p = declare_parameters(self)
         if p.mode not in MODES:
             raise ValueError(f"parameter mode: {p.mode!r} is not one of {', '.join(MODES)}")
+        if p.on_overload not in overload.OVERLOAD_RESPONSES:
+            raise ValueError(f"parameter on_overload: {p.on_overload!r} is not one of "
+                             f"{', '.join(overload.OVERLOAD_RESPONSES)}")
         self.scenario = load_scenario(p.scenario)
         self.sim = TeamStepper(self.scenario, duration=p.duration if p.duration > 0 else None)
         sim = self.sim
         n = sim.n
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.lockstep = p.mode == "lockstep"
+        # realtime: bounded held-command age, late/missing window, overload response (lockstep
+        # applies only commands of the step itself)
+        self.overload = None if self.lockstep else overload.OverloadGuard(
+            sim.ids, sim.period, p.rate, p.on_overload, wallclock.perf_counter, held_age=p.held_age_max)
         self.observer_every = max(1, int(round(p.observer_period / sim.period))) if p.observer_period > 0 else 0
 
         self.u = np.zeros((n, 3))  # latest command per agent [N] (held in realtime mode)
@@ -277,11 +304,18 @@ class SimulatorNode(Node):
         self.cmd_wall[:] = self.wall0  # realtime: silence counts from the start
         self.get_logger().info("every agent is matched: time starts")
         self._publish_step()
-        if not self.lockstep:
-            # a quarter period: a step is integrated at most T/4 late, so an agent has at least
-            # 3/4 of a period to answer the state published after it
-            self.realtime_timer = self.create_timer(self.sim.period / self.params.rate / 4.0,
-                                                    self._realtime_tick, clock=self.steady)
+        if self.overload is not None:
+            self.overload.start()
+            self._start_realtime_timer()
+
+    def _start_realtime_timer(self) -> None:
+        """(Re)start the realtime tick at the current rate: a quarter period, so a step is
+        integrated at most T/4 late and an agent has at least 3/4 of a period to answer."""
+        if self.realtime_timer is not None:
+            self.destroy_timer(self.realtime_timer)
+        rate = self.overload.pace.rate
+        self.realtime_timer = self.create_timer(self.sim.period / rate / 4.0, self._realtime_tick,
+                                                clock=self.steady)
 
     # -- publishing --------------------------------------------------------------------------
 
@@ -357,6 +391,8 @@ class SimulatorNode(Node):
                           collisions=len(mon.collisions), connectivity_breaks=len(mon.connectivity_breaks),
                           nonfinite=len(mon.non_finite), late_commands=self.late_commands,
                           missing_commands=self.missing_commands)
+        if self.overload is not None:
+            self._fill_overload_status(m)
         m.header.stamp = stamp
         if mon.min_clearance_pair:
             m.min_clearance_pair = list(mon.min_clearance_pair)
@@ -365,6 +401,15 @@ class SimulatorNode(Node):
         self.monitor_pub.publish(m)
         if self.markers_pub.get_subscription_count():
             self.markers_pub.publish(self._markers(stamp))
+
+    def _fill_overload_status(self, m: MonitorStatus) -> None:
+        """Realtime: the late/missing shares of the last seconds, the rate, expired commands."""
+        guard = self.overload
+        w = guard.shares()
+        m.missing_share, m.late_share, m.share_window = w.missing_share, w.late_share, w.span
+        m.slow_agents = list(guard.slow_agents(w, overload.SHARE_THRESHOLD))
+        m.expired_commands = guard.expired_commands
+        m.rate = guard.pace.rate
 
     def _markers(self, stamp: TimeMsg) -> MarkerArray:
         """Agent spheres (green = active), points of interest with labels, initial edges coloured
@@ -462,6 +507,8 @@ class SimulatorNode(Node):
             return
         if m.step < sim.k:
             self.late_commands += 1
+        if m.step <= sim.k:
+            self.overload.on_command(r, late=m.step < sim.k)
         if m.step > self.cmd_step[r] and m.step <= sim.k:
             u = np.array((f.x, f.y, f.z))
             if not np.isfinite(u).all():
@@ -563,21 +610,48 @@ class SimulatorNode(Node):
         sim = self.sim
         if self.finishing_since is not None:
             return
-        target = int((wallclock.perf_counter() - self.wall0) * self.params.rate / sim.period)
+        guard = self.overload
+        target = guard.target_step()
         advanced = False
         for _ in range(10):
             if sim.k >= target or sim.finished:
                 break
             missing = int(np.sum(self.cmd_step != sim.k))
             self.missing_commands += missing
+            # held commands, the expired ones replaced by the passive zero command (counted)
+            u, modes = guard.on_step(sim.k, self.u, self.modes, self.cmd_step)
             # realtime: the fixed period T (the wall clock sets the pace; no adaptive hold)
-            sim.advance(self.u.copy(), self.modes.copy(), 0, allow_handover=True, fixed_hold=True)
+            sim.advance(u, modes, 0, allow_handover=True, fixed_hold=True)
             advanced = True
         if advanced:
             self._publish_step()
             self._maybe_log()
+            self._respond_to_overload(guard.check(sim.k))
         if sim.finished:
             self._begin_finish()
+
+    def _respond_to_overload(self, action: overload.OverloadAction | None) -> None:
+        """Realtime: log a rate change and restart the tick at the new rate, or stop the run
+        (exit code 3) naming the agents that fell behind."""
+        if action is None:
+            return
+        log = self.get_logger()
+        if isinstance(action, overload.Stop):
+            who = ", ".join(f"agent_{a}" for a in action.agents)
+            log.error(f"{who} fell behind: {action.reason}; stopping the run (on_overload "
+                      f"{self.params.on_overload})")
+            self.sim.stop(f"{who} fell behind: {action.reason}")
+            self.exit_code = EXIT_TIMEOUT
+            self._begin_finish()
+            return
+        if isinstance(action, overload.Slowed):
+            who = ", ".join(f"agent_{a}" for a in action.agents)
+            log.warn(f"{who} behind ({action.missing_share:.0%} of the team's commands missing): rate "
+                     f"lowered from {action.old:.3g} to {action.new:.3g} at t = {self.sim.time:.2f} s")
+        else:
+            log.info(f"the team kept up: rate raised from {action.old:.3g} to {action.new:.3g} at t = "
+                     f"{self.sim.time:.2f} s")
+        self._start_realtime_timer()
 
     def _maybe_log(self) -> None:
         now = wallclock.perf_counter()
@@ -585,9 +659,14 @@ class SimulatorNode(Node):
             self.last_log = now
             sim = self.sim
             elapsed = now - self.wall0
+            shares = ""
+            if self.overload is not None:
+                w = self.overload.shares()
+                shares = (f", rate {self.overload.pace.rate:.3g}, last {w.span:.1f} s: "
+                          f"{w.missing_share:.1%} missing, {w.late_share:.1%} late")
             self.get_logger().info(f"t = {sim.time:.2f} s sim, {elapsed:.1f} s wall "
                                    f"(x{sim.time / elapsed if elapsed > 0 else 0.0:.2f}), "
-                                   f"{len(sim.events)} goals")
+                                   f"{len(sim.events)} goals{shares}")
 
     def _housekeeping(self) -> None:
         sim = self.sim
@@ -659,6 +738,8 @@ class SimulatorNode(Node):
             "dropped_messages": {str(a): c for a, c in sorted(self.dropped_by_agent.items())},
             "real_time_factor": sim.time / wall if wall > 0 else None,
         }
+        if self.overload is not None:
+            extra.update(self.overload.summary())
         plans = {a: _PlanView(m) for a, m in self.plans.items()}
         summary = sim.summary(wall, plans, extra)
         if self.params.out_dir:

@@ -19,6 +19,9 @@ from pathlib import Path
 
 from ltl_coord_cli.errors import CliError
 from ltl_coord_cli.scenario_arg import load_scenario_arg
+from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, OVERLOAD_RESPONSES
+
+MAX_RATE = 1e3  # [1] the simulator's `rate` parameter range
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -42,7 +45,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "command, deterministic) or realtime (the simulator follows the wall clock and "
                    "holds the latest command)")
     p.add_argument("--rate", type=float, default=1.0, metavar="X",
-                   help="realtime mode: simulated seconds per wall second (default 1)")
+                   help="realtime mode: simulated seconds per wall second (default 1); checked first "
+                   "against a short lockstep calibration of the team (refused above half the rate it "
+                   "reached)")
+    p.add_argument("--force-rate", action="store_true",
+                   help="realtime mode: no calibration, run at --rate even above this machine's budget")
+    p.add_argument("--on-overload", choices=OVERLOAD_RESPONSES, default=None,
+                   help="realtime mode, when agents miss more than 20%% of the steps over the last "
+                   "2 s (a warning line above 5%%): slow (default) lowers the rate to what they "
+                   "answer and raises it again once they keep up; stop ends the run naming them (exit 3)")
     p.add_argument("--step-timeout", type=float, default=10.0, metavar="S",
                    help="wall time an agent may be silent before the run stops naming it: in "
                    "lockstep, to answer a step; in realtime, between two of its commands "
@@ -116,6 +127,9 @@ def _plot(args: argparse.Namespace, out_dir: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
+    for flag, given in (("--force-rate", args.force_rate), ("--on-overload", args.on_overload is not None)):
+        if given and (args.backend != "ros" or args.mode != "realtime"):
+            raise CliError(f"{flag} needs --mode realtime (ros backend)")
     scenario = load_scenario_arg(args.scenario)
     _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
     _event_faults(args)
@@ -170,22 +184,48 @@ def _process_faults(args: argparse.Namespace, scenario) -> tuple:
     return process
 
 
+def _check_rate(args: argparse.Namespace, options, period: float) -> None:
+    """Realtime: refuse a --rate above the budget of a short lockstep calibration of the same team
+    (`ltl_coord_cli.rate_budget`), unless --force-rate."""
+    if args.force_rate:
+        if not args.quiet:
+            print(f"run: --rate {args.rate:g} not checked (--force-rate)", file=sys.stderr, flush=True)
+        return
+    from ltl_coord_cli.rate_budget import CalibrationError, calibrate, refusal
+
+    if not args.quiet:
+        print("run: calibrating the realtime budget (a short lockstep run of the team)", file=sys.stderr,
+              flush=True)
+    try:
+        budget = calibrate(options, period)
+    except CalibrationError as exc:
+        raise CliError(f"the realtime calibration failed: {exc} (--force-rate skips it)", code=3) from None
+    message = refusal(args.rate, budget)
+    if message is not None:
+        raise CliError(message)
+    if not args.quiet:
+        print(f"run: calibration {budget.steps_per_second:.0f} steps/s in lockstep ({budget.wall:.1f} s): "
+              f"--rate up to {budget.max_rate:.2f}, asked {args.rate:g}", file=sys.stderr, flush=True)
+
+
 def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
     """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent."""
     from ltl_coord_cli.orchestrate import EXIT_VIOLATION, RunOptions, run_distributed
     from ltl_coord_core.sim import rundir
 
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        raise CliError(f"--rate must be a positive number, got {args.rate:g}")
+    if not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE):
+        raise CliError(f"--rate must be a positive number up to {MAX_RATE:g}, got {args.rate:g}")
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0):
         raise CliError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
     options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
                          out_dir=out_dir.resolve(),
                          duration=args.duration if args.duration is not None else scenario.simulation.duration,
-                         mode=args.mode, rate=args.rate,
+                         mode=args.mode, rate=args.rate, on_overload=args.on_overload or DEFAULT_RESPONSE,
                          step_timeout=args.step_timeout, progress=not args.quiet,
                          record=args.record, faults=_process_faults(args, scenario),
                          event_faults=_event_faults(args))
+    if args.mode == "realtime":
+        _check_rate(args, options, scenario.simulation.control_period)
     outcome = run_distributed(options)
     for line in outcome.faults:
         print(line)
@@ -198,6 +238,9 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
               + f", late commands {summary.get('late_commands')}, missing commands "
               f"{summary.get('missing_commands')}; logs: {out_dir}/*.log")
         _plot(args, out_dir)
+    if outcome.cause and summary is not None and summary.get("overloaded_agents") and outcome.sim_code == 3:
+        raise CliError(f"realtime run stopped: {summary.get('stop_reason')}; run directory {out_dir} "
+                       "written", code=outcome.exit_code)
     if outcome.cause:
         raise CliError(f"distributed run failed: {outcome.cause}"
                        + (f"; partial run directory {out_dir}" if summary is not None else ""),

@@ -12,7 +12,9 @@ at the pace of the wall clock.
 - `OverloadGuard`: the three together with an injected clock; `check` gives the response to an
   overloaded team: `slow` lowers the rate to what the slow agents are measured to answer, and
   raises it again (never above the requested rate, nor 90% of the lowest rate that overloaded) once
-  the team keeps up; `stop` ends the run naming the slow agents.
+  the team keeps up (under 5% missing for a full window); `stop` ends the run naming the slow
+  agents. An agent is behind when it misses more than `RESPONSE_THRESHOLD` of the steps since the
+  last rate change (at least `MIN_DECISION_STEPS`); the user is warned above `SHARE_THRESHOLD`.
 
 An agent that sent nothing at all in the window is silent, not slow: the step-timeout rule names it
 (lowering the rate would not bring it back) and its held command expires meanwhile.
@@ -32,12 +34,17 @@ OVERLOAD_RESPONSES = ("slow", "stop")
 # `slow` keeps the run going and safe (the rate follows what the team answers) and is what a user
 # who asked for "as fast as it goes" wants; `stop` is for runs that are only worth the requested rate.
 DEFAULT_RESPONSE = "slow"
-SHARE_THRESHOLD = 0.05  # [1] share of missing commands above which the team is overloaded (and warned)
+SHARE_THRESHOLD = 0.05  # [1] share of missing commands above which the user is warned
+# [1] an agent missing more than this share of the steps is behind: `slow` / `stop` respond. Above
+# the warning's 5%: a pause of the simulator process on a loaded host (0.1-0.2 s wall, every
+# agent misses the steps it catches up) is a few percent of a window and needs no response; a team
+# that cannot keep up misses most steps (the paper team at 4x on 2 cores: 60-80%)
+RESPONSE_THRESHOLD = 0.2
 WINDOW = 2.0  # [s] wall: the shares cover this much of the past
 BUCKET = 0.1  # [s] wall: granularity of the window
 # steps integrated between two decisions (and since the last rate change): a few tenths of a
 # second of sim time, so a team far behind is caught before it moved far on held or zero commands
-MIN_DECISION_STEPS = 25
+MIN_DECISION_STEPS = 50
 DECREASE_MAX = 0.7  # [1] a slow-down lowers the rate at least to this fraction of the current one
 DECREASE_MIN = 0.1  # [1] ... and at most to this fraction in one decision
 # [1] the new rate asks for at most this fraction of the steps/s the slowest agent answered: its
@@ -51,6 +58,7 @@ HELD_AGE_MAX = 0.05  # [s] sim: the longest a command is held before it expires 
 BoolArray = NDArray[np.bool_]
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+Int8Array = NDArray[np.int8]
 
 
 @dataclass(frozen=True)
@@ -70,7 +78,7 @@ class HeldAgeBound:
         """Rows whose held command (of step `cmd_step[r]`, -1 = none yet) is too old at step `k`."""
         return (k - cmd_step) > self.max_age_steps
 
-    def apply(self, u: FloatArray, modes: NDArray[np.int8], expired: BoolArray) -> tuple[FloatArray, NDArray[np.int8]]:
+    def apply(self, u: FloatArray, modes: Int8Array, expired: BoolArray) -> tuple[FloatArray, Int8Array]:
         """Copies of the held `u` (N, 3) [N] and `modes` (N,) with the expired rows passive and zero."""
         u_out = u.copy()
         m_out = modes.copy()
@@ -259,7 +267,7 @@ class OverloadGuard:
     response: str
     clock: Callable[[], float]
     held_age: float = HELD_AGE_MAX  # [s] sim
-    threshold: float = SHARE_THRESHOLD
+    threshold: float = RESPONSE_THRESHOLD
     window: float = WINDOW
     pace: RealtimePace = field(init=False)
     commands: CommandWindow = field(init=False)
@@ -273,7 +281,8 @@ class OverloadGuard:
 
     def __post_init__(self) -> None:
         if self.response not in OVERLOAD_RESPONSES:
-            raise ValueError(f"overload response {self.response!r} is not one of {', '.join(OVERLOAD_RESPONSES)}")
+            raise ValueError(f"overload response {self.response!r} is not one of "
+                             f"{', '.join(OVERLOAD_RESPONSES)}")
         self.pace = RealtimePace(self.rate, self.period)
         self.commands = CommandWindow(len(self.ids), self.window)
         self.bound = HeldAgeBound.of(self.held_age, self.period)
@@ -293,8 +302,8 @@ class OverloadGuard:
     def on_command(self, row: int, late: bool) -> None:
         self.commands.arrival(self.clock(), row, late)
 
-    def on_step(self, k: int, u: FloatArray, modes: NDArray[np.int8],
-                cmd_step: IntArray) -> tuple[FloatArray, NDArray[np.int8]]:
+    def on_step(self, k: int, u: FloatArray, modes: Int8Array,
+                cmd_step: IntArray) -> tuple[FloatArray, Int8Array]:
         """Step `k` is integrated with the held `u`, `modes` of the commands of steps `cmd_step`:
         counts it and returns what to apply (expired commands replaced by passive zero)."""
         self.commands.step(self.clock(), cmd_step != k)
@@ -310,11 +319,13 @@ class OverloadGuard:
         """The counts of the last `window` seconds (what the progress line shows)."""
         return self.commands.stats(self.clock())
 
-    def slow_agents(self, stats: WindowStats) -> tuple[int, ...]:
-        """Agents above the threshold that did send commands (a silent one is the timeout's)."""
+    def slow_agents(self, stats: WindowStats, threshold: float | None = None) -> tuple[int, ...]:
+        """Agents missing more than `threshold` (default the response's) of the steps that did send
+        commands (a silent one is the step timeout's)."""
+        limit = self.threshold if threshold is None else threshold
         share = stats.agent_missing_share()
         return tuple(int(self.ids[r]) for r in range(len(self.ids))
-                     if share[r] > self.threshold and stats.arrivals[r] > 0)
+                     if share[r] > limit and stats.arrivals[r] > 0)
 
     def check(self, k: int) -> OverloadAction | None:
         """The response to the window since the last rate change, if one is due (at step `k`):
@@ -338,7 +349,7 @@ class OverloadGuard:
             self.slowdowns += 1
             return Slowed(current, new, slow, share)
         if (current < self.rate and now - self._since >= self.window
-                and stats.missing_share < self.threshold / 2):
+                and stats.missing_share < SHARE_THRESHOLD):
             new = min(self.rate, self._ceiling, current * INCREASE)
             if new > current * (1 + 1e-9):
                 self._change(now, k, new)
