@@ -92,3 +92,15 @@ def test_a_rate_above_the_budget_is_refused_with_the_highest_rate_measured(tmp_p
     assert highest == pytest.approx(measured / 2, abs=0.01)
     assert not (tmp_path / "run" / "simulator.log").exists()  # the realtime run never started
     print(f"refused: {errors[0]} ({wall:.1f} s with the calibration)")
+
+
+def test_a_rate_within_the_budget_runs_after_the_calibration(tmp_path):
+    """0.05 sim seconds per wall second is 5 steps/s: within the budget of any host that runs the team."""
+    code, stdout, stderr, wall, s = _run(tmp_path, "--rate", "0.05", "--duration", "0.5")
+    assert code == 0, stderr
+    m = re.search(r"run: calibration (\d+) steps/s in lockstep \(([\d.]+) s\): --rate up to ([\d.]+), "
+                  r"asked 0.05", stderr)
+    assert m, stderr
+    assert float(m[3]) >= 0.05 and s is not None and s["ok"] and s["rate_requested"] == 0.05
+    assert float(m[2]) < wall
+    print(f"calibration: {m[1]} steps/s, took {m[2]} s of the run's {wall:.1f} s")

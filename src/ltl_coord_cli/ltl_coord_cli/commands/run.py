@@ -237,6 +237,13 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
               + (f"{summary['real_time_factor']:.2f}" if summary.get("real_time_factor") else "n/a")
               + f", late commands {summary.get('late_commands')}, missing commands "
               f"{summary.get('missing_commands')}; logs: {out_dir}/*.log")
+        if summary.get("rate_requested") is not None:
+            print(f"rate asked {summary['rate_requested']:g}, lowest {summary['rate_min']:.3g}, final "
+                  f"{summary['rate_final']:.3g} ({summary['slowdowns']} slow-downs, on overload "
+                  f"{summary['on_overload']}); {summary['expired_commands']} held commands expired "
+                  f"(older than {summary['held_age_max']:g} s: passive zero force)"
+                  + (f"; behind: {', '.join(f'agent_{a}' for a in summary['overloaded_agents'])}"
+                     if summary["overloaded_agents"] else ""))
         _plot(args, out_dir)
     if outcome.cause and summary is not None and summary.get("overloaded_agents") and outcome.sim_code == 3:
         raise CliError(f"realtime run stopped: {summary.get('stop_reason')}; run directory {out_dir} "

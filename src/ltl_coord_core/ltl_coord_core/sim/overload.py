@@ -376,8 +376,8 @@ class OverloadGuard:
         rows = {int(a): r for r, a in enumerate(self.ids)}
         parts = ", ".join(f"agent_{a} {share[rows[a]]:.0%}" for a in slow)
         floor = "" if self.response == "stop" else f" at the lowest rate {rate:g}"
-        return (f"{parts} of the steps without a command of their own over the last {stats.span:.1f} s "
-                f"(rate {rate:g}{floor}, threshold {self.threshold:.0%}): the team does not keep up")
+        return (f"{parts} of the last {stats.steps} steps ({stats.span:.2f} s wall) without a command of "
+                f"their own (rate {rate:g}{floor}, threshold {self.threshold:.0%}): the team does not keep up")
 
     def summary(self) -> dict[str, object]:
         """summary.json keys of the overload rules (`rate_changes`: [wall s, step, rate] rows)."""
