@@ -275,10 +275,18 @@ def _realtime_run(tmp_path, duration: float) -> dict:
     assert summary["mode"] == "realtime" and summary["steps"] == round(duration / 0.01)
     modes = rundir.read_trajectory(out)["mode"]
     assert np.all(modes.sum(axis=1) <= 1)  # 0 only while an event is in flight (hand-over)
-    assert summary["real_time_factor"] == pytest.approx(float(REALTIME_RATE), rel=0.1)
+    # the sim time follows the rate history: REALTIME_RATE x wall (one entry), or, when the host
+    # could not keep up and the simulator lowered the rate (`--on-overload slow`), the integral of
+    # the rates over the wall time
+    changes = summary["rate_changes"]
+    ends = [c[0] for c in changes[1:]] + [summary["wall_time"]]
+    paced = sum((end - wall0) * rate for (wall0, _, rate), end in zip(changes, ends))
+    assert summary["sim_time"] == pytest.approx(paced, rel=0.1)
+    assert summary["real_time_factor"] == pytest.approx(summary["sim_time"] / summary["wall_time"])
     print(f"realtime {duration:g} s at rate {REALTIME_RATE}: wall {wall:.1f} s, late "
           f"{summary['late_commands']}, missing {summary['missing_commands']}, hand-over steps "
-          f"{summary['handover_steps']}")
+          f"{summary['handover_steps']}, real-time factor {summary['real_time_factor']:.3f} "
+          f"({summary['slowdowns']} slow-downs, lowest rate {summary['rate_min']:.3g})")
     return summary
 
 

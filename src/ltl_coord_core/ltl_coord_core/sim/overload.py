@@ -38,7 +38,7 @@ SHARE_THRESHOLD = 0.05  # [1] share of missing commands above which the user is 
 # [1] an agent missing more than this share of the steps is behind: `slow` / `stop` respond. Above
 # the warning's 5%: a pause of the simulator process on a loaded host (0.1-0.2 s wall, every
 # agent misses the steps it catches up) is a few percent of a window and needs no response; a team
-# that cannot keep up misses most steps (the paper team at 4x on 2 cores: 60-80%)
+# that cannot keep up misses most steps (the paper team at rate 4 on a loaded 2-core host: 67-100%)
 RESPONSE_THRESHOLD = 0.2
 WINDOW = 2.0  # [s] wall: the shares cover this much of the past
 BUCKET = 0.1  # [s] wall: granularity of the window
@@ -172,13 +172,15 @@ class CommandWindow:
         """Counts of the buckets that started within the window and at or after `since` [s]."""
         lo = max(now - self.window, since)
         chosen = [b for b in self._buckets if b.start >= lo]
-        zeros = np.zeros(self.n, np.int64)
-        if not chosen:
-            return WindowStats(0.0, 0, zeros, zeros.copy(), zeros.copy())
-        return WindowStats(span=max(now - chosen[0].start, 0.0), steps=sum(b.steps for b in chosen),
-                           missing=sum((b.missing for b in chosen), zeros.copy()),
-                           late=sum((b.late for b in chosen), zeros.copy()),
-                           arrivals=sum((b.arrivals for b in chosen), zeros.copy()))
+        missing, late, arrivals = (np.zeros(self.n, np.int64) for _ in range(3))
+        steps = 0
+        for b in chosen:
+            steps += b.steps
+            missing += b.missing
+            late += b.late
+            arrivals += b.arrivals
+        span = max(now - chosen[0].start, 0.0) if chosen else 0.0
+        return WindowStats(span, steps, missing, late, arrivals)
 
 
 @dataclass(frozen=True)
@@ -376,8 +378,9 @@ class OverloadGuard:
         rows = {int(a): r for r, a in enumerate(self.ids)}
         parts = ", ".join(f"agent_{a} {share[rows[a]]:.0%}" for a in slow)
         floor = "" if self.response == "stop" else f" at the lowest rate {rate:g}"
-        return (f"{parts} of the last {stats.steps} steps ({stats.span:.2f} s wall) without a command of "
-                f"their own (rate {rate:g}{floor}, threshold {self.threshold:.0%}): the team does not keep up")
+        return (f"{parts} of the last {stats.steps} steps ({stats.span:.2f} s wall) without a command "
+                f"of their own (rate {rate:g}{floor}, threshold {self.threshold:.0%}): the team does not "
+                "keep up")
 
     def summary(self) -> dict[str, object]:
         """summary.json keys of the overload rules (`rate_changes`: [wall s, step, rate] rows)."""
