@@ -244,7 +244,18 @@ def test_slow_stops_at_the_floor():
             break
     assert isinstance(actions[-1], Stop) and "lowest rate" in actions[-1].reason
     assert all(isinstance(a, Slowed) for a in actions[:-1])
-    assert g.pace.rate == pytest.approx(1.0 * overload.RATE_FLOOR_FRACTION)
+    assert g.pace.rate == pytest.approx(2 * T)  # 2 steps/s: above 1.0 / 64
+
+
+@pytest.mark.parametrize("rate, floor", [
+    (1.0, 0.02),  # 1/64 is 1.56 steps/s: 2 steps/s of 0.01 s instead
+    (0.5, 0.02),
+    (0.01, 0.01),  # asked for 1 step/s: never below what was asked
+    (8.0, 0.125),  # 12.5 steps/s
+])
+def test_floor(rate, floor):
+    g = OverloadGuard([1], T, rate, "slow", FakeClock())
+    assert g.floor == pytest.approx(floor)
 
 
 def test_expired_commands_are_counted():

@@ -53,6 +53,9 @@ ANSWER_MARGIN = 0.6
 INCREASE = 1.25  # [1] factor of a raise after a full window without overload
 RAISE_CEILING = 0.9  # [1] a raise stays below this fraction of the lowest rate that overloaded
 RATE_FLOOR_FRACTION = 1.0 / 64.0  # [1] the lowest rate `slow` uses, a fraction of the requested one
+# [1/s] ... but not fewer steps per second than this (unless the requested rate asks for fewer):
+# slower, an agent's commands would come further apart than the step timeout and its watchdog allow
+FLOOR_STEPS_PER_SECOND = 2.0
 HELD_AGE_MAX = 0.05  # [s] sim: the longest a command is held before it expires (5 periods of 0.01 s)
 
 BoolArray = NDArray[np.bool_]
@@ -291,7 +294,8 @@ class OverloadGuard:
 
     @property
     def floor(self) -> float:
-        return self.rate * RATE_FLOOR_FRACTION
+        """[1] the lowest rate `slow` goes to."""
+        return max(self.rate * RATE_FLOOR_FRACTION, min(self.rate, FLOOR_STEPS_PER_SECOND * self.period))
 
     def start(self) -> None:
         now = self.clock()
