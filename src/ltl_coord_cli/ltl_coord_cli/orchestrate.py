@@ -5,7 +5,8 @@ nothing) lease a ROS_DOMAIN_ID unless one is set; start `simulator_node` (autost
 `agent_node` per agent (`--ros-args -r __ns:=/agent_<id> -p agent_id:=<id> -p scenario:=PATH
 -p use_sim_time:=true`), each in its own process group with its log file in the run directory;
 wait until every node is in the ROS graph and the simulator reports every agent's topics matched
-(service `/simulator/start`), which starts time; show progress; when the simulator exits, stop
+(service `/simulator/start`), which starts time; show progress (realtime: the late and missing
+shares of the last seconds from `/monitor`, a warning line above 5%); when the simulator exits, stop
 the agents. When a child dies first or on Ctrl-C, stop every child (SIGINT, then SIGTERM, then
 SIGKILL after grace periods; whole process groups, so nothing is orphaned), name the cause and
 return non-zero. The simulator writes the run directory (`ltl_coord_core.sim.rundir`).

@@ -4,8 +4,10 @@
 (`ltl_coord_core.sim.inprocess`); `--backend ros` (the default) is the distributed run, one ROS 2 node
 per agent (`ltl_coord_cli.orchestrate`), in `--mode lockstep` (default, deterministic: equals the
 in-process run) or `--mode realtime`. Exit status: 0 when the run kept every invariant, 1 when one
-broke (the run directory is still written), 2 for bad input; ros backend also 3 when a process died
-or an agent stopped answering (named in the message), 130 on Ctrl-C.
+broke (the run directory is still written), 2 for bad input (also a realtime `--rate` above the
+budget a short lockstep calibration of the team measured, unless `--force-rate`:
+`ltl_coord_cli.rate_budget`); ros backend also 3 when a process died, an agent stopped answering or,
+with `--on-overload stop`, realtime agents fell behind (named in the message), 130 on Ctrl-C.
 """
 
 from __future__ import annotations
