@@ -78,5 +78,6 @@ def refusal(rate: float, budget: Budget) -> str | None:
         return None
     return (f"--rate {rate:g} needs {rate / budget.period:.0f} steps/s, but this machine served "
             f"{budget.steps_per_second:.0f} steps/s of this team in lockstep "
-            f"(rate {budget.measured_rate:.2f}, {budget.steps} calibration steps): the highest --rate it can hold is {budget.max_rate:.2f} "
+            f"(rate {budget.measured_rate:.2f}, {budget.steps} calibration steps): the highest --rate it "
+            f"can hold is {budget.max_rate:.2f} "
             f"({HEADROOM:.0%} of that); --force-rate runs anyway")
