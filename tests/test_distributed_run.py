@@ -17,10 +17,10 @@ import numpy as np
 import psutil
 import pytest
 
+from cli_run import assert_gone, start_run, wait_for_sim_time, wait_for_start
 from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
-from cli_run import assert_gone, start_run, wait_for_sim_time, wait_for_start
 
 pytestmark = pytest.mark.integration
 
@@ -76,9 +76,10 @@ class GraphProbe:
         """One message of each observer topic (best-effort, as RViz would subscribe)."""
         import rclpy
         from geometry_msgs.msg import PoseArray
-        from ltl_coord_ros import qos
-        from ltl_coord_msgs.msg import MonitorStatus
         from visualization_msgs.msg import MarkerArray
+
+        from ltl_coord_msgs.msg import MonitorStatus
+        from ltl_coord_ros import qos
 
         for topic, kind in (("/team/poses", PoseArray), ("/team/markers", MarkerArray),
                             ("/monitor", MonitorStatus)):
@@ -183,7 +184,7 @@ def test_observer_topics_show_the_team(short_run, scenario):
     assert labels == set(scenario.points)
     assert len([m for m in markers if m.ns == "initial_edges"]) == 5  # E(x(0)) of the paper scenario
     monitor = probe.observed["/monitor"]
-    assert 0 < monitor.min_clearance and 0 < monitor.max_edge_ratio < 1 and monitor.collisions == 0
+    assert monitor.min_clearance > 0 and 0 < monitor.max_edge_ratio < 1 and monitor.collisions == 0
 
 
 def _agent_process(children: list[psutil.Process], agent_id: int) -> psutil.Process:
@@ -265,7 +266,9 @@ REALTIME_RATE = "0.5"
 def _realtime_run(tmp_path, duration: float) -> dict:
     out = tmp_path / "run"
     t0 = time.monotonic()
-    cli = start_run("--mode", "realtime", "--rate", REALTIME_RATE, "--duration", str(duration), "--out", str(out))
+    # --force-rate: the budget check is test_realtime_overload's; the rate is low for a loaded host
+    cli = start_run("--mode", "realtime", "--rate", REALTIME_RATE, "--force-rate", "--duration",
+                    str(duration), "--out", str(out))
     _, stderr = cli.communicate(timeout=60 + 3 * duration / float(REALTIME_RATE))
     wall = time.monotonic() - t0
     assert cli.returncode == 0, stderr
@@ -273,12 +276,18 @@ def _realtime_run(tmp_path, duration: float) -> dict:
     assert summary["mode"] == "realtime" and summary["steps"] == round(duration / 0.01)
     modes = rundir.read_trajectory(out)["mode"]
     assert np.all(modes.sum(axis=1) <= 1)  # 0 only while an event is in flight (hand-over)
-    # paced: never ahead of the wall clock (a loaded machine may only make it slower, which is
-    # what `late_commands` counts, not a failure of this property)
-    assert summary["real_time_factor"] <= float(REALTIME_RATE) * 1.01
+    # the sim time follows the rate history: REALTIME_RATE x wall (one entry), or, when the host
+    # could not keep up and the simulator lowered the rate (`--on-overload slow`), the integral of
+    # the rates over the wall time
+    changes = summary["rate_changes"]
+    ends = [c[0] for c in changes[1:]] + [summary["wall_time"]]
+    paced = sum((end - wall0) * rate for (wall0, _, rate), end in zip(changes, ends))
+    assert summary["sim_time"] == pytest.approx(paced, rel=0.1)
+    assert summary["real_time_factor"] == pytest.approx(summary["sim_time"] / summary["wall_time"])
     print(f"realtime {duration:g} s at rate {REALTIME_RATE}: wall {wall:.1f} s, late "
           f"{summary['late_commands']}, missing {summary['missing_commands']}, hand-over steps "
-          f"{summary['handover_steps']}")
+          f"{summary['handover_steps']}, real-time factor {summary['real_time_factor']:.3f} "
+          f"({summary['slowdowns']} slow-downs, lowest rate {summary['rate_min']:.3g})")
     return summary
 
 

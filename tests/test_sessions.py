@@ -5,6 +5,7 @@ silent, which step a command names, how many periods the clock moved), not from 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from ltl_coord_core.clock import ManualClock
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.sim import overload
 from ltl_coord_core.sim.stepper import TeamStepper
 from ltl_coord_core.sim.team_session import SESSION_KEYS, HeldCommands, SessionConfig, TeamSession
 
@@ -213,3 +215,78 @@ def test_session_summary_keys_are_the_same_for_both_modes(scenario, mode):
     session.start()
     summary, _ = session.finish({})
     assert set(SESSION_KEYS) <= set(summary) and summary["mode"] == mode
+
+
+def test_realtime_expired_held_commands_become_passive_zero(scenario):
+    """Default policy: a held command older than `held_age_max` (0.05 s = 5 periods) is replaced by
+    the passive zero command. Agent 1 answered step 0 only, the others nothing: over steps 0..9
+    agent 1's command (step 0) is too old for k - 0 > 5, i.e. k = 6..9 (4 steps); the others'
+    (none, step -1) for k + 1 > 5, i.e. k = 5..9 (5 steps each)."""
+    session, clock = _session(scenario, "realtime")
+    session.start()
+    aid = session.sim.ids[0]
+    session.offer_command(0, _command(aid, 0, MODE_ACTIVE, u=(1.0, 2.0, 3.0)))
+    clock.advance(10.5 * session.sim.period)
+    assert session.tick_realtime() and session.sim.k == 10
+    n = session.sim.n
+    summary, _ = session.finish({})
+    assert summary["expired_commands"] == 4 + 5 * (n - 1)
+    assert summary["held_age_max"] == pytest.approx(0.05)
+
+
+def _late_team(session: TeamSession, clock: ManualClock, steps: int) -> None:
+    """`steps` ticks one period apart; after each, every agent answers the step before the newest
+    (a team one step behind: every step integrated without a command of its own)."""
+    for _ in range(steps):
+        clock.advance(session.sim.period)
+        session.tick_realtime()
+        if session.finishing:
+            return
+        for r, aid in enumerate(session.sim.ids):
+            session.offer_command(r, _command(aid, session.sim.k - 1, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+
+
+def _overload_session(scenario, response: str) -> tuple[TeamSession, ManualClock]:
+    clock = ManualClock(100.0)
+    config = SessionConfig("inprocess", "realtime", TIMEOUT, rate=1.0, on_overload=response)
+    return TeamSession(TeamStepper(scenario, duration=1.0), config, clock), clock
+
+
+def test_realtime_overload_stop_names_the_agents_and_ends_with_fault(scenario):
+    session, clock = _overload_session(scenario, "stop")
+    session.start()
+    _late_team(session, clock, overload.MIN_DECISION_STEPS + 5)
+    assert session.finishing and session.exit_code == ExitCode.FAULT
+    reason = session.sim.stop_reason
+    assert "fell behind" in reason
+    assert sorted(int(a) for a in re.findall(r"agent_(\d+)", reason.split(":")[0])) == sorted(session.sim.ids)
+    assert any(level == "error" and "fell behind" in text for level, text in session.notices())
+    summary, code = session.finish({})
+    assert code == ExitCode.FAULT and summary["overloaded_agents"] == sorted(session.sim.ids)
+    assert summary["on_overload"] == "stop" and summary["slowdowns"] == 0
+
+
+def test_realtime_overload_slow_lowers_the_rate_and_the_tick(scenario):
+    session, clock = _overload_session(scenario, "slow")
+    session.start()
+    period = session.sim.period
+    assert session.tick_period == pytest.approx(period / 4.0)  # rate 1: a quarter period
+    _late_team(session, clock, overload.MIN_DECISION_STEPS + 5)
+    assert not session.finishing and session.exit_code == ExitCode.OK
+    summary, _ = session.finish({})
+    old, new = summary["rate_changes"][0][2], summary["rate_changes"][-1][2]
+    assert summary["slowdowns"] == 1 and old == 1.0
+    # a slow-down goes at least to DECREASE_MAX of the rate, never below the floor (2 steps/s)
+    assert 2 * period <= new <= overload.DECREASE_MAX
+    assert summary["rate_final"] == new and session.tick_period == pytest.approx(period / new / 4.0)
+    assert any(level == "warn" and "rate lowered" in text for level, text in session.notices())
+
+
+def test_lockstep_summary_has_neutral_overload_keys(scenario):
+    session, _ = _session(scenario, "lockstep")
+    session.start()
+    summary, _ = session.finish({})
+    assert {k: summary[k] for k in overload.OVERLOAD_KEYS} == {
+        "on_overload": None, "rate_requested": None, "rate_final": None, "rate_min": None,
+        "rate_changes": [], "slowdowns": 0, "held_age_max": None, "expired_commands": 0,
+        "overloaded_agents": []}

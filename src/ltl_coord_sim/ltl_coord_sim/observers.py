@@ -13,6 +13,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ltl_coord_core.scenario import Scenario
+from ltl_coord_core.sim import overload
 from ltl_coord_core.sim.stepper import TeamStepper
 from ltl_coord_core.sim.team_session import TeamSession
 from ltl_coord_msgs.msg import MonitorStatus
@@ -35,14 +36,43 @@ def poses(sim: TeamStepper, stamp: TimeMsg) -> PoseArray:
     return out
 
 
+def progress_line(session: TeamSession) -> str:
+    """The node's periodic progress log line; realtime: the rate and the late/missing shares."""
+    sim, elapsed = session.sim, session.wall_time()
+    line = (
+        f"t = {sim.time:.2f} s sim, {elapsed:.1f} s wall "
+        f"(x{sim.time / elapsed if elapsed > 0 else 0.0:.2f}), {len(sim.events)} goals"
+    )
+    guard = session.overload
+    if guard is None:
+        return line
+    w = guard.shares()
+    return (
+        line + f", rate {guard.pace.rate:.3g}, last {w.span:.1f} s: {w.missing_share:.1%} missing, "
+        f"{w.late_share:.1%} late"
+    )
+
+
 def monitor_status(session: TeamSession, stamp: TimeMsg) -> MonitorStatus:
     sim = session.sim
     mon = sim.monitor
-    m = MonitorStatus(step=sim.k, min_clearance=float(mon.min_clearance),
-                      max_edge_ratio=float(mon.max_edge_ratio) if math.isfinite(mon.max_edge_ratio) else 0.0,
-                      collisions=len(mon.collisions), connectivity_breaks=len(mon.connectivity_breaks),
-                      nonfinite=len(mon.non_finite), late_commands=session.late_commands,
-                      missing_commands=session.missing_commands)
+    m = MonitorStatus(
+        step=sim.k,
+        min_clearance=float(mon.min_clearance),
+        max_edge_ratio=float(mon.max_edge_ratio) if math.isfinite(mon.max_edge_ratio) else 0.0,
+        collisions=len(mon.collisions),
+        connectivity_breaks=len(mon.connectivity_breaks),
+        nonfinite=len(mon.non_finite),
+        late_commands=session.late_commands,
+        missing_commands=session.missing_commands,
+    )
+    guard = session.overload
+    if guard is not None:  # realtime: the shares of the last seconds, the rate, expired commands
+        w = guard.shares()
+        m.missing_share, m.late_share, m.share_window = w.missing_share, w.late_share, w.span
+        m.slow_agents = list(guard.slow_agents(w, overload.SHARE_THRESHOLD))
+        m.expired_commands = guard.expired_commands
+        m.rate = guard.pace.rate
     m.header.stamp = stamp
     if mon.min_clearance_pair:
         m.min_clearance_pair = list(mon.min_clearance_pair)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from rclpy.node import Node
 
+from ltl_coord_core.sim import overload
 from ltl_coord_ros.parameters import bool_param, float_param, mode_param, string_param
 
 
@@ -20,25 +21,62 @@ class SimulatorParameters:
     rate: float  # [1] sim seconds per wall second, realtime
     autostart: bool
     observer_period: float  # [s] sim time between /team/poses, /team/markers, /monitor
+    on_overload: str  # realtime: one of overload.OVERLOAD_RESPONSES
+    held_age_max: float  # [s] sim: realtime, a held command expires after it
 
 
 def declare_parameters(node: Node) -> SimulatorParameters:
     scenario = string_param(node, "scenario", "", "Path of the scenario YAML file")
-    mode = mode_param(node, "lockstep: wait for every agent's command each step; "
-                            "realtime: follow the wall clock")
+    mode = mode_param(
+        node, "lockstep: wait for every agent's command each step; realtime: follow the wall clock"
+    )
     out_dir = string_param(node, "out_dir", "", "Run directory to write at the end ('' = none)")
-    autostart = bool_param(node, "autostart", True,
-                           "Start as soon as every agent is matched (false: wait for /simulator/start)")
+    autostart = bool_param(
+        node, "autostart", True, "Start as soon as every agent is matched (false: wait for /simulator/start)"
+    )
+    choices = ", ".join(overload.OVERLOAD_RESPONSES)
+    on_overload = string_param(
+        node,
+        "on_overload",
+        overload.DEFAULT_RESPONSE,
+        "Realtime, when agents miss more than 20% of the steps: slow = lower the "
+        "rate until the team keeps up, stop = stop the run naming them (exit code 3)",
+        "one of: " + choices,
+    )
+    if on_overload not in overload.OVERLOAD_RESPONSES:
+        raise ValueError(f"parameter on_overload: {on_overload!r} is not one of {choices}")
     return SimulatorParameters(
-        scenario=Path(scenario), mode=mode,
+        scenario=Path(scenario),
+        mode=mode,
         duration=float_param(node, "duration", 0.0, "Simulated duration [s]; 0 = the scenario's", 0.0, 1e9),
         out_dir=out_dir,
-        step_timeout=float_param(node, "step_timeout", 10.0,
-                                 "Wall time an agent may be silent [s]: lockstep, to answer one step; "
-                                 "realtime, between two of its commands", 0.01, 3600.0),
+        step_timeout=float_param(
+            node,
+            "step_timeout",
+            10.0,
+            "Wall time an agent may be silent [s]: lockstep, to answer one step; "
+            "realtime, between two of its commands",
+            0.01,
+            3600.0,
+        ),
         rate=float_param(node, "rate", 1.0, "Realtime: sim seconds per wall second [1]", 1e-3, 1e3),
         autostart=autostart,
-        observer_period=float_param(node, "observer_period", 0.1,
-                                    "Sim time between observer messages (poses, markers, monitor) [s]",
-                                    0.0, 1e6),
+        observer_period=float_param(
+            node,
+            "observer_period",
+            0.1,
+            "Sim time between observer messages (poses, markers, monitor) [s]",
+            0.0,
+            1e6,
+        ),
+        on_overload=on_overload,
+        held_age_max=float_param(
+            node,
+            "held_age_max",
+            overload.HELD_AGE_MAX,
+            "Realtime: sim time a held command is applied after its step; older, the "
+            "agent's passive zero-force command is applied (counted) [s]",
+            0.0,
+            1e6,
+        ),
     )

@@ -15,7 +15,9 @@ T; lockstep uses the adaptive sample-and-hold (`ltl_coord_core.sim.sample_hold`)
 Start: with `autostart`, as soon as every agent's topics are matched; else on `/simulator/start`
 (std_srvs/Trigger; it fails, naming the agents, until they are). At the end the run directory is
 written (`TeamSession.finish`, `backend` = "ros") and the node exits with an `ExitCode`:
-0 = run fine, 1 = invariant broken, 3 = an agent did not answer, 130 = interrupted, 2 = bad parameters.
+0 = run fine, 1 = invariant broken, 3 = an agent did not answer or (realtime, `on_overload` = `stop`)
+fell behind, 130 = interrupted, 2 = bad parameters. Realtime: the session's overload rules set the
+pace; the node restarts its tick timer when they change the rate.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
 from ltl_coord_core.clock import SteadyClock
@@ -38,6 +41,7 @@ from ltl_coord_core.sim.team_session import SessionConfig, TeamSession
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Plan, ResumeRequest
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done
+from ltl_coord_sim import observers
 from ltl_coord_sim.parameters import declare_parameters
 from ltl_coord_sim.team_publishers import TeamPublishers
 
@@ -53,12 +57,16 @@ class SimulatorNode(Node):
         self.params = p = declare_parameters(self)
         self.scenario = load_scenario(p.scenario)
         self.sim = sim = TeamStepper(self.scenario, duration=p.duration if p.duration > 0 else None)
-        self.session = TeamSession(sim, SessionConfig("ros", p.mode, p.step_timeout, p.rate), SteadyClock())
+        config = SessionConfig("ros", p.mode, p.step_timeout, p.rate, on_overload=p.on_overload,
+                               held_age_max=p.held_age_max)
+        self.session = TeamSession(sim, config, SteadyClock())
         observer_every = max(1, round(p.observer_period / sim.period)) if p.observer_period > 0 else 0
         self.plans: dict[int, Plan] = {}
         self.done: Future = Future()
         self.exit_code = ExitCode.OK
         self.last_log = 0.0
+        self.realtime_timer: Timer | None = None  # realtime: restarted when the rate changes
+        self.tick_period = 0.0  # [s] wall, of realtime_timer
         self.out = TeamPublishers(self, self.session, self.scenario, observer_every)
         raw = cdr_wire.SERIALIZED_IO  # commands taken serialized, decoded by cdr_wire
         sub = self._subscription
@@ -109,10 +117,14 @@ class SimulatorNode(Node):
         self.session.start()
         self._publish_step()
         if not self.session.lockstep:
-            # a quarter period: a step is integrated at most T/4 late, so an agent has at least
-            # 3/4 of a period to answer the state published after it
-            period = self.sim.period / self.params.rate / 4.0  # [s] wall
-            self.create_timer(period, self._realtime_tick, clock=self.steady)
+            self._start_realtime_timer()
+
+    def _start_realtime_timer(self) -> None:
+        """(Re)start the realtime tick at the session's current tick period (it follows the rate)."""
+        if self.realtime_timer is not None:
+            self.destroy_timer(self.realtime_timer)
+        self.tick_period = self.session.tick_period  # [s] wall
+        self.realtime_timer = self.create_timer(self.tick_period, self._realtime_tick, clock=self.steady)
 
     # -- publishing --------------------------------------------------------------------------
 
@@ -182,15 +194,14 @@ class SimulatorNode(Node):
         if self.session.tick_realtime():
             self._publish_step()
             self._log_progress()
+            if self.session.tick_period != self.tick_period:  # the overload rules changed the rate
+                self._start_realtime_timer()
 
     def _log_progress(self) -> None:
         now = self.session.clock.now()
         if now - self.last_log >= PROGRESS_EVERY:
             self.last_log = now
-            sim, elapsed = self.sim, self.session.wall_time()
-            self.get_logger().info(f"t = {sim.time:.2f} s sim, {elapsed:.1f} s wall "
-                                   f"(x{sim.time / elapsed if elapsed > 0 else 0.0:.2f}), "
-                                   f"{len(sim.events)} goals")
+            self.get_logger().info(observers.progress_line(self.session))
 
     def _housekeeping(self) -> None:
         if not self.session.started:

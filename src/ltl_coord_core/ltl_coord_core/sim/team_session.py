@@ -10,10 +10,14 @@ commands and events to the same methods. So both backends apply one set of rules
   accepted (the barrier); a command of an older step is late, of a later step invalid. An agent
   that does not answer within `step_timeout` [s] of the clock is named and the run stops
   (`ExitCode.FAULT`): no silent hold.
-- `realtime`: the stepper advances with the clock (`rate` sim seconds per wall second) and holds
-  each agent's newest command (zero before the first); late, missing and non-finite commands are
-  counted; an agent silent for `step_timeout` stops the run (`ExitCode.FAULT`). Which held command
-  is applied at a tick is decided in one place, a `CommandPolicy` (default `HoldLatest`).
+- `realtime`: the stepper advances with the clock and holds each agent's newest command (zero
+  before the first); late, missing and non-finite commands are counted; an agent silent for
+  `step_timeout` stops the run (`ExitCode.FAULT`). The overload rules
+  (`ltl_coord_core.sim.overload.OverloadGuard`) decide the pace (which step the clock asks for, at
+  a rate `on_overload` = `slow` lowers while agents miss more than 20% of the steps and raises once
+  they keep up) and `stop` ends the run naming the agents behind (`ExitCode.FAULT`). Which held
+  command is applied at a tick is decided in one place, a `CommandPolicy` (default `BoundedHold`:
+  the newest command for at most `held_age_max` [s] sim, then the passive zero-force command).
 - a command that names another agent, or a mode that is not a command, is invalid (counted, dropped).
 - an event conflict an agent reports (it could not apply a goal event) is a `hybrid_conflict`
   violation and stops the run (`ExitCode.VIOLATION` through the summary's `ok`).
@@ -21,7 +25,8 @@ commands and events to the same methods. So both backends apply one set of rules
   there is none), the run's goal events again, and the current step's state again when it has not
   answered it (the step's timeout restarts).
 
-The summary (`finish`) adds the same keys for both backends: `SESSION_KEYS`.
+The summary (`finish`) adds the same keys for both backends and modes: `SESSION_KEYS`, the
+overload keys (`overload.OVERLOAD_KEYS`) with neutral values (`overload.neutral_summary`) in lockstep.
 """
 
 from __future__ import annotations
@@ -47,16 +52,29 @@ from ltl_coord_core.commands import (
 )
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.sim import overload
 from ltl_coord_core.sim.monitors import Violation
 from ltl_coord_core.sim.stepper import TeamStepper
 
 MODES = ("lockstep", "realtime")
 FINAL_WAIT = 3.0  # [s] wall: how long the last commands and events may take to arrive
 REALTIME_CATCH_UP = 10  # realtime: at most this many steps integrated per tick
-# keys `finish` adds to the stepper's summary, for every backend
-SESSION_KEYS = ("backend", "mode", "rate", "late_commands", "missing_commands", "invalid_commands",
-                "handover_steps", "handover_overlap_steps", "longest_handover_overlap",
-                "timed_out_agents", "dropped_messages", "event_conflicts", "real_time_factor")
+# keys `finish` adds to the stepper's summary, for every backend and mode
+SESSION_KEYS = (
+    "backend",
+    "mode",
+    "rate",
+    "late_commands",
+    "missing_commands",
+    "invalid_commands",
+    "handover_steps",
+    "handover_overlap_steps",
+    "longest_handover_overlap",
+    "timed_out_agents",
+    "dropped_messages",
+    "event_conflicts",
+    "real_time_factor",
+) + overload.OVERLOAD_KEYS
 
 
 @dataclass(frozen=True)
@@ -64,8 +82,10 @@ class SessionConfig:
     backend: str  # "ros" or "inprocess" (summary key `backend`)
     mode: str = "lockstep"  # one of MODES
     step_timeout: float = 10.0  # [s] wall: lockstep, one answer; realtime, between two commands
-    rate: float = 1.0  # [1] sim seconds per wall second (realtime)
+    rate: float = 1.0  # [1] sim seconds per wall second (realtime; the requested one)
     final_wait: float = FINAL_WAIT  # [s] wall
+    on_overload: str = overload.DEFAULT_RESPONSE  # realtime: one of overload.OVERLOAD_RESPONSES
+    held_age_max: float = overload.HELD_AGE_MAX  # [s] sim: realtime, a held command expires after it
 
 
 class Notice(NamedTuple):
@@ -101,24 +121,44 @@ class HeldCommands:
 
     @classmethod
     def empty(cls, n: int) -> HeldCommands:
-        return cls(np.zeros((n, 3)), np.zeros(n, dtype=np.int8), np.full(n, -1, dtype=np.int64),
-                   np.zeros(n, dtype=bool), np.zeros(n))
+        return cls(
+            np.zeros((n, 3)),
+            np.zeros(n, dtype=np.int8),
+            np.full(n, -1, dtype=np.int64),
+            np.zeros(n, dtype=bool),
+            np.zeros(n),
+        )
 
 
 class CommandPolicy(Protocol):
     """Realtime: the input (u (N, 3) [N], modes (N,)) applied over the step `step` integrated at
     clock time `now` [s], from the held commands."""
 
-    def applied(self, held: HeldCommands, step: int, now: float) -> tuple[NDArray[np.float64],
-                                                                         NDArray[np.int8]]: ...
+    def applied(
+        self, held: HeldCommands, step: int, now: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.int8]]: ...
 
 
 class HoldLatest:
     """Each agent's newest command, however old (zero force, passive, before the first)."""
 
-    def applied(self, held: HeldCommands, step: int, now: float) -> tuple[NDArray[np.float64],
-                                                                         NDArray[np.int8]]:
+    def applied(
+        self, held: HeldCommands, step: int, now: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
         return held.u.copy(), held.modes.copy()
+
+
+class BoundedHold:
+    """Each agent's newest command while it is at most the guard's age bound old; older, the
+    agent's passive zero-force command (what its own watchdog commands), counted by the guard."""
+
+    def __init__(self, guard: overload.OverloadGuard) -> None:
+        self.guard = guard
+
+    def applied(
+        self, held: HeldCommands, step: int, now: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
+        return self.guard.expire(step, held.u, held.modes, held.step)
 
 
 class Outcome(NamedTuple):
@@ -129,15 +169,30 @@ class Outcome(NamedTuple):
 class TeamSession:
     """See the module doc."""
 
-    def __init__(self, stepper: TeamStepper, config: SessionConfig, clock: Clock,
-                 policy: CommandPolicy | None = None) -> None:
+    def __init__(
+        self, stepper: TeamStepper, config: SessionConfig, clock: Clock, policy: CommandPolicy | None = None
+    ) -> None:
         if config.mode not in MODES:
             raise ValueError(f"mode {config.mode!r} is not one of {', '.join(MODES)}")
         self.sim = stepper
         self.config = config
         self.clock = clock
-        self.policy: CommandPolicy = policy if policy is not None else HoldLatest()
         self.lockstep = config.mode == "lockstep"
+        # realtime: pace, late/missing window, overload response and held-command age bound
+        self.overload = (
+            None
+            if self.lockstep
+            else overload.OverloadGuard(
+                stepper.ids,
+                stepper.period,
+                config.rate,
+                config.on_overload,
+                clock.now,
+                held_age=config.held_age_max,
+            )
+        )
+        default: CommandPolicy = HoldLatest() if self.overload is None else BoundedHold(self.overload)
+        self.policy: CommandPolicy = policy if policy is not None else default
         n = stepper.n
         self.held = HeldCommands.empty(n)
         self.last_cmd: list[Command | None] = [None] * n
@@ -184,6 +239,8 @@ class TeamSession:
         self.started = True
         self.wall0 = self.step_wall = self.clock.now()
         self.held.wall[:] = self.wall0  # realtime: silence counts from the start
+        if self.overload is not None:
+            self.overload.start()
 
     def end(self) -> None:
         """No more steps: the run finishes once the last answers and events are in."""
@@ -262,6 +319,8 @@ class TeamSession:
         k = self.sim.k
         if cmd.step < k:
             self.late_commands += 1
+        if cmd.step <= k and self.overload is not None:
+            self.overload.on_command(r, late=cmd.step < k)
         if cmd.step > self.held.step[r] and cmd.step <= k:
             if not all(map(math.isfinite, cmd.u)):
                 self.invalid_commands += 1
@@ -269,28 +328,65 @@ class TeamSession:
             self._hold(r, cmd)
             self.held.wall[r] = self.clock.now()
 
+    @property
+    def tick_period(self) -> float:
+        """[s] wall between two `tick_realtime` calls at the current rate (it changes when the
+        overload rules change the rate: the caller restarts its timer)."""
+        guard = self.overload
+        return guard.tick_period if guard is not None else math.inf
+
     def tick_realtime(self) -> bool:
-        """Realtime: integrate the steps the clock is due (at most `REALTIME_CATCH_UP`); True when
-        a new step exists (the caller publishes the newest)."""
+        """Realtime: integrate the steps the clock is due (at most `REALTIME_CATCH_UP`), then let
+        the overload rules respond; True when a new step exists (the caller publishes the newest)."""
         sim = self.sim
-        if self.finishing_since is not None or not self.started:
+        guard = self.overload
+        if self.finishing_since is not None or not self.started or guard is None:
             return False
         now = self.clock.now()
-        target = int((now - self.wall0) * self.config.rate / sim.period)
+        target = guard.target_step()
         advanced = False
         for _ in range(REALTIME_CATCH_UP):
             if sim.k >= target or sim.finished:
                 break
             self.missing_commands += int(np.count_nonzero(self.held.step != sim.k))
+            guard.count_step(sim.k, self.held.step)
             u, modes = self.policy.applied(self.held, sim.k, now)
             # realtime: the fixed period T (the wall clock sets the pace; no adaptive hold)
             sim.advance(u, modes, 0, allow_handover=True, fixed_hold=True)
             advanced = True
         if advanced:
             self.step_wall = now
+            self._respond_to_overload(guard.check(sim.k))
         if sim.finished:
             self.end()
         return advanced
+
+    def _respond_to_overload(self, action: overload.OverloadAction | None) -> None:
+        """A rate change is noted (the pace already follows it; `tick_period` changed); a stop ends
+        the run naming the agents that fell behind (`ExitCode.FAULT`)."""
+        if action is None:
+            return
+        t = self.sim.time
+        if isinstance(action, overload.Stop):
+            who = ", ".join(f"agent_{a}" for a in action.agents)
+            self._note(
+                "error",
+                f"{who} fell behind: {action.reason}; stopping the run (on_overload "
+                f"{self.config.on_overload})",
+            )
+            self._stop_fault(f"{who} fell behind: {action.reason}")
+        elif isinstance(action, overload.Slowed):
+            who = ", ".join(f"agent_{a}" for a in action.agents)
+            self._note(
+                "warn",
+                f"{who} behind ({action.missing_share:.0%} of the team's commands missing): "
+                f"rate lowered from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
+            )
+        else:
+            self._note(
+                "info",
+                f"the team kept up: rate raised from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
+            )
 
     # -- events, status, conflicts -----------------------------------------------------------
 
@@ -315,8 +411,9 @@ class TeamSession:
         aid = sim.ids[r]
         self.conflicts_by_agent[r] += 1
         self.event_conflicts += 1
-        sim.hybrid_violations.append(Violation("hybrid_conflict", conflict.time, (aid, conflict.agent),
-                                               float(conflict.turn)))
+        sim.hybrid_violations.append(
+            Violation("hybrid_conflict", conflict.time, (aid, conflict.agent), float(conflict.turn))
+        )
         sim.stop(f"agent {aid} could not apply the event of turn {conflict.turn}: {conflict.reason}")
         self._note("error", f"agent_{aid}: event conflict: {conflict.reason}: stopping the run")
 
@@ -327,7 +424,7 @@ class TeamSession:
         if not self.started or self.finishing_since is not None:
             return None
         sim = self.sim
-        turns = sorted(self.events)[self._events_republished:]
+        turns = sorted(self.events)[self._events_republished :]
         self._events_republished = len(self.events)
         last = self.last_cmd[r]
         resend = bool(self.held.step[r] != sim.k)
@@ -336,8 +433,11 @@ class TeamSession:
         notice = None
         if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
             what = f"step {last.step}" if last is not None else "none"
-            notice = Notice("info", f"agent_{sim.ids[r]} asked to resume at step {sim.k} "
-                                    f"(t = {sim.time:.2f} s; last command {what})")
+            notice = Notice(
+                "info",
+                f"agent_{sim.ids[r]} asked to resume at step {sim.k} "
+                f"(t = {sim.time:.2f} s; last command {what})",
+            )
         return Resume(restore_of(last, sim.ids[r]), [self.events[t] for t in turns], resend, notice)
 
     # -- timeouts and the end ----------------------------------------------------------------
@@ -360,17 +460,24 @@ class TeamSession:
         if self.lockstep and now - self.step_wall > timeout:
             self.timed_out = [a for r, a in enumerate(sim.ids) if self.held.step[r] != sim.k]
             who = ", ".join(f"agent_{a}" for a in self.timed_out)
-            self._note("error", f"{who} did not answer step {sim.k} (t = {sim.time:.2f} s) within "
-                                f"{timeout:g} s: stopping the run")
+            self._note(
+                "error",
+                f"{who} did not answer step {sim.k} (t = {sim.time:.2f} s) within "
+                f"{timeout:g} s: stopping the run",
+            )
             self._stop_fault(f"{who} did not answer step {sim.k} within {timeout:g} s")
         elif not self.lockstep and bool(np.any(now - self.held.wall > timeout)):
             silent = np.flatnonzero(now - self.held.wall > timeout)
             self.timed_out = [int(sim.ids[r]) for r in silent]
             who = ", ".join(f"agent_{a}" for a in self.timed_out)
-            last = ", ".join(f"step {self.held.step[r]}" if self.held.step[r] >= 0 else "none"
-                             for r in silent)
-            self._note("error", f"{who} sent no command for {timeout:g} s (last: {last}; "
-                                f"t = {sim.time:.2f} s): stopping the run")
+            last = ", ".join(
+                f"step {self.held.step[r]}" if self.held.step[r] >= 0 else "none" for r in silent
+            )
+            self._note(
+                "error",
+                f"{who} sent no command for {timeout:g} s (last: {last}; "
+                f"t = {sim.time:.2f} s): stopping the run",
+            )
             self._stop_fault(f"{who} sent no command for {timeout:g} s")
         return False
 
@@ -387,8 +494,12 @@ class TeamSession:
         """Clock time since the start [s] (0 before it)."""
         return self.clock.now() - self.wall0 if self.started else 0.0
 
-    def finish(self, plans: Mapping[int, Any], out_dir: str | Path | None = None,
-               trajectory: Mapping[str, np.ndarray] | None = None) -> Outcome:
+    def finish(
+        self,
+        plans: Mapping[int, Any],
+        out_dir: str | Path | None = None,
+        trajectory: Mapping[str, np.ndarray] | None = None,
+    ) -> Outcome:
         """The summary (the stepper's keys plus `SESSION_KEYS`), written to `out_dir` when given,
         and the exit code."""
         sim = self.sim
@@ -408,6 +519,7 @@ class TeamSession:
             "event_conflicts": self.event_conflicts,
             "real_time_factor": sim.time / wall if wall > 0 else None,
         }
+        extra.update(self.overload.summary() if self.overload is not None else overload.neutral_summary())
         if out_dir:
             summary = sim.write(out_dir, wall, plans, extra, trajectory=trajectory)
         else:
