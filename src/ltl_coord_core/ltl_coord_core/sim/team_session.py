@@ -367,25 +367,25 @@ class TeamSession:
         if action is None:
             return
         t = self.sim.time
+        if isinstance(action, overload.Raised):
+            self._note(
+                "info",
+                f"the team kept up: rate raised from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
+            )
+            return
+        who = ", ".join(f"agent_{a}" for a in action.agents)
         if isinstance(action, overload.Stop):
-            who = ", ".join(f"agent_{a}" for a in action.agents)
             self._note(
                 "error",
-                f"{who} fell behind: {action.reason}; stopping the run (on_overload "
-                f"{self.config.on_overload})",
+                f"{who} fell behind: {action.reason}; stopping the run "
+                f"(on_overload {self.config.on_overload})",
             )
             self._stop_fault(f"{who} fell behind: {action.reason}")
-        elif isinstance(action, overload.Slowed):
-            who = ", ".join(f"agent_{a}" for a in action.agents)
+        else:
             self._note(
                 "warn",
                 f"{who} behind ({action.missing_share:.0%} of the team's commands missing): "
                 f"rate lowered from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
-            )
-        else:
-            self._note(
-                "info",
-                f"the team kept up: rate raised from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
             )
 
     # -- events, status, conflicts -----------------------------------------------------------
