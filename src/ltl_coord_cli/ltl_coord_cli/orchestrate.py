@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import IO
 
 from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, SHARE_THRESHOLD
 
 SIM_NODE = ("simulator", "/")
 BRIDGE_NODE = ("foxglove_bridge", "/")
@@ -42,7 +43,7 @@ class RunOptions:
     duration: float | None = None  # [s] sim; None = the scenario's
     mode: str = "lockstep"
     rate: float = 1.0  # realtime: sim seconds per wall second
-    on_overload: str = "slow"  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
+    on_overload: str = DEFAULT_RESPONSE  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
     step_timeout: float = 10.0  # [s] wall, lockstep
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
@@ -239,8 +240,6 @@ class _Progress:
     (also with `--quiet`) whenever the missing share crosses the overload threshold."""
 
     def __init__(self, stream: IO[str], duration: float, enabled: bool, rate: float | None = None) -> None:
-        from ltl_coord_core.sim.overload import SHARE_THRESHOLD
-
         self.stream = stream
         self.duration = duration
         self.enabled = enabled
