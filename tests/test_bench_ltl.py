@@ -7,8 +7,6 @@ import json
 
 import pytest
 
-from ltl_coord_core.ltl.parser import parse_ltl
-from ltl_coord_core.ltl.semantics import holds
 from ltl_coord_cli.bench.external_tools import (
     Unsupported,
     count_lbt_automaton,
@@ -17,6 +15,8 @@ from ltl_coord_cli.bench.external_tools import (
     to_spin,
 )
 from ltl_coord_cli.main import main
+from ltl_coord_core.ltl.parser import parse_ltl
+from ltl_coord_core.ltl.semantics import holds
 
 SPIN_GFA_GFB = """never  {    /* []<>a && []<>b */
 T0_init:
@@ -102,8 +102,7 @@ def test_quick_run_without_reference_tools(tmp_path, monkeypatch, capsys):
     patterns.mkdir()
     (patterns / "x.ltl").write_text("G(p0 -> Fp1)\n# comment\n\np0 U p1\n")
     out = tmp_path / "bench.json"
-    code = main(["bench", "ltl", "--quick", "--no-install", "--patterns", str(patterns),
-                 "--out", str(out)])
+    code = main(["bench", "ltl", "--quick", "--no-install", "--patterns", str(patterns), "--out", str(out)])
     stdout, stderr = capsys.readouterr()
     assert code == 0
     assert "spin not available" in stderr

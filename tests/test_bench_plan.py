@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import math
 
+from ltl_coord_cli.bench import ltl as bench_ltl
+from ltl_coord_cli.bench import ltl_plan
 from ltl_coord_core.ltl.parser import parse_ltl
 from ltl_coord_core.ltl.semantics import holds
 from ltl_coord_core.ltl.syntax import atoms
-from ltl_coord_cli.bench import ltl as bench_ltl
-from ltl_coord_cli.bench import ltl_plan
 
 
 def test_section_is_registered():
@@ -46,7 +46,6 @@ def test_paper_comparison_is_never_worse_than_the_paper():
         # The paper's plan as recorded here satisfies the agent's task.
         i = r["id"]
         prefix, suffix = ltl_plan.PAPER_PLANS[i]
-        word = ([frozenset({f"{s}{i}"}) for _, s in prefix],
-                [frozenset({f"{s}{i}"}) for _, s in suffix])
+        word = ([frozenset({f"{s}{i}"}) for _, s in prefix], [frozenset({f"{s}{i}"}) for _, s in suffix])
         assert holds(parse_ltl(r["formula"]), *word)
         assert math.isfinite(r["paper"]["prefix_cost_m"])

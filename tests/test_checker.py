@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ltl_coord_cli.checker import CHECKS
 from ltl_coord_cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -44,12 +45,12 @@ def _check(capsys, run_dir: Path) -> tuple[int, str, str]:
 
 
 def _verdict(out: str, name: str) -> str:
-    line = next(l for l in out.splitlines() if l.startswith(name))
-    return line[len(name):].split()[0]
+    line = next(ln for ln in out.splitlines() if ln.startswith(name))
+    return line[len(name) :].split()[0]
 
 
 def _events(run_dir: Path) -> list[dict]:
-    return [json.loads(l) for l in (run_dir / "events.jsonl").read_text().splitlines() if l]
+    return [json.loads(ln) for ln in (run_dir / "events.jsonl").read_text().splitlines() if ln]
 
 
 def _write_events(run_dir: Path, events: list[dict]) -> None:
@@ -67,7 +68,7 @@ def _edit_trajectory(run_dir: Path, edit) -> None:
 def test_untouched_run_passes_every_check(capsys, paper_run):
     code, out, err = _check(capsys, paper_run)
     assert code == 0, out + err
-    assert out.splitlines()[-1] == "verdict: PASS (7/7 checks passed)"
+    assert out.splitlines()[-1] == f"verdict: PASS ({len(CHECKS)}/{len(CHECKS)} checks passed)"
     summary = json.loads((paper_run / "summary.json").read_text())
     # the monitor saw every sub-step, so its minimum is at most the minimum over the samples
     shown = float(out.split("min clearance ")[1].split(" m")[0])
@@ -149,8 +150,10 @@ def test_a_wrong_service_is_caught(capsys, copy):
 def test_a_plan_that_misses_its_task_is_caught(capsys, copy):
     summary = json.loads((copy / "summary.json").read_text())
     # agent 2's task F m2 & G F r2 & G F b2: a plan that never provides b2 misses it
-    summary["plans"]["2"] = {"prefix": [{"point": "c4", "services": ["m2"]}],
-                             "suffix": [{"point": "c1", "services": ["r2"]}]}
+    summary["plans"]["2"] = {
+        "prefix": [{"point": "c4", "services": ["m2"]}],
+        "suffix": [{"point": "c1", "services": ["r2"]}],
+    }
     (copy / "summary.json").write_text(json.dumps(summary))
     code, out, _ = _check(capsys, copy)
     assert code == 1
@@ -170,11 +173,13 @@ def test_the_checker_imports_no_control_or_simulator_code():
     cli = ROOT / "src" / "ltl_coord_cli" / "ltl_coord_cli"
     tree = ast.parse((cli / "checker.py").read_text())
     tree_files = ast.parse((cli / "run_files.py").read_text())
-    names = [n.module for t in (tree, tree_files) for n in ast.walk(t)
-             if isinstance(n, ast.ImportFrom)]
-    names += [a.name for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.Import)
-              for a in n.names]
-    assert not [m for m in names if m.startswith(("ltl_coord_sim", "ltl_coord_core.sim", "ltl_coord_core.control"))]
+    names = [n.module for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.ImportFrom)]
+    names += [
+        a.name for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.Import) for a in n.names
+    ]
+    assert not [
+        m for m in names if m.startswith(("ltl_coord_sim", "ltl_coord_core.sim", "ltl_coord_core.control"))
+    ]
 
 
 def _as_realtime(run_dir: Path) -> None:
@@ -210,18 +215,20 @@ def test_two_active_agents_are_caught_in_realtime_too(capsys, copy):
 
 def test_a_late_handover_in_realtime_allows_only_the_previous_agent(capsys, copy):
     events = _events(copy)
-    step = int(round(events[0]["time"] / 0.01)) + 1  # first sample after turn 0 was applied
+    step = round(events[0]["time"] / 0.01) + 1  # first sample after turn 0 was applied
 
     def lagging(a):
-        a["mode"][step:step + 3, :] = 0
-        a["mode"][step:step + 3, 0] = 1  # agent 1 (turn 0's agent) still held active
+        a["mode"][step : step + 3, :] = 0
+        a["mode"][step : step + 3, 0] = 1  # agent 1 (turn 0's agent) still held active
+
     _edit_trajectory(copy, lagging)
     _as_realtime(copy)
     assert _check(capsys, copy)[0] == 0
 
     def wrong(a):
-        a["mode"][step:step + 3, :] = 0
-        a["mode"][step:step + 3, 3] = 1  # agent 4: neither the new nor the previous turn's agent
+        a["mode"][step : step + 3, :] = 0
+        a["mode"][step : step + 3, 3] = 1  # agent 4: neither the new nor the previous turn's agent
+
     _edit_trajectory(copy, wrong)
     code, out, _ = _check(capsys, copy)
     assert code == 1 and "agent 4 active at" in out
@@ -235,10 +242,11 @@ def test_a_short_handover_overlap_in_realtime_is_allowed_a_long_one_is_not(capsy
 
     assert HANDOVER_OVERLAP_MAX == SIMULATOR_BOUND == 0.5
     events = _events(copy)
-    step = int(round(events[0]["time"] / 0.01)) + 1  # first sample after turn 0 was applied
+    step = round(events[0]["time"] / 0.01) + 1  # first sample after turn 0 was applied
 
     def short(a):
-        a["mode"][step:step + 3, 0] = 1  # agent 1 still held active beside agent 2: 0.03 s
+        a["mode"][step : step + 3, 0] = 1  # agent 1 still held active beside agent 2: 0.03 s
+
     _edit_trajectory(copy, short)
     _as_realtime(copy)
     code, out, _ = _check(capsys, copy)
@@ -246,7 +254,8 @@ def test_a_short_handover_overlap_in_realtime_is_allowed_a_long_one_is_not(capsy
     assert "3 with both the previous and the next one" in out
 
     def long(a):
-        a["mode"][step:step + 60, 0] = 1  # 0.60 s
+        a["mode"][step : step + 60, 0] = 1  # 0.60 s
+
     _edit_trajectory(copy, long)
     code, out, _ = _check(capsys, copy)
     assert code == 1 and "two agents active during a hand-over for 0.60 s (at most 0.5 s allowed)" in out

@@ -34,8 +34,13 @@ def _env() -> dict[str, str]:
 
 
 def cli(*argv: str, timeout: float = 90.0):
-    return subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", *argv], capture_output=True,
-                          text=True, env=_env(), timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "ltl_coord_cli.main", *argv],
+        capture_output=True,
+        text=True,
+        env=_env(),
+        timeout=timeout,
+    )
 
 
 def cli_until(ok, *argv: str, attempts: int = 3):
@@ -52,15 +57,37 @@ def cli_until(ok, *argv: str, attempts: int = 3):
 def team(tmp_path_factory):
     base = tmp_path_factory.mktemp("live")
     out, bag = base / "run", base / "team.mcap"
-    recorder = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "bag", "record", str(bag)],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    recorder = subprocess.Popen(
+        [sys.executable, "-m", "ltl_coord_cli.main", "bag", "record", str(bag)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+    )
     # the recorder's graph node is up before the team starts: it sees every topic appear
     wait_for_nodes(lambda names: any(n.endswith(f"_{recorder.pid}") for n in names))
-    log = open(base / "run.log", "w")
-    run = subprocess.Popen([sys.executable, "-m", "ltl_coord_cli.main", "run", "--mode", "realtime",
-                            "--rate", str(RATE), "--duration", str(DURATION), "--out", str(out),
-                            "--quiet", "--force-rate"],
-                           stdout=log, stderr=subprocess.STDOUT, env=_env())
+    log = open(base / "run.log", "w")  # noqa: SIM115 - closed in the finally below, after the run
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "ltl_coord_cli.main",
+            "run",
+            "--mode",
+            "realtime",
+            "--rate",
+            str(RATE),
+            "--duration",
+            str(DURATION),
+            "--out",
+            str(out),
+            "--quiet",
+            "--force-rate",
+        ],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=_env(),
+    )
     try:
         started = cli("topic", "echo", "/clock", "--once", "--wait", "60", "--timeout", "60", timeout=150)
         assert started.returncode == 0, started.stderr + (base / "run.log").read_text()
@@ -83,7 +110,7 @@ def finished(team):
     code = team["run"].wait(timeout=600)
     assert code == 0, team["log"].read_text()
     team["recorder"].send_signal(signal.SIGINT)
-    out, err = team["recorder"].communicate(timeout=60)
+    _out, err = team["recorder"].communicate(timeout=60)
     assert team["recorder"].returncode == 0, err
     return team
 
@@ -96,12 +123,20 @@ def test_node_list_shows_the_simulator_and_every_agent(team):
 
 
 def test_topic_list_shows_every_team_topic_with_its_type(team):
-    expected = {"/clock [rosgraph_msgs/msg/Clock]", "/events [ltl_coord_msgs/msg/GoalReached]",
-                "/team/poses [geometry_msgs/msg/PoseArray]",
-                "/team/markers [visualization_msgs/msg/MarkerArray]",
-                "/monitor [ltl_coord_msgs/msg/MonitorStatus]"}
-    types = {"state": "AgentState", "sensing": "SensedNeighbors", "control": "ControlInput",
-             "status": "AgentStatus", "plan": "Plan"}
+    expected = {
+        "/clock [rosgraph_msgs/msg/Clock]",
+        "/events [ltl_coord_msgs/msg/GoalReached]",
+        "/team/poses [geometry_msgs/msg/PoseArray]",
+        "/team/markers [visualization_msgs/msg/MarkerArray]",
+        "/monitor [ltl_coord_msgs/msg/MonitorStatus]",
+    }
+    types = {
+        "state": "AgentState",
+        "sensing": "SensedNeighbors",
+        "control": "ControlInput",
+        "status": "AgentStatus",
+        "plan": "Plan",
+    }
     expected |= {f"/agent_{a}/{t} [ltl_coord_msgs/msg/{ty}]" for a in AGENTS for t, ty in types.items()}
     r = cli_until(lambda r: expected <= set(r.stdout.splitlines()), "topic", "list", "-t")
     assert r.returncode == 0, r.stderr
@@ -118,12 +153,16 @@ def test_topic_info_of_the_event_and_control_topics(team):
         assert f"/agent_{a}/agent  QoS: RELIABLE, TRANSIENT_LOCAL" in pubs
     subs = text.split("Subscription count:")[1]
     assert "/simulator  QoS: RELIABLE, TRANSIENT_LOCAL" in subs
-    r = cli_until(lambda r: "/simulator  QoS" in r.stdout and "Publisher count: 1" in r.stdout,
-                  "topic", "info", "/agent_2/control")
+    r = cli_until(
+        lambda r: "/simulator  QoS" in r.stdout and "Publisher count: 1" in r.stdout,
+        "topic",
+        "info",
+        "/agent_2/control",
+    )
     lines = r.stdout.splitlines()
     assert "Publisher count: 1" in lines  # the simulator subscribes, and so does the recorder
-    assert any(l.startswith("  /agent_2/agent  QoS: RELIABLE, VOLATILE") for l in lines)
-    assert any(l.startswith("  /simulator  QoS: RELIABLE, VOLATILE") for l in lines)
+    assert any(ln.startswith("  /agent_2/agent  QoS: RELIABLE, VOLATILE") for ln in lines)
+    assert any(ln.startswith("  /simulator  QoS: RELIABLE, VOLATILE") for ln in lines)
 
 
 def test_echo_shows_the_latched_plan_and_live_poses(team):
@@ -165,7 +204,7 @@ def test_bag_matches_the_runs_own_log(finished):
 
     out = finished["out"]
     summary = json.loads((out / "summary.json").read_text())
-    events = [l for l in (out / "events.jsonl").read_text().splitlines() if l.strip()]
+    events = [ln for ln in (out / "events.jsonl").read_text().splitlines() if ln.strip()]
     with np.load(out / "trajectory.npz") as data:
         x, ids = data["x"], list(data["agent_ids"])
     states: dict[int, list[tuple[int, tuple[float, float, float]]]] = {a: [] for a in AGENTS}

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import pytest
 
+from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_core.event_faults import recovery_bound
 from ltl_coord_core.scenario import default_scenario_path, load_scenario
-from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 from ltl_coord_core.sim.stepper import HANDOVER_OVERLAP_MAX
@@ -48,9 +48,15 @@ def _fault_log_lines(out: Path) -> list[str]:
 def test_lockstep_paper_run_with_event_faults_equals_the_fault_free_inprocess_run(tmp_path):
     scenario = load_scenario(default_scenario_path())
     out = tmp_path / "run"
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out, duration=LOCKSTEP_DURATION, mode="lockstep", progress=False,
-                         event_faults=LOCKSTEP_FAULTS)
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=LOCKSTEP_DURATION,
+        mode="lockstep",
+        progress=False,
+        event_faults=LOCKSTEP_FAULTS,
+    )
     t0 = time.monotonic()
     outcome = run_distributed(options)
     wall = time.monotonic() - t0
@@ -63,9 +69,11 @@ def test_lockstep_paper_run_with_event_faults_equals_the_fault_free_inprocess_ru
     assert summary["kappa_divergence"] == 0 and summary["active_overlap_steps"] == 0
     faults = _fault_log_lines(out)
     assert any("dropped" in ln for ln in faults), "no delivery was dropped: the test injected nothing"
-    print(f"lockstep {LOCKSTEP_DURATION:g} s with events:{LOCKSTEP_FAULTS}: wall {wall:.1f} s "
-          f"(simulator {summary['wall_time']:.1f} s), {len(faults)} injected faults logged, "
-          f"goals {summary['goal_times']}")
+    print(
+        f"lockstep {LOCKSTEP_DURATION:g} s with events:{LOCKSTEP_FAULTS}: wall {wall:.1f} s "
+        f"(simulator {summary['wall_time']:.1f} s), {len(faults)} injected faults logged, "
+        f"goals {summary['goal_times']}"
+    )
 
 
 @pytest.mark.timeout(300)
@@ -73,11 +81,32 @@ def test_realtime_run_with_event_faults_keeps_one_active_agent_and_reports_the_d
     """Through the command line: `ltl-coord run --mode realtime --fault events:...`."""
     scenario = load_scenario(FAST)
     out = tmp_path / "run"
-    cli = subprocess.run([sys.executable, "-m", "ltl_coord_cli.main", "run", str(FAST), "--mode",
-                          "realtime", "--rate", "0.5", "--duration", str(REALTIME_DURATION), "--out",
-                          str(out), "--quiet", "--no-plot", "--force-rate",
-                          "--fault", f"events:{REALTIME_FAULTS}"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=240)
+    cli = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ltl_coord_cli.main",
+            "run",
+            str(FAST),
+            "--mode",
+            "realtime",
+            "--rate",
+            "0.5",
+            "--duration",
+            str(REALTIME_DURATION),
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-plot",
+            "--force-rate",
+            "--fault",
+            f"events:{REALTIME_FAULTS}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
     assert cli.returncode == 0, cli.stderr
     summary = rundir.read_summary(out)
     assert summary["ok"], summary["stop_reason"]
@@ -101,13 +130,15 @@ def test_realtime_run_with_event_faults_keeps_one_active_agent_and_reports_the_d
     period = scenario.simulation.control_period
     assert summary["longest_no_active_steps"] * period <= 0.5 * (recovery_bound() + 2.0)
     assert any("dropped" in ln for ln in _fault_log_lines(out))
-    print(f"realtime {REALTIME_DURATION:g} s at rate 0.5 with events:{REALTIME_FAULTS}: "
-          f"{len(events)} goals, kappa divergence {divergence} (first at "
-          f"{summary['kappa_divergence_time']} s), hand-over steps {summary['handover_steps']} "
-          f"(longest {summary['longest_no_active_steps']}), "
-          f"active-overlap steps {summary['active_overlap_steps']} (longest "
-          f"{summary['longest_handover_overlap']:g} s), late {summary['late_commands']}, "
-          f"missing {summary['missing_commands']}")
+    print(
+        f"realtime {REALTIME_DURATION:g} s at rate 0.5 with events:{REALTIME_FAULTS}: "
+        f"{len(events)} goals, kappa divergence {divergence} (first at "
+        f"{summary['kappa_divergence_time']} s), hand-over steps {summary['handover_steps']} "
+        f"(longest {summary['longest_no_active_steps']}), "
+        f"active-overlap steps {summary['active_overlap_steps']} (longest "
+        f"{summary['longest_handover_overlap']:g} s), late {summary['late_commands']}, "
+        f"missing {summary['missing_commands']}"
+    )
 
 
 def test_an_agent_node_rejects_a_bad_event_faults_parameter(tmp_path):
@@ -116,6 +147,8 @@ def test_an_agent_node_rejects_a_bad_event_faults_parameter(tmp_path):
     cmd = agent_command(1, FAST.resolve(), event_faults="drop=1.5")
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
-    assert ("agent_node: error: parameter event_faults: event faults: drop=1.5 is out of range; "
-            "allowed: 0 <= drop < 1") in proc.stderr
+    assert (
+        "agent_node: error: parameter event_faults: event faults: drop=1.5 is out of range; "
+        "allowed: 0 <= drop < 1"
+    ) in proc.stderr
     assert "Traceback" not in proc.stderr

@@ -27,13 +27,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_core.scenario import load_scenario
+from cli_run import assert_gone, start_run, wait_for_children, wait_for_sim_time
 from ltl_coord_cli import orchestrate
 from ltl_coord_cli.fault_spec import parse_fault
 from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
+from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
-from cli_run import assert_gone, start_run, wait_for_children, wait_for_sim_time
 
 pytestmark = pytest.mark.integration
 
@@ -63,6 +63,7 @@ def references(scenario, tmp_path_factory):
             cache[duration] = tmp_path_factory.mktemp("reference") / "run"
             run_inprocess(scenario, duration=duration, out_dir=cache[duration])
         return cache[duration]
+
     return get
 
 
@@ -108,16 +109,25 @@ def _no_watchdog_errors(children: list[Child]) -> None:
 
 
 def test_orchestrated_restart_of_a_passive_and_of_the_active_agent_keeps_the_run_exact(
-        scenario, references, tmp_path):
+    scenario, references, tmp_path
+):
     out = tmp_path / "run"
-    faults = (parse_fault("kill-agent:3@6,restart-after:1"),  # passive
-              parse_fault("kill-agent:1@20,restart-after:0.5"),  # active until t = 44.48 s
-              # again after its goal: its own event is only in the simulator's re-publication
-              parse_fault("kill-agent:1@45,restart-after:0.5"))
+    faults = (
+        parse_fault("kill-agent:3@6,restart-after:1"),  # passive
+        parse_fault("kill-agent:1@20,restart-after:0.5"),  # active until t = 44.48 s
+        # again after its goal: its own event is only in the simulator's re-publication
+        parse_fault("kill-agent:1@45,restart-after:0.5"),
+    )
     duration = AFTER_GOAL_DURATION
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out, duration=duration, progress=False, faults=faults,
-                         step_timeout=RESTART_STEP_TIMEOUT)
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=duration,
+        progress=False,
+        faults=faults,
+        step_timeout=RESTART_STEP_TIMEOUT,
+    )
     t0 = time.monotonic()
     outcome = run_distributed(options)
     wall = time.monotonic() - t0
@@ -146,13 +156,24 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
         time.sleep(1.0)
         log_path = out / "agent_1.by_hand.log"
         with open(log_path, "wb") as log:
-            popen = subprocess.Popen(orchestrate.agent_command(1, Path(scenario.path).resolve()),
-                                     stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                     env=_env(), start_new_session=True)
+            popen = subprocess.Popen(
+                orchestrate.agent_command(1, Path(scenario.path).resolve()),
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=_env(),
+                start_new_session=True,
+            )
         children[i] = Child("agent_1", popen, log_path)
 
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out, duration=DURATION, progress=False, step_timeout=RESTART_STEP_TIMEOUT)
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=DURATION,
+        progress=False,
+        step_timeout=RESTART_STEP_TIMEOUT,
+    )
     outcome = run_distributed(options, on_started=kill_and_restart)
     assert outcome.exit_code == 0 and not outcome.cause, outcome.cause
     _assert_same_run(out, references(DURATION))
@@ -160,25 +181,40 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
     step = _resume_step(log)
     assert 0 < step < 4448  # killed while active, before its goal
     _no_watchdog_errors(outcome.children)
-    print(f"restart by hand: resumed after step {step}, "
-          f"{_log_epoch(log, 'restarted: resuming') - figures['kill']:.2f} s after the kill "
-          f"(1.0 s of it waiting before the start)")
+    print(
+        f"restart by hand: resumed after step {step}, "
+        f"{_log_epoch(log, 'restarted: resuming') - figures['kill']:.2f} s after the kill "
+        f"(1.0 s of it waiting before the start)"
+    )
 
 
-@pytest.mark.parametrize("mode, silent, sim_time_range", [
-    # lockstep: the step after the kill is never answered
-    ("lockstep", "agent_3 did not answer step", (1.0, 5.0)),
-    # realtime holds an agent's latest command, but not for good: 2 s wall without a command is
-    # 1 s sim at rate 0.5 after its last command, just before the kill at 1 s (plus a loaded
-    # host's lag)
-    ("realtime", "agent_3 sent no command for 2 s", (1.5, 10.0)),
-])
+@pytest.mark.parametrize(
+    "mode, silent, sim_time_range",
+    [
+        # lockstep: the step after the kill is never answered
+        ("lockstep", "agent_3 did not answer step", (1.0, 5.0)),
+        # realtime holds an agent's latest command, but not for good: 2 s wall without a command is
+        # 1 s sim at rate 0.5 after its last command, just before the kill at 1 s (plus a loaded
+        # host's lag)
+        ("realtime", "agent_3 sent no command for 2 s", (1.5, 10.0)),
+    ],
+)
 def test_kill_without_restart_stops_the_run_naming_the_agent(mode, silent, sim_time_range, tmp_path):
     out = tmp_path / "run"
     # --force-rate: no calibration team (its processes would be taken for the run's)
     realtime = ("--mode", "realtime", "--rate", "0.5", "--force-rate") if mode == "realtime" else ()
-    cli = start_run("--no-plot", *realtime, "--duration", "1000", "--out", str(out), "--step-timeout", "2",
-                    "--fault", "kill-agent:3@1")
+    cli = start_run(
+        "--no-plot",
+        *realtime,
+        "--duration",
+        "1000",
+        "--out",
+        str(out),
+        "--step-timeout",
+        "2",
+        "--fault",
+        "kill-agent:3@1",
+    )
     try:
         children = wait_for_children(cli)
         stdout, stderr = cli.communicate(timeout=90)
@@ -204,10 +240,23 @@ def test_realtime_restart_after_goal_events_rebuilds_the_turns(tmp_path):
     no hybrid violation, no silent agent."""
     scenario = load_scenario(FAST_WIDE)
     out = tmp_path / "run"
-    cli = start_run(str(FAST_WIDE), "--no-plot", "--mode", "realtime", "--rate", "0.5", "--force-rate",
-                    "--duration",
-                    str(REALTIME_RESTART_DURATION), "--out", str(out), "--step-timeout", f"{RESTART_STEP_TIMEOUT:g}",
-                    "--fault", "kill-agent:2@3,restart-after:0.5")
+    cli = start_run(
+        str(FAST_WIDE),
+        "--no-plot",
+        "--mode",
+        "realtime",
+        "--rate",
+        "0.5",
+        "--force-rate",
+        "--duration",
+        str(REALTIME_RESTART_DURATION),
+        "--out",
+        str(out),
+        "--step-timeout",
+        f"{RESTART_STEP_TIMEOUT:g}",
+        "--fault",
+        "kill-agent:2@3,restart-after:0.5",
+    )
     stdout, stderr = cli.communicate(timeout=300)
     assert cli.returncode == 0, stderr
     assert "agent_2 started again" in stdout + stderr
@@ -225,31 +274,52 @@ def test_realtime_restart_after_goal_events_rebuilds_the_turns(tmp_path):
     before = [e for e in events if e["time"] <= resumed * period]
     after = [e for e in events if e["time"] > resumed * period]
     assert len(before) >= 3 and any(e["agent"] == 2 for e in after), (resumed, events)
-    print(f"realtime restart: agent_2 resumed after step {resumed} ({len(before)} turns before, "
-          f"{len(after)} after); late {summary['late_commands']}, missing {summary['missing_commands']}")
+    print(
+        f"realtime restart: agent_2 resumed after step {resumed} ({len(before)} turns before, "
+        f"{len(after)} after); late {summary['late_commands']}, missing {summary['missing_commands']}"
+    )
 
 
-def _by_hand_team(scenario, out: Path, state_timeout: float) -> tuple[subprocess.Popen, dict[int, subprocess.Popen]]:
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out, duration=1000.0)
-    sim_cmd = [a.replace("autostart:=false", "autostart:=true") for a in orchestrate.simulator_command(options)]
+def _by_hand_team(
+    scenario, out: Path, state_timeout: float
+) -> tuple[subprocess.Popen, dict[int, subprocess.Popen]]:
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=1000.0,
+    )
+    sim_cmd = [
+        a.replace("autostart:=false", "autostart:=true") for a in orchestrate.simulator_command(options)
+    ]
     out.mkdir(parents=True)
 
     def spawn(cmd: list[str], name: str) -> subprocess.Popen:
         with open(out / f"{name}.log", "wb") as log:
-            return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                    env=_env(), start_new_session=True)
+            return subprocess.Popen(
+                cmd,
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=_env(),
+                start_new_session=True,
+            )
 
     sim = spawn(sim_cmd, "simulator")
-    agents = {a.id: spawn(orchestrate.agent_command(a.id, options.scenario, state_timeout=state_timeout),
-                          f"agent_{a.id}") for a in scenario.agents}
+    agents = {
+        a.id: spawn(
+            orchestrate.agent_command(a.id, options.scenario, state_timeout=state_timeout), f"agent_{a.id}"
+        )
+        for a in scenario.agents
+    }
     return sim, agents
 
 
 def test_simulator_crash_agents_command_zero_and_exit_within_the_bound(scenario, tmp_path):
     import rclpy
-    from ltl_coord_ros import qos
+
     from ltl_coord_msgs.msg import ControlInput
+    from ltl_coord_ros import qos
 
     out = tmp_path / "run"
     sim, agents = _by_hand_team(scenario, out, STATE_TIMEOUT)
@@ -261,8 +331,12 @@ def test_simulator_crash_agents_command_zero_and_exit_within_the_bound(scenario,
     executor.add_node(node)
     commands: dict[int, list] = {a: [] for a in agents}
     for a in agents:
-        node.create_subscription(ControlInput, qos.agent_topic(a, qos.CONTROL_TOPIC),
-                                 lambda m, a=a: commands[a].append((time.monotonic(), m)), qos.COMMAND)
+        node.create_subscription(
+            ControlInput,
+            qos.agent_topic(a, qos.CONTROL_TOPIC),
+            lambda m, a=a: commands[a].append((time.monotonic(), m)),
+            qos.COMMAND,
+        )
     try:
         deadline = time.monotonic() + 90.0
         while not all(any(m.step >= 100 for _, m in c) for c in commands.values()):
@@ -294,22 +368,36 @@ def test_simulator_crash_agents_command_zero_and_exit_within_the_bound(scenario,
         # the watchdog counts from the last state, which came at most one step before the kill
         assert STATE_TIMEOUT - 0.5 <= exits[a] <= STATE_TIMEOUT + EXIT_SLACK, (a, exits[a])
         after = [m for t, m in commands[a] if t > killed]
-        zero = [m for m in after if m.mode == ControlInput.MODE_PASSIVE and m.force.x == 0.0
-                and m.force.y == 0.0 and m.force.z == 0.0]
+        zero = [
+            m
+            for m in after
+            if m.mode == ControlInput.MODE_PASSIVE
+            and m.force.x == 0.0
+            and m.force.y == 0.0
+            and m.force.z == 0.0
+        ]
         # one zero command, the agent's last, for the step after the last one it answered
         assert len(zero) == 1 and zero[0] is commands[a][-1][1], (a, [(m.step, m.mode) for m in after])
         last_answer = commands[a][-2][1].step
         assert zero[0].step == last_answer + 1
         log = (out / f"agent_{a}.log").read_text(errors="replace")
         assert f"after step {last_answer} " in log and "the simulator is gone" in log, log[-500:]
-    print(f"simulator crash: agents exited {min(exits.values()):.2f}-{max(exits.values()):.2f} s after "
-          f"the kill (state_timeout {STATE_TIMEOUT:g} s)")
+    print(
+        f"simulator crash: agents exited {min(exits.values()):.2f}-{max(exits.values()):.2f} s after "
+        f"the kill (state_timeout {STATE_TIMEOUT:g} s)"
+    )
 
 
 def test_orchestrated_kill_sim_names_the_simulator(scenario, tmp_path):
     out = tmp_path / "run"
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out, duration=1000.0, progress=False, faults=(parse_fault("kill-sim@1"),))
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=1000.0,
+        progress=False,
+        faults=(parse_fault("kill-sim@1"),),
+    )
     outcome = run_distributed(options)
     assert outcome.exit_code == 3
     assert outcome.cause.startswith("fault kill-sim@1 injected: simulator (pid "), outcome.cause

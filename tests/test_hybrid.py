@@ -165,8 +165,15 @@ def test_event_from_wrong_agent_is_conflict_when_priorities_known():
 def test_event_json_round_trip():
     ev = GoalEvent(3, 12.5, 4, "c3", frozenset({"g4", "x"}), 5, (1.0, 2.0, 3.0))
     data = ev.to_json()
-    assert data == {"turn": 3, "time": 12.5, "agent": 4, "point": "c3", "services": ["g4", "x"],
-                    "plan_index": 5, "position": [1.0, 2.0, 3.0]}
+    assert data == {
+        "turn": 3,
+        "time": 12.5,
+        "agent": 4,
+        "point": "c3",
+        "services": ["g4", "x"],
+        "plan_index": 5,
+        "position": [1.0, 2.0, 3.0],
+    }
     assert GoalEvent.from_json(data) == ev
 
 
@@ -196,15 +203,12 @@ def test_random_interleavings_converge(data):
     events = []
     for t in range(turns):
         owner = by_priority[t % n + 1]
-        l, suffix = plans[owner]
-        k = closed_form_index(advances[owner], l, l + suffix)
-        step = make_plan(l + suffix, owner)[k]
+        n_pre, suffix = plans[owner]
+        k = closed_form_index(advances[owner], n_pre, n_pre + suffix)
+        step = make_plan(n_pre + suffix, owner)[k]
         events.append(GoalEvent(t, 0.1 * t, owner, step.point, step.services, k, (0.0, 0.0, 0.0)))
         advances[owner] += 1
-    agents = {
-        i: HybridAgent(i, prio[i], n, 1.0, make_plan(sum(plans[i]), i), plans[i][0], prio)
-        for i in ids
-    }
+    agents = {i: HybridAgent(i, prio[i], n, 1.0, make_plan(sum(plans[i]), i), plans[i][0], prio) for i in ids}
     for i, order in deliveries.items():
         for e in order:
             assert agents[i].apply_event(events[e]) is not ApplyResult.CONFLICT
@@ -212,9 +216,9 @@ def test_random_interleavings_converge(data):
     assert {a.kappa for a in agents.values()} == {expected_kappa}
     assert sum(a.active for a in agents.values()) == 1
     for i, a in agents.items():
-        l, suffix = plans[i]
+        n_pre, suffix = plans[i]
         assert a.turn == turns and not a.conflicts and a.pending_turns == ()
-        assert a.s == closed_form_index(advances[i], l, l + suffix)
+        assert a.s == closed_form_index(advances[i], n_pre, n_pre + suffix)
 
 
 @settings(max_examples=50, deadline=None)

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_core.scenario import default_scenario_path
 from ltl_coord_cli.main import main as cli_main
+from ltl_coord_core.scenario import default_scenario_path
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 
@@ -30,18 +30,33 @@ def short_run(scenario, plans, tmp_path_factory):
 
 
 def test_run_directory_has_the_documented_files_and_keys(short_run):
-    result, out = short_run
-    assert sorted(p.name for p in out.iterdir()) == ["events.jsonl", "scenario.yaml", "summary.json",
-                                                     "trajectory.npz"]
+    _result, out = short_run
+    assert sorted(p.name for p in out.iterdir()) == [
+        "events.jsonl",
+        "scenario.yaml",
+        "summary.json",
+        "trajectory.npz",
+    ]
     assert (out / "scenario.yaml").read_bytes() == default_scenario_path().read_bytes()
     events = rundir.read_events(out)
     assert events and all(list(e) == list(rundir.EVENT_KEYS) for e in events)
     traj = rundir.read_trajectory(out)
     assert set(traj) == set(rundir.TRAJECTORY_KEYS)
     summary = rundir.read_summary(out)
-    for key in ("goals_reached", "behaviours", "min_clearance", "max_edge_ratio", "collisions",
-                "connectivity_breaks", "sim_time", "wall_time", "steps", "scenario", "seed",
-                "goal_times"):
+    for key in (
+        "goals_reached",
+        "behaviours",
+        "min_clearance",
+        "max_edge_ratio",
+        "collisions",
+        "connectivity_breaks",
+        "sim_time",
+        "wall_time",
+        "steps",
+        "scenario",
+        "seed",
+        "goal_times",
+    ):
         assert key in summary
     assert summary["scenario"] == str(default_scenario_path())
     assert summary["seed"] == 1 and summary["ok"] is True
@@ -73,7 +88,7 @@ def test_initial_edges_found_by_sensing_are_the_papers(short_run):
 
 
 def test_first_goal_is_agent_1s_first_plan_point(short_run, plans):
-    result, out = short_run
+    _result, out = short_run
     first_step = (plans[1].prefix + plans[1].suffix)[0]
     ev = rundir.read_events(out)[0]
     assert (ev["turn"], ev["agent"], ev["point"], ev["plan_index"]) == (0, 1, first_step.point, 0)
@@ -88,7 +103,7 @@ def test_first_goal_is_agent_1s_first_plan_point(short_run, plans):
 
 
 def test_no_collision_no_connectivity_break_recomputed(short_run, scenario):
-    result, out = short_run
+    _result, out = short_run
     t = rundir.read_trajectory(out)
     x = t["x"]
     for a, b in itertools.combinations(range(5), 2):
@@ -100,7 +115,7 @@ def test_no_collision_no_connectivity_break_recomputed(short_run, scenario):
         assert dist.max() < 4.0
     s = rundir.read_summary(out)
     assert s["collisions"] == [] and s["connectivity_breaks"] == []
-    assert 0.0 < s["min_clearance"] and s["max_edge_ratio"] < 1.0
+    assert s["min_clearance"] > 0.0 and s["max_edge_ratio"] < 1.0
     assert np.all(t["beta_col"] > 0) and np.all(t["beta_con"] > 0)
 
 
@@ -131,21 +146,24 @@ def test_a_hat_follows_eq_4_bounded_and_nondecreasing(short_run, scenario):
 
 
 def test_goal_distance_and_events_consistent(short_run, plans):
-    result, out = short_run
+    _result, out = short_run
     t = rundir.read_trajectory(out)
     for e in rundir.read_events(out):
-        k = int(round(e["time"] / 0.01))
+        k = round(e["time"] / 0.01)
         r = t["agent_ids"].tolist().index(e["agent"])
         assert t["mode"][k, r] == 1 and t["goal_distance"][k, r] < 1.0
         assert t["plan_index"][k, r] == e["plan_index"]
-        prefix, total = len(plans[e["agent"]].prefix), len(plans[e["agent"]].prefix + plans[e["agent"]].suffix)
+        prefix, total = (
+            len(plans[e["agent"]].prefix),
+            len(plans[e["agent"]].prefix + plans[e["agent"]].suffix),
+        )
         following = e["plan_index"] + 1 if e["plan_index"] + 1 < total else prefix
         assert t["plan_index"][k + 1, r] == following
         assert t["mode"][k + 1, r] == 0  # the next priority takes over at step k + 1
 
 
 def test_behaviours_are_provided_services(short_run, plans):
-    result, out = short_run
+    _result, out = short_run
     s = rundir.read_summary(out)
     for agent, word in s["behaviours"].items():
         steps = plans[int(agent)].prefix + plans[int(agent)].suffix
@@ -164,8 +182,10 @@ def test_write_is_atomic_on_error(tmp_path, monkeypatch):
 
 
 def test_json_has_no_nan():
-    assert rundir.json_safe({"a": float("inf"), "b": [np.float64(1.5), float("nan")]}) == \
-        {"a": None, "b": [1.5, None]}
+    assert rundir.json_safe({"a": float("inf"), "b": [np.float64(1.5), float("nan")]}) == {
+        "a": None,
+        "b": [1.5, None],
+    }
 
 
 def test_invariant_violation_writes_files_and_cli_exits_1(tmp_path, capsys):
@@ -211,8 +231,21 @@ def test_cli_rejects_nonpositive_duration(capsys):
 def test_full_paper_run_first_goals_in_priority_order(scenario, plans, tmp_path):
     result = run_inprocess(scenario, out_dir=tmp_path, plans=plans)
     s = result.summary
-    print(json.dumps({k: s[k] for k in ("goal_times", "wall_time", "steps_per_second",
-                                         "min_clearance", "max_edge_ratio", "a_hat_max")}))
+    print(
+        json.dumps(
+            {
+                k: s[k]
+                for k in (
+                    "goal_times",
+                    "wall_time",
+                    "steps_per_second",
+                    "min_clearance",
+                    "max_edge_ratio",
+                    "a_hat_max",
+                )
+            }
+        )
+    )
     assert result.ok
     assert s["first_goal_order"] == [1, 2, 3, 4, 5]
     assert all(math.isfinite(v) for v in s["first_goal_times"].values())

@@ -85,9 +85,19 @@ def test_shuffled_lockstep_equals_inprocess_run(scenario, reference, seed):
         np.testing.assert_array_equal(traj[key], ref[key], err_msg=key)
     for key in ("beta_col", "beta_con"):  # derived from x; both sides may round differently
         np.testing.assert_allclose(traj[key], ref[key], rtol=1e-12, atol=1e-15, err_msg=key)
-    summary = sim.summary(1.0, plan_team(scenario), {})
-    for key in ("goals_reached", "goal_times", "behaviours", "first_goal_order", "min_clearance",
-                "max_edge_ratio", "collisions", "connectivity_breaks", "initial_edges", "steps"):
+    summary = sim.summary(1.0, plan_team(scenario), {}, backend="inprocess")
+    for key in (
+        "goals_reached",
+        "goal_times",
+        "behaviours",
+        "first_goal_order",
+        "min_clearance",
+        "max_edge_ratio",
+        "collisions",
+        "connectivity_breaks",
+        "initial_edges",
+        "steps",
+    ):
         assert summary[key] == reference.summary[key], key
 
 
@@ -97,23 +107,31 @@ def _core(scenario, agent_id=2):
 
 def _sensing(aid, step, ids, positions, radii=None, d_con=None):
     k = len(ids)
-    return SensingSample(aid, step, tuple(ids), np.asarray(positions, dtype=float).reshape(-1, 3),
-                         np.full(k, 1.0) if radii is None else np.asarray(radii, dtype=float),
-                         np.full(k, 4.0) if d_con is None else np.asarray(d_con, dtype=float))
+    return SensingSample(
+        aid,
+        step,
+        tuple(ids),
+        np.asarray(positions, dtype=float).reshape(-1, 3),
+        np.full(k, 1.0) if radii is None else np.asarray(radii, dtype=float),
+        np.full(k, 4.0) if d_con is None else np.asarray(d_con, dtype=float),
+    )
 
 
-@pytest.mark.parametrize("bad, kind", [
-    (lambda: StateSample(2, 0, np.array([np.nan, 0.0, 0.0]), np.zeros(3), 0), "non_finite"),
-    (lambda: StateSample(2, 0, np.zeros(2), np.zeros(3), 0), "wrong_size"),
-    (lambda: StateSample(3, 0, np.zeros(3), np.zeros(3), 0), "wrong_id"),
-    (lambda: StateSample(2, -1, np.zeros(3), np.zeros(3), 0), "invalid"),
-    (lambda: _sensing(2, 0, [1, 3], [[0, 0, 0]]), "wrong_size"),
-    (lambda: _sensing(2, 0, [1], [[0, np.inf, 0]]), "non_finite"),
-    (lambda: _sensing(2, 0, [2], [[0, 0, 0]]), "invalid"),  # itself
-    (lambda: _sensing(2, 0, [9], [[0, 0, 0]]), "invalid"),  # unknown agent
-    (lambda: _sensing(2, 0, [1, 1], [[0, 0, 0], [1, 1, 1]]), "invalid"),  # duplicate
-    (lambda: _sensing(2, 0, [1], [[0, 0, 0]], radii=[0.0]), "invalid"),
-])
+@pytest.mark.parametrize(
+    "bad, kind",
+    [
+        (lambda: StateSample(2, 0, np.array([np.nan, 0.0, 0.0]), np.zeros(3), 0), "non_finite"),
+        (lambda: StateSample(2, 0, np.zeros(2), np.zeros(3), 0), "wrong_size"),
+        (lambda: StateSample(3, 0, np.zeros(3), np.zeros(3), 0), "wrong_id"),
+        (lambda: StateSample(2, -1, np.zeros(3), np.zeros(3), 0), "invalid"),
+        (lambda: _sensing(2, 0, [1, 3], [[0, 0, 0]]), "wrong_size"),
+        (lambda: _sensing(2, 0, [1], [[0, np.inf, 0]]), "non_finite"),
+        (lambda: _sensing(2, 0, [2], [[0, 0, 0]]), "invalid"),  # itself
+        (lambda: _sensing(2, 0, [9], [[0, 0, 0]]), "invalid"),  # unknown agent
+        (lambda: _sensing(2, 0, [1, 1], [[0, 0, 0], [1, 1, 1]]), "invalid"),  # duplicate
+        (lambda: _sensing(2, 0, [1], [[0, 0, 0]], radii=[0.0]), "invalid"),
+    ],
+)
 def test_invalid_input_is_rejected_and_never_used(scenario, bad, kind):
     core = _core(scenario)
     sample = bad()

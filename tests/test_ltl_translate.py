@@ -14,8 +14,7 @@ import os
 import random
 import subprocess
 import sys
-from functools import lru_cache
-from pathlib import Path
+from functools import cache
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -55,7 +54,7 @@ def pattern_formulas() -> list[str]:
     return texts
 
 
-@lru_cache(maxsize=None)
+@cache
 def all_lassos(aps: tuple[str, ...], max_prefix: int, max_loop: int) -> tuple:
     """Every lasso with prefix length <= max_prefix and loop length 1..max_loop over `aps`."""
     letters = [frozenset(c) for r in range(len(aps) + 1) for c in itertools.combinations(aps, r)]
@@ -150,7 +149,7 @@ def test_intersect_by_hand():
     sometimes_b = Buchi(("b",), 1, 0, (Edge(0, 0, E, E, E),), 0)
     word = accepting_lasso(intersect(aut, sometimes_b))
     assert word is not None
-    prefix, loop = word
+    _prefix, loop = word
     assert any("a" in x for x in loop) and any("b" in x for x in loop)
 
 
@@ -231,7 +230,7 @@ def test_too_large_formula_is_a_clear_error(monkeypatch):
     from ltl_coord_core.ltl.translate import TranslationLimitError
 
     monkeypatch.setattr(tableau, "MAX_EDGES", 100)
-    with pytest.raises(TranslationLimitError, match="too large.*limit of 100 edges"):
+    with pytest.raises(TranslationLimitError, match=r"too large.*limit of 100 edges"):
         translate(parse_ltl(" & ".join(f"GF p{i}" for i in range(8))))  # 256 edges in one state
     assert translate(parse_ltl("GF p0 & GF p1")).num_states == 1
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from ltl_coord_cli.main import main
 
 DURATION = 50.0  # [s]: agent 1's first goal (t ~ 44 s) and the switch to agent 2
-EXPECTED = ["distance_errors.png", "beta_con.png", "beta_col.png", "a_hat.png",
-            "trajectories_3d.png"]
+EXPECTED = ["distance_errors.png", "beta_con.png", "beta_col.png", "a_hat.png", "trajectories_3d.png"]
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def test_plot_to_another_directory(capsys, run_dir, tmp_path):
 
 def test_plot_of_a_missing_directory_is_a_clean_error(capsys, tmp_path):
     code = main(["plot", str(tmp_path / "nothing")])
-    out, err = capsys.readouterr()
+    _out, err = capsys.readouterr()
     assert code == 2
     assert "does not exist" in err and "Traceback" not in err
 

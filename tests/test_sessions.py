@@ -24,15 +24,22 @@ from ltl_coord_core.sim.team_session import SESSION_KEYS, HeldCommands, SessionC
 TIMEOUT = 2.0  # [s] of the manual clock
 
 
-def _command(aid: int, step: int, mode: int = MODE_PASSIVE, u=(0.0, 0.0, 0.0), a_hat_next: float = 0.25,
-             event_turn: int = NO_EVENT) -> Command:
+def _command(
+    aid: int,
+    step: int,
+    mode: int = MODE_PASSIVE,
+    u=(0.0, 0.0, 0.0),
+    a_hat_next: float = 0.25,
+    event_turn: int = NO_EVENT,
+) -> Command:
     return Command(aid, step, step * 10_000_000, u, mode, event_turn, 0.2, 1, 0, 1.0, a_hat_next)
 
 
 def _session(scenario, mode: str = "lockstep", duration: float = 1.0) -> tuple[TeamSession, ManualClock]:
     clock = ManualClock(100.0)
-    session = TeamSession(TeamStepper(scenario, duration=duration),
-                          SessionConfig("inprocess", mode, TIMEOUT, rate=1.0), clock)
+    session = TeamSession(
+        TeamStepper(scenario, duration=duration), SessionConfig("inprocess", mode, TIMEOUT, rate=1.0), clock
+    )
     return session, clock
 
 
@@ -100,8 +107,15 @@ def test_resume_answers_last_accepted_command_or_fresh_start(scenario):
     session.offer_event(event, 0)
     answer = session.resume(2)
     expected = _command(session.sim.ids[2], 0)
-    assert answer.restore == Restore(expected.agent_id, False, 0, expected.time_ns, expected.a_hat_next,
-                                     expected.kappa, expected.plan_index)
+    assert answer.restore == Restore(
+        expected.agent_id,
+        False,
+        0,
+        expected.time_ns,
+        expected.a_hat_next,
+        expected.kappa,
+        expected.plan_index,
+    )
     assert answer.resend_state  # it has not answered step 1
     assert [e.event for e in answer.events] == [event]
     assert session.resume(2).events == []  # each event is published again once
@@ -149,12 +163,14 @@ def test_conflict_report_is_a_hybrid_violation_once(scenario):
     session.offer_status(1, 0, 1, c)
     session.offer_status(1, 0, 1, c)  # the same count again: no new conflict
     assert [v.to_dict() for v in session.sim.hybrid_violations] == [
-        {"kind": "hybrid_conflict", "time": 1.5, "agents": [session.sim.ids[1], 2], "value": 3.0}]
+        {"kind": "hybrid_conflict", "time": 1.5, "agents": [session.sim.ids[1], 2], "value": 3.0}
+    ]
     reason = session.sim.stop_reason
     assert reason.startswith(f"agent {session.sim.ids[1]} could not apply the event of turn 3")
 
 
 # -- AgentSession -----------------------------------------------------------------------------------
+
 
 def _agent(scenario, plans, aid: int = 2) -> tuple[AgentSession, ManualClock]:
     clock = ManualClock()
@@ -243,7 +259,9 @@ def _late_team(session: TeamSession, clock: ManualClock, steps: int) -> None:
         if session.finishing:
             return
         for r, aid in enumerate(session.sim.ids):
-            session.offer_command(r, _command(aid, session.sim.k - 1, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+            session.offer_command(
+                r, _command(aid, session.sim.k - 1, MODE_ACTIVE if r == 0 else MODE_PASSIVE)
+            )
 
 
 def _overload_session(scenario, response: str) -> tuple[TeamSession, ManualClock]:
@@ -287,6 +305,13 @@ def test_lockstep_summary_has_neutral_overload_keys(scenario):
     session.start()
     summary, _ = session.finish({})
     assert {k: summary[k] for k in overload.OVERLOAD_KEYS} == {
-        "on_overload": None, "rate_requested": None, "rate_final": None, "rate_min": None,
-        "rate_changes": [], "slowdowns": 0, "held_age_max": None, "expired_commands": 0,
-        "overloaded_agents": []}
+        "on_overload": None,
+        "rate_requested": None,
+        "rate_final": None,
+        "rate_min": None,
+        "rate_changes": [],
+        "slowdowns": 0,
+        "held_age_max": None,
+        "expired_commands": 0,
+        "overloaded_agents": [],
+    }

@@ -14,11 +14,14 @@ from __future__ import annotations
 import os
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from ltl_coord_cli.fault_spec import KillAgent, KillSimulator
+
+if TYPE_CHECKING:
+    from ltl_coord_cli.orchestrate import Child
 
 
 @dataclass
@@ -33,14 +36,19 @@ class _Pending:
 class ProcessFaultInjector:
     """Kills (and restarts) the children named by the faults; see the module doc."""
 
-    def __init__(self, faults, respawn: Callable[[int, int], object], stream: IO[str] | None = None) -> None:
+    def __init__(
+        self, faults: Iterable[object], respawn: Callable[[int, int], Child], stream: IO[str] | None = None
+    ) -> None:
         """`respawn(agent_id, n)` starts agent `agent_id` again (n-th restart) and returns its Child."""
-        self.pending = [_Pending(f, f"agent_{f.agent_id}" if isinstance(f, KillAgent) else "simulator")
-                        for f in faults if isinstance(f, KillAgent | KillSimulator)]
+        self.pending = [
+            _Pending(f, f"agent_{f.agent_id}" if isinstance(f, KillAgent) else "simulator")
+            for f in faults
+            if isinstance(f, KillAgent | KillSimulator)
+        ]
         self.respawn = respawn
         self.stream = stream
         self.log: list[str] = []  # one line per injected fault / restart
-        self.killed: list[object] = []  # the killed Child objects (reaped)
+        self.killed: list[Child] = []  # the killed children (reaped)
         self.restarts = 0
 
     def _note(self, line: str) -> None:
@@ -49,7 +57,7 @@ class ProcessFaultInjector:
             self.stream.write(f"\nrun: {line}\n")
             self.stream.flush()
 
-    def tick(self, sim_time: float, children: list) -> None:
+    def tick(self, sim_time: float, children: list[Child]) -> None:
         now = time.monotonic()
         for p in self.pending:
             if p.killed_at is None and sim_time >= p.fault.at:
@@ -63,21 +71,31 @@ class ProcessFaultInjector:
                 child.popen.wait()
                 p.killed_at = now
                 self.killed.append(child)
-                self._note(f"fault {p.fault.spec}: SIGKILL to {p.target} (pid {child.popen.pid}) at "
-                           f"t = {sim_time:.2f} s sim")
+                self._note(
+                    f"fault {p.fault.spec}: SIGKILL to {p.target} (pid {child.popen.pid}) at "
+                    f"t = {sim_time:.2f} s sim"
+                )
                 restart = getattr(p.fault, "restart_after", None)
                 if restart is not None:
                     p.restart_at = now + restart
-            elif p.restart_at is not None and not p.restarted and now >= p.restart_at:
+            elif (
+                isinstance(p.fault, KillAgent)
+                and p.killed_at is not None
+                and p.restart_at is not None
+                and not p.restarted
+                and now >= p.restart_at
+            ):
                 self.restarts += 1
                 new = self.respawn(p.fault.agent_id, self.restarts)
                 index = next(i for i, c in enumerate(children) if c.name == p.target)
                 children[index] = new
                 p.restarted = True
-                self._note(f"fault {p.fault.spec}: {p.target} started again (pid {new.popen.pid}) "
-                           f"{now - p.killed_at:.2f} s after the kill")
+                self._note(
+                    f"fault {p.fault.spec}: {p.target} started again (pid {new.popen.pid}) "
+                    f"{now - p.killed_at:.2f} s after the kill"
+                )
 
-    def expected_dead(self, child) -> bool:
+    def expected_dead(self, child: Child) -> bool:
         """True for a child this injector killed (its death is part of the fault, not a failure)."""
         return child.name != "simulator" and any(child is k for k in self.killed)
 

@@ -92,15 +92,30 @@ def _executable(package: str, name: str, module: str) -> list[str]:
     return [sys.executable, "-m", module]
 
 
-def agent_command(agent_id: int, scenario: Path, mode: str = "lockstep", event_faults: str = "",
-                  state_timeout: float | None = None) -> list[str]:
+def agent_command(
+    agent_id: int,
+    scenario: Path,
+    mode: str = "lockstep",
+    event_faults: str = "",
+    state_timeout: float | None = None,
+) -> list[str]:
     """Command line of one agent process (also what a user types to run an agent by hand).
 
     `event_faults`: the agent node's `event_faults` parameter ('' = none, not passed), a checked
     `key=value,...` text (`ltl_coord_core.event_faults`), passed YAML-quoted."""
     cmd = _executable("ltl_coord_agent", "agent_node", "ltl_coord_agent.agent_node") + [
-        "--ros-args", "-r", f"__ns:=/agent_{agent_id}", "-p", f"agent_id:={agent_id}",
-        "-p", f"scenario:={scenario}", "-p", f"mode:={mode}", "-p", "use_sim_time:=true"]
+        "--ros-args",
+        "-r",
+        f"__ns:=/agent_{agent_id}",
+        "-p",
+        f"agent_id:={agent_id}",
+        "-p",
+        f"scenario:={scenario}",
+        "-p",
+        f"mode:={mode}",
+        "-p",
+        "use_sim_time:=true",
+    ]
     if event_faults:
         cmd += ["-p", f"event_faults:='{event_faults}'"]
     if state_timeout is not None:  # the agent's simulator watchdog [s] (agent_node default: 15 s)
@@ -117,10 +132,24 @@ def agent_state_timeout(options: RunOptions) -> float:
 
 def simulator_command(options: RunOptions) -> list[str]:
     cmd = _executable("ltl_coord_sim", "simulator_node", "ltl_coord_sim.simulator_node") + [
-        "--ros-args", "-r", "__node:=simulator", "-p", f"scenario:={options.scenario}",
-        "-p", f"mode:={options.mode}", "-p", f"out_dir:={options.out_dir}", "-p", "autostart:=false",
-        "-p", f"step_timeout:={float(options.step_timeout)}", "-p", f"rate:={float(options.rate)}",
-        "-p", f"on_overload:={options.on_overload}"]
+        "--ros-args",
+        "-r",
+        "__node:=simulator",
+        "-p",
+        f"scenario:={options.scenario}",
+        "-p",
+        f"mode:={options.mode}",
+        "-p",
+        f"out_dir:={options.out_dir}",
+        "-p",
+        "autostart:=false",
+        "-p",
+        f"step_timeout:={float(options.step_timeout)}",
+        "-p",
+        f"rate:={float(options.rate)}",
+        "-p",
+        f"on_overload:={options.on_overload}",
+    ]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]
     return cmd
@@ -131,8 +160,16 @@ def bridge_command(options: RunOptions) -> list[str]:
     assert options.foxglove is not None
     host, port = options.foxglove
     return _executable("ltl_coord_viz", "foxglove_bridge", "ltl_coord_viz.foxglove_bridge") + [
-        "--ros-args", "-r", "__node:=foxglove_bridge", "-p", f"scenario:={options.scenario}",
-        "-p", f"host:={host}", "-p", f"port:={int(port)}"]
+        "--ros-args",
+        "-r",
+        "__node:=foxglove_bridge",
+        "-p",
+        f"scenario:={options.scenario}",
+        "-p",
+        f"host:={host}",
+        "-p",
+        f"port:={int(port)}",
+    ]
 
 
 def _die_with_parent() -> None:
@@ -143,19 +180,31 @@ def _die_with_parent() -> None:
         pass
 
 
-def _spawn(name: str, cmd: list[str], env: dict[str, str], log_dir: Path, log_name: str | None = None) -> Child:
+def _spawn(
+    name: str, cmd: list[str], env: dict[str, str], log_dir: Path, log_name: str | None = None
+) -> Child:
     log_path = log_dir / f"{log_name or name}.log"
     with open(log_path, "wb") as log:
-        popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                 env=env, start_new_session=True, preexec_fn=_die_with_parent)
+        popen = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+            preexec_fn=_die_with_parent,
+        )
     return Child(name, popen, log_path)
 
 
 def stop_children(children: list, grace_periods: tuple[float, float] = STOP_GRACE) -> None:
     """SIGINT every live child's process group, then SIGTERM, then SIGKILL, each after the
     previous one's grace period [s]; reap all. `children`: anything with a `popen`."""
-    for sig, grace in ((signal.SIGINT, grace_periods[0]), (signal.SIGTERM, grace_periods[1]),
-                       (signal.SIGKILL, 2.0)):
+    for sig, grace in (
+        (signal.SIGINT, grace_periods[0]),
+        (signal.SIGTERM, grace_periods[1]),
+        (signal.SIGKILL, 2.0),
+    ):
         live = [c for c in children if c.popen.poll() is None]
         if not live:
             break
@@ -196,8 +245,9 @@ class _Observer:
         self.sim_time = 0.0
         self.events: dict[int, GoalReached] = {}
         self.node.create_subscription(Clock, qos.CLOCK_TOPIC, self._on_clock, qos.CLOCK)
-        self.node.create_subscription(GoalReached, qos.EVENTS_TOPIC,
-                                      lambda m: self.events.setdefault(m.turn, m), qos.EVENTS)
+        self.node.create_subscription(
+            GoalReached, qos.EVENTS_TOPIC, lambda m: self.events.setdefault(m.turn, m), qos.EVENTS
+        )
         self.monitor: MonitorStatus | None = None  # the latest: realtime late/missing shares, rate
         self.node.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER)
         self.start_client = self.node.create_client(Trigger, qos.START_SERVICE)
@@ -253,10 +303,15 @@ class _Progress:
     def _shares(self, monitor) -> str:
         if self.rate is None or monitor is None:
             return ""
-        slowed = (f"  rate {monitor.rate:.3g} (asked {self.rate:g})" if monitor.rate < self.rate * (1 - 1e-9)
-                  else "")
-        return (f"  last {monitor.share_window:.0f} s: missing {monitor.missing_share:5.1%} "
-                f"late {monitor.late_share:5.1%}{slowed}")
+        slowed = (
+            f"  rate {monitor.rate:.3g} (asked {self.rate:g})"
+            if monitor.rate < self.rate * (1 - 1e-9)
+            else ""
+        )
+        return (
+            f"  last {monitor.share_window:.0f} s: missing {monitor.missing_share:5.1%} "
+            f"late {monitor.late_share:5.1%}{slowed}"
+        )
 
     def warn(self, monitor) -> None:
         """A warning line when the missing share goes above the threshold (once per crossing)."""
@@ -265,10 +320,12 @@ class _Progress:
         above = monitor.missing_share > self.threshold
         if above and not self.above:
             who = ", ".join(f"agent_{a}" for a in monitor.slow_agents) or "no single agent"
-            line = (f"run: warning: {monitor.missing_share:.1%} of the commands missing and "
-                    f"{monitor.late_share:.1%} late over the last {monitor.share_window:.1f} s "
-                    f"(above {self.threshold:.0%}; behind: {who}; rate {monitor.rate:.3g}, "
-                    f"{monitor.expired_commands} held commands expired so far)")
+            line = (
+                f"run: warning: {monitor.missing_share:.1%} of the commands missing and "
+                f"{monitor.late_share:.1%} late over the last {monitor.share_window:.1f} s "
+                f"(above {self.threshold:.0%}; behind: {who}; rate {monitor.rate:.3g}, "
+                f"{monitor.expired_commands} held commands expired so far)"
+            )
             if self.tty and self.width:
                 line = "\n" + line
                 self.width = 0
@@ -290,8 +347,10 @@ class _Progress:
             e = events[max(events)]
             t = e.header.stamp.sec + e.header.stamp.nanosec * 1e-9
             last = f"turn {e.turn}: agent {e.agent_id} at {e.point} {{{','.join(e.services)}}} t={t:.2f}s"
-        line = (f"run: t = {sim_time:8.2f} / {self.duration:g} s sim  {rtf} real time"
-                f"{self._shares(monitor)}  goals {len(events)}  last: {last}")
+        line = (
+            f"run: t = {sim_time:8.2f} / {self.duration:g} s sim  {rtf} real time"
+            f"{self._shares(monitor)}  goals {len(events)}  last: {last}"
+        )
         if self.tty:
             pad = max(0, self.width - len(line))
             self.stream.write("\r" + line + " " * pad)
@@ -313,16 +372,22 @@ def _describe_exit(child: Child) -> str:
     return f"{child.name} (pid {child.popen.pid}) {how}" + (f"; last log lines:\n    {tail}" if tail else "")
 
 
-def _fault_injector(options: RunOptions, env: dict[str, str], out_dir: Path, stream: IO[str],
-                    outcome: RunOutcome):
+def _fault_injector(
+    options: RunOptions, env: dict[str, str], out_dir: Path, stream: IO[str], outcome: RunOutcome
+):
     """The kill/restart injector of `options.faults` (None without faults); its log is the outcome's."""
     if not options.faults:
         return None
     from ltl_coord_cli.fault_injection import ProcessFaultInjector
 
     def respawn(agent_id: int, n: int) -> Child:
-        cmd = agent_command(agent_id, options.scenario, options.mode, event_faults=options.event_faults,
-                            state_timeout=agent_state_timeout(options))
+        cmd = agent_command(
+            agent_id,
+            options.scenario,
+            options.mode,
+            event_faults=options.event_faults,
+            state_timeout=agent_state_timeout(options),
+        )
         return _spawn(f"agent_{agent_id}", cmd, env, out_dir, log_name=f"agent_{agent_id}.restart{n}")
 
     injector = ProcessFaultInjector(options.faults, respawn, stream if options.progress else None)
@@ -330,8 +395,9 @@ def _fault_injector(options: RunOptions, env: dict[str, str], out_dir: Path, str
     return injector
 
 
-def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
-                    on_started: Callable[[list[Child]], None] | None = None) -> RunOutcome:
+def run_distributed(
+    options: RunOptions, stream: IO[str] = sys.stderr, on_started: Callable[[list[Child]], None] | None = None
+) -> RunOutcome:
     """Start, supervise and stop the distributed run; see the module doc."""
     from ltl_coord_cli.domain_lease import acquire_domain_id
     from ltl_coord_cli.shm_cleanup import cleanup as shm_cleanup
@@ -353,25 +419,41 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
     observer = None
     outcome = RunOutcome(ExitCode.FAULT, "", out_dir, children)
     duration = options.duration
-    progress = _Progress(stream, duration if duration is not None else float("nan"), options.progress,
-                         rate=options.rate if options.mode == "realtime" else None)
+    progress = _Progress(
+        stream,
+        duration if duration is not None else float("nan"),
+        options.progress,
+        rate=options.rate if options.mode == "realtime" else None,
+    )
     recorder = None
     try:
         # Fast DDS shared-memory segments left by processes killed earlier (kill -9, crashes).
         shm_cleanup()
         children.append(_spawn("simulator", simulator_command(options), env, out_dir))
         for aid in options.agent_ids:
-            children.append(_spawn(f"agent_{aid}", agent_command(aid, options.scenario, options.mode,
-                                                 event_faults=options.event_faults,
-                                                 state_timeout=agent_state_timeout(options)),
-                                   env, out_dir))
+            children.append(
+                _spawn(
+                    f"agent_{aid}",
+                    agent_command(
+                        aid,
+                        options.scenario,
+                        options.mode,
+                        event_faults=options.event_faults,
+                        state_timeout=agent_state_timeout(options),
+                    ),
+                    env,
+                    out_dir,
+                )
+            )
         if options.foxglove is not None:
             children.append(_spawn("foxglove_bridge", bridge_command(options), env, out_dir))
         if options.progress:
-            stream.write(f"run: ROS_DOMAIN_ID={domain_id}, {len(children)} processes "
-                         f"(simulator + {len(options.agent_ids)} agents"
-                         + (", Foxglove bridge" if options.foxglove is not None else "")
-                         + f"), logs in {out_dir}\n")
+            stream.write(
+                f"run: ROS_DOMAIN_ID={domain_id}, {len(children)} processes "
+                f"(simulator + {len(options.agent_ids)} agents"
+                + (", Foxglove bridge" if options.foxglove is not None else "")
+                + f"), logs in {out_dir}\n"
+            )
             if options.foxglove is not None:
                 host, port = options.foxglove
                 stream.write(f"run: live view: open Foxglove, connection ws://{host}:{port}\n")
@@ -392,14 +474,17 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
             missing = observer.missing_nodes(expected)
             if missing:
                 message = "nodes not discovered: " + ", ".join(
-                    f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1]))
+                    f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1])
+                )
                 observer.spin(0.1)
                 continue
             if options.record and recorder is None:
                 from ltl_coord_cli.recording import start_run_recording
+
                 try:
-                    recorder = start_run_recording(out_dir / "run.mcap", domain_id, options.agent_ids,
-                                                   timeout=options.startup_timeout)
+                    recorder = start_run_recording(
+                        out_dir / "run.mcap", domain_id, options.agent_ids, timeout=options.startup_timeout
+                    )
                 except RuntimeError as exc:
                     outcome.cause = str(exc)
                     return outcome
@@ -416,22 +501,36 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
         injector = _fault_injector(options, env, out_dir, stream, outcome)
         while True:
             observer.spin(0.1)
-            progress.show(observer.sim_time, time.monotonic() - wall0, observer.events,
-                          monitor=observer.monitor)
+            progress.show(
+                observer.sim_time, time.monotonic() - wall0, observer.events, monitor=observer.monitor
+            )
             if injector is not None:
                 injector.tick(observer.sim_time, children)
-            dead = next((c for c in children if c.popen.poll() is not None
-                         and not (injector is not None and injector.expected_dead(c))), None)
+            dead = next(
+                (
+                    c
+                    for c in children
+                    if c.popen.poll() is not None and not (injector is not None and injector.expected_dead(c))
+                ),
+                None,
+            )
             if dead is None:
                 continue
             if dead is sim:
                 outcome.sim_code = sim.popen.returncode
-                progress.show(observer.sim_time, time.monotonic() - wall0, observer.events, force=True,
-                              monitor=observer.monitor)
+                progress.show(
+                    observer.sim_time,
+                    time.monotonic() - wall0,
+                    observer.events,
+                    force=True,
+                    monitor=observer.monitor,
+                )
                 if sim.popen.returncode in (ExitCode.OK, ExitCode.VIOLATION):
                     outcome.exit_code = sim.popen.returncode
                 else:
-                    outcome.cause = (injector.cause_prefix(sim) if injector is not None else "") + _describe_exit(sim)
+                    outcome.cause = (
+                        injector.cause_prefix(sim) if injector is not None else ""
+                    ) + _describe_exit(sim)
                 return outcome
             outcome.cause = _describe_exit(dead)
             return outcome

@@ -23,9 +23,13 @@ import threading
 import time
 from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ltl_coord_cli.msg_definition import MsgDefinitionError, full_definition
 from ltl_coord_cli.ros_graph import compatible_qos
+
+if TYPE_CHECKING:
+    from rclpy.subscription import Subscription
 
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE [ns]
 READER_DEPTH = 20000  # samples queued per topic while the recorder catches up (bursts, load)
@@ -45,17 +49,19 @@ def offered_qos_yaml(publisher_infos) -> str:
     profiles = []
     for info in publisher_infos:
         p = info.qos_profile
-        profiles.append({
-            "history": p.history.name.lower(),
-            "depth": int(p.depth),
-            "reliability": p.reliability.name.lower(),
-            "durability": p.durability.name.lower(),
-            "deadline": _rmw_time(p.deadline),
-            "lifespan": _rmw_time(p.lifespan),
-            "liveliness": p.liveliness.name.lower(),
-            "liveliness_lease_duration": _rmw_time(p.liveliness_lease_duration),
-            "avoid_ros_namespace_conventions": bool(p.avoid_ros_namespace_conventions),
-        })
+        profiles.append(
+            {
+                "history": p.history.name.lower(),
+                "depth": int(p.depth),
+                "reliability": p.reliability.name.lower(),
+                "durability": p.durability.name.lower(),
+                "deadline": _rmw_time(p.deadline),
+                "lifespan": _rmw_time(p.lifespan),
+                "liveliness": p.liveliness.name.lower(),
+                "liveliness_lease_duration": _rmw_time(p.liveliness_lease_duration),
+                "avoid_ros_namespace_conventions": bool(p.avoid_ros_namespace_conventions),
+            }
+        )
     return yaml.safe_dump(profiles, sort_keys=False, default_flow_style=False) if profiles else ""
 
 
@@ -70,8 +76,13 @@ def _type_hash(publisher_infos) -> str:
 class Recorder:
     """Background recorder of all (or the given) topics into one MCAP file."""
 
-    def __init__(self, out_path: str | Path, domain: int | None = None,
-                 topics: Iterable[str] | None = None, discovery_period: float = 0.2):
+    def __init__(
+        self,
+        out_path: str | Path,
+        domain: int | None = None,
+        topics: Iterable[str] | None = None,
+        discovery_period: float = 0.2,
+    ):
         self.out_path = Path(out_path)
         self.domain = domain
         self.only = set(topics) if topics is not None else None
@@ -79,7 +90,7 @@ class Recorder:
         self.counts: dict[str, int] = {}
         self.skipped: dict[str, str] = {}  # topic -> why it is not recorded
         self._channels: dict[str, int] = {}
-        self._subscriptions: dict[str, object] = {}
+        self._subscriptions: dict[str, Subscription] = {}
         self._stop = threading.Event()
         self._ready = threading.Event()
         self._thread: threading.Thread | None = None
@@ -205,8 +216,9 @@ def team_topics(agent_ids: Iterable[int]) -> list[str]:
     return names
 
 
-def start_run_recording(out_path: str | Path, domain: int, agent_ids: Iterable[int],
-                        timeout: float = 30.0) -> Recorder:
+def start_run_recording(
+    out_path: str | Path, domain: int, agent_ids: Iterable[int], timeout: float = 30.0
+) -> Recorder:
     """A started Recorder whose subscriptions to every team topic are matched (call it once the
     nodes are up and before sim time starts, so the bag holds every step). RuntimeError naming
     the topics still unmatched after `timeout` [s]."""
@@ -218,6 +230,5 @@ def start_run_recording(out_path: str | Path, domain: int, agent_ids: Iterable[i
             subs = dict(recorder._subscriptions)
         missing = [t for t in wanted if t not in subs or subs[t].get_publisher_count() == 0]
         recorder.stop()
-        raise RuntimeError(f"recorder: no publisher matched within {timeout:g} s on "
-                           + ", ".join(missing))
+        raise RuntimeError(f"recorder: no publisher matched within {timeout:g} s on " + ", ".join(missing))
     return recorder

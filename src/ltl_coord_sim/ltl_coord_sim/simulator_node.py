@@ -57,8 +57,9 @@ class SimulatorNode(Node):
         self.params = p = declare_parameters(self)
         self.scenario = load_scenario(p.scenario)
         self.sim = sim = TeamStepper(self.scenario, duration=p.duration if p.duration > 0 else None)
-        config = SessionConfig("ros", p.mode, p.step_timeout, p.rate, on_overload=p.on_overload,
-                               held_age_max=p.held_age_max)
+        config = SessionConfig(
+            "ros", p.mode, p.step_timeout, p.rate, on_overload=p.on_overload, held_age_max=p.held_age_max
+        )
         self.session = TeamSession(sim, config, SteadyClock())
         observer_every = max(1, round(p.observer_period / sim.period)) if p.observer_period > 0 else 0
         self.plans: dict[int, Plan] = {}
@@ -70,44 +71,79 @@ class SimulatorNode(Node):
         self.out = TeamPublishers(self, self.session, self.scenario, observer_every)
         raw = cdr_wire.SERIALIZED_IO  # commands taken serialized, decoded by cdr_wire
         sub = self._subscription
-        self.control_subs = [sub(ControlInput, qos.agent_topic(a, qos.CONTROL_TOPIC), qos.COMMAND,
-                                 lambda m, r=r: self._on_control(r, m), raw=raw)
-                             for r, a in enumerate(sim.ids)]
-        self.status_subs = [sub(AgentStatus, qos.agent_topic(a, qos.STATUS_TOPIC), qos.STATUS,
-                                lambda m, r=r: self._on_status(r, m)) for r, a in enumerate(sim.ids)]
-        self.plan_subs = {a: sub(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), qos.PLAN,
-                                 lambda m, a=a: self._on_plan(a, m)) for a in sim.ids}
+        self.control_subs = [
+            sub(
+                ControlInput,
+                qos.agent_topic(a, qos.CONTROL_TOPIC),
+                qos.COMMAND,
+                lambda m, r=r: self._on_control(r, m),
+                raw=raw,
+            )
+            for r, a in enumerate(sim.ids)
+        ]
+        self.status_subs = [
+            sub(
+                AgentStatus,
+                qos.agent_topic(a, qos.STATUS_TOPIC),
+                qos.STATUS,
+                lambda m, r=r: self._on_status(r, m),
+            )
+            for r, a in enumerate(sim.ids)
+        ]
+        self.plan_subs = {
+            a: sub(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), qos.PLAN, lambda m, a=a: self._on_plan(a, m))
+            for a in sim.ids
+        }
         for r, a in enumerate(sim.ids):
-            sub(ResumeRequest, qos.agent_topic(a, qos.RESUME_TOPIC), qos.COMMAND,
-                lambda m, r=r: self._on_resume(r, m))
+            sub(
+                ResumeRequest,
+                qos.agent_topic(a, qos.RESUME_TOPIC),
+                qos.COMMAND,
+                lambda m, r=r: self._on_resume(r, m),
+            )
         sub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS, self._on_event)
         self.create_service(Trigger, qos.START_SERVICE, self._on_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.steady = steady
         self.create_timer(0.05, self._housekeeping, clock=steady)
         start = "autostart" if p.autostart else "waiting for " + qos.START_SERVICE
-        self.get_logger().info(f"scenario {p.scenario} ({sim.n} agents), mode {p.mode}, {sim.steps} steps of "
-                               f"{sim.period} s ({sim.steps * sim.period:g} s sim), {start}")
+        self.get_logger().info(
+            f"scenario {p.scenario} ({sim.n} agents), mode {p.mode}, {sim.steps} steps of "
+            f"{sim.period} s ({sim.steps * sim.period:g} s sim), {start}"
+        )
 
     def _subscription(self, msg_type: Any, topic: str, profile: Any, callback: Any, raw: bool = False) -> Any:
-        return self.create_subscription(msg_type, topic, callback, profile, event_callbacks=qos.NO_SUB_EVENTS,
-                                        raw=raw)
+        return self.create_subscription(
+            msg_type, topic, callback, profile, event_callbacks=qos.NO_SUB_EVENTS, raw=raw
+        )
 
     # -- start -------------------------------------------------------------------------------
 
     def unmatched_agents(self) -> list[int]:
         """Agents whose state, sensing, control or status topic is not matched yet."""
         out = self.out
-        return [a for r, a in enumerate(self.sim.ids)
-                if min(out.state[r].get_subscription_count(), out.sensing[r].get_subscription_count(),
-                       self.control_subs[r].get_publisher_count(),
-                       self.status_subs[r].get_publisher_count()) < 1]
+        return [
+            a
+            for r, a in enumerate(self.sim.ids)
+            if min(
+                out.state[r].get_subscription_count(),
+                out.sensing[r].get_subscription_count(),
+                self.control_subs[r].get_publisher_count(),
+                self.status_subs[r].get_publisher_count(),
+            )
+            < 1
+        ]
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         missing = [] if self.session.started else self.unmatched_agents()
         response.success = not missing
-        response.message = (f"waiting for agents {', '.join(map(str, missing))}" if missing
-                            else "already running" if self.session.started else "started")
+        response.message = (
+            f"waiting for agents {', '.join(map(str, missing))}"
+            if missing
+            else "already running"
+            if self.session.started
+            else "started"
+        )
         if response.success and not self.session.started:
             self._start()
         return response
@@ -178,15 +214,18 @@ class SimulatorNode(Node):
 
     def _on_status(self, r: int, m: AgentStatus) -> None:
         if m.agent_id == self.sim.ids[r]:
-            self.session.offer_status(r, m.dropped_messages, m.event_conflicts,
-                                      conversions.status_conflict(m))
+            self.session.offer_status(
+                r, m.dropped_messages, m.event_conflicts, conversions.status_conflict(m)
+            )
             self._log_notices()
 
     def _on_event(self, m: GoalReached) -> None:
         event = conversions.goal_event(m)  # t_k of the emitting step (the record keeps the step's own t_k)
         if self.session.offer_event(event, m.step):
-            self.get_logger().info(f"event turn {m.turn}: t = {event.time:.2f} s agent {m.agent_id} reached "
-                                   f"{m.point}, services {{{', '.join(sorted(m.services))}}}")
+            self.get_logger().info(
+                f"event turn {m.turn}: t = {event.time:.2f} s agent {m.agent_id} reached "
+                f"{m.point}, services {{{', '.join(sorted(m.services))}}}"
+            )
 
     # -- stepping and the end ----------------------------------------------------------------
 
@@ -228,7 +267,8 @@ class SimulatorNode(Node):
             f"finished at t = {summary['sim_time']:.2f} s sim after {summary['wall_time']:.1f} s wall: "
             f"{summary['goals_reached']} goals, min clearance {summary['min_clearance']:.4f} m, "
             f"max edge ratio {summary['max_edge_ratio']:.4f}"
-            + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else ""))
+            + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else "")
+        )
         self.done.set_result(self.exit_code)
 
 

@@ -41,12 +41,15 @@ def ensure_tools(install: bool, log) -> dict[str, str | None]:
         log(f"installing {' '.join(missing)} with apt-get ...")
         try:
             subprocess.run(["apt-get", "update", "-qq"], check=True, capture_output=True, timeout=600)
-            subprocess.run(["apt-get", "install", "-y", "-qq", *missing], check=True,
-                           capture_output=True, timeout=600)
+            subprocess.run(
+                ["apt-get", "install", "-y", "-qq", *missing], check=True, capture_output=True, timeout=600
+            )
         except (OSError, subprocess.SubprocessError) as exc:
             stderr = getattr(exc, "stderr", b"") or b""
-            log(f"could not install {' '.join(missing)} ({exc}; {stderr.decode(errors='replace')[-200:]})"
-                "; continuing without them")
+            log(
+                f"could not install {' '.join(missing)} ({exc}; {stderr.decode(errors='replace')[-200:]})"
+                "; continuing without them"
+            )
         found = {t: shutil.which(t) for t in TOOLS}
     for tool, path in found.items():
         if path is None:
@@ -60,8 +63,9 @@ def tool_versions(paths: dict[str, str | None]) -> dict[str, str]:
         if path is None:
             continue
         try:
-            out = subprocess.run(["dpkg-query", "-W", "-f", "${Version}", tool],
-                                 capture_output=True, text=True, timeout=10).stdout.strip()
+            out = subprocess.run(
+                ["dpkg-query", "-W", "-f", "${Version}", tool], capture_output=True, text=True, timeout=10
+            ).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             out = ""
         versions[tool] = out or "unknown"
@@ -92,6 +96,8 @@ def to_spin(f: s.Formula) -> str:
     if isinstance(f, (s.And, s.Or)):
         op = " && " if isinstance(f, s.And) else " || "
         return "(" + op.join(to_spin(a) for a in f.args) + ")"
+    if not isinstance(f, s.BINARY_TYPES):
+        raise Unsupported(f"unknown node {type(f).__name__}")
     left, right = to_spin(f.left), to_spin(f.right)
     if isinstance(f, s.Implies):
         return f"(({left}) -> ({right}))"
@@ -119,12 +125,14 @@ def to_lbt(f: s.Formula, names: dict[str, str]) -> str:
     if isinstance(f, s.Atom):
         return names.setdefault(f.name, f"p{len(names)}")
     unary = {s.Not: "!", s.Next: "X", s.Eventually: "F", s.Always: "G"}
-    if type(f) in unary:
+    if isinstance(f, s.UNARY_TYPES):
         return f"{unary[type(f)]} {to_lbt(f.arg, names)}"
     if isinstance(f, (s.And, s.Or)):
         op = "&" if isinstance(f, s.And) else "|"
         args = [to_lbt(a, names) for a in f.args]
         return f"{op} " * (len(args) - 1) + " ".join(args)
+    if not isinstance(f, s.BINARY_TYPES):
+        raise Unsupported(f"unknown node {type(f).__name__}")
     left, right = to_lbt(f.left, names), to_lbt(f.right, names)
     binary = {s.Implies: "i", s.Equiv: "e", s.Xor: "^", s.Until: "U", s.Release: "V"}
     if type(f) in binary:
@@ -185,8 +193,7 @@ def count_lbt_automaton(text: str) -> tuple[int, int, int]:
 def _run(argv: list[str], stdin: str | None, timeout: float) -> tuple[str, str, float, int]:
     with tempfile.TemporaryDirectory(prefix="ltl-bench-") as cwd:
         t0 = time.perf_counter()
-        proc = subprocess.run(argv, input=stdin, capture_output=True, text=True,
-                              timeout=timeout, cwd=cwd)
+        proc = subprocess.run(argv, input=stdin, capture_output=True, text=True, timeout=timeout, cwd=cwd)
         return proc.stdout, proc.stderr, time.perf_counter() - t0, proc.returncode
 
 

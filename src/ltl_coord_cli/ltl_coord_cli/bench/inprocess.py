@@ -51,25 +51,28 @@ def breakdown(scenario, trajectory) -> dict[str, float]:
     pairs = [PairCache() for _ in agents]
     radii = np.array([a.radius for a in agents])
     d_con = np.array([a.d_con for a in agents])
-    nbs = [np.array([j for j in range(n) if j != r and np.linalg.norm(x[r] - x[j]) <= d_con[r]],
-                    dtype=np.intp) for r in range(n)]
+    nbs = [
+        np.array([j for j in range(n) if j != r and np.linalg.norm(x[r] - x[j]) <= d_con[r]], dtype=np.intp)
+        for r in range(n)
+    ]
     masks = [np.ones(len(nb), dtype=bool) for nb in nbs]
     goal = np.zeros(3)
 
     def control():
         for r in range(n):
             nb = nbs[r]
-            control_input(params[r], x[r], v[r], 1.0, goal, r == 0, x[nb], radii[nb], d_con[nb],
-                          masks[r], pairs[r])
+            control_input(
+                params[r], x[r], v[r], 1.0, goal, r == 0, x[nb], radii[nb], d_con[nb], masks[r], pairs[r]
+            )
 
     sim = scenario.simulation
-    integrator = HeldInputIntegrator(DynamicsParams.from_agents(agents), sim.control_period,
-                                     sim.integration_step)
+    integrator = HeldInputIntegrator(
+        DynamicsParams.from_agents(agents), sim.control_period, sim.integration_step
+    )
     u = np.zeros((n, 3))
     edges = [tuple(e) for e in trajectory["initial_edges"].tolist()]
     index = {i: r for r, i in enumerate(trajectory["agent_ids"].tolist())}
-    monitor = InvariantMonitor([a.id for a in agents], radii, d_con,
-                               [(index[i], index[j]) for i, j in edges])
+    monitor = InvariantMonitor([a.id for a in agents], radii, d_con, [(index[i], index[j]) for i, j in edges])
 
     def adaptation():
         for r in range(n):
@@ -88,23 +91,30 @@ def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
     """CPU microseconds per step of the message loop alone (TeamStepper + AgentCore plumbing:
     sensing, samples, validation, event barrier, Algorithm 1, records): control law, integrator
     and adaptation replaced by no-ops for a short run (the monitor still observes the state)."""
+    import contextlib
+    from unittest import mock
+
     import ltl_coord_core.agent_core as agent_core
     import ltl_coord_core.sim.inprocess as inprocess
     from ltl_coord_core.sim.integrator import HeldInputIntegrator
 
     zero = np.zeros(3)
-    saved = (agent_core.control_input_and_barriers, agent_core.adapt, HeldInputIntegrator.advance)
-    agent_core.control_input_and_barriers = lambda *a: (zero, 1.0, 1.0)
-    agent_core.adapt = lambda a_hat, *rest: a_hat
-    HeldInputIntegrator.advance = lambda self, t, state, u, observer=None, hold=None: state
-    try:
+    with contextlib.ExitStack() as patches:
+        # The names as agent_core looks them up at call time; restored on leaving the block.
+        patches.enter_context(
+            mock.patch.object(agent_core, "control_input_and_barriers", lambda *a: (zero, 1.0, 1.0))
+        )
+        patches.enter_context(mock.patch.object(agent_core, "adapt", lambda a_hat, *rest: a_hat))
+        patches.enter_context(
+            mock.patch.object(
+                HeldInputIntegrator, "advance", lambda self, t, state, u, observer=None, hold=None: state
+            )
+        )
         best = math.inf
         for _ in range(3):
             cpu0 = time.process_time()
             result = inprocess.run_inprocess(scenario, duration=duration, plans=plans)
             best = min(best, (time.process_time() - cpu0) / result.summary["steps"])
-    finally:
-        agent_core.control_input_and_barriers, agent_core.adapt, HeldInputIntegrator.advance = saved
     return best * 1e6
 
 
@@ -128,15 +138,26 @@ def run(args: argparse.Namespace) -> int:
     per_step = s["wall_time"] / steps * 1e6
     pieces["run loop bookkeeping (pieces stubbed)"] = loop_overhead(scenario, plans)
     record = {
-        "scenario": s["scenario"], "sim_time": s["sim_time"], "steps": steps,
-        "wall_time": s["wall_time"], "cpu_time": cpu, "steps_per_second": s["steps_per_second"],
-        "us_per_step_wall": per_step, "us_per_step_cpu": cpu / steps * 1e6,
-        "breakdown_us_per_step": pieces, "goal_times": s["goal_times"], "ok": s["ok"],
+        "scenario": s["scenario"],
+        "sim_time": s["sim_time"],
+        "steps": steps,
+        "wall_time": s["wall_time"],
+        "cpu_time": cpu,
+        "steps_per_second": s["steps_per_second"],
+        "us_per_step_wall": per_step,
+        "us_per_step_cpu": cpu / steps * 1e6,
+        "breakdown_us_per_step": pieces,
+        "goal_times": s["goal_times"],
+        "ok": s["ok"],
     }
-    print(f"in-process run: {s['sim_time']:g} s simulated, {steps} steps, wall {s['wall_time']:.2f} s, "
-          f"cpu {cpu:.2f} s, {s['steps_per_second']:.0f} steps/s ({per_step:.1f} us/step)")
-    print("goal times: " + ", ".join(f"agent {g['agent']} {g['point']} {g['time']:.2f} s"
-                                     for g in s["goal_times"]))
+    print(
+        f"in-process run: {s['sim_time']:g} s simulated, {steps} steps, wall {s['wall_time']:.2f} s, "
+        f"cpu {cpu:.2f} s, {s['steps_per_second']:.0f} steps/s ({per_step:.1f} us/step)"
+    )
+    print(
+        "goal times: "
+        + ", ".join(f"agent {g['agent']} {g['point']} {g['time']:.2f} s" for g in s["goal_times"])
+    )
     print("per-step CPU cost [us] of the pieces, timed in isolation:")
     for name, us in pieces.items():
         print(f"  {name:45s} {us:8.1f}")

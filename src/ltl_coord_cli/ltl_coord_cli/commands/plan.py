@@ -18,6 +18,7 @@ import argparse
 import json
 import math
 
+from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
 from ltl_coord_cli.errors import CliError
 from ltl_coord_cli.scenario_arg import load_scenario_arg
 
@@ -29,31 +30,41 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                   help="scenario YAML file (default: scenarios/paper.yaml)")
+    p.add_argument(
+        "scenario", nargs="?", metavar="SCENARIO", help="scenario YAML file (default: scenarios/paper.yaml)"
+    )
     p.add_argument("--agent", type=int, metavar="ID", help="plan only for the agent with this id")
     p.add_argument("--json", action="store_true", help="print the plans as one JSON object")
-    p.add_argument("--beta", type=float, metavar="B",
-                   help="weight of the suffix cost (default: the scenario's gains.beta)")
+    p.add_argument(
+        "--beta",
+        type=float,
+        metavar="B",
+        help="weight of the suffix cost (default: the scenario's gains.beta)",
+    )
+    add_budget_arguments(p)
     p.set_defaults(func=run)
 
 
-def _plan_agent(scenario, agent_id: int, beta: float):
+def _plan_agent(scenario, agent_id: int, beta: float, budget):
     from ltl_coord_core.ltl.errors import LtlSyntaxError
     from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
+    from ltl_coord_core.ltl.translate import TranslationLimitError
     from ltl_coord_core.planning import plan_agent
 
     try:
-        return plan_agent(scenario, agent_id, beta)
+        return plan_agent(scenario, agent_id, beta, budget)
     except LtlSyntaxError as exc:
         raise CliError(f"agent {agent_id}: bad task formula: {exc}") from None
-    except (NoPlanError, PlanInputError) as exc:
-        raise CliError(str(exc)) from None
+    except (NoPlanError, PlanInputError, TranslationLimitError) as exc:
+        raise CliError(f"agent {agent_id}: {exc}") from None
 
 
 def _step_json(step) -> dict:
-    return {"point": step.point, "position": [float(v) for v in step.position],
-            "services": sorted(step.services)}
+    return {
+        "point": step.point,
+        "position": [float(v) for v in step.position],
+        "services": sorted(step.services),
+    }
 
 
 def plan_record(agent_id: int, formula: str, plan) -> dict:
@@ -101,7 +112,7 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"no agent with id {args.agent} in the scenario (agent ids: {ids})")
     records, blocks = [], []
     for agent in agents:
-        plan = _plan_agent(scenario, agent.id, beta)
+        plan = _plan_agent(scenario, agent.id, beta, budget_from_args(args))
         records.append(plan_record(agent.id, agent.formula, plan))
         blocks.append(_human(agent.id, agent.formula, plan, beta))
     if args.json:

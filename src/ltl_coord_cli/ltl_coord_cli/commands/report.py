@@ -53,11 +53,12 @@ def write_outputs(run_dir: Path, animation: bool, stream: IO[str]) -> Path:
     return report
 
 
-def outputs_after_run(run_dir: Path, animation: bool, stream: IO[str] = sys.stdout) -> None:
+def outputs_after_run(run_dir: Path, animation: bool, stream: IO[str] | None = None) -> None:
     """For the end of `ltl-coord run`: a failure is one printed line and never fails the run
     (the run directory is the result)."""
     from ltl_coord_cli.run_files import RunDirError
 
+    stream = sys.stdout if stream is None else stream  # the stream of the moment, not of import time
     try:
         write_outputs(run_dir, animation, stream)
     except (RunDirError, OSError) as exc:

@@ -16,7 +16,9 @@ A `G F φ` conjunct with a bounded φ only waits while a match of φ is running 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Never
 
+from .budget import DEFAULT_MAX_EDGES, Budget, BudgetClock
 from .implication import contradicts, implies
 from .nnf import (
     ALWAYS,
@@ -58,30 +60,34 @@ class TableauGraph:
     eventualities: list[Node]
 
 
-_EMPTY: frozenset = frozenset()
+# Covariant frozenset: the one empty set serves as a set of names and as a set of nodes.
+_EMPTY: frozenset[Never] = frozenset()
 _TRUE_TERM = Term(_EMPTY, _EMPTY, _EMPTY, _EMPTY)
 _PRUNE_LIMIT = 160
-MAX_EDGES = 400_000
-"""Bound on the tableau's edges (and on the terms of one expansion): beyond it the translation stops
+MAX_EDGES = DEFAULT_MAX_EDGES
+"""Default bound on the tableau's edges (and on the terms of one expansion): beyond it the translation stops
 with `TranslationLimitError` instead of exhausting memory (`GF p1 & ... & GF p18` has 2^18)."""
 
 
 class TranslationLimitError(ValueError):
-    """The automaton of the formula would exceed `MAX_EDGES` edges."""
+    """The translation would exceed its budget (`MAX_EDGES` per expansion, `Budget` overall)."""
 
-    def __init__(self, what: str):
+    def __init__(self, what: str, reason: str = ""):
         super().__init__(
-            f"formula too large to translate: {what} exceeds the limit of {MAX_EDGES} edges"
+            f"formula too large to translate: {reason or f'{what} exceeds the limit of {MAX_EDGES} edges'}"
         )
 
 
 class Expander:
     """Caches the normal forms of nodes and the reduced form of obligation sets."""
 
-    def __init__(self, recurrences: dict[Node, frozenset[Node]] | None = None) -> None:
+    def __init__(
+        self, recurrences: dict[Node, frozenset[Node]] | None = None, clock: BudgetClock | None = None
+    ) -> None:
         self._expansions: dict[int, tuple[Term, ...]] = {}
-        self._normal: dict[frozenset, frozenset | None] = {}
+        self._normal: dict[frozenset[Node], frozenset[Node] | None] = {}
         self._recurrences = recurrences or {}
+        self._clock = clock  # the translation's budget, checked while one state expands
 
     def normalize(self, obligations: frozenset[Node]) -> frozenset[Node] | None:
         """The reduced obligation set equivalent to `obligations`; None when contradictory."""
@@ -89,9 +95,10 @@ class Expander:
             if FALSE in obligations:
                 return None
             return obligations
-        cached = self._normal.get(obligations, 0)
-        if cached != 0:
-            return cached
+        try:
+            return self._normal[obligations]
+        except KeyError:
+            pass
         result = reduce_state(obligations)
         self._normal[obligations] = result
         return result
@@ -124,9 +131,9 @@ class Expander:
         if op == FALSE_OP:
             return ()
         if op == AP:
-            return (Term(frozenset((f.name,)), _EMPTY, _EMPTY, _EMPTY),)
+            return (Term(frozenset((f.ap,)), _EMPTY, _EMPTY, _EMPTY),)
         if op == NAP:
-            return (Term(_EMPTY, frozenset((f.name,)), _EMPTY, _EMPTY),)
+            return (Term(_EMPTY, frozenset((f.ap,)), _EMPTY, _EMPTY),)
         if op == AND:
             terms: tuple[Term, ...] = (_TRUE_TERM,)
             for a in sorted(f.args, key=_expansion_order):
@@ -175,6 +182,9 @@ class Expander:
                 out.append(Term(pos, neg, nxt, x.prom | y.prom))
             if len(out) > MAX_EDGES:
                 raise TranslationLimitError("the expansion of one state")
+            over = self._clock.over(0, len(out)) if self._clock is not None else ""
+            if over:
+                raise TranslationLimitError("the expansion of one state", over)
         return _prune(out)
 
 
@@ -191,7 +201,7 @@ def reduce_state(obligations: frozenset[Node]) -> frozenset[Node] | None:
       of `R`) of another kept member, which expands it with the same promise (`GF a & F a = GF a`);
     - drop c when a strictly smaller member implies it (syntactic implication).
     """
-    items = set()
+    items: set[Node] = set()
     for c in obligations:
         if c is FALSE:
             return None
@@ -201,7 +211,7 @@ def reduce_state(obligations: frozenset[Node]) -> frozenset[Node] | None:
             items.add(c)
     ordered = sorted(items, key=_size_order)
     for i, c in enumerate(ordered):
-        for d in ordered[i + 1:]:
+        for d in ordered[i + 1 :]:
             if contradicts(c, d):
                 return None
     kept = [
@@ -277,9 +287,12 @@ def _prune(terms: list[Term]) -> tuple[Term, ...]:
     return tuple(kept)
 
 
-def build(formula: Node) -> TableauGraph | None:
-    """Explore the tableau of `formula` breadth-first; None when the formula reduces to false."""
-    expander = Expander(bounded_recurrences(formula))
+def build(formula: Node, budget: Budget | None = None) -> TableauGraph | None:
+    """Explore the tableau of `formula` breadth-first; None when the formula reduces to false.
+
+    `TranslationLimitError` as soon as the states, edges or seconds exceed `budget`."""
+    clock = (budget or Budget()).clock()
+    expander = Expander(bounded_recurrences(formula), clock)
     init = expander.normalize(frozenset(conjuncts(formula))) if formula is not FALSE else None
     if init is None:
         return None
@@ -297,7 +310,8 @@ def build(formula: Node) -> TableauGraph | None:
                 states.append(t.nxt)
             edges.append((i, j, t.pos, t.neg, t.prom))
             eventualities.update(t.prom)
-        if len(edges) > MAX_EDGES:
-            raise TranslationLimitError("the tableau")
+        over = clock.over(len(states), len(edges))
+        if over:
+            raise TranslationLimitError("the tableau", over)
         i += 1
     return TableauGraph(states, edges, sort_nodes(eventualities))

@@ -63,7 +63,7 @@ class RunResult:
     events: list[GoalEvent]
     violations: list[Violation]
     out_dir: Path | None
-    trajectory: dict[str, np.ndarray] = field(repr=False, default_factory=dict)
+    trajectory: Mapping[str, np.ndarray] = field(repr=False, default_factory=dict)
     exit_code: ExitCode = ExitCode.OK
 
     @property
@@ -80,14 +80,20 @@ class InProcessTeam:
     """The whole team in this process: a lockstep `TeamSession` and one `AgentSession` per agent,
     exchanging samples instead of messages. `step` runs one exchange; `relay` is the event topic."""
 
-    def __init__(self, scenario: Scenario, duration: float | None = None,
-                 plans: Mapping[int, Plan] | None = None, clock: Clock | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        duration: float | None = None,
+        plans: Mapping[int, Plan] | None = None,
+        clock: Clock | None = None,
+    ) -> None:
         clock = clock if clock is not None else SteadyClock()
         self.sim = TeamStepper(scenario, duration=duration)
         self.plans = dict(plans) if plans is not None else plan_team(scenario)
         self.session = TeamSession(self.sim, SessionConfig(backend="inprocess"), clock)
-        self.agents = [AgentSession.from_scenario(scenario, aid, self.plans[aid], clock)
-                       for aid in self.sim.ids]
+        self.agents = [
+            AgentSession.from_scenario(scenario, aid, self.plans[aid], clock) for aid in self.sim.ids
+        ]
         self.session.start()
 
     @property
@@ -106,9 +112,13 @@ class InProcessTeam:
         t_ns = sim.t_ns
         events: list[GoalEvent] = []
         try:
-            replies = [agent.answer(StateSample(aid, k, xr, vr, turns, t_ns),
-                                    SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con))
-                       for agent, aid, xr, vr, s in zip(self.agents, sim.ids, x, v, sim.sensed_all())]
+            replies = [
+                agent.answer(
+                    StateSample(aid, k, xr, vr, turns, t_ns),
+                    SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con),
+                )
+                for agent, aid, xr, vr, s in zip(self.agents, sim.ids, x, v, sim.sensed_all())
+            ]
         except RuntimeError:
             if not sim.stop_reason:
                 raise
@@ -136,8 +146,9 @@ class InProcessTeam:
         for conflict in reply.conflicts:
             self.session.offer_conflict(r, conflict)
 
-    def finish(self, out_dir: str | Path | None = None,
-               trajectory: Mapping[str, np.ndarray] | None = None) -> Outcome:
+    def finish(
+        self, out_dir: str | Path | None = None, trajectory: Mapping[str, np.ndarray] | None = None
+    ) -> Outcome:
         return self.session.finish(self.plans, out_dir, trajectory)
 
 
@@ -153,6 +164,8 @@ def run_inprocess(
     wall0 = wallclock.perf_counter()
     team = InProcessTeam(scenario, duration, plans)
     sim = team.sim
+    if out_dir is not None:
+        sim.stream_to(out_dir)  # bounded memory however long the run
     last_report = wall0
     last_event: GoalEvent | None = None
     while team.running:
@@ -170,9 +183,13 @@ def run_inprocess(
 def result_of(team: InProcessTeam, out_dir: str | Path | None = None) -> RunResult:
     """The finished team's summary (written to `out_dir` when given), events and violations."""
     sim = team.sim
-    trajectory = sim.trajectory()
     out_path = Path(out_dir) if out_dir is not None else None
-    summary, code = team.finish(out_path, trajectory)
+    if sim.streaming:  # a streamed record is readable once written
+        summary, code = team.finish(out_path)
+        trajectory = sim.trajectory()
+    else:
+        trajectory = sim.trajectory()
+        summary, code = team.finish(out_path, trajectory)
     mon = sim.monitor
     violations = mon.collisions + mon.connectivity_breaks + mon.non_finite + sim.hybrid_violations
     violations.sort(key=lambda v: v.time)

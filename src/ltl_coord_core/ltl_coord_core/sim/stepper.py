@@ -7,7 +7,9 @@ sample-and-hold rule of `ltl_coord_core.sim.sample_hold` (T_k = T / 2^j, shorter
 pair near contact or an initial edge near d_con could otherwise be crossed within the hold), so
 t_{k+1} = t_k + T_k and t_k = k T as long as no hold is shortened. `advance(..., fixed_hold=True)`
 (realtime mode) always holds T. The record rows follow the exchanges (grown as needed);
-`trajectory()["time"]` holds every t_k.
+`trajectory()["time"]` holds every t_k. After `stream_to(out_dir)` the record is a window of
+`RECORD_WINDOW` rows: older rows go to disk in chunks (`rundir.TrajectorySpool`), so memory stays
+bounded however long the run; the newest `RECORD_KEEP` rows stay in memory for late statuses.
 
 The one implementation of these for both backends: the simulator node drives it from messages,
 the in-process reference run (`ltl_coord_core.sim.inprocess`) from a loop over the agents' `AgentCore`
@@ -16,7 +18,8 @@ monitor) are where both ends have the other in their N0 (what each senses at t0)
 quantities (u, mode, a_hat, kappa, plan index, goal distance) arrive in their answers and are
 recorded per step.
 
-`summary.json` keys: backend, scenario, scenario_name, seed, duration, control_period,
+`summary.json` keys (`ltl_coord_core.runformat.Summary`): format_version, backend, scenario,
+scenario_name, seed, duration, control_period,
 integration_step, substeps, steps, sim_time [s], wall_time [s], steps_per_second, ok,
 stop_reason, goals_reached, goal_times (list of {turn, time, agent, point}), first_goal_times
 (agent -> time or null), first_goal_order (agent ids in the order of their first goals),
@@ -31,6 +34,7 @@ active_overlap_steps (`ltl_coord_core.sim.kappa_divergence`), then the caller's 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -41,18 +45,20 @@ import numpy as np
 from ltl_coord_core.control.barrier import beta_col, beta_con
 from ltl_coord_core.control.control_law import initial_neighbours
 from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.runformat import BACKENDS, FORMAT_VERSION
 from ltl_coord_core.scenario import Scenario
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.dynamics import DynamicsParams
 from ltl_coord_core.sim.integrator import HeldInputIntegrator
-from ltl_coord_core.sim.kappa_divergence import divergence_summary
+from ltl_coord_core.sim.kappa_divergence import DivergenceTracker
 from ltl_coord_core.sim.monitors import InvariantMonitor, Violation
 from ltl_coord_core.sim.sample_hold import HoldSelector, seconds
-
 
 # [s] realtime: the longest two agents may both be active in the commands the simulator holds
 HANDOVER_OVERLAP_MAX = 0.5
 SENSED_CACHE_SIZE = 4096  # distinct team sensing patterns kept (a handful in a typical run)
+RECORD_WINDOW = 16384  # record rows in memory when streaming to disk
+RECORD_KEEP = 1024  # newest rows kept in memory at a flush (statuses and events may arrive late)
 
 
 class Sensed(NamedTuple):
@@ -79,7 +85,7 @@ class _SensedTable(NamedTuple):
             rows.append((tuple(ids[j] for j in sensed), sensed, radii[sensed], d_con[sensed]))
         bounds = np.cumsum([0] + [len(r[1]) for r in rows]).tolist()
         gather = np.concatenate([r[1] for r in rows]).astype(np.intp)
-        return cls(rows, gather, list(zip(bounds[:-1], bounds[1:])))
+        return cls(rows, gather, list(itertools.pairwise(bounds)))
 
 
 class TeamStepper:
@@ -97,9 +103,10 @@ class TeamStepper:
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration must be a positive number of seconds, got {duration!r}")
         # regular steps of T in the run; the run ends at end_ns = steps T (holds never cross it)
-        self.steps = int(math.floor(self.duration / self.period + 1e-9))
-        self.integrator = HeldInputIntegrator(DynamicsParams.from_agents(agents), self.period,
-                                              sim.integration_step)
+        self.steps = math.floor(self.duration / self.period + 1e-9)
+        self.integrator = HeldInputIntegrator(
+            DynamicsParams.from_agents(agents), self.period, sim.integration_step
+        )
         self.radii = np.array([a.radius for a in agents])
         self.d_con = np.array([a.d_con for a in agents])
         self._d_con2 = self.d_con * self.d_con
@@ -122,15 +129,18 @@ class TeamStepper:
         n0_rows = []
         for r in range(n):
             seen = self._sensed_rows(r)[1]
-            n0 = initial_neighbours(x0[r], self.d_con[r], [self.ids[j] for j in seen], x0[seen],
-                                    self.d_con[seen])
+            n0 = initial_neighbours(
+                x0[r], self.d_con[r], [self.ids[j] for j in seen], x0[seen], self.d_con[seen]
+            )
             n0_rows.append({self.row[j] for j in n0})
-        self.initial_edges = [(r, c) for r in range(n) for c in range(r + 1, n)
-                              if c in n0_rows[r] and r in n0_rows[c]]
+        self.initial_edges = [
+            (r, c) for r in range(n) for c in range(r + 1, n) if c in n0_rows[r] and r in n0_rows[c]
+        ]
         self.monitor = InvariantMonitor(self.ids, self.radii, self.d_con, self.initial_edges)
         self.monitor.observe(0.0, self.state)
-        self.hold = HoldSelector(self.period, self.radii, self.d_con, self.initial_edges,
-                                 self.integrator.params)
+        self.hold = HoldSelector(
+            self.period, self.radii, self.d_con, self.initial_edges, self.integrator.params
+        )
         self.period_ns = self.hold.grid.period_ns
         self.end_ns = self.steps * self.period_ns
         self.t_ns = 0  # t_k [ns]
@@ -153,6 +163,12 @@ class TeamStepper:
         self.rec_t = np.zeros(rows, dtype=np.int64)  # t_k [ns]
         self.k = 0
         self.recorded = 0
+        self._base = 0  # exchange of record row 0 (> 0 once rows were streamed to disk)
+        self._spool: rundir.TrajectorySpool | None = None
+        self._spilled_all = False  # write() moved every row of a streamed record to disk
+        self._flushed = DivergenceTracker(n, self.period)  # over the rows already on disk
+        self._flushed_a_max = -np.inf  # max a_hat of the rows already on disk
+        self._event_where: dict[int, tuple[int, tuple[float, float, float]]] = {}  # turn -> (t_ns, x)
         self.events_emitted = 0  # events announced in the commands of steps < k
         self.events: dict[int, GoalEvent] = {}
         self.event_steps: dict[int, int] = {}  # turn -> exchange it was emitted at
@@ -186,8 +202,9 @@ class TeamStepper:
             if table is None:
                 if len(self._sensed_cache) >= SENSED_CACHE_SIZE:
                     self._sensed_cache.clear()
-                table = self._sensed_cache[key] = _SensedTable.of(self._sensed_mask, self.ids, self.radii,
-                                                                  self.d_con)
+                table = self._sensed_cache[key] = _SensedTable.of(
+                    self._sensed_mask, self.ids, self.radii, self.d_con
+                )
             self._sensed_table = table
         return table
 
@@ -203,8 +220,10 @@ class TeamStepper:
         """`sensed(r)` of every row (the positions gathered with one index operation)."""
         table = self._table()
         positions = self.state[0][table.gather]
-        return [Sensed(ids, positions[a:b], radii, d_con)
-                for (ids, _, radii, d_con), (a, b) in zip(table.rows, table.spans)]
+        return [
+            Sensed(ids, positions[a:b], radii, d_con)
+            for (ids, _, radii, d_con), (a, b) in zip(table.rows, table.spans)
+        ]
 
     @property
     def time(self) -> float:
@@ -216,13 +235,23 @@ class TeamStepper:
         return self.t_ns >= self.end_ns or bool(self.stop_reason)
 
     def step_time(self, step: int) -> float:
-        """t of a recorded exchange [s]."""
-        return int(self.rec_t[step]) / 1e9
+        """t of a recorded exchange still in memory [s]."""
+        return int(self.rec_t[step - self._base]) / 1e9
 
     # -- recording ---------------------------------------------------------------------------
 
-    _RECORDS = ("rec_x", "rec_v", "rec_u", "rec_a", "rec_mode", "rec_kappa", "rec_s", "rec_gd", "rec_d2",
-                "rec_t")
+    _RECORDS = (
+        "rec_x",
+        "rec_v",
+        "rec_u",
+        "rec_a",
+        "rec_mode",
+        "rec_kappa",
+        "rec_s",
+        "rec_gd",
+        "rec_d2",
+        "rec_t",
+    )
 
     def _grow_records(self) -> None:
         """More record rows (shortened holds: more exchanges than duration / T)."""
@@ -230,55 +259,119 @@ class TeamStepper:
         for name in self._RECORDS:
             arr = getattr(self, name)
             fill = np.nan if arr.dtype.kind == "f" else 0
-            setattr(self, name, np.concatenate((arr, np.full((extra,) + arr.shape[1:], fill, dtype=arr.dtype))))
+            setattr(
+                self, name, np.concatenate((arr, np.full((extra,) + arr.shape[1:], fill, dtype=arr.dtype)))
+            )
+
+    @property
+    def streaming(self) -> bool:
+        """Whether the record streams to disk (`stream_to`)."""
+        return self._spool is not None
+
+    def stream_to(self, out_dir: str | Path) -> None:
+        """Write the record to `out_dir` in chunks from now on (call before the first `advance`)."""
+        if self.k or self._spool is not None:
+            raise RuntimeError("stream_to must be called once, before the first step")
+        self._spool = rundir.TrajectorySpool(out_dir)
+        for name in self._RECORDS:
+            arr = getattr(self, name)
+            window = np.empty((RECORD_WINDOW,) + arr.shape[1:], dtype=arr.dtype)
+            window[:1] = arr[:1]
+            window[1:] = np.nan if arr.dtype.kind == "f" else 0
+            setattr(self, name, window)
+
+    def _flush(self) -> None:
+        """Move all but the newest `RECORD_KEEP` window rows to the spool."""
+        assert self._spool is not None
+        count = len(self.rec_t) - RECORD_KEEP
+        self._spill(count)
+        for name in self._RECORDS:
+            arr = getattr(self, name)
+            arr[:RECORD_KEEP] = arr[count:]
+            arr[RECORD_KEEP:] = np.nan if arr.dtype.kind == "f" else 0
+        self._base += count
+
+    def _spill(self, count: int) -> None:
+        """Window rows [0, count) to the spool, with the running summary figures."""
+        assert self._spool is not None
+        if count <= 0:
+            return
+        self._spool.append(self._rows(0, count))
+        self._flushed.update(self.rec_kappa[:count], self.rec_mode[:count])
+        a = self.rec_a[:count]
+        if np.isfinite(a).any():
+            self._flushed_a_max = max(self._flushed_a_max, float(np.nanmax(a)))
 
     def _record_state(self) -> None:
         k = self.k
-        if k >= len(self.rec_t):
-            self._grow_records()
-        self.rec_t[k] = self.t_ns
-        self.rec_x[k] = self.state[0]
-        self.rec_v[k] = self.state[1]
-        self.rec_d2[k] = self._pair_d2
+        if k - self._base >= len(self.rec_t):
+            if self._spool is not None:
+                self._flush()
+            else:
+                self._grow_records()
+        i = k - self._base
+        self.rec_t[i] = self.t_ns
+        self.rec_x[i] = self.state[0]
+        self.rec_v[i] = self.state[1]
+        self.rec_d2[i] = self._pair_d2
         self.recorded = k + 1
 
-    def record_status(self, r: int, step: int, mode: int, a_hat: float, kappa: int, plan_index: int,
-                      goal_distance: float) -> bool:
-        """An agent's AgentStatus of `step` (False when the step is outside the record)."""
-        if not 0 <= step < self.recorded:
+    def record_status(
+        self, r: int, step: int, mode: int, a_hat: float, kappa: int, plan_index: int, goal_distance: float
+    ) -> bool:
+        """An agent's AgentStatus of `step` (False when the step is outside the record or already
+        streamed to disk)."""
+        if not self._base <= step < self.recorded:
             return False
-        self.rec_mode[step, r] = mode
-        self.rec_a[step, r] = a_hat
-        self.rec_kappa[step, r] = kappa
-        self.rec_s[step, r] = plan_index
-        self.rec_gd[step, r] = goal_distance
+        i = step - self._base
+        self.rec_mode[i, r] = mode
+        self.rec_a[i, r] = a_hat
+        self.rec_kappa[i, r] = kappa
+        self.rec_s[i, r] = plan_index
+        self.rec_gd[i, r] = goal_distance
         return True
 
     def record_statuses(self, step: int, answers) -> None:
         """Every agent's answer to `step` at once (the in-process run: StepOutput-like rows with
         active, a_hat, kappa, plan_index, goal_distance, in row order)."""
-        self.rec_mode[step] = [o.active for o in answers]
-        self.rec_a[step] = [o.a_hat for o in answers]
-        self.rec_kappa[step] = [o.kappa for o in answers]
-        self.rec_s[step] = [o.plan_index for o in answers]
-        self.rec_gd[step] = [o.goal_distance for o in answers]
+        i = step - self._base
+        self.rec_mode[i] = [o.active for o in answers]
+        self.rec_a[i] = [o.a_hat for o in answers]
+        self.rec_kappa[i] = [o.kappa for o in answers]
+        self.rec_s[i] = [o.plan_index for o in answers]
+        self.rec_gd[i] = [o.goal_distance for o in answers]
 
     def record_event(self, event: GoalEvent, step: int) -> bool:
         """A goal event from the event topic; kept once per turn, only for steps < the last one
         (a recorded exchange before the end time)."""
-        if (event.turn in self.events or not 0 <= step < self.recorded or event.agent not in self.row
-                or self.rec_t[step] >= self.end_ns):
+        if (
+            event.turn in self.events
+            or not self._base <= step < self.recorded
+            or event.agent not in self.row
+            or self.rec_t[step - self._base] >= self.end_ns
+        ):
             return False
         self.events[event.turn] = event
         self.event_steps[event.turn] = step
+        x = self.rec_x[step - self._base, self.row[event.agent]]
+        self._event_where[event.turn] = (
+            int(self.rec_t[step - self._base]),
+            (float(x[0]), float(x[1]), float(x[2])),
+        )
         return True
 
     # -- stepping ----------------------------------------------------------------------------
 
     # Over 60 lines, about half of it the docstring: the active-count rule, the input check and the
     # integration of one exchange, in the order they must run.
-    def advance(self, u: np.ndarray, modes: np.ndarray, events: int, allow_handover: bool = False,
-                fixed_hold: bool = False) -> str:
+    def advance(
+        self,
+        u: np.ndarray,
+        modes: np.ndarray,
+        events: int,
+        allow_handover: bool = False,
+        fixed_hold: bool = False,
+    ) -> str:
         """Hold `u` (N, 3) [N] over [t_k, t_{k+1}) and move to step k + 1.
 
         The hold T_k is the adaptive sample-and-hold rule's (`ltl_coord_core.sim.sample_hold`, from the
@@ -295,7 +388,7 @@ class TeamStepper:
         """
         k = self.k
         t = self.time
-        self.rec_mode[k] = modes
+        self.rec_mode[k - self._base] = modes
         active = int(np.count_nonzero(modes))
         if allow_handover and active == 2:
             self.overlap_steps += 1
@@ -305,17 +398,20 @@ class TeamStepper:
             self._overlap_since = None
         if active == 0 and allow_handover:
             self.handover_steps += 1
-        elif active != 1 and not (active == 2 and allow_handover
-                                  and t - self._overlap_since < HANDOVER_OVERLAP_MAX):
+        elif active != 1 and not (
+            active == 2 and allow_handover and t - self._overlap_since < HANDOVER_OVERLAP_MAX
+        ):
             who = tuple(self.ids[r] for r in range(self.n) if modes[r])
             self.hybrid_violations.append(Violation("active_count", t, who, float(active)))
             if active == 2 and allow_handover:
-                self.stop_reason = (f"agents {who[0]} and {who[1]} both active from t = {self._overlap_since:g} s "
-                                    f"to {t:g} s (a hand-over may overlap at most {HANDOVER_OVERLAP_MAX:g} s)")
+                self.stop_reason = (
+                    f"agents {who[0]} and {who[1]} both active from t = {self._overlap_since:g} s "
+                    f"to {t:g} s (a hand-over may overlap at most {HANDOVER_OVERLAP_MAX:g} s)"
+                )
             else:
                 self.stop_reason = f"{active} agents active at t = {t:g} s (exactly one expected)"
             return self.stop_reason
-        self.rec_u[k] = u
+        self.rec_u[k - self._base] = u
         # a NaN/inf anywhere makes the sum non-finite (cheaper than isfinite(u).all() for a handful)
         if not math.isfinite(float(np.add.reduce(u, axis=None))):
             bad = tuple(self.ids[r] for r in range(self.n) if not np.isfinite(u[r]).all())
@@ -371,47 +467,71 @@ class TeamStepper:
         out = []
         for turn in sorted(self.events):
             e = self.events[turn]
-            step = self.event_steps[turn]
-            if step >= self.recorded:
+            if self.event_steps[turn] >= self.recorded:
                 continue
-            x = self.rec_x[step, self.row[e.agent]]
-            out.append(GoalEvent(e.turn, self.step_time(step), e.agent, e.point, e.services,
-                                 e.plan_index, (float(x[0]), float(x[1]), float(x[2]))))
+            t_ns, x = self._event_where[turn]
+            out.append(GoalEvent(e.turn, t_ns / 1e9, e.agent, e.point, e.services, e.plan_index, x))
         return out
 
-    def trajectory(self) -> dict[str, np.ndarray]:
-        n_rec = self.recorded
+    def _static(self) -> dict[str, np.ndarray]:
+        """The trajectory arrays that are not per sample."""
+        ids = self.ids
+        return {
+            "agent_ids": np.array(ids),
+            "pairs": np.array(
+                [(ids[a], ids[b]) for a, b in zip(self.pair_i, self.pair_j)], dtype=np.int64
+            ).reshape(-1, 2),
+            "initial_edges": np.array(
+                [(ids[a], ids[b]) for a, b in self.initial_edges], dtype=np.int64
+            ).reshape(-1, 2),
+        }
+
+    def _rows(self, a: int, b: int) -> dict[str, np.ndarray]:
+        """The per-sample trajectory arrays of window rows [a, b)."""
         pi, pj = self.pair_i, self.pair_j
         d_con = self.d_con
         edges = self.initial_edges
         edge_i = np.array([e[0] for e in edges], dtype=np.intp)
         edge_j = np.array([e[1] for e in edges], dtype=np.intp)
-        cols = [int(np.flatnonzero((pi == a) & (pj == b))[0]) for a, b in edges]
-        ids = self.ids
+        cols = [int(np.flatnonzero((pi == p) & (pj == q))[0]) for p, q in edges]
         gains = self.scenario.gains
+        d2 = self.rec_d2[a:b]
         with np.errstate(invalid="ignore"):
             return {
-                "time": self.rec_t[:n_rec] / 1e9,
-                "agent_ids": np.array(ids),
-                "x": self.rec_x[:n_rec],
-                "v": self.rec_v[:n_rec],
-                "u": self.rec_u[:n_rec],
-                "a_hat": self.rec_a[:n_rec],
-                "mode": self.rec_mode[:n_rec],
-                "kappa": self.rec_kappa[:n_rec],
-                "plan_index": self.rec_s[:n_rec],
-                "goal_distance": self.rec_gd[:n_rec],
-                "pairs": np.array([(ids[a], ids[b]) for a, b in zip(pi, pj)], dtype=np.int64).reshape(-1, 2),
-                "beta_col": beta_col(self.rec_d2[:n_rec], self.radii[pi] + self.radii[pj],
-                                     np.minimum(d_con[pi], d_con[pj]), gains.beta_col_bar),
-                "initial_edges": np.array([(ids[a], ids[b]) for a, b in edges],
-                                          dtype=np.int64).reshape(-1, 2),
-                "beta_con": beta_con(self.rec_d2[:n_rec][:, cols], np.minimum(d_con[edge_i], d_con[edge_j]),
-                                     gains.beta_con_bar),
+                "time": self.rec_t[a:b] / 1e9,
+                "x": self.rec_x[a:b],
+                "v": self.rec_v[a:b],
+                "u": self.rec_u[a:b],
+                "a_hat": self.rec_a[a:b],
+                "mode": self.rec_mode[a:b],
+                "kappa": self.rec_kappa[a:b],
+                "plan_index": self.rec_s[a:b],
+                "goal_distance": self.rec_gd[a:b],
+                "beta_col": beta_col(
+                    d2, self.radii[pi] + self.radii[pj], np.minimum(d_con[pi], d_con[pj]), gains.beta_col_bar
+                ),
+                "beta_con": beta_con(
+                    d2[:, cols], np.minimum(d_con[edge_i], d_con[edge_j]), gains.beta_con_bar
+                ),
             }
 
-    def summary(self, wall_time: float, plans: Mapping[int, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
-        """summary.json (keys: module doc) plus `extra` (which may override `backend`)."""
+    def trajectory(self) -> Mapping[str, np.ndarray]:
+        """Every array of trajectory.npz (`rundir`): in memory, or, once a streamed run was written,
+        read from its file on access."""
+        if self._spool is not None:
+            if not self._spilled_all:
+                raise RuntimeError("a record streamed to disk is readable only after write()")
+            return rundir.TrajectoryFile(self._spool.out_dir / rundir.TRAJECTORY_FILE)
+        rows = self._rows(0, self.recorded)
+        static = self._static()
+        return {key: (rows[key] if key in rows else static[key]) for key in rundir.TRAJECTORY_KEYS}
+
+    def summary(
+        self, wall_time: float, plans: Mapping[int, Any], extra: Mapping[str, Any], *, backend: str
+    ) -> dict[str, Any]:
+        """summary.json (keys: module doc; `backend` one of `runformat.BACKENDS`) plus `extra`."""
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         sim = self.scenario.simulation
         ids = self.ids
         events = self.event_list()
@@ -424,10 +544,16 @@ class TeamStepper:
             if first_goal[ev.agent] is None:
                 first_goal[ev.agent] = ev.time
                 order.append(ev.agent)
-        a_rec = self.rec_a[:self.recorded]
+        window = self.recorded - self._base
+        a_rec = self.rec_a[:window]
         last_a = a_rec[-1] if len(a_rec) else np.full(self.n, np.nan)
+        a_max = max([self._flushed_a_max] + ([float(np.nanmax(a_rec))] if np.isfinite(a_rec).any() else []))
+        divergence = self._flushed.copy()
+        if not self._spilled_all:
+            divergence.update(self.rec_kappa[:window], self.rec_mode[:window])
         return {
-            "backend": "ros",
+            "format_version": FORMAT_VERSION,
+            "backend": backend,
             "scenario": str(self.scenario.path) if self.scenario.path is not None else None,
             "scenario_name": getattr(self.scenario, "name", None),
             "seed": sim.seed,
@@ -442,38 +568,60 @@ class TeamStepper:
             "ok": not violations and not self.stop_reason,
             "stop_reason": self.stop_reason or None,
             "goals_reached": len(events),
-            "goal_times": [{"turn": e.turn, "time": e.time, "agent": e.agent, "point": e.point}
-                           for e in events],
+            "goal_times": [
+                {"turn": e.turn, "time": e.time, "agent": e.agent, "point": e.point} for e in events
+            ],
             "first_goal_times": {str(i): first_goal[i] for i in ids},
             "first_goal_order": order,
             "behaviours": {str(i): [sorted(e.services) for e in events if e.agent == i] for i in ids},
             "plans": {
-                str(i): {part: [{"point": s.point, "services": sorted(s.services)}
-                                for s in getattr(plans[i], part)]
-                         for part in ("prefix", "suffix")}
-                for i in ids if i in plans
+                str(i): {
+                    part: [
+                        {"point": s.point, "services": sorted(s.services)} for s in getattr(plans[i], part)
+                    ]
+                    for part in ("prefix", "suffix")
+                }
+                for i in ids
+                if i in plans
             },
             "initial_edges": [[ids[a], ids[b]] for a, b in self.initial_edges],
             **mon.summary(),
             "hybrid_violations": [v.to_dict() for v in self.hybrid_violations],
             "a_hat_final": {str(i): float(a) for i, a in zip(ids, last_a)},
-            "a_hat_max": float(np.nanmax(a_rec)) if np.isfinite(a_rec).any() else None,
+            "a_hat_max": a_max if math.isfinite(a_max) else None,
             "shrunk_steps": self.shrunk_steps,
             "short_holds": self.short_holds,
             "saturated_holds": self.saturated_holds,
             "min_hold": seconds(self.min_hold_ns),
-            **divergence_summary(self.rec_kappa[:self.recorded], self.rec_mode[:self.recorded],
-                                 self.period),
+            **divergence.summary(),
             **extra,
         }
 
-    def write(self, out_dir: str | Path, wall_time: float, plans: Mapping[int, Any],
-              extra: Mapping[str, Any], trajectory: Mapping[str, np.ndarray] | None = None) -> dict[str, Any]:
+    def write(
+        self,
+        out_dir: str | Path,
+        wall_time: float,
+        plans: Mapping[int, Any],
+        extra: Mapping[str, Any],
+        *,
+        backend: str,
+        trajectory: Mapping[str, np.ndarray] | None = None,
+    ) -> dict[str, Any]:
         """Write events.jsonl, trajectory.npz and summary.json (via `rundir`); returns the summary.
 
         `trajectory`: `self.trajectory()` when the caller already has it."""
-        summary = self.summary(wall_time, plans, extra)
-        rundir.write_trajectory(out_dir, dict(self.trajectory() if trajectory is None else trajectory))
+        summary = self.summary(wall_time, plans, extra, backend=backend)
+        if self._spool is not None:
+            if Path(out_dir) != self._spool.out_dir:
+                raise ValueError(
+                    f"a record streamed to {self._spool.out_dir} is written there, not to {out_dir}"
+                )
+            if not self._spilled_all:
+                self._spill(self.recorded - self._base)
+                self._spilled_all = True
+            self._spool.finish(self._static())
+        else:
+            rundir.write_trajectory(out_dir, dict(self.trajectory() if trajectory is None else trajectory))
         rundir.write_events(out_dir, [e.to_json() for e in self.event_list()])
         rundir.write_summary(out_dir, summary)
         if self.scenario.path:

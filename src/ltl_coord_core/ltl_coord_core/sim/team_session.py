@@ -505,7 +505,6 @@ class TeamSession:
         sim = self.sim
         wall = self.wall_time()
         extra: dict[str, Any] = {
-            "backend": self.config.backend,
             "mode": self.config.mode,
             "rate": self.config.rate if not self.lockstep else None,
             "late_commands": self.late_commands,
@@ -521,9 +520,11 @@ class TeamSession:
         }
         extra.update(self.overload.summary() if self.overload is not None else overload.neutral_summary())
         if out_dir:
-            summary = sim.write(out_dir, wall, plans, extra, trajectory=trajectory)
+            summary = sim.write(
+                out_dir, wall, plans, extra, backend=self.config.backend, trajectory=trajectory
+            )
         else:
-            summary = sim.summary(wall, plans, extra)
+            summary = sim.summary(wall, plans, extra, backend=self.config.backend)
         if self.exit_code == ExitCode.OK and not summary["ok"]:
             self.exit_code = ExitCode.VIOLATION
         return Outcome(summary, self.exit_code)
