@@ -25,10 +25,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, SHARE_THRESHOLD
+
+if TYPE_CHECKING:  # the ROS messages are imported when a run starts
+    from ltl_coord_msgs.msg import MonitorStatus
 
 SIM_NODE = ("simulator", "/")
 BRIDGE_NODE = ("foxglove_bridge", "/")
@@ -253,7 +256,7 @@ class _Observer:
         self.start_client = self.node.create_client(Trigger, qos.START_SERVICE)
         self.trigger = Trigger
 
-    def _on_monitor(self, m) -> None:
+    def _on_monitor(self, m: MonitorStatus) -> None:
         self.monitor = m
 
     def _on_clock(self, m) -> None:
@@ -300,7 +303,7 @@ class _Progress:
         self.last = 0.0
         self.width = 0
 
-    def _shares(self, monitor) -> str:
+    def _shares(self, monitor: MonitorStatus | None) -> str:
         if self.rate is None or monitor is None:
             return ""
         slowed = (
@@ -313,7 +316,7 @@ class _Progress:
             f"late {monitor.late_share:5.1%}{slowed}"
         )
 
-    def warn(self, monitor) -> None:
+    def warn(self, monitor: MonitorStatus | None) -> None:
         """A warning line when the missing share goes above the threshold (once per crossing)."""
         if self.rate is None or monitor is None:
             return
@@ -333,7 +336,14 @@ class _Progress:
             self.stream.flush()
         self.above = above
 
-    def show(self, sim_time: float, wall: float, events: dict, force: bool = False, monitor=None) -> None:
+    def show(
+        self,
+        sim_time: float,
+        wall: float,
+        events: dict,
+        force: bool = False,
+        monitor: MonitorStatus | None = None,
+    ) -> None:
         self.warn(monitor)
         if not self.enabled:
             return
