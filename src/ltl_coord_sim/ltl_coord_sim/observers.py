@@ -4,7 +4,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
@@ -20,7 +21,7 @@ from ltl_coord_msgs.msg import MonitorStatus
 from ltl_coord_ros.conversions import WORLD
 
 
-def _point(p: Sequence[float]) -> Point:
+def _point(p: Sequence[float] | np.ndarray) -> Point:
     return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
@@ -51,6 +52,23 @@ def progress_line(session: TeamSession) -> str:
         line + f", rate {guard.pace.rate:.3g}, last {w.span:.1f} s: {w.missing_share:.1%} missing, "
         f"{w.late_share:.1%} late"
     )
+
+
+def finish_line(summary: Mapping[str, Any]) -> str:
+    """The node's last log line from the run's summary; realtime: the rate history and the expired
+    held commands."""
+    line = (
+        f"finished at t = {summary['sim_time']:.2f} s sim after {summary['wall_time']:.1f} s wall: "
+        f"{summary['goals_reached']} goals, min clearance {summary['min_clearance']:.4f} m, "
+        f"max edge ratio {summary['max_edge_ratio']:.4f}"
+    )
+    if summary.get("rate_requested") is not None:
+        line += (
+            f"; rate asked {summary['rate_requested']:g}, lowest {summary['rate_min']:.3g}, final "
+            f"{summary['rate_final']:.3g} ({summary['slowdowns']} slow-downs), "
+            f"{summary['expired_commands']} held commands expired"
+        )
+    return line + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else "")
 
 
 def monitor_status(session: TeamSession, stamp: TimeMsg) -> MonitorStatus:

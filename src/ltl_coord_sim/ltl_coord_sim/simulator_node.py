@@ -263,12 +263,7 @@ class SimulatorNode(Node):
         summary, self.exit_code = self.session.finish(plans, self.params.out_dir or None)
         if self.params.out_dir:
             self.get_logger().info(f"run directory written: {self.params.out_dir}")
-        self.get_logger().info(
-            f"finished at t = {summary['sim_time']:.2f} s sim after {summary['wall_time']:.1f} s wall: "
-            f"{summary['goals_reached']} goals, min clearance {summary['min_clearance']:.4f} m, "
-            f"max edge ratio {summary['max_edge_ratio']:.4f}"
-            + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else "")
-        )
+        self.get_logger().info(observers.finish_line(summary))
         self.done.set_result(self.exit_code)
 
 
