@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from cli_run import wait_for_nodes
+from ltl_coord_cli.checker import CHECKS
 
 ROOT = Path(__file__).resolve().parent.parent
 # realtime mode, half speed: the team is up for DURATION / RATE = 60 s of wall time however fast
@@ -235,7 +236,7 @@ def test_bag_matches_the_runs_own_log(finished):
 def test_check_and_plot_on_the_distributed_run(finished, tmp_path):
     r = cli("check", str(finished["out"]))
     assert r.returncode == 0, r.stdout + r.stderr
-    assert r.stdout.splitlines()[-1] == "verdict: PASS (7/7 checks passed)"
+    assert r.stdout.splitlines()[-1] == f"verdict: PASS ({len(CHECKS)}/{len(CHECKS)} checks passed)"
     r = cli("plot", str(finished["out"]), "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert len(r.stdout.split()) == 5
