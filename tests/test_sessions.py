@@ -301,17 +301,13 @@ def test_realtime_overload_slow_lowers_the_rate_and_the_tick(scenario):
 
 
 def test_lockstep_summary_has_neutral_overload_keys(scenario):
+    """Lockstep has no rate to lower and holds nothing: no rate figures (null, as `rate`), no rate
+    history, nothing counted, nobody overloaded."""
     session, _ = _session(scenario, "lockstep")
     session.start()
     summary, _ = session.finish({})
-    assert {k: summary[k] for k in overload.OVERLOAD_KEYS} == {
-        "on_overload": None,
-        "rate_requested": None,
-        "rate_final": None,
-        "rate_min": None,
-        "rate_changes": [],
-        "slowdowns": 0,
-        "held_age_max": None,
-        "expired_commands": 0,
-        "overloaded_agents": [],
-    }
+    assert set(overload.OVERLOAD_KEYS) <= set(summary)
+    for key in ("on_overload", "rate_requested", "rate_final", "rate_min", "held_age_max", "rate"):
+        assert summary[key] is None, key
+    assert summary["slowdowns"] == summary["expired_commands"] == 0
+    assert summary["rate_changes"] == summary["overloaded_agents"] == []

@@ -23,6 +23,7 @@ pace; the node restarts its tick timer when they change the rate.
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import rclpy
@@ -71,36 +72,14 @@ class SimulatorNode(Node):
         self.out = TeamPublishers(self, self.session, self.scenario, observer_every)
         raw = cdr_wire.SERIALIZED_IO  # commands taken serialized, decoded by cdr_wire
         sub = self._subscription
-        self.control_subs = [
-            sub(
-                ControlInput,
-                qos.agent_topic(a, qos.CONTROL_TOPIC),
-                qos.COMMAND,
-                lambda m, r=r: self._on_control(r, m),
-                raw=raw,
-            )
-            for r, a in enumerate(sim.ids)
-        ]
-        self.status_subs = [
-            sub(
-                AgentStatus,
-                qos.agent_topic(a, qos.STATUS_TOPIC),
-                qos.STATUS,
-                lambda m, r=r: self._on_status(r, m),
-            )
-            for r, a in enumerate(sim.ids)
-        ]
+        per_agent = self._per_agent
+        self.control_subs = per_agent(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND, self._on_control, raw=raw)
+        self.status_subs = per_agent(AgentStatus, qos.STATUS_TOPIC, qos.STATUS, self._on_status)
         self.plan_subs = {
             a: sub(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), qos.PLAN, lambda m, a=a: self._on_plan(a, m))
             for a in sim.ids
         }
-        for r, a in enumerate(sim.ids):
-            sub(
-                ResumeRequest,
-                qos.agent_topic(a, qos.RESUME_TOPIC),
-                qos.COMMAND,
-                lambda m, r=r: self._on_resume(r, m),
-            )
+        per_agent(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND, self._on_resume)
         sub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS, self._on_event)
         self.create_service(Trigger, qos.START_SERVICE, self._on_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -116,6 +95,22 @@ class SimulatorNode(Node):
         return self.create_subscription(
             msg_type, topic, callback, profile, event_callbacks=qos.NO_SUB_EVENTS, raw=raw
         )
+
+    def _per_agent(
+        self,
+        msg_type: Any,
+        topic: str,
+        profile: Any,
+        on_message: Callable[[int, Any], None],
+        raw: bool = False,
+    ) -> list[Any]:
+        """One subscription per agent row on `/agent_<id>/<topic>`, delivering (row, message)."""
+        return [
+            self._subscription(
+                msg_type, qos.agent_topic(a, topic), profile, lambda m, r=r: on_message(r, m), raw=raw
+            )
+            for r, a in enumerate(self.sim.ids)
+        ]
 
     # -- start -------------------------------------------------------------------------------
 
