@@ -31,7 +31,7 @@ from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, SHARE_THRESHOLD
 
 if TYPE_CHECKING:  # the ROS messages are imported when a run starts
-    from ltl_coord_msgs.msg import MonitorStatus
+    from ltl_coord_msgs.msg import GoalReached, MonitorStatus
 
 SIM_NODE = ("simulator", "/")
 BRIDGE_NODE = ("foxglove_bridge", "/")
@@ -248,13 +248,14 @@ class _Observer:
         self.sim_time = 0.0
         self.events: dict[int, GoalReached] = {}
         self.node.create_subscription(Clock, qos.CLOCK_TOPIC, self._on_clock, qos.CLOCK)
-        self.node.create_subscription(
-            GoalReached, qos.EVENTS_TOPIC, lambda m: self.events.setdefault(m.turn, m), qos.EVENTS
-        )
+        self.node.create_subscription(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS)
         self.monitor: MonitorStatus | None = None  # the latest: realtime late/missing shares, rate
         self.node.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER)
         self.start_client = self.node.create_client(Trigger, qos.START_SERVICE)
         self.trigger = Trigger
+
+    def _on_event(self, m: GoalReached) -> None:
+        self.events.setdefault(m.turn, m)  # the first copy of each turn
 
     def _on_monitor(self, m: MonitorStatus) -> None:
         self.monitor = m

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any, NotRequired, TypeGuard, TypedDict
+from typing import Any, NotRequired, TypedDict, TypeGuard
 
 import numpy as np
 
