@@ -61,7 +61,12 @@ class GraphProbe:
                         pubs = {t for t, _ in node.get_publisher_names_and_types_by_node("agent", ns)}
                     except NodeNameNonExistentError:  # not discovered by this new node yet
                         subs, pubs = set(), set()
-                    if {f"{ns}/state", f"{ns}/sensing", "/events", "/clock"} <= subs or time.monotonic() > deadline:
+                    if {
+                        f"{ns}/state",
+                        f"{ns}/sensing",
+                        "/events",
+                        "/clock",
+                    } <= subs or time.monotonic() > deadline:
                         break
                     time.sleep(0.1)
                 self.subscriptions[aid] = subs
@@ -70,7 +75,6 @@ class GraphProbe:
         finally:
             node.destroy_node()
             rclpy.try_shutdown(context=ctx)
-
 
     def _observe(self, node, ctx) -> None:
         """One message of each observer topic (best-effort, as RViz would subscribe)."""
@@ -81,10 +85,14 @@ class GraphProbe:
         from ltl_coord_msgs.msg import MonitorStatus
         from ltl_coord_ros import qos
 
-        for topic, kind in (("/team/poses", PoseArray), ("/team/markers", MarkerArray),
-                            ("/monitor", MonitorStatus)):
-            node.create_subscription(kind, topic, lambda m, t=topic: self.observed.setdefault(t, m),
-                                     qos.OBSERVER)
+        for topic, kind in (
+            ("/team/poses", PoseArray),
+            ("/team/markers", MarkerArray),
+            ("/monitor", MonitorStatus),
+        ):
+            node.create_subscription(
+                kind, topic, lambda m, t=topic: self.observed.setdefault(t, m), qos.OBSERVER
+            )
         executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         deadline = time.monotonic() + 20.0
@@ -97,8 +105,14 @@ class GraphProbe:
 def short_run(scenario, tmp_path_factory):
     out = tmp_path_factory.mktemp("distributed") / "run"
     probe = GraphProbe(a.id for a in scenario.agents)
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=probe.agent_ids, out_dir=out,
-                         duration=SHORT_DURATION, mode="lockstep", progress=False)
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=probe.agent_ids,
+        out_dir=out,
+        duration=SHORT_DURATION,
+        mode="lockstep",
+        progress=False,
+    )
     outcome = run_distributed(options, on_started=probe)
     return outcome, probe, out
 
@@ -142,8 +156,14 @@ def test_lockstep_run_reproduces_the_inprocess_run(short_run, short_reference, s
     assert summary["steps"] == round(SHORT_DURATION / scenario.simulation.control_period)
     assert summary["goals_reached"] >= 1
     # one OS process per node, one log file each
-    assert sorted(c.name for c in outcome.children) == ["agent_1", "agent_2", "agent_3", "agent_4",
-                                                        "agent_5", "simulator"]
+    assert sorted(c.name for c in outcome.children) == [
+        "agent_1",
+        "agent_2",
+        "agent_3",
+        "agent_4",
+        "agent_5",
+        "simulator",
+    ]
     assert len({c.popen.pid for c in outcome.children}) == 6
     for c in outcome.children:
         assert c.log_path.parent == out and c.log_path.stat().st_size > 0
@@ -266,7 +286,18 @@ REALTIME_RATE = "0.5"
 def _realtime_run(tmp_path, duration: float) -> dict:
     out = tmp_path / "run"
     t0 = time.monotonic()
-    cli = start_run("--mode", "realtime", "--rate", REALTIME_RATE, "--duration", str(duration), "--out", str(out))
+    # --force-rate: the budget check is test_realtime_overload's; the rate is low for a loaded host
+    cli = start_run(
+        "--mode",
+        "realtime",
+        "--rate",
+        REALTIME_RATE,
+        "--force-rate",
+        "--duration",
+        str(duration),
+        "--out",
+        str(out),
+    )
     _, stderr = cli.communicate(timeout=60 + 3 * duration / float(REALTIME_RATE))
     wall = time.monotonic() - t0
     assert cli.returncode == 0, stderr
@@ -274,12 +305,20 @@ def _realtime_run(tmp_path, duration: float) -> dict:
     assert summary["mode"] == "realtime" and summary["steps"] == round(duration / 0.01)
     modes = rundir.read_trajectory(out)["mode"]
     assert np.all(modes.sum(axis=1) <= 1)  # 0 only while an event is in flight (hand-over)
-    # paced: never ahead of the wall clock (a loaded machine may only make it slower, which is
-    # what `late_commands` counts, not a failure of this property)
-    assert summary["real_time_factor"] <= float(REALTIME_RATE) * 1.01
-    print(f"realtime {duration:g} s at rate {REALTIME_RATE}: wall {wall:.1f} s, late "
-          f"{summary['late_commands']}, missing {summary['missing_commands']}, hand-over steps "
-          f"{summary['handover_steps']}")
+    # the sim time follows the rate history: REALTIME_RATE x wall (one entry), or, when the host
+    # could not keep up and the simulator lowered the rate (`--on-overload slow`), the integral of
+    # the rates over the wall time
+    changes = summary["rate_changes"]
+    ends = [c[0] for c in changes[1:]] + [summary["wall_time"]]
+    paced = sum((end - wall0) * rate for (wall0, _, rate), end in zip(changes, ends))
+    assert summary["sim_time"] == pytest.approx(paced, rel=0.1)
+    assert summary["real_time_factor"] == pytest.approx(summary["sim_time"] / summary["wall_time"])
+    print(
+        f"realtime {duration:g} s at rate {REALTIME_RATE}: wall {wall:.1f} s, late "
+        f"{summary['late_commands']}, missing {summary['missing_commands']}, hand-over steps "
+        f"{summary['handover_steps']}, real-time factor {summary['real_time_factor']:.3f} "
+        f"({summary['slowdowns']} slow-downs, lowest rate {summary['rate_min']:.3g})"
+    )
     return summary
 
 
@@ -297,9 +336,14 @@ def test_realtime_run_of_60_s_keeps_the_invariants(tmp_path):
 @pytest.mark.timeout(1200)  # about 3 min of wall time on this machine (real-time factor ~5.6)
 def test_full_paper_run_in_lockstep_reproduces_the_inprocess_run(scenario, tmp_path):
     out = tmp_path / "run"
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=out, duration=scenario.simulation.duration, mode="lockstep",
-                         progress=True)
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=scenario.simulation.duration,
+        mode="lockstep",
+        progress=True,
+    )
     t0 = time.monotonic()
     outcome = run_distributed(options)
     wall = time.monotonic() - t0
@@ -309,5 +353,7 @@ def test_full_paper_run_in_lockstep_reproduces_the_inprocess_run(scenario, tmp_p
     summary = _check_invariants(out)
     modes = rundir.read_trajectory(out)["mode"]
     assert np.all(modes.sum(axis=1) == 1)
-    print(f"full paper run: wall {wall:.1f} s, real-time factor {summary['real_time_factor']:.2f}, "
-          f"goals {summary['goal_times']}")
+    print(
+        f"full paper run: wall {wall:.1f} s, real-time factor {summary['real_time_factor']:.2f}, "
+        f"goals {summary['goal_times']}"
+    )

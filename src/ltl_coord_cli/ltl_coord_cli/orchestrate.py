@@ -7,7 +7,8 @@ nothing) lease a ROS_DOMAIN_ID unless one is set; start `simulator_node` (autost
 (`ltl_coord_viz.foxglove_bridge`, the live view), each in its own process group with its log file
 in the run directory;
 wait until every node is in the ROS graph and the simulator reports every agent's topics matched
-(service `/simulator/start`), which starts time; show progress; when the simulator exits, stop
+(service `/simulator/start`), which starts time; show progress (realtime: the late and missing
+shares of the last seconds from `/monitor`, a warning line above 5%); when the simulator exits, stop
 the agents. When a child dies first or on Ctrl-C, stop every child (SIGINT, then SIGTERM, then
 SIGKILL after grace periods; whole process groups, so nothing is orphaned), name the cause and
 return non-zero. The simulator writes the run directory (`ltl_coord_core.sim.rundir`).
@@ -24,9 +25,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, SHARE_THRESHOLD
+
+if TYPE_CHECKING:  # the ROS messages are imported when a run starts
+    from ltl_coord_msgs.msg import GoalReached, MonitorStatus
 
 SIM_NODE = ("simulator", "/")
 BRIDGE_NODE = ("foxglove_bridge", "/")
@@ -41,6 +46,7 @@ class RunOptions:
     duration: float | None = None  # [s] sim; None = the scenario's
     mode: str = "lockstep"
     rate: float = 1.0  # realtime: sim seconds per wall second
+    on_overload: str = DEFAULT_RESPONSE  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
     step_timeout: float = 10.0  # [s] wall, lockstep
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
@@ -84,20 +90,35 @@ def _executable(package: str, name: str, module: str) -> list[str]:
         path = Path(get_package_prefix(package)) / "lib" / package / name
         if path.is_file() and os.access(path, os.X_OK):
             return [str(path)]
-    except Exception:  # noqa: BLE001 - package index missing: fall back to the module
+    except Exception:
         pass
     return [sys.executable, "-m", module]
 
 
-def agent_command(agent_id: int, scenario: Path, mode: str = "lockstep", event_faults: str = "",
-                  state_timeout: float | None = None) -> list[str]:
+def agent_command(
+    agent_id: int,
+    scenario: Path,
+    mode: str = "lockstep",
+    event_faults: str = "",
+    state_timeout: float | None = None,
+) -> list[str]:
     """Command line of one agent process (also what a user types to run an agent by hand).
 
     `event_faults`: the agent node's `event_faults` parameter ('' = none, not passed), a checked
     `key=value,...` text (`ltl_coord_core.event_faults`), passed YAML-quoted."""
     cmd = _executable("ltl_coord_agent", "agent_node", "ltl_coord_agent.agent_node") + [
-        "--ros-args", "-r", f"__ns:=/agent_{agent_id}", "-p", f"agent_id:={agent_id}",
-        "-p", f"scenario:={scenario}", "-p", f"mode:={mode}", "-p", "use_sim_time:=true"]
+        "--ros-args",
+        "-r",
+        f"__ns:=/agent_{agent_id}",
+        "-p",
+        f"agent_id:={agent_id}",
+        "-p",
+        f"scenario:={scenario}",
+        "-p",
+        f"mode:={mode}",
+        "-p",
+        "use_sim_time:=true",
+    ]
     if event_faults:
         cmd += ["-p", f"event_faults:='{event_faults}'"]
     if state_timeout is not None:  # the agent's simulator watchdog [s] (agent_node default: 15 s)
@@ -114,9 +135,24 @@ def agent_state_timeout(options: RunOptions) -> float:
 
 def simulator_command(options: RunOptions) -> list[str]:
     cmd = _executable("ltl_coord_sim", "simulator_node", "ltl_coord_sim.simulator_node") + [
-        "--ros-args", "-r", "__node:=simulator", "-p", f"scenario:={options.scenario}",
-        "-p", f"mode:={options.mode}", "-p", f"out_dir:={options.out_dir}", "-p", "autostart:=false",
-        "-p", f"step_timeout:={float(options.step_timeout)}", "-p", f"rate:={float(options.rate)}"]
+        "--ros-args",
+        "-r",
+        "__node:=simulator",
+        "-p",
+        f"scenario:={options.scenario}",
+        "-p",
+        f"mode:={options.mode}",
+        "-p",
+        f"out_dir:={options.out_dir}",
+        "-p",
+        "autostart:=false",
+        "-p",
+        f"step_timeout:={float(options.step_timeout)}",
+        "-p",
+        f"rate:={float(options.rate)}",
+        "-p",
+        f"on_overload:={options.on_overload}",
+    ]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]
     return cmd
@@ -127,8 +163,16 @@ def bridge_command(options: RunOptions) -> list[str]:
     assert options.foxglove is not None
     host, port = options.foxglove
     return _executable("ltl_coord_viz", "foxglove_bridge", "ltl_coord_viz.foxglove_bridge") + [
-        "--ros-args", "-r", "__node:=foxglove_bridge", "-p", f"scenario:={options.scenario}",
-        "-p", f"host:={host}", "-p", f"port:={int(port)}"]
+        "--ros-args",
+        "-r",
+        "__node:=foxglove_bridge",
+        "-p",
+        f"scenario:={options.scenario}",
+        "-p",
+        f"host:={host}",
+        "-p",
+        f"port:={int(port)}",
+    ]
 
 
 def _die_with_parent() -> None:
@@ -139,19 +183,31 @@ def _die_with_parent() -> None:
         pass
 
 
-def _spawn(name: str, cmd: list[str], env: dict[str, str], log_dir: Path, log_name: str | None = None) -> Child:
+def _spawn(
+    name: str, cmd: list[str], env: dict[str, str], log_dir: Path, log_name: str | None = None
+) -> Child:
     log_path = log_dir / f"{log_name or name}.log"
     with open(log_path, "wb") as log:
-        popen = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                 env=env, start_new_session=True, preexec_fn=_die_with_parent)
+        popen = subprocess.Popen(
+            cmd,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+            preexec_fn=_die_with_parent,
+        )
     return Child(name, popen, log_path)
 
 
 def stop_children(children: list, grace_periods: tuple[float, float] = STOP_GRACE) -> None:
     """SIGINT every live child's process group, then SIGTERM, then SIGKILL, each after the
     previous one's grace period [s]; reap all. `children`: anything with a `popen`."""
-    for sig, grace in ((signal.SIGINT, grace_periods[0]), (signal.SIGTERM, grace_periods[1]),
-                       (signal.SIGKILL, 2.0)):
+    for sig, grace in (
+        (signal.SIGINT, grace_periods[0]),
+        (signal.SIGTERM, grace_periods[1]),
+        (signal.SIGKILL, 2.0),
+    ):
         live = [c for c in children if c.popen.poll() is None]
         if not live:
             break
@@ -177,11 +233,11 @@ class _Observer:
     def __init__(self, domain_id: int) -> None:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
-
-        from ltl_coord_ros import qos
-        from ltl_coord_msgs.msg import GoalReached
         from rosgraph_msgs.msg import Clock
         from std_srvs.srv import Trigger
+
+        from ltl_coord_msgs.msg import GoalReached, MonitorStatus
+        from ltl_coord_ros import qos
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
@@ -192,10 +248,17 @@ class _Observer:
         self.sim_time = 0.0
         self.events: dict[int, GoalReached] = {}
         self.node.create_subscription(Clock, qos.CLOCK_TOPIC, self._on_clock, qos.CLOCK)
-        self.node.create_subscription(GoalReached, qos.EVENTS_TOPIC,
-                                      lambda m: self.events.setdefault(m.turn, m), qos.EVENTS)
+        self.node.create_subscription(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS)
+        self.monitor: MonitorStatus | None = None  # the latest: realtime late/missing shares, rate
+        self.node.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER)
         self.start_client = self.node.create_client(Trigger, qos.START_SERVICE)
         self.trigger = Trigger
+
+    def _on_event(self, m: GoalReached) -> None:
+        self.events.setdefault(m.turn, m)  # the first copy of each turn
+
+    def _on_monitor(self, m: MonitorStatus) -> None:
+        self.monitor = m
 
     def _on_clock(self, m) -> None:
         self.sim_time = m.clock.sec + m.clock.nanosec * 1e-9
@@ -226,17 +289,63 @@ class _Observer:
 
 
 class _Progress:
-    """One rewritten line on a TTY, a plain line every few seconds otherwise."""
+    """One rewritten line on a TTY, a plain line every few seconds otherwise; in realtime the
+    shares of late and missing commands over the last seconds (from `/monitor`) and a warning line
+    (also with `--quiet`) whenever the missing share crosses the overload threshold."""
 
-    def __init__(self, stream: IO[str], duration: float, enabled: bool) -> None:
+    def __init__(self, stream: IO[str], duration: float, enabled: bool, rate: float | None = None) -> None:
         self.stream = stream
         self.duration = duration
         self.enabled = enabled
+        self.rate = rate  # realtime: the requested rate; None in lockstep
+        self.threshold = SHARE_THRESHOLD
+        self.above = False
         self.tty = stream.isatty()
         self.last = 0.0
         self.width = 0
 
-    def show(self, sim_time: float, wall: float, events: dict, force: bool = False) -> None:
+    def _shares(self, monitor: MonitorStatus | None) -> str:
+        if self.rate is None or monitor is None:
+            return ""
+        slowed = (
+            f"  rate {monitor.rate:.3g} (asked {self.rate:g})"
+            if monitor.rate < self.rate * (1 - 1e-9)
+            else ""
+        )
+        return (
+            f"  last {monitor.share_window:.0f} s: missing {monitor.missing_share:5.1%} "
+            f"late {monitor.late_share:5.1%}{slowed}"
+        )
+
+    def warn(self, monitor: MonitorStatus | None) -> None:
+        """A warning line when the missing share goes above the threshold (once per crossing)."""
+        if self.rate is None or monitor is None:
+            return
+        above = monitor.missing_share > self.threshold
+        if above and not self.above:
+            who = ", ".join(f"agent_{a}" for a in monitor.slow_agents) or "no single agent"
+            line = (
+                f"run: warning: {monitor.missing_share:.1%} of the commands missing and "
+                f"{monitor.late_share:.1%} late over the last {monitor.share_window:.1f} s "
+                f"(above {self.threshold:.0%}; behind: {who}; rate {monitor.rate:.3g}, "
+                f"{monitor.expired_commands} held commands expired so far)"
+            )
+            if self.tty and self.width:
+                line = "\n" + line
+                self.width = 0
+            self.stream.write(line + "\n")
+            self.stream.flush()
+        self.above = above
+
+    def show(
+        self,
+        sim_time: float,
+        wall: float,
+        events: dict,
+        force: bool = False,
+        monitor: MonitorStatus | None = None,
+    ) -> None:
+        self.warn(monitor)
         if not self.enabled:
             return
         now = time.monotonic()
@@ -249,8 +358,10 @@ class _Progress:
             e = events[max(events)]
             t = e.header.stamp.sec + e.header.stamp.nanosec * 1e-9
             last = f"turn {e.turn}: agent {e.agent_id} at {e.point} {{{','.join(e.services)}}} t={t:.2f}s"
-        line = (f"run: t = {sim_time:8.2f} / {self.duration:g} s sim  {rtf} real time  "
-                f"goals {len(events)}  last: {last}")
+        line = (
+            f"run: t = {sim_time:8.2f} / {self.duration:g} s sim  {rtf} real time"
+            f"{self._shares(monitor)}  goals {len(events)}  last: {last}"
+        )
         if self.tty:
             pad = max(0, self.width - len(line))
             self.stream.write("\r" + line + " " * pad)
@@ -272,16 +383,22 @@ def _describe_exit(child: Child) -> str:
     return f"{child.name} (pid {child.popen.pid}) {how}" + (f"; last log lines:\n    {tail}" if tail else "")
 
 
-def _fault_injector(options: RunOptions, env: dict[str, str], out_dir: Path, stream: IO[str],
-                    outcome: RunOutcome):
+def _fault_injector(
+    options: RunOptions, env: dict[str, str], out_dir: Path, stream: IO[str], outcome: RunOutcome
+):
     """The kill/restart injector of `options.faults` (None without faults); its log is the outcome's."""
     if not options.faults:
         return None
     from ltl_coord_cli.fault_injection import ProcessFaultInjector
 
     def respawn(agent_id: int, n: int) -> Child:
-        cmd = agent_command(agent_id, options.scenario, options.mode, event_faults=options.event_faults,
-                            state_timeout=agent_state_timeout(options))
+        cmd = agent_command(
+            agent_id,
+            options.scenario,
+            options.mode,
+            event_faults=options.event_faults,
+            state_timeout=agent_state_timeout(options),
+        )
         return _spawn(f"agent_{agent_id}", cmd, env, out_dir, log_name=f"agent_{agent_id}.restart{n}")
 
     injector = ProcessFaultInjector(options.faults, respawn, stream if options.progress else None)
@@ -289,8 +406,9 @@ def _fault_injector(options: RunOptions, env: dict[str, str], out_dir: Path, str
     return injector
 
 
-def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
-                    on_started: Callable[[list[Child]], None] | None = None) -> RunOutcome:
+def run_distributed(
+    options: RunOptions, stream: IO[str] = sys.stderr, on_started: Callable[[list[Child]], None] | None = None
+) -> RunOutcome:
     """Start, supervise and stop the distributed run; see the module doc."""
     from ltl_coord_cli.domain_lease import acquire_domain_id
     from ltl_coord_cli.shm_cleanup import cleanup as shm_cleanup
@@ -312,24 +430,41 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
     observer = None
     outcome = RunOutcome(ExitCode.FAULT, "", out_dir, children)
     duration = options.duration
-    progress = _Progress(stream, duration if duration is not None else float("nan"), options.progress)
+    progress = _Progress(
+        stream,
+        duration if duration is not None else float("nan"),
+        options.progress,
+        rate=options.rate if options.mode == "realtime" else None,
+    )
     recorder = None
     try:
         # Fast DDS shared-memory segments left by processes killed earlier (kill -9, crashes).
         shm_cleanup()
         children.append(_spawn("simulator", simulator_command(options), env, out_dir))
         for aid in options.agent_ids:
-            children.append(_spawn(f"agent_{aid}", agent_command(aid, options.scenario, options.mode,
-                                                 event_faults=options.event_faults,
-                                                 state_timeout=agent_state_timeout(options)),
-                                   env, out_dir))
+            children.append(
+                _spawn(
+                    f"agent_{aid}",
+                    agent_command(
+                        aid,
+                        options.scenario,
+                        options.mode,
+                        event_faults=options.event_faults,
+                        state_timeout=agent_state_timeout(options),
+                    ),
+                    env,
+                    out_dir,
+                )
+            )
         if options.foxglove is not None:
             children.append(_spawn("foxglove_bridge", bridge_command(options), env, out_dir))
         if options.progress:
-            stream.write(f"run: ROS_DOMAIN_ID={domain_id}, {len(children)} processes "
-                         f"(simulator + {len(options.agent_ids)} agents"
-                         + (", Foxglove bridge" if options.foxglove is not None else "")
-                         + f"), logs in {out_dir}\n")
+            stream.write(
+                f"run: ROS_DOMAIN_ID={domain_id}, {len(children)} processes "
+                f"(simulator + {len(options.agent_ids)} agents"
+                + (", Foxglove bridge" if options.foxglove is not None else "")
+                + f"), logs in {out_dir}\n"
+            )
             if options.foxglove is not None:
                 host, port = options.foxglove
                 stream.write(f"run: live view: open Foxglove, connection ws://{host}:{port}\n")
@@ -350,14 +485,17 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
             missing = observer.missing_nodes(expected)
             if missing:
                 message = "nodes not discovered: " + ", ".join(
-                    f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1]))
+                    f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1])
+                )
                 observer.spin(0.1)
                 continue
             if options.record and recorder is None:
                 from ltl_coord_cli.recording import start_run_recording
+
                 try:
-                    recorder = start_run_recording(out_dir / "run.mcap", domain_id, options.agent_ids,
-                                                   timeout=options.startup_timeout)
+                    recorder = start_run_recording(
+                        out_dir / "run.mcap", domain_id, options.agent_ids, timeout=options.startup_timeout
+                    )
                 except RuntimeError as exc:
                     outcome.cause = str(exc)
                     return outcome
@@ -374,20 +512,36 @@ def run_distributed(options: RunOptions, stream: IO[str] = sys.stderr,
         injector = _fault_injector(options, env, out_dir, stream, outcome)
         while True:
             observer.spin(0.1)
-            progress.show(observer.sim_time, time.monotonic() - wall0, observer.events)
+            progress.show(
+                observer.sim_time, time.monotonic() - wall0, observer.events, monitor=observer.monitor
+            )
             if injector is not None:
                 injector.tick(observer.sim_time, children)
-            dead = next((c for c in children if c.popen.poll() is not None
-                         and not (injector is not None and injector.expected_dead(c))), None)
+            dead = next(
+                (
+                    c
+                    for c in children
+                    if c.popen.poll() is not None and not (injector is not None and injector.expected_dead(c))
+                ),
+                None,
+            )
             if dead is None:
                 continue
             if dead is sim:
                 outcome.sim_code = sim.popen.returncode
-                progress.show(observer.sim_time, time.monotonic() - wall0, observer.events, force=True)
+                progress.show(
+                    observer.sim_time,
+                    time.monotonic() - wall0,
+                    observer.events,
+                    force=True,
+                    monitor=observer.monitor,
+                )
                 if sim.popen.returncode in (ExitCode.OK, ExitCode.VIOLATION):
                     outcome.exit_code = sim.popen.returncode
                 else:
-                    outcome.cause = (injector.cause_prefix(sim) if injector is not None else "") + _describe_exit(sim)
+                    outcome.cause = (
+                        injector.cause_prefix(sim) if injector is not None else ""
+                    ) + _describe_exit(sim)
                 return outcome
             outcome.cause = _describe_exit(dead)
             return outcome

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import Any, NotRequired, TypeGuard, TypedDict
+from typing import Any, NotRequired, TypedDict, TypeGuard
 
 import numpy as np
 
@@ -161,6 +161,17 @@ class Summary(TypedDict):
     timed_out_agents: NotRequired[list[int]]
     dropped_messages: NotRequired[dict[str, int]]
     real_time_factor: NotRequired[float | None]
+    # the realtime overload rules (`sim.overload.OVERLOAD_KEYS`); every summary the session writes
+    # has them, in lockstep with the neutral values (None, [], 0)
+    on_overload: NotRequired[str | None]  # "slow" or "stop"
+    rate_requested: NotRequired[float | None]  # [1]
+    rate_final: NotRequired[float | None]  # [1]
+    rate_min: NotRequired[float | None]  # [1]
+    rate_changes: NotRequired[list[list[float]]]  # rows [wall s since start, step, rate]
+    slowdowns: NotRequired[int]
+    held_age_max: NotRequired[float | None]  # [s] sim
+    expired_commands: NotRequired[int]
+    overloaded_agents: NotRequired[list[int]]
 
 
 # --------------------------------------------------------------------------- field checks

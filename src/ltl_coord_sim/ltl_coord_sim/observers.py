@@ -4,7 +4,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
@@ -13,13 +14,14 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ltl_coord_core.scenario import Scenario
+from ltl_coord_core.sim import overload
 from ltl_coord_core.sim.stepper import TeamStepper
 from ltl_coord_core.sim.team_session import TeamSession
 from ltl_coord_msgs.msg import MonitorStatus
 from ltl_coord_ros.conversions import WORLD
 
 
-def _point(p: Sequence[float]) -> Point:
+def _point(p: Sequence[float] | np.ndarray) -> Point:
     return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 
 
@@ -35,14 +37,60 @@ def poses(sim: TeamStepper, stamp: TimeMsg) -> PoseArray:
     return out
 
 
+def progress_line(session: TeamSession) -> str:
+    """The node's periodic progress log line; realtime: the rate and the late/missing shares."""
+    sim, elapsed = session.sim, session.wall_time()
+    line = (
+        f"t = {sim.time:.2f} s sim, {elapsed:.1f} s wall "
+        f"(x{sim.time / elapsed if elapsed > 0 else 0.0:.2f}), {len(sim.events)} goals"
+    )
+    guard = session.overload
+    if guard is None:
+        return line
+    w = guard.shares()
+    return (
+        line + f", rate {guard.pace.rate:.3g}, last {w.span:.1f} s: {w.missing_share:.1%} missing, "
+        f"{w.late_share:.1%} late"
+    )
+
+
+def finish_line(summary: Mapping[str, Any]) -> str:
+    """The node's last log line from the run's summary; realtime: the rate history and the expired
+    held commands."""
+    line = (
+        f"finished at t = {summary['sim_time']:.2f} s sim after {summary['wall_time']:.1f} s wall: "
+        f"{summary['goals_reached']} goals, min clearance {summary['min_clearance']:.4f} m, "
+        f"max edge ratio {summary['max_edge_ratio']:.4f}"
+    )
+    if summary.get("rate_requested") is not None:
+        line += (
+            f"; rate asked {summary['rate_requested']:g}, lowest {summary['rate_min']:.3g}, final "
+            f"{summary['rate_final']:.3g} ({summary['slowdowns']} slow-downs), "
+            f"{summary['expired_commands']} held commands expired"
+        )
+    return line + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else "")
+
+
 def monitor_status(session: TeamSession, stamp: TimeMsg) -> MonitorStatus:
     sim = session.sim
     mon = sim.monitor
-    m = MonitorStatus(step=sim.k, min_clearance=float(mon.min_clearance),
-                      max_edge_ratio=float(mon.max_edge_ratio) if math.isfinite(mon.max_edge_ratio) else 0.0,
-                      collisions=len(mon.collisions), connectivity_breaks=len(mon.connectivity_breaks),
-                      nonfinite=len(mon.non_finite), late_commands=session.late_commands,
-                      missing_commands=session.missing_commands)
+    m = MonitorStatus(
+        step=sim.k,
+        min_clearance=float(mon.min_clearance),
+        max_edge_ratio=float(mon.max_edge_ratio) if math.isfinite(mon.max_edge_ratio) else 0.0,
+        collisions=len(mon.collisions),
+        connectivity_breaks=len(mon.connectivity_breaks),
+        nonfinite=len(mon.non_finite),
+        late_commands=session.late_commands,
+        missing_commands=session.missing_commands,
+    )
+    guard = session.overload
+    if guard is not None:  # realtime: the shares of the last seconds, the rate, expired commands
+        w = guard.shares()
+        m.missing_share, m.late_share, m.share_window = w.missing_share, w.late_share, w.span
+        m.slow_agents = list(guard.slow_agents(w, overload.SHARE_THRESHOLD))
+        m.expired_commands = guard.expired_commands
+        m.rate = guard.pace.rate
     m.header.stamp = stamp
     if mon.min_clearance_pair:
         m.min_clearance_pair = list(mon.min_clearance_pair)

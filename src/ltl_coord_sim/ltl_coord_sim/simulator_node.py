@@ -15,12 +15,15 @@ T; lockstep uses the adaptive sample-and-hold (`ltl_coord_core.sim.sample_hold`)
 Start: with `autostart`, as soon as every agent's topics are matched; else on `/simulator/start`
 (std_srvs/Trigger; it fails, naming the agents, until they are). At the end the run directory is
 written (`TeamSession.finish`, `backend` = "ros") and the node exits with an `ExitCode`:
-0 = run fine, 1 = invariant broken, 3 = an agent did not answer, 130 = interrupted, 2 = bad parameters.
+0 = run fine, 1 = invariant broken, 3 = an agent did not answer or (realtime, `on_overload` = `stop`)
+fell behind, 130 = interrupted, 2 = bad parameters. Realtime: the session's overload rules set the
+pace; the node restarts its tick timer when they change the rate.
 """
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import rclpy
@@ -28,6 +31,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
+from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
 from ltl_coord_core.clock import SteadyClock
@@ -38,6 +42,7 @@ from ltl_coord_core.sim.team_session import SessionConfig, TeamSession
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Plan, ResumeRequest
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done
+from ltl_coord_sim import observers
 from ltl_coord_sim.parameters import declare_parameters
 from ltl_coord_sim.team_publishers import TeamPublishers
 
@@ -53,53 +58,87 @@ class SimulatorNode(Node):
         self.params = p = declare_parameters(self)
         self.scenario = load_scenario(p.scenario)
         self.sim = sim = TeamStepper(self.scenario, duration=p.duration if p.duration > 0 else None)
-        self.session = TeamSession(sim, SessionConfig("ros", p.mode, p.step_timeout, p.rate), SteadyClock())
+        config = SessionConfig(
+            "ros", p.mode, p.step_timeout, p.rate, on_overload=p.on_overload, held_age_max=p.held_age_max
+        )
+        self.session = TeamSession(sim, config, SteadyClock())
         observer_every = max(1, round(p.observer_period / sim.period)) if p.observer_period > 0 else 0
         self.plans: dict[int, Plan] = {}
         self.done: Future = Future()
         self.exit_code = ExitCode.OK
         self.last_log = 0.0
+        self.realtime_timer: Timer | None = None  # realtime: restarted when the rate changes
+        self.tick_period = 0.0  # [s] wall, of realtime_timer
         self.out = TeamPublishers(self, self.session, self.scenario, observer_every)
         raw = cdr_wire.SERIALIZED_IO  # commands taken serialized, decoded by cdr_wire
         sub = self._subscription
-        self.control_subs = [sub(ControlInput, qos.agent_topic(a, qos.CONTROL_TOPIC), qos.COMMAND,
-                                 lambda m, r=r: self._on_control(r, m), raw=raw)
-                             for r, a in enumerate(sim.ids)]
-        self.status_subs = [sub(AgentStatus, qos.agent_topic(a, qos.STATUS_TOPIC), qos.STATUS,
-                                lambda m, r=r: self._on_status(r, m)) for r, a in enumerate(sim.ids)]
-        self.plan_subs = {a: sub(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), qos.PLAN,
-                                 lambda m, a=a: self._on_plan(a, m)) for a in sim.ids}
-        for r, a in enumerate(sim.ids):
-            sub(ResumeRequest, qos.agent_topic(a, qos.RESUME_TOPIC), qos.COMMAND,
-                lambda m, r=r: self._on_resume(r, m))
+        per_agent = self._per_agent
+        self.control_subs = per_agent(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND, self._on_control, raw=raw)
+        self.status_subs = per_agent(AgentStatus, qos.STATUS_TOPIC, qos.STATUS, self._on_status)
+        self.plan_subs = {
+            a: sub(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), qos.PLAN, lambda m, a=a: self._on_plan(a, m))
+            for a in sim.ids
+        }
+        per_agent(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND, self._on_resume)
         sub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS, self._on_event)
         self.create_service(Trigger, qos.START_SERVICE, self._on_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.steady = steady
         self.create_timer(0.05, self._housekeeping, clock=steady)
         start = "autostart" if p.autostart else "waiting for " + qos.START_SERVICE
-        self.get_logger().info(f"scenario {p.scenario} ({sim.n} agents), mode {p.mode}, {sim.steps} steps of "
-                               f"{sim.period} s ({sim.steps * sim.period:g} s sim), {start}")
+        self.get_logger().info(
+            f"scenario {p.scenario} ({sim.n} agents), mode {p.mode}, {sim.steps} steps of "
+            f"{sim.period} s ({sim.steps * sim.period:g} s sim), {start}"
+        )
 
     def _subscription(self, msg_type: Any, topic: str, profile: Any, callback: Any, raw: bool = False) -> Any:
-        return self.create_subscription(msg_type, topic, callback, profile, event_callbacks=qos.NO_SUB_EVENTS,
-                                        raw=raw)
+        return self.create_subscription(
+            msg_type, topic, callback, profile, event_callbacks=qos.NO_SUB_EVENTS, raw=raw
+        )
+
+    def _per_agent(
+        self,
+        msg_type: Any,
+        topic: str,
+        profile: Any,
+        on_message: Callable[[int, Any], None],
+        raw: bool = False,
+    ) -> list[Any]:
+        """One subscription per agent row on `/agent_<id>/<topic>`, delivering (row, message)."""
+        return [
+            self._subscription(
+                msg_type, qos.agent_topic(a, topic), profile, lambda m, r=r: on_message(r, m), raw=raw
+            )
+            for r, a in enumerate(self.sim.ids)
+        ]
 
     # -- start -------------------------------------------------------------------------------
 
     def unmatched_agents(self) -> list[int]:
         """Agents whose state, sensing, control or status topic is not matched yet."""
         out = self.out
-        return [a for r, a in enumerate(self.sim.ids)
-                if min(out.state[r].get_subscription_count(), out.sensing[r].get_subscription_count(),
-                       self.control_subs[r].get_publisher_count(),
-                       self.status_subs[r].get_publisher_count()) < 1]
+        return [
+            a
+            for r, a in enumerate(self.sim.ids)
+            if min(
+                out.state[r].get_subscription_count(),
+                out.sensing[r].get_subscription_count(),
+                self.control_subs[r].get_publisher_count(),
+                self.status_subs[r].get_publisher_count(),
+            )
+            < 1
+        ]
 
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         missing = [] if self.session.started else self.unmatched_agents()
         response.success = not missing
-        response.message = (f"waiting for agents {', '.join(map(str, missing))}" if missing
-                            else "already running" if self.session.started else "started")
+        response.message = (
+            f"waiting for agents {', '.join(map(str, missing))}"
+            if missing
+            else "already running"
+            if self.session.started
+            else "started"
+        )
         if response.success and not self.session.started:
             self._start()
         return response
@@ -109,10 +148,14 @@ class SimulatorNode(Node):
         self.session.start()
         self._publish_step()
         if not self.session.lockstep:
-            # a quarter period: a step is integrated at most T/4 late, so an agent has at least
-            # 3/4 of a period to answer the state published after it
-            period = self.sim.period / self.params.rate / 4.0  # [s] wall
-            self.create_timer(period, self._realtime_tick, clock=self.steady)
+            self._start_realtime_timer()
+
+    def _start_realtime_timer(self) -> None:
+        """(Re)start the realtime tick at the session's current tick period (it follows the rate)."""
+        if self.realtime_timer is not None:
+            self.destroy_timer(self.realtime_timer)
+        self.tick_period = self.session.tick_period  # [s] wall
+        self.realtime_timer = self.create_timer(self.tick_period, self._realtime_tick, clock=self.steady)
 
     # -- publishing --------------------------------------------------------------------------
 
@@ -166,15 +209,18 @@ class SimulatorNode(Node):
 
     def _on_status(self, r: int, m: AgentStatus) -> None:
         if m.agent_id == self.sim.ids[r]:
-            self.session.offer_status(r, m.dropped_messages, m.event_conflicts,
-                                      conversions.status_conflict(m))
+            self.session.offer_status(
+                r, m.dropped_messages, m.event_conflicts, conversions.status_conflict(m)
+            )
             self._log_notices()
 
     def _on_event(self, m: GoalReached) -> None:
         event = conversions.goal_event(m)  # t_k of the emitting step (the record keeps the step's own t_k)
         if self.session.offer_event(event, m.step):
-            self.get_logger().info(f"event turn {m.turn}: t = {event.time:.2f} s agent {m.agent_id} reached "
-                                   f"{m.point}, services {{{', '.join(sorted(m.services))}}}")
+            self.get_logger().info(
+                f"event turn {m.turn}: t = {event.time:.2f} s agent {m.agent_id} reached "
+                f"{m.point}, services {{{', '.join(sorted(m.services))}}}"
+            )
 
     # -- stepping and the end ----------------------------------------------------------------
 
@@ -182,15 +228,14 @@ class SimulatorNode(Node):
         if self.session.tick_realtime():
             self._publish_step()
             self._log_progress()
+            if self.session.tick_period != self.tick_period:  # the overload rules changed the rate
+                self._start_realtime_timer()
 
     def _log_progress(self) -> None:
         now = self.session.clock.now()
         if now - self.last_log >= PROGRESS_EVERY:
             self.last_log = now
-            sim, elapsed = self.sim, self.session.wall_time()
-            self.get_logger().info(f"t = {sim.time:.2f} s sim, {elapsed:.1f} s wall "
-                                   f"(x{sim.time / elapsed if elapsed > 0 else 0.0:.2f}), "
-                                   f"{len(sim.events)} goals")
+            self.get_logger().info(observers.progress_line(self.session))
 
     def _housekeeping(self) -> None:
         if not self.session.started:
@@ -213,11 +258,7 @@ class SimulatorNode(Node):
         summary, self.exit_code = self.session.finish(plans, self.params.out_dir or None)
         if self.params.out_dir:
             self.get_logger().info(f"run directory written: {self.params.out_dir}")
-        self.get_logger().info(
-            f"finished at t = {summary['sim_time']:.2f} s sim after {summary['wall_time']:.1f} s wall: "
-            f"{summary['goals_reached']} goals, min clearance {summary['min_clearance']:.4f} m, "
-            f"max edge ratio {summary['max_edge_ratio']:.4f}"
-            + (f"; stopped: {summary['stop_reason']}" if summary["stop_reason"] else ""))
+        self.get_logger().info(observers.finish_line(summary))
         self.done.set_result(self.exit_code)
 
 

@@ -4,8 +4,10 @@
 (`ltl_coord_core.sim.inprocess`); `--backend ros` (the default) is the distributed run, one ROS 2 node
 per agent (`ltl_coord_cli.orchestrate`), in `--mode lockstep` (default, deterministic: equals the
 in-process run) or `--mode realtime`. Exit status: 0 when the run kept every invariant, 1 when one
-broke (the run directory is still written), 2 for bad input; ros backend also 3 when a process died
-or an agent stopped answering (named in the message), 130 on Ctrl-C.
+broke (the run directory is still written), 2 for bad input (also a realtime `--rate` above the
+budget a short lockstep calibration of the team measured, unless `--force-rate`:
+`ltl_coord_cli.rate_budget`); ros backend also 3 when a process died, an agent stopped answering or,
+with `--on-overload stop`, realtime agents fell behind (named in the message), 130 on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -15,73 +17,139 @@ import contextlib
 import math
 import re
 import sys
-from datetime import datetime, timezone
 from collections.abc import Iterator
+from datetime import UTC, datetime
 from pathlib import Path
 
 from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
 from ltl_coord_cli.errors import CliError
 from ltl_coord_cli.run_output import StagedRunDir
 from ltl_coord_cli.scenario_arg import load_scenario_arg
+from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, OVERLOAD_RESPONSES
+
+MAX_RATE = 1e3  # [1] the simulator's `rate` parameter range
 
 DEFAULT_FOXGLOVE = "127.0.0.1:8765"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "run", help="run a scenario (distributed or in-process) and write its run directory",
+        "run",
+        help="run a scenario (distributed or in-process) and write its run directory",
         description="Run SCENARIO (default: the paper's section IV scenario) and write "
         "events.jsonl, trajectory.npz and summary.json into the run directory, then the figures, "
         "the animation and report.html (`ltl-coord report`). Exit status 1 if "
         "an invariant broke (collision, connectivity break, non-finite state, hybrid conflict).",
     )
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                   help="scenario YAML file (default: scenarios/paper.yaml)")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="simulated time [s] (default: the scenario's simulation.duration)")
-    p.add_argument("--out", metavar="DIR",
-                   help="run directory (default: runs/<timestamp>-<scenario-name>/); must not exist or be "
-                   "empty unless --overwrite")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace a non-empty --out directory (only once the new run is complete)")
+    p.add_argument(
+        "scenario", nargs="?", metavar="SCENARIO", help="scenario YAML file (default: scenarios/paper.yaml)"
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulated time [s] (default: the scenario's simulation.duration)",
+    )
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="run directory (default: runs/<timestamp>-<scenario-name>/); must not exist or be "
+        "empty unless --overwrite",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a non-empty --out directory (only once the new run is complete)",
+    )
     add_budget_arguments(p)
-    p.add_argument("--backend", choices=("ros", "inprocess"), default="ros",
-                   help="ros: one ROS 2 node per agent (default); inprocess: the whole team in "
-                   "this process")
-    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
-                   help="ros backend: lockstep (default; every step waits for every agent's "
-                   "command, deterministic) or realtime (the simulator follows the wall clock and "
-                   "holds the latest command)")
-    p.add_argument("--rate", type=float, default=1.0, metavar="X",
-                   help="realtime mode: simulated seconds per wall second (default 1)")
-    p.add_argument("--step-timeout", type=float, default=10.0, metavar="S",
-                   help="wall time an agent may be silent before the run stops naming it: in "
-                   "lockstep, to answer a step; in realtime, between two of its commands "
-                   "(default 10 s)")
-    p.add_argument("--fault", action="append", default=[], metavar="SPEC",
-                   help="ros backend, repeatable: inject a fault. kill-agent:ID@T[,restart-after:S] "
-                   "sends SIGKILL to agent ID at sim time T [s] and, with restart-after, starts it "
-                   "again S wall seconds later (it resumes exactly: lockstep result unchanged); "
-                   "kill-sim@T kills the simulator at sim time T; "
-                   "events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset) makes every agent "
-                   "delay (uniform in [0, S] s, S <= 1), lose (P < 1; its events are re-published), "
-                   "duplicate and reorder the goal events it receives")
+    p.add_argument(
+        "--backend",
+        choices=("ros", "inprocess"),
+        default="ros",
+        help="ros: one ROS 2 node per agent (default); inprocess: the whole team in this process",
+    )
+    p.add_argument(
+        "--mode",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="ros backend: lockstep (default; every step waits for every agent's "
+        "command, deterministic) or realtime (the simulator follows the wall clock and "
+        "holds the latest command)",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="realtime mode: simulated seconds per wall second (default 1); checked first "
+        "against a short lockstep calibration of the team (refused above half the rate it "
+        "reached)",
+    )
+    p.add_argument(
+        "--force-rate",
+        action="store_true",
+        help="realtime mode: no calibration, run at --rate even above this machine's budget",
+    )
+    p.add_argument(
+        "--on-overload",
+        choices=OVERLOAD_RESPONSES,
+        default=None,
+        help="realtime mode, when agents miss more than 20%% of the steps over the last "
+        "2 s (a warning line above 5%%): slow (default) lowers the rate to what they "
+        "answer and raises it again once they keep up; stop ends the run naming them (exit 3)",
+    )
+    p.add_argument(
+        "--step-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="wall time an agent may be silent before the run stops naming it: in "
+        "lockstep, to answer a step; in realtime, between two of its commands "
+        "(default 10 s)",
+    )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="ros backend, repeatable: inject a fault. kill-agent:ID@T[,restart-after:S] "
+        "sends SIGKILL to agent ID at sim time T [s] and, with restart-after, starts it "
+        "again S wall seconds later (it resumes exactly: lockstep result unchanged); "
+        "kill-sim@T kills the simulator at sim time T; "
+        "events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset) makes every agent "
+        "delay (uniform in [0, S] s, S <= 1), lose (P < 1; its events are re-published), "
+        "duplicate and reorder the goal events it receives",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    p.add_argument("--record", action="store_true",
-                   help="ros backend: record every topic of the run to RUN_DIR/run.mcap (ROS 2 bag, MCAP)")
-    p.add_argument("--no-plot", action="store_true",
-                   help="do not write the figures, the animation and the report at the end of the run")
-    p.add_argument("--no-animation", action="store_true",
-                   help="do not make the animation (RUN_DIR/plots/team.mp4 or .gif) at the end of the run")
-    p.add_argument("--foxglove", nargs="?", const=DEFAULT_FOXGLOVE, metavar="HOST:PORT",
-                   help="ros backend: serve the live team to Foxglove over the Foxglove WebSocket "
-                   f"protocol at HOST:PORT (default {DEFAULT_FOXGLOVE}), from a bridge node of its own")
+    p.add_argument(
+        "--record",
+        action="store_true",
+        help="ros backend: record every topic of the run to RUN_DIR/run.mcap (ROS 2 bag, MCAP)",
+    )
+    p.add_argument(
+        "--no-plot",
+        action="store_true",
+        help="do not write the figures, the animation and the report at the end of the run",
+    )
+    p.add_argument(
+        "--no-animation",
+        action="store_true",
+        help="do not make the animation (RUN_DIR/plots/team.mp4 or .gif) at the end of the run",
+    )
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=DEFAULT_FOXGLOVE,
+        metavar="HOST:PORT",
+        help="ros backend: serve the live team to Foxglove over the Foxglove WebSocket "
+        f"protocol at HOST:PORT (default {DEFAULT_FOXGLOVE}), from a bridge node of its own",
+    )
     p.set_defaults(func=run)
 
 
 def default_run_dir(scenario_name: str, now: datetime | None = None) -> Path:
     """`runs/<UTC timestamp>-<scenario name>/`, with a numeric suffix if it already exists."""
-    stamp = (now or datetime.now(timezone.utc)).strftime("%Y%m%d-%H%M%S")
+    stamp = (now or datetime.now(UTC)).strftime("%Y%m%d-%H%M%S")
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", scenario_name) or "scenario"
     base = Path("runs") / f"{stamp}-{safe}"
     candidate, k = base, 2
@@ -97,16 +165,20 @@ def _progress_line(p) -> str:
         e = p.last_event
         services = ",".join(sorted(e.services)) or "-"
         last = f"agent {e.agent} at {e.point} [{services}] t={e.time:.2f}s"
-    return (f"run: t = {p.sim_time:8.2f} / {p.duration:g} s  goals {p.goals_reached}  "
-            f"last goal: {last}  ({p.wall_time:.1f} s wall)")
+    return (
+        f"run: t = {p.sim_time:8.2f} / {p.duration:g} s  goals {p.goals_reached}  "
+        f"last goal: {last}  ({p.wall_time:.1f} s wall)"
+    )
 
 
 def _print_summary(summary: dict, out_dir: Path) -> None:
     print(f"run directory: {out_dir}")
     print(f"backend {summary['backend']}, scenario {summary['scenario_name']}, seed {summary['seed']}")
     sps = summary.get("steps_per_second")
-    print(f"simulated {summary['sim_time']:.2f} s in {summary['steps']} control steps, "
-          f"wall {summary['wall_time']:.2f} s" + (f" ({sps:.0f} steps/s)" if sps else ""))
+    print(
+        f"simulated {summary['sim_time']:.2f} s in {summary['steps']} control steps, "
+        f"wall {summary['wall_time']:.2f} s" + (f" ({sps:.0f} steps/s)" if sps else "")
+    )
     print(f"goals reached: {summary['goals_reached']}")
     for g in summary["goal_times"]:
         print(f"  turn {g['turn']}: agent {g['agent']} at {g['point']}, t = {g['time']:.2f} s")
@@ -115,17 +187,23 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
         print(f"  behaviour of agent {agent}: {shown}")
     clearance = summary["min_clearance"]
     ratio = summary["max_edge_ratio"]
-    print("min clearance: " + (f"{clearance:.4f} m" if isinstance(clearance, float) else "n/a")
-          + ", max initial-edge length / d_con: "
-          + (f"{ratio:.4f}" if isinstance(ratio, float) else "n/a"))
-    print(f"collisions: {len(summary['collisions'])}, connectivity breaks: "
-          f"{len(summary['connectivity_breaks'])}, non-finite: {len(summary['non_finite'])}, "
-          f"hybrid violations: {len(summary['hybrid_violations'])}")
+    print(
+        "min clearance: "
+        + (f"{clearance:.4f} m" if isinstance(clearance, float) else "n/a")
+        + ", max initial-edge length / d_con: "
+        + (f"{ratio:.4f}" if isinstance(ratio, float) else "n/a")
+    )
+    print(
+        f"collisions: {len(summary['collisions'])}, connectivity breaks: "
+        f"{len(summary['connectivity_breaks'])}, non-finite: {len(summary['non_finite'])}, "
+        f"hybrid violations: {len(summary['hybrid_violations'])}"
+    )
 
 
 def _plot(args: argparse.Namespace, out_dir: Path) -> None:
     if not args.no_plot:
         from ltl_coord_cli.commands.report import outputs_after_run
+
         outputs_after_run(out_dir, animation=not args.no_animation)
 
 
@@ -136,8 +214,9 @@ def foxglove_address(text: str) -> tuple[str, int]:
 
     host, sep, port_text = text.rpartition(":")
     if not sep or not port_text.isdigit() or not 0 < int(port_text) < 65536:
-        raise CliError(f"--foxglove {text!r}: expected HOST:PORT with a port in 1..65535, "
-                       f"e.g. {DEFAULT_FOXGLOVE}")
+        raise CliError(
+            f"--foxglove {text!r}: expected HOST:PORT with a port in 1..65535, e.g. {DEFAULT_FOXGLOVE}"
+        )
     host = host.strip("[]") or "127.0.0.1"
     port = int(port_text)
     try:
@@ -156,8 +235,13 @@ def run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
+    for flag, given in (("--force-rate", args.force_rate), ("--on-overload", args.on_overload is not None)):
+        if given and (args.backend != "ros" or args.mode != "realtime"):
+            raise CliError(f"{flag} needs --mode realtime (ros backend)")
     if args.duration is not None and args.duration > DURATION[1]:
-        raise CliError(f"--duration must be at most {DURATION[1]:g} s (the scenario limit), got {args.duration:g}")
+        raise CliError(
+            f"--duration must be at most {DURATION[1]:g} s (the scenario limit), got {args.duration:g}"
+        )
     if args.out is not None and not args.out:
         raise CliError("--out: an empty path is not a run directory")
     scenario = load_scenario_arg(args.scenario)
@@ -170,8 +254,10 @@ def run(args: argparse.Namespace) -> int:
     _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
     _event_faults(args)
     if args.duration is not None and args.duration < scenario.simulation.control_period:
-        raise CliError(f"--duration {args.duration:g} s is shorter than one control period "
-                       f"({scenario.simulation.control_period:g} s)")
+        raise CliError(
+            f"--duration {args.duration:g} s is shorter than one control period "
+            f"({scenario.simulation.control_period:g} s)"
+        )
     from ltl_coord_core.ltl.errors import LtlSyntaxError
     from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
     from ltl_coord_core.planning import plan_team
@@ -182,20 +268,22 @@ def run(args: argparse.Namespace) -> int:
     except (NoPlanError, PlanInputError, LtlSyntaxError) as exc:
         raise CliError(f"planning failed: {exc}") from None
     out_dir = Path(args.out) if args.out else default_run_dir(scenario.name)
-    staged = stage_run_dir(out_dir, args.overwrite)
     if args.backend == "ros":
-        return _run_ros(args, scenario, staged)
+        return _run_ros(args, scenario, out_dir)
+    staged = stage_run_dir(out_dir, args.overwrite)
     progress = None if args.quiet else (lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
     with _write_errors(staged):
-        result = run_inprocess(scenario, duration=args.duration, out_dir=staged.staging, plans=plans,
-                               progress=progress)
+        result = run_inprocess(
+            scenario, duration=args.duration, out_dir=staged.staging, plans=plans, progress=progress
+        )
         staged.commit()
     _print_summary(result.summary, out_dir)
     _plot(args, out_dir)
     if not result.ok:
         reason = result.message or result.summary.get("stop_reason") or "invariant violated"
-        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written",
-                       code=result.exit_code)
+        raise CliError(
+            f"invariant violated: {reason}; run directory {out_dir} written", code=result.exit_code
+        )
     return 0
 
 
@@ -225,6 +313,37 @@ def _process_faults(args: argparse.Namespace, scenario) -> tuple:
     return process
 
 
+def _check_rate(args: argparse.Namespace, options, period: float) -> None:
+    """Realtime: refuse a --rate above the budget of a short lockstep calibration of the same team
+    (`ltl_coord_cli.rate_budget`), unless --force-rate."""
+    if args.force_rate:
+        if not args.quiet:
+            print(f"run: --rate {args.rate:g} not checked (--force-rate)", file=sys.stderr, flush=True)
+        return
+    from ltl_coord_cli.rate_budget import CalibrationError, calibrate, refusal
+
+    if not args.quiet:
+        print(
+            "run: calibrating the realtime budget (a short lockstep run of the team)",
+            file=sys.stderr,
+            flush=True,
+        )
+    try:
+        budget = calibrate(options, period)
+    except CalibrationError as exc:
+        raise CliError(f"the realtime calibration failed: {exc} (--force-rate skips it)", code=3) from None
+    message = refusal(args.rate, budget)
+    if message is not None:
+        raise CliError(message)
+    if not args.quiet:
+        print(
+            f"run: calibration {budget.steps_per_second:.0f} steps/s in lockstep ({budget.wall:.1f} s): "
+            f"--rate up to {budget.max_rate:.2f}, asked {args.rate:g}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
 @contextlib.contextmanager
 def _write_errors(staged: StagedRunDir) -> Iterator[None]:
     """An OSError the choice of --out causes (no space, read-only) as one line naming --out."""
@@ -239,27 +358,42 @@ def _write_errors(staged: StagedRunDir) -> Iterator[None]:
         raise error from None
 
 
-def _run_ros(args: argparse.Namespace, scenario, staged: StagedRunDir) -> int:
-    """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent."""
+def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
+    """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent; in
+    realtime the rate is checked first, before the run directory is created (a refused rate
+    leaves none)."""
+    from dataclasses import replace
+
     from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+    from ltl_coord_cli.run_output import stage_run_dir
     from ltl_coord_core.exit_codes import ExitCode
     from ltl_coord_core.sim import rundir
 
-    if not (math.isfinite(args.rate) and args.rate > 0):
-        raise CliError(f"--rate must be a positive number, got {args.rate:g}")
+    if not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE):
+        raise CliError(f"--rate must be a positive number up to {MAX_RATE:g}, got {args.rate:g}")
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0):
         raise CliError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
     foxglove = foxglove_address(args.foxglove) if args.foxglove is not None else None
-    out_dir = staged.final
-    options = RunOptions(scenario=Path(scenario.path).resolve(), agent_ids=tuple(a.id for a in scenario.agents),
-                         out_dir=staged.staging.resolve(),
-                         duration=args.duration if args.duration is not None else scenario.simulation.duration,
-                         mode=args.mode, rate=args.rate,
-                         step_timeout=args.step_timeout, progress=not args.quiet,
-                         record=args.record, faults=_process_faults(args, scenario),
-                         event_faults=_event_faults(args), foxglove=foxglove)
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out_dir.resolve(),
+        duration=args.duration if args.duration is not None else scenario.simulation.duration,
+        mode=args.mode,
+        rate=args.rate,
+        on_overload=args.on_overload or DEFAULT_RESPONSE,
+        step_timeout=args.step_timeout,
+        progress=not args.quiet,
+        record=args.record,
+        faults=_process_faults(args, scenario),
+        event_faults=_event_faults(args),
+        foxglove=foxglove,
+    )
+    if args.mode == "realtime":
+        _check_rate(args, options, scenario.simulation.control_period)
+    staged = stage_run_dir(out_dir, args.overwrite)
     with _write_errors(staged):
-        outcome = run_distributed(options)
+        outcome = run_distributed(replace(options, out_dir=staged.staging.resolve()))
         staged.commit()
     for line in outcome.faults:
         print(line)
@@ -267,17 +401,39 @@ def _run_ros(args: argparse.Namespace, scenario, staged: StagedRunDir) -> int:
     summary = rundir.read_summary(out_dir) if summary_path.exists() else None
     if summary is not None:
         _print_summary(summary, out_dir)
-        print(f"mode {summary.get('mode')}, real-time factor "
-              + (f"{summary['real_time_factor']:.2f}" if summary.get("real_time_factor") else "n/a")
-              + f", late commands {summary.get('late_commands')}, missing commands "
-              f"{summary.get('missing_commands')}; logs: {out_dir}/*.log")
+        print(
+            f"mode {summary.get('mode')}, real-time factor "
+            + (f"{summary['real_time_factor']:.2f}" if summary.get("real_time_factor") else "n/a")
+            + f", late commands {summary.get('late_commands')}, missing commands "
+            f"{summary.get('missing_commands')}; logs: {out_dir}/*.log"
+        )
+        if summary.get("rate_requested") is not None:
+            print(
+                f"rate asked {summary['rate_requested']:g}, lowest {summary['rate_min']:.3g}, final "
+                f"{summary['rate_final']:.3g} ({summary['slowdowns']} slow-downs, on overload "
+                f"{summary['on_overload']}); {summary['expired_commands']} held commands expired "
+                f"(older than {summary['held_age_max']:g} s: passive zero force)"
+                + (
+                    f"; behind: {', '.join(f'agent_{a}' for a in summary['overloaded_agents'])}"
+                    if summary["overloaded_agents"]
+                    else ""
+                )
+            )
         _plot(args, out_dir)
+    if outcome.cause and summary is not None and summary.get("overloaded_agents") and outcome.sim_code == 3:
+        raise CliError(
+            f"realtime run stopped: {summary.get('stop_reason')}; run directory {out_dir} written",
+            code=outcome.exit_code,
+        )
     if outcome.cause:
-        raise CliError(f"distributed run failed: {outcome.cause}"
-                       + (f"; partial run directory {out_dir}" if summary is not None else ""),
-                       code=outcome.exit_code)
+        raise CliError(
+            f"distributed run failed: {outcome.cause}"
+            + (f"; partial run directory {out_dir}" if summary is not None else ""),
+            code=outcome.exit_code,
+        )
     if outcome.exit_code == ExitCode.VIOLATION or (summary is not None and not summary.get("ok")):
         reason = (summary or {}).get("stop_reason") or "invariant violated"
-        raise CliError(f"invariant violated: {reason}; run directory {out_dir} written",
-                       code=ExitCode.VIOLATION)
+        raise CliError(
+            f"invariant violated: {reason}; run directory {out_dir} written", code=ExitCode.VIOLATION
+        )
     return outcome.exit_code
