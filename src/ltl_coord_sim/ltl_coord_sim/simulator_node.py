@@ -58,6 +58,8 @@ class SimulatorNode(Node):
         self.params = p = declare_parameters(self)
         self.scenario = load_scenario(p.scenario)
         self.sim = sim = TeamStepper(self.scenario, duration=p.duration if p.duration > 0 else None)
+        if p.out_dir:
+            sim.stream_to(p.out_dir)  # the record goes to disk in chunks: bounded memory for any duration
         config = SessionConfig(
             "ros", p.mode, p.step_timeout, p.rate, on_overload=p.on_overload, held_age_max=p.held_age_max
         )
