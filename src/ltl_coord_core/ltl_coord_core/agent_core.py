@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,6 +42,10 @@ from ltl_coord_core.control.control_law import (
     initial_neighbours,
 )
 from ltl_coord_core.control.hybrid import ApplyResult, GoalEvent, HybridAgent
+
+if TYPE_CHECKING:
+    from ltl_coord_core.ltl.planner import Plan
+    from ltl_coord_core.scenario import Scenario
 
 FloatArray = NDArray[np.float64]
 
@@ -130,7 +134,9 @@ class AgentCore:
     )
 
     @classmethod
-    def from_scenario(cls, scenario, agent_id: int, plan, latest_only: bool = False) -> AgentCore:
+    def from_scenario(
+        cls, scenario: Scenario, agent_id: int, plan: Plan, latest_only: bool = False
+    ) -> AgentCore:
         spec = next((a for a in scenario.agents if a.id == agent_id), None)
         if spec is None:
             known = ", ".join(str(a.id) for a in scenario.agents)
@@ -438,12 +444,12 @@ def _all_finite(values: list[float]) -> bool:
     return all(map(math.isfinite, values))
 
 
-def _identity(step: int, event: GoalEvent) -> tuple:
+def _identity(step: int, event: GoalEvent) -> tuple[int, int, int, str, frozenset[str], int]:
     """What two copies of one event must share (not `position`, see the module doc)."""
     return (step, event.turn, event.agent, event.point, event.services, event.plan_index)
 
 
-def scenario_initial_neighbours(scenario, agent_id: int) -> frozenset[int]:
+def scenario_initial_neighbours(scenario: Scenario, agent_id: int) -> frozenset[int]:
     """N0(i) of a restarted agent: what it sensed at t0 (the simulator's state at t0 is every
     agent's `initial_position`, and it senses the agents within its d_con), through the same
     `initial_neighbours` as the agent's first sensing message."""

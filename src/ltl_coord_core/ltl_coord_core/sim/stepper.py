@@ -59,6 +59,7 @@ HANDOVER_OVERLAP_MAX = 0.5
 SENSED_CACHE_SIZE = 4096  # distinct team sensing patterns kept (a handful in a typical run)
 RECORD_WINDOW = 16384  # record rows in memory when streaming to disk
 RECORD_KEEP = 1024  # newest rows kept in memory at a flush (statuses and events may arrive late)
+RECORD_START = 1024  # record rows allocated at construction, before `stream_to` or growth
 
 
 class Sensed(NamedTuple):
@@ -150,7 +151,9 @@ class TeamStepper:
         self.short_holds = 0
         self.saturated_holds = 0
         self.min_hold_ns = self.period_ns
-        rows = self.steps + 1
+        # the record starts small whatever the duration (a streamed run then holds one window); an
+        # unstreamed one grows to steps + 1 rows at its first overflow (`_grow_records`)
+        rows = min(self.steps + 1, RECORD_START)
         self.rec_x = np.full((rows, n, 3), np.nan)
         self.rec_v = np.full((rows, n, 3), np.nan)
         self.rec_u = np.full((rows, n, 3), np.nan)
@@ -165,6 +168,7 @@ class TeamStepper:
         self.recorded = 0
         self._base = 0  # exchange of record row 0 (> 0 once rows were streamed to disk)
         self._spool: rundir.TrajectorySpool | None = None
+        self._keep = RECORD_KEEP  # newest window rows kept at a flush (`stream_to`)
         self._spilled_all = False  # write() moved every row of a streamed record to disk
         self._flushed = DivergenceTracker(n, self.period)  # over the rows already on disk
         self._flushed_a_max = -np.inf  # max a_hat of the rows already on disk
@@ -255,7 +259,7 @@ class TeamStepper:
 
     def _grow_records(self) -> None:
         """More record rows (shortened holds: more exchanges than duration / T)."""
-        extra = max(64, len(self.rec_t) // 4)
+        extra = max(64, len(self.rec_t) // 4, self.steps + 1 - len(self.rec_t))
         for name in self._RECORDS:
             arr = getattr(self, name)
             fill = np.nan if arr.dtype.kind == "f" else 0
@@ -268,27 +272,32 @@ class TeamStepper:
         """Whether the record streams to disk (`stream_to`)."""
         return self._spool is not None
 
-    def stream_to(self, out_dir: str | Path) -> None:
-        """Write the record to `out_dir` in chunks from now on (call before the first `advance`)."""
+    def stream_to(self, out_dir: str | Path, window: int = RECORD_WINDOW, keep: int = RECORD_KEEP) -> None:
+        """Write the record to `out_dir` in chunks from now on (call before the first `advance`):
+        `window` rows in memory, the newest `keep` of them kept at each flush."""
         if self.k or self._spool is not None:
             raise RuntimeError("stream_to must be called once, before the first step")
+        if not 0 < keep < window:
+            raise ValueError(f"stream_to: keep must be in 1..window - 1, got keep {keep}, window {window}")
         self._spool = rundir.TrajectorySpool(out_dir)
+        self._keep = keep
         for name in self._RECORDS:
             arr = getattr(self, name)
-            window = np.empty((RECORD_WINDOW,) + arr.shape[1:], dtype=arr.dtype)
-            window[:1] = arr[:1]
-            window[1:] = np.nan if arr.dtype.kind == "f" else 0
-            setattr(self, name, window)
+            window_arr = np.empty((window,) + arr.shape[1:], dtype=arr.dtype)
+            window_arr[:1] = arr[:1]
+            window_arr[1:] = np.nan if arr.dtype.kind == "f" else 0
+            setattr(self, name, window_arr)
 
     def _flush(self) -> None:
-        """Move all but the newest `RECORD_KEEP` window rows to the spool."""
+        """Move all but the newest `keep` window rows (`stream_to`) to the spool."""
         assert self._spool is not None
-        count = len(self.rec_t) - RECORD_KEEP
+        keep = self._keep
+        count = len(self.rec_t) - keep
         self._spill(count)
         for name in self._RECORDS:
             arr = getattr(self, name)
-            arr[:RECORD_KEEP] = arr[count:]
-            arr[RECORD_KEEP:] = np.nan if arr.dtype.kind == "f" else 0
+            arr[:keep] = arr[count:]
+            arr[keep:] = np.nan if arr.dtype.kind == "f" else 0
         self._base += count
 
     def _spill(self, count: int) -> None:
@@ -330,16 +339,6 @@ class TeamStepper:
         self.rec_s[i, r] = plan_index
         self.rec_gd[i, r] = goal_distance
         return True
-
-    def record_statuses(self, step: int, answers) -> None:
-        """Every agent's answer to `step` at once (the in-process run: StepOutput-like rows with
-        active, a_hat, kappa, plan_index, goal_distance, in row order)."""
-        i = step - self._base
-        self.rec_mode[i] = [o.active for o in answers]
-        self.rec_a[i] = [o.a_hat for o in answers]
-        self.rec_kappa[i] = [o.kappa for o in answers]
-        self.rec_s[i] = [o.plan_index for o in answers]
-        self.rec_gd[i] = [o.goal_distance for o in answers]
 
     def record_event(self, event: GoalEvent, step: int) -> bool:
         """A goal event from the event topic; kept once per turn, only for steps < the last one
@@ -399,7 +398,10 @@ class TeamStepper:
         if active == 0 and allow_handover:
             self.handover_steps += 1
         elif active != 1 and not (
-            active == 2 and allow_handover and t - self._overlap_since < HANDOVER_OVERLAP_MAX
+            active == 2
+            and allow_handover
+            and self._overlap_since is not None
+            and t - self._overlap_since < HANDOVER_OVERLAP_MAX
         ):
             who = tuple(self.ids[r] for r in range(self.n) if modes[r])
             self.hybrid_violations.append(Violation("active_count", t, who, float(active)))
