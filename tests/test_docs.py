@@ -42,6 +42,7 @@ SUBSTITUTIONS = {
     "scripts/test -k ltl": "scripts/test tests/test_ltl_parser.py -k ltl -q",
     'scripts/test -m "not integration"': 'scripts/test -m "not integration" tests/test_scene.py -q',
     "scripts/test": "scripts/test tests/test_scene.py -q",
+    "scripts/lint": "scripts/lint src/ltl_coord_core/ltl_coord_core/scene.py",
     "scripts/ltl-coord bench ltl": "scripts/ltl-coord bench ltl --help",
     "scripts/ltl-coord bench all": "scripts/ltl-coord bench all --help",
     "scripts/ltl-coord bench foxglove": "scripts/ltl-coord bench foxglove --help",
