@@ -75,3 +75,25 @@ def test_stream_to_rejects_a_keep_outside_the_window(
     team = InProcessTeam(scenario, 1.0, plans)
     with pytest.raises(ValueError, match="keep"):
         team.sim.stream_to(tmp_path, window=window, keep=keep)
+
+
+def test_a_run_directorys_record_is_read_memory_mapped_and_equal_to_numpys(scenario, plans, tmp_path):
+    # The streamed record's writer stores the arrays uncompressed (as np.savez does), so the readers
+    # map them page by page instead of loading a long run whole; a compressed file is still read.
+    from ltl_coord_cli.run_files import read_trajectory
+    from ltl_coord_core.sim.inprocess import run_inprocess
+
+    run_inprocess(scenario, duration=0.5, out_dir=tmp_path / "run", plans=plans)
+    path = tmp_path / "run" / rundir.TRAJECTORY_FILE
+    mapped = read_trajectory(path)
+    with np.load(path) as ref:
+        expected = {k: ref[k] for k in ref.files}
+    assert set(mapped) == set(expected)
+    for key, want in expected.items():
+        assert isinstance(mapped[key], np.memmap), key
+        assert mapped[key].dtype == want.dtype and mapped[key].shape == want.shape
+        assert np.array_equal(mapped[key], want, equal_nan=want.dtype.kind == "f"), key
+    np.savez_compressed(tmp_path / "c.npz", **expected)
+    compressed = read_trajectory(tmp_path / "c.npz")
+    assert not any(isinstance(v, np.memmap) for v in compressed.values())
+    assert all(np.array_equal(compressed[k], v, equal_nan=v.dtype.kind == "f") for k, v in expected.items())

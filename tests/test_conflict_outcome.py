@@ -30,6 +30,9 @@ from ltl_coord_core.sim.inprocess import InProcessTeam, RunResult, result_of
 ROOT = Path(__file__).resolve().parent.parent
 FAST = ROOT / "tests" / "data" / "fast_events.yaml"
 DURATION = 3.0  # [s] sim: the fast-events team's turn 0 comes within the first second
+# [s] sim, the ROS run: it stops at the conflict, so this only has to outlast the forger's
+# discovery of the team (a loaded host may take several seconds of wall time for it)
+ROS_DURATION = 120.0
 
 
 def _forged_point(point: str) -> str:
@@ -106,7 +109,7 @@ def outcomes(tmp_path_factory):
         scenario=FAST,
         agent_ids=tuple(a.id for a in scenario.agents),
         out_dir=base / "ros",
-        duration=DURATION,
+        duration=ROS_DURATION,
         mode="lockstep",
         progress=False,
     )

@@ -208,3 +208,41 @@ def test_a_streamed_record_keeps_a_fixed_window_and_equals_the_in_memory_one(tmp
     ):
         assert summary[key] == streamed.summary[key] == reference.summary[key], key
     assert not list(Path(tmp_path).glob(".trajectory.*"))  # spool files removed
+
+
+# --------------------------------------------------------------------------- the agents' own budget
+
+
+def test_agent_command_passes_a_raised_budget_to_the_agent_node():
+    from ltl_coord_cli.orchestrate import agent_command
+
+    plain = agent_command(2, Path("/s.yaml"), "lockstep")
+    assert agent_command(2, Path("/s.yaml"), "lockstep", budget=Budget()) == plain
+    raised = agent_command(2, Path("/s.yaml"), "lockstep", budget=Budget(70_000, 900_000, 45.0))
+    assert raised[: len(plain)] == plain
+    assert raised[len(plain) :] == [
+        "-p", "max_states:=70000", "-p", "max_edges:=900000", "-p", "plan_seconds:=45.0"
+    ]  # fmt: skip
+
+
+def test_the_agent_node_plans_within_the_budget_it_is_given():
+    # A raised budget must reach the node: the same parameters rclpy hands the node by hand or
+    # from the orchestrator, read by the node's own parameter declaration.
+    import rclpy
+    from rclpy.node import Node
+
+    from ltl_coord_agent.parameters import declare_parameters
+
+    args = ["--ros-args", "-p", "agent_id:=2", "-p", "scenario:=/s.yaml", "-p", "max_states:=70000",
+            "-p", "max_edges:=900000", "-p", "plan_seconds:=45.0"]  # fmt: skip
+    context = rclpy.Context()
+    rclpy.init(args=args, context=context)
+    try:
+        node = Node("budget_probe", context=context, start_parameter_services=False)
+        try:
+            params = declare_parameters(node)
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert params.budget == Budget(70_000, 900_000, 45.0)

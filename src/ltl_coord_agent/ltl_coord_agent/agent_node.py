@@ -80,7 +80,7 @@ class AgentNode(Node):
             )
         scenario = load_scenario(p.scenario)
         spec = agent_spec(scenario, p.agent_id)
-        plan = plan_agent(scenario, p.agent_id)
+        plan = plan_agent(scenario, p.agent_id, budget=p.budget)
         self.session = AgentSession.from_scenario(
             scenario,
             p.agent_id,

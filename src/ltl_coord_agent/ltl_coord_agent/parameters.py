@@ -9,6 +9,7 @@ from rclpy.node import Node
 
 from ltl_coord_core.agent_session import DEFAULT_STATE_TIMEOUT
 from ltl_coord_core.event_faults import EventFaults, parse_event_faults
+from ltl_coord_core.ltl.budget import DEFAULT_MAX_EDGES, DEFAULT_MAX_STATES, DEFAULT_SECONDS, Budget
 from ltl_coord_ros.parameters import float_param, int_param, mode_param, string_param
 
 
@@ -20,6 +21,7 @@ class AgentParameters:
     state_timeout: float = DEFAULT_STATE_TIMEOUT  # [s] wall without state/sensing: simulator gone
     # injected on the /events subscription (none by default)
     event_faults: EventFaults = field(default_factory=EventFaults)
+    budget: Budget = field(default_factory=Budget)  # of this agent's LTL translation and plan
 
 
 def declare_parameters(node: Node) -> AgentParameters:
@@ -62,8 +64,17 @@ def declare_parameters(node: Node) -> AgentParameters:
         event_faults = parse_event_faults(faults)
     except ValueError as exc:
         raise ValueError(f"parameter event_faults: {exc}") from None
+    budget = Budget(
+        int_param(
+            node, "max_states", DEFAULT_MAX_STATES, "LTL budget: most tableau states [1]", 1, 2**31 - 1
+        ),
+        int_param(node, "max_edges", DEFAULT_MAX_EDGES, "LTL budget: most tableau edges [1]", 1, 2**31 - 1),
+        float_param(
+            node, "plan_seconds", DEFAULT_SECONDS, "LTL budget: wall time of the translation [s]", 1e-3, 1e6
+        ),
+    )
     if agent_id <= 0:
         raise ValueError(
             f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` (got agent_id {agent_id})"
         )
-    return AgentParameters(agent_id, Path(scenario), mode, state_timeout, event_faults)
+    return AgentParameters(agent_id, Path(scenario), mode, state_timeout, event_faults, budget)

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
 from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.ltl.budget import Budget
 from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, SHARE_THRESHOLD
 
 if TYPE_CHECKING:  # the ROS messages are imported when a run starts
@@ -56,6 +57,7 @@ class RunOptions:
     faults: tuple = ()
     # (host, port) of the Foxglove bridge node serving the live team; None = no bridge
     foxglove: tuple[str, int] | None = None
+    budget: Budget = field(default_factory=Budget)  # of every agent's LTL translation and plan
 
 
 @dataclass
@@ -101,6 +103,7 @@ def agent_command(
     mode: str = "lockstep",
     event_faults: str = "",
     state_timeout: float | None = None,
+    budget: Budget | None = None,
 ) -> list[str]:
     """Command line of one agent process (also what a user types to run an agent by hand).
 
@@ -123,6 +126,9 @@ def agent_command(
         cmd += ["-p", f"event_faults:='{event_faults}'"]
     if state_timeout is not None:  # the agent's simulator watchdog [s] (agent_node default: 15 s)
         cmd += ["-p", f"state_timeout:={float(state_timeout)}"]
+    if budget is not None and budget != Budget():  # the LTL budget of the agent's own planning
+        cmd += ["-p", f"max_states:={budget.max_states}", "-p", f"max_edges:={budget.max_edges}"]
+        cmd += ["-p", f"plan_seconds:={float(budget.seconds)}"]
     return cmd
 
 
@@ -398,6 +404,7 @@ def _fault_injector(
             options.mode,
             event_faults=options.event_faults,
             state_timeout=agent_state_timeout(options),
+            budget=options.budget,
         )
         return _spawn(f"agent_{agent_id}", cmd, env, out_dir, log_name=f"agent_{agent_id}.restart{n}")
 
@@ -451,6 +458,7 @@ def run_distributed(
                         options.mode,
                         event_faults=options.event_faults,
                         state_timeout=agent_state_timeout(options),
+                        budget=options.budget,
                     ),
                     env,
                     out_dir,

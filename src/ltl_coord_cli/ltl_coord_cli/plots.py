@@ -89,7 +89,10 @@ def _plot_distance_errors(plt, run: RunFiles, out: Path) -> Path:
     t = np.asarray(traj["time"])
     step = _stride(len(t))
     # Fig. 1: ||md_i gamma_i|| with gamma_i = mu_c (x_i - c_i), eq. (3) [N]
-    values = np.asarray(traj["mode"], dtype=float) * run.mu_c * np.asarray(traj["goal_distance"])
+    # every `step`-th sample only: a long run's record is memory-mapped, never read whole
+    values = (
+        np.asarray(traj["mode"][::step], dtype=float) * run.mu_c * np.asarray(traj["goal_distance"][::step])
+    )
     fig, ax = _time_figure(
         plt,
         run,
@@ -99,7 +102,7 @@ def _plot_distance_errors(plt, run: RunFiles, out: Path) -> Path:
     for col, agent in enumerate(run.agents):
         ax.plot(
             t[::step],
-            values[::step, col],
+            values[:, col],
             color=_agent_colour(plt, col),
             linewidth=1.2,
             label=f"agent {agent.id}",
@@ -117,14 +120,12 @@ def _plot_barrier(
         return None
     t = np.asarray(traj["time"])
     step = _stride(len(t))
-    values = np.asarray(traj[key])
+    values = np.asarray(traj[key][::step])
     pairs = np.asarray(traj[pairs_key]).reshape(-1, 2)
     fig, ax = _time_figure(plt, run, title, f"{symbol} [1]")
     cmap = plt.get_cmap("tab10" if len(pairs) <= 10 else "tab20")
     for m, (i, j) in enumerate(pairs):
-        ax.plot(
-            t[::step], values[::step, m], color=cmap(m % cmap.N), linewidth=1.2, label=f"({int(i)}, {int(j)})"
-        )
+        ax.plot(t[::step], values[:, m], color=cmap(m % cmap.N), linewidth=1.2, label=f"({int(i)}, {int(j)})")
     _mark_events(ax, run, plt)
     ax.set_ylim(bottom=0.0)
     return _finish(fig, ax, out / filename, "agent pair", ncol=1 if len(pairs) <= 12 else 2)
@@ -136,12 +137,12 @@ def _plot_a_hat(plt, run: RunFiles, out: Path) -> Path | None:
         return None
     t = np.asarray(traj["time"])
     step = _stride(len(t))
-    values = np.asarray(traj["a_hat"])
+    values = np.asarray(traj["a_hat"][::step])
     fig, ax = _time_figure(plt, run, "Adaptation estimates (paper Fig. 4)", r"$\hat a_i$ [N$\cdot$s/m$^2$]")
     for col, agent in enumerate(run.agents):
         ax.plot(
             t[::step],
-            values[::step, col],
+            values[:, col],
             color=_agent_colour(plt, col),
             linewidth=1.2,
             label=f"agent {agent.id}",
@@ -191,7 +192,7 @@ def _plot_3d(plt, run: RunFiles, out: Path) -> Path:
                 ha="center",
                 color="0.15",
             )
-    every = np.concatenate([x.reshape(-1, 3), np.array(list(run.points.values())).reshape(-1, 3)])
+    every = np.concatenate([x[::step].reshape(-1, 3), np.array(list(run.points.values())).reshape(-1, 3)])
     span = np.nanmax(every, axis=0) - np.nanmin(every, axis=0)
     ax.set_box_aspect(np.maximum(span, 1e-3))  # equal scale on the three axes [m]
     ax.set_xlabel("x [m]")

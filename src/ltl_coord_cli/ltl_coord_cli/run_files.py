@@ -12,6 +12,8 @@ only, no control code).
 from __future__ import annotations
 
 import json
+import math
+import struct
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -135,15 +137,51 @@ def read_events(path: Path) -> tuple[EventRecord, ...]:
     return tuple(events)
 
 
+def _mapped_members(path: Path) -> dict[str, np.ndarray] | None:
+    """The arrays of an uncompressed .npz as read-only memory maps of the file (None when a member
+    is compressed): a long run's record is read page by page, never whole."""
+    arrays: dict[str, np.ndarray] = {}
+    with zipfile.ZipFile(path) as zf, open(path, "rb") as fh:
+        for info in zf.infolist():
+            if info.compress_type != zipfile.ZIP_STORED or not info.filename.endswith(".npy"):
+                return None
+            fh.seek(info.header_offset)
+            local = fh.read(30)  # the member's local file header
+            if len(local) != 30 or local[:4] != b"PK\x03\x04":
+                raise ValueError(f"member {info.filename}: no local file header")
+            name_len, extra_len = struct.unpack("<HH", local[26:30])
+            fh.seek(info.header_offset + 30 + name_len + extra_len)
+            version = np.lib.format.read_magic(fh)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
+            else:
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fh)
+            if dtype.hasobject:
+                raise ValueError(f"member {info.filename} holds Python objects")
+            name = info.filename[: -len(".npy")]
+            if math.prod(shape) == 0:
+                arrays[name] = np.zeros(shape, dtype=dtype)
+                continue
+            arrays[name] = np.memmap(
+                path, dtype=dtype, mode="r", offset=fh.tell(), shape=shape, order="F" if fortran else "C"
+            )
+    return arrays
+
+
 def read_trajectory(path: Path) -> dict[str, np.ndarray]:
+    """trajectory.npz, memory-mapped where it is stored uncompressed (as both backends write it)."""
     if not path.is_file():
         raise RunDirError(f"{path} is missing")
     try:
-        data = np.load(path, allow_pickle=False)
-        if not isinstance(data, np.lib.npyio.NpzFile):
-            raise RunDirError(f"{path}: not an .npz archive (a bare {type(data).__name__})")
-        with data:
-            arrays = {k: data[k] for k in data.files}
+        mapped = _mapped_members(path) if zipfile.is_zipfile(path) else None
+        if mapped is not None:
+            arrays = mapped
+        else:
+            data = np.load(path, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise RunDirError(f"{path}: not an .npz archive (a bare {type(data).__name__})")
+            with data:
+                arrays = {k: data[k] for k in data.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zipfile.LargeZipFile) as exc:
         if isinstance(exc, RunDirError):
             raise

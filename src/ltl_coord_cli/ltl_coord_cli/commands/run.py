@@ -387,6 +387,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         record=args.record,
         faults=_process_faults(args, scenario),
         event_faults=_event_faults(args),
+        budget=budget_from_args(args),
         foxglove=foxglove,
     )
     if args.mode == "realtime":
