@@ -272,9 +272,12 @@ class TeamStepper:
         """Whether the record streams to disk (`stream_to`)."""
         return self._spool is not None
 
-    def stream_to(self, out_dir: str | Path, window: int = RECORD_WINDOW, keep: int = RECORD_KEEP) -> None:
+    def stream_to(self, out_dir: str | Path, window: int | None = None, keep: int | None = None) -> None:
         """Write the record to `out_dir` in chunks from now on (call before the first `advance`):
-        `window` rows in memory, the newest `keep` of them kept at each flush."""
+        `window` rows in memory (default `RECORD_WINDOW`), the newest `keep` of them kept at each
+        flush (default `RECORD_KEEP`)."""
+        window = RECORD_WINDOW if window is None else window
+        keep = RECORD_KEEP if keep is None else keep
         if self.k or self._spool is not None:
             raise RuntimeError("stream_to must be called once, before the first step")
         if not 0 < keep < window:
