@@ -36,6 +36,7 @@ def _sensing(aid, step, ids, positions, radii=None, d_con=None):
         np.asarray(positions, dtype=float).reshape(-1, 3),
         np.full(k, 1.0) if radii is None else np.asarray(radii, dtype=float),
         np.full(k, 4.0) if d_con is None else np.asarray(d_con, dtype=float),
+        np.zeros((k, 3)),
     )
 
 
@@ -63,7 +64,7 @@ SENSING_CASES = [
     ("d_con too long", lambda: _sensing(2, 0, [1], [[0, 0, 0]], d_con=[4.0, 4.0]), "wrong_size"),
     (
         "positions (k,2)",
-        lambda: SensingSample(2, 0, (1,), np.zeros((1, 2)), np.ones(1), np.full(1, 4.0)),
+        lambda: SensingSample(2, 0, (1,), np.zeros((1, 2)), np.ones(1), np.full(1, 4.0), np.zeros((1, 3))),
         "wrong_size",
     ),
 ]
@@ -148,7 +149,7 @@ def _bad_messages(aid: int, k: int, rng: random.Random) -> list[tuple[str, objec
         ("sensing", _sensing(aid, k, [other], [[NAN, 0, 0]])),
         ("sensing", _sensing(aid, k, [other, other], [[0, 0, 0], [1, 1, 1]])),
         ("sensing", _sensing(aid, k, [99], [[0, 0, 0]])),
-        ("sensing", SensingSample(aid, k, (other,), np.zeros((2, 3)), np.ones(1), np.full(1, 4.0))),
+        ("sensing", SensingSample(aid, k, (other,), np.zeros((2, 3)), np.ones(1), np.full(1, 4.0), np.zeros((1, 3)))),
         ("event", (k, _event(agent=77))),
         ("event", (k, _event(turn=-1))),
         ("event", (k, _event(position=(0.0, NAN, 0.0)))),

@@ -220,7 +220,7 @@ def _fixed_hold_run(scenario, duration):
                     StateSample(
                         sim.ids[r], k, sim.state[0][r], sim.state[1][r], sim.events_emitted, sim.t_ns
                     ),
-                    SensingSample(sim.ids[r], k, s.ids, s.positions, s.radii, s.d_con),
+                    SensingSample(sim.ids[r], k, s.ids, s.positions, s.radii, s.d_con, s.velocities),
                 )
             )
         events = [o.event for o in outs if o.event is not None]

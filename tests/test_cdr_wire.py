@@ -159,8 +159,11 @@ def test_sensed_neighbors_bytes_and_fields(stamp, frame, aid, step, rad, rows):
     s=u32,
     gd=f64,
     a_next=f64,
+    hold=u64,
 )
-def test_control_input_bytes_and_fields(stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next):
+def test_control_input_bytes_and_fields(
+    stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold
+):
     m = msgs.ControlInput(
         agent_id=aid,
         step=step,
@@ -171,13 +174,14 @@ def test_control_input_bytes_and_fields(stamp, frame, aid, step, f, mode, turn, 
         plan_index=s,
         goal_distance=gd,
         a_hat_next=a_next,
+        hold_ns=hold,
     )
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
     m.header.frame_id = frame
     m.force.x, m.force.y, m.force.z = f
     oracle = serialize_message(m)
     ours = cdr_wire.encode_control_input(
-        stamp[0], stamp[1], frame.encode(), aid, step, f, mode, turn, a, kappa, s, gd, a_next
+        stamp[0], stamp[1], frame.encode(), aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold
     )
     _equal_but_padding(ours, oracle, cdr_wire.CONTROL_INPUT_FIELDS)
     assert deserialize_message(ours, msgs.ControlInput) == m
@@ -193,6 +197,7 @@ def test_control_input_bytes_and_fields(stamp, frame, aid, step, f, mode, turn, 
         s,
         gd,
         a_next,
+        hold,
     )
     _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
 

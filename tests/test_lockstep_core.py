@@ -114,6 +114,7 @@ def _sensing(aid, step, ids, positions, radii=None, d_con=None):
         np.asarray(positions, dtype=float).reshape(-1, 3),
         np.full(k, 1.0) if radii is None else np.asarray(radii, dtype=float),
         np.full(k, 4.0) if d_con is None else np.asarray(d_con, dtype=float),
+        np.zeros((k, 3)),
     )
 
 

@@ -16,7 +16,7 @@ from ltl_coord_core.sim.inprocess import run_inprocess
 
 
 def _alone(aid, step):
-    return SensingSample(aid, step, (), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
+    return SensingSample(aid, step, (), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
 
 
 def test_adaptation_integrates_over_the_sample_interval(scenario):

@@ -32,7 +32,7 @@ def _command(
     a_hat_next: float = 0.25,
     event_turn: int = NO_EVENT,
 ) -> Command:
-    return Command(aid, step, step * 10_000_000, u, mode, event_turn, 0.2, 1, 0, 1.0, a_hat_next)
+    return Command(aid, step, step * 10_000_000, u, mode, event_turn, 0.2, 1, 0, 1.0, a_hat_next, 10_000_000)
 
 
 def _session(scenario, mode: str = "lockstep", duration: float = 1.0) -> tuple[TeamSession, ManualClock]:
@@ -94,6 +94,26 @@ def test_lockstep_timeout_names_the_silent_agent(scenario):
     assert session.housekeeping()  # over: the caller finishes
     summary, code = session.finish({})
     assert code == ExitCode.FAULT and summary["timed_out_agents"] == [silent] and not summary["ok"]
+
+
+def test_a_resume_restarts_the_step_timeout_once_however_often_it_is_asked(scenario):
+    session, clock = _session(scenario)
+    session.start()
+    silent = session.sim.ids[3]
+    for r, aid in enumerate(session.sim.ids):
+        if aid != silent:
+            session.offer_command(r, _command(aid, 0, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+    clock.advance(TIMEOUT * 0.9)
+    assert session.resume(3).resend_state  # the first request: the step's timeout restarts
+    clock.advance(TIMEOUT * 0.9)
+    assert not session.housekeeping() and not session.sim.stop_reason
+    # an agent that keeps asking but never answers does not hold the step for ever
+    assert session.resume(3).resend_state
+    clock.advance(TIMEOUT * 0.05)
+    assert session.resume(3).resend_state
+    clock.advance(TIMEOUT * 0.1)
+    assert not session.housekeeping()
+    assert session.timed_out == [silent] and session.exit_code == ExitCode.FAULT
 
 
 def test_resume_answers_last_accepted_command_or_fresh_start(scenario):

@@ -105,7 +105,7 @@ class AgentNode(Node):
         # state and sensing arrive serialized and are decoded by `cdr_wire` (same fields, a
         # fraction of rclpy's conversion cost per step)
         raw = cdr_wire.SERIALIZED_IO
-        self._subscribe(
+        self.state_sub = self._subscribe(
             AgentState,
             qos.STATE_TOPIC,
             raw,
@@ -113,7 +113,7 @@ class AgentNode(Node):
             conversions.state_sample,
             self.session.offer_state,
         )
-        self._subscribe(
+        self.sensing_sub = self._subscribe(
             SensedNeighbors,
             qos.SENSING_TOPIC,
             raw,
@@ -157,7 +157,7 @@ class AgentNode(Node):
         decode: Callable[[bytes], Any],
         sample: Callable[[Any], Any],
         offer: Callable[[Any], AgentReply],
-    ) -> None:
+    ) -> Any:
         """Message (or its bytes, decoded) -> sample -> session -> published reply."""
 
         def on_message(m: Any) -> None:
@@ -168,7 +168,7 @@ class AgentNode(Node):
                 return
             self._publish(offer(s))
 
-        self.create_subscription(
+        return self.create_subscription(
             msg_type, topic, on_message, qos.STATE, event_callbacks=qos.NO_SUB_EVENTS, raw=raw
         )
 
@@ -184,9 +184,24 @@ class AgentNode(Node):
         self._publish(self.session.offer_event(conversions.goal_event(m), m.step))
 
     def _request_resume(self) -> None:
-        # matched from this side: a reliable sample published now reaches the simulator
-        if self.session.wants_resume and self.resume_pub.get_subscription_count() > 0:
+        if self.session.wants_resume and self._matched():
             self.resume_pub.publish(ResumeRequest(agent_id=self.params.agent_id))
+
+    def _matched(self) -> bool:
+        """Every per-step endpoint is matched from this side. Only then is a request sent: the
+        answer it brings (restore, the step again) is answered at once, and a reliable command
+        published before this process knows the simulator's reader would be lost, leaving the
+        step unanswered with no further request to bring it again."""
+        return (
+            min(
+                self.resume_pub.get_subscription_count(),
+                self.control_pub.get_subscription_count(),
+                self.restore_sub.get_publisher_count(),
+                self.state_sub.get_publisher_count(),
+                self.sensing_sub.get_publisher_count(),
+            )
+            > 0
+        )
 
     def _check_watchdog(self) -> None:
         cmd = self.session.check_watchdog() if not self.done.done() else None

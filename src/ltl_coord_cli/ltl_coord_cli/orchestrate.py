@@ -133,10 +133,11 @@ def agent_command(
 
 
 def agent_state_timeout(options: RunOptions) -> float:
-    """The agents' watchdog bound [s]: longer than the simulator's lockstep step timeout (it may hold
-    a step that long for a slow or restarting agent) plus its end-of-run time (FINAL_WAIT 3 s and the
-    run directory), so only a simulator that is really gone triggers it."""
-    return float(options.step_timeout) + 5.0
+    """The agents' watchdog bound [s]: longer than the longest the simulator holds a lockstep step
+    (twice the step timeout: a restarted agent's resume restarts the step's timeout once) plus its
+    end-of-run time (FINAL_WAIT 3 s and the run directory), so only a simulator that is really gone
+    triggers it."""
+    return 2.0 * float(options.step_timeout) + 5.0
 
 
 def simulator_command(options: RunOptions) -> list[str]:

@@ -81,6 +81,7 @@ class SensingSample(NamedTuple):
     positions: FloatArray  # (k, 3) [m]
     radii: FloatArray  # (k,) [m]
     d_con: FloatArray  # (k,) [m]
+    velocities: FloatArray  # (k, 3) [m/s]
 
 
 class StepOutput(NamedTuple):
@@ -101,6 +102,7 @@ class StepOutput(NamedTuple):
     min_beta_col: float
     min_beta_con: float
     missing_initial: frozenset[int]  # initial neighbours not sensed at this step
+    hold_ns: int  # requested hold T_k^i from t_k [ns]
 
 
 @dataclass
@@ -370,7 +372,7 @@ class AgentCore:
         self.last_step = k
         # positional, in field order (step, time, u, active, event, a_hat, kappa, plan_index,
         # turns_applied, goal_point, goal_position, goal_distance, min_beta_col, min_beta_con,
-        # missing_initial)
+        # missing_initial, hold_ns)
         return StepOutput(
             k,
             t,
@@ -387,6 +389,7 @@ class AgentCore:
             col,
             con,
             nb[1],
+            round(period * 1e9),
         )
 
     # -- restart -----------------------------------------------------------------------------

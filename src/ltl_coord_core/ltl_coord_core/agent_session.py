@@ -62,6 +62,7 @@ def command_of(agent_id: int, out: StepOutput, a_hat_next: float) -> Command:
         out.plan_index,
         out.goal_distance,
         a_hat_next,
+        out.hold_ns,
     )
 
 
@@ -279,4 +280,5 @@ class AgentSession:
             core.hybrid.s,
             math.nan,
             core.a_hat,
+            round(core.control_period * 1e9),
         )

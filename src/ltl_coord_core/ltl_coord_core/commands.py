@@ -25,6 +25,7 @@ class Command(NamedTuple):
     plan_index: int
     goal_distance: float  # [m]
     a_hat_next: float  # a_hat_i(t_{k+1}) after eq. (4) [N*s/m^2 for fbar in m]
+    hold_ns: int  # requested hold from t_k [ns] (the agent's next sample time is t_k + hold_ns)
 
 
 class Restore(NamedTuple):

@@ -30,3 +30,5 @@ uint32 plan_index
 float64 goal_distance
 # a_hat_i(t_{k+1}) after eq. (4), what a restarted agent resumes with [N*s/m^2 for fbar in m].
 float64 a_hat_next
+# Hold the agent requests from t_k: its next sample time is t_k + hold_ns [ns].
+uint64 hold_ns

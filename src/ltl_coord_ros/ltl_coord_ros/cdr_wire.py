@@ -70,6 +70,7 @@ CONTROL_INPUT_FIELDS = (
     ("plan_index", "u32"),
     ("goal_distance", "f64"),
     ("a_hat_next", "f64"),
+    ("hold_ns", "u64"),
 )
 
 _PRIMITIVE = {
@@ -234,6 +235,7 @@ class ControlInputWire(NamedTuple):
     plan_index: int
     goal_distance: float  # [m]
     a_hat_next: float
+    hold_ns: int  # [ns]
 
 
 def _header(v: tuple) -> HeaderWire:
@@ -377,6 +379,7 @@ def encode_control_input(
     plan_index: int,
     goal_distance: float,
     a_hat_next: float,
+    hold_ns: int,
 ) -> bytes:
     frame = frame_id + b"\x00"
     s = _struct(CONTROL_INPUT_FIELDS, (len(frame),))
@@ -395,6 +398,7 @@ def encode_control_input(
         plan_index,
         goal_distance,
         a_hat_next,
+        hold_ns,
     )
 
 
@@ -415,11 +419,12 @@ def control_input_bytes(m) -> bytes:
         m.plan_index,
         m.goal_distance,
         m.a_hat_next,
+        m.hold_ns,
     )
 
 
 def decode_control_input(buf: bytes) -> ControlInputWire:
     v = _unpack(CONTROL_INPUT_FIELDS, buf)
     return ControlInputWire(
-        _header(v), v[4], v[5], Vec3(*v[6:9]), v[9], v[10], v[11], v[12], v[13], v[14], v[15]
+        _header(v), v[4], v[5], Vec3(*v[6:9]), v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16]
     )

@@ -49,6 +49,7 @@ def sensing_sample(m: Any) -> SensingSample:
         positions=positions.reshape(-1, 3),
         radii=np.array(m.radii, dtype=float),
         d_con=np.array(m.sensing_radii, dtype=float),
+        velocities=np.zeros_like(positions).reshape(-1, 3),
     )
 
 
@@ -67,6 +68,7 @@ def command_of(m: Any) -> Command:
         m.plan_index,
         m.goal_distance,
         m.a_hat_next,
+        m.hold_ns,
     )
 
 
@@ -87,6 +89,7 @@ def command_bytes(c: Command) -> bytes:
         c.plan_index,
         c.goal_distance,
         c.a_hat_next,
+        c.hold_ns,
     )
 
 
@@ -103,6 +106,7 @@ def fill_control_input(msg: ControlInput, c: Command) -> ControlInput:
     msg.kappa = c.kappa
     msg.plan_index = c.plan_index
     msg.goal_distance = c.goal_distance
+    msg.hold_ns = c.hold_ns
     return msg
 
 

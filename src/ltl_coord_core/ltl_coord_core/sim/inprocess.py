@@ -115,7 +115,7 @@ class InProcessTeam:
             replies = [
                 agent.answer(
                     StateSample(aid, k, xr, vr, turns, t_ns),
-                    SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con),
+                    SensingSample(aid, k, s.ids, s.positions, s.radii, s.d_con, s.velocities),
                 )
                 for agent, aid, xr, vr, s in zip(self.agents, sim.ids, x, v, sim.sensed_all())
             ]

@@ -69,6 +69,7 @@ class Sensed(NamedTuple):
     positions: np.ndarray  # (m, 3) [m]
     radii: np.ndarray  # (m,) [m]
     d_con: np.ndarray  # (m,) [m]
+    velocities: np.ndarray  # (m, 3) [m/s]
 
 
 class _SensedTable(NamedTuple):
@@ -218,14 +219,15 @@ class TeamStepper:
     def sensed(self, r: int) -> Sensed:
         """The agents row `r` senses now: ``||x_i - x_j|| <= d_con,i`` (itself excluded)."""
         ids, rows, radii, d_con = self._sensed_rows(r)
-        return Sensed(ids, self.state[0][rows], radii, d_con)
+        return Sensed(ids, self.state[0][rows], radii, d_con, self.state[1][rows])
 
     def sensed_all(self) -> list[Sensed]:
         """`sensed(r)` of every row (the positions gathered with one index operation)."""
         table = self._table()
         positions = self.state[0][table.gather]
+        velocities = self.state[1][table.gather]
         return [
-            Sensed(ids, positions[a:b], radii, d_con)
+            Sensed(ids, positions[a:b], radii, d_con, velocities[a:b])
             for (ids, _, radii, d_con), (a, b) in zip(table.rows, table.spans)
         ]
 

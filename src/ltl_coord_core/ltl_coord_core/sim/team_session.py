@@ -23,7 +23,7 @@ commands and events to the same methods. So both backends apply one set of rules
   violation and stops the run (`ExitCode.VIOLATION` through the summary's `ok`).
 - resume: a (re)started agent gets its last accepted command back (`Restore`; a fresh start when
   there is none), the run's goal events again, and the current step's state again when it has not
-  answered it (the step's timeout restarts).
+  answered it (the step's timeout restarts, once per step).
 
 The summary (`finish`) adds the same keys for both backends and modes: `SESSION_KEYS`, the
 overload keys (`overload.OVERLOAD_KEYS`) with neutral values (`overload.neutral_summary`) in lockstep.
@@ -212,6 +212,7 @@ class TeamSession:
         self.exit_code = ExitCode.OK
         self.wall0 = 0.0
         self.step_wall = 0.0  # clock time the current step was published [s]
+        self._timeout_restarted_at = -1  # the step whose timeout a resume restarted (once a step)
         self._notices: list[Notice] = []
 
     # -- state -------------------------------------------------------------------------------
@@ -428,8 +429,11 @@ class TeamSession:
         self._events_republished = len(self.events)
         last = self.last_cmd[r]
         resend = bool(self.held.step[r] != sim.k)
-        if resend and self.lockstep:
-            self.step_wall = self.clock.now()  # the step is published again: its timeout restarts
+        if resend and self.lockstep and self._timeout_restarted_at != sim.k:
+            # the step is published again: its timeout restarts, once per step, so a step is held
+            # at most twice the step timeout however often an agent asks
+            self._timeout_restarted_at = sim.k
+            self.step_wall = self.clock.now()
         notice = None
         if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
             what = f"step {last.step}" if last is not None else "none"
