@@ -34,7 +34,9 @@ def samples_of(sim: TeamStepper, r: int) -> tuple[StateSample, SensingSample]:
     aid = sim.ids[r]
     s = sim.sensed(r)
     state = StateSample(aid, k, sim.state[0][r].copy(), sim.state[1][r].copy(), sim.events_emitted, sim.t_ns)
-    sensing = SensingSample(aid, k, s.ids, s.positions.copy(), s.radii.copy(), s.d_con.copy(), s.velocities.copy())
+    sensing = SensingSample(
+        aid, k, s.ids, s.positions.copy(), s.radii.copy(), s.d_con.copy(), s.velocities.copy()
+    )
     return state, sensing
 
 

@@ -149,7 +149,10 @@ def _bad_messages(aid: int, k: int, rng: random.Random) -> list[tuple[str, objec
         ("sensing", _sensing(aid, k, [other], [[NAN, 0, 0]])),
         ("sensing", _sensing(aid, k, [other, other], [[0, 0, 0], [1, 1, 1]])),
         ("sensing", _sensing(aid, k, [99], [[0, 0, 0]])),
-        ("sensing", SensingSample(aid, k, (other,), np.zeros((2, 3)), np.ones(1), np.full(1, 4.0), np.zeros((1, 3)))),
+        (
+            "sensing",
+            SensingSample(aid, k, (other,), np.zeros((2, 3)), np.ones(1), np.full(1, 4.0), np.zeros((1, 3))),
+        ),
         ("event", (k, _event(agent=77))),
         ("event", (k, _event(turn=-1))),
         ("event", (k, _event(position=(0.0, NAN, 0.0)))),

@@ -165,7 +165,20 @@ def _write_bag(path: Path, commands: dict[int, np.ndarray]) -> None:
             channel = writer.register_channel(f"/agent_{agent}/control", "cdr", schema)
             for step, force in enumerate(forces):
                 data = encode_control_input(
-                    0, 0, b"", agent, step, tuple(float(f) for f in force), 0, -1, 0.0, 1, 0, 0.0, 0.0, 10_000_000
+                    0,
+                    0,
+                    b"",
+                    agent,
+                    step,
+                    tuple(float(f) for f in force),
+                    0,
+                    -1,
+                    0.0,
+                    1,
+                    0,
+                    0.0,
+                    0.0,
+                    10_000_000,
                 )
                 writer.add_message(channel, step, data, step)
         writer.finish()

@@ -28,7 +28,9 @@ def test_stamp_round_trip():
 
 
 def test_command_round_trips_through_bytes_and_objects():
-    c = Command(3, 4448, 44_480_000_000, (0.1, -2.5e-7, 9.81), MODE_ACTIVE, 2, 0.25, 3, 5, 0.125, 0.2500001, 2_500_000)
+    c = Command(
+        3, 4448, 44_480_000_000, (0.1, -2.5e-7, 9.81), MODE_ACTIVE, 2, 0.25, 3, 5, 0.125, 0.2500001, 2_500_000
+    )
     assert conversions.command_of(cdr_wire.decode_control_input(conversions.command_bytes(c))) == c
     assert conversions.command_of(conversions.fill_control_input(ControlInput(), c)) == c
 
@@ -45,7 +47,22 @@ def test_restore_round_trip():
 
 def test_status_carries_the_newest_conflict():
     out = StepOutput(
-        10, 0.1, np.zeros(3), True, None, 0.2, 1, 0, 0, "c2", (1.0, 2.0, 3.0), 4.0, 0.9, 0.8, frozenset(), 10_000_000
+        10,
+        0.1,
+        np.zeros(3),
+        True,
+        None,
+        0.2,
+        1,
+        0,
+        0,
+        "c2",
+        (1.0, 2.0, 3.0),
+        4.0,
+        0.9,
+        0.8,
+        frozenset(),
+        10_000_000,
     )
     none = conversions.fill_status(AgentStatus(), StatusReport(out, 2, 0, None))
     assert conversions.status_conflict(none) is None

@@ -265,7 +265,9 @@ def test_application_order_does_not_depend_on_delivery_order(fast, fast_plans, f
     k = events[-1][0] + 1
     x0 = np.array(fast.agent(aid).initial_position, dtype=float)
     core.offer_state(StateSample(aid, k, x0, np.zeros(3), len(events)))
-    outs = core.offer_sensing(SensingSample(aid, k, (), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros((0, 3))))
+    outs = core.offer_sensing(
+        SensingSample(aid, k, (), np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
+    )
     assert [o.step for o in outs] == [k]
     applied = core.hybrid.applied_events
     assert [e.turn for e in applied] == list(range(len(events))) and not core.conflicts
