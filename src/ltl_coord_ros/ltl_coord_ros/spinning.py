@@ -21,7 +21,8 @@ SPIN_SLICE = 0.5  # [s] wall: timeout of one spin call of the loop
 def spin_until_done(node: Node, done: Future | None = None) -> None:
     """Spin `node` until `done` completes (None: until shutdown).
 
-    Raises `ExternalShutdownException` when the context is shut down (SIGINT, SIGTERM).
+    Raises `ExternalShutdownException` when the context is shut down (SIGINT, SIGTERM), also when
+    the shutdown interrupts a callback that was publishing.
     """
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
@@ -30,6 +31,13 @@ def spin_until_done(node: Node, done: Future | None = None) -> None:
         while not future.done():
             if not rclpy.ok(context=node.context):
                 raise ExternalShutdownException()
-            executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE)
+            try:
+                executor.spin_until_future_complete(future, timeout_sec=SPIN_SLICE)
+            except RuntimeError:
+                # a callback that publishes while SIGINT/SIGTERM shuts the context down gets rcl's
+                # "context is invalid" (an RCLError, a RuntimeError): that is the shutdown, not a bug
+                if rclpy.ok(context=node.context):
+                    raise
+                raise ExternalShutdownException() from None
     finally:
         executor.shutdown()
