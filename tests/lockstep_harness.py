@@ -29,7 +29,7 @@ def session_of(sim: TeamStepper) -> TeamSession:
 
 
 def samples_of(sim: TeamStepper, r: int) -> tuple[StateSample, SensingSample]:
-    """Row r's AgentState and SensedNeighbors of the current step, as the simulator publishes them."""
+    """Row r's state and sensing samples of the current step, as the simulator's Observation carries them."""
     k = sim.k
     aid = sim.ids[r]
     s = sim.sensed(r)

@@ -33,15 +33,28 @@ def sample_messages() -> dict[str, object]:
             radius=1.0,
             turns_completed=17,
         ),
-        "SensedNeighbors": m.SensedNeighbors(
+        "Observation": m.Observation(
             header=_header(12),
             agent_id=2,
             step=99,
+            position=Point(x=0.25, y=-0.5, z=1.75),
+            velocity=Vector3(x=0.125, y=-0.0625, z=0.0),
+            radius=0.5,
             sensing_radius=4.0,
+            turns_completed=3,
             neighbor_ids=[1, 5, 4],
-            positions=[Point(x=0.5, y=1.5, z=2.5), Point(x=-3.0, y=-2.0, z=-1.0), Point(x=7.0, y=8.0, z=9.0)],
-            radii=[1.0, 0.75, 1.5],
-            sensing_radii=[4.0, 3.5, 5.0],
+            neighbor_positions=[
+                Point(x=0.5, y=1.5, z=2.5),
+                Point(x=-3.0, y=-2.0, z=-1.0),
+                Point(x=7.0, y=8.0, z=9.0),
+            ],
+            neighbor_velocities=[
+                Vector3(x=0.0, y=0.25, z=-0.25),
+                Vector3(x=1.0, y=0.0, z=0.0),
+                Vector3(x=-2.5, y=3.5, z=4.5),
+            ],
+            neighbor_radii=[1.0, 0.75, 1.5],
+            neighbor_sensing_radii=[4.0, 3.5, 5.0],
         ),
         "ControlInput": m.ControlInput(
             header=_header(13),

@@ -47,7 +47,8 @@ def main() -> None:
     sim = rclpy.create_node("simulator")
     events_pub = agent.create_publisher(m.GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
     plan_pub = agent.create_publisher(m.Plan, qos.PLAN_TOPIC, qos.PLAN)
-    state_pub = agent.create_publisher(m.AgentState, qos.STATE_TOPIC, qos.STATE)
+    # reliable (the real simulator's states are best-effort): the recording tests count every message
+    state_pub = agent.create_publisher(m.AgentState, qos.STATE_TOPIC, qos.OBSERVATION)
     monitor_pub = sim.create_publisher(m.MonitorStatus, qos.MONITOR_TOPIC, qos.OBSERVER)
     clock_pub = sim.create_publisher(Clock, qos.CLOCK_TOPIC, qos.CLOCK)
     for turn, (point, services) in enumerate(EVENTS):

@@ -18,7 +18,7 @@ from ltl_coord_ros import cdr_wire
 
 rclpy_serialization = pytest.importorskip("rclpy.serialization")
 msgs = pytest.importorskip("ltl_coord_msgs.msg")
-from geometry_msgs.msg import Point  # noqa: E402
+from geometry_msgs.msg import Point, Vector3  # noqa: E402
 
 serialize_message = rclpy_serialization.serialize_message
 deserialize_message = rclpy_serialization.deserialize_message
@@ -68,10 +68,11 @@ def test_field_lists_are_the_generated_classes():
         "sequence<uint32>": "seq_u32",
         "sequence<double>": "seq_f64",
         "sequence<geometry_msgs/Point>": "seq_vec3",
+        "sequence<geometry_msgs/Vector3>": "seq_vec3",
     }
     for cls, fields in (
         (msgs.AgentState, cdr_wire.AGENT_STATE_FIELDS),
-        (msgs.SensedNeighbors, cdr_wire.SENSED_NEIGHBORS_FIELDS),
+        (msgs.Observation, cdr_wire.OBSERVATION_FIELDS),
         (msgs.ControlInput, cdr_wire.CONTROL_INPUT_FIELDS),
     ):
         generated = [(name, kinds[t]) for name, t in cls.get_fields_and_field_types().items()]
@@ -102,47 +103,88 @@ def test_agent_state_bytes_and_fields(stamp, frame, aid, step, x, v, r, turns):
     frame=frames,
     aid=u32,
     step=u64,
+    x=vec,
+    v=vec,
+    r=f64,
     rad=f64,
-    rows=st.lists(st.tuples(u32, vec, f64, f64), max_size=9),
+    turns=u32,
+    rows=st.lists(st.tuples(u32, vec, vec, f64, f64), max_size=9),
 )
-def test_sensed_neighbors_bytes_and_fields(stamp, frame, aid, step, rad, rows):
-    m = msgs.SensedNeighbors(agent_id=aid, step=step, sensing_radius=rad)
+def test_observation_bytes_and_fields(stamp, frame, aid, step, x, v, r, rad, turns, rows):
+    m = msgs.Observation(agent_id=aid, step=step, radius=r, sensing_radius=rad, turns_completed=turns)
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
     m.header.frame_id = frame
-    m.neighbor_ids = [r[0] for r in rows]
-    m.positions = [Point(x=r[1][0], y=r[1][1], z=r[1][2]) for r in rows]
-    m.radii = [r[2] for r in rows]
-    m.sensing_radii = [r[3] for r in rows]
+    m.position.x, m.position.y, m.position.z = x
+    m.velocity.x, m.velocity.y, m.velocity.z = v
+    m.neighbor_ids = [row[0] for row in rows]
+    m.neighbor_positions = [Point(x=row[1][0], y=row[1][1], z=row[1][2]) for row in rows]
+    m.neighbor_velocities = [Vector3(x=row[2][0], y=row[2][1], z=row[2][2]) for row in rows]
+    m.neighbor_radii = [row[3] for row in rows]
+    m.neighbor_sensing_radii = [row[4] for row in rows]
     oracle = serialize_message(m)
-    flat = [c for r in rows for c in r[1]]
-    ours = cdr_wire.encode_sensed_neighbors(
+    flat = [c for row in rows for c in row[1]]
+    vflat = [c for row in rows for c in row[2]]
+    ours = cdr_wire.encode_observation(
         stamp[0],
         stamp[1],
         frame.encode(),
         aid,
         step,
+        x,
+        v,
+        r,
         rad,
-        [r[0] for r in rows],
+        turns,
+        [row[0] for row in rows],
         flat,
-        [r[2] for r in rows],
-        [r[3] for r in rows],
+        vflat,
+        [row[3] for row in rows],
+        [row[4] for row in rows],
     )
-    _equal_but_padding(ours, oracle, cdr_wire.SENSED_NEIGHBORS_FIELDS)
-    assert deserialize_message(ours, msgs.SensedNeighbors) == m
-    d = cdr_wire.decode_sensed_neighbors(oracle)
+    _equal_but_padding(ours, oracle, cdr_wire.OBSERVATION_FIELDS)
+    assert deserialize_message(ours, msgs.Observation) == m
+    d = cdr_wire.decode_observation(oracle)
     assert d == (
         (stamp, frame),
         aid,
         step,
+        x,
+        v,
+        r,
         rad,
-        tuple(r[0] for r in rows),
-        tuple(r[1] for r in rows),
-        tuple(r[2] for r in rows),
-        tuple(r[3] for r in rows),
+        turns,
+        tuple(row[0] for row in rows),
+        tuple(row[1] for row in rows),
+        tuple(row[2] for row in rows),
+        tuple(row[3] for row in rows),
+        tuple(row[4] for row in rows),
         tuple(flat),
+        tuple(vflat),
     )
-    assert [(q.x, q.y, q.z) for q in d.positions] == [r[1] for r in rows]
-    _equal_but_padding(cdr_wire.sensed_neighbors_bytes(m), oracle, cdr_wire.SENSED_NEIGHBORS_FIELDS)
+    assert (d.header.stamp.nanosec, d.position.z, d.velocity.x) == (stamp[1], x[2], v[0])
+    assert [(q.x, q.y, q.z) for q in d.neighbor_velocities] == [row[2] for row in rows]
+    _equal_but_padding(cdr_wire.observation_bytes(m), oracle, cdr_wire.OBSERVATION_FIELDS)
+
+
+def test_observation_arrays_must_be_parallel():
+    with pytest.raises(ValueError, match="2 ids"):
+        cdr_wire.encode_observation(
+            0,
+            0,
+            b"world",
+            1,
+            0,
+            (0.0,) * 3,
+            (0.0,) * 3,
+            1.0,
+            4.0,
+            0,
+            [2, 3],
+            [0.0] * 6,
+            [0.0] * 3,
+            [1.0] * 2,
+            [4.0] * 2,
+        )
 
 
 @settings(max_examples=200, deadline=None)
@@ -214,18 +256,20 @@ def test_non_finite_values_survive():
     assert math.isnan(d.position[0]) and d.position[1:] == (inf, -inf)
 
 
-@pytest.mark.parametrize("cut", [0, 3, 10, 20, 40])
+@pytest.mark.parametrize("cut", [0, 3, 10, 20, 40, 100, 150])
 def test_truncated_or_foreign_bytes_are_a_wire_error(cut):
-    m = msgs.SensedNeighbors(
+    m = msgs.Observation(
         agent_id=1,
         step=5,
         neighbor_ids=[2, 3],
-        radii=[1.0, 1.0],
-        sensing_radii=[4.0, 4.0],
-        positions=[Point(), Point()],
+        neighbor_positions=[Point(), Point()],
+        neighbor_velocities=[Vector3(), Vector3()],
+        neighbor_radii=[1.0, 1.0],
+        neighbor_sensing_radii=[4.0, 4.0],
     )
     b = serialize_message(m)
+    assert len(b) > 150
     with pytest.raises(cdr_wire.WireError):
-        cdr_wire.decode_sensed_neighbors(b[:cut])
+        cdr_wire.decode_observation(b[:cut])
     with pytest.raises(cdr_wire.WireError):
         cdr_wire.decode_control_input(b"\x01\x00\x00\x00" + bytes(60))  # big-endian header

@@ -132,8 +132,8 @@ def test_topic_list_shows_every_team_topic_with_its_type(team):
         "/monitor [ltl_coord_msgs/msg/MonitorStatus]",
     }
     types = {
+        "observation": "Observation",
         "state": "AgentState",
-        "sensing": "SensedNeighbors",
         "control": "ControlInput",
         "status": "AgentStatus",
         "plan": "Plan",

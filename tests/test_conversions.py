@@ -6,12 +6,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
+from geometry_msgs.msg import Point, Vector3
+from rclpy.serialization import deserialize_message, serialize_message
 
-from ltl_coord_core.agent_core import StepOutput
+from ltl_coord_core.agent_core import InvalidInput, StepOutput
 from ltl_coord_core.agent_session import StatusReport
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
 from ltl_coord_core.control.hybrid import GoalEvent
-from ltl_coord_msgs.msg import AgentStatus, ControlInput
+from ltl_coord_msgs.msg import AgentStatus, ControlInput, Observation
 from ltl_coord_ros import cdr_wire, conversions
 from ltl_coord_ros.stamps import stamp_ns, stamp_of_ns
 
@@ -71,3 +74,57 @@ def test_status_carries_the_newest_conflict():
     msg = conversions.fill_status(AgentStatus(), StatusReport(None, 0, 1, c))
     assert conversions.status_conflict(msg) == c and msg.event_conflicts == 1
     assert math.isclose(msg.conflict_time, 0.34)
+
+
+def _observation_bytes(velocities_flat) -> bytes:
+    """Agent 2 at step 7 (t = 0.07 s) senses agents 1 and 4."""
+    return cdr_wire.encode_observation(
+        0,
+        70_000_000,
+        b"world",
+        2,
+        7,
+        (1.0, 2.0, 3.0),
+        (0.5, -0.25, 0.0),
+        0.3,
+        4.0,
+        1,
+        [1, 4],
+        [0.0, 0.0, 1.0, 5.0, 6.0, 7.0],
+        velocities_flat,
+        [0.2, 0.4],
+        [3.0, 5.0],
+    )
+
+
+def test_observation_gives_the_state_and_sensing_of_its_step():
+    state, sensing = conversions.observation_samples(
+        cdr_wire.decode_observation(_observation_bytes([0.1, 0.2, 0.3, -1.0, -2.0, -3.0]))
+    )
+    assert (state.agent_id, state.step, state.turns_completed, state.time_ns) == (2, 7, 1, 70_000_000)
+    assert state.x.tolist() == [1.0, 2.0, 3.0] and state.v.tolist() == [0.5, -0.25, 0.0]
+    assert (sensing.agent_id, sensing.step, sensing.ids) == (2, 7, (1, 4))
+    assert sensing.positions.tolist() == [[0.0, 0.0, 1.0], [5.0, 6.0, 7.0]]
+    assert sensing.velocities.tolist() == [[0.1, 0.2, 0.3], [-1.0, -2.0, -3.0]]
+    assert sensing.radii.tolist() == [0.2, 0.4] and sensing.d_con.tolist() == [3.0, 5.0]
+
+
+def test_observation_message_object_gives_the_same_samples():
+    raw = _observation_bytes([0.1, 0.2, 0.3, -1.0, -2.0, -3.0])
+    ours = conversions.observation_samples(cdr_wire.decode_observation(raw))
+    theirs = conversions.observation_samples(deserialize_message(raw, Observation))
+    for a, b in zip(ours, theirs):
+        assert a._fields == b._fields
+        for x, y in zip(a, b):
+            assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
+
+
+def test_observation_with_fewer_velocities_than_neighbours_is_invalid():
+    m = Observation(agent_id=2, step=7, neighbor_ids=[1, 4], neighbor_radii=[0.2, 0.4])
+    m.neighbor_positions = [Point(), Point()]
+    m.neighbor_velocities = [Vector3()]
+    m.neighbor_sensing_radii = [3.0, 5.0]
+    for form in (m, cdr_wire.decode_observation(serialize_message(m))):
+        with pytest.raises(InvalidInput) as exc:
+            conversions.observation_samples(form)
+        assert exc.value.kind == "wrong_size"

@@ -31,8 +31,8 @@ SHORT_DURATION = 46.0  # [s]
 
 
 def _own_topics_only(ns: str, names: set[str]) -> set[str]:
-    """Topics outside namespace `ns` other than the team's event topic and the clock."""
-    return {t for t in names if not t.startswith(ns + "/") and t not in ("/events", "/clock")}
+    """Topics outside namespace `ns` other than the team's event topic."""
+    return {t for t in names if not t.startswith(ns + "/") and t != "/events"}
 
 
 class GraphProbe:
@@ -61,12 +61,7 @@ class GraphProbe:
                         pubs = {t for t, _ in node.get_publisher_names_and_types_by_node("agent", ns)}
                     except NodeNameNonExistentError:  # not discovered by this new node yet
                         subs, pubs = set(), set()
-                    if {
-                        f"{ns}/state",
-                        f"{ns}/sensing",
-                        "/events",
-                        "/clock",
-                    } <= subs or time.monotonic() > deadline:
+                    if {f"{ns}/observation", "/events"} <= subs or time.monotonic() > deadline:
                         break
                     time.sleep(0.1)
                 self.subscriptions[aid] = subs
@@ -177,7 +172,7 @@ def test_exactly_one_agent_is_active_at_every_step(short_run):
     assert modes[0, 0] == 1 and modes[-1, 1] == 1
 
 
-def test_agents_subscribe_only_to_their_namespace_the_events_and_the_clock(short_run):
+def test_agents_subscribe_only_to_their_observation_and_the_events(short_run):
     _, probe, _ = short_run
     for aid in probe.agent_ids:
         ns = f"/agent_{aid}"
@@ -186,7 +181,9 @@ def test_agents_subscribe_only_to_their_namespace_the_events_and_the_clock(short
         # only when a parameter event handler is used (we use none) — allowed explicitly here so
         # the test states exactly what it tolerates.
         assert _own_topics_only(ns, subs) - {"/parameter_events"} == set(), (aid, subs)
-        assert {f"{ns}/state", f"{ns}/sensing", "/events", "/clock"} <= subs, (aid, subs)
+        # one per-step input (no state, sensing or /clock: no use_sim_time) and the events
+        assert {f"{ns}/observation", "/events"} <= subs, (aid, subs)
+        assert not {f"{ns}/state", f"{ns}/sensing", "/clock"} & subs, (aid, subs)
         pubs = probe.publications[aid]
         assert {f"{ns}/control", f"{ns}/status", f"{ns}/plan", "/events"} <= pubs, (aid, pubs)
         assert _own_topics_only(ns, pubs) - {"/rosout", "/parameter_events"} == set(), (aid, pubs)

@@ -51,7 +51,8 @@ def test_every_message_type_round_trips_between_processes():
     assert received["AgentState"]["step"] == 2**40 + 7
     assert received["AgentState"]["position"] == {"x": 1.25, "y": -2.5, "z": 3.75}
     assert received["GoalReached"]["services"] == ["m5", "ünïcødé_service"]
-    assert received["SensedNeighbors"]["neighbor_ids"] == [1, 5, 4]
+    assert received["Observation"]["neighbor_ids"] == [1, 5, 4]
+    assert received["Observation"]["neighbor_velocities"][2] == {"x": -2.5, "y": 3.5, "z": 4.5}
     assert [s["point"] for s in received["Plan"]["suffix"]] == ["c1", "c3", "c4"]
     assert received["MonitorStatus"]["min_clearance_pair"] == [1, 3]
     assert received["ControlInput"]["event_turn"] == 42

@@ -37,11 +37,13 @@ def test_recorded_bag_holds_every_command_and_the_plans(tmp_path):
     info = read_bag_info(out / "run.mcap")
     counts = {t.name: t.count for t in info.topics}
     types = {t.name: t.type for t in info.topics}
-    # Lockstep: the simulator publishes the states of steps k = 0..K (K = summary["steps"]) and
-    # every agent answers each with exactly one command; the recorder was matched before time
+    # Lockstep: the simulator publishes the observations of steps k = 0..K (K = summary["steps"])
+    # and every agent answers each with exactly one command; the recorder was matched before time
     # started, so the bag must hold all K + 1 of them.
     for aid in range(1, 6):
+        assert counts[f"/agent_{aid}/observation"] == summary["steps"] + 1, aid
         assert counts[f"/agent_{aid}/control"] == summary["steps"] + 1, aid
+        assert types[f"/agent_{aid}/observation"] == "ltl_coord_msgs/msg/Observation"
         assert counts[f"/agent_{aid}/plan"] == 1
         assert types[f"/agent_{aid}/state"] == "ltl_coord_msgs/msg/AgentState"
     assert "/clock" in counts and "/monitor" in counts

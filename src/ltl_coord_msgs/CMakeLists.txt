@@ -8,7 +8,7 @@ find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AgentState.msg"
-  "msg/SensedNeighbors.msg"
+  "msg/Observation.msg"
   "msg/ControlInput.msg"
   "msg/GoalReached.msg"
   "msg/PlanStep.msg"

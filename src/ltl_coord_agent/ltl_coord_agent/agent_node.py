@@ -4,8 +4,9 @@ Thin: messages -> samples (`ltl_coord_ros.conversions`) -> :class:`ltl_coord_cor
 AgentSession` (AgentCore plus the restart gate, a_hat_next, status cadence, event conflicts and the
 watchdog) -> the messages of its `AgentReply`. Topics (relative names, resolved in the namespace):
 
-- subscribes ONLY to `state` (AgentState), `sensing` (SensedNeighbors), `/events` (GoalReached),
-  `/clock` (rclpy's TimeSource, use_sim_time) and, until its first answer, `restore` (Restore);
+- subscribes ONLY to `observation` (Observation: its state and what it senses at step k, one
+  message per step), `/events` (GoalReached) and, until its first answer, `restore` (Restore); no
+  `/clock` (the orchestrator does not set use_sim_time: every message carries its step and t_k);
 - publishes `control` (ControlInput, stamped with the step it answers, mode, event_turn and the
   controller state the simulator records: a_hat, kappa, plan index, goal distance, a_hat_next),
   `status` (AgentStatus, every `STATUS_EVERY` steps, at every change of mode, goal or turn and at
@@ -15,16 +16,15 @@ watchdog) -> the messages of its `AgentReply`. Topics (relative names, resolved 
 Restart and watchdog: see `ltl_coord_core.agent_session`. The watchdog's zero command is sent,
 then the node exits with code 3 (`ExitCode.FAULT`).
 
-Run by hand (the simulator publishes the state this node answers):
+Run by hand (the simulator publishes the observations this node answers):
 
     install/ltl_coord_agent/lib/ltl_coord_agent/agent_node --ros-args -r __ns:=/agent_1 \
-        -p agent_id:=1 -p scenario:=scenarios/paper.yaml -p use_sim_time:=true
+        -p agent_id:=1 -p scenario:=scenarios/paper.yaml
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 from typing import Any
 
 import rclpy
@@ -43,15 +43,7 @@ from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.planner import NoPlanError
 from ltl_coord_core.planning import agent_spec, plan_agent
 from ltl_coord_core.scenario import load_scenario
-from ltl_coord_msgs.msg import (
-    AgentState,
-    AgentStatus,
-    ControlInput,
-    GoalReached,
-    Plan,
-    ResumeRequest,
-    SensedNeighbors,
-)
+from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Observation, Plan, ResumeRequest
 from ltl_coord_msgs.msg import Restore as RestoreMsg
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done
@@ -102,24 +94,15 @@ class AgentNode(Node):
         self.events_pub = pub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
         self.plan_pub = pub(Plan, qos.PLAN_TOPIC, qos.PLAN)
         self.resume_pub = pub(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND)
-        # state and sensing arrive serialized and are decoded by `cdr_wire` (same fields, a
-        # fraction of rclpy's conversion cost per step)
-        raw = cdr_wire.SERIALIZED_IO
-        self.state_sub = self._subscribe(
-            AgentState,
-            qos.STATE_TOPIC,
-            raw,
-            cdr_wire.decode_agent_state,
-            conversions.state_sample,
-            self.session.offer_state,
-        )
-        self.sensing_sub = self._subscribe(
-            SensedNeighbors,
-            qos.SENSING_TOPIC,
-            raw,
-            cdr_wire.decode_sensed_neighbors,
-            conversions.sensing_sample,
-            self.session.offer_sensing,
+        # the observation (state and sensing of one step) arrives serialized and is decoded by
+        # `cdr_wire` (same fields, a fraction of rclpy's conversion cost per step)
+        self.observation_sub = self.create_subscription(
+            Observation,
+            qos.OBSERVATION_TOPIC,
+            self._on_observation,
+            qos.OBSERVATION,
+            event_callbacks=qos.NO_SUB_EVENTS,
+            raw=cdr_wire.SERIALIZED_IO,
         )
         self.create_subscription(
             GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS, event_callbacks=qos.NO_SUB_EVENTS
@@ -149,28 +132,22 @@ class AgentNode(Node):
             f"{plan.total_cost:.3f} m; mode {p.mode}"
         )
 
-    def _subscribe(
-        self,
-        msg_type: Any,
-        topic: str,
-        raw: bool,
-        decode: Callable[[bytes], Any],
-        sample: Callable[[Any], Any],
-        offer: Callable[[Any], AgentReply],
-    ) -> Any:
-        """Message (or its bytes, decoded) -> sample -> session -> published reply."""
-
-        def on_message(m: Any) -> None:
-            try:
-                s = sample(decode(m) if raw else m)
-            except cdr_wire.WireError as exc:
-                self._publish(self.session.drop(InvalidInput("malformed", f"{topic}: {exc}")))
-                return
-            self._publish(offer(s))
-
-        return self.create_subscription(
-            msg_type, topic, on_message, qos.STATE, event_callbacks=qos.NO_SUB_EVENTS, raw=raw
-        )
+    def _on_observation(self, m: Any) -> None:
+        """Observation (or its bytes, decoded) -> the step's state and sensing samples -> session ->
+        published replies. The state goes first: the core answers step k once it has both, so the
+        step's command comes with the sensing's reply."""
+        try:
+            state, sensing = conversions.observation_samples(
+                cdr_wire.decode_observation(m) if isinstance(m, bytes) else m
+            )
+        except cdr_wire.WireError as exc:
+            self._publish(self.session.drop(InvalidInput("malformed", f"{qos.OBSERVATION_TOPIC}: {exc}")))
+            return
+        except InvalidInput as exc:
+            self._publish(self.session.drop(exc))
+            return
+        self._publish(self.session.offer_state(state))
+        self._publish(self.session.offer_sensing(sensing))
 
     # -- events, restart and watchdog --------------------------------------------------------
 
@@ -197,8 +174,7 @@ class AgentNode(Node):
                 self.resume_pub.get_subscription_count(),
                 self.control_pub.get_subscription_count(),
                 self.restore_sub.get_publisher_count(),
-                self.state_sub.get_publisher_count(),
-                self.sensing_sub.get_publisher_count(),
+                self.observation_sub.get_publisher_count(),
             )
             > 0
         )
@@ -212,7 +188,7 @@ class AgentNode(Node):
         self.control_pub.wait_for_all_acked(Duration(nanoseconds=int(ZERO_COMMAND_ACK * 1e9)))
         core = self.session.core
         self.get_logger().error(
-            f"no state or sensing for {self.session.silence():.2f} s (state_timeout "
+            f"no observation for {self.session.silence():.2f} s (state_timeout "
             f"{self.params.state_timeout:g} s) after step {core.last_step} "
             f"(t = {core.last_time_ns / 1e9:.2f} s): the simulator is gone; commanded zero force, exiting"
         )

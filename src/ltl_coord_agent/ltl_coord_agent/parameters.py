@@ -18,7 +18,7 @@ class AgentParameters:
     agent_id: int
     scenario: Path
     mode: str  # "lockstep": answer every step in order; "realtime": answer the newest step
-    state_timeout: float = DEFAULT_STATE_TIMEOUT  # [s] wall without state/sensing: simulator gone
+    state_timeout: float = DEFAULT_STATE_TIMEOUT  # [s] wall without an observation: simulator gone
     # injected on the /events subscription (none by default)
     event_faults: EventFaults = field(default_factory=EventFaults)
     budget: Budget = field(default_factory=Budget)  # of this agent's LTL translation and plan
@@ -45,7 +45,7 @@ def declare_parameters(node: Node) -> AgentParameters:
         node,
         "state_timeout",
         DEFAULT_STATE_TIMEOUT,
-        "Wall time without state or sensing, once the first state arrived, after "
+        "Wall time without an observation, once the first arrived, after "
         "which the agent commands zero force and exits with code 3 (simulator "
         "gone) [s]",
         0.1,

@@ -212,7 +212,7 @@ def team_topics(agent_ids: Iterable[int]) -> list[str]:
     """Every topic a distributed run publishes (see `ltl_coord_ros.qos`)."""
     names = ["/clock", "/events", "/team/poses", "/team/markers", "/monitor"]
     for aid in agent_ids:
-        names += [f"/agent_{aid}/{t}" for t in ("state", "sensing", "control", "status", "plan")]
+        names += [f"/agent_{aid}/{t}" for t in ("observation", "state", "control", "status", "plan")]
     return names
 
 

@@ -1,6 +1,7 @@
-"""Serialized (CDR) form of the three per-step messages: AgentState, SensedNeighbors, ControlInput.
+"""Serialized (CDR) form of the per-step messages Observation and ControlInput, and of AgentState
+(observer rate).
 
-The simulator publishes 2N messages and takes N per control step, every agent takes 2 and
+The simulator publishes N messages and takes N per control step, every agent takes 1 and
 publishes 1; rclpy's conversion between message objects and their serialized form (building a
 Python object for every nested Header, Time, Point, Vector3) is about half of a lockstep step's CPU
 (`ltl-coord bench messaging --raw` measures both). These functions encode/decode the same bytes
@@ -48,15 +49,20 @@ AGENT_STATE_FIELDS = (
     ("radius", "f64"),
     ("turns_completed", "u32"),
 )
-SENSED_NEIGHBORS_FIELDS = (
+OBSERVATION_FIELDS = (
     ("header", "header"),
     ("agent_id", "u32"),
     ("step", "u64"),
+    ("position", "vec3"),
+    ("velocity", "vec3"),
+    ("radius", "f64"),
     ("sensing_radius", "f64"),
+    ("turns_completed", "u32"),
     ("neighbor_ids", "seq_u32"),
-    ("positions", "seq_vec3"),
-    ("radii", "seq_f64"),
-    ("sensing_radii", "seq_f64"),
+    ("neighbor_positions", "seq_vec3"),
+    ("neighbor_velocities", "seq_vec3"),
+    ("neighbor_radii", "seq_f64"),
+    ("neighbor_sensing_radii", "seq_f64"),
 )
 CONTROL_INPUT_FIELDS = (
     ("header", "header"),
@@ -211,16 +217,22 @@ class AgentStateWire(NamedTuple):
     turns_completed: int
 
 
-class SensedNeighborsWire(NamedTuple):
+class ObservationWire(NamedTuple):
     header: HeaderWire
     agent_id: int
     step: int
+    position: Vec3  # [m]
+    velocity: Vec3  # [m/s]
+    radius: float  # [m]
     sensing_radius: float  # [m]
+    turns_completed: int
     neighbor_ids: tuple[int, ...]
-    positions: tuple[Vec3, ...]  # [m]
-    radii: tuple[float, ...]  # [m]
-    sensing_radii: tuple[float, ...]  # [m]
+    neighbor_positions: tuple[Vec3, ...]  # [m]
+    neighbor_velocities: tuple[Vec3, ...]  # [m/s]
+    neighbor_radii: tuple[float, ...]  # [m]
+    neighbor_sensing_radii: tuple[float, ...]  # [m]
     positions_flat: tuple[float, ...]  # x0, y0, z0, x1, ... [m] (not a message field)
+    velocities_flat: tuple[float, ...]  # vx0, vy0, vz0, vx1, ... [m/s] (not a message field)
 
 
 class ControlInputWire(NamedTuple):
@@ -285,30 +297,41 @@ def decode_agent_state(buf: bytes) -> AgentStateWire:
     return AgentStateWire(_header(v), v[4], v[5], Vec3(*v[6:9]), Vec3(*v[9:12]), v[12], v[13])
 
 
-# -- SensedNeighbors -------------------------------------------------------------------------
+# -- Observation -----------------------------------------------------------------------------
 
 
-def encode_sensed_neighbors(
+def encode_observation(
     sec: int,
     nanosec: int,
     frame_id: bytes,
     agent_id: int,
     step: int,
+    position,
+    velocity,
+    radius: float,
     sensing_radius: float,
+    turns_completed: int,
     neighbor_ids,
     positions_flat,
+    velocities_flat,
     radii,
     sensing_radii,
 ) -> bytes:
-    """Serialized SensedNeighbors; `positions_flat` = the neighbours' x, y, z one after another."""
+    """Serialized Observation; `frame_id` as bytes without the NUL; position/velocity 3 floats;
+    `positions_flat`/`velocities_flat` = the neighbours' x, y, z one after another."""
     frame = frame_id + b"\x00"
     k = len(neighbor_ids)
-    if len(positions_flat) != 3 * k or len(radii) != k or len(sensing_radii) != k:
+    if (
+        len(positions_flat) != 3 * k
+        or len(velocities_flat) != 3 * k
+        or len(radii) != k
+        or len(sensing_radii) != k
+    ):
         raise ValueError(
-            f"SensedNeighbors: {k} ids but {len(positions_flat)} coordinates, "
-            f"{len(radii)} radii, {len(sensing_radii)} sensing radii"
+            f"Observation: {k} ids but {len(positions_flat)} position and {len(velocities_flat)} "
+            f"velocity coordinates, {len(radii)} radii, {len(sensing_radii)} sensing radii"
         )
-    s = _struct(SENSED_NEIGHBORS_FIELDS, (len(frame), k, k, k, k))
+    s = _struct(OBSERVATION_FIELDS, (len(frame), k, k, k, k, k))
     return ENCAPSULATION + s.pack(
         sec,
         nanosec,
@@ -316,11 +339,17 @@ def encode_sensed_neighbors(
         frame,
         agent_id,
         step,
+        *position,
+        *velocity,
+        radius,
         sensing_radius,
+        turns_completed,
         k,
         *neighbor_ids,
         k,
         *positions_flat,
+        k,
+        *velocities_flat,
         k,
         *radii,
         k,
@@ -328,38 +357,61 @@ def encode_sensed_neighbors(
     )
 
 
-def sensed_neighbors_bytes(m) -> bytes:
-    """A filled SensedNeighbors message object, serialized."""
-    st = m.header.stamp
-    flat = [c for q in m.positions for c in (q.x, q.y, q.z)]
-    return encode_sensed_neighbors(
+def observation_bytes(m) -> bytes:
+    """A filled Observation message object, serialized."""
+    st, p, v = m.header.stamp, m.position, m.velocity
+    return encode_observation(
         st.sec,
         st.nanosec,
         m.header.frame_id.encode(),
         m.agent_id,
         m.step,
+        (p.x, p.y, p.z),
+        (v.x, v.y, v.z),
+        m.radius,
         m.sensing_radius,
+        m.turns_completed,
         m.neighbor_ids,
-        flat,
-        m.radii,
-        m.sensing_radii,
+        [c for q in m.neighbor_positions for c in (q.x, q.y, q.z)],
+        [c for q in m.neighbor_velocities for c in (q.x, q.y, q.z)],
+        m.neighbor_radii,
+        m.neighbor_sensing_radii,
     )
 
 
-def decode_sensed_neighbors(buf: bytes) -> SensedNeighborsWire:
-    lengths = _lengths(SENSED_NEIGHBORS_FIELDS, buf)
-    v = _struct(SENSED_NEIGHBORS_FIELDS, lengths).unpack_from(buf, _BASE)
-    _, n_ids, n_pos, n_r, n_d = lengths
-    i = 7  # sec, nanosec, frame length, frame, agent_id, step, sensing_radius
+def decode_observation(buf: bytes) -> ObservationWire:
+    lengths = _lengths(OBSERVATION_FIELDS, buf)
+    v = _struct(OBSERVATION_FIELDS, lengths).unpack_from(buf, _BASE)
+    _, n_ids, n_pos, n_vel, n_r, n_d = lengths
+    # sec, nanosec, frame length, frame, agent_id, step, position (3), velocity (3), radius,
+    # sensing_radius, turns_completed
+    i = 15
     ids = v[i + 1 : i + 1 + n_ids]
     i += 1 + n_ids
     flat = v[i + 1 : i + 1 + 3 * n_pos]
     i += 1 + 3 * n_pos
+    vflat = v[i + 1 : i + 1 + 3 * n_vel]
+    i += 1 + 3 * n_vel
     radii = v[i + 1 : i + 1 + n_r]
     i += 1 + n_r
     d_con = v[i + 1 : i + 1 + n_d]
-    points = tuple(Vec3(*flat[j : j + 3]) for j in range(0, len(flat), 3))
-    return SensedNeighborsWire(_header(v), v[4], v[5], v[6], ids, points, radii, d_con, flat)
+    return ObservationWire(
+        _header(v),
+        v[4],
+        v[5],
+        Vec3(*v[6:9]),
+        Vec3(*v[9:12]),
+        v[12],
+        v[13],
+        v[14],
+        ids,
+        tuple(Vec3(*flat[j : j + 3]) for j in range(0, len(flat), 3)),
+        tuple(Vec3(*vflat[j : j + 3]) for j in range(0, len(vflat), 3)),
+        radii,
+        d_con,
+        flat,
+        vflat,
+    )
 
 
 # -- ControlInput ----------------------------------------------------------------------------

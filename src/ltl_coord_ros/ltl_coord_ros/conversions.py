@@ -1,6 +1,6 @@
-"""Messages <-> the core's samples, for both nodes: AgentState/SensedNeighbors -> state/sensing
-samples, ControlInput <-> `Command`, GoalReached <-> `GoalEvent`, Restore <-> `Restore`,
-AgentStatus from a `StatusReport`, Plan <-> the planner's plan. Decoded `cdr_wire` tuples are read
+"""Messages <-> the core's samples, for both nodes: Observation -> the state and sensing samples,
+ControlInput <-> `Command`, GoalReached <-> `GoalEvent`, Restore <-> `Restore`, AgentStatus from a
+`StatusReport`, Plan <-> the planner's plan. Decoded `cdr_wire` tuples are read
 like the message objects (same field names and nesting)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ltl_coord_core.agent_core import SensingSample, StateSample
+from ltl_coord_core.agent_core import InvalidInput, SensingSample, StateSample
 from ltl_coord_core.agent_session import StatusReport
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, Command, EventConflict, Restore
 from ltl_coord_core.control.hybrid import GoalEvent
@@ -23,10 +23,24 @@ from ltl_coord_ros.stamps import set_stamp, set_stamp_ns, split_ns, stamp_ns, st
 WORLD = "world"
 
 
-def state_sample(m: Any) -> StateSample:
-    """An AgentState (or `cdr_wire.AgentStateWire`); t_k [ns] from the stamp."""
+def observation_samples(m: Any) -> tuple[StateSample, SensingSample]:
+    """An Observation (or `cdr_wire.ObservationWire`) as the state and sensing samples of its step;
+    t_k [ns] from the stamp. Raises `InvalidInput` ("wrong_size") when there are not as many
+    neighbour velocities as ids (the core checks the other arrays itself)."""
     p, v = m.position, m.velocity
-    return StateSample(
+    if isinstance(m, cdr_wire.ObservationWire):
+        positions = np.array(m.positions_flat, dtype=float)
+        velocities = np.array(m.velocities_flat, dtype=float)
+    else:
+        positions = np.array([(q.x, q.y, q.z) for q in m.neighbor_positions], dtype=float)
+        velocities = np.array([(q.x, q.y, q.z) for q in m.neighbor_velocities], dtype=float)
+    k = len(m.neighbor_ids)
+    if velocities.size != 3 * k:
+        raise InvalidInput(
+            "wrong_size",
+            f"observation of step {m.step}: {k} neighbour ids but {velocities.size // 3} velocities",
+        )
+    state = StateSample(
         agent_id=m.agent_id,
         step=m.step,
         x=np.array((p.x, p.y, p.z)),
@@ -34,23 +48,16 @@ def state_sample(m: Any) -> StateSample:
         turns_completed=m.turns_completed,
         time_ns=stamp_ns(m.header.stamp),
     )
-
-
-def sensing_sample(m: Any) -> SensingSample:
-    """A SensedNeighbors (or `cdr_wire.SensedNeighborsWire`)."""
-    if isinstance(m, cdr_wire.SensedNeighborsWire):
-        positions = np.array(m.positions_flat, dtype=float)
-    else:
-        positions = np.array([(q.x, q.y, q.z) for q in m.positions], dtype=float)
-    return SensingSample(
+    sensing = SensingSample(
         agent_id=m.agent_id,
         step=m.step,
         ids=tuple(int(i) for i in m.neighbor_ids),
         positions=positions.reshape(-1, 3),
-        radii=np.array(m.radii, dtype=float),
-        d_con=np.array(m.sensing_radii, dtype=float),
-        velocities=np.zeros_like(positions).reshape(-1, 3),
+        radii=np.array(m.neighbor_radii, dtype=float),
+        d_con=np.array(m.neighbor_sensing_radii, dtype=float),
+        velocities=velocities.reshape(-1, 3),
     )
+    return state, sensing
 
 
 def command_of(m: Any) -> Command:

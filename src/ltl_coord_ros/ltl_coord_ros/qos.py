@@ -1,18 +1,19 @@
 """Every QoS profile of the ltl-coord topics, in one place (agent node, simulator node, orchestrator).
 
-- commands and state (`control`, `state`, `sensing`, `status`, `resume` (a restarted agent's
-  ResumeRequest) and `restore` (the simulator's Restore answer)): reliable, volatile. In lockstep mode
-  the simulator waits for every command, so a lost sample would stall the run; depth 100 leaves room
-  for a slow subscriber in realtime mode without blocking the publisher (KEEP_LAST never blocks).
+- the per-step topics (`observation`, `control`) and `status`, `resume` (a restarted agent's
+  ResumeRequest) and `restore` (the simulator's Restore answer): reliable, volatile. In lockstep
+  mode the simulator waits for every command, so a lost sample would stall the run; depth 100 leaves
+  room for a slow subscriber in realtime mode without blocking the publisher (KEEP_LAST never blocks).
 - goal events (`/events`): reliable + transient-local with KEEP_ALL history, so an agent (or an
   observer) that joins late still receives every event of the run, in order; KEEP_ALL on both
   sides also means no event is ever replaced by a newer one. Resource limits are the DDS defaults
   (unlimited samples) — a run has at most a few hundred events.
 - plans (`plan`): reliable + transient-local, depth 1 (one plan per agent, published once).
-- observers and visualisation (`/team/poses`, `/team/markers`, `/monitor`): best-effort, depth 1 —
-  RViz and progress displays want the newest sample and must never slow the run down.
-- `/clock`: best-effort depth 1, the profile rclpy's TimeSource subscribes with (rclpy 7,
-  `time_source.py`); a reliable publisher would match it too, but costs acknowledgements per step.
+- observers and visualisation (`/agent_<id>/state`, `/team/poses`, `/team/markers`, `/monitor`),
+  published at the observer rate: best-effort, depth 1 — RViz and progress displays want the newest
+  sample and must never slow the run down (a reliable subscriber does not match them).
+- `/clock` (observer rate): best-effort depth 1, the profile rclpy's TimeSource subscribes with
+  (rclpy 7, `time_source.py`); a reliable publisher would match it too, but costs acknowledgements.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ COMMAND = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
-STATE = QoSProfile(
+OBSERVATION = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
@@ -70,8 +71,8 @@ NO_PUB_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 NO_SUB_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 
 # Topic names. Agent topics are relative: they resolve in the node's namespace `/agent_<id>`.
-STATE_TOPIC = "state"
-SENSING_TOPIC = "sensing"
+OBSERVATION_TOPIC = "observation"  # simulator -> agent, per step: Observation (OBSERVATION QoS)
+STATE_TOPIC = "state"  # simulator -> people and tools, observer rate: AgentState (OBSERVER QoS)
 CONTROL_TOPIC = "control"
 STATUS_TOPIC = "status"
 PLAN_TOPIC = "plan"

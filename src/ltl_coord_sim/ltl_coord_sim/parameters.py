@@ -20,7 +20,7 @@ class SimulatorParameters:
     step_timeout: float  # [s] wall: lockstep, one answer; realtime, between commands
     rate: float  # [1] sim seconds per wall second, realtime
     autostart: bool
-    observer_period: float  # [s] sim time between /team/poses, /team/markers, /monitor
+    observer_period: float  # [s] sim time between /clock, AgentState, /team/poses, /team/markers, /monitor
     on_overload: str  # realtime: one of overload.OVERLOAD_RESPONSES
     held_age_max: float  # [s] sim: realtime, a held command expires after it
 
@@ -65,7 +65,8 @@ def declare_parameters(node: Node) -> SimulatorParameters:
             node,
             "observer_period",
             0.1,
-            "Sim time between observer messages (poses, markers, monitor) [s]",
+            "Sim time between observer messages (/clock, agent states, poses, markers, "
+            "monitor; also sent at every goal event; 0 = none) [s]",
             0.0,
             1e6,
         ),

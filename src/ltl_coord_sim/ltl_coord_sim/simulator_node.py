@@ -4,10 +4,11 @@ u_i held over the control period (`ltl_coord_core.sim.stepper.TeamStepper`) unde
 resume/restore, event relay, hybrid conflicts, outcome). It only turns messages into samples,
 calls the session and publishes what it returns (`team_publishers`).
 
-Publishes `/clock` (every few steps; other nodes use sim time for their logs only: messages carry
-their step and stamp), per agent `/agent_<id>/state`, `/agent_<id>/sensing` (the agents within
-its d_con) and `/agent_<id>/restore` (Restore), and for observers `/team/poses`, `/team/markers`
-and `/monitor`, best-effort, every `observer_period` of sim time. Subscribes to every
+Publishes per control step exactly one `/agent_<id>/observation` per agent (Observation: its
+state and the agents within its d_con) and nothing else; on a resume `/agent_<id>/restore`
+(Restore); for people and tools, best-effort, every `observer_period` of sim time and at every goal
+event: `/clock`, every `/agent_<id>/state` (AgentState), `/team/poses`, `/team/markers` and
+`/monitor` (no node keys anything on the clock: messages carry their step and stamp). Subscribes to every
 `/agent_<id>/control`, `/agent_<id>/status` (dropped counts, event conflicts), `/agent_<id>/plan`
 (for the summary), `/agent_<id>/resume` (ResumeRequest) and `/events`. Realtime holds are always
 T; lockstep uses the adaptive sample-and-hold (`ltl_coord_core.sim.sample_hold`), as in-process.
@@ -64,14 +65,13 @@ class SimulatorNode(Node):
             "ros", p.mode, p.step_timeout, p.rate, on_overload=p.on_overload, held_age_max=p.held_age_max
         )
         self.session = TeamSession(sim, config, SteadyClock())
-        observer_every = max(1, round(p.observer_period / sim.period)) if p.observer_period > 0 else 0
         self.plans: dict[int, Plan] = {}
         self.done: Future = Future()
         self.exit_code = ExitCode.OK
         self.last_log = 0.0
         self.realtime_timer: Timer | None = None  # realtime: restarted when the rate changes
         self.tick_period = 0.0  # [s] wall, of realtime_timer
-        self.out = TeamPublishers(self, self.session, self.scenario, observer_every)
+        self.out = TeamPublishers(self, self.session, self.scenario, round(p.observer_period * 1e9))
         raw = cdr_wire.SERIALIZED_IO  # commands taken serialized, decoded by cdr_wire
         sub = self._subscription
         per_agent = self._per_agent
@@ -117,14 +117,13 @@ class SimulatorNode(Node):
     # -- start -------------------------------------------------------------------------------
 
     def unmatched_agents(self) -> list[int]:
-        """Agents whose state, sensing, control or status topic is not matched yet."""
+        """Agents whose observation, control or status topic is not matched yet."""
         out = self.out
         return [
             a
             for r, a in enumerate(self.sim.ids)
             if min(
-                out.state[r].get_subscription_count(),
-                out.sensing[r].get_subscription_count(),
+                out.observation[r].get_subscription_count(),
                 self.control_subs[r].get_publisher_count(),
                 self.status_subs[r].get_publisher_count(),
             )

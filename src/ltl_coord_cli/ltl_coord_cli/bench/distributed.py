@@ -2,9 +2,11 @@
 
 Measures, in one invocation and on the same machine state: the messaging floor for the scenario's
 process layout (simulator + N agents; `ltl_coord_cli.bench.messaging`, both executors — the nodes
-use the EventsExecutor — and a "full" traffic variant with state + sensing per agent), then the distributed
-lockstep run of the scenario (default the paper's, 1000 s at its 100 Hz control) through the
-orchestration API (`ltl_coord_cli.orchestrate.run_distributed`): steps/s, wall time, real-time
+use the EventsExecutor — and a "full" traffic variant: observations listing N - 1 neighbours, a
+status every 10 steps), then the distributed lockstep run of the scenario (default the paper's,
+1000 s at its 100 Hz control) through the path of `ltl-coord run`
+(`ltl_coord_cli.orchestrate.run_distributed` with its progress display on stderr and the simulator's
+observer topics at their default rate): steps/s, wall time, real-time
 factor, discovery time (processes spawned -> time started) and the run's ratio to each floor.
 
     ltl-coord bench distributed [SCENARIO] [--duration S] [--floor-steps K] [--quick] [--out FILE]
@@ -25,7 +27,7 @@ from ltl_coord_cli.bench.messaging import floor_table, measure_floor, write_json
 from ltl_coord_cli.errors import CliError
 
 HELP = "distributed lockstep run (default the paper's): steps/s, wall, real-time factor, ratio to floor"
-# (executor, traffic, serialization): the floor (EventsExecutor, one state + one command,
+# (executor, traffic, serialization): the floor (EventsExecutor, one observation + one command,
 # message objects), the same with serialized bytes (how the nodes send), and the real run's traffic
 MESSAGES = ("serialized", "objects")
 FLOORS = (
@@ -128,7 +130,7 @@ def _distributed_run(
         mode=mode,
         rate=rate,
         step_timeout=step_timeout,
-        progress=False,
+        progress=True,  # as `ltl-coord run` without --quiet: the observer node and its display
         foxglove=foxglove,
     )
     t0 = time.monotonic()

@@ -6,13 +6,15 @@
     python -m ltl_coord_cli.bench.echo_node mesh --id I --peers P [--timeout S]
 
 The process layout and topics of a real lockstep run: the "simulator" publishes step k's
-`AgentState` on `/agent_<i>/state` for every agent and waits until every agent answered with a
-`ControlInput` of step k on `/agent_<i>/control`, then publishes step k+1 (QoS of
-`ltl_coord_ros.qos`). `--traffic full` adds what the real run sends besides: one
-`SensedNeighbors` per agent and one `/clock` per step from the simulator (subscribed by every
-agent, as use_sim_time does), one `AgentStatus` per agent and step back. The simulator prints
-one JSON line (steps/s, discovery time, CPU), the agents exit on a stop state (step = STOP_STEP)
-after printing their CPU time.
+`Observation` on `/agent_<i>/observation` for every agent and waits until every agent answered
+with a `ControlInput` of step k on `/agent_<i>/control`, then publishes step k+1 (QoS of
+`ltl_coord_ros.qos`). Minimal traffic sends observations without neighbours; `--traffic full`
+sends the real run's per-step traffic: every observation lists the other N - 1 agents as
+neighbours (the paper team senses each other) and every agent sends an `AgentStatus` every
+`STATUS_EVERY` steps (the real agents' cadence between changes). The observer-rate topics
+(`/clock`, states, poses, monitor: one per 10 steps, best-effort, no agent subscribes) are left
+out. The simulator prints one JSON line (steps/s, discovery time, CPU), the agents exit on a stop
+observation (step = STOP_STEP) after printing their CPU time.
 
 `mesh` is the all-pairs discovery check: every process publishes and subscribes `/bench/mesh`
 (GoalReached, the events QoS, as every agent does on `/events`) and reports how long until its
@@ -35,6 +37,7 @@ MARK = 0x0123456789ABCDEF  # step value that locates the step field in a seriali
 RESEND_AFTER = 0.5  # [s] wall without progress before the current step is published again
 EXECUTORS = ("single", "events")
 TRAFFIC = ("minimal", "full")
+STATUS_EVERY = 10  # steps between two statuses of an agent (ltl_coord_core.agent_session)
 
 
 @dataclass
@@ -55,12 +58,12 @@ class _SimProgress:
 
 @dataclass
 class _EchoProgress:
-    """An echoing agent's count of the states it answered."""
+    """An echoing agent's count of the observations it answered."""
 
     n: int = 0
-    cpu0: float | None = None  # [s] process CPU at the first state
-    first: float | None = None  # [s] wall time of the first state
-    last: float | None = None  # [s] wall time of the last state
+    cpu0: float | None = None  # [s] process CPU at the first observation
+    first: float | None = None  # [s] wall time of the first observation
+    last: float | None = None  # [s] wall time of the last observation
 
 
 def _executor(name: str):
@@ -80,11 +83,11 @@ def _cpu() -> float:
 
 def run_sim(a: argparse.Namespace) -> int:
     import rclpy
+    from geometry_msgs.msg import Point, Vector3
     from rclpy.node import Node
     from rclpy.task import Future
-    from rosgraph_msgs.msg import Clock as ClockMsg  # type: ignore[import-untyped, unused-ignore]  # no stubs
 
-    from ltl_coord_msgs.msg import AgentState, AgentStatus, ControlInput, SensedNeighbors
+    from ltl_coord_msgs.msg import AgentStatus, ControlInput, Observation
     from ltl_coord_ros import qos
 
     rclpy.init()
@@ -93,72 +96,48 @@ def run_sim(a: argparse.Namespace) -> int:
     n = a.agents
     ids = list(range(1, n + 1))
     full = a.traffic == "full"
-    state_pubs = [
-        node.create_publisher(AgentState, qos.agent_topic(i, qos.STATE_TOPIC), qos.STATE) for i in ids
+    obs_pubs = [
+        node.create_publisher(Observation, qos.agent_topic(i, qos.OBSERVATION_TOPIC), qos.OBSERVATION)
+        for i in ids
     ]
-    sensing_pubs = (
-        [
-            node.create_publisher(SensedNeighbors, qos.agent_topic(i, qos.SENSING_TOPIC), qos.STATE)
-            for i in ids
-        ]
-        if full
-        else []
-    )
-    clock_pub = node.create_publisher(ClockMsg, qos.CLOCK_TOPIC, qos.CLOCK) if full else None
     got = [False] * n
     box = _SimProgress()
     total = a.warmup + a.steps
     done = Future()
 
-    raw_state = []
+    def observation(i: int, k: int) -> Observation:
+        """Agent i's observation of step k; full traffic: the other agents as its neighbours."""
+        others = [j for j in ids if j != i] if full else []
+        m = Observation(agent_id=i, step=k, radius=1.0, sensing_radius=4.0, turns_completed=0)
+        m.header.frame_id = "world"
+        m.position.x = float(k)
+        m.neighbor_ids = others
+        m.neighbor_positions = [Point(x=float(j)) for j in others]
+        m.neighbor_velocities = [Vector3() for _ in others]
+        m.neighbor_radii = [1.0] * len(others)
+        m.neighbor_sensing_radii = [4.0] * len(others)
+        return m
+
+    raw_obs = []
     if a.raw:
         import struct
 
         from rclpy.serialization import serialize_message
 
         for i in ids:
-            m = AgentState(agent_id=i, step=MARK, radius=1.0, turns_completed=0)
-            m.header.frame_id = "world"
-            b = bytearray(serialize_message(m))
-            raw_state.append((b, b.find(struct.pack("<Q", MARK))))
+            b = bytearray(serialize_message(observation(i, MARK)))
+            raw_obs.append((b, b.find(struct.pack("<Q", MARK))))
         ctl_off = bytes(serialize_message(ControlInput(step=MARK))).find(struct.pack("<Q", MARK))
-        raw_sensing = []
-        for i in ids:
-            m = SensedNeighbors(agent_id=i, step=MARK, sensing_radius=4.0)
-            m.header.frame_id = "world"
-            b = bytearray(serialize_message(m))
-            raw_sensing.append((b, b.find(struct.pack("<Q", MARK))))
 
     def publish(k: int) -> None:
-        if clock_pub is not None:
-            clock_pub.publish(ClockMsg())
-        if raw_state:
-            for r, (b, off) in enumerate(raw_state):
+        if raw_obs:
+            for r, (b, off) in enumerate(raw_obs):
                 struct.pack_into("<Q", b, off, k)
-                state_pubs[r].publish(bytes(b))
-                if full:
-                    sb, soff = raw_sensing[r]
-                    struct.pack_into("<Q", sb, soff, k)
-                    sensing_pubs[r].publish(bytes(sb))
+                obs_pubs[r].publish(bytes(b))
             box.last = time.perf_counter()
             return
         for r, i in enumerate(ids):
-            m = AgentState(agent_id=i, step=k, radius=1.0, turns_completed=0)
-            m.header.frame_id = "world"
-            m.position.x = float(k)
-            state_pubs[r].publish(m)
-            if full:
-                s = SensedNeighbors(
-                    agent_id=i,
-                    step=k,
-                    sensing_radius=4.0,
-                    neighbor_ids=[],
-                    positions=[],
-                    radii=[],
-                    sensing_radii=[],
-                )
-                s.header.frame_id = "world"
-                sensing_pubs[r].publish(s)
+            obs_pubs[r].publish(observation(i, k))
         box.last = time.perf_counter()
 
     def on_control(r: int, m) -> None:
@@ -207,7 +186,7 @@ def run_sim(a: argparse.Namespace) -> int:
     )
 
     def matched() -> bool:
-        return all(p.get_subscription_count() >= 1 for p in state_pubs + sensing_pubs) and all(
+        return all(p.get_subscription_count() >= 1 for p in obs_pubs) and all(
             s.get_publisher_count() >= 1 for s in control_subs + status_subs
         )
 
@@ -230,8 +209,8 @@ def run_sim(a: argparse.Namespace) -> int:
     executor.add_node(node)
     executor.spin_until_future_complete(done, timeout_sec=a.timeout)
     ok = done.done()
-    stop = AgentState(step=STOP_STEP)
-    for p in state_pubs:
+    stop = Observation(step=STOP_STEP)
+    for p in obs_pubs:
         p.publish(stop)
     linger = time.perf_counter() + 0.5
     while time.perf_counter() < linger:
@@ -263,7 +242,7 @@ def run_agent(a: argparse.Namespace) -> int:
     from rclpy.node import Node
     from rclpy.task import Future
 
-    from ltl_coord_msgs.msg import AgentState, AgentStatus, ControlInput
+    from ltl_coord_msgs.msg import AgentStatus, ControlInput, Observation
     from ltl_coord_ros import qos
 
     rclpy.init()
@@ -279,7 +258,7 @@ def run_agent(a: argparse.Namespace) -> int:
 
         from rclpy.serialization import serialize_message
 
-        st_off = bytes(serialize_message(AgentState(step=MARK))).find(struct.pack("<Q", MARK))
+        st_off = bytes(serialize_message(Observation(step=MARK))).find(struct.pack("<Q", MARK))
         tmpl = bytearray(
             serialize_message(
                 ControlInput(
@@ -290,7 +269,8 @@ def run_agent(a: argparse.Namespace) -> int:
         ctl_off = tmpl.find(struct.pack("<Q", MARK))
 
     def count(step: int) -> bool:
-        """Count a state of `step`; False for the stop state (the echo ends)."""
+        """Count an observation of `step`; False for the stop observation (the echo ends); full
+        traffic: the status of every STATUS_EVERY-th step."""
         if step == STOP_STEP:
             if not stop.done():
                 stop.set_result(True)
@@ -300,37 +280,33 @@ def run_agent(a: argparse.Namespace) -> int:
             seen.first = time.time()
         seen.last = time.time()
         seen.n += 1
+        if status_pub is not None and step % STATUS_EVERY == 0:
+            status_pub.publish(AgentStatus(agent_id=a.id, step=step))
         return True
 
-    def on_raw_state(m) -> None:
+    def on_raw_observation(m) -> None:
         step = struct.unpack_from("<Q", m, st_off)[0]
         if not count(step):
             return
         struct.pack_into("<Q", tmpl, ctl_off, step)
         control_pub.publish(bytes(tmpl))
 
-    def on_state(m) -> None:
+    def on_observation(m) -> None:
         if not count(m.step):
             return
         cmd = ControlInput(
             agent_id=a.id, step=m.step, mode=ControlInput.MODE_PASSIVE, event_turn=ControlInput.NO_EVENT
         )
         cmd.header.stamp = m.header.stamp
-        if status_pub is not None:
-            status_pub.publish(AgentStatus(agent_id=a.id, step=m.step))
         control_pub.publish(cmd)
 
     node.create_subscription(
-        AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, qos.STATE, raw=a.raw
+        Observation,
+        qos.OBSERVATION_TOPIC,
+        on_raw_observation if a.raw else on_observation,
+        qos.OBSERVATION,
+        raw=a.raw,
     )
-    if full:
-        from rosgraph_msgs.msg import Clock as ClockMsg  # type: ignore[import-untyped, unused-ignore]  # no stubs
-
-        from ltl_coord_msgs.msg import SensedNeighbors
-
-        node.create_subscription(SensedNeighbors, qos.SENSING_TOPIC, lambda m: None, qos.STATE, raw=a.raw)
-        # what use_sim_time makes rclpy's TimeSource subscribe in every real agent node
-        node.create_subscription(ClockMsg, qos.CLOCK_TOPIC, lambda m: None, qos.CLOCK)
     executor = _executor(a.executor)
     executor.add_node(node)
     try:

@@ -1,10 +1,11 @@
 """`ltl-coord bench messaging`: the messaging floor of a lockstep run, steps/s per executor.
 
 A bare lockstep echo with the process layout of a real run: one "simulator" process and N agent
-processes exchanging one `AgentState` and one `ControlInput` per agent per step (our message
+processes exchanging one `Observation` and one `ControlInput` per agent per step (our message
 types and QoS, no computation; `ltl_coord_cli.bench.echo_node`). Measured for rclpy's
 SingleThreadedExecutor and `rclpy.experimental.EventsExecutor`, optionally with the real run's
-full traffic (`--traffic full`: + SensedNeighbors, /clock, AgentStatus), with message objects and
+full per-step traffic (`--traffic full`: observations listing N - 1 neighbours, an AgentStatus
+every 10 steps), with message objects and
 with serialized bytes (`--serialization raw`: how the run's nodes send the per-step messages,
 `ltl_coord_ros.cdr_wire`), and with Fast DDS limited
 to UDP (`--transport udp`: the profile `fastdds/udp_only.xml`, discovery range SUBNET, see
@@ -67,7 +68,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--traffic",
         action="append",
         choices=TRAFFIC,
-        help="minimal: state + command; full: + sensing, /clock, status (default minimal)",
+        help="minimal: observation + command; full: + N - 1 neighbours per observation, "
+        "status every 10 steps (default minimal)",
     )
     p.add_argument(
         "--transport",
