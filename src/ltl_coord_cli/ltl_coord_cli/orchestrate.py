@@ -5,8 +5,8 @@ nothing) lease a ROS_DOMAIN_ID unless one is set; start `simulator_node` (autost
 `agent_node` per agent (`--ros-args -r __ns:=/agent_<id> -p agent_id:=<id> -p scenario:=PATH
 -p mode:=MODE`; no use_sim_time in either mode: the agents key everything on the step and t_k
 their observations carry, and a /clock subscription would be one more callback) and, with
-`RunOptions.foxglove`, the Foxglove bridge node (`ltl_coord_viz.foxglove_bridge`, the live view), each in its own process group with its log file
-in the run directory;
+`RunOptions.foxglove`, the Foxglove bridge node (`ltl_coord_viz.foxglove_bridge`, the live view),
+each in its own process group with its log file in the run directory;
 wait until every node is in the ROS graph and the simulator reports every agent's topics matched
 (service `/simulator/start`), which starts time; show progress (realtime: the late and missing
 shares of the last seconds from `/monitor`, a warning line above 5%); when the simulator exits, stop
