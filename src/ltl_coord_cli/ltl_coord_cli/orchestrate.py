@@ -22,7 +22,8 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
@@ -34,6 +35,9 @@ from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, SHARE_THRESHOLD
 if TYPE_CHECKING:  # the ROS messages are imported when a run starts
     from ltl_coord_msgs.msg import GoalReached, MonitorStatus
 
+# Fast DDS profile of every node this orchestrator starts (and of its own observer node): faster
+# participant discovery, nothing else (see the file). A user's own profile file wins.
+DDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 SIM_NODE = ("simulator", "/")
 BRIDGE_NODE = ("foxglove_bridge", "/")
 STOP_GRACE = (5.0, 3.0)  # [s] after SIGINT, after SIGTERM
@@ -180,6 +184,39 @@ def bridge_command(options: RunOptions) -> list[str]:
         "-p",
         f"port:={int(port)}",
     ]
+
+
+def team_profile() -> Path:
+    """The packaged Fast DDS profile of an orchestrated team (`ltl_coord_ros/fastdds/team.xml`)."""
+    from importlib import resources
+
+    return Path(str(resources.files("ltl_coord_ros") / "fastdds" / "team.xml"))
+
+
+def dds_environment(env: Mapping[str, str]) -> dict[str, str]:
+    """The Fast DDS variables to add to `env` for a team's nodes: the team profile as both profile
+    variables (Fast DDS 2.x reads FASTRTPS_..., 3.x FASTDDS_...), none when the user set either
+    (their profile is kept whole)."""
+    if any(env.get(k, "").strip() for k in DDS_PROFILE_VARIABLES):
+        return {}
+    path = str(team_profile())
+    return {k: path for k in DDS_PROFILE_VARIABLES}
+
+
+@contextmanager
+def _process_environment(updates: Mapping[str, str]):
+    """`updates` in os.environ for the block (Fast DDS reads its profile variables when this
+    process creates its first participant), then the previous values."""
+    previous = {k: os.environ.get(k) for k in updates}
+    os.environ.update(updates)
+    try:
+        yield
+    finally:
+        for k, v in previous.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _die_with_parent() -> None:
@@ -432,6 +469,8 @@ def run_distributed(
         domain_id = lease.domain_id
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    dds = dds_environment(env)
+    env.update(dds)
     env["PYTHONUNBUFFERED"] = "1"
     env["RCUTILS_COLORIZED_OUTPUT"] = "0"
     children: list[Child] = []
@@ -478,7 +517,8 @@ def run_distributed(
                 host, port = options.foxglove
                 stream.write(f"run: live view: open Foxglove, connection ws://{host}:{port}\n")
             stream.flush()
-        observer = _Observer(domain_id)
+        with _process_environment(dds):
+            observer = _Observer(domain_id)
         sim = children[0]
         expected = {SIM_NODE} | {("agent", f"/agent_{a}") for a in options.agent_ids}
         if options.foxglove is not None:

@@ -73,6 +73,21 @@ def _executor(name: str):
     return rclpy.executors.SingleThreadedExecutor()
 
 
+def _per_step_qos(depth: int | None):
+    """(state, command) QoS of `ltl_coord_ros.qos`, with history depth `depth` when given."""
+    from rclpy.qos import QoSProfile
+
+    from ltl_coord_ros import qos
+
+    if depth is None:
+        return qos.STATE, qos.COMMAND
+
+    def with_depth(p):
+        return QoSProfile(history=p.history, depth=depth, reliability=p.reliability, durability=p.durability)
+
+    return with_depth(qos.STATE), with_depth(qos.COMMAND)
+
+
 def _cpu() -> float:
     t = os.times()
     return t.user + t.system
@@ -90,15 +105,16 @@ def run_sim(a: argparse.Namespace) -> int:
     rclpy.init()
     t_init = time.time()
     node = Node("simulator")
+    state_qos, command_qos = _per_step_qos(a.depth)
     n = a.agents
     ids = list(range(1, n + 1))
     full = a.traffic == "full"
     state_pubs = [
-        node.create_publisher(AgentState, qos.agent_topic(i, qos.STATE_TOPIC), qos.STATE) for i in ids
+        node.create_publisher(AgentState, qos.agent_topic(i, qos.STATE_TOPIC), state_qos) for i in ids
     ]
     sensing_pubs = (
         [
-            node.create_publisher(SensedNeighbors, qos.agent_topic(i, qos.SENSING_TOPIC), qos.STATE)
+            node.create_publisher(SensedNeighbors, qos.agent_topic(i, qos.SENSING_TOPIC), state_qos)
             for i in ids
         ]
         if full
@@ -190,7 +206,7 @@ def run_sim(a: argparse.Namespace) -> int:
             ControlInput,
             qos.agent_topic(i, qos.CONTROL_TOPIC),
             functools.partial(on_control, r),
-            qos.COMMAND,
+            command_qos,
             raw=a.raw,
         )
         for r, i in enumerate(ids)
@@ -269,7 +285,8 @@ def run_agent(a: argparse.Namespace) -> int:
     rclpy.init()
     node = Node("agent", namespace=qos.agent_namespace(a.id))
     full = a.traffic == "full"
-    control_pub = node.create_publisher(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND)
+    state_qos, command_qos = _per_step_qos(a.depth)
+    control_pub = node.create_publisher(ControlInput, qos.CONTROL_TOPIC, command_qos)
     status_pub = node.create_publisher(AgentStatus, qos.STATUS_TOPIC, qos.STATUS) if full else None
     stop = Future()
     seen = _EchoProgress()
@@ -321,14 +338,14 @@ def run_agent(a: argparse.Namespace) -> int:
         control_pub.publish(cmd)
 
     node.create_subscription(
-        AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, qos.STATE, raw=a.raw
+        AgentState, qos.STATE_TOPIC, on_raw_state if a.raw else on_state, state_qos, raw=a.raw
     )
     if full:
         from rosgraph_msgs.msg import Clock as ClockMsg  # type: ignore[import-untyped, unused-ignore]  # no stubs
 
         from ltl_coord_msgs.msg import SensedNeighbors
 
-        node.create_subscription(SensedNeighbors, qos.SENSING_TOPIC, lambda m: None, qos.STATE, raw=a.raw)
+        node.create_subscription(SensedNeighbors, qos.SENSING_TOPIC, lambda m: None, state_qos, raw=a.raw)
         # what use_sim_time makes rclpy's TimeSource subscribe in every real agent node
         node.create_subscription(ClockMsg, qos.CLOCK_TOPIC, lambda m: None, qos.CLOCK)
     executor = _executor(a.executor)
@@ -422,6 +439,11 @@ def main(argv: list[str] | None = None) -> int:
             help="serialized messages (CDR bytes patched in place) instead of message objects",
         )
         q.add_argument("--timeout", type=float, default=120.0, help="[s] wall")
+        q.add_argument(
+            "--depth",
+            type=int,
+            help="history depth of the state, sensing and command topics (default qos.py's)",
+        )
     a = p.parse_args(argv)
     return {"sim": run_sim, "agent": run_agent, "mesh": run_mesh}[a.role](a)
 

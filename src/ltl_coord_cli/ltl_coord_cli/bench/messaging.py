@@ -42,19 +42,55 @@ TRAFFIC = ("minimal", "full")
 # objects: rclpy message objects (rclpy converts and serializes them); raw: serialized bytes
 # (`publish(bytes)`, `raw=True` subscriptions), what the run's nodes send per step
 SERIALIZATIONS = ("objects", "raw")
-UDP_PROFILE = Path(str(resources.files("ltl_coord_cli.bench") / "fastdds" / "udp_only.xml"))
-# Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST this rmw_fastrtps sets the transports itself
-# (UDP + shared memory) and ignores both FASTDDS_BUILTIN_TRANSPORTS and an XML transport list
-# (measured: no socket send per step either way). The UDP-only comparison therefore runs with
-# discovery range SUBNET (our leased domain id keeps it apart) and the profile's UDPv4 transport.
-TRANSPORTS = {
-    "default": {},
-    "udp": {
-        "FASTRTPS_DEFAULT_PROFILES_FILE": str(UDP_PROFILE),
-        "FASTDDS_DEFAULT_PROFILES_FILE": str(UDP_PROFILE),
-        "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
-    },
+_PROFILES = Path(str(resources.files("ltl_coord_cli.bench") / "fastdds"))
+UDP_PROFILE = _PROFILES / "udp_only.xml"
+SHM_PROFILE = _PROFILES / "shm_only.xml"
+DATA_SHARING_PROFILE = _PROFILES / "data_sharing.xml"
+# Every variable by which a variant configures Fast DDS: the default variant runs without any.
+DDS_VARIABLES = (
+    "FASTRTPS_DEFAULT_PROFILES_FILE",
+    "FASTDDS_DEFAULT_PROFILES_FILE",
+    "RMW_FASTRTPS_USE_QOS_FROM_XML",
+    "RMW_FASTRTPS_PUBLICATION_MODE",
+)
+
+
+def _profile(path: Path) -> dict[str, str]:
+    return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(path), "FASTDDS_DEFAULT_PROFILES_FILE": str(path)}
+
+
+# Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST this rmw_fastrtps discovers over UDP unicast to
+# 127.0.0.1 and sends the data over shared memory (measured: no socket send per step); an XML
+# transport list is used as given. The UDP-only comparison runs with discovery range SUBNET (our
+# leased domain id keeps it apart) and the profile's UDPv4 transport; the shared-memory-only one
+# with range SUBNET too (rmw_fastrtps then leaves the discovery locators to Fast DDS, whose
+# default for a shared-memory transport is its own shared-memory multicast: this host only).
+# Each variant: environment of every echo process, echo_node arguments.
+VARIANTS: dict[str, tuple[dict[str, str], tuple[str, ...]]] = {
+    "default": ({}, ()),
+    "udp": ({**_profile(UDP_PROFILE), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, ()),
+    "shm": ({**_profile(SHM_PROFILE), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}, ()),
+    # the rmw's default publication mode is synchronous: this is the other one
+    "async": ({"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}, ()),
+    "datasharing": ({**_profile(DATA_SHARING_PROFILE), "RMW_FASTRTPS_USE_QOS_FROM_XML": "1"}, ()),
+    "depth1": ({}, ("--depth", "1")),
 }
+TRANSPORTS = ("default", "udp")
+# what `--compare` measures, each against the default in the same invocation
+COMPARE = ("default", "shm", "async", "datasharing", "depth1", "team")
+
+
+def variant_setup(name: str) -> tuple[dict[str, str], tuple[str, ...]]:
+    """(environment, echo_node arguments) of variant `name`; "team" is the profile the
+    orchestrator sets for a team's nodes (`ltl_coord_cli.orchestrate.dds_environment`)."""
+    if name == "team":
+        from ltl_coord_cli.orchestrate import dds_environment
+
+        return dds_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}), ()
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise CliError(f"unknown variant {name!r}: one of {', '.join((*VARIANTS, 'team'))}") from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -74,6 +110,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         choices=tuple(TRANSPORTS),
         help="Fast DDS transports: default (UDP + SHM) or udp only (default: default)",
+    )
+    p.add_argument(
+        "--variant",
+        action="append",
+        choices=(*VARIANTS, "team"),
+        help="Fast DDS configuration (repeatable; replaces --transport): default, udp, shm (shared "
+        "memory only), async (asynchronous publication), datasharing, depth1 (history depth 1 on "
+        "the per-step topics), team (the profile the orchestrator sets)",
+    )
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help=f"every configuration ({', '.join(COMPARE)}) against the default in this invocation "
+        "(EventsExecutor and serialized messages unless --executor/--serialization are given)",
+    )
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        metavar="R",
+        help="measure the list R times, interleaved; the summary gives the medians (default 1)",
     )
     p.add_argument(
         "--serialization",
@@ -96,7 +153,7 @@ def measure_floor(
     steps: int,
     executor: str = "events",
     traffic: str = "minimal",
-    transport: str = "default",
+    variant: str = "default",
     warmup: int = 50,
     timeout: float | None = None,
     domain_id: int | None = None,
@@ -104,6 +161,8 @@ def measure_floor(
     serialization: str = "objects",
 ) -> dict:
     """One echo run: steps/s, discovery time, CPU per step; `ok` False on failure.
+
+    `variant`: the Fast DDS configuration (VARIANTS, or "team": the orchestrator's profile).
 
     `trace_agent`: run agent 1 under `strace -f -ttt` writing its socket sends to that file; the
     record then has `agent1_window` (wall times of agent 1's first and last answered state).
@@ -114,18 +173,13 @@ def measure_floor(
     if domain_id is None:
         with procs.leased_domain() as leased:
             return measure_floor(
-                n, steps, executor, traffic, transport, warmup, timeout, leased, trace_agent, serialization
+                n, steps, executor, traffic, variant, warmup, timeout, leased, trace_agent, serialization
             )
-    env = procs.child_env(
-        domain_id,
-        TRANSPORTS[transport],
-        drop=("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-        if transport == "default"
-        else (),
-    )
+    extra, echo_args = variant_setup(variant)
+    env = procs.child_env(domain_id, extra, drop=DDS_VARIABLES)
     if serialization not in SERIALIZATIONS:
         raise CliError(f"serialization must be one of {', '.join(SERIALIZATIONS)}, got {serialization!r}")
-    common = ["--executor", executor, "--traffic", traffic, "--timeout", f"{timeout:g}"]
+    common = ["--executor", executor, "--traffic", traffic, "--timeout", f"{timeout:g}", *echo_args]
     if serialization == "raw":
         common.append("--raw")
     spawned = time.time()
@@ -157,7 +211,8 @@ def measure_floor(
         "agents": n,
         "executor": executor,
         "traffic": traffic,
-        "transport": transport,
+        "variant": variant,
+        "transport": variant,
         "serialization": serialization,
         "ok": bool(result.get("ok")),
         "steps": steps,
@@ -188,7 +243,7 @@ def _rows(records: list[dict]) -> list[list[object]]:
         [
             r["executor"],
             r["traffic"],
-            r["transport"],
+            r.get("variant", r["transport"]),
             r.get("serialization", "objects"),
             r["agents"],
             f(r.get("steps_per_second"), ".0f") if r["ok"] else "FAILED",
@@ -203,7 +258,7 @@ def _rows(records: list[dict]) -> list[list[object]]:
 HEADERS = (
     "executor",
     "traffic",
-    "transport",
+    "fast dds",
     "messages",
     "N",
     "steps/s",
@@ -215,6 +270,81 @@ HEADERS = (
 
 def floor_table(records: list[dict]) -> str:
     return table(HEADERS, _rows(records))
+
+
+def _median(xs: list[float]) -> float | None:
+    xs = sorted(xs)
+    if not xs:
+        return None
+    mid = len(xs) // 2
+    return xs[mid] if len(xs) % 2 else (xs[mid - 1] + xs[mid]) / 2
+
+
+def summarize(records: list[dict]) -> list[dict]:
+    """Per (variant, executor, traffic, serialization): the median steps/s, spawn -> matched and
+    node -> matched times over the repeats, and the steps/s ratio to the default variant's median
+    of the same executor, traffic and serialization."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in records:
+        variant = r.get("variant", r["transport"])
+        key = (variant, r["executor"], r["traffic"], r.get("serialization", "objects"))
+        groups.setdefault(key, []).append(r)
+    rows = []
+    for key, rs in groups.items():
+        ok = [r for r in rs if r["ok"]]
+        rows.append(
+            {
+                "variant": key[0],
+                "executor": key[1],
+                "traffic": key[2],
+                "serialization": key[3],
+                "runs": len(rs),
+                "failed": len(rs) - len(ok),
+                "steps_per_second": _median([r["steps_per_second"] for r in ok]),
+                "all_steps_per_second": [r.get("steps_per_second") for r in rs],
+                "spawn_to_ready_s": _median([r["spawn_to_ready_s"] for r in rs if "spawn_to_ready_s" in r]),
+                "discovery_s": _median([r["discovery_s"] for r in rs if r.get("discovery_s") is not None]),
+            }
+        )
+    base = {(r["executor"], r["traffic"], r["serialization"]): r for r in rows if r["variant"] == "default"}
+    for r in rows:
+        b = base.get((r["executor"], r["traffic"], r["serialization"]))
+        if b and b["steps_per_second"] and r["steps_per_second"]:
+            r["vs_default"] = r["steps_per_second"] / b["steps_per_second"]
+    return rows
+
+
+def summary_table(rows: list[dict]) -> str:
+    def f(x, fmt):
+        return "-" if x is None else format(x, fmt)
+
+    return table(
+        (
+            "fast dds",
+            "executor",
+            "messages",
+            "runs",
+            "steps/s (median)",
+            "vs default",
+            "each run [steps/s]",
+            "spawn -> matched [s]",
+            "node -> matched [s]",
+        ),
+        [
+            [
+                r["variant"],
+                r["executor"],
+                r["serialization"],
+                r["runs"] if not r["failed"] else f"{r['runs']} ({r['failed']} FAILED)",
+                f(r["steps_per_second"], ".0f"),
+                f(r.get("vs_default"), ".2f"),
+                " ".join("-" if x is None else f"{x:.0f}" for x in r["all_steps_per_second"]),
+                f(r["spawn_to_ready_s"], ".2f"),
+                f(r["discovery_s"], ".2f"),
+            ]
+            for r in rows
+        ],
+    )
 
 
 _SEND = re.compile(r"(\d+\.\d+) (?:sendto|sendmsg)\(")
@@ -256,28 +386,43 @@ def run(args: argparse.Namespace) -> int:
         **record_header("messaging", args.quick),
         "floors": [],
     }
-    for transport in args.transport or ("default",):
-        for traffic in args.traffic or ("minimal",):
-            for executor in args.executor or EXECUTORS:
-                for ser in args.serialization or SERIALIZATIONS:
-                    record["floors"].append(
-                        measure_floor(
-                            args.agents,
-                            steps,
-                            executor,
-                            traffic,
-                            transport,
-                            warmup=20 if args.quick else 50,
-                            serialization=ser,
+    if args.repeat < 1:
+        raise CliError(f"--repeat must be >= 1, got {args.repeat}")
+    variants = args.variant or (list(COMPARE) if args.compare else args.transport or ["default"])
+    if args.compare and "default" not in variants:
+        variants = ["default", *variants]
+    executors = args.executor or (["events"] if args.compare else EXECUTORS)
+    serializations = args.serialization or (["raw"] if args.compare else SERIALIZATIONS)
+    for _ in range(args.repeat):
+        for variant in variants:
+            for traffic in args.traffic or ("minimal",):
+                for executor in executors:
+                    for ser in serializations:
+                        record["floors"].append(
+                            measure_floor(
+                                args.agents,
+                                steps,
+                                executor,
+                                traffic,
+                                variant,
+                                warmup=20 if args.quick else 50,
+                                serialization=ser,
+                            )
                         )
-                    )
+    record["summary"] = summarize(record["floors"])
     if args.syscalls:
         record["socket_sends"] = [
-            socket_sends_per_step(t, 200 if args.quick else 500) for t in args.transport or TRANSPORTS
+            socket_sends_per_step(t, 200 if args.quick else 500)
+            for t in (args.variant or args.transport or TRANSPORTS)
         ]
     record["load_after"] = procs.load()
     print(f"== messaging floor: simulator + {args.agents} agent processes, {steps} lockstep steps ==")
     print(floor_table(record["floors"]))
+    if len(variants) > 1 or args.repeat > 1:
+        print(
+            "medians per configuration (vs default: over the default's steps/s, same executor and messages):"
+        )
+        print(summary_table(record["summary"]))
     print(
         f"(load average {record['load_before']['load_1min']} before, "
         f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
@@ -286,7 +431,7 @@ def run(args: argparse.Namespace) -> int:
         print("agent socket sends per step (strace; ~1 = UDP carries the command, ~0 = shared memory):")
         print(
             table(
-                ("transport", "steps", "sendto+sendmsg", "per step"),
+                ("fast dds", "steps", "sendto+sendmsg", "per step"),
                 [
                     [
                         r["transport"],
