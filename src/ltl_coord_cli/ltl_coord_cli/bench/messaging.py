@@ -59,12 +59,12 @@ def _profile(path: Path) -> dict[str, str]:
     return {"FASTRTPS_DEFAULT_PROFILES_FILE": str(path), "FASTDDS_DEFAULT_PROFILES_FILE": str(path)}
 
 
-# Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST this rmw_fastrtps discovers over UDP unicast to
-# 127.0.0.1 and sends the data over shared memory (measured: no socket send per step); an XML
-# transport list is used as given. The UDP-only comparison runs with discovery range SUBNET (our
-# leased domain id keeps it apart) and the profile's UDPv4 transport; the shared-memory-only one
-# with range SUBNET too (rmw_fastrtps then leaves the discovery locators to Fast DDS, whose
-# default for a shared-memory transport is its own shared-memory multicast: this host only).
+# Under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST this rmw_fastrtps sets the transports itself
+# (UDP + shared memory) and ignores both FASTDDS_BUILTIN_TRANSPORTS and an XML transport list
+# (measured: no socket send per step either way). The UDP-only and shared-memory-only comparisons
+# therefore run with discovery range SUBNET (our leased domain id keeps them apart) and the
+# profile's transport; with shared memory only, discovery runs over shared memory too (Fast DDS's
+# default locators of that transport), so it reaches this host only.
 # Each variant: environment of every echo process, echo_node arguments.
 VARIANTS: dict[str, tuple[dict[str, str], tuple[str, ...]]] = {
     "default": ({}, ()),

@@ -7,7 +7,10 @@
      Why: a team's processes come up over a few seconds (Python imports, planning); with the
      default 5 initial announcements 100 ms apart, a participant whose announcements were all
      sent before a peer existed is found only at its next periodic announcement (every 3 s).
-     Measured in docs/benchmarks.md (`ltl-coord bench messaging --variant team`). -->
+     30 announcements 100 ms apart bridge the 3 s to the first periodic one: measured, the last
+     process ready -> time started fell from 1.4-2.1 s to 0.03-0.13 s for the paper team; 100
+     announcements were no faster and cost 3x the sends (each one goes to every participant
+     port of 127.0.0.1). Figures in docs/benchmarks.md. -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <participant profile_name="ltl_coord_team" is_default_profile="true">
@@ -15,7 +18,7 @@
         <builtin>
           <discovery_config>
             <initialAnnouncements>
-              <count>100</count>
+              <count>30</count>
               <period>
                 <nanosec>100000000</nanosec>
               </period>
