@@ -5,7 +5,8 @@ nothing) lease a ROS_DOMAIN_ID unless one is set; start `simulator_node` (autost
 `agent_node` per agent (`--ros-args -r __ns:=/agent_<id> -p agent_id:=<id> -p scenario:=PATH
 -p use_sim_time:=true`) and, with `RunOptions.foxglove`, the Foxglove bridge node
 (`ltl_coord_viz.foxglove_bridge`, the live view), each in its own process group with its log file
-in the run directory;
+in the run directory, with the Fast DDS profile `ltl_coord_ros/fastdds/team.xml` (faster
+participant discovery; not when the user set FASTRTPS_/FASTDDS_DEFAULT_PROFILES_FILE);
 wait until every node is in the ROS graph and the simulator reports every agent's topics matched
 (service `/simulator/start`), which starts time; show progress (realtime: the late and missing
 shares of the last seconds from `/monitor`, a warning line above 5%); when the simulator exits, stop

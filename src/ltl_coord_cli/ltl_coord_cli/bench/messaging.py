@@ -18,8 +18,15 @@ last answered state, per step — about one per step means the command goes over
 one means it went through shared memory (the /dev/shm/fastrtps_* files are mapped either way, so
 their presence proves nothing).
 
+`--variant` / `--compare` measure Fast DDS configurations against the default in one invocation
+(VARIANTS: shared memory only, asynchronous publication, data-sharing, history depth 1 on the
+per-step topics, and "team", the profile the orchestrator sets for a team's nodes); `--repeat R`
+interleaves R rounds and the summary gives each configuration's median steps/s and its ratio to
+the default's.
+
     ltl-coord bench messaging [--agents N] [--steps K] [--executor E ...] [--traffic T ...]
-                              [--transport X ...] [--quick] [--out FILE]
+                              [--transport X ...] [--variant V ... | --compare] [--repeat R]
+                              [--quick] [--out FILE]
 """
 
 from __future__ import annotations
