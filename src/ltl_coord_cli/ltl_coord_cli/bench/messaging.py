@@ -14,9 +14,10 @@ created -> every agent's topics matched).
 
 `--syscalls` answers "is shared memory in use?": a short extra echo (2 agents) per transport with
 agent 1 under `strace -f -ttt`, counting its `sendto`/`sendmsg` calls between its first and its
-last answered state, per step — about one per step means the command goes over UDP, far below
-one means it went through shared memory (the /dev/shm/fastrtps_* files are mapped either way, so
-their presence proves nothing).
+last answered state, per step, to the RTPS user-data ports (odd; the even ones are discovery's,
+whose announcements may overlap the window) — about one per step means the command goes over
+UDP, far below one means it went through shared memory (the /dev/shm/fastrtps_* files are mapped
+either way, so their presence proves nothing).
 
 `--variant` / `--compare` measure Fast DDS configurations against the default in one invocation
 (VARIANTS: shared memory only, asynchronous publication, data-sharing, history depth 1 on the
@@ -354,7 +355,15 @@ def summary_table(rows: list[dict]) -> str:
     )
 
 
-_SEND = re.compile(r"(\d+\.\d+) (?:sendto|sendmsg)\(")
+_SEND = re.compile(r"(\d+\.\d+) (?:sendto|sendmsg)\(([^\n]*)")
+_PORT = re.compile(r"htons\((\d+)\)")
+
+
+def _is_discovery_port(port: int) -> bool:
+    """RTPS well-known ports (spec 9.6.1.1: PB 7400, DG 250, PG 2; d0 0, d1 10, d2 1, d3 11):
+    discovery (metatraffic) ports are 7400 + 250 d (+ 10 + 2 p), even; user-data ports
+    7401 + 250 d and 7411 + 250 d + 2 p, odd."""
+    return port % 2 == 0
 
 
 def socket_sends_per_step(transport: str, steps: int = 500) -> dict:
@@ -373,17 +382,21 @@ def socket_sends_per_step(transport: str, steps: int = 500) -> dict:
             return {"transport": transport, "ok": False, "error": "echo failed"}
         first, last, states = window
         try:
-            stamps = [float(m.group(1)) for m in _SEND.finditer(trace.read_text())]
+            sends = [(float(m.group(1)), _PORT.search(m.group(2))) for m in _SEND.finditer(trace.read_text())]
         except OSError:
             return {"transport": transport, "ok": False, "error": "no strace output"}
-    calls = sum(1 for t in stamps if first <= t <= last)
+    window = [port for t, port in sends if first <= t <= last]
+    # a send without a port (connected socket) counts as data
+    data = sum(1 for port in window if port is None or not _is_discovery_port(int(port.group(1))))
     answered = max(states - 1, 1)
     return {
         "transport": transport,
         "ok": True,
         "steps": answered,
-        "send_calls": calls,
-        "send_calls_per_step": calls / answered,
+        "send_calls": len(window),
+        "send_calls_per_step": len(window) / answered,
+        "data_send_calls": data,
+        "data_send_calls_per_step": data / answered,
     }
 
 
@@ -435,16 +448,22 @@ def run(args: argparse.Namespace) -> int:
         f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
     )
     if args.syscalls:
-        print("agent socket sends per step (strace; ~1 = UDP carries the command, ~0 = shared memory):")
+        print(
+            "agent socket sends per step (strace; to user-data ports: ~1 = UDP carries the command, "
+            "~0 = shared memory; all sends include discovery announcements):"
+        )
         print(
             table(
-                ("fast dds", "steps", "sendto+sendmsg", "per step"),
+                ("fast dds", "steps", "all sends", "data sends", "data sends per step"),
                 [
                     [
                         r["transport"],
                         r.get("steps", "-"),
                         r.get("send_calls", r.get("error")),
-                        format(r["send_calls_per_step"], ".2f") if "send_calls_per_step" in r else "-",
+                        r.get("data_send_calls", "-"),
+                        format(r["data_send_calls_per_step"], ".2f")
+                        if "data_send_calls_per_step" in r
+                        else "-",
                     ]
                     for r in record["socket_sends"]
                 ],

@@ -9,7 +9,18 @@ from __future__ import annotations
 import argparse
 import importlib
 
-KINDS = ("ltl", "messaging", "control", "inprocess", "distributed", "process", "scaling", "foxglove", "all")
+KINDS = (
+    "ltl",
+    "messaging",
+    "startup",
+    "control",
+    "inprocess",
+    "distributed",
+    "process",
+    "scaling",
+    "foxglove",
+    "all",
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
