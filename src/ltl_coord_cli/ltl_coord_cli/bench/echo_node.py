@@ -76,6 +76,21 @@ def _executor(name: str):
     return rclpy.executors.SingleThreadedExecutor()
 
 
+def _per_step_qos(depth: int | None):
+    """(observation, command) QoS of `ltl_coord_ros.qos`, with history depth `depth` when given."""
+    from rclpy.qos import QoSProfile
+
+    from ltl_coord_ros import qos
+
+    if depth is None:
+        return qos.OBSERVATION, qos.COMMAND
+
+    def with_depth(p):
+        return QoSProfile(history=p.history, depth=depth, reliability=p.reliability, durability=p.durability)
+
+    return with_depth(qos.OBSERVATION), with_depth(qos.COMMAND)
+
+
 def _cpu() -> float:
     t = os.times()
     return t.user + t.system
@@ -93,11 +108,12 @@ def run_sim(a: argparse.Namespace) -> int:
     rclpy.init()
     t_init = time.time()
     node = Node("simulator")
+    obs_qos, command_qos = _per_step_qos(a.depth)
     n = a.agents
     ids = list(range(1, n + 1))
     full = a.traffic == "full"
     obs_pubs = [
-        node.create_publisher(Observation, qos.agent_topic(i, qos.OBSERVATION_TOPIC), qos.OBSERVATION)
+        node.create_publisher(Observation, qos.agent_topic(i, qos.OBSERVATION_TOPIC), obs_qos)
         for i in ids
     ]
     got = [False] * n
@@ -169,7 +185,7 @@ def run_sim(a: argparse.Namespace) -> int:
             ControlInput,
             qos.agent_topic(i, qos.CONTROL_TOPIC),
             functools.partial(on_control, r),
-            qos.COMMAND,
+            command_qos,
             raw=a.raw,
         )
         for r, i in enumerate(ids)
@@ -248,7 +264,8 @@ def run_agent(a: argparse.Namespace) -> int:
     rclpy.init()
     node = Node("agent", namespace=qos.agent_namespace(a.id))
     full = a.traffic == "full"
-    control_pub = node.create_publisher(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND)
+    obs_qos, command_qos = _per_step_qos(a.depth)
+    control_pub = node.create_publisher(ControlInput, qos.CONTROL_TOPIC, command_qos)
     status_pub = node.create_publisher(AgentStatus, qos.STATUS_TOPIC, qos.STATUS) if full else None
     stop = Future()
     seen = _EchoProgress()
@@ -304,7 +321,7 @@ def run_agent(a: argparse.Namespace) -> int:
         Observation,
         qos.OBSERVATION_TOPIC,
         on_raw_observation if a.raw else on_observation,
-        qos.OBSERVATION,
+        obs_qos,
         raw=a.raw,
     )
     executor = _executor(a.executor)
@@ -398,6 +415,11 @@ def main(argv: list[str] | None = None) -> int:
             help="serialized messages (CDR bytes patched in place) instead of message objects",
         )
         q.add_argument("--timeout", type=float, default=120.0, help="[s] wall")
+        q.add_argument(
+            "--depth",
+            type=int,
+            help="history depth of the observation and command topics (default qos.py's)",
+        )
     a = p.parse_args(argv)
     return {"sim": run_sim, "agent": run_agent, "mesh": run_mesh}[a.role](a)
 
