@@ -113,8 +113,7 @@ def run_sim(a: argparse.Namespace) -> int:
     ids = list(range(1, n + 1))
     full = a.traffic == "full"
     obs_pubs = [
-        node.create_publisher(Observation, qos.agent_topic(i, qos.OBSERVATION_TOPIC), obs_qos)
-        for i in ids
+        node.create_publisher(Observation, qos.agent_topic(i, qos.OBSERVATION_TOPIC), obs_qos) for i in ids
     ]
     got = [False] * n
     box = _SimProgress()
