@@ -67,6 +67,23 @@ SENSING_CASES = [
         lambda: SensingSample(2, 0, (1,), np.zeros((1, 2)), np.ones(1), np.full(1, 4.0), np.zeros((1, 3))),
         "wrong_size",
     ),
+    (
+        "velocities (k,2)",
+        lambda: SensingSample(2, 0, (1,), np.zeros((1, 3)), np.ones(1), np.full(1, 4.0), np.zeros((1, 2))),
+        "wrong_size",
+    ),
+    (
+        "velocities for 2 of 1",
+        lambda: SensingSample(2, 0, (1,), np.zeros((1, 3)), np.ones(1), np.full(1, 4.0), np.zeros((2, 3))),
+        "wrong_size",
+    ),
+    (
+        "velocity NaN",
+        lambda: SensingSample(
+            2, 0, (1,), np.zeros((1, 3)), np.ones(1), np.full(1, 4.0), np.array([[0.0, NAN, 0.0]])
+        ),
+        "non_finite",
+    ),
 ]
 EVENT_CASES = [
     ("unknown agent", lambda: (_event(agent=42), 50), "invalid"),

@@ -127,6 +127,7 @@ def _without(sensing, agent_id: int):
         positions=sensing.positions[keep],
         radii=sensing.radii[keep],
         d_con=sensing.d_con[keep],
+        velocities=sensing.velocities[keep],
     )
 
 
@@ -140,7 +141,7 @@ def test_fresh_start_takes_n0_from_the_scenario_not_from_the_first_sensing(scena
     sim = TeamStepper(scenario, duration=1.0)
     modes = np.array([1 if a == aid else 0 for a in sim.ids], dtype=np.int8)  # agent 1 active at t0
     for _ in range(5):
-        assert sim.advance(np.zeros((len(sim.ids), 3)), modes, 0, fixed_hold=True) == ""
+        assert sim.advance(np.zeros((len(sim.ids), 3)), modes, 0) == ""
     state, sensing = samples_of(sim, sim.ids.index(aid))
     assert state.step == 5 and gone in sensing.ids
     outputs = {}

@@ -176,7 +176,7 @@ def test_bad_arguments_are_clean_errors(tmp_path, capsys):
 # fails, and the entry must be removed here.
 OPEN: dict[str, str] = {}
 
-# Fixed by the adaptive sample-and-hold (ltl_coord_core.sim.sample_hold): near-contact starts where the
+# Fixed by the adaptive sample-and-hold (ltl_coord_core.control.sample_time): near-contact starts where the
 # barrier's kick, held for a whole period T = 0.01 s, carried a pair through contact or an initial
 # edge past d_con before the next sample (s2026-r458: pair (4,5) 0.022 m apart, |u| ~ 750 N, edge
 # (5,6) 0.968 -> 1.0002 at t = 0.03 s; s7-r499: (1,3) driven to 0.003 m, |u| = 14158 N, collisions
@@ -228,7 +228,6 @@ def _fixed_hold_run(scenario, duration):
             np.array([o.u for o in outs]),
             np.array([int(o.active) for o in outs]),
             len(events),
-            fixed_hold=True,
         )
         for event in events:
             for core in cores:

@@ -1,6 +1,8 @@
-"""Adaptive sample-and-hold (`ltl_coord_core.sim.sample_hold`) and the integrator's variable hold:
-the grid in ns, the alignment, the displacement bound against brute force, the rule on hand-solved
-cases, the per-agent shortcut against the per-pair check, and exact integration of a held input."""
+"""Adaptive sample-and-hold (`ltl_coord_core.control.sample_time`) and the integrator's variable
+hold: the grid in ns, the alignment, the displacement bound against brute force, each agent's rule
+on hand-solved cases and against a brute-force search, the team's hold (the smallest request)
+against the pairwise bound with the true accelerations of eq. (1), and exact integration of a held
+input."""
 
 from __future__ import annotations
 
@@ -11,16 +13,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_core.sim.dynamics import team_from_arrays
-from ltl_coord_core.sim.integrator import HeldInputIntegrator
-from ltl_coord_core.sim.sample_hold import (
+from ltl_coord_core.control.sample_time import (
     CLEARANCE_FRACTION,
     HoldGrid,
-    HoldSelector,
+    SampleTimeRule,
     displacement_bound,
     seconds,
+    team_hold,
     whole_ns,
 )
+from ltl_coord_core.sim.dynamics import team_from_arrays
+from ltl_coord_core.sim.integrator import HeldInputIntegrator
 
 
 @pytest.mark.parametrize(
@@ -73,124 +76,196 @@ def test_displacement_bound_covers_the_constant_acceleration_motion(va, tau):
     assert worst <= displacement_bound(np.linalg.norm(v), np.linalg.norm(a), tau) + 1e-15
 
 
-def _free_params(n, mass=1.0):
-    """B = mass I, no gravity, no uncertainty: the acceleration is u / mass."""
-    return team_from_arrays([mass] * n, np.zeros((n, 3)), np.zeros(n), np.ones(n), np.zeros(n))
+RHO = CLEARANCE_FRACTION
+T_NS = 10_000_000
 
 
-def _two_agents(clearance, rel_speed=0.0, rel_accel=0.0, period=0.01, edge=False, d_con=4.0):
-    """Agents of radius 0.5 on the x axis, `clearance` apart, closing at rel_speed/rel_accel."""
-    sel = HoldSelector(period, [0.5, 0.5], [d_con, d_con], [(0, 1)] if edge else [], _free_params(2))
-    state = np.zeros((2, 2, 3))
-    state[0, 1, 0] = 1.0 + clearance
-    state[1, 0, 0] = rel_speed
-    u = np.array([[rel_accel, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    return sel, state, u
+def _rule(mass=1.0, gravity=(0.0, 0.0, 0.0), alpha=0.0, radius=0.5, d_con=4.0, period=0.01):
+    return SampleTimeRule(period, radius, d_con, np.eye(3) * mass, gravity, alpha)
+
+
+def _request(rule, t_ns=0, x=(0.0, 0.0, 0.0), v=(0.0, 0.0, 0.0), u=(0.0, 0.0, 0.0), nbs=()):
+    """`rule.request` with neighbours given as (position, velocity, radius, d_con, initial)."""
+    k = len(nbs)
+    return rule.request(
+        t_ns,
+        np.array(x, dtype=float),
+        np.array(v, dtype=float),
+        np.array(u, dtype=float),
+        np.array([n[0] for n in nbs], dtype=float).reshape(k, 3),
+        np.array([n[1] for n in nbs], dtype=float).reshape(k, 3),
+        np.array([n[2] for n in nbs], dtype=float),
+        np.array([n[3] for n in nbs], dtype=float),
+        np.array([n[4] for n in nbs], dtype=bool),
+    )
 
 
 def test_near_contact_kick_halves_the_hold_by_hand():
-    # at rest, |a_ij| = 800 m/s^2, clearance 0.02 m: 1/2 A tau^2 <= rho c gives
-    # tau <= sqrt(2 * 0.25 * 0.02 / 800) = 3.54 ms, so T / 4 = 2.5 ms (T / 2 = 5 ms is too long)
-    sel, state, u = _two_agents(0.02, rel_accel=800.0)
-    choice = sel.select(0, state, u)
-    assert (choice.halvings, choice.hold_ns, choice.saturated) == (2, 2_500_000, False)
+    # at rest, |a_0| <= 800 m/s^2, clearance 0.021 m: A tau^2 <= rho c gives
+    # tau <= sqrt(0.25 * 0.021 / 800) = 2.56 ms, so T / 4 = 2.5 ms (T / 2 = 5 ms is too long);
+    # the neighbour at rest with u = 0 bounds its own acceleration by 0 and requests T
+    nb = ((1.021, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 4.0, False)
+    assert _request(_rule(), u=(800.0, 0.0, 0.0), nbs=[nb]) == (2, 2_500_000, False)
+    back = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 4.0, False)
+    assert _request(_rule(), x=(1.021, 0.0, 0.0), nbs=[back]) == (0, T_NS, False)
 
 
-def test_mass_and_gravity_enter_through_eq1_by_hand():
-    # B = 4 I, g = (0, 0, -10) on both, u = g + (3200, 0, 0) on agent 0: a_0 = 800 m/s^2 as above
-    params = team_from_arrays([4.0, 4.0], [[0.0, 0.0, -10.0]] * 2, [0.0, 0.0], [1.0, 1.0], [0.0, 0.0])
-    sel = HoldSelector(0.01, [0.5, 0.5], [4.0, 4.0], [], params)
-    state = np.zeros((2, 2, 3))
-    state[0, 1, 0] = 1.02
-    u = np.array([[3200.0, 0.0, -10.0], [0.0, 0.0, -10.0]])
-    assert sel.select(0, state, u).halvings == 2
+def test_mass_gravity_and_uncertainty_enter_through_eq1_by_hand():
+    # B = 4 I, g = (0, 0, -10), u = g + (3200, 0, 0): |a| <= 3200 / 4 = 800 m/s^2, as above
+    nb = ((1.021, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 4.0, False)
+    rule = _rule(mass=4.0, gravity=(0.0, 0.0, -10.0))
+    assert _request(rule, u=(3200.0, 0.0, -10.0), nbs=[nb]).halvings == 2
+    # u = g and alpha = 2: |a| <= alpha ||x|| |v| / b = 2 * 5 * 0.1 / 4 = 0.25 m/s^2 at x = (3, 4, 0),
+    # v = (0, 0, 0.1) and a neighbour moving with it (|v_ij| = 0), clearance 1e-5 m:
+    # 0.25 tau^2 <= 2.5e-6 gives tau <= 3.16 ms, so T / 4
+    nb = ((4.00001, 4.0, 0.0), (0.0, 0.0, 0.1), 0.5, 4.0, False)
+    rule = _rule(mass=4.0, gravity=(0.0, 0.0, -10.0), alpha=-2.0)  # |alpha| is the bound
+    assert _request(rule, x=(3.0, 4.0, 0.0), v=(0.0, 0.0, 0.1), u=(0.0, 0.0, -10.0), nbs=[nb]).halvings == 2
+
+
+def test_inertia_norm_is_the_inverse_smallest_eigenvalue_by_hand():
+    # B = [[2, 1, 0], [1, 2, 0], [0, 0, 3]]: eigenvalues 1, 3, 3, so ||B^-1|| = 1 whatever the
+    # direction of u - g: |u| = 800 N gives the bound 800 m/s^2 and T / 4 as above
+    b = np.array([[2.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 3.0]])
+    rule = SampleTimeRule(0.01, 0.5, 4.0, b, (0.0, 0.0, 0.0), 0.0)
+    assert math.isclose(rule.inv_norm, 1.0, rel_tol=1e-12)
+    nb = ((1.021, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 4.0, False)
+    assert _request(rule, u=(0.0, 0.0, 800.0), nbs=[nb]).halvings == 2
 
 
 def test_closing_speed_alone_by_hand():
-    # 2 m/s closing, clearance 0.05 m: 2 tau <= 0.0125 m gives tau <= 6.25 ms, so T / 2
-    sel, state, u = _two_agents(0.05, rel_speed=2.0)
-    assert sel.select(0, state, u).halvings == 1
+    # 2 m/s closing, clearance 0.05 m: 2 tau <= 0.0125 m gives tau <= 6.25 ms, so T / 2; the
+    # other agent sees the same relative speed and requests the same
+    nb = ((1.05, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 4.0, False)
+    assert _request(_rule(), v=(2.0, 0.0, 0.0), nbs=[nb]).halvings == 1
+    back = ((0.0, 0.0, 0.0), (2.0, 0.0, 0.0), 0.5, 4.0, False)
+    assert _request(_rule(), x=(1.05, 0.0, 0.0), nbs=[back]).halvings == 1
     # 0.4 m/s: 4 mm per period < 12.5 mm, the regular hold
-    sel, state, u = _two_agents(0.05, rel_speed=0.4)
-    assert sel.select(0, state, u).halvings == 0
+    assert _request(_rule(), v=(0.4, 0.0, 0.0), nbs=[nb]).halvings == 0
 
 
 def test_initial_edge_near_d_con_shrinks_the_hold_by_hand():
-    # distance 3.996 m, d_con 4 m: edge margin 4 mm; agents separating at 0.3 m/s:
-    # 0.3 tau <= 1 mm gives tau <= 3.33 ms, so T / 4; without the edge the clearance is large
-    sel, state, u = _two_agents(2.996, rel_speed=-0.3, edge=True)
-    assert sel.select(0, state, u).halvings == 2
-    sel, state, u = _two_agents(2.996, rel_speed=-0.3, edge=False)
-    assert sel.select(0, state, u).halvings == 0
+    # distance 3.996 m, d_con,ij = min(4, 5) = 4 m: edge margin 4 mm; separating at 0.3 m/s:
+    # 0.3 tau <= 1 mm gives tau <= 3.33 ms, so T / 4; not an initial neighbour: only the clearance
+    edge = ((3.996, 0.0, 0.0), (0.3, 0.0, 0.0), 0.5, 5.0, True)
+    assert _request(_rule(), nbs=[edge]).halvings == 2
+    assert _request(_rule(), nbs=[edge[:4] + (False,)]).halvings == 0
 
 
-def test_off_grid_start_keeps_alignment_and_broken_margin_saturates():
-    sel, state, u = _two_agents(1.0)
-    assert sel.select(sel.grid.period_ns // 4, state, u).halvings == 2  # aligned, not longer
-    sel, state, u = _two_agents(-0.01)  # overlapping: no hold satisfies the rule
-    choice = sel.select(0, state, u)
-    assert choice.saturated and choice.halvings == 7 and choice.hold_ns == 78_125
+def test_off_grid_start_keeps_alignment_and_a_broken_margin_saturates():
+    far = ((3.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 4.0, False)
+    assert _request(_rule(), t_ns=T_NS // 4, nbs=[far]).halvings == 2  # aligned, not longer
+    assert _request(_rule(), t_ns=T_NS // 4).halvings == 2  # alone: the aligned hold
+    overlapping = ((0.99, 0.0, 0.0), (0.0, 0.0, 0.0), 0.5, 4.0, False)
+    assert _request(_rule(), nbs=[overlapping]) == (7, 78_125, True)
 
 
-def test_single_agent_always_holds_the_aligned_period():
-    sel = HoldSelector(0.01, [0.5], [4.0], [], _free_params(1))
-    state = np.zeros((2, 1, 3))
-    state[1] += 100.0
-    assert sel.select(0, state, np.full((1, 3), 1e6)).halvings == 0
+def test_team_hold_is_the_longest_aligned_grid_hold_within_the_smallest_request():
+    grid = HoldGrid.from_period(0.01)
+    assert team_hold(grid, 0, [T_NS, T_NS // 4, T_NS // 2]) == T_NS // 4
+    assert team_hold(grid, 0, [T_NS, T_NS]) == T_NS
+    assert team_hold(grid, 0, [3_000_000, T_NS]) == 2_500_000  # off the grid: rounded down
+    assert team_hold(grid, 0, [0, T_NS]) == 78_125  # shorter than T / 2^J: T / 2^J
+    assert team_hold(grid, T_NS // 4, [T_NS, T_NS]) == T_NS // 4  # never across T / 2^j_align
+    assert team_hold(grid, 5 * T_NS + T_NS // 2, [T_NS, 2 * T_NS]) == T_NS // 2
 
 
 def _floats(data, lo, hi, count):
     return np.array(data.draw(st.lists(st.floats(lo, hi), min_size=count, max_size=count)))
 
 
-@settings(max_examples=150, deadline=None)
+def _inertia(data):
+    """A random symmetric positive definite B: Q diag(lambda) Q^T."""
+    q, _ = np.linalg.qr(_floats(data, -1, 1, 9).reshape(3, 3) + 3 * np.eye(3))
+    return q @ np.diag(_floats(data, 0.5, 3.0, 3)) @ q.T
+
+
+@settings(max_examples=200, deadline=None)
 @given(st.data())
-def test_shortcut_equals_pairwise_and_the_hold_is_the_longest_admissible(data):
+def test_request_is_the_largest_admissible_aligned_hold_by_brute_force(data):
+    k = data.draw(st.integers(0, 5))
+    b = _inertia(data)
+    g, alpha = _floats(data, -10, 10, 3), data.draw(st.floats(-0.5, 0.5))
+    x, v, u = _floats(data, -3, 3, 3), _floats(data, -3, 3, 3), _floats(data, -500, 500, 3)
+    rule = SampleTimeRule(0.01, 0.2, 4.0, b, g, alpha)
+    pos = x + _floats(data, -1.5, 1.5, 3 * k).reshape(k, 3)
+    vel = _floats(data, -3, 3, 3 * k).reshape(k, 3)
+    radii, d_con = _floats(data, 0.05, 0.3, k), _floats(data, 1.0, 5.0, k)
+    initial = np.array(data.draw(st.lists(st.booleans(), min_size=k, max_size=k)), dtype=bool)
+    t_ns = data.draw(st.integers(0, 1000)) * 78_125
+    got = rule.request(t_ns, x, v, u, pos, vel, radii, d_con, initial)
+    # brute force: every hold T / 2^j, j = 0..7, that keeps t_ns + hold on its own grid, checked
+    # against every neighbour's margins with the 2-norm of B^-1 from numpy
+    bound = np.linalg.norm(np.linalg.inv(b), 2) * (
+        np.linalg.norm(u - g) + abs(alpha) * np.linalg.norm(x) * np.linalg.norm(v)
+    )
+    dist = np.linalg.norm(pos - x, axis=1)
+    speed = np.linalg.norm(vel - v, axis=1)
+    margin = np.where(
+        initial, np.minimum(dist - 0.2 - radii, np.minimum(d_con, 4.0) - dist), dist - 0.2 - radii
+    )
+    holds = [T_NS >> j for j in range(8)]
+    aligned = [h for h in holds if t_ns % h == 0]
+    ok = [h for h in aligned if np.all(speed * (h / 1e9) + bound * (h / 1e9) ** 2 <= RHO * margin + 1e-12)]
+    strict = [
+        h for h in aligned if np.all(speed * (h / 1e9) + bound * (h / 1e9) ** 2 <= RHO * margin - 1e-12)
+    ]
+    if got.saturated:
+        assert not strict and got.hold_ns == holds[-1]
+    else:
+        assert got.hold_ns in aligned and max(strict, default=0) <= got.hold_ns <= max(ok)
+        assert got.hold_ns == 10_000_000 >> got.halvings
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_smallest_request_keeps_the_pairwise_bound_with_the_true_accelerations(data):
+    """Random teams: each agent requests from what it senses (||x_i - x_j|| <= d_con,i) and
+    its own model; with T the team's hold, every pair that senses each other (neither request
+    saturated) satisfies |v_ij| T + 1/2 |a_i - a_j| T^2 <= rho m for its clearance and, on an
+    initial edge, for d_con,ij - distance, with a_i from eq. (1) at t_k computed here by hand."""
     n = data.draw(st.integers(2, 6))
-    x = _floats(data, -3, 3, 3 * n).reshape(n, 3)
+    x = _floats(data, -2, 2, 3 * n).reshape(n, 3)
     v = _floats(data, -3, 3, 3 * n).reshape(n, 3)
     u = _floats(data, -500, 500, 3 * n).reshape(n, 3)
-    mass = _floats(data, 0.5, 3.0, n)
+    inertia = [_inertia(data) for _ in range(n)]
     g = _floats(data, -10, 10, 3 * n).reshape(n, 3)
-    alpha, w1, w2 = _floats(data, 0, 0.5, n), _floats(data, 0, 2, n), _floats(data, -3, 3, n)
-    params = team_from_arrays(mass, g, alpha, w1, w2)
-    edges = [(i, j) for i in range(n) for j in range(i + 1, n) if np.linalg.norm(x[i] - x[j]) < 4.0]
-    sel = HoldSelector(0.01, np.full(n, 0.2), np.full(n, 4.0), edges, params)
-    t_ns = data.draw(st.integers(0, 1000)) * sel.grid.hold_ns(sel.grid.halvings)
-    state = np.array([x, v])
-    # eq. (1) by hand: a_i = (u_i - g_i - alpha_i ||x_i|| sin(w1_i t + w2_i) v_i) / b_i
+    alpha, w1, w2 = _floats(data, -0.5, 0.5, n), _floats(data, 0, 2, n), _floats(data, -3, 3, n)
+    radii, d_con = _floats(data, 0.05, 0.3, n), _floats(data, 1.0, 5.0, n)
+    dist = np.linalg.norm(x[:, None] - x[None, :], axis=2)
+    sensed = (dist <= d_con[:, None]) & ~np.eye(n, dtype=bool)
+    mutual = sensed & sensed.T
+    choose = np.array(data.draw(st.lists(st.booleans(), min_size=n * n, max_size=n * n))).reshape(n, n)
+    edges = mutual & np.triu(choose, 1)
+    edges = edges | edges.T  # initial edges: symmetric, within d_con,ij at t0
+    t_ns = data.draw(st.integers(0, 1000)) * 78_125
+    requests = []
+    for i in range(n):
+        rule = SampleTimeRule(0.01, radii[i], d_con[i], inertia[i], g[i], alpha[i])
+        nb = np.flatnonzero(sensed[i])
+        requests.append(
+            rule.request(t_ns, x[i], v[i], u[i], x[nb], v[nb], radii[nb], d_con[nb], edges[i, nb])
+        )
+    hold = team_hold(HoldGrid.from_period(0.01), t_ns, [r.hold_ns for r in requests])
+    assert hold == min(r.hold_ns for r in requests) and t_ns % hold == 0
+    tau = hold / 1e9
     t = t_ns / 1e9
-    a = np.array(
-        [
-            (u[i] - g[i] - alpha[i] * np.linalg.norm(x[i]) * math.sin(w1[i] * t + w2[i]) * v[i]) / mass[i]
-            for i in range(n)
-        ]
-    )
-    choice = sel.select(t_ns, state, u)
-    assert choice == sel.select_pairwise(t_ns, x, v, a)
-
-    def admissible(tau):  # the rule, pair by pair in plain Python
-        for i in range(n):
-            for j in range(i + 1, n):
-                dist = float(np.linalg.norm(x[i] - x[j]))
-                move = (
-                    float(np.linalg.norm(v[i] - v[j])) * tau
-                    + 0.5 * float(np.linalg.norm(a[i] - a[j])) * tau * tau
-                )
-                if move > CLEARANCE_FRACTION * (dist - 0.4):
-                    return False
-                if (i, j) in edges and move > CLEARANCE_FRACTION * (4.0 - dist):
-                    return False
-        return True
-
-    j_align = sel.grid.aligned(t_ns)
-    assert t_ns % choice.hold_ns == 0 and choice.halvings >= j_align
-    if choice.saturated:
-        assert not admissible(seconds(choice.hold_ns))
-    else:
-        assert admissible(seconds(choice.hold_ns))
-        if choice.halvings > j_align:
-            assert not admissible(seconds(2 * choice.hold_ns))
+    # eq. (1) by hand: a_i = B_i^-1 (u_i - g_i - alpha_i ||x_i|| sin(w1_i t + w2_i) v_i)
+    a = [
+        np.linalg.solve(
+            inertia[i], u[i] - g[i] - alpha[i] * np.linalg.norm(x[i]) * math.sin(w1[i] * t + w2[i]) * v[i]
+        )
+        for i in range(n)
+    ]
+    for i in range(n):
+        for j in range(i + 1, n):
+            if not mutual[i, j] or requests[i].saturated or requests[j].saturated:
+                continue
+            move = np.linalg.norm(v[i] - v[j]) * tau + 0.5 * np.linalg.norm(a[i] - a[j]) * tau * tau
+            slack = 1e-9 * (1.0 + move)
+            assert move <= RHO * (dist[i, j] - radii[i] - radii[j]) + slack
+            if edges[i, j]:
+                assert move <= RHO * (min(d_con[i], d_con[j]) - dist[i, j]) + slack
 
 
 @pytest.mark.parametrize("hold_ns, substeps", [(10_000_000, 4), (5_000_000, 2), (2_500_000, 1), (78_125, 1)])

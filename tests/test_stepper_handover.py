@@ -18,7 +18,7 @@ def _stepper() -> TeamStepper:
 def _hold(sim: TeamStepper, modes, realtime: bool = True) -> str:
     # gravity compensation only: the team stays where it is
     u = np.array([a.gravity for a in sim.scenario.agents], dtype=float)
-    return sim.advance(u, np.array(modes, dtype=np.int8), 0, allow_handover=realtime, fixed_hold=realtime)
+    return sim.advance(u, np.array(modes, dtype=np.int8), 0, allow_handover=realtime)
 
 
 def test_a_short_overlap_is_counted_a_long_one_stops_the_run():

@@ -13,7 +13,7 @@ compared with their in-process run: the event sequences (turn, time, agent, poin
 index) must be equal and the trajectories (time, x, v, mode) bit for bit (the determinism
 contract); a mismatch or a failed distributed run makes the campaign fail.
 
-Per run it also reports the adaptive sample-and-hold figures (`ltl_coord_core.sim.sample_hold`):
+Per run it also reports the adaptive sample-and-hold figures (`ltl_coord_core.control.sample_time`):
 shrunk steps, holds shorter than T, saturated holds and the shortest hold.
 
 A run that breaks an invariant is kept: its YAML (with a header naming campaign seed, run index,

@@ -6,8 +6,10 @@ Step/event timing contract (team brief): u_i(k) is computed only when the agent 
 - the state x_i(t_k), v_i(t_k) and the sensing of step k (they arrive on two topics, in any order);
 - every goal event emitted at steps < k, and it has applied those and no event of step >= k.
 t_k is the sample's own time (`StateSample.time_ns`, the AgentState stamp; ns / 1e9 in both
-backends): the simulator's adaptive sample-and-hold (`ltl_coord_core.sim.sample_hold`) makes it k T
-only while no hold was shortened. Events carry t_k; eq. (4) integrates over t_k - t_last.
+backends): it is k T only while no hold was shortened. Each answer requests the hold of u_i(k)
+(`StepOutput.hold_ns`) by the agent's own sample-time rule (`ltl_coord_core.control.sample_time`:
+from its state, u_i(k), its model and what it senses); the simulator holds the team's inputs for
+the smallest request of the step. Events carry t_k; eq. (4) integrates over t_k - t_last.
 The simulator's `turns_completed` in the state of step k says how many events were emitted at
 steps < k (lockstep), so the agent knows when it holds all of them; events may arrive before or
 after the state (both are buffered). An event is applied at most once (idempotent by turn,
@@ -42,6 +44,7 @@ from ltl_coord_core.control.control_law import (
     initial_neighbours,
 )
 from ltl_coord_core.control.hybrid import ApplyResult, GoalEvent, HybridAgent
+from ltl_coord_core.control.sample_time import SampleTimeRule
 
 if TYPE_CHECKING:
     from ltl_coord_core.ltl.planner import Plan
@@ -102,7 +105,8 @@ class StepOutput(NamedTuple):
     min_beta_col: float
     min_beta_con: float
     missing_initial: frozenset[int]  # initial neighbours not sensed at this step
-    hold_ns: int  # requested hold T_k^i from t_k [ns]
+    hold_ns: int  # requested hold T_k^i from t_k [ns] (`sample_time.SampleTimeRule`)
+    hold_saturated: bool = False  # even the shortest hold T / 2^J breaks the agent's rule
 
 
 @dataclass
@@ -116,6 +120,7 @@ class AgentCore:
     control_period: float  # T [s]
     a_hat: float
     mu_a: float
+    hold_rule: SampleTimeRule  # the requested hold of each answer
     latest_only: bool = False
     n0: frozenset[int] | None = None
     last_step: int = -1
@@ -154,6 +159,14 @@ class AgentCore:
             control_period=scenario.simulation.control_period,
             a_hat=float(scenario.simulation.a_hat0),
             mu_a=float(scenario.gains.mu_a),
+            hold_rule=SampleTimeRule(
+                scenario.simulation.control_period,
+                spec.radius,
+                spec.d_con,
+                spec.inertia,
+                spec.gravity,
+                spec.alpha,
+            ),
             latest_only=latest_only,
         )
 
@@ -192,9 +205,17 @@ class AgentCore:
                 f"({k} ids, positions {sample.positions.shape}, radii "
                 f"{sample.radii.shape}, sensing radii {sample.d_con.shape})",
             )
+        if sample.velocities.shape != (k, 3):
+            raise InvalidInput(
+                "wrong_size",
+                f"sensed velocities of step {sample.step} have shape {sample.velocities.shape}, "
+                f"{k} ids need ({k}, 3)",
+            )
         radii = sample.radii.tolist()
         d_con = sample.d_con.tolist()
-        if not _all_finite(sample.positions.ravel().tolist() + radii + d_con):
+        if not _all_finite(
+            sample.positions.ravel().tolist() + sample.velocities.ravel().tolist() + radii + d_con
+        ):
             raise InvalidInput("non_finite", f"non-finite sensing at step {sample.step}")
         ids = set(sample.ids)
         if len(ids) != k or self.agent_id in ids or not ids <= self.known_ids:
@@ -360,6 +381,10 @@ class AgentCore:
             nb[0],
             self._pairs,
         )
+        # the hold of u_i(k) this agent requests (sample_time: own state, u, model, sensing at t_k)
+        hold = self.hold_rule.request(
+            t_ns, x, v, u, sensing.positions, sensing.velocities, sensing.radii, sensing.d_con, nb[0]
+        )
         xl = x.tolist()
         event = h.make_event(t, xl) if active and h.goal_reached(xl) else None
         if event is not None:
@@ -372,7 +397,7 @@ class AgentCore:
         self.last_step = k
         # positional, in field order (step, time, u, active, event, a_hat, kappa, plan_index,
         # turns_applied, goal_point, goal_position, goal_distance, min_beta_col, min_beta_con,
-        # missing_initial, hold_ns)
+        # missing_initial, hold_ns, hold_saturated)
         return StepOutput(
             k,
             t,
@@ -389,7 +414,8 @@ class AgentCore:
             col,
             con,
             nb[1],
-            round(period * 1e9),
+            hold.hold_ns,
+            hold.saturated,
         )
 
     # -- restart -----------------------------------------------------------------------------

@@ -14,7 +14,7 @@ the first answer a repeat of that step (the simulator re-sends it per resume req
 
 Watchdog: after the first state or sensing, none for `state_timeout` [s] of the injected clock
 means the simulator is gone: `check_watchdog` returns the zero-force passive command for the
-next step (once).
+next step (once), requesting the shortest hold T / 2^J (it knows nothing current to hold longer).
 """
 
 from __future__ import annotations
@@ -63,6 +63,7 @@ def command_of(agent_id: int, out: StepOutput, a_hat_next: float) -> Command:
         out.goal_distance,
         a_hat_next,
         out.hold_ns,
+        out.hold_saturated,
     )
 
 
@@ -280,5 +281,6 @@ class AgentSession:
             core.hybrid.s,
             math.nan,
             core.a_hat,
-            round(core.control_period * 1e9),
+            # nothing sensed recently: the next sample as soon as the grid allows, T / 2^J
+            core.hold_rule.grid.hold_ns(core.hold_rule.grid.halvings),
         )

@@ -26,6 +26,9 @@ class Command(NamedTuple):
     goal_distance: float  # [m]
     a_hat_next: float  # a_hat_i(t_{k+1}) after eq. (4) [N*s/m^2 for fbar in m]
     hold_ns: int  # requested hold from t_k [ns] (the agent's next sample time is t_k + hold_ns)
+    # the agent's sample-time rule was broken even by the shortest hold T / 2^J it requests (not on
+    # the ControlInput wire yet: a command decoded from a message says False)
+    hold_saturated: bool = False
 
 
 class Restore(NamedTuple):

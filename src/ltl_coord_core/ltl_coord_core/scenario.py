@@ -418,7 +418,7 @@ class _Builder:
             *PERIOD,
         )
         if abs(period * 1e9 - round(period * 1e9)) > 1e-3:
-            # the simulator keeps time in whole ns (adaptive sample-and-hold, ltl_coord_core.sim.sample_hold)
+            # time is kept in whole ns (adaptive sample times, ltl_coord_core.control.sample_time)
             raise ScenarioError(
                 "simulation.control_period", f"must be a whole number of nanoseconds, got {period!r} s"
             )

@@ -10,7 +10,8 @@ its d_con) and `/agent_<id>/restore` (Restore), and for observers `/team/poses`,
 and `/monitor`, best-effort, every `observer_period` of sim time. Subscribes to every
 `/agent_<id>/control`, `/agent_<id>/status` (dropped counts, event conflicts), `/agent_<id>/plan`
 (for the summary), `/agent_<id>/resume` (ResumeRequest) and `/events`. Realtime holds are always
-T; lockstep uses the adaptive sample-and-hold (`ltl_coord_core.sim.sample_hold`), as in-process.
+T; lockstep holds the smallest hold the commands request (`ltl_coord_core.control.sample_time`),
+as in-process.
 
 Start: with `autostart`, as soon as every agent's topics are matched; else on `/simulator/start`
 (std_srvs/Trigger; it fails, naming the agents, until they are). At the end the run directory is

@@ -6,8 +6,8 @@ per agent (the agent node's validation, event barrier, control law, adaptation a
 This module is only the message loop a lockstep distributed run performs over DDS: at step k
 every agent is offered its `StateSample` and `SensingSample` of step k (the AgentState and
 SensedNeighbors messages) and answers with its `StepOutput`; the simulator records the answers and
-holds every u_i(k) over [t_k, t_{k+1}) (t_{k+1} - t_k = T, or T / 2^j by the adaptive
-sample-and-hold rule of `ltl_coord_core.sim.sample_hold`; the sample carries t_k); each goal event of
+holds every u_i(k) over [t_k, t_{k+1}) (t_{k+1} - t_k = T, or T / 2^j: the smallest hold the
+agents' commands request, `ltl_coord_core.control.sample_time`; the sample carries t_k); each goal event of
 step k is then offered to every agent
 (the event topic, the emitter's echo included) before step k + 1. So both backends compute every
 number with the same functions (step/event timing contract: team brief and `agent_core`).

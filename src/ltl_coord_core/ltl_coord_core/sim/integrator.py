@@ -4,9 +4,9 @@ A digital controller applies u_i(k) over [t_k, t_{k+1}) (zero-order hold), so th
 is smooth within a period and classical RK4 keeps its 4th order there; the period is split into
 an integer number of equal RK4 sub-steps (``control_period / integration_step``, validated).
 Sub-step times are ``t_k + s * h`` with ``h = control_period / substeps`` (no accumulated drift;
-the caller passes t_k). A shorter hold (the adaptive sample-and-hold of `ltl_coord_core.sim.sample_hold`)
-is integrated with ``ceil(substeps * hold / control_period)`` equal sub-steps (at least one), so a
-sub-step is never longer than ``integration_step``.
+the caller passes t_k). A shorter hold (the agents' adaptive sample times,
+`ltl_coord_core.control.sample_time`) is integrated with ``ceil(substeps * hold / control_period)``
+equal sub-steps (at least one), so a sub-step is never longer than ``integration_step``.
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@ reader never sees a half-written file and an error leaves no partial file behind
   `agent` (id), `point`, `services` (sorted list), `plan_index` (0-based into prefix + suffix),
   `position` ([x, y, z] of the agent at the event [m]).
 - `trajectory.npz`: numpy arrays sampled at every control step (exchange) t_k, k = 0..K (K =
-  steps; t_k = k T unless the adaptive sample-and-hold of `ltl_coord_core.sim.sample_hold` shortened
-  holds: then more rows than duration / T, every multiple of T still among them): `time` (K+1,)
+  steps; t_k = k T unless the agents' adaptive sample times (`ltl_coord_core.control.sample_time`)
+  shortened holds: then more rows than duration / T, every multiple of T still among them): `time` (K+1,)
   [s]; `agent_ids` (N,); `x`, `v` (K+1, N, 3) [m], [m/s]; `u` (K+1, N, 3) [N], the
   input held over [t_k, t_{k+1}) (last row NaN: the run ends at t_K); `a_hat` (K+1, N), the value
   used by u(k); `mode` (K+1, N) md_i in {0, 1}; `kappa`, `plan_index` (K+1, N); `goal_distance`

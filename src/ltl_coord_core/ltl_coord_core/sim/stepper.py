@@ -1,15 +1,16 @@
 """The simulator node's team bookkeeping without ROS: true state, what each agent senses, held-input
 integration with the invariant monitor, the record of the run and its run directory.
 
-Time: an integer number of ns (`t_ns`; every float time is ``ns / 1e9``, `sample_hold.seconds`).
-Exchange k (the step index) is sampled at t_k; its inputs are held for T_k chosen by the adaptive
-sample-and-hold rule of `ltl_coord_core.sim.sample_hold` (T_k = T / 2^j, shorter than T only when a
-pair near contact or an initial edge near d_con could otherwise be crossed within the hold), so
-t_{k+1} = t_k + T_k and t_k = k T as long as no hold is shortened. `advance(..., fixed_hold=True)`
-(realtime mode) always holds T. The record rows follow the exchanges (grown as needed);
-`trajectory()["time"]` holds every t_k. After `stream_to(out_dir)` the record is a window of
-`RECORD_WINDOW` rows: older rows go to disk in chunks (`rundir.TrajectorySpool`), so memory stays
-bounded however long the run; the newest `RECORD_KEEP` rows stay in memory for late statuses.
+Time: an integer number of ns (`t_ns`; every float time is ``ns / 1e9``, `sample_time.seconds`).
+Exchange k (the step index) is sampled at t_k; its inputs are held for the T_k the caller passes
+(`advance(..., hold_ns=)`: lockstep, the smallest of the agents' requests,
+`ltl_coord_core.control.sample_time.team_hold`; T / 2^j, shorter than T only when an agent's rule
+saw a pair near contact or an initial edge near d_con), so t_{k+1} = t_k + T_k and t_k = k T as
+long as no hold is shortened. Without `hold_ns` (realtime mode) it holds T. The record rows
+follow the exchanges (grown as needed); `trajectory()["time"]` holds every t_k. After
+`stream_to(out_dir)` the record is a window of `RECORD_WINDOW` rows: older rows go to disk in
+chunks (`rundir.TrajectorySpool`), so memory stays bounded however long the run; the newest
+`RECORD_KEEP` rows stay in memory for late statuses.
 
 The one implementation of these for both backends: the simulator node drives it from messages,
 the in-process reference run (`ltl_coord_core.sim.inprocess`) from a loop over the agents' `AgentCore`
@@ -27,9 +28,10 @@ behaviours (agent -> list of provided-service sets, one per goal event), plans (
 {prefix, suffix: [{point, services}]}), initial_edges, min_clearance [m] (+ pair, time),
 max_edge_ratio (+ edge, time), collisions, connectivity_breaks, non_finite, hybrid_violations
 (lists of {kind, time, agents, value}), a_hat_final, a_hat_max, shrunk_steps (exchanges whose
-hold the rule shortened), short_holds (exchanges held less than T, the regrowth included),
-saturated_holds (held T / 2^J although the rule wanted shorter), min_hold [s], kappa_divergence (+ _time) and
-active_overlap_steps (`ltl_coord_core.sim.kappa_divergence`), then the caller's extra keys.
+hold the requests shortened below the aligned one), short_holds (exchanges held less than T, the
+regrowth included), saturated_holds (held T / 2^J although an agent's rule wanted shorter: its
+command said so), min_hold [s], kappa_divergence (+ _time) and active_overlap_steps
+(`ltl_coord_core.sim.kappa_divergence`), then the caller's extra keys.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ import numpy as np
 from ltl_coord_core.control.barrier import beta_col, beta_con
 from ltl_coord_core.control.control_law import initial_neighbours
 from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.control.sample_time import HoldGrid, seconds
 from ltl_coord_core.runformat import BACKENDS, FORMAT_VERSION
 from ltl_coord_core.scenario import Scenario
 from ltl_coord_core.sim import rundir
@@ -52,7 +55,6 @@ from ltl_coord_core.sim.dynamics import DynamicsParams
 from ltl_coord_core.sim.integrator import HeldInputIntegrator
 from ltl_coord_core.sim.kappa_divergence import DivergenceTracker
 from ltl_coord_core.sim.monitors import InvariantMonitor, Violation
-from ltl_coord_core.sim.sample_hold import HoldSelector, seconds
 
 # [s] realtime: the longest two agents may both be active in the commands the simulator holds
 HANDOVER_OVERLAP_MAX = 0.5
@@ -140,10 +142,8 @@ class TeamStepper:
         ]
         self.monitor = InvariantMonitor(self.ids, self.radii, self.d_con, self.initial_edges)
         self.monitor.observe(0.0, self.state)
-        self.hold = HoldSelector(
-            self.period, self.radii, self.d_con, self.initial_edges, self.integrator.params
-        )
-        self.period_ns = self.hold.grid.period_ns
+        self.grid = HoldGrid.from_period(self.period)
+        self.period_ns = self.grid.period_ns
         self.end_ns = self.steps * self.period_ns
         self.t_ns = 0  # t_k [ns]
         self._hold_s = self.period  # hold of the exchange being integrated [s]
@@ -374,12 +374,14 @@ class TeamStepper:
         modes: np.ndarray,
         events: int,
         allow_handover: bool = False,
-        fixed_hold: bool = False,
+        hold_ns: int | None = None,
+        saturated: bool = False,
     ) -> str:
         """Hold `u` (N, 3) [N] over [t_k, t_{k+1}) and move to step k + 1.
 
-        The hold T_k is the adaptive sample-and-hold rule's (`ltl_coord_core.sim.sample_hold`, from the
-        true state, eq. (1) and `u`); `fixed_hold` (realtime mode): always T.
+        `hold_ns` = T_k [ns]: a grid hold T / 2^j aligned at t_k (`sample_time.HoldGrid`; lockstep:
+        `sample_time.team_hold` of the agents' requests); None (realtime mode): T. `saturated`: an
+        agent's request of T / 2^J said its rule wanted shorter (counted in `saturated_holds`).
         `modes` (N,) are the modes the agents used at step k, `events` the number of goal events
         they emitted at step k. Returns the stop reason ('' while the run goes on).
         `allow_handover` (realtime mode): `modes` are those of the commands the simulator holds,
@@ -426,7 +428,7 @@ class TeamStepper:
             self.stop_reason = f"non-finite control input at t = {t:g} s"
             return self.stop_reason
         integ = self.integrator
-        hold_ns = self.period_ns if fixed_hold else self._choose_hold(u)
+        hold_ns = self.period_ns if hold_ns is None else self._count_hold(hold_ns, saturated)
         hold = self._hold_s = hold_ns / 1e9  # T_k [s]
         self._hold_substeps = integ.substeps_for(hold)
         # the monitor sees every sub-step; the last one through the distances computed for sensing
@@ -436,7 +438,7 @@ class TeamStepper:
         self.k = k + 1
         self.t_ns += hold_ns
         self._update_distances()
-        self._pair_dist = np.sqrt(self._pair_d2)  # [m], also the next hold's margins
+        self._pair_dist = np.sqrt(self._pair_d2)  # [m]
         self.monitor.observe_pairs(self.time, self.state, self._pair_dist)
         self._record_state()
         mon = self.monitor
@@ -450,17 +452,23 @@ class TeamStepper:
         if t < self.time + self._hold_s * (1.0 - 0.5 / self._hold_substeps):
             self.monitor.observe(t, state)
 
-    def _choose_hold(self, u: np.ndarray) -> int:
-        """T_k [ns] by the adaptive sample-and-hold rule (`sample_hold`), with its statistics."""
-        pair_dist = self._pair_dist if self.k else None
-        choice = self.hold.select(self.t_ns, self.state, u, pair_dist)
-        if choice.hold_ns < self.period_ns:
-            self.short_holds += 1
-            self.min_hold_ns = min(self.min_hold_ns, choice.hold_ns)
-            if choice.halvings > self.hold.grid.aligned(self.t_ns):
-                self.shrunk_steps += 1
-        self.saturated_holds += choice.saturated
-        return choice.hold_ns
+    def _count_hold(self, hold_ns: int, saturated: bool) -> int:
+        """Check T_k [ns] is a grid hold aligned at t_k and count it in the hold statistics."""
+        if hold_ns == self.period_ns and self.t_ns % hold_ns == 0:
+            self.saturated_holds += saturated
+            return hold_ns
+        grid = self.grid
+        j = grid.halvings_of(hold_ns)
+        j_align = grid.aligned(self.t_ns)
+        if grid.hold_ns(j) != hold_ns or j < j_align:
+            raise ValueError(
+                f"hold {hold_ns} ns from t = {self.t_ns} ns is not a grid hold T / 2^j aligned there"
+            )
+        self.short_holds += 1
+        self.min_hold_ns = min(self.min_hold_ns, hold_ns)
+        self.shrunk_steps += j > j_align
+        self.saturated_holds += saturated
+        return hold_ns
 
     def stop(self, reason: str) -> None:
         """Stop the run for a reason outside the team state (timeout, interrupt)."""

@@ -7,7 +7,10 @@ call says a new one exists; the in-process run (`ltl_coord_core.sim.inprocess`) 
 commands and events to the same methods. So both backends apply one set of rules:
 
 - `lockstep`: the state of step k + 1 is integrated only after every agent's command of step k was
-  accepted (the barrier); a command of an older step is late, of a later step invalid. An agent
+  accepted (the barrier); a command of an older step is late, of a later step invalid. The inputs
+  u(k) are held for the smallest hold the commands request (`sample_time.team_hold`: the longest
+  aligned grid hold T / 2^j not longer than it); the step's hold is saturated when a command says
+  its agent's rule was broken even by T / 2^J. An agent
   that does not answer within `step_timeout` [s] of the clock is named and the run stops
   (`ExitCode.FAULT`): no silent hold.
 - `realtime`: the stepper advances with the clock and holds each agent's newest command (zero
@@ -51,6 +54,7 @@ from ltl_coord_core.commands import (
     restore_of,
 )
 from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.control.sample_time import team_hold
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.sim import overload
 from ltl_coord_core.sim.monitors import Violation
@@ -118,6 +122,8 @@ class HeldCommands:
     step: NDArray[np.int64]  # (N,) step of each command, -1 before the first
     event: NDArray[np.bool_]  # (N,) the command announced a goal event
     wall: NDArray[np.float64]  # (N,) clock time each command was accepted [s] (realtime)
+    hold_ns: NDArray[np.int64]  # (N,) the hold each command requests [ns] (0 before the first)
+    hold_saturated: NDArray[np.bool_]  # (N,) that request broke its agent's rule (T / 2^J)
 
     @classmethod
     def empty(cls, n: int) -> HeldCommands:
@@ -127,6 +133,8 @@ class HeldCommands:
             np.full(n, -1, dtype=np.int64),
             np.zeros(n, dtype=bool),
             np.zeros(n),
+            np.zeros(n, dtype=np.int64),
+            np.zeros(n, dtype=bool),
         )
 
 
@@ -283,6 +291,8 @@ class TeamSession:
         held.modes[r] = cmd.mode
         held.step[r] = cmd.step
         held.event[r] = cmd.event_turn != NO_EVENT
+        held.hold_ns[r] = cmd.hold_ns
+        held.hold_saturated[r] = cmd.hold_saturated
         self.last_cmd[r] = cmd
 
     def _admit_lockstep(self, r: int, cmd: Command) -> bool:
@@ -307,7 +317,13 @@ class TeamSession:
             return False
         k = sim.k
         held = self.held
-        sim.advance(held.u.copy(), held.modes.copy(), int(np.count_nonzero(held.event)))
+        sim.advance(
+            held.u.copy(),
+            held.modes.copy(),
+            int(np.count_nonzero(held.event)),
+            hold_ns=team_hold(sim.grid, sim.t_ns, held.hold_ns),
+            saturated=bool(held.hold_saturated.any()),
+        )
         if sim.k == k:  # stopped before integrating (no single active agent, non-finite input)
             self.end()
             return False
@@ -353,7 +369,7 @@ class TeamSession:
             guard.count_step(sim.k, self.held.step)
             u, modes = self.policy.applied(self.held, sim.k, now)
             # realtime: the fixed period T (the wall clock sets the pace; no adaptive hold)
-            sim.advance(u, modes, 0, allow_handover=True, fixed_hold=True)
+            sim.advance(u, modes, 0, allow_handover=True)
             advanced = True
         if advanced:
             self.step_wall = now
