@@ -63,6 +63,34 @@ def test_lockstep_barrier_waits_for_every_agent(scenario):
     assert sim.k == 1
 
 
+def test_lockstep_holds_the_smallest_request_on_the_aligned_grid(scenario):
+    """T = 10 ms: requests T, T/4 (one agent) give a hold of T/4; from t = T/4 requests of T and
+    2 T give T/4 (alignment: the next sample is the multiple of T/2, then of T); a request off the
+    grid (3 ms) is rounded down to T/4, a saturated one counted; the statistics follow."""
+    session, _ = _session(scenario)
+    session.start()
+    sim = session.sim
+
+    def step(holds, saturated=()):
+        for r, aid in enumerate(sim.ids):
+            c = _command(aid, sim.k, MODE_ACTIVE if r == 0 else MODE_PASSIVE)
+            session.offer_command(r, c._replace(hold_ns=holds[r], hold_saturated=r in saturated))
+
+    t = 10_000_000
+    n = len(sim.ids)
+    step([t] * (n - 1) + [t // 4])
+    assert sim.t_ns == t // 4 and (sim.short_holds, sim.shrunk_steps) == (1, 1)
+    step([t] * (n - 1) + [2 * t])
+    assert sim.t_ns == t // 2 and (sim.short_holds, sim.shrunk_steps) == (2, 1)  # regrowth
+    step([t] * n)
+    assert sim.t_ns == t and sim.short_holds == 3
+    step([3_000_000] + [t] * (n - 1))
+    assert sim.t_ns == t + t // 4 and sim.shrunk_steps == 2
+    step([78_125] * 2 + [t] * (n - 2), saturated={1})
+    assert sim.t_ns == t + t // 4 + 78_125 and sim.saturated_holds == 1 and sim.min_hold_ns == 78_125
+    assert sim.rec_t[: sim.k + 1].tolist() == [0, t // 4, t // 2, t, t + t // 4, t + t // 4 + 78_125]
+
+
 def test_lockstep_late_future_foreign_and_bad_mode_commands_are_counted(scenario):
     session, _ = _session(scenario)
     session.start()
@@ -234,6 +262,7 @@ def test_watchdog_fires_once_after_the_timeout(scenario, plans):
     cmd = agent.check_watchdog()
     assert cmd is not None and cmd.step == 1 and cmd.u == (0.0, 0.0, 0.0) and cmd.mode == MODE_PASSIVE
     assert cmd.time_ns == round(scenario.simulation.control_period * 1e9) and math.isnan(cmd.goal_distance)
+    assert cmd.hold_ns == 78_125  # nothing current sensed: the shortest hold T / 2^7
     assert agent.check_watchdog() is None
 
 

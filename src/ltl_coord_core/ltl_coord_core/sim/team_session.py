@@ -291,7 +291,8 @@ class TeamSession:
         held.modes[r] = cmd.mode
         held.step[r] = cmd.step
         held.event[r] = cmd.event_turn != NO_EVENT
-        held.hold_ns[r] = cmd.hold_ns
+        # a request beyond T asks for T (and a uint64 off the wire may not fit the int64 array)
+        held.hold_ns[r] = min(int(cmd.hold_ns), self.sim.period_ns)
         held.hold_saturated[r] = cmd.hold_saturated
         self.last_cmd[r] = cmd
 
