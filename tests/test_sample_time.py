@@ -43,6 +43,16 @@ def test_adaptation_integrates_over_the_sample_interval(scenario):
     assert math.isclose(out2.a_hat, a2, rel_tol=1e-12)
 
 
+def test_a_state_stamped_off_the_hold_grid_is_refused(scenario):
+    """T = 10 ms, J = 7: sample times are multiples of T / 128 = 78125 ns; 78124 ns is none."""
+    core = AgentCore.from_scenario(scenario, 2, plan_team(scenario)[2])
+    x0 = np.array(scenario.agent(2).initial_position, dtype=float)
+    with pytest.raises(InvalidInput, match="not a multiple of the shortest hold 78125 ns") as err:
+        core.offer_state(StateSample(2, 0, x0, np.zeros(3), 0, 78_124))
+    assert err.value.kind == "invalid"
+    assert core.offer_state(StateSample(2, 0, x0, np.zeros(3), 0, 78_125)) == []
+
+
 @pytest.mark.parametrize("stamp", [0, 10_000_000 - 1, -5])
 def test_a_state_not_after_the_last_answered_one_is_refused(scenario, stamp):
     core = AgentCore.from_scenario(scenario, 2, plan_team(scenario)[2])

@@ -190,6 +190,13 @@ class AgentCore:
                 f"state of step {sample.step} stamped {sample.time_ns} ns, "
                 f"not after step {self.last_step} ({self.last_time_ns} ns)",
             )
+        grid = self.hold_rule.grid
+        if sample.time_ns is not None and sample.time_ns % grid.hold_ns(grid.halvings) != 0:
+            raise InvalidInput(
+                "invalid",
+                f"state of step {sample.step} stamped {sample.time_ns} ns, not a multiple of the "
+                f"shortest hold {grid.hold_ns(grid.halvings)} ns",
+            )
         self._states[sample.step] = sample
         return self._advance()
 
