@@ -57,6 +57,7 @@ def _equal_but_padding(ours: bytes, oracle: bytes, fields) -> None:
 
 def test_field_lists_are_the_generated_classes():
     kinds = {
+        "boolean": "bool",
         "uint8": "u8",
         "uint32": "u32",
         "uint64": "u64",
@@ -202,9 +203,10 @@ def test_observation_arrays_must_be_parallel():
     gd=f64,
     a_next=f64,
     hold=u64,
+    saturated=st.booleans(),
 )
 def test_control_input_bytes_and_fields(
-    stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold
+    stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold, saturated
 ):
     m = msgs.ControlInput(
         agent_id=aid,
@@ -217,13 +219,14 @@ def test_control_input_bytes_and_fields(
         goal_distance=gd,
         a_hat_next=a_next,
         hold_ns=hold,
+        hold_saturated=saturated,
     )
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
     m.header.frame_id = frame
     m.force.x, m.force.y, m.force.z = f
     oracle = serialize_message(m)
     ours = cdr_wire.encode_control_input(
-        stamp[0], stamp[1], frame.encode(), aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold
+        stamp[0], stamp[1], frame.encode(), aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold, saturated
     )
     _equal_but_padding(ours, oracle, cdr_wire.CONTROL_INPUT_FIELDS)
     assert deserialize_message(ours, msgs.ControlInput) == m
@@ -240,6 +243,7 @@ def test_control_input_bytes_and_fields(
         gd,
         a_next,
         hold,
+        saturated,
     )
     _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
 

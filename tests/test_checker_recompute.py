@@ -179,6 +179,7 @@ def _write_bag(path: Path, commands: dict[int, np.ndarray]) -> None:
                     0.0,
                     0.0,
                     10_000_000,
+                    False,
                 )
                 writer.add_message(channel, step, data, step)
         writer.finish()

@@ -32,7 +32,19 @@ def test_stamp_round_trip():
 
 def test_command_round_trips_through_bytes_and_objects():
     c = Command(
-        3, 4448, 44_480_000_000, (0.1, -2.5e-7, 9.81), MODE_ACTIVE, 2, 0.25, 3, 5, 0.125, 0.2500001, 2_500_000
+        3,
+        4448,
+        44_480_000_000,
+        (0.1, -2.5e-7, 9.81),
+        MODE_ACTIVE,
+        2,
+        0.25,
+        3,
+        5,
+        0.125,
+        0.2500001,
+        2_500_000,
+        True,
     )
     assert conversions.command_of(cdr_wire.decode_control_input(conversions.command_bytes(c))) == c
     assert conversions.command_of(conversions.fill_control_input(ControlInput(), c)) == c

@@ -6,7 +6,7 @@ std_msgs/Header header
 # Id of the agent this state belongs to (as in the scenario file).
 uint32 agent_id
 # Exchange index k of this state (t_k is the stamp: k * control_period unless the simulator
-# shortened a hold near contact, ltl_coord_sim/sample_hold.py).
+# shortened a hold near contact: the agents' sample-time rule, ltl_coord_core/control/sample_time.py).
 uint64 step
 # Position x_i of the agent's centre [m].
 geometry_msgs/Point position

@@ -1,6 +1,6 @@
 # One agent's control input u_i answering one simulation step, published by the agent node
 # (`/agent_<id>/control`). Held constant by the simulator from t_k to the next sample time
-# (control_period, shorter near contact: ltl_coord_sim/sample_hold.py).
+# (lockstep: t_k plus the smallest hold the team's agents request, ltl_coord_core/control/sample_time.py).
 
 uint8 MODE_PASSIVE=0
 uint8 MODE_ACTIVE=1
@@ -30,5 +30,8 @@ uint32 plan_index
 float64 goal_distance
 # a_hat_i(t_{k+1}) after eq. (4), what a restarted agent resumes with [N*s/m^2 for fbar in m].
 float64 a_hat_next
-# Hold the agent requests from t_k: its next sample time is t_k + hold_ns [ns].
+# Hold the agent requests from t_k: its next sample time is t_k + hold_ns, a control period
+# shortened near contact by its sample-time rule (ltl_coord_core/control/sample_time.py) [ns].
 uint64 hold_ns
+# True when even the shortest hold T / 2^J does not meet that rule (the request is T / 2^J) [1].
+bool hold_saturated

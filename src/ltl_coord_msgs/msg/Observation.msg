@@ -9,7 +9,7 @@ std_msgs/Header header
 # Id of the observing agent (as in the scenario file).
 uint32 agent_id
 # Control step index k (t_k is the stamp: k * control_period unless the simulator shortened a
-# hold near contact, ltl_coord_core/sim/sample_hold.py).
+# hold near contact: the agents' sample-time rule, ltl_coord_core/control/sample_time.py).
 uint64 step
 # Position x_i of the agent's centre [m].
 geometry_msgs/Point position

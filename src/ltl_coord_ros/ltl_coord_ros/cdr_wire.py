@@ -77,9 +77,11 @@ CONTROL_INPUT_FIELDS = (
     ("goal_distance", "f64"),
     ("a_hat_next", "f64"),
     ("hold_ns", "u64"),
+    ("hold_saturated", "bool"),
 )
 
 _PRIMITIVE = {
+    "bool": ("?", 1),
     "u8": ("B", 1),
     "u32": ("I", 4),
     "i32": ("i", 4),
@@ -248,6 +250,7 @@ class ControlInputWire(NamedTuple):
     goal_distance: float  # [m]
     a_hat_next: float
     hold_ns: int  # [ns]
+    hold_saturated: bool
 
 
 def _header(v: tuple) -> HeaderWire:
@@ -432,6 +435,7 @@ def encode_control_input(
     goal_distance: float,
     a_hat_next: float,
     hold_ns: int,
+    hold_saturated: bool,
 ) -> bytes:
     frame = frame_id + b"\x00"
     s = _struct(CONTROL_INPUT_FIELDS, (len(frame),))
@@ -451,6 +455,7 @@ def encode_control_input(
         goal_distance,
         a_hat_next,
         hold_ns,
+        hold_saturated,
     )
 
 
@@ -472,11 +477,12 @@ def control_input_bytes(m) -> bytes:
         m.goal_distance,
         m.a_hat_next,
         m.hold_ns,
+        m.hold_saturated,
     )
 
 
 def decode_control_input(buf: bytes) -> ControlInputWire:
     v = _unpack(CONTROL_INPUT_FIELDS, buf)
     return ControlInputWire(
-        _header(v), v[4], v[5], Vec3(*v[6:9]), v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16]
+        _header(v), v[4], v[5], Vec3(*v[6:9]), v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16], v[17]
     )

@@ -76,6 +76,7 @@ def command_of(m: Any) -> Command:
         m.goal_distance,
         m.a_hat_next,
         m.hold_ns,
+        m.hold_saturated,
     )
 
 
@@ -97,6 +98,7 @@ def command_bytes(c: Command) -> bytes:
         c.goal_distance,
         c.a_hat_next,
         c.hold_ns,
+        c.hold_saturated,
     )
 
 
@@ -114,6 +116,7 @@ def fill_control_input(msg: ControlInput, c: Command) -> ControlInput:
     msg.plan_index = c.plan_index
     msg.goal_distance = c.goal_distance
     msg.hold_ns = c.hold_ns
+    msg.hold_saturated = c.hold_saturated
     return msg
 
 
