@@ -33,6 +33,7 @@ from typing import IO, TYPE_CHECKING
 
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.budget import Budget
+from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, SHARE_THRESHOLD
 
 if TYPE_CHECKING:  # the ROS messages are imported when a run starts
@@ -478,9 +479,11 @@ def run_distributed(
     observer = None
     outcome = RunOutcome(ExitCode.FAULT, "", out_dir, children)
     duration = options.duration
+    if duration is None:  # the scenario's, for the progress line
+        duration = load_scenario(options.scenario).simulation.duration
     progress = _Progress(
         stream,
-        duration if duration is not None else float("nan"),
+        duration,
         options.progress,
         rate=options.rate if options.mode == "realtime" else None,
     )
