@@ -360,3 +360,17 @@ def test_lockstep_summary_has_neutral_overload_keys(scenario):
         assert summary[key] is None, key
     assert summary["slowdowns"] == summary["expired_commands"] == 0
     assert summary["rate_changes"] == summary["overloaded_agents"] == []
+
+
+def test_a_streamed_run_longer_than_its_record_window_ends_normally(scenario, tmp_path):
+    # 50 steps of zero force (falling under gravity, no invariant broken yet) through 16 rows
+    session, _ = _session(scenario, duration=0.5)
+    session.sim.stream_to(tmp_path, window=16, keep=4)
+    session.start()
+    while not session.sim.finished:
+        _answer_all(session)
+    _answer_all(session)  # the agents answer the last exchange too (its controller state)
+    assert session.sim.recorded == 51 and len(session.sim.rec_a) == 16
+    assert session.housekeeping()  # the end: every controller state of the last exchange is in
+    summary, code = session.finish({}, tmp_path)
+    assert code == ExitCode.OK and summary["ok"] and summary["steps"] == 50

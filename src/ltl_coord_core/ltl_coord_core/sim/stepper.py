@@ -240,6 +240,11 @@ class TeamStepper:
     def finished(self) -> bool:
         return self.t_ns >= self.end_ns or bool(self.stop_reason)
 
+    def last_controller_state_complete(self) -> bool:
+        """Every agent's controller state (a_hat, from its command or status) is recorded for the
+        last recorded exchange (its row is still in memory, streamed or not)."""
+        return bool(np.isfinite(self.rec_a[self.recorded - 1 - self._base]).all())
+
     def step_time(self, step: int) -> float:
         """t of a recorded exchange still in memory [s]."""
         return int(self.rec_t[step - self._base]) / 1e9

@@ -471,7 +471,7 @@ class TeamSession:
         now = self.clock.now()
         if self.finishing_since is not None:
             expected = sim.events_emitted if self.lockstep else 0
-            complete = len(sim.events) >= expected and bool(np.isfinite(sim.rec_a[sim.recorded - 1]).all())
+            complete = len(sim.events) >= expected and sim.last_controller_state_complete()
             return complete or now - self.finishing_since > self.config.final_wait
         if self.lockstep and sim.stop_reason:
             if now - self.step_wall > self.config.final_wait:
