@@ -21,11 +21,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from ltl_coord_cli.bench import critical_path
 from ltl_coord_cli.bench import processes as procs
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import floor_table, measure_floor, write_json
 from ltl_coord_cli.errors import CliError
 
+CRITICAL_PATH_STEPS = 3000  # in-process steps timed for the computation on the critical path
 HELP = "distributed lockstep run (default the paper's): steps/s, wall, real-time factor, ratio to floor"
 # (executor, traffic, serialization): the floor (EventsExecutor, one observation + one command,
 # message objects), the same with serialized bytes (how the nodes send), and the real run's traffic
@@ -198,8 +200,15 @@ def measure(
                     n, floor_steps, executor, traffic, warmup=20 if quick else 50, serialization=serialization
                 )
             )
+    path = critical_path.measure(scenario, 300 if quick else CRITICAL_PATH_STEPS)
+    record["critical_path"] = path.as_dict()
+    cpu0 = critical_path.children_cpu()
     with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
         record["run"] = distributed_run(scenario, duration, Path(tmp) / "run", messages=messages)
+    run_steps = record["run"].get("steps")
+    if run_steps:
+        # every process of the run (start-up included), per step [us]
+        record["run"]["cpu_us_per_step"] = (critical_path.children_cpu() - cpu0) / run_steps * 1e6
     run_sps = record["run"].get("steps_per_second")
     target_sim = scenario.simulation.duration
     if run_sps:
@@ -252,6 +261,24 @@ def print_record(record: dict) -> None:
                 ],
             )
         )
+    path = record.get("critical_path")
+    if path:
+        cores = record["machine"]["cores"]
+        rows = [
+            ["simulator: admission, integration, monitors [us/step]", f"{path['simulator_us']:.0f}"],
+            ["slowest agent: control step [us/step]", f"{path['slowest_agent_us']:.0f}"],
+            ["all agents [us/step]", f"{path['agents_total_us']:.0f}"],
+        ]
+        if r.get("cpu_us_per_step"):
+            rows.append(["run: CPU of all processes [us/step]", f"{r['cpu_us_per_step']:.0f}"])
+            rows.append(
+                [
+                    f"run: CPU-bound limit on {cores} cores [steps/s]",
+                    f"{cores * 1e6 / r['cpu_us_per_step']:.0f}",
+                ]
+            )
+        print(f"computation on the critical path (in-process, same sessions, {path['steps']} steps):")
+        print(table(("figure", "value"), rows))
     print(
         f"(load average {record['load_before']['load_1min']} before, "
         f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
