@@ -44,6 +44,9 @@ DDS_PROFILE_VARIABLES = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROF
 SIM_NODE = ("simulator", "/")
 BRIDGE_NODE = ("foxglove_bridge", "/")
 STOP_GRACE = (5.0, 3.0)  # [s] after SIGINT, after SIGTERM
+# [s] wall between two looks at the graph / two start calls before the start: what the start
+# waits beyond the last match at most (graph changes wake no callback, so this is polled)
+STARTUP_POLL = 0.05
 
 
 @dataclass(frozen=True)
@@ -91,17 +94,12 @@ class RunOutcome:
     faults: list[str] = field(default_factory=list)  # what the fault injector did, one line each
 
 
-def _executable(package: str, name: str, module: str) -> list[str]:
-    """The installed entry point (`install/<pkg>/lib/<pkg>/<name>`), else `python -m module`."""
-    try:
-        from ament_index_python.packages import get_package_prefix
-
-        path = Path(get_package_prefix(package)) / "lib" / package / name
-        if path.is_file() and os.access(path, os.X_OK):
-            return [str(path)]
-    except Exception:
-        pass
-    return [sys.executable, "-m", module]
+def _executable(module: str) -> list[str]:
+    """`python -P -m module` with this interpreter: the node's own `main`, without the installed
+    console script's entry-point lookup (importlib.metadata scans every path entry's
+    distributions: about 0.07 s of CPU per process at start). `-P`: the orchestrator's working
+    directory is not put on sys.path, so nothing there shadows a module of the team."""
+    return [sys.executable, "-P", "-m", module]
 
 
 def agent_command(
@@ -116,7 +114,7 @@ def agent_command(
 
     `event_faults`: the agent node's `event_faults` parameter ('' = none, not passed), a checked
     `key=value,...` text (`ltl_coord_core.event_faults`), passed YAML-quoted."""
-    cmd = _executable("ltl_coord_agent", "agent_node", "ltl_coord_agent.agent_node") + [
+    cmd = _executable("ltl_coord_agent.agent_node") + [
         "--ros-args",
         "-r",
         f"__ns:=/agent_{agent_id}",
@@ -146,7 +144,7 @@ def agent_state_timeout(options: RunOptions) -> float:
 
 
 def simulator_command(options: RunOptions) -> list[str]:
-    cmd = _executable("ltl_coord_sim", "simulator_node", "ltl_coord_sim.simulator_node") + [
+    cmd = _executable("ltl_coord_sim.simulator_node") + [
         "--ros-args",
         "-r",
         "__node:=simulator",
@@ -174,7 +172,7 @@ def bridge_command(options: RunOptions) -> list[str]:
     """Command line of the Foxglove bridge node (`ltl_coord_viz.foxglove_bridge`)."""
     assert options.foxglove is not None
     host, port = options.foxglove
-    return _executable("ltl_coord_viz", "foxglove_bridge", "ltl_coord_viz.foxglove_bridge") + [
+    return _executable("ltl_coord_viz.foxglove_bridge") + [
         "--ros-args",
         "-r",
         "__node:=foxglove_bridge",
@@ -537,7 +535,7 @@ def run_distributed(
                 message = "nodes not discovered: " + ", ".join(
                     f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1])
                 )
-                observer.spin(0.1)
+                observer.spin(STARTUP_POLL)
                 continue
             if options.record and recorder is None:
                 from ltl_coord_cli.recording import start_run_recording
@@ -552,7 +550,7 @@ def run_distributed(
             started, message = observer.request_start(timeout=5.0)
             if started:
                 break
-            observer.spin(0.2)
+            observer.spin(STARTUP_POLL)
         if not started:
             outcome.cause = f"the run did not start within {options.startup_timeout:g} s ({message})"
             return outcome
