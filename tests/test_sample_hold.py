@@ -217,6 +217,35 @@ def test_request_is_the_largest_admissible_aligned_hold_by_brute_force(data):
         assert got.hold_ns == 10_000_000 >> got.halvings
 
 
+@settings(max_examples=300, deadline=None)
+@given(st.data())
+def test_cheap_bound_shortcut_and_the_full_check_agree(data):
+    """`request` (one largest closing speed and one smallest margin for all sensed agents first)
+    returns exactly what `request_full` (every hold against every sensed agent) does; the draws
+    reach both sides of the shortcut (neighbours from overlapping to metres away, repeated rows
+    for ties) and off-grid start times."""
+    k = data.draw(st.integers(0, 6))
+    rule = SampleTimeRule(
+        0.01,
+        data.draw(st.floats(0.05, 0.5)),
+        data.draw(st.floats(0.5, 5.0)),
+        _inertia(data),
+        _floats(data, -10, 10, 3),
+        data.draw(st.floats(-0.5, 0.5)),
+    )
+    x, v, u = _floats(data, -3, 3, 3), _floats(data, -3, 3, 3), _floats(data, -500, 500, 3)
+    pos = x + _floats(data, -2.0, 2.0, 3 * k).reshape(k, 3)
+    vel = _floats(data, -3, 3, 3 * k).reshape(k, 3)
+    radii, d_con = _floats(data, 0.05, 0.5, k), _floats(data, 0.5, 5.0, k)
+    initial = np.array(data.draw(st.lists(st.booleans(), min_size=k, max_size=k)), dtype=bool)
+    if k and data.draw(st.booleans()):  # a tie: the first neighbour twice
+        pos, vel = np.vstack([pos, pos[:1]]), np.vstack([vel, vel[:1]])
+        radii, d_con, initial = (np.append(a, a[0]) for a in (radii, d_con, initial))
+    t_ns = data.draw(st.integers(0, 1000)) * 78_125
+    args = (t_ns, x, v, u, pos, vel, radii, d_con, initial)
+    assert rule.request(*args) == rule.request_full(*args)
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.data())
 def test_smallest_request_keeps_the_pairwise_bound_with_the_true_accelerations(data):

@@ -58,7 +58,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -198,12 +198,87 @@ class SampleTimeRule:
         """The hold from t_k = ``t_ns`` for own ``x`` (3,) [m], ``v`` (3,) [m/s] and held ``u`` (3,)
         [N], the sensed agents' ``positions`` (k, 3) [m], ``velocities`` (k, 3) [m/s], ``radii``
         (k,) [m], ``d_con`` (k,) [m] and ``initial`` (k,) (True: in N0(i)); the module doc's rule."""
-        j0 = self.grid.aligned(t_ns)
+        grid = self.grid
+        j0 = 0 if t_ns % grid.period_ns == 0 else grid.aligned(t_ns)
         if len(radii) == 0:
             return self._requests[j0]
         xl = x.tolist()
         vl = v.tolist()
         accel = self.accel_bound(xl, vl, u.tolist())
+        neighbours = (
+            positions.tolist(),
+            velocities.tolist(),
+            radii.tolist(),
+            d_con.tolist(),
+            initial.tolist(),
+        )
+        # The cheap bound, one pair of numbers for all sensed agents: the largest closing speed and
+        # the smallest margin. When it meets the rule, every agent does (each one's left-hand side
+        # is at most the largest, its right-hand side at least the smallest). sqrt is monotone and
+        # correctly rounded, so sqrt(max |v_i - v_j|^2) is the max of the |v_i - v_j| the full
+        # check uses, and rho * min(margin) its min(rho * margin): the shortcut and the full check
+        # compare the same numbers.
+        x0, x1, x2 = xl
+        v0, v1, v2 = vl
+        r = self.radius
+        own_d_con = self.d_con
+        closing2 = 0.0  # max |v_i - v_j|^2 [m^2/s^2]
+        least = math.inf  # min margin [m]
+        for (p0, p1, p2), (w0, w1, w2), rj, dj, edge in zip(*neighbours):
+            e0, e1, e2 = x0 - p0, x1 - p1, x2 - p2
+            dist = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            margin = dist - r - rj  # collision clearance [m]
+            if edge:  # d_con,ij - ||x_i - x_j|| [m] (the min() of `_checked`, without the calls)
+                edge_margin = (dj if dj < own_d_con else own_d_con) - dist
+                if edge_margin < margin:
+                    margin = edge_margin
+            if margin < least:
+                least = margin
+            s0, s1, s2 = v0 - w0, v1 - w1, v2 - w2
+            speed2 = s0 * s0 + s1 * s1 + s2 * s2
+            if speed2 > closing2:
+                closing2 = speed2
+        fastest = math.sqrt(closing2)
+        tightest = self.fraction * least
+        tau = self._holds[j0]
+        if fastest * tau + accel * tau * tau <= tightest:
+            return self._requests[j0]
+        # the bound fails at the longest aligned hold: the full check from there
+        return self._checked(j0, accel, xl, vl, neighbours)
+
+    def request_full(
+        self,
+        t_ns: int,
+        x: FloatArray,
+        v: FloatArray,
+        u: FloatArray,
+        positions: FloatArray,
+        velocities: FloatArray,
+        radii: FloatArray,
+        d_con: FloatArray,
+        initial: NDArray[np.bool_],
+    ) -> HoldRequest:
+        """`request` without its cheap bound: every hold checked against every sensed agent (the
+        reference the shortcut is tested against)."""
+        j0 = self.grid.aligned(t_ns)
+        if len(radii) == 0:
+            return self._requests[j0]
+        xl = x.tolist()
+        vl = v.tolist()
+        neighbours = (
+            positions.tolist(),
+            velocities.tolist(),
+            radii.tolist(),
+            d_con.tolist(),
+            initial.tolist(),
+        )
+        return self._checked(j0, self.accel_bound(xl, vl, u.tolist()), xl, vl, neighbours)
+
+    def _checked(
+        self, j_first: int, accel: float, xl: list[float], vl: list[float], neighbours: tuple[list[Any], ...]
+    ) -> HoldRequest:
+        """The rule checked per sensed agent for j = ``j_first``..J (``neighbours``: the lists of
+        positions, velocities, radii, d_con and the N0(i) flags); what `request` returns."""
         x0, x1, x2 = xl
         v0, v1, v2 = vl
         r = self.radius
@@ -211,9 +286,7 @@ class SampleTimeRule:
         rho = self.fraction
         speeds = []  # |v_i - v_j| per sensed agent [m/s]
         allowed = []  # rho * its smaller margin [m]
-        for (p0, p1, p2), (w0, w1, w2), rj, dj, edge in zip(
-            positions.tolist(), velocities.tolist(), radii.tolist(), d_con.tolist(), initial.tolist()
-        ):
+        for (p0, p1, p2), (w0, w1, w2), rj, dj, edge in zip(*neighbours):
             e0, e1, e2 = x0 - p0, x1 - p1, x2 - p2
             dist = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
             margin = dist - r - rj  # collision clearance [m]
@@ -223,14 +296,9 @@ class SampleTimeRule:
             speeds.append(math.sqrt(s0 * s0 + s1 * s1 + s2 * s2))
             allowed.append(rho * margin)
         holds = self._holds
-        # the tightest neighbour first: when the largest speed meets the smallest margin, all do
-        fastest = max(speeds)
-        tightest = min(allowed)
-        for j in range(j0, self.grid.halvings + 1):
+        for j in range(j_first, self.grid.halvings + 1):
             tau = holds[j]
             reach = accel * tau * tau
-            if fastest * tau + reach <= tightest:
-                return self._requests[j]
             for speed, room in zip(speeds, allowed):
                 if speed * tau + reach > room:
                     break
