@@ -423,3 +423,42 @@ def test_random_token_strings_agree_with_the_reference_reader(tokens):
 def test_unspaced_token_strings_agree_with_the_reference_reader(tokens):
     text = "".join(tokens)
     assert _ours_or_none(text) == _reference(text)
+
+
+CACHED_CASES = [
+    "G F (r1 & X (g1 & X (m1 & X b1)))",
+    'a U (b R !c) -> X "q 1" <-> F G d',
+    "(a W b) M (c ^ d) xor true | 0",
+    "a & & b",  # rejected: the same error either way
+    "G (",
+]
+
+
+def _parse_or_error(parser, text):
+    try:
+        return parser.parse(text).formula
+    except Exception as exc:  # the parser's own rejection, compared by type and text
+        return (type(exc).__name__, str(exc))
+
+
+def test_parser_tables_from_the_cache_parse_as_the_analysed_grammar(tmp_path):
+    """A parser loaded from `write_parser_cache`'s file gives the same trees and the same
+    rejections as one built from the grammar (lark's analysis done afresh)."""
+    from ltl_coord_core.ltl import parser as ltl_parser
+
+    grammar = ltl_parser._grammar()
+    target = ltl_parser.write_parser_cache(tmp_path / "grammar.cache")
+    assert target.is_file() and not list(tmp_path.glob("*.tmp"))
+    fresh = ltl_parser._build_lark(grammar, None)
+    cached = ltl_parser._build_lark(grammar, target)
+    for text in CACHED_CASES:
+        assert _parse_or_error(cached, text) == _parse_or_error(fresh, text)
+    assert parse_ltl(CACHED_CASES[0]) == _parse_or_error(fresh, CACHED_CASES[0])
+
+
+def test_parser_cache_is_named_by_the_grammar():
+    from ltl_coord_core.ltl import parser as ltl_parser
+
+    grammar = ltl_parser._grammar()
+    assert ltl_parser.parser_cache_file(grammar) == ltl_parser.parser_cache_file()
+    assert ltl_parser.parser_cache_file(grammar + "\n// changed\n") != ltl_parser.parser_cache_file()

@@ -18,10 +18,14 @@ Every failure is an `LtlSyntaxError` with the position of the offending place.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import sys
 import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from importlib import resources
+from pathlib import Path
 from typing import cast
 
 import lark
@@ -192,20 +196,58 @@ _GRAMMAR_LOCK = threading.Lock()
 _LARK: lark.Lark | None = None
 
 
+def _grammar() -> str:
+    return resources.files("ltl_coord_core.ltl").joinpath("grammar.lark").read_text()
+
+
+def parser_cache_file(grammar: str | None = None) -> Path:
+    """Where `write_parser_cache` puts lark's analysed LALR tables of `grammar` (default: the
+    packaged one): the package's `__pycache__`, beside the .pyc files of the same trust, named by
+    the grammar, lark's version and Python's, so any change of those names another file."""
+    text = _grammar() if grammar is None else grammar
+    key = hashlib.sha256(f"{text}\0{lark.__version__}\0{sys.version}".encode()).hexdigest()[:20]
+    return Path(__file__).resolve().parent / "__pycache__" / f"grammar.lark.{key}.cache"
+
+
+def _build_lark(grammar: str, cache: Path | None) -> lark.Lark:
+    """The LALR parser of `grammar`; with `cache` (a file lark wrote): its tables loaded from it
+    (lark checks the grammar's and its own version's hash in the file, and rebuilds on mismatch)."""
+    # lark 1.x names the lexer "basic"; the older stubs installed beside it still say "standard".
+    return lark.Lark(
+        grammar,
+        parser="lalr",
+        lexer="basic",  # type: ignore[arg-type, unused-ignore]
+        start="start",
+        transformer=_Builder(),
+        cache=str(cache) if cache is not None else False,
+    )
+
+
+def write_parser_cache(target: Path | None = None) -> Path:
+    """Write lark's cache of the packaged grammar to `target` (default `parser_cache_file()`;
+    scripts/setup does, with the .pyc files), atomically: every node reading it at start skips the
+    grammar analysis (about 40 ms of CPU per process). Returns the file."""
+    target = parser_cache_file() if target is None else target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp")
+    try:
+        _build_lark(_grammar(), tmp)
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return target
+
+
 def _lark() -> lark.Lark:
-    """The module's one Lark LALR parser (built on first use; the tree is built by `_Builder`)."""
+    """The module's one Lark LALR parser (built on first use, from the cache `write_parser_cache`
+    wrote when there is one: not written here unless lark finds it unreadable, so the nodes of a
+    team starting together only read it; the tree is built by `_Builder`)."""
     global _LARK
     with _GRAMMAR_LOCK:
         if _LARK is None:
-            grammar = resources.files("ltl_coord_core.ltl").joinpath("grammar.lark").read_text()
-            # lark 1.x names the lexer "basic"; the older stubs installed beside it still say "standard".
-            _LARK = lark.Lark(
-                grammar,
-                parser="lalr",
-                lexer="basic",  # type: ignore[arg-type, unused-ignore]
-                start="start",
-                transformer=_Builder(),
-            )
+            grammar = _grammar()
+            cache = parser_cache_file(grammar)
+            _LARK = _build_lark(grammar, cache if cache.is_file() else None)
         return _LARK
 
 
