@@ -173,7 +173,7 @@ def test_realtime_integrates_what_the_clock_is_due_with_the_policy(scenario):
     calls = []
 
     class Recording:
-        def applied(self, held: HeldCommands, step: int, now: float):
+        def applied(self, held: HeldCommands, step: int, now: float, t_ns: int):
             calls.append((step, now))
             return np.zeros((len(held.u), 3)), held.modes.copy()
 

@@ -4,22 +4,24 @@ u_i held over the control period (`ltl_coord_core.sim.stepper.TeamStepper`) unde
 resume/restore, event relay, hybrid conflicts, outcome). It only turns messages into samples,
 calls the session and publishes what it returns (`team_publishers`).
 
-Publishes per control step exactly one `/agent_<id>/observation` per agent (Observation: its
-state and the agents within its d_con) and nothing else; on a resume `/agent_<id>/restore`
+Publishes per step exactly one `/agent_<id>/observation` per agent it is for (Observation: its
+state and the agents within its d_con; lockstep every agent, realtime the agents whose requested
+sample time came, `TeamSession.due`) and nothing else; on a resume `/agent_<id>/restore`
 (Restore); for people and tools, best-effort, every `observer_period` of sim time and at every goal
 event: `/clock`, every `/agent_<id>/state` (AgentState), `/team/poses`, `/team/markers` and
 `/monitor` (no node keys anything on the clock: messages carry their step and stamp). Subscribes to every
 `/agent_<id>/control`, `/agent_<id>/status` (dropped counts, event conflicts), `/agent_<id>/plan`
-(for the summary), `/agent_<id>/resume` (ResumeRequest) and `/events`. Realtime holds are always
-T; lockstep holds the smallest hold the commands request (`ltl_coord_core.control.sample_time`),
-as in-process.
+(for the summary), `/agent_<id>/resume` (ResumeRequest) and `/events`. Lockstep holds the smallest
+hold the commands request (`ltl_coord_core.control.sample_time`), as in-process; realtime serves
+each agent at the sample times its commands request (`TeamSession.tick_realtime`).
 
 Start: with `autostart`, as soon as every agent's topics are matched; else on `/simulator/start`
 (std_srvs/Trigger; it fails, naming the agents, until they are). At the end the run directory is
 written (`TeamSession.finish`, `backend` = "ros") and the node exits with an `ExitCode`:
 0 = run fine, 1 = invariant broken, 3 = an agent did not answer or (realtime, `on_overload` = `stop`)
 fell behind, 130 = interrupted, 2 = bad parameters. Realtime: the session's overload rules set the
-pace; the node restarts its tick timer when they change the rate.
+pace; the node restarts its tick timer when they change the rate or the next hold changes the
+tick period (`TeamSession.tick_period`).
 """
 
 from __future__ import annotations
@@ -230,7 +232,8 @@ class SimulatorNode(Node):
         if self.session.tick_realtime():
             self._publish_step()
             self._log_progress()
-            if self.session.tick_period != self.tick_period:  # the overload rules changed the rate
+            # the overload rules changed the rate, or the next hold is shorter (or long again)
+            if self.session.tick_period != self.tick_period:
                 self._start_realtime_timer()
 
     def _log_progress(self) -> None:

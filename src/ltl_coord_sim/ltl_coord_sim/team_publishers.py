@@ -1,5 +1,6 @@
-"""The simulator's publishers and what it publishes: per control step one Observation per agent
-(the only per-step output); at the observer rate (`observer_period` of sim time) and at every goal
+"""The simulator's publishers and what it publishes: per step one Observation per agent it is for
+(every agent in lockstep; realtime, the agents whose requested sample time came; the only
+per-step output); at the observer rate (`observer_period` of sim time) and at every goal
 event, off the critical path and best-effort, `/clock`, every agent's AgentState, `/team/poses`,
 `/monitor` and `/team/markers`; restores and re-published events on a resume."""
 
@@ -59,13 +60,20 @@ class TeamPublishers:
         return self.node.create_publisher(msg_type, topic, profile, event_callbacks=qos.NO_PUB_EVENTS)
 
     def step(self) -> None:
-        """The current step: every agent's Observation, then (when due) the observers' messages."""
+        """The current step: the Observation of every agent it is for (`TeamSession.due`: every
+        agent in lockstep; realtime, the agents whose sample time came), then (when due) the
+        observers' messages."""
         sim = self.session.sim
         # t_k from the stepper's integer ns (the adaptive hold: t_k = k T only on the regular grid)
         stamp = stamp_of_ns(sim.t_ns)
         x, v = sim.state[0].tolist(), sim.state[1].tolist()
-        for r, s in enumerate(sim.sensed_all()):
-            self.send_observation(r, x[r], v[r], s, stamp)
+        due = self.session.due
+        if len(due) == sim.n:
+            for r, s in enumerate(sim.sensed_all()):
+                self.send_observation(r, x[r], v[r], s, stamp)
+        else:
+            for r in due:
+                self.send_observation(r, x[r], v[r], sim.sensed(r), stamp)
         if self.observer_period_ns and (
             sim.t_ns >= self.next_observer_ns or len(sim.events) != self.events_observed or sim.finished
         ):

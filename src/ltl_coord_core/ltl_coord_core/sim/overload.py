@@ -1,20 +1,22 @@
 """Realtime overload rules of the simulator, without ROS: what it does when the team cannot answer
 at the pace of the wall clock.
 
-- `HeldAgeBound`: a held command has a bounded age. At step k the command of agent i answers step
-  j <= k; when k - j exceeds the bound the simulator applies the agent's passive, zero-force command
-  instead (what the agent's own watchdog commands) and counts it.
-- `CommandWindow`: per agent, over the last seconds of wall time, how many integrated steps had no
-  command of their own step (missing), how many commands arrived after their step (late) and how
-  many arrived at all.
-- `RealtimePace`: the step the wall clock asks for, at a rate that may be lowered during the run,
-  with the history of rate changes (the real-time factor reported is the one that happened).
+- `HeldAgeBound`: a held command has a bounded age. At t_k the command of agent i answers the
+  observation of t_j <= t_k; when t_k - t_j exceeds the bound the simulator applies the agent's
+  passive, zero-force command instead (what the agent's own watchdog commands) and counts it.
+- `CommandWindow`: per agent, over the last seconds of wall time, how many observations it was
+  served (each agent at its own sample times, `team_session`), how many of them its command did
+  not answer before the next hold was integrated (missing), how many commands arrived after their
+  step (late) and how many arrived at all.
+- `RealtimePace`: the sim time the wall clock asks for, at a rate that may be lowered during the
+  run, with the history of rate changes (the real-time factor reported is the one that happened).
 - `OverloadGuard`: the three together with an injected clock; `check` gives the response to an
   overloaded team: `slow` lowers the rate to what the slow agents are measured to answer, and
   raises it again (never above the requested rate, nor 90% of the lowest rate that overloaded) once
   the team keeps up (under 5% missing for a full window); `stop` ends the run naming the slow
-  agents. An agent is behind when it misses more than `RESPONSE_THRESHOLD` of the steps since the
-  last rate change (at least `MIN_DECISION_STEPS`); the user is warned above `SHARE_THRESHOLD`.
+  agents. An agent is behind when it misses more than `RESPONSE_THRESHOLD` of the observations it
+  was served since the last rate change (decided once per `MIN_DECISION_STEPS` periods of sim
+  time); the user is warned above `SHARE_THRESHOLD`.
 
 An agent that sent nothing at all in the window is silent, not slow: the step-timeout rule names it
 (lowering the rate would not bring it back) and its held command expires meanwhile.
@@ -78,8 +80,14 @@ class HeldAgeBound:
         return cls(math.floor(max_age / period + 1e-9))
 
     def expired(self, cmd_step: IntArray, k: int) -> BoolArray:
-        """Rows whose held command (of step `cmd_step[r]`, -1 = none yet) is too old at step `k`."""
+        """Rows whose held command (of step `cmd_step[r]`, -1 = none yet) is too old at step `k`
+        (steps of T: the regular grid)."""
         return (k - cmd_step) > self.max_age_steps
+
+    def expired_at(self, cmd_t_ns: IntArray, t_ns: int, period_ns: int) -> BoolArray:
+        """Rows whose held command (answering the observation of `cmd_t_ns[r]` [ns]; -T = none
+        yet) is too old at `t_ns` [ns]: its age is over `max_age_steps` periods of `period_ns`."""
+        return (t_ns - cmd_t_ns) > self.max_age_steps * period_ns
 
     def apply(self, u: FloatArray, modes: Int8Array, expired: BoolArray) -> tuple[FloatArray, Int8Array]:
         """Copies of the held `u` (N, 3) [N] and `modes` (N,) with the expired rows passive and zero."""
@@ -90,6 +98,10 @@ class HeldAgeBound:
         return u_out, m_out
 
 
+def _zeros(n: int) -> IntArray:
+    return np.zeros(n, np.int64)
+
+
 @dataclass
 class _Bucket:
     start: float  # [s] wall
@@ -97,24 +109,33 @@ class _Bucket:
     missing: IntArray
     late: IntArray
     arrivals: IntArray
+    served: IntArray
+    sim: float = 0.0  # [s] sim integrated
+
+    @classmethod
+    def empty(cls, start: float, n: int) -> _Bucket:
+        return cls(start, 0, _zeros(n), _zeros(n), _zeros(n), _zeros(n))
 
 
 @dataclass(frozen=True)
 class WindowStats:
-    """Counts over `span` [s] of wall time: `steps` integrated; per agent row `missing` (steps with no
-    command of their own step), `late` (commands that arrived after their step) and `arrivals`
-    (commands received, late ones included)."""
+    """Counts over `span` [s] of wall time: `steps` (holds) integrated over `sim` [s] of sim time;
+    per agent row `served` (observations it was served whose next hold was integrated), `missing`
+    (those its command did not answer by then), `late` (commands that arrived after their step)
+    and `arrivals` (commands received, late ones included)."""
 
     span: float
     steps: int
     missing: IntArray
     late: IntArray
     arrivals: IntArray
+    served: IntArray
+    sim: float = 0.0
 
     @property
     def expected(self) -> int:
-        """Commands the steps needed (one per agent per step)."""
-        return self.steps * len(self.missing)
+        """Commands the served observations needed (one per agent per observation)."""
+        return int(self.served.sum())
 
     @property
     def missing_share(self) -> float:
@@ -125,8 +146,9 @@ class WindowStats:
         return float(self.late.sum()) / self.expected if self.expected else 0.0
 
     def agent_missing_share(self) -> FloatArray:
-        """Per row, the share of the steps without a command of its own [1]."""
-        return self.missing / self.steps if self.steps else np.zeros(len(self.missing))
+        """Per row, the share of its served observations without a command of its own [1]."""
+        served = np.maximum(self.served, 1)
+        return np.where(self.served > 0, self.missing / served, 0.0)
 
 
 class CommandWindow:
@@ -145,9 +167,7 @@ class CommandWindow:
     def _current(self, now: float) -> _Bucket:
         b = self._buckets[-1] if self._buckets else None
         if b is None or now >= b.start + self.bucket:
-            b = _Bucket(
-                now, 0, np.zeros(self.n, np.int64), np.zeros(self.n, np.int64), np.zeros(self.n, np.int64)
-            )
+            b = _Bucket.empty(now, self.n)
             self._buckets.append(b)
         while self._buckets[0].start < now - self.window - self.bucket:
             self._buckets.popleft()
@@ -155,18 +175,23 @@ class CommandWindow:
 
     def cut(self, now: float) -> None:
         """The next counts go to a bucket that starts at `now`."""
-        self._buckets.append(
-            _Bucket(
-                now, 0, np.zeros(self.n, np.int64), np.zeros(self.n, np.int64), np.zeros(self.n, np.int64)
-            )
-        )
+        self._buckets.append(_Bucket.empty(now, self.n))
         self._current(now)
 
-    def step(self, now: float, missing: BoolArray) -> None:
-        """One integrated step; `missing` (N,): rows without a command of that step."""
+    def step(
+        self, now: float, missing: BoolArray, served: BoolArray | None = None, hold: float = 0.0
+    ) -> None:
+        """One integrated hold of `hold` [s] sim; `served` (N,): rows observed at its start (None:
+        every row), `missing` (N,): those of them without a command of that step."""
         b = self._current(now)
         b.steps += 1
-        b.missing += missing
+        b.sim += hold
+        if served is None:
+            b.served += 1
+            b.missing += missing
+        else:
+            b.served += served
+            b.missing += missing & served
 
     def arrival(self, now: float, row: int, late: bool) -> None:
         """A command of row `row` arrived (`late`: after its step was integrated)."""
@@ -179,30 +204,40 @@ class CommandWindow:
         """Counts of the buckets that started within the window and at or after `since` [s]."""
         lo = max(now - self.window, since)
         chosen = [b for b in self._buckets if b.start >= lo]
-        missing, late, arrivals = (np.zeros(self.n, np.int64) for _ in range(3))
+        missing, late, arrivals, served = (_zeros(self.n) for _ in range(4))
         steps = 0
+        sim = 0.0
         for b in chosen:
             steps += b.steps
+            sim += b.sim
             missing += b.missing
             late += b.late
             arrivals += b.arrivals
+            served += b.served
         span = max(now - chosen[0].start, 0.0) if chosen else 0.0
-        return WindowStats(span, steps, missing, late, arrivals)
+        return WindowStats(span, steps, missing, late, arrivals, served, sim)
 
 
 @dataclass(frozen=True)
 class RateChange:
-    """From wall time `wall` [s] (since the start) and step `step` on, `rate` [1] sim s per wall s."""
+    """From wall time `wall` [s] (since the start) and step `step` (at sim time `t_ns` [ns]) on,
+    `rate` [1] sim s per wall s."""
 
     wall: float
     step: int
     rate: float
+    t_ns: int = 0
+
+
+# [ns] sim: the due time is rounded up within this (a wall time that is a whole number of holds
+# away in exact arithmetic may come out a few ulps short)
+DUE_TOLERANCE_NS = 1.0
 
 
 class RealtimePace:
-    """Which step the wall clock asks for: `rate` sim seconds per wall second from the anchor of the
-    latest rate change (a change re-anchors at the step reached, so a team that fell behind is not
-    made to catch up). `period` [s] sim per step."""
+    """Which sim time (and step of T) the wall clock asks for: `rate` sim seconds per wall second
+    from the anchor of the latest rate change (a change re-anchors at the time reached, so a team
+    that fell behind is not made to catch up). `period` [s] sim per step of T."""
 
     def __init__(self, rate: float, period: float) -> None:
         if not (math.isfinite(rate) and rate > 0 and period > 0):
@@ -220,12 +255,20 @@ class RealtimePace:
         self.wall0 = now
 
     def target(self, now: float) -> int:
-        """The step the clock asks for at wall time `now` [s]."""
+        """The step the clock asks for at wall time `now` [s] (steps of T from the anchor)."""
         c = self.changes[-1]
         return c.step + int((now - self.wall0 - c.wall) * c.rate / self.period + 1e-9)
 
-    def set_rate(self, now: float, step: int, rate: float) -> None:
-        self.changes.append(RateChange(now - self.wall0, step, rate))
+    def target_ns(self, now: float) -> int:
+        """The sim time [ns] the clock asks for at wall time `now` [s]: a hold [t, t + h) is due
+        once t + h is not after it."""
+        c = self.changes[-1]
+        return c.t_ns + math.floor((now - self.wall0 - c.wall) * c.rate * 1e9 + DUE_TOLERANCE_NS)
+
+    def set_rate(self, now: float, step: int, rate: float, t_ns: int | None = None) -> None:
+        """From `now` [s] wall, step `step` at `t_ns` [ns] sim (default: step T, the regular grid)."""
+        anchor = round(step * self.period * 1e9) if t_ns is None else int(t_ns)
+        self.changes.append(RateChange(now - self.wall0, step, rate, anchor))
 
     def sim_time_expected(self, now: float) -> float:
         """[s] sim the rate history asks for by `now`: the integral of the rate over wall time."""
@@ -285,7 +328,7 @@ class OverloadGuard:
     slowdowns: int = field(init=False, default=0)
     overloaded_agents: tuple[int, ...] = field(init=False, default=())
     _since: float = field(init=False, default=0.0)
-    _steps_since: int = field(init=False, default=0)
+    _sim_since: float = field(init=False, default=0.0)  # [s] sim integrated since the last decision
     _ceiling: float = field(init=False, default=math.inf)
 
     def __post_init__(self) -> None:
@@ -310,6 +353,10 @@ class OverloadGuard:
     def target_step(self) -> int:
         return self.pace.target(self.clock())
 
+    def target_ns(self) -> int:
+        """[ns] the sim time the clock asks for now."""
+        return self.pace.target_ns(self.clock())
+
     def on_command(self, row: int, late: bool) -> None:
         self.commands.arrival(self.clock(), row, late)
 
@@ -321,18 +368,34 @@ class OverloadGuard:
         self.count_step(k, cmd_step)
         return self.expire(k, u, modes, cmd_step)
 
-    def count_step(self, k: int, cmd_step: IntArray) -> None:
-        """Step `k` is integrated while the held commands answer steps `cmd_step`: the window's
-        missing counts and the steps towards the next decision."""
-        self.commands.step(self.clock(), cmd_step != k)
-        self._steps_since += 1
+    def count_step(
+        self, k: int, cmd_step: IntArray, served: BoolArray | None = None, hold: float | None = None
+    ) -> None:
+        """The hold from step `k` (`hold` [s] sim, default T) is integrated while the held commands
+        answer steps `cmd_step`; `served` (default every row): the rows observed at step k. The
+        window's missing counts (a served row whose command does not answer step k) and the sim
+        time towards the next decision."""
+        hold = self.period if hold is None else hold
+        self.commands.step(self.clock(), cmd_step != k, served, hold)
+        self._sim_since += hold
 
     def expire(
         self, k: int, u: FloatArray, modes: Int8Array, cmd_step: IntArray
     ) -> tuple[FloatArray, Int8Array]:
-        """What to apply over step `k`: the held `u`, `modes`, the commands older than the bound
-        replaced by the passive zero command (counted)."""
-        expired = self.bound.expired(cmd_step, k)
+        """What to apply over step `k` (steps of T): the held `u`, `modes`, the commands older
+        than the bound replaced by the passive zero command (counted)."""
+        return self._replace_expired(u, modes, self.bound.expired(cmd_step, k))
+
+    def expire_at(
+        self, t_ns: int, u: FloatArray, modes: Int8Array, cmd_t_ns: IntArray, period_ns: int
+    ) -> tuple[FloatArray, Int8Array]:
+        """`expire` by sim time: over the hold from `t_ns` [ns], the commands answering
+        observations of `cmd_t_ns` [ns] (-T: none yet) older than the bound are replaced."""
+        return self._replace_expired(u, modes, self.bound.expired_at(cmd_t_ns, t_ns, period_ns))
+
+    def _replace_expired(
+        self, u: FloatArray, modes: Int8Array, expired: BoolArray
+    ) -> tuple[FloatArray, Int8Array]:
         count = int(np.count_nonzero(expired))
         if not count:
             return u.copy(), modes.copy()
@@ -352,12 +415,13 @@ class OverloadGuard:
             int(self.ids[r]) for r in range(len(self.ids)) if share[r] > limit and stats.arrivals[r] > 0
         )
 
-    def check(self, k: int) -> OverloadAction | None:
-        """The response to the window since the last rate change, if one is due (at step `k`):
-        evaluated once per `MIN_DECISION_STEPS` integrated steps."""
-        if self._steps_since < MIN_DECISION_STEPS:
+    def check(self, k: int, t_ns: int | None = None) -> OverloadAction | None:
+        """The response to the window since the last rate change, if one is due (at step `k`, sim
+        time `t_ns` [ns], default k T): evaluated once per `MIN_DECISION_STEPS` periods of sim
+        time integrated."""
+        if self._sim_since < (MIN_DECISION_STEPS - 1e-6) * self.period:
             return None
-        self._steps_since = 0
+        self._sim_since = 0.0
         now = self.clock()
         stats = self.commands.stats(now, since=self._since)
         slow = self.slow_agents(stats)
@@ -372,30 +436,36 @@ class OverloadGuard:
                 min(current * DECREASE_MAX, max(current * DECREASE_MIN, self._answerable_rate(slow, stats))),
             )
             self._ceiling = min(self._ceiling, current * RAISE_CEILING)
-            self._change(now, k, new)
+            self._change(now, k, new, t_ns)
             self.slowdowns += 1
             return Slowed(current, new, slow, share)
         if current < self.rate and now - self._since >= self.window and stats.missing_share < SHARE_THRESHOLD:
             new = min(self.rate, self._ceiling, current * INCREASE)
             if new > current * (1 + 1e-9):
-                self._change(now, k, new)
+                self._change(now, k, new, t_ns)
                 return Raised(current, new)
         return None
 
     def _answerable_rate(self, slow: tuple[int, ...], stats: WindowStats) -> float:
-        """[1] the rate whose steps/s are ANSWER_MARGIN of what the slowest agent answered per second."""
+        """[1] the rate at which each slow agent's observations per wall second are ANSWER_MARGIN
+        of the commands it answered per second (the lowest of them)."""
         if stats.span <= 0:
             return 0.0
-        rows = [list(self.ids).index(a) for a in slow]
-        answered = float(min(stats.arrivals[r] for r in rows)) / stats.span  # [1/s]
-        # rate = steps/s x T: the slowest agent's answers per second, with the margin
-        return ANSWER_MARGIN * answered * self.period
+        rates = []
+        for a in slow:
+            r = list(self.ids).index(a)
+            answered = float(stats.arrivals[r]) / stats.span  # [1/s] wall
+            # [s] sim per observation it was served (T when every agent is observed every T)
+            spacing = stats.sim / stats.served[r] if stats.served[r] and stats.sim > 0 else self.period
+            # rate = observations/s x sim s per observation, with the margin
+            rates.append(ANSWER_MARGIN * answered * spacing)
+        return min(rates)
 
-    def _change(self, now: float, k: int, rate: float) -> None:
-        self.pace.set_rate(now, k, rate)
+    def _change(self, now: float, k: int, rate: float, t_ns: int | None = None) -> None:
+        self.pace.set_rate(now, k, rate, t_ns)
         self.commands.cut(now)
         self._since = now
-        self._steps_since = 0
+        self._sim_since = 0.0
 
     def _stop_reason(self, slow: tuple[int, ...], stats: WindowStats, rate: float) -> str:
         share = stats.agent_missing_share()

@@ -14,8 +14,18 @@ commands and events to the same methods. So both backends apply one set of rules
   that does not answer within `step_timeout` [s] of the clock is named and the run stops
   (`ExitCode.FAULT`): no silent hold.
 - `realtime`: the stepper advances with the clock and holds each agent's newest command (zero
-  before the first); late, missing and non-finite commands are counted; an agent silent for
-  `step_timeout` stops the run (`ExitCode.FAULT`). The overload rules
+  before the first). Each agent is observed at the times it asks for: row r, last observed at
+  `served_ns[r]`, is next due at `next_ns[r]` = `served_ns[r]` + its newest command's hold
+  (T before the first; a request from an earlier observation is cut to the grid hold aligned at
+  `served_ns[r]`: the agent's own rule would ask no more), and every hold is
+  `team_hold(grid, t, [next_ns[r] - t ...])`: never past a row's next sample nor a multiple of T.
+  A hold is integrated once the clock is due at its end; a tick stops at the first sample time
+  at which some row is due (those rows, `due`, get the newest step's observation) unless the
+  clock is due past the next hold too (the simulator is behind: it catches up, at most
+  `REALTIME_CATCH_UP` holds a tick, and the rows due meanwhile get the newest step). A row is
+  missing for an observation it was served when the hold from it is integrated before its
+  command of that step came; late, missing and non-finite commands are counted; an agent silent
+  for `step_timeout` stops the run (`ExitCode.FAULT`). The overload rules
   (`ltl_coord_core.sim.overload.OverloadGuard`) decide the pace (which step the clock asks for, at
   a rate `on_overload` = `slow` lowers while agents miss more than 20% of the steps and raises once
   they keep up) and `stop` ends the run naming the agents behind (`ExitCode.FAULT`). Which held
@@ -62,7 +72,11 @@ from ltl_coord_core.sim.stepper import TeamStepper
 
 MODES = ("lockstep", "realtime")
 FINAL_WAIT = 3.0  # [s] wall: how long the last commands and events may take to arrive
-REALTIME_CATCH_UP = 10  # realtime: at most this many steps integrated per tick
+REALTIME_CATCH_UP = 10  # realtime: at most this many holds integrated per tick
+# realtime: the tick period follows the next hold down to T / 2^TICK_HALVINGS (wall = sim / rate),
+# so an agent asking for T / 4 near contact is observed on time; shorter holds are integrated
+# several per tick (each agent is still observed at a sample time it asked for, up to a tick late)
+TICK_HALVINGS = 4
 # keys `finish` adds to the stepper's summary, for every backend and mode
 SESSION_KEYS = (
     "backend",
@@ -124,6 +138,7 @@ class HeldCommands:
     wall: NDArray[np.float64]  # (N,) clock time each command was accepted [s] (realtime)
     hold_ns: NDArray[np.int64]  # (N,) the hold each command requests [ns] (0 before the first)
     hold_saturated: NDArray[np.bool_]  # (N,) that request broke its agent's rule (T / 2^J)
+    time_ns: NDArray[np.int64]  # (N,) t of the observation each command answers [ns] (0 before)
 
     @classmethod
     def empty(cls, n: int) -> HeldCommands:
@@ -135,15 +150,16 @@ class HeldCommands:
             np.zeros(n),
             np.zeros(n, dtype=np.int64),
             np.zeros(n, dtype=bool),
+            np.zeros(n, dtype=np.int64),
         )
 
 
 class CommandPolicy(Protocol):
-    """Realtime: the input (u (N, 3) [N], modes (N,)) applied over the step `step` integrated at
-    clock time `now` [s], from the held commands."""
+    """Realtime: the input (u (N, 3) [N], modes (N,)) applied over the hold from step `step` at
+    sim time `t_ns` [ns], integrated at clock time `now` [s], from the held commands."""
 
     def applied(
-        self, held: HeldCommands, step: int, now: float
+        self, held: HeldCommands, step: int, now: float, t_ns: int
     ) -> tuple[NDArray[np.float64], NDArray[np.int8]]: ...
 
 
@@ -151,22 +167,25 @@ class HoldLatest:
     """Each agent's newest command, however old (zero force, passive, before the first)."""
 
     def applied(
-        self, held: HeldCommands, step: int, now: float
+        self, held: HeldCommands, step: int, now: float, t_ns: int
     ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
         return held.u.copy(), held.modes.copy()
 
 
 class BoundedHold:
-    """Each agent's newest command while it is at most the guard's age bound old; older, the
-    agent's passive zero-force command (what its own watchdog commands), counted by the guard."""
+    """Each agent's newest command while it is at most the guard's age bound old (sim time since
+    the observation it answers; T before the first command); older, the agent's passive zero-force
+    command (what its own watchdog commands), counted by the guard."""
 
-    def __init__(self, guard: overload.OverloadGuard) -> None:
+    def __init__(self, guard: overload.OverloadGuard, period_ns: int) -> None:
         self.guard = guard
+        self.period_ns = period_ns  # T [ns]
 
     def applied(
-        self, held: HeldCommands, step: int, now: float
+        self, held: HeldCommands, step: int, now: float, t_ns: int
     ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
-        return self.guard.expire(step, held.u, held.modes, held.step)
+        answered = np.where(held.step >= 0, held.time_ns, -self.period_ns)  # [ns]
+        return self.guard.expire_at(t_ns, held.u, held.modes, answered, self.period_ns)
 
 
 class Outcome(NamedTuple):
@@ -199,10 +218,18 @@ class TeamSession:
                 held_age=config.held_age_max,
             )
         )
-        default: CommandPolicy = HoldLatest() if self.overload is None else BoundedHold(self.overload)
+        default: CommandPolicy = (
+            HoldLatest() if self.overload is None else BoundedHold(self.overload, stepper.period_ns)
+        )
         self.policy: CommandPolicy = policy if policy is not None else default
         n = stepper.n
         self.held = HeldCommands.empty(n)
+        # realtime: per row, t [ns] and step of the last observation sent to it (step 0: all), and
+        # the rows the newest step's observation is for (`due`; lockstep: every row, every step)
+        self.served_ns = np.zeros(n, dtype=np.int64)
+        self.served_step = np.zeros(n, dtype=np.int64)
+        self.due: list[int] = list(range(n))
+        self._next_hold_ns = stepper.period_ns  # realtime: the hold from the current t [ns]
         self.last_cmd: list[Command | None] = [None] * n
         self._answered = 0  # lockstep: agents whose command of the current step was accepted
         self.late_commands = 0
@@ -294,6 +321,7 @@ class TeamSession:
         # a request beyond T asks for T (and a uint64 off the wire may not fit the int64 array)
         held.hold_ns[r] = min(int(cmd.hold_ns), self.sim.period_ns)
         held.hold_saturated[r] = cmd.hold_saturated
+        held.time_ns[r] = cmd.time_ns
         self.last_cmd[r] = cmd
 
     def _admit_lockstep(self, r: int, cmd: Command) -> bool:
@@ -348,36 +376,88 @@ class TeamSession:
 
     @property
     def tick_period(self) -> float:
-        """[s] wall between two `tick_realtime` calls at the current rate (it changes when the
-        overload rules change the rate: the caller restarts its timer)."""
+        """[s] wall between two `tick_realtime` calls: the guard's (a quarter period at the current
+        rate), shorter while the next hold is: that hold, down to T / 2^`TICK_HALVINGS`, at the
+        rate (it changes with the rate and the holds: the caller restarts its timer)."""
         guard = self.overload
-        return guard.tick_period if guard is not None else math.inf
+        if guard is None:
+            return math.inf
+        quarter = self.sim.period_ns >> 2
+        floor = self.sim.period_ns >> TICK_HALVINGS
+        return guard.tick_period * max(min(self._next_hold_ns, quarter), floor) / quarter
+
+    def next_sample_ns(self) -> NDArray[np.int64]:
+        """Realtime: per row, the t [ns] of its next observation: `served_ns` plus its newest
+        command's hold (T before the first), cut to the grid hold aligned at `served_ns`."""
+        grid = self.sim.grid
+        held = self.held
+        out = self.served_ns.copy()
+        for r in range(self.sim.n):
+            request = int(held.hold_ns[r]) if held.step[r] >= 0 else grid.period_ns
+            out[r] += team_hold(grid, int(out[r]), [max(request, 1)])
+        return out
+
+    def _serve_due(self, due: set[int]) -> NDArray[np.int64]:
+        """The rows due an observation at the current t join `due` (served now); the rows' next
+        sample times afterwards."""
+        sim = self.sim
+        nxt = self.next_sample_ns()
+        for r in np.flatnonzero((nxt <= sim.t_ns) & (self.served_step < sim.k)).tolist():
+            due.add(r)
+            self.served_ns[r] = sim.t_ns
+            self.served_step[r] = sim.k
+        return self.next_sample_ns() if due else nxt
 
     def tick_realtime(self) -> bool:
-        """Realtime: integrate the steps the clock is due (at most `REALTIME_CATCH_UP`), then let
-        the overload rules respond; True when a new step exists (the caller publishes the newest)."""
+        """Realtime: integrate the holds the clock is due (module doc; at most `REALTIME_CATCH_UP`),
+        then let the overload rules respond; True when there is something to publish: the newest
+        step's observation to the rows in `due` (a new step, or rows whose sample time came)."""
         sim = self.sim
         guard = self.overload
+        self.due = []
         if self.finishing_since is not None or not self.started or guard is None:
             return False
         now = self.clock.now()
-        target = guard.target_step()
+        target = guard.target_ns()
+        held = self.held
+        due: set[int] = set()
+        nxt = self._serve_due(due)
         advanced = False
         for _ in range(REALTIME_CATCH_UP):
-            if sim.k >= target or sim.finished:
+            t = sim.t_ns
+            if sim.finished:
                 break
-            self.missing_commands += int(np.count_nonzero(self.held.step != sim.k))
-            guard.count_step(sim.k, self.held.step)
-            u, modes = self.policy.applied(self.held, sim.k, now)
-            # realtime: the fixed period T (the wall clock sets the pace; no adaptive hold)
-            sim.advance(u, modes, 0, allow_handover=True)
+            hold = team_hold(sim.grid, t, nxt - t)
+            if t + hold > target:  # not due yet (also when rows are due at t: they are served now)
+                break
+            k = sim.k
+            # a row observed at step k misses it when its command of step k is not in yet
+            served = self.served_step == k
+            missing = served & (held.step != k)
+            self.missing_commands += int(np.count_nonzero(missing))
+            guard.count_step(k, held.step, served, hold / 1e9)
+            u, modes = self.policy.applied(held, k, now, t)
+            # the hold ends at the next sample of a row whose rule was broken even by T / 2^J
+            answered = held.step == self.served_step
+            saturated = bool(np.any(held.hold_saturated & answered & (nxt == t + hold)))
+            sim.advance(u, modes, 0, allow_handover=True, hold_ns=hold, saturated=saturated)
+            if sim.k == k:  # stopped before integrating
+                break
             advanced = True
+            nxt = self._serve_due(due)
         if advanced:
             self.step_wall = now
-            self._respond_to_overload(guard.check(sim.k))
+            self._respond_to_overload(guard.check(sim.k, sim.t_ns))
+        # the rows due at an earlier step of this tick (the simulator caught up) get the newest
+        for r in due:
+            self.served_ns[r] = sim.t_ns
+            self.served_step[r] = sim.k
+        self.due = sorted(due)
+        if not sim.finished:
+            self._next_hold_ns = team_hold(sim.grid, sim.t_ns, self.next_sample_ns() - sim.t_ns)
         if sim.finished:
             self.end()
-        return advanced
+        return advanced or bool(due)
 
     def _respond_to_overload(self, action: overload.OverloadAction | None) -> None:
         """A rate change is noted (the pace already follows it; `tick_period` changed); a stop ends
@@ -451,6 +531,9 @@ class TeamSession:
             # at most twice the step timeout however often an agent asks
             self._timeout_restarted_at = sim.k
             self.step_wall = self.clock.now()
+        if resend and not self.lockstep:  # realtime: the observation sent again is its newest sample
+            self.served_ns[r] = sim.t_ns
+            self.served_step[r] = sim.k
         notice = None
         if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
             what = f"step {last.step}" if last is not None else "none"
