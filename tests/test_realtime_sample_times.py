@@ -152,3 +152,16 @@ def test_held_age_counts_sim_time_not_holds(scenario):
     # rows 1.. answer every T: never older than T
     assert expired == 7
     assert np.all(session.held.time_ns[1:] == 6 * T)
+
+
+def test_holds_shorter_than_the_shortest_tick_are_integrated_several_a_tick(scenario):
+    """Row 0 asks for T/64; the ticks come every T/16 (the floor): each tick integrates 4 holds
+    of T/64 and row 0 gets the newest step only (the 3 sample times the tick went past were not
+    sent, so not missed): sent every T/16, always answered."""
+    session, clock = _session(scenario)
+    served = _run(session, clock, 2 * T, lambda r, t: T // 64 if r == 0 else T)
+    assert served[0] == [i * T // 16 for i in range(33)]
+    assert served[1] == [0, T, 2 * T]
+    sim = session.sim
+    assert (sim.short_holds, sim.min_hold_ns, session.missing_commands) == (128, T // 64, 0)
+    assert session.overload.shares().served.tolist()[:2] == [32, 2]
