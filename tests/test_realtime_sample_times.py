@@ -154,14 +154,16 @@ def test_held_age_counts_sim_time_not_holds(scenario):
     assert np.all(session.held.time_ns[1:] == 6 * T)
 
 
-def test_holds_shorter_than_the_shortest_tick_are_integrated_several_a_tick(scenario):
-    """Row 0 asks for T/64; the ticks come every T/16 (the floor): each tick integrates 4 holds
-    of T/64 and row 0 gets the newest step only (the 3 sample times the tick went past were not
-    sent, so not missed): sent every T/16, always answered."""
+def test_holds_shorter_than_the_shortest_tick_slow_the_run_instead_of_skipping_samples(scenario):
+    """Row 0 asks for T/64; the ticks come every T/16 (the floor): each tick integrates one hold
+    of T/64 up to row 0's next sample and gives up the rest of the clock's time, so row 0 is
+    observed at every T/64 and the run goes at a quarter of the rate while the request lasts."""
     session, clock = _session(scenario)
+    wall0 = clock.now()
     served = _run(session, clock, 2 * T, lambda r, t: T // 64 if r == 0 else T)
-    assert served[0] == [i * T // 16 for i in range(33)]
+    assert served[0] == [i * T // 64 for i in range(129)]
     assert served[1] == [0, T, 2 * T]
     sim = session.sim
     assert (sim.short_holds, sim.min_hold_ns, session.missing_commands) == (128, T // 64, 0)
-    assert session.overload.shares().served.tolist()[:2] == [32, 2]
+    assert session.overload.shares().served.tolist()[:2] == [128, 2]
+    assert clock.now() - wall0 == pytest.approx(128 * TICK / 1e9)  # 8 T of wall for 2 T of sim

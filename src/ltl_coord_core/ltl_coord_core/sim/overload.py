@@ -246,6 +246,7 @@ class RealtimePace:
         self.period = period
         self.wall0 = 0.0
         self.changes: list[RateChange] = [RateChange(0.0, 0, rate)]
+        self.held_back_ns = 0  # [ns] sim the clock asked for but the run gave up (`hold_back`)
 
     @property
     def rate(self) -> float:
@@ -263,12 +264,20 @@ class RealtimePace:
         """The sim time [ns] the clock asks for at wall time `now` [s]: a hold [t, t + h) is due
         once t + h is not after it."""
         c = self.changes[-1]
-        return c.t_ns + math.floor((now - self.wall0 - c.wall) * c.rate * 1e9 + DUE_TOLERANCE_NS)
+        due = math.floor((now - self.wall0 - c.wall) * c.rate * 1e9 + DUE_TOLERANCE_NS)
+        return c.t_ns + due - self.held_back_ns
+
+    def hold_back(self, now: float, t_ns: int) -> None:
+        """The run stops at sim time `t_ns` [ns] although the clock asks for more at `now` [s]: the
+        difference is not caught up later (as after a rate change, a team that fell behind is not
+        made to catch up)."""
+        self.held_back_ns += max(self.target_ns(now) - t_ns, 0)
 
     def set_rate(self, now: float, step: int, rate: float, t_ns: int | None = None) -> None:
         """From `now` [s] wall, step `step` at `t_ns` [ns] sim (default: step T, the regular grid)."""
         anchor = round(step * self.period * 1e9) if t_ns is None else int(t_ns)
         self.changes.append(RateChange(now - self.wall0, step, rate, anchor))
+        self.held_back_ns = 0
 
     def sim_time_expected(self, now: float) -> float:
         """[s] sim the rate history asks for by `now`: the integral of the rate over wall time."""

@@ -19,13 +19,15 @@ commands and events to the same methods. So both backends apply one set of rules
   (T before the first; a request from an earlier observation is cut to the grid hold aligned at
   `served_ns[r]`: the agent's own rule would ask no more), and every hold is
   `team_hold(grid, t, [next_ns[r] - t ...])`: never past a row's next sample nor a multiple of T.
-  A hold is integrated once the clock is due at its end; a tick stops at the first sample time
-  at which some row is due (those rows, `due`, get the newest step's observation) unless the
-  clock is due past the next hold too (the simulator is behind, or the holds are shorter than
-  the shortest tick: it goes on, at most `REALTIME_CATCH_UP` holds a tick, and the rows due
-  meanwhile get the newest step). A row is missing for an observation it was sent when the hold
-  from it is integrated before its command of that step came (an observation a tick went past
-  was not sent: not counted); late, missing and non-finite commands are counted; an agent silent
+  A hold is integrated once the clock is due at its end. After a shortened hold (< T) a tick
+  stops at the first sample time at which some row is due (those rows, `due`, get that step's
+  observation), and the clock time it was behind is given up (`RealtimePace.hold_back`): holds
+  shorter than the tick (down to T / 2^`TICK_HALVINGS` wall-scaled) slow the run while they last
+  instead of skipping an agent's sample. On the regular grid (holds of T) a tick that is behind
+  catches up as before, at most `REALTIME_CATCH_UP` holds, and the rows due meanwhile get the
+  newest step. A row is missing for an observation it was sent when the hold from it is
+  integrated before its command of that step came (an observation a tick went past was not
+  sent: not counted); late, missing and non-finite commands are counted; an agent silent
   for `step_timeout` stops the run (`ExitCode.FAULT`). The overload rules
   (`ltl_coord_core.sim.overload.OverloadGuard`) decide the pace (which step the clock asks for, at
   a rate `on_overload` = `slow` lowers while agents miss more than 20% of the steps and raises once
@@ -75,8 +77,8 @@ MODES = ("lockstep", "realtime")
 FINAL_WAIT = 3.0  # [s] wall: how long the last commands and events may take to arrive
 REALTIME_CATCH_UP = 10  # realtime: at most this many holds integrated per tick
 # realtime: the tick period follows the next hold down to T / 2^TICK_HALVINGS (wall = sim / rate),
-# so an agent asking for T / 4 near contact is observed on time; shorter holds are integrated
-# several per tick (each agent is still observed at a sample time it asked for, up to a tick late)
+# so an agent asking for T / 4 near contact is observed on time; with shorter holds a tick still
+# integrates up to the first sample time due, so the run is slower than the rate while they last
 TICK_HALVINGS = 4
 # keys `finish` adds to the stepper's summary, for every backend and mode
 SESSION_KEYS = (
@@ -449,6 +451,12 @@ class TeamSession:
                 break
             advanced = True
             nxt = self._serve_due(due)
+            if due and hold < sim.period_ns:
+                # a shortened hold ends at a sample time some row asked for: it is published at
+                # its own step, and the wall time that costs is not caught up (short holds slow
+                # the run down while they last rather than skip an agent's sample)
+                guard.pace.hold_back(now, sim.t_ns)
+                break
         if advanced:
             self.step_wall = now
             self._respond_to_overload(guard.check(sim.k, sim.t_ns))
