@@ -167,3 +167,31 @@ def test_holds_shorter_than_the_shortest_tick_slow_the_run_instead_of_skipping_s
     assert (sim.short_holds, sim.min_hold_ns, session.missing_commands) == (128, T // 64, 0)
     assert session.overload.shares().served.tolist()[:2] == [128, 2]
     assert clock.now() - wall0 == pytest.approx(128 * TICK / 1e9)  # 8 T of wall for 2 T of sim
+
+
+@pytest.mark.integration
+def test_a_regression_scenario_runs_in_realtime_with_short_holds_and_no_violation(tmp_path):
+    """The kept regression whose initial edge is near d_con (broken at t = 0.04 s when realtime
+    held T always): its first half second on the ROS backend at rate 0.1 (12.5 ms wall per T/8
+    hold, room for a loaded host), every agent observed at its requested sample times."""
+    from cli_run import ROOT, start_run
+    from ltl_coord_core.sim import rundir
+
+    scenario = ROOT / "tests" / "data" / "regressions" / "campaign-s2026-r458-n6-g869807267.yaml"
+    out = tmp_path / "run"
+    cli = start_run(
+        str(scenario), "--no-plot", "--mode", "realtime", "--rate", "0.1", "--force-rate",
+        "--duration", "0.5", "--out", str(out),
+    )  # fmt: skip
+    _stdout, stderr = cli.communicate(timeout=600)
+    assert cli.returncode == 0, stderr
+    s = rundir.read_summary(out)
+    assert s["ok"] and s["mode"] == "realtime" and s["sim_time"] == pytest.approx(0.5)
+    assert not (s["collisions"] or s["connectivity_breaks"] or s["non_finite"] or s["hybrid_violations"])
+    assert s["min_clearance"] > 0 and s["max_edge_ratio"] < 1
+    assert s["short_holds"] > 0 and s["min_hold"] < 0.01
+    print(
+        f"realtime rate 0.1: short holds {s['short_holds']}, min hold {s['min_hold'] * 1e3:g} ms, "
+        f"max edge ratio {s['max_edge_ratio']:.4f}, missing {s['missing_commands']}, "
+        f"wall {s['wall_time']:.1f} s"
+    )
