@@ -187,10 +187,9 @@ def test_realtime_integrates_what_the_clock_is_due_with_the_policy(scenario):
     # floor(2.5) = 2 steps, the policy asked once per step at the tick's clock time
     assert session.sim.k == 2 and calls == [(0, clock.now()), (1, clock.now())]
     n = session.sim.n
-    # step 0 (sent to all at the start): all but agent 1; step 1 was never sent (the tick went
-    # past it, every agent gets step 2): not missed
-    assert session.missing_commands == n - 1
-    assert session.due == list(range(n)) and session.sent_step.tolist() == [2] * n
+    # step 0: all but agent 1; step 1 (the catch-up went past it): all
+    assert session.missing_commands == (n - 1) + n
+    assert session.due == list(range(n)) and session.served_step.tolist() == [2] * n
     session.offer_command(1, _command(session.sim.ids[1], 0))
     assert session.late_commands == 1
 

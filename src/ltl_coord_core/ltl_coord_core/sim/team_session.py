@@ -25,12 +25,12 @@ commands and events to the same methods. So both backends apply one set of rules
   shorter than the tick (down to T / 2^`TICK_HALVINGS` wall-scaled) slow the run while they last
   instead of skipping an agent's sample. On the regular grid (holds of T) a tick that is behind
   catches up as before, at most `REALTIME_CATCH_UP` holds, and the rows due meanwhile get the
-  newest step. A row is missing for an observation it was sent when the hold from it is
-  integrated before its command of that step came (an observation a tick went past was not
-  sent: not counted); late, missing and non-finite commands are counted; an agent silent
-  for `step_timeout` stops the run (`ExitCode.FAULT`). The overload rules
-  (`ltl_coord_core.sim.overload.OverloadGuard`) decide the pace (which step the clock asks for, at
-  a rate `on_overload` = `slow` lowers while agents miss more than 20% of the steps and raises once
+  newest step. A row is missing for an observation when the hold from it is integrated before
+  its command of that step came (also when a catch-up went past its sample time, as before);
+  late, missing and non-finite commands are counted; an agent silent for `step_timeout` stops
+  the run (`ExitCode.FAULT`). The overload rules (`ltl_coord_core.sim.overload.OverloadGuard`)
+  decide the pace (which sim time the clock asks for, at a rate `on_overload` = `slow` lowers
+  while agents miss more than 20% of their observations and raises once
   they keep up) and `stop` ends the run naming the agents behind (`ExitCode.FAULT`). Which held
   command is applied at a tick is decided in one place, a `CommandPolicy` (default `BoundedHold`:
   the newest command for at most `held_age_max` [s] sim, then the passive zero-force command).
@@ -231,9 +231,6 @@ class TeamSession:
         # the rows the newest step's observation is for (`due`; lockstep: every row, every step)
         self.served_ns = np.zeros(n, dtype=np.int64)
         self.served_step = np.zeros(n, dtype=np.int64)
-        # realtime: the step of the last observation actually published to each row (a row due at
-        # a step a tick went past gets the newest one instead: only published ones can be missed)
-        self.sent_step = np.zeros(n, dtype=np.int64)
         self.due: list[int] = list(range(n))
         self._next_hold_ns = stepper.period_ns  # realtime: the hold from the current t [ns]
         self.last_cmd: list[Command | None] = [None] * n
@@ -437,8 +434,9 @@ class TeamSession:
             if t + hold > target:  # not due yet (also when rows are due at t: they are served now)
                 break
             k = sim.k
-            # a row sent the observation of step k misses it when its command of step k is not in
-            served = self.sent_step == k
+            # a row observed at step k misses it when its command of step k is not in yet (also a
+            # row due at a step a catch-up goes past: its sample time passed without its command)
+            served = self.served_step == k
             missing = served & (held.step != k)
             self.missing_commands += int(np.count_nonzero(missing))
             guard.count_step(k, held.step, served, hold / 1e9)
@@ -463,7 +461,7 @@ class TeamSession:
         # the rows due at an earlier step of this tick (the simulator caught up) get the newest
         for r in due:
             self.served_ns[r] = sim.t_ns
-            self.served_step[r] = self.sent_step[r] = sim.k
+            self.served_step[r] = sim.k
         self.due = sorted(due)
         if not sim.finished:
             self._next_hold_ns = team_hold(sim.grid, sim.t_ns, self.next_sample_ns() - sim.t_ns)
@@ -545,7 +543,7 @@ class TeamSession:
             self.step_wall = self.clock.now()
         if resend and not self.lockstep:  # realtime: the observation sent again is its newest sample
             self.served_ns[r] = sim.t_ns
-            self.served_step[r] = self.sent_step[r] = sim.k
+            self.served_step[r] = sim.k
         notice = None
         if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
             what = f"step {last.step}" if last is not None else "none"
