@@ -173,7 +173,7 @@ def test_realtime_integrates_what_the_clock_is_due_with_the_policy(scenario):
     calls = []
 
     class Recording:
-        def applied(self, held: HeldCommands, step: int, now: float):
+        def applied(self, held: HeldCommands, step: int, now: float, t_ns: int):
             calls.append((step, now))
             return np.zeros((len(held.u), 3)), held.modes.copy()
 
@@ -187,7 +187,9 @@ def test_realtime_integrates_what_the_clock_is_due_with_the_policy(scenario):
     # floor(2.5) = 2 steps, the policy asked once per step at the tick's clock time
     assert session.sim.k == 2 and calls == [(0, clock.now()), (1, clock.now())]
     n = session.sim.n
-    assert session.missing_commands == (n - 1) + n  # step 0: all but agent 1; step 1: all
+    # step 0: all but agent 1; step 1 (the catch-up went past it): all
+    assert session.missing_commands == (n - 1) + n
+    assert session.due == list(range(n)) and session.served_step.tolist() == [2] * n
     session.offer_command(1, _command(session.sim.ids[1], 0))
     assert session.late_commands == 1
 
