@@ -26,11 +26,12 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
+from ltl_coord_cli.hosts import OBSERVER_HOST
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.budget import Budget
 from ltl_coord_core.scenario import load_scenario
@@ -66,6 +67,11 @@ class RunOptions:
     # (host, port) of the Foxglove bridge node serving the live team; None = no bridge
     foxglove: tuple[str, int] | None = None
     budget: Budget = field(default_factory=Budget)  # of every agent's LTL translation and plan
+    # `local`: every node on this machine; `netns`: each node on its own virtual host
+    # (`ltl_coord_cli.hosts`: network namespace, private /dev/shm, UDP over a bridge)
+    hosts: str = "local"
+    static_peers: bool = False  # netns: discovery by ROS_STATIC_PEERS (unicast) instead of multicast
+    loss: float = 0.0  # [%] netns: UDP datagrams dropped on every host's link, each direction
 
 
 @dataclass
@@ -219,6 +225,25 @@ def _process_environment(updates: Mapping[str, str]):
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def host_nodes(options: RunOptions) -> list[str]:
+    """The nodes that get a virtual host of their own with `--hosts netns`, the observer (this
+    process's node) last."""
+    nodes = ["simulator", *(f"agent_{a}" for a in options.agent_ids)]
+    if options.foxglove is not None:
+        nodes.append("foxglove_bridge")
+    return [*nodes, OBSERVER_HOST]
+
+
+def start_hosts(plan, loss: float):
+    """The virtual hosts of `plan` set up (leftovers of killed runs removed first); torn down by
+    the caller (`close`), also when set-up fails half-way (then before this raises)."""
+    from ltl_coord_cli.hosts import VirtualHosts, remove_leftovers
+
+    remove_leftovers()
+    hosts = VirtualHosts(plan, loss)
+    return hosts.__enter__()
 
 
 def _die_with_parent() -> None:
@@ -430,7 +455,12 @@ def _describe_exit(child: Child) -> str:
 
 
 def _fault_injector(
-    options: RunOptions, env: dict[str, str], out_dir: Path, stream: IO[str], outcome: RunOutcome
+    options: RunOptions,
+    env: dict[str, str],
+    out_dir: Path,
+    stream: IO[str],
+    outcome: RunOutcome,
+    on_host: Callable[[str, list[str]], list[str]],
 ):
     """The kill/restart injector of `options.faults` (None without faults); its log is the outcome's."""
     if not options.faults:
@@ -446,7 +476,8 @@ def _fault_injector(
             state_timeout=agent_state_timeout(options),
             budget=options.budget,
         )
-        return _spawn(f"agent_{agent_id}", cmd, env, out_dir, log_name=f"agent_{agent_id}.restart{n}")
+        name = f"agent_{agent_id}"
+        return _spawn(name, on_host(name, cmd), env, out_dir, log_name=f"{name}.restart{n}")
 
     injector = ProcessFaultInjector(options.faults, respawn, stream if options.progress else None)
     injector.log = outcome.faults
@@ -472,6 +503,12 @@ def run_distributed(
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     dds = dds_environment(env)
+    plan = None
+    if options.hosts == "netns":
+        from ltl_coord_cli.hosts import NetworkPlan, host_environment
+
+        plan = NetworkPlan.for_nodes(host_nodes(options))
+        dds.update(host_environment(plan, options.static_peers))
     env.update(dds)
     env["PYTHONUNBUFFERED"] = "1"
     env["RCUTILS_COLORIZED_OUTPUT"] = "0"
@@ -488,28 +525,42 @@ def run_distributed(
         rate=options.rate if options.mode == "realtime" else None,
     )
     recorder = None
+    hosts = None
+
+    def on_host(name: str, cmd: list[str]) -> list[str]:
+        """`cmd` run on node `name`'s virtual host (netns), else as it is."""
+        return cmd if hosts is None else hosts.command(name, cmd)
+
+    def on_observer_host():
+        """The block in the observer's host (netns): its participants talk on that host's link."""
+        return nullcontext() if hosts is None else hosts.inside(OBSERVER_HOST)
+
     try:
         # Fast DDS shared-memory segments left by processes killed earlier (kill -9, crashes).
         shm_cleanup()
-        children.append(_spawn("simulator", simulator_command(options), env, out_dir))
+        if plan is not None:
+            hosts = start_hosts(plan, options.loss)
+        children.append(_spawn("simulator", on_host("simulator", simulator_command(options)), env, out_dir))
         for aid in options.agent_ids:
             children.append(
                 _spawn(
                     f"agent_{aid}",
-                    agent_command(
+                    on_host(f"agent_{aid}", agent_command(
                         aid,
                         options.scenario,
                         options.mode,
                         event_faults=options.event_faults,
                         state_timeout=agent_state_timeout(options),
                         budget=options.budget,
-                    ),
+                    )),
                     env,
                     out_dir,
                 )
             )
         if options.foxglove is not None:
-            children.append(_spawn("foxglove_bridge", bridge_command(options), env, out_dir))
+            children.append(
+                _spawn("foxglove_bridge", on_host("foxglove_bridge", bridge_command(options)), env, out_dir)
+            )
         if options.progress:
             stream.write(
                 f"run: ROS_DOMAIN_ID={domain_id}, {len(children)} processes "
@@ -521,7 +572,7 @@ def run_distributed(
                 host, port = options.foxglove
                 stream.write(f"run: live view: open Foxglove, connection ws://{host}:{port}\n")
             stream.flush()
-        with _process_environment(dds):
+        with _process_environment(dds), on_observer_host():
             observer = _Observer(domain_id)
         sim = children[0]
         expected = {SIM_NODE} | {("agent", f"/agent_{a}") for a in options.agent_ids}
@@ -546,9 +597,10 @@ def run_distributed(
                 from ltl_coord_cli.recording import start_run_recording
 
                 try:
-                    recorder = start_run_recording(
-                        out_dir / "run.mcap", domain_id, options.agent_ids, timeout=options.startup_timeout
-                    )
+                    with _process_environment(dds), on_observer_host():
+                        recorder = start_run_recording(
+                            out_dir / "run.mcap", domain_id, options.agent_ids, timeout=options.startup_timeout
+                        )
                 except RuntimeError as exc:
                     outcome.cause = str(exc)
                     return outcome
@@ -562,7 +614,7 @@ def run_distributed(
         wall0 = time.monotonic()
         if on_started is not None:
             on_started(children)
-        injector = _fault_injector(options, env, out_dir, stream, outcome)
+        injector = _fault_injector(options, env, out_dir, stream, outcome, on_host)
         while True:
             observer.spin(0.1)
             progress.show(
@@ -613,5 +665,7 @@ def run_distributed(
         if observer is not None:
             observer.close()
         shm_cleanup()
+        if hosts is not None:
+            hosts.close()
         if lease is not None:
             lease.release()

@@ -144,6 +144,27 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="ros backend: serve the live team to Foxglove over the Foxglove WebSocket "
         f"protocol at HOST:PORT (default {DEFAULT_FOXGLOVE}), from a bridge node of its own",
     )
+    p.add_argument(
+        "--hosts",
+        choices=("local", "netns"),
+        default="local",
+        help="ros backend: local (default) runs every node on this machine; netns runs each node "
+        "on its own virtual host (network namespace, private /dev/shm, UDP over a bridge on "
+        "198.18.0.0/24; needs root)",
+    )
+    p.add_argument(
+        "--static-peers",
+        action="store_true",
+        help="--hosts netns: discovery by unicast to every host (ROS_STATIC_PEERS), multicast off",
+    )
+    p.add_argument(
+        "--loss",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="--hosts netns: drop P %% of the UDP datagrams on every host's link, both directions "
+        "(nftables; default 0)",
+    )
     p.set_defaults(func=run)
 
 
@@ -247,6 +268,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario_arg(args.scenario)
     if args.foxglove is not None and args.backend != "ros":
         raise CliError(f"--foxglove: the live view needs --backend ros (got --backend {args.backend})")
+    _check_hosts(args)
     if args.backend == "ros":
         from ltl_coord_cli.team_size import check_ros_team
 
@@ -285,6 +307,21 @@ def run(args: argparse.Namespace) -> int:
             f"invariant violated: {reason}; run directory {out_dir} written", code=result.exit_code
         )
     return 0
+
+
+def _check_hosts(args: argparse.Namespace) -> None:
+    """--hosts/--static-peers/--loss consistent, and virtual hosts possible here (before planning)."""
+    if args.hosts == "netns" and args.backend != "ros":
+        raise CliError(f"--hosts netns needs --backend ros (got --backend {args.backend})")
+    for flag, given in (("--static-peers", args.static_peers), ("--loss", args.loss != 0)):
+        if given and args.hosts != "netns":
+            raise CliError(f"{flag} needs --hosts netns")
+    if not (math.isfinite(args.loss) and 0 <= args.loss < 100):
+        raise CliError(f"--loss must be a percentage in [0, 100), got {args.loss:g}")
+    if args.hosts == "netns":
+        from ltl_coord_cli.hosts import check_support
+
+        check_support(need_nft=args.loss > 0)
 
 
 def _event_faults(args: argparse.Namespace) -> str:
@@ -389,6 +426,9 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         event_faults=_event_faults(args),
         budget=budget_from_args(args),
         foxglove=foxglove,
+        hosts=args.hosts,
+        static_peers=args.static_peers,
+        loss=args.loss,
     )
     if args.mode == "realtime":
         _check_rate(args, options, scenario.simulation.control_period)
