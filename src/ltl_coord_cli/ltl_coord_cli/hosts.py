@@ -102,16 +102,42 @@ def host_environment(plan: NetworkPlan, static_peers: bool = False) -> dict[str,
     """The ROS / Fast DDS variables of every node on the virtual hosts (and of the observer).
 
     - discovery range SUBNET: multicast discovery on the test network (LOCALHOST would keep each
-      participant to its own host); with `static_peers` OFF plus ROS_STATIC_PEERS = every host's
-      address, as on a network without multicast;
+      participant to its own host); with `static_peers` LOCALHOST plus ROS_STATIC_PEERS = every host's
+      address (multicast kept to each host), as on a network without multicast;
     - Fast DDS builtin transports UDPv4 only: the namespaces share one kernel's machine id, from
       which Fast DDS derives its host id, so it would take the hosts for one machine and offer its
       shared-memory transport between them; on separate machines it never would."""
     env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
     if static_peers:
-        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "OFF"
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         env["ROS_STATIC_PEERS"] = plan.static_peers()
     return env
+
+
+# [s] reliable writers' heartbeat period on the virtual hosts (Fast DDS default 3 s): a lockstep
+# step waits for every command, and a lost datagram is only resent after the writer's next
+# heartbeat; measured on the paper run at 5 % loss, 5 s sim: 3 s stalled a step past the 10 s step
+# timeout, 50 ms gave 19 steps/s, 10 ms 45 steps/s. Heartbeats go out only while data is unacknowledged.
+HEARTBEAT_PERIOD = 0.010
+_FASTDDS_NS = "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"
+
+
+def network_profile(team_profile: Path, out: Path) -> Path:
+    """`team_profile` (the team's Fast DDS profile) plus a default data writer profile with the
+    heartbeat period HEARTBEAT_PERIOD, written to `out`."""
+    import xml.etree.ElementTree as ET
+
+    ET.register_namespace("", _FASTDDS_NS)
+    tree = ET.parse(team_profile)
+    profiles = tree.getroot().find(f"{{{_FASTDDS_NS}}}profiles")
+    assert profiles is not None, f"no <profiles> in {team_profile}"
+    writer = ET.SubElement(profiles, f"{{{_FASTDDS_NS}}}data_writer",
+                           profile_name="ltl_coord_network_writer", is_default_profile="true")
+    period = ET.SubElement(ET.SubElement(writer, f"{{{_FASTDDS_NS}}}times"), f"{{{_FASTDDS_NS}}}heartbeatPeriod")
+    ET.SubElement(period, f"{{{_FASTDDS_NS}}}sec").text = "0"
+    ET.SubElement(period, f"{{{_FASTDDS_NS}}}nanosec").text = str(round(HEARTBEAT_PERIOD * 1e9))
+    tree.write(out, encoding="UTF-8", xml_declaration=True)
+    return out
 
 
 def _capabilities() -> int:

@@ -505,9 +505,12 @@ def run_distributed(
     dds = dds_environment(env)
     plan = None
     if options.hosts == "netns":
-        from ltl_coord_cli.hosts import NetworkPlan, host_environment
+        from ltl_coord_cli.hosts import NetworkPlan, host_environment, network_profile
 
         plan = NetworkPlan.for_nodes(host_nodes(options))
+        if dds:  # the team profile, with the heartbeat period of lossy links
+            profile = network_profile(team_profile(), out_dir / "fastdds_network.xml")
+            dds = {k: str(profile) for k in dds}
         dds.update(host_environment(plan, options.static_peers))
     env.update(dds)
     env["PYTHONUNBUFFERED"] = "1"

@@ -19,6 +19,7 @@ KINDS = (
     "process",
     "scaling",
     "foxglove",
+    "multihost",
     "all",
 )
 

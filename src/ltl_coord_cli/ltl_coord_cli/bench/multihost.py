@@ -1,0 +1,140 @@
+"""`ltl-coord bench multihost`: the lockstep run on virtual hosts at several packet losses, beside
+the same run on one host, in one invocation.
+
+Every row is the lockstep run of the scenario (default the paper's, 100 s; the issue's figure is
+`--duration 400`) through `ltl_coord_cli.orchestrate.run_distributed`: first on one host (`local`:
+Fast DDS over shared memory), then with `--hosts netns` (each node on its own network namespace
+with a private /dev/shm, UDP over a bridge) at each `--loss` (default 0, 5, 20 %: nftables drops
+that share of the UDP datagrams on every host's link, each direction). Figures: wall time
+[s], steps/s, the ratio of wall time to the one-host run, and whether events.jsonl and the
+trajectory equal the one-host run's (lockstep: reliable QoS retransmits what the links lose).
+Needs root for the namespaces (one line and exit 2 otherwise).
+
+    ltl-coord bench multihost [SCENARIO] [--duration S] [--loss P ...] [--static-peers] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ltl_coord_cli.bench import processes as procs
+from ltl_coord_cli.bench.distributed import load
+from ltl_coord_cli.bench.measure import record_header, table
+from ltl_coord_cli.bench.messaging import write_json
+from ltl_coord_cli.errors import CliError
+
+HELP = "lockstep run on virtual hosts (netns, UDP) at 0/5/20 % packet loss vs. one host: wall, steps/s"
+DEFAULT_DURATION = 100.0  # [s] sim
+DEFAULT_LOSSES = (0.0, 5.0, 20.0)  # [%]
+TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", nargs="?", help="scenario YAML (default: the paper scenario)")
+    p.add_argument(
+        "--duration", type=float, default=DEFAULT_DURATION, metavar="S",
+        help=f"simulated time [s] of each run (default {DEFAULT_DURATION:g})",
+    )
+    p.add_argument(
+        "--loss", type=float, action="append", metavar="P",
+        help="packet loss [%%] of a netns row, repeatable (default 0, 5, 20)",
+    )
+    p.add_argument("--static-peers", action="store_true", help="netns rows: unicast discovery (ROS_STATIC_PEERS)")
+    p.add_argument(
+        "--step-timeout", type=float, default=60.0, metavar="S",
+        help="wall time one lockstep step may wait for an agent (default 60 s: losses stall steps)",
+    )
+    p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
+
+
+def _same_run(out: Path, reference: Path) -> bool:
+    from ltl_coord_core.sim import rundir
+
+    if rundir.read_events(out) != rundir.read_events(reference):
+        return False
+    traj, ref = rundir.read_trajectory(out), rundir.read_trajectory(reference)
+    return all(np.array_equal(traj[k], ref[k]) for k in TRAJECTORY_KEYS)
+
+
+def one_run(scenario, duration: float, out_dir: Path, hosts: str, loss: float, static_peers: bool,
+            step_timeout: float) -> dict:
+    from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out_dir,
+        duration=duration,
+        step_timeout=step_timeout,
+        progress=True,
+        hosts=hosts,
+        loss=loss,
+        static_peers=static_peers,
+    )
+    t0 = time.monotonic()
+    outcome = run_distributed(options)
+    record = {"hosts": hosts, "loss_percent": loss, "exit_code": outcome.exit_code, "cause": outcome.cause,
+              "total_wall_s": time.monotonic() - t0}
+    try:
+        summary = json.loads((out_dir / "summary.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        record["ok"] = False
+        return record
+    steps, wall = summary.get("steps"), summary.get("wall_time")
+    record.update(ok=outcome.exit_code == 0 and bool(steps) and bool(wall), steps=steps, wall_s=wall,
+                  invariants_ok=summary.get("ok"))
+    if steps and wall:
+        record["steps_per_second"] = steps / wall
+    return record
+
+
+def run(args: argparse.Namespace) -> int:
+    from ltl_coord_cli.hosts import check_support
+
+    losses = tuple(args.loss) if args.loss else DEFAULT_LOSSES
+    if not (np.isfinite(args.duration) and args.duration > 0):
+        raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
+    for p in losses:
+        if not (np.isfinite(p) and 0 <= p < 100):
+            raise CliError(f"--loss must be a percentage in [0, 100), got {p:g}")
+    check_support(need_nft=any(p > 0 for p in losses))
+    scenario = load(args.scenario)
+    record = {**record_header("multihost", False), "scenario": scenario.name, "duration_s": args.duration,
+              "static_peers": args.static_peers, "rows": []}
+    with tempfile.TemporaryDirectory(prefix="bench-multihost-") as tmp:
+        reference = Path(tmp) / "local"
+        record["rows"].append(one_run(scenario, args.duration, reference, "local", 0.0, False, args.step_timeout))
+        for i, loss in enumerate(losses):
+            out = Path(tmp) / f"netns{i}"
+            row = one_run(scenario, args.duration, out, "netns", loss, args.static_peers, args.step_timeout)
+            if row.get("ok") and record["rows"][0].get("ok"):
+                row["same_as_local"] = _same_run(out, reference)
+            record["rows"].append(row)
+    record["load_after"] = procs.load()
+    print_record(record)
+    write_json(args.out, record)
+    return 0 if all(r.get("ok") and r.get("same_as_local", True) for r in record["rows"]) else 1
+
+
+def print_record(record: dict) -> None:
+    print(f"== lockstep run across virtual hosts: {record['scenario']}, {record['duration_s']:g} s sim"
+          + (", static peers" if record["static_peers"] else "") + " ==")
+    local = record["rows"][0]
+    rows = []
+    for r in record["rows"]:
+        where = "one host (shm)" if r["hosts"] == "local" else f"netns, loss {r['loss_percent']:g} %"
+        if not r.get("ok"):
+            rows.append([where, "-", "-", "-", f"FAILED (exit {r['exit_code']}): {r.get('cause') or 'no summary'}"])
+            continue
+        ratio = f"{r['wall_s'] / local['wall_s']:.2f}" if local.get("ok") else "-"
+        same = {True: "yes", False: "NO", None: "(reference)"}[r.get("same_as_local")]
+        rows.append([where, f"{r['wall_s']:.1f}", f"{r['steps_per_second']:.0f}", ratio, same])
+    print(table(("hosts", "wall [s]", "steps/s", "wall / one host", "events + trajectory = one host"), rows))
+    print(f"(load average {record['load_before']['load_1min']} before, {record['load_after']['load_1min']} after, "
+          f"{record['machine']['cores']} cores)")

@@ -1,0 +1,223 @@
+"""A team across virtual hosts (`ltl_coord_cli.hosts`, `ltl-coord run --hosts netns`): every node in
+its own network namespace with a private /dev/shm, UDP over a bridge, packet loss by nftables.
+
+Independent references: the announced locators are read off the wire by a parser of the RTPS
+specification (tests/rtps_sniffer.py, not Fast DDS); the shared-memory check lists each node's own
+/dev/shm through /proc/<pid>/root; the lockstep runs are compared with the in-process run, which
+no network is part of; the namespaces left are read from /run/netns by `ip netns list`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from cli_run import start_run, wait_for_start
+from ltl_coord_cli import hosts as vhosts
+from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.inprocess import run_inprocess
+
+REASON = vhosts.unsupported(need_nft=True)
+pytestmark = [pytest.mark.integration, pytest.mark.skipif(REASON is not None, reason=REASON or "")]
+
+ROOT = Path(__file__).resolve().parent.parent
+DURATION = 20.0  # [s] sim: 2000 lockstep steps, every per-step message over the links
+LOSS_DURATION = 10.0  # [s] sim: at 5 % loss the steps that lost a datagram wait for its resend
+TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
+SNIFF_SECONDS = 4.0  # [s] wall: longer than the 3 s period of the participants' announcements
+
+
+def _netns_names() -> set[str]:
+    out = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True, check=True).stdout
+    return {line.split()[0] for line in out.splitlines() if line.strip()}
+
+
+def _ours(pid: int) -> set[str]:
+    return {n for n in _netns_names() if n.startswith(f"{vhosts.NAME_PREFIX}{pid}-")}
+
+
+def _dead_pid() -> int:
+    proc = subprocess.Popen(["true"])
+    proc.wait()
+    return proc.pid
+
+
+@pytest.fixture(scope="module")
+def reference(scenario, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("reference") / "run"
+    run_inprocess(scenario, duration=DURATION, out_dir=out)
+    return out
+
+
+def _assert_same_run(out: Path, reference: Path) -> None:
+    assert rundir.read_events(out) == rundir.read_events(reference)
+    traj, ref = rundir.read_trajectory(out), rundir.read_trajectory(reference)
+    import numpy as np
+
+    for key in TRAJECTORY_KEYS:
+        np.testing.assert_array_equal(traj[key], ref[key], err_msg=key)
+    summary = rundir.read_summary(out)
+    assert summary["ok"] and summary["backend"] == "ros" and not summary["stop_reason"]
+
+
+def test_the_plan_names_every_host_in_the_benchmarking_range():
+    plan = vhosts.NetworkPlan.for_nodes(["simulator", "agent_1", "observer"], run_id="7-abc")
+    assert plan.switch == "ltlc-7-abc-switch"
+    assert [h.netns for h in plan.hosts] == ["ltlc-7-abc-simulator", "ltlc-7-abc-agent_1", "ltlc-7-abc-observer"]
+    assert [h.address for h in plan.hosts] == ["198.18.0.1", "198.18.0.2", "198.18.0.3"]
+    assert plan.static_peers() == "198.18.0.1;198.18.0.2;198.18.0.3"
+
+
+def test_a_set_up_failing_half_way_removes_what_it_made():
+    plan = vhosts.NetworkPlan.for_nodes(["a", "b", "c"])
+    subprocess.run(["ip", "netns", "add", plan.host("b").netns], check=True)  # "b" cannot be made
+    try:
+        with pytest.raises(CliError, match="ip netns add"), vhosts.VirtualHosts(plan):
+            pass
+        assert _ours(os.getpid()) == {plan.host("b").netns}
+    finally:
+        subprocess.run(["ip", "netns", "del", plan.host("b").netns], check=True)
+
+
+def test_leftovers_of_dead_runs_are_removed_and_live_ones_kept():
+    dead = f"{vhosts.NAME_PREFIX}{_dead_pid()}-0badc0-simulator"
+    live = f"{vhosts.NAME_PREFIX}{os.getpid()}-0badc0-simulator"
+    for name in (dead, live):
+        subprocess.run(["ip", "netns", "add", name], check=True)
+    try:
+        removed = vhosts.remove_leftovers()
+        assert dead in removed and live not in removed
+        assert live in _netns_names() and dead not in _netns_names()
+    finally:
+        for name in (dead, live):
+            subprocess.run(["ip", "netns", "del", name], capture_output=True)
+
+
+def test_loss_rules_drop_udp_both_ways():
+    assert "meta l4proto udp numgen random mod 100 < 5 drop" in vhosts.loss_rules(5)
+    assert vhosts.loss_rules(5).count("drop") == 2
+    assert "drop" not in vhosts.loss_rules(0)
+
+
+class IsolationProbe:
+    """While the run is on: every participant's announcements from the bridge, and the Fast DDS
+    files in each node's own /dev/shm."""
+
+    def __init__(self) -> None:
+        self.announced: dict[str, dict] = {}
+        self.shm: dict[str, list[str]] = {}
+        self.shm_private: dict[str, bool] = {}
+
+    def __call__(self, children) -> None:
+        switch = next(n for n in _ours(os.getpid()) if n.endswith("-switch"))
+        sniff = subprocess.run(
+            ["ip", "netns", "exec", switch, sys.executable, str(ROOT / "tests" / "rtps_sniffer.py"),
+             vhosts.BRIDGE, str(SNIFF_SECONDS)],
+            capture_output=True, text=True, check=True,
+        )
+        self.announced = json.loads(sniff.stdout)
+        host_shm = os.stat("/dev/shm").st_dev
+        for c in children:
+            shm = Path(f"/proc/{c.popen.pid}/root/dev/shm")
+            self.shm[c.name] = sorted(p.name for p in shm.iterdir())
+            self.shm_private[c.name] = os.stat(shm).st_dev != host_shm
+
+
+def test_netns_lockstep_run_is_isolated_and_equals_the_inprocess_run(scenario, reference, tmp_path):
+    out = tmp_path / "run"
+    probe = IsolationProbe()
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=DURATION,
+        progress=False,
+        hosts="netns",
+    )
+    outcome = run_distributed(options, on_started=probe)
+    assert outcome.exit_code == 0 and not outcome.cause, outcome.cause
+    _assert_same_run(out, reference)
+    plan_addresses = {f"{vhosts.SUBNET}.{i + 1}" for i in range(len(scenario.agents) + 2)}
+    # simulator, every agent and the observer: each announces only UDPv4 locators; its unicast
+    # ones carry the address its datagrams come from, which is its own host's
+    assert len(probe.announced) == len(scenario.agents) + 2, probe.announced
+    for prefix, entry in probe.announced.items():
+        assert len(entry["sources"]) == 1 and entry["sources"][0] in plan_addresses, (prefix, entry)
+        assert entry["locators"] and all(loc["kind"] == 1 for loc in entry["locators"]), (prefix, entry)
+        unicast = {loc["address"] for loc in entry["locators"] if loc["pid"].endswith("unicast")}
+        assert unicast == set(entry["sources"]), (prefix, entry)
+    sources = [e["sources"][0] for e in probe.announced.values()]
+    assert len(set(sources)) == len(sources)  # one participant per host
+    # each node: a /dev/shm of its own, no Fast DDS segment in it
+    assert all(probe.shm_private.values()), probe.shm_private
+    assert all(not any(n.startswith(("fastrtps_", "fast_datasharing")) for n in names)
+               for names in probe.shm.values()), probe.shm
+    assert _ours(os.getpid()) == set()  # torn down
+
+
+@pytest.fixture(scope="module")
+def short_reference(scenario, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("reference") / "run"
+    run_inprocess(scenario, duration=LOSS_DURATION, out_dir=out)
+    return out
+
+
+def test_netns_lockstep_run_with_5_percent_loss_equals_the_inprocess_run(scenario, short_reference, tmp_path):
+    out = tmp_path / "run"
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=LOSS_DURATION,
+        progress=False,
+        hosts="netns",
+        loss=5.0,
+    )
+    outcome = run_distributed(options)
+    assert outcome.exit_code == 0 and not outcome.cause, outcome.cause
+    _assert_same_run(out, short_reference)
+    assert _ours(os.getpid()) == set()
+
+
+def test_a_sigkilled_run_leaves_namespaces_the_next_run_removes(tmp_path):
+    out = tmp_path / "run"
+    cli = start_run("--hosts", "netns", "--duration", "1000", "--out", str(out), "--no-plot", "--quiet")
+    try:
+        children = wait_for_start(cli, out)
+        ours = _ours(cli.pid)
+        assert len(ours) == 8  # the switch, the simulator, 5 agents, the observer
+        os.kill(cli.pid, signal.SIGKILL)
+        cli.communicate()
+        # the nodes die with the orchestrator (their parent-death signal)
+        psutil.wait_procs(children, timeout=30)
+        assert _ours(cli.pid) == ours  # nothing removed them yet
+        deadline = time.monotonic() + 30
+        while not set(vhosts.remove_leftovers()) >= ours and _ours(cli.pid):
+            assert time.monotonic() < deadline, _ours(cli.pid)
+            time.sleep(0.2)
+        assert _ours(cli.pid) == set()
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+            cli.communicate()
+        for name in _ours(cli.pid):
+            subprocess.run(["ip", "netns", "del", name], capture_output=True)
+
+
+def test_without_the_rights_the_cli_says_so_in_one_line(monkeypatch, capsys):
+    from ltl_coord_cli import main
+
+    monkeypatch.setattr(vhosts, "_capabilities", lambda: 0)
+    code = main.main(["run", "--hosts", "netns", "--duration", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "CAP_NET_ADMIN" in err[0], err
