@@ -22,8 +22,12 @@ import time
 ETH_P_ALL = 0x0003
 SPDP_WRITER = bytes.fromhex("000100c2")
 DATA = 0x15
-LOCATOR_PIDS = {0x0031: "default_unicast", 0x0032: "metatraffic_unicast",
-                0x0033: "metatraffic_multicast", 0x0048: "default_multicast"}
+LOCATOR_PIDS = {
+    0x0031: "default_unicast",
+    0x0032: "metatraffic_unicast",
+    0x0033: "metatraffic_multicast",
+    0x0048: "default_multicast",
+}
 PID_SENTINEL = 0x0001
 
 
@@ -31,8 +35,11 @@ def _locator(value: bytes, little: bool) -> dict:
     e = "<" if little else ">"
     kind, port = struct.unpack(e + "iI", value[:8])
     address = value[8:24]
-    return {"kind": kind, "port": port,
-            "address": socket.inet_ntoa(address[12:]) if kind == 1 else address.hex()}
+    return {
+        "kind": kind,
+        "port": port,
+        "address": socket.inet_ntoa(address[12:]) if kind == 1 else address.hex(),
+    }
 
 
 def parse_spdp(payload: bytes) -> tuple[str, list[dict]] | None:

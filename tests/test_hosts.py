@@ -73,7 +73,11 @@ def _assert_same_run(out: Path, reference: Path) -> None:
 def test_the_plan_names_every_host_in_the_benchmarking_range():
     plan = vhosts.NetworkPlan.for_nodes(["simulator", "agent_1", "observer"], run_id="7-abc")
     assert plan.switch == "ltlc-7-abc-switch"
-    assert [h.netns for h in plan.hosts] == ["ltlc-7-abc-simulator", "ltlc-7-abc-agent_1", "ltlc-7-abc-observer"]
+    assert [h.netns for h in plan.hosts] == [
+        "ltlc-7-abc-simulator",
+        "ltlc-7-abc-agent_1",
+        "ltlc-7-abc-observer",
+    ]
     assert [h.address for h in plan.hosts] == ["198.18.0.1", "198.18.0.2", "198.18.0.3"]
     assert plan.static_peers() == "198.18.0.1;198.18.0.2;198.18.0.3"
 
@@ -121,9 +125,19 @@ class IsolationProbe:
     def __call__(self, children) -> None:
         switch = next(n for n in _ours(os.getpid()) if n.endswith("-switch"))
         sniff = subprocess.run(
-            ["ip", "netns", "exec", switch, sys.executable, str(ROOT / "tests" / "rtps_sniffer.py"),
-             vhosts.BRIDGE, str(SNIFF_SECONDS)],
-            capture_output=True, text=True, check=True,
+            [
+                "ip",
+                "netns",
+                "exec",
+                switch,
+                sys.executable,
+                str(ROOT / "tests" / "rtps_sniffer.py"),
+                vhosts.BRIDGE,
+                str(SNIFF_SECONDS),
+            ],
+            capture_output=True,
+            text=True,
+            check=True,
         )
         self.announced = json.loads(sniff.stdout)
         host_shm = os.stat("/dev/shm").st_dev
@@ -160,8 +174,10 @@ def test_netns_lockstep_run_is_isolated_and_equals_the_inprocess_run(scenario, r
     assert len(set(sources)) == len(sources)  # one participant per host
     # each node: a /dev/shm of its own, no Fast DDS segment in it
     assert all(probe.shm_private.values()), probe.shm_private
-    assert all(not any(n.startswith(("fastrtps_", "fast_datasharing")) for n in names)
-               for names in probe.shm.values()), probe.shm
+    assert all(
+        not any(n.startswith(("fastrtps_", "fast_datasharing")) for n in names)
+        for names in probe.shm.values()
+    ), probe.shm
     assert _ours(os.getpid()) == set()  # torn down
 
 

@@ -131,9 +131,15 @@ def network_profile(team_profile: Path, out: Path) -> Path:
     tree = ET.parse(team_profile)
     profiles = tree.getroot().find(f"{{{_FASTDDS_NS}}}profiles")
     assert profiles is not None, f"no <profiles> in {team_profile}"
-    writer = ET.SubElement(profiles, f"{{{_FASTDDS_NS}}}data_writer",
-                           profile_name="ltl_coord_network_writer", is_default_profile="true")
-    period = ET.SubElement(ET.SubElement(writer, f"{{{_FASTDDS_NS}}}times"), f"{{{_FASTDDS_NS}}}heartbeatPeriod")
+    writer = ET.SubElement(
+        profiles,
+        f"{{{_FASTDDS_NS}}}data_writer",
+        profile_name="ltl_coord_network_writer",
+        is_default_profile="true",
+    )
+    period = ET.SubElement(
+        ET.SubElement(writer, f"{{{_FASTDDS_NS}}}times"), f"{{{_FASTDDS_NS}}}heartbeatPeriod"
+    )
     ET.SubElement(period, f"{{{_FASTDDS_NS}}}sec").text = "0"
     ET.SubElement(period, f"{{{_FASTDDS_NS}}}nanosec").text = str(round(HEARTBEAT_PERIOD * 1e9))
     tree.write(out, encoding="UTF-8", xml_declaration=True)
@@ -158,11 +164,19 @@ def check_support(need_nft: bool = False) -> None:
 def unsupported(need_nft: bool = False) -> str | None:
     """Why this process cannot create the virtual hosts (None when it can)."""
     caps = _capabilities()
-    missing = [n for n, bit in (("CAP_NET_ADMIN", CAP_NET_ADMIN), ("CAP_SYS_ADMIN", CAP_SYS_ADMIN))
-               if not caps >> bit & 1]
+    missing = [
+        n
+        for n, bit in (("CAP_NET_ADMIN", CAP_NET_ADMIN), ("CAP_SYS_ADMIN", CAP_SYS_ADMIN))
+        if not caps >> bit & 1
+    ]
     if missing:
-        return f"network namespaces need root ({' and '.join(missing)} missing); run as root or use --hosts local"
-    for tool, package in (("ip", "iproute2"), ("unshare", "util-linux")) + ((("nft", "nftables"),) if need_nft else ()):
+        return (
+            f"network namespaces need root ({' and '.join(missing)} missing); "
+            "run as root or use --hosts local"
+        )
+    for tool, package in (("ip", "iproute2"), ("unshare", "util-linux")) + (
+        (("nft", "nftables"),) if need_nft else ()
+    ):
         if shutil.which(tool) is None:
             return f"`{tool}` not found (install the Debian package {package})"
     return None
@@ -175,8 +189,9 @@ def _ip(*args: str) -> None:
 
 
 def _nft(netns: str, script: str) -> None:
-    proc = subprocess.run(["ip", "netns", "exec", netns, "nft", "-f", "-"], input=script, capture_output=True,
-                          text=True)
+    proc = subprocess.run(
+        ["ip", "netns", "exec", netns, "nft", "-f", "-"], input=script, capture_output=True, text=True
+    )
     if proc.returncode != 0:
         raise CliError(f"--hosts netns: nft in {netns} failed: {proc.stderr.strip()}", code=3)
 
@@ -224,7 +239,7 @@ def loss_rules(percent: float) -> str:
     on output and on input (0: the chains stay, empty)."""
     if not 0 <= percent <= 100:
         raise ValueError(f"loss must be in [0, 100] %, got {percent:g}")
-    whole = int(round(percent))
+    whole = round(percent)
     lines = [
         f"table inet {NFT_TABLE} {{}}",
         f"flush table inet {NFT_TABLE}",
@@ -272,8 +287,20 @@ class VirtualHosts:
         for h in plan.hosts:
             self._add_netns(h.netns)
             # created in the switch with its peer in the host: never in the machine's namespace
-            _ip("-n", plan.switch, "link", "add", h.port, "type", "veth", "peer", "name", HOST_IFACE,
-                "netns", h.netns)
+            _ip(
+                "-n",
+                plan.switch,
+                "link",
+                "add",
+                h.port,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                HOST_IFACE,
+                "netns",
+                h.netns,
+            )
             _ip("-n", plan.switch, "link", "set", h.port, "master", BRIDGE)
             _ip("-n", plan.switch, "link", "set", h.port, "up")
             _ip("-n", h.netns, "addr", "add", f"{h.address}/{PREFIX_LENGTH}", "dev", HOST_IFACE)

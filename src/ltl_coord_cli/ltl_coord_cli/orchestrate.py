@@ -548,14 +548,17 @@ def run_distributed(
             children.append(
                 _spawn(
                     f"agent_{aid}",
-                    on_host(f"agent_{aid}", agent_command(
-                        aid,
-                        options.scenario,
-                        options.mode,
-                        event_faults=options.event_faults,
-                        state_timeout=agent_state_timeout(options),
-                        budget=options.budget,
-                    )),
+                    on_host(
+                        f"agent_{aid}",
+                        agent_command(
+                            aid,
+                            options.scenario,
+                            options.mode,
+                            event_faults=options.event_faults,
+                            state_timeout=agent_state_timeout(options),
+                            budget=options.budget,
+                        ),
+                    ),
                     env,
                     out_dir,
                 )
@@ -602,7 +605,10 @@ def run_distributed(
                 try:
                     with _process_environment(dds), on_observer_host():
                         recorder = start_run_recording(
-                            out_dir / "run.mcap", domain_id, options.agent_ids, timeout=options.startup_timeout
+                            out_dir / "run.mcap",
+                            domain_id,
+                            options.agent_ids,
+                            timeout=options.startup_timeout,
                         )
                 except RuntimeError as exc:
                     outcome.cause = str(exc)

@@ -38,16 +38,27 @@ TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scenario", nargs="?", help="scenario YAML (default: the paper scenario)")
     p.add_argument(
-        "--duration", type=float, default=DEFAULT_DURATION, metavar="S",
+        "--duration",
+        type=float,
+        default=DEFAULT_DURATION,
+        metavar="S",
         help=f"simulated time [s] of each run (default {DEFAULT_DURATION:g})",
     )
     p.add_argument(
-        "--loss", type=float, action="append", metavar="P",
+        "--loss",
+        type=float,
+        action="append",
+        metavar="P",
         help="packet loss [%%] of a netns row, repeatable (default 0, 5, 20)",
     )
-    p.add_argument("--static-peers", action="store_true", help="netns rows: unicast discovery (ROS_STATIC_PEERS)")
     p.add_argument(
-        "--step-timeout", type=float, default=60.0, metavar="S",
+        "--static-peers", action="store_true", help="netns rows: unicast discovery (ROS_STATIC_PEERS)"
+    )
+    p.add_argument(
+        "--step-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
         help="wall time one lockstep step may wait for an agent (default 60 s: losses stall steps)",
     )
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
@@ -62,8 +73,9 @@ def _same_run(out: Path, reference: Path) -> bool:
     return all(np.array_equal(traj[k], ref[k]) for k in TRAJECTORY_KEYS)
 
 
-def one_run(scenario, duration: float, out_dir: Path, hosts: str, loss: float, static_peers: bool,
-            step_timeout: float) -> dict:
+def one_run(
+    scenario, duration: float, out_dir: Path, hosts: str, loss: float, static_peers: bool, step_timeout: float
+) -> dict:
     from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 
     options = RunOptions(
@@ -79,16 +91,25 @@ def one_run(scenario, duration: float, out_dir: Path, hosts: str, loss: float, s
     )
     t0 = time.monotonic()
     outcome = run_distributed(options)
-    record = {"hosts": hosts, "loss_percent": loss, "exit_code": outcome.exit_code, "cause": outcome.cause,
-              "total_wall_s": time.monotonic() - t0}
+    record = {
+        "hosts": hosts,
+        "loss_percent": loss,
+        "exit_code": outcome.exit_code,
+        "cause": outcome.cause,
+        "total_wall_s": time.monotonic() - t0,
+    }
     try:
         summary = json.loads((out_dir / "summary.json").read_text())
     except (OSError, json.JSONDecodeError):
         record["ok"] = False
         return record
     steps, wall = summary.get("steps"), summary.get("wall_time")
-    record.update(ok=outcome.exit_code == 0 and bool(steps) and bool(wall), steps=steps, wall_s=wall,
-                  invariants_ok=summary.get("ok"))
+    record.update(
+        ok=outcome.exit_code == 0 and bool(steps) and bool(wall),
+        steps=steps,
+        wall_s=wall,
+        invariants_ok=summary.get("ok"),
+    )
     if steps and wall:
         record["steps_per_second"] = steps / wall
     return record
@@ -105,11 +126,18 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(f"--loss must be a percentage in [0, 100), got {p:g}")
     check_support(need_nft=any(p > 0 for p in losses))
     scenario = load(args.scenario)
-    record = {**record_header("multihost", False), "scenario": scenario.name, "duration_s": args.duration,
-              "static_peers": args.static_peers, "rows": []}
+    record = {
+        **record_header("multihost", False),
+        "scenario": scenario.name,
+        "duration_s": args.duration,
+        "static_peers": args.static_peers,
+        "rows": [],
+    }
     with tempfile.TemporaryDirectory(prefix="bench-multihost-") as tmp:
         reference = Path(tmp) / "local"
-        record["rows"].append(one_run(scenario, args.duration, reference, "local", 0.0, False, args.step_timeout))
+        record["rows"].append(
+            one_run(scenario, args.duration, reference, "local", 0.0, False, args.step_timeout)
+        )
         for i, loss in enumerate(losses):
             out = Path(tmp) / f"netns{i}"
             row = one_run(scenario, args.duration, out, "netns", loss, args.static_peers, args.step_timeout)
@@ -123,18 +151,26 @@ def run(args: argparse.Namespace) -> int:
 
 
 def print_record(record: dict) -> None:
-    print(f"== lockstep run across virtual hosts: {record['scenario']}, {record['duration_s']:g} s sim"
-          + (", static peers" if record["static_peers"] else "") + " ==")
+    print(
+        f"== lockstep run across virtual hosts: {record['scenario']}, {record['duration_s']:g} s sim"
+        + (", static peers" if record["static_peers"] else "")
+        + " =="
+    )
     local = record["rows"][0]
     rows = []
     for r in record["rows"]:
         where = "one host (shm)" if r["hosts"] == "local" else f"netns, loss {r['loss_percent']:g} %"
         if not r.get("ok"):
-            rows.append([where, "-", "-", "-", f"FAILED (exit {r['exit_code']}): {r.get('cause') or 'no summary'}"])
+            rows.append(
+                [where, "-", "-", "-", f"FAILED (exit {r['exit_code']}): {r.get('cause') or 'no summary'}"]
+            )
             continue
         ratio = f"{r['wall_s'] / local['wall_s']:.2f}" if local.get("ok") else "-"
         same = {True: "yes", False: "NO", None: "(reference)"}[r.get("same_as_local")]
         rows.append([where, f"{r['wall_s']:.1f}", f"{r['steps_per_second']:.0f}", ratio, same])
     print(table(("hosts", "wall [s]", "steps/s", "wall / one host", "events + trajectory = one host"), rows))
-    print(f"(load average {record['load_before']['load_1min']} before, {record['load_after']['load_1min']} after, "
-          f"{record['machine']['cores']} cores)")
+    print(
+        f"(load average {record['load_before']['load_1min']} before, "
+        f"{record['load_after']['load_1min']} after, "
+        f"{record['machine']['cores']} cores)"
+    )
