@@ -331,7 +331,9 @@ class VirtualHosts:
         """The calling thread in `node`'s network namespace for the block, then back in its own.
 
         Sockets keep the namespace they were made in, and threads started in the block inherit
-        it: a DDS participant created here talks on that host's link for its whole life."""
+        it: a DDS participant created here talks on that host's link for its whole life. Observed:
+        in a process that had already created a participant outside (a local run), one created
+        here discovered no node; `bench multihost` runs each row in a process of its own."""
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         own = os.open("/proc/thread-self/ns/net", os.O_RDONLY)
         target = os.open(NETNS_DIR / self.plan.host(node).netns, os.O_RDONLY)

@@ -2,7 +2,7 @@
 the same run on one host, in one invocation.
 
 Every row is the lockstep run of the scenario (default the paper's, 100 s; the issue's figure is
-`--duration 400`) through `ltl_coord_cli.orchestrate.run_distributed`: first on one host (`local`:
+`--duration 400`) through `ltl-coord run` (a process per row): first on one host (`local`:
 Fast DDS over shared memory), then with `--hosts netns` (each node on its own network namespace
 with a private /dev/shm, UDP over a bridge) at each `--loss` (default 0, 5, 20 %: nftables drops
 that share of the UDP datagrams on every host's link, each direction). Figures: wall time
@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -70,32 +72,47 @@ def _same_run(out: Path, reference: Path) -> bool:
     if rundir.read_events(out) != rundir.read_events(reference):
         return False
     traj, ref = rundir.read_trajectory(out), rundir.read_trajectory(reference)
-    return all(np.array_equal(traj[k], ref[k]) for k in TRAJECTORY_KEYS)
+    return all(np.array_equal(traj[k], ref[k], equal_nan=True) for k in TRAJECTORY_KEYS)  # u: NaN at the end
 
 
 def one_run(
-    scenario, duration: float, out_dir: Path, hosts: str, loss: float, static_peers: bool, step_timeout: float
+    scenario,
+    duration: float,
+    out_dir: Path,
+    hosts: str,
+    loss: float,
+    static_peers: bool,
+    step_timeout: float,
 ) -> dict:
-    from ltl_coord_cli.orchestrate import RunOptions, run_distributed
-
-    options = RunOptions(
-        scenario=Path(scenario.path).resolve(),
-        agent_ids=tuple(a.id for a in scenario.agents),
-        out_dir=out_dir,
-        duration=duration,
-        step_timeout=step_timeout,
-        progress=True,
-        hosts=hosts,
-        loss=loss,
-        static_peers=static_peers,
-    )
+    """One `ltl-coord run` in a process of its own: in a process that had already run a local
+    team, the netns run's observer discovered no node (observed; Fast DDS keeps state per process)."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "ltl_coord_cli.main",
+        "run",
+        str(Path(scenario.path).resolve()),
+        "--duration",
+        str(duration),
+        "--out",
+        str(out_dir),
+        "--no-plot",
+        "--quiet",
+        "--step-timeout",
+        str(step_timeout),
+        "--hosts",
+        hosts,
+    ]
+    if hosts == "netns":
+        cmd += ["--loss", str(loss)] + (["--static-peers"] if static_peers else [])
     t0 = time.monotonic()
-    outcome = run_distributed(options)
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    errors = [ln for ln in proc.stderr.splitlines() if "error" in ln]
     record = {
         "hosts": hosts,
         "loss_percent": loss,
-        "exit_code": outcome.exit_code,
-        "cause": outcome.cause,
+        "exit_code": proc.returncode,
+        "cause": errors[-1] if errors else "",
         "total_wall_s": time.monotonic() - t0,
     }
     try:
@@ -105,7 +122,7 @@ def one_run(
         return record
     steps, wall = summary.get("steps"), summary.get("wall_time")
     record.update(
-        ok=outcome.exit_code == 0 and bool(steps) and bool(wall),
+        ok=proc.returncode == 0 and bool(steps) and bool(wall),
         steps=steps,
         wall_s=wall,
         invariants_ok=summary.get("ok"),
