@@ -23,7 +23,6 @@ import pytest
 from cli_run import start_run, wait_for_start
 from ltl_coord_cli import hosts as vhosts
 from ltl_coord_cli.errors import CliError
-from ltl_coord_cli.orchestrate import RunOptions, run_distributed
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 
@@ -113,6 +112,27 @@ def test_loss_rules_drop_udp_both_ways():
     assert "drop" not in vhosts.loss_rules(0)
 
 
+RUN_TIMEOUT = 300.0  # [s] wall: a generous bound on a short run over the links
+
+
+def _run_cli(out: Path, *args: str, while_running=None) -> tuple[subprocess.Popen, str]:
+    """`ltl-coord run --hosts netns ARGS` in its own process (as a user runs it: a process that
+    created a participant on the host's own network before cannot discover the team's), with
+    `while_running(cli, children)` called once time has started; returns the finished process and
+    its standard error."""
+    cli = start_run("--hosts", "netns", "--out", str(out), "--no-plot", "--quiet", *args)
+    try:
+        children = wait_for_start(cli, out)
+        if while_running is not None:
+            while_running(cli, children)
+        _, stderr = cli.communicate(timeout=RUN_TIMEOUT)
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+            cli.communicate()
+    return cli, stderr
+
+
 class IsolationProbe:
     """While the run is on: every participant's announcements from the bridge, and the Fast DDS
     files in each node's own /dev/shm."""
@@ -122,8 +142,8 @@ class IsolationProbe:
         self.shm: dict[str, list[str]] = {}
         self.shm_private: dict[str, bool] = {}
 
-    def __call__(self, children) -> None:
-        switch = next(n for n in _ours(os.getpid()) if n.endswith("-switch"))
+    def __call__(self, cli: subprocess.Popen, children: list[psutil.Process]) -> None:
+        switch = next(n for n in _ours(cli.pid) if n.endswith("-switch"))
         sniff = subprocess.run(
             [
                 "ip",
@@ -142,24 +162,18 @@ class IsolationProbe:
         self.announced = json.loads(sniff.stdout)
         host_shm = os.stat("/dev/shm").st_dev
         for c in children:
-            shm = Path(f"/proc/{c.popen.pid}/root/dev/shm")
-            self.shm[c.name] = sorted(p.name for p in shm.iterdir())
-            self.shm_private[c.name] = os.stat(shm).st_dev != host_shm
+            if "python" not in c.name():
+                continue
+            shm = Path(f"/proc/{c.pid}/root/dev/shm")
+            self.shm[str(c.pid)] = sorted(p.name for p in shm.iterdir())
+            self.shm_private[str(c.pid)] = os.stat(shm).st_dev != host_shm
 
 
 def test_netns_lockstep_run_is_isolated_and_equals_the_inprocess_run(scenario, reference, tmp_path):
     out = tmp_path / "run"
     probe = IsolationProbe()
-    options = RunOptions(
-        scenario=Path(scenario.path).resolve(),
-        agent_ids=tuple(a.id for a in scenario.agents),
-        out_dir=out,
-        duration=DURATION,
-        progress=False,
-        hosts="netns",
-    )
-    outcome = run_distributed(options, on_started=probe)
-    assert outcome.exit_code == 0 and not outcome.cause, outcome.cause
+    cli, stderr = _run_cli(out, "--duration", f"{DURATION:g}", while_running=probe)
+    assert cli.returncode == 0, stderr
     _assert_same_run(out, reference)
     plan_addresses = {f"{vhosts.SUBNET}.{i + 1}" for i in range(len(scenario.agents) + 2)}
     # simulator, every agent and the observer: each announces only UDPv4 locators; its unicast
@@ -173,12 +187,12 @@ def test_netns_lockstep_run_is_isolated_and_equals_the_inprocess_run(scenario, r
     sources = [e["sources"][0] for e in probe.announced.values()]
     assert len(set(sources)) == len(sources)  # one participant per host
     # each node: a /dev/shm of its own, no Fast DDS segment in it
-    assert all(probe.shm_private.values()), probe.shm_private
+    assert len(probe.shm) == len(scenario.agents) + 1 and all(probe.shm_private.values()), probe.shm_private
     assert all(
         not any(n.startswith(("fastrtps_", "fast_datasharing")) for n in names)
         for names in probe.shm.values()
     ), probe.shm
-    assert _ours(os.getpid()) == set()  # torn down
+    assert _ours(cli.pid) == set()  # torn down
 
 
 @pytest.fixture(scope="module")
@@ -190,19 +204,10 @@ def short_reference(scenario, tmp_path_factory) -> Path:
 
 def test_netns_lockstep_run_with_5_percent_loss_equals_the_inprocess_run(scenario, short_reference, tmp_path):
     out = tmp_path / "run"
-    options = RunOptions(
-        scenario=Path(scenario.path).resolve(),
-        agent_ids=tuple(a.id for a in scenario.agents),
-        out_dir=out,
-        duration=LOSS_DURATION,
-        progress=False,
-        hosts="netns",
-        loss=5.0,
-    )
-    outcome = run_distributed(options)
-    assert outcome.exit_code == 0 and not outcome.cause, outcome.cause
+    cli, stderr = _run_cli(out, "--duration", f"{LOSS_DURATION:g}", "--loss", "5")
+    assert cli.returncode == 0, stderr
     _assert_same_run(out, short_reference)
-    assert _ours(os.getpid()) == set()
+    assert _ours(cli.pid) == set()
 
 
 def test_a_sigkilled_run_leaves_namespaces_the_next_run_removes(tmp_path):

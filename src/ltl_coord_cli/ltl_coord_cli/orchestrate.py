@@ -24,12 +24,13 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Mapping
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, TYPE_CHECKING
+from typing import IO, TYPE_CHECKING, Any
 
 from ltl_coord_cli.hosts import OBSERVER_HOST
 from ltl_coord_core.exit_codes import ExitCode
@@ -482,6 +483,33 @@ def _fault_injector(
     return injector
 
 
+class _DeferredInterrupt:
+    """Ctrl-C (SIGINT) while a run is supervised: the handler only notes it, and `check` raises
+    KeyboardInterrupt at the supervision loop's own points. Python's default handler raises it
+    wherever the main thread is, also inside rclpy's executor, which it can leave in a state in
+    which the observer's shutdown waits for ever. Installed in the main thread only; the previous
+    handler is back after `restore` (a second Ctrl-C during the clean-up is noted, not raised)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous: Any = None
+        self._installed = threading.current_thread() is threading.main_thread()
+        if self._installed:
+            self._previous = signal.signal(signal.SIGINT, self._note)
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.requested = True
+
+    def check(self) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def restore(self) -> None:
+        if self._installed:
+            signal.signal(signal.SIGINT, self._previous)
+            self._installed = False
+
+
 def run_distributed(
     options: RunOptions, stream: IO[str] = sys.stderr, on_started: Callable[[list[Child]], None] | None = None
 ) -> RunOutcome:
@@ -535,6 +563,14 @@ def run_distributed(
     def on_observer_host():
         """The block in the observer's host (netns): its participants talk on that host's link."""
         return nullcontext() if hosts is None else hosts.inside(OBSERVER_HOST)
+
+    interrupt = _DeferredInterrupt()
+
+    def spin(seconds: float) -> None:
+        """The observer's callbacks for `seconds`, then a Ctrl-C noted meanwhile is raised here."""
+        assert observer is not None
+        observer.spin(seconds)
+        interrupt.check()
 
     try:
         # Fast DDS shared-memory segments left by processes killed earlier (kill -9, crashes).
@@ -595,7 +631,7 @@ def run_distributed(
                 message = "nodes not discovered: " + ", ".join(
                     f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1])
                 )
-                observer.spin(STARTUP_POLL)
+                spin(STARTUP_POLL)
                 continue
             if options.record and recorder is None:
                 from ltl_coord_cli.recording import start_run_recording
@@ -614,7 +650,7 @@ def run_distributed(
             started, message = observer.request_start(timeout=5.0)
             if started:
                 break
-            observer.spin(STARTUP_POLL)
+            spin(STARTUP_POLL)
         if not started:
             outcome.cause = f"the run did not start within {options.startup_timeout:g} s ({message})"
             return outcome
@@ -623,7 +659,7 @@ def run_distributed(
             on_started(children)
         injector = _fault_injector(options, env, out_dir, stream, outcome, on_host)
         while True:
-            observer.spin(0.1)
+            spin(0.1)
             progress.show(
                 observer.sim_time, time.monotonic() - wall0, observer.events, monitor=observer.monitor
             )
@@ -662,17 +698,20 @@ def run_distributed(
         outcome.cause = "interrupted (Ctrl-C)"
         return outcome
     finally:
-        progress.end()
-        # the simulator first (SIGINT makes it write the run directory), then the agents
-        stop_children(children)
-        if recorder is not None:
-            recorder.stop()
-        if outcome.sim_code is None and children:
-            outcome.sim_code = children[0].popen.returncode
-        if observer is not None:
-            observer.close()
-        shm_cleanup()
-        if hosts is not None:
-            hosts.close()
-        if lease is not None:
-            lease.release()
+        try:
+            progress.end()
+            # the simulator first (SIGINT makes it write the run directory), then the agents
+            stop_children(children)
+            if recorder is not None:
+                recorder.stop()
+            if outcome.sim_code is None and children:
+                outcome.sim_code = children[0].popen.returncode
+            if observer is not None:
+                observer.close()
+            shm_cleanup()
+            if hosts is not None:
+                hosts.close()
+            if lease is not None:
+                lease.release()
+        finally:
+            interrupt.restore()

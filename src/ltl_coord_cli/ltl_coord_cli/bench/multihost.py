@@ -31,7 +31,7 @@ from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import write_json
 from ltl_coord_cli.errors import CliError
 
-HELP = "lockstep run on virtual hosts (netns, UDP) at 0/5/20 % packet loss vs. one host: wall, steps/s"
+HELP = "lockstep run on virtual hosts (netns, UDP) at 0/5/20 %% packet loss vs. one host: wall, steps/s"
 DEFAULT_DURATION = 100.0  # [s] sim
 DEFAULT_LOSSES = (0.0, 5.0, 20.0)  # [%]
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
