@@ -147,24 +147,30 @@ def _distributed_run(
     }
     if "started" in marks:
         record["discovery_s"] = marks["started"] - t0
+    record.update(summary_figures(out_dir, outcome.exit_code in (0, 1)))
+    return record
+
+
+def summary_figures(out_dir: Path, exited_ok: bool) -> dict:
+    """The figures of a finished run from its summary.json (`ok` False without one); `exited_ok`:
+    the run's process ended with a run's exit code (0 or an invariant broken)."""
     try:
         summary = json.loads((out_dir / "summary.json").read_text())
     except (OSError, json.JSONDecodeError):
-        record["ok"] = False
-        return record
+        return {"ok": False}
     steps, wall = summary.get("steps"), summary.get("wall_time")
-    record.update(
-        ok=outcome.exit_code in (0, 1) and bool(steps) and bool(wall),
-        steps=steps,
-        sim_time=summary.get("sim_time"),
-        wall_s=wall,
-        invariants_ok=summary.get("ok"),
-        goals_reached=summary.get("goals_reached"),
-    )
+    figures = {
+        "ok": exited_ok and bool(steps) and bool(wall),
+        "steps": steps,
+        "sim_time": summary.get("sim_time"),
+        "wall_s": wall,
+        "invariants_ok": summary.get("ok"),
+        "goals_reached": summary.get("goals_reached"),
+    }
     if steps and wall:
-        record["steps_per_second"] = steps / wall
-        record["real_time_factor"] = summary["sim_time"] / wall
-    return record
+        figures["steps_per_second"] = steps / wall
+        figures["real_time_factor"] = summary["sim_time"] / wall
+    return figures
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,7 +16,6 @@ Needs root for the namespaces (one line and exit 2 otherwise).
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import tempfile
@@ -26,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ltl_coord_cli.bench import processes as procs
-from ltl_coord_cli.bench.distributed import load
+from ltl_coord_cli.bench.distributed import load, summary_figures
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import write_json
 from ltl_coord_cli.errors import CliError
@@ -115,20 +114,7 @@ def one_run(
         "cause": errors[-1] if errors else "",
         "total_wall_s": time.monotonic() - t0,
     }
-    try:
-        summary = json.loads((out_dir / "summary.json").read_text())
-    except (OSError, json.JSONDecodeError):
-        record["ok"] = False
-        return record
-    steps, wall = summary.get("steps"), summary.get("wall_time")
-    record.update(
-        ok=proc.returncode == 0 and bool(steps) and bool(wall),
-        steps=steps,
-        wall_s=wall,
-        invariants_ok=summary.get("ok"),
-    )
-    if steps and wall:
-        record["steps_per_second"] = steps / wall
+    record.update(summary_figures(out_dir, proc.returncode == 0))
     return record
 
 
