@@ -142,7 +142,7 @@ class IsolationProbe:
         self.shm: dict[str, list[str]] = {}
         self.shm_private: dict[str, bool] = {}
 
-    def __call__(self, cli: subprocess.Popen, _children: list[psutil.Process]) -> None:
+    def __call__(self, cli: subprocess.Popen, children: list[psutil.Process]) -> None:
         switch = next(n for n in _ours(cli.pid) if n.endswith("-switch"))
         sniff = subprocess.run(
             [
@@ -161,17 +161,12 @@ class IsolationProbe:
         )
         self.announced = json.loads(sniff.stdout)
         host_shm = os.stat("/dev/shm").st_dev
-        # the nodes: the Python processes among the children (the host wrappers' short-lived
-        # helpers, `mount` and the shells before their exec, may be gone by now)
-        for c in psutil.Process(cli.pid).children(recursive=True):
-            try:
-                if "python" not in c.name():
-                    continue
-                shm = Path(f"/proc/{c.pid}/root/dev/shm")
-                self.shm[str(c.pid)] = sorted(p.name for p in shm.iterdir())
-                self.shm_private[str(c.pid)] = os.stat(shm).st_dev != host_shm
-            except (psutil.NoSuchProcess, FileNotFoundError):
+        for c in children:
+            if "python" not in c.name():
                 continue
+            shm = Path(f"/proc/{c.pid}/root/dev/shm")
+            self.shm[str(c.pid)] = sorted(p.name for p in shm.iterdir())
+            self.shm_private[str(c.pid)] = os.stat(shm).st_dev != host_shm
 
 
 def test_netns_lockstep_run_is_isolated_and_equals_the_inprocess_run(scenario, reference, tmp_path):
