@@ -8,7 +8,8 @@ value = the turn. In-process the copy is relayed at once to every agent (`InProc
 over ROS a helper node publishes it on `/events` when it sees turn 0, and the agents report the
 conflict in AgentStatus (`event_conflicts`, `conflict_*`). Expected, from the plant alone: every
 violation is (hybrid_conflict, t of turn 0, (some agent, the emitter), 0.0); ok is False; the exit
-code is 1; the summaries have the same keys.
+code is 1; the summaries have the same keys; the other copy names no point of interest, so the
+simulator keeps the real one in the record, whichever reached it first.
 """
 
 from __future__ import annotations
@@ -134,6 +135,9 @@ def test_inprocess_reports_the_planted_conflict(outcomes):
     assert not inproc.ok and inproc.exit_code == ExitCode.VIOLATION
     assert "could not apply the event of turn 0" in inproc.summary["stop_reason"]
     assert inproc.summary["event_conflicts"] == len(ids)
+    # the other copy names no point of interest: the simulator keeps it out of the record
+    assert inproc.summary["invalid_events"] == 1
+    assert inproc.summary["goal_times"][0]["point"] == first.point
 
 
 def test_ros_lockstep_reports_it_the_same_way(outcomes):
@@ -147,4 +151,6 @@ def test_ros_lockstep_reports_it_the_same_way(outcomes):
     reason = ros["stop_reason"]
     assert reason.startswith("agent ") and "could not apply the event of turn 0" in reason
     assert set(ros) == set(inproc.summary)
+    # whichever copy reached the simulator first, the record holds the real one
     assert ros["goal_times"][0] == inproc.summary["goal_times"][0]
+    assert ros["invalid_events"] in (0, 1)

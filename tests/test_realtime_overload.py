@@ -114,3 +114,35 @@ def test_a_rate_within_the_budget_runs_after_the_calibration(tmp_path):
     assert float(m[3]) >= 0.05 and s is not None and s["ok"] and s["rate_requested"] == 0.05
     assert float(m[2]) < wall
     print(f"calibration: {m[1]} steps/s, took {m[2]} s of the run's {wall:.1f} s")
+
+
+def test_rate_auto_runs_at_one_or_at_the_highest_rate_the_calibration_allows(tmp_path):
+    code, _stdout, stderr, _wall, s = _run(tmp_path, "--rate", "auto", "--duration", "0.5")
+    assert code == 0, stderr
+    m = re.search(
+        r"run: calibration (\d+) steps/s in lockstep \(([\d.]+) s\): --rate up to ([\d.]+), "
+        r"auto: running at ([\d.]+)",
+        stderr,
+    )
+    assert m, stderr
+    highest, chosen = float(m[3]), float(m[4])
+    # the rule from the calibration's own figure: the wall clock's pace when it fits, else the budget
+    assert chosen == pytest.approx(min(1.0, highest), abs=0.005)
+    assert s is not None and s["ok"] and s["rate_requested"] == pytest.approx(chosen, abs=0.005)
+    print(f"auto: calibration {m[1]} steps/s, up to {highest}, ran at {s['rate_requested']:.3f}")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("--rate", "fast"), "argument --rate: a number or auto, got 'fast'"),
+        (
+            ("--rate", "auto", "--force-rate"),
+            "--rate auto is chosen by the calibration that --force-rate skips",
+        ),
+    ],
+)
+def test_a_bad_rate_is_one_line_exit_2(tmp_path, args, message):
+    code, _stdout, stderr, _wall, s = _run(tmp_path, *args, "--duration", "0.5")
+    assert code == 2 and s is None
+    assert message in stderr.strip().splitlines()[-1], stderr

@@ -144,6 +144,17 @@ def test_a_resume_restarts_the_step_timeout_once_however_often_it_is_asked(scena
     assert session.timed_out == [silent] and session.exit_code == ExitCode.FAULT
 
 
+def test_a_resume_request_before_the_start_marks_its_agent_ready(scenario):
+    session, _ = _session(scenario)
+    ids = list(session.sim.ids)
+    assert session.unready() == ids
+    assert session.resume(1) is None and session.resume(1) is None  # idempotent
+    assert session.unready() == ids[:1] + ids[2:]
+    for r in range(len(ids)):
+        session.resume(r)
+    assert session.unready() == []
+
+
 def test_resume_answers_last_accepted_command_or_fresh_start(scenario):
     session, _ = _session(scenario)
     assert session.resume(0) is None  # before time starts

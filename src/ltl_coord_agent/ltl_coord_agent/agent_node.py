@@ -49,7 +49,9 @@ from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done
 
 WARN_THROTTLE = 5.0  # [s] of wall time between two warnings of the same kind
-RESUME_REQUEST_PERIOD = 0.5  # [s] wall between two resume requests before the first answer
+# [s] wall between two resume requests before the first answer: the simulator starts time on the
+# team's first requests, so this is part of every run's start-up
+RESUME_REQUEST_PERIOD = 0.1
 WATCHDOG_PERIOD = 0.1  # [s] wall between two watchdog checks: detection within state_timeout + this
 ZERO_COMMAND_ACK = 0.5  # [s] wall the watchdog's zero command may take to be acknowledged before exit
 

@@ -15,8 +15,10 @@ event: `/clock`, every `/agent_<id>/state` (AgentState), `/team/poses`, `/team/m
 hold the commands request (`ltl_coord_core.control.sample_time`), as in-process; realtime serves
 each agent at the sample times its commands request (`TeamSession.tick_realtime`).
 
-Start: with `autostart`, as soon as every agent's topics are matched; else on `/simulator/start`
-(std_srvs/Trigger; it fails, naming the agents, until they are). At the end the run directory is
+Start: with `autostart`, as soon as every agent's topics are matched from both sides (this node's
+subscription and publisher counts, and the agent's first resume request, which it sends once its
+own endpoints are matched); else on `/simulator/start` (std_srvs/Trigger; it fails, naming the
+agents, until they are). At the end the run directory is
 written (`TeamSession.finish`, `backend` = "ros") and the node exits with an `ExitCode`:
 0 = run fine, 1 = invariant broken, 3 = an agent did not answer or (realtime, `on_overload` = `stop`)
 fell behind, 130 = interrupted, 2 = bad parameters. Realtime: the session's overload rules set the
@@ -120,12 +122,16 @@ class SimulatorNode(Node):
     # -- start -------------------------------------------------------------------------------
 
     def unmatched_agents(self) -> list[int]:
-        """Agents whose observation, control or status topic is not matched yet."""
+        """Agents not ready for step 0: their observation, control or status topic is not matched
+        yet from this side, or their process has not said it is matched from its own side (its
+        first resume request, `TeamSession.unready`)."""
         out = self.out
+        unready = set(self.session.unready())
         return [
             a
             for r, a in enumerate(self.sim.ids)
-            if min(
+            if a in unready
+            or min(
                 out.observation[r].get_subscription_count(),
                 self.control_subs[r].get_publisher_count(),
                 self.status_subs[r].get_publisher_count(),
@@ -199,6 +205,8 @@ class SimulatorNode(Node):
             return
         answer = self.session.resume(r)
         if answer is None:
+            if not self.session.started and self.params.autostart and not self.unmatched_agents():
+                self._start()  # the last agent to be ready starts time at once
             return
         self.out.resume(r, answer)
         if answer.notice is not None:

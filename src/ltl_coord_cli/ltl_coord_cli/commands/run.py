@@ -28,6 +28,7 @@ from ltl_coord_cli.scenario_arg import load_scenario_arg
 from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, OVERLOAD_RESPONSES
 
 MAX_RATE = 1e3  # [1] the simulator's `rate` parameter range
+RATE_AUTO = "auto"  # --rate: the calibration chooses
 
 DEFAULT_FOXGLOVE = "127.0.0.1:8765"
 
@@ -78,12 +79,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--rate",
-        type=float,
+        type=_rate_arg,
         default=1.0,
         metavar="X",
         help="realtime mode: simulated seconds per wall second (default 1); checked first "
         "against a short lockstep calibration of the team (refused above half the rate it "
-        "reached)",
+        "reached); auto: 1, or the highest rate the calibration allows when that is lower",
     )
     p.add_argument(
         "--force-rate",
@@ -350,13 +351,24 @@ def _process_faults(args: argparse.Namespace, scenario) -> tuple:
     return process
 
 
-def _check_rate(args: argparse.Namespace, options, period: float) -> None:
-    """Realtime: refuse a --rate above the budget of a short lockstep calibration of the same team
-    (`ltl_coord_cli.rate_budget`), unless --force-rate."""
+def _rate_arg(text: str) -> float | str:
+    """--rate: a number, or `auto` (chosen by the calibration)."""
+    if text == RATE_AUTO:
+        return RATE_AUTO
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number or {RATE_AUTO}, got {text!r}") from None
+
+
+def _check_rate(args: argparse.Namespace, options, period: float) -> float:
+    """Realtime: the rate to run at. A number is refused above the budget of a short lockstep
+    calibration of the same team (`ltl_coord_cli.rate_budget`), unless --force-rate; `auto` is 1
+    or the budget's highest rate when that is lower."""
     if args.force_rate:
         if not args.quiet:
             print(f"run: --rate {args.rate:g} not checked (--force-rate)", file=sys.stderr, flush=True)
-        return
+        return float(args.rate)
     from ltl_coord_cli.rate_budget import CalibrationError, calibrate, refusal
 
     if not args.quiet:
@@ -369,16 +381,20 @@ def _check_rate(args: argparse.Namespace, options, period: float) -> None:
         budget = calibrate(options, period)
     except CalibrationError as exc:
         raise CliError(f"the realtime calibration failed: {exc} (--force-rate skips it)", code=3) from None
-    message = refusal(args.rate, budget)
+    auto = args.rate == RATE_AUTO
+    rate = min(1.0, budget.max_rate) if auto else float(args.rate)
+    message = None if auto else refusal(rate, budget)
     if message is not None:
         raise CliError(message)
     if not args.quiet:
         print(
             f"run: calibration {budget.steps_per_second:.0f} steps/s in lockstep ({budget.wall:.1f} s): "
-            f"--rate up to {budget.max_rate:.2f}, asked {args.rate:g}",
+            f"--rate up to {budget.max_rate:.2f}, "
+            + (f"auto: running at {rate:.2f}" if auto else f"asked {rate:g}"),
             file=sys.stderr,
             flush=True,
         )
+    return rate
 
 
 @contextlib.contextmanager
@@ -406,7 +422,12 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
     from ltl_coord_core.exit_codes import ExitCode
     from ltl_coord_core.sim import rundir
 
-    if not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE):
+    if args.rate == RATE_AUTO:
+        if args.mode != "realtime":
+            raise CliError(f"--rate {RATE_AUTO} needs --mode realtime")
+        if args.force_rate:
+            raise CliError(f"--rate {RATE_AUTO} is chosen by the calibration that --force-rate skips")
+    elif not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE):
         raise CliError(f"--rate must be a positive number up to {MAX_RATE:g}, got {args.rate:g}")
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0):
         raise CliError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
@@ -417,7 +438,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         out_dir=out_dir.resolve(),
         duration=args.duration if args.duration is not None else scenario.simulation.duration,
         mode=args.mode,
-        rate=args.rate,
+        rate=1.0 if args.rate == RATE_AUTO else args.rate,
         on_overload=args.on_overload or DEFAULT_RESPONSE,
         step_timeout=args.step_timeout,
         progress=not args.quiet,
@@ -431,7 +452,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         loss=args.loss,
     )
     if args.mode == "realtime":
-        _check_rate(args, options, scenario.simulation.control_period)
+        options = replace(options, rate=_check_rate(args, options, scenario.simulation.control_period))
     staged = stage_run_dir(out_dir, args.overwrite)
     with _write_errors(staged):
         outcome = run_distributed(replace(options, out_dir=staged.staging.resolve()))

@@ -88,6 +88,7 @@ SESSION_KEYS = (
     "late_commands",
     "missing_commands",
     "invalid_commands",
+    "invalid_events",
     "handover_steps",
     "handover_overlap_steps",
     "longest_handover_overlap",
@@ -238,6 +239,7 @@ class TeamSession:
         self.late_commands = 0
         self.missing_commands = 0
         self.invalid_commands = 0
+        self.invalid_events = 0  # goal events naming no point of interest of the scenario
         self.events_received = 0
         self.events: dict[int, RelayedEvent] = {}  # turn -> first copy received
         self._events_republished = 0
@@ -245,6 +247,9 @@ class TeamSession:
         self.conflicts_by_agent = [0] * n
         self.event_conflicts = 0
         self.timed_out: list[int] = []
+        # before time starts: the rows whose process asked to resume, which it does once every
+        # per-step endpoint is matched from its side (the simulator's side is its own to check)
+        self.ready = [False] * n
         self.started = False
         self.finishing_since: float | None = None
         self.exit_code = ExitCode.OK
@@ -272,6 +277,12 @@ class TeamSession:
 
     def _note(self, level: str, text: str) -> None:
         self._notices.append(Notice(level, text))
+
+    def unready(self) -> list[int]:
+        """Agent ids whose process has not asked to resume yet: time starts without them only at the
+        risk of its first command being lost (a reliable sample its writer sent before it knew the
+        simulator's reader is not delivered)."""
+        return [self.sim.ids[r] for r in range(self.sim.n) if not self.ready[r]]
 
     def start(self) -> None:
         """Time starts: the caller publishes step 0."""
@@ -499,7 +510,17 @@ class TeamSession:
     # -- events, status, conflicts -----------------------------------------------------------
 
     def offer_event(self, event: GoalEvent, step: int) -> bool:
-        """A goal event from the event topic (emitted at `step`); True when it is new to the record."""
+        """A goal event from the event topic (emitted at `step`); True when it is new to the record.
+        An event naming no point of interest of the scenario cannot be a plan step's goal: it is
+        counted (`invalid_events`), noted and kept out of the record and of the re-sent history."""
+        if event.point not in self.sim.scenario.points:
+            self.invalid_events += 1
+            self._note(
+                "warn",
+                f"goal event of turn {event.turn} from agent {event.agent} names {event.point!r}, "
+                "no point of interest of the scenario: ignored",
+            )
+            return False
         self.events.setdefault(event.turn, RelayedEvent(step, event))
         if event.turn < self.events_received:
             return False
@@ -528,8 +549,12 @@ class TeamSession:
     # -- resume ------------------------------------------------------------------------------
 
     def resume(self, r: int) -> Resume | None:
-        """Row r's process asks to resume (idempotent; ignored before time starts and at the end)."""
-        if not self.started or self.finishing_since is not None:
+        """Row r's process asks to resume (idempotent). Before time starts the request says the
+        process is ready (`unready`); at the end it is ignored."""
+        if not self.started:
+            self.ready[r] = True
+            return None
+        if self.finishing_since is not None:
             return None
         sim = self.sim
         turns = sorted(self.events)[self._events_republished :]
@@ -624,6 +649,7 @@ class TeamSession:
             "late_commands": self.late_commands,
             "missing_commands": self.missing_commands,
             "invalid_commands": self.invalid_commands,
+            "invalid_events": self.invalid_events,
             "handover_steps": sim.handover_steps,
             "handover_overlap_steps": sim.overlap_steps,
             "longest_handover_overlap": sim.longest_overlap,
