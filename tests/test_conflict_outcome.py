@@ -136,7 +136,7 @@ def test_inprocess_reports_the_planted_conflict(outcomes):
     assert "could not apply the event of turn 0" in inproc.summary["stop_reason"]
     assert inproc.summary["event_conflicts"] == len(ids)
     # the other copy names no point of interest: the simulator keeps it out of the record
-    assert inproc.summary["invalid_events"] == 1
+    assert inproc.summary["rejected_claims"] == 1
     assert inproc.summary["goal_times"][0]["point"] == first.point
 
 
@@ -153,4 +153,4 @@ def test_ros_lockstep_reports_it_the_same_way(outcomes):
     assert set(ros) == set(inproc.summary)
     # whichever copy reached the simulator first, the record holds the real one
     assert ros["goal_times"][0] == inproc.summary["goal_times"][0]
-    assert ros["invalid_events"] in (0, 1)
+    assert ros["rejected_claims"] in (0, 1)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from ltl_coord_cli.errors import CliError
-from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, check_faults, parse_fault
+from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition, check_faults, parse_fault
 
 IDS = (1, 2, 3, 4, 5)
 
@@ -112,3 +112,51 @@ def test_a_process_is_killed_again_only_after_a_restart():
     assert str(err.value) == (
         "--fault 'kill-agent:4@7,restart-after:1': agent_4 is already killed (no restart) by 'kill-agent:4@2'"
     )
+
+
+def test_partition():
+    assert parse_fault("partition:2@3.5,for:2") == Partition("partition:2@3.5,for:2", 2, 3.5, 2.0)
+    check_faults([parse_fault("partition:2@1,for:30")], IDS, step_timeout=10.0)  # a stop is allowed
+    with pytest.raises(CliError) as err:
+        check_faults([parse_fault("partition:7@1,for:2")], IDS, step_timeout=10.0)
+    assert str(err.value) == "--fault 'partition:7@1,for:2': unknown agent id 7 (scenario ids: 1, 2, 3, 4, 5)"
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("partition:2@1", "--fault 'partition:2@1': no duration: expected partition:ID@T,for:S"),
+        ("partition:2@1,for:0", "--fault 'partition:2@1,for:0': duration S must be positive, got 0"),
+        ("partition:2,for:1", "--fault 'partition:2,for:1': no time: expected partition:ID@T,for:S"),
+        ("partition@1", "--fault 'partition@1': expected partition:ID@T,for:S"),
+    ],
+)
+def test_bad_partitions_name_the_spec_and_the_problem(spec, message):
+    with pytest.raises(CliError) as err:
+        parse_fault(spec)
+    assert str(err.value) == message
+
+
+def test_the_link_injector_cuts_at_the_sim_time_and_heals_after_the_wall_duration(monkeypatch):
+    from ltl_coord_cli import fault_injection
+
+    now = [100.0]
+    monkeypatch.setattr(fault_injection.time, "monotonic", lambda: now[0])
+    calls: list[tuple[str, float]] = []
+    injector = fault_injection.LinkFaultInjector(
+        [parse_fault("partition:3@2,for:1.5"), parse_fault("kill-sim@9")],
+        lambda node, percent: calls.append((node, percent)),
+        loss=5.0,
+    )
+    injector.tick(1.99)
+    assert calls == []
+    injector.tick(2.0)
+    assert calls == [("agent_3", 100.0)]
+    now[0] += 1.49
+    injector.tick(2.0)  # lockstep: sim time stands still while the agent is cut off
+    assert calls == [("agent_3", 100.0)]
+    now[0] += 0.01
+    injector.tick(2.0)
+    injector.tick(50.0)
+    assert calls == [("agent_3", 100.0), ("agent_3", 5.0)]
+    assert len(injector.log) == 2 and "link back (5% loss) 1.50 s after the cut" in injector.log[1]

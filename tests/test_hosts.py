@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -33,6 +34,8 @@ ROOT = Path(__file__).resolve().parent.parent
 DURATION = 20.0  # [s] sim: 2000 lockstep steps, every per-step message over the links
 LOSS_DURATION = 10.0  # [s] sim: at 5 % loss the steps that lost a datagram wait for its resend
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
+FAST_EVENTS = ROOT / "tests" / "data" / "fast_events.yaml"  # goal events every ~0.6 s sim
+FAST_DURATION = 6.0  # [s] sim
 SNIFF_SECONDS = 4.0  # [s] wall: longer than the 3 s period of the participants' announcements
 
 
@@ -115,22 +118,22 @@ def test_loss_rules_drop_udp_both_ways():
 RUN_TIMEOUT = 300.0  # [s] wall: a generous bound on a short run over the links
 
 
-def _run_cli(out: Path, *args: str, while_running=None) -> tuple[subprocess.Popen, str]:
+def _run_cli(out: Path, *args: str, while_running=None) -> tuple[subprocess.Popen, str, str]:
     """`ltl-coord run --hosts netns ARGS` in its own process (as a user runs it: a process that
     created a participant on the host's own network before cannot discover the team's), with
-    `while_running(cli, children)` called once time has started; returns the finished process and
-    its standard error."""
+    `while_running(cli, children)` called once time has started; returns the finished process, its
+    standard output and its standard error."""
     cli = start_run("--hosts", "netns", "--out", str(out), "--no-plot", "--quiet", *args)
     try:
         children = wait_for_start(cli, out)
         if while_running is not None:
             while_running(cli, children)
-        _, stderr = cli.communicate(timeout=RUN_TIMEOUT)
+        stdout, stderr = cli.communicate(timeout=RUN_TIMEOUT)
     finally:
         if cli.poll() is None:
             cli.kill()
             cli.communicate()
-    return cli, stderr
+    return cli, stdout, stderr
 
 
 class IsolationProbe:
@@ -162,17 +165,24 @@ class IsolationProbe:
         self.announced = json.loads(sniff.stdout)
         host_shm = os.stat("/dev/shm").st_dev
         for c in children:
-            if "python" not in c.name():
+            # the snapshot also holds short-lived helpers of the host wrapper (mount, sh) that may
+            # be gone by now; the nodes live until the run ends
+            try:
+                if "python" not in c.name():
+                    continue
+                shm = Path(f"/proc/{c.pid}/root/dev/shm")
+                names = sorted(p.name for p in shm.iterdir())
+                private = os.stat(shm).st_dev != host_shm
+            except (psutil.NoSuchProcess, FileNotFoundError, ProcessLookupError):
                 continue
-            shm = Path(f"/proc/{c.pid}/root/dev/shm")
-            self.shm[str(c.pid)] = sorted(p.name for p in shm.iterdir())
-            self.shm_private[str(c.pid)] = os.stat(shm).st_dev != host_shm
+            self.shm[str(c.pid)] = names
+            self.shm_private[str(c.pid)] = private
 
 
 def test_netns_lockstep_run_is_isolated_and_equals_the_inprocess_run(scenario, reference, tmp_path):
     out = tmp_path / "run"
     probe = IsolationProbe()
-    cli, stderr = _run_cli(out, "--duration", f"{DURATION:g}", while_running=probe)
+    cli, _, stderr = _run_cli(out, "--duration", f"{DURATION:g}", while_running=probe)
     assert cli.returncode == 0, stderr
     _assert_same_run(out, reference)
     plan_addresses = {f"{vhosts.SUBNET}.{i + 1}" for i in range(len(scenario.agents) + 2)}
@@ -204,9 +214,83 @@ def short_reference(scenario, tmp_path_factory) -> Path:
 
 def test_netns_lockstep_run_with_5_percent_loss_equals_the_inprocess_run(scenario, short_reference, tmp_path):
     out = tmp_path / "run"
-    cli, stderr = _run_cli(out, "--duration", f"{LOSS_DURATION:g}", "--loss", "5")
+    cli, _, stderr = _run_cli(out, "--duration", f"{LOSS_DURATION:g}", "--loss", "5")
     assert cli.returncode == 0, stderr
     _assert_same_run(out, short_reference)
+    assert _ours(cli.pid) == set()
+
+
+def _active_and_passive_at(reference: Path, t: float) -> tuple[int, int]:
+    """From the in-process run: the agent active at sim time t, and another one (passive then)."""
+    traj = rundir.read_trajectory(reference)
+    k = int(round(t / 0.01))
+    ids = [int(a) for a in traj["agent_ids"]]
+    active = [ids[r] for r in range(len(ids)) if traj["mode"][k, r] == 1]
+    assert len(active) == 1, active
+    return active[0], next(a for a in ids if a != active[0])
+
+
+def test_netns_lockstep_partitions_of_the_active_and_of_a_passive_agent_wait_and_resume(
+    scenario, short_reference, tmp_path
+):
+    """Each agent's link cut for 2 s (every datagram dropped, both ways): the team waits for the
+    cut-off agent's command (2 s is inside the 10 s step timeout), the reliable topics deliver
+    what was held back once the link is back, and the run is the in-process one."""
+    active, passive = _active_and_passive_at(short_reference, 2.0)
+    out = tmp_path / "run"
+    cli, stdout, stderr = _run_cli(
+        out,
+        "--duration",
+        f"{LOSS_DURATION:g}",
+        "--fault",
+        f"partition:{active}@2,for:2",
+        "--fault",
+        f"partition:{passive}@5,for:2",
+    )
+    assert cli.returncode == 0, stderr
+    _assert_same_run(out, short_reference)
+    summary = rundir.read_summary(out)
+    assert summary["timed_out_agents"] == [] and summary["event_conflicts"] == 0
+    for agent, at in ((active, 2), (passive, 5)):
+        assert f"fault partition:{agent}@{at},for:2: agent_{agent}'s link cut at t = " in stdout, stdout
+        back = re.search(
+            rf"fault partition:{agent}@{at},for:2: agent_{agent}'s link back \(0% loss\) ([\d.]+) s after",
+            stdout,
+        )
+        assert back and float(back[1]) >= 2.0, stdout
+    assert _ours(cli.pid) == set()
+
+
+@pytest.fixture(scope="module")
+def fast_reference(tmp_path_factory) -> Path:
+    from ltl_coord_core.scenario import load_scenario
+
+    out = tmp_path_factory.mktemp("reference") / "run"
+    run_inprocess(load_scenario(FAST_EVENTS), duration=FAST_DURATION, out_dir=out)
+    return out
+
+
+def test_netns_an_agent_host_started_again_5_s_later_gets_the_event_history(fast_reference, tmp_path):
+    """A late joiner: an agent's process killed at t = 3 s (after several goal events of the
+    fast-events team) and started on its host 5 s later; it rebuilds its hybrid state from the
+    event history it receives over the links, and the run is the in-process one."""
+    events = rundir.read_events(fast_reference)
+    before = [e for e in events if e["time"] < 3.0]
+    assert len(before) >= 3, events  # there is a history to receive
+    late = 2
+    out = tmp_path / "run"
+    cli, stdout, stderr = _run_cli(
+        out,
+        str(FAST_EVENTS),
+        "--duration",
+        f"{FAST_DURATION:g}",
+        "--fault",
+        f"kill-agent:{late}@3,restart-after:5",
+    )
+    assert cli.returncode == 0, stderr
+    _assert_same_run(out, fast_reference)
+    assert f"agent_{late} started again" in stdout, stdout
+    assert f"agent_{late} asked to resume" in (out / "simulator.log").read_text()
     assert _ours(cli.pid) == set()
 
 

@@ -1,4 +1,5 @@
-"""The orchestrator's side of `--fault kill-agent` / `kill-sim` (`ltl_coord_cli.fault_spec`).
+"""The orchestrator's side of `--fault kill-agent` / `kill-sim` / `partition`
+(`ltl_coord_cli.fault_spec`).
 
 `ProcessFaultInjector.tick(sim_time, children)` is called from the supervision loop of
 `orchestrate.run_distributed`: when the run's sim time (from `/clock`) reaches a fault's T it sends
@@ -7,6 +8,11 @@ agent command, a new log file `agent_<id>.restart<n>.log`) S wall seconds later 
 dead child in `children`. Until then its death is expected (`expected_dead`) and does not stop the
 run; without a restart the simulator's step timeout (lockstep: an unanswered step; realtime: no
 command) names the silent agent and stops the run.
+
+`LinkFaultInjector.tick(sim_time)`, from the same loop: when the sim time reaches a partition's T
+the agent's link drops every datagram (`VirtualHosts.set_loss`, 100%), and S wall seconds later it
+has the run's loss again. The processes live on; whatever the reliable topics did not deliver
+meanwhile is repaired once the link is back.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import IO, TYPE_CHECKING
 
-from ltl_coord_cli.fault_spec import KillAgent, KillSimulator
+from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition
 
 if TYPE_CHECKING:
     from ltl_coord_cli.orchestrate import Child
@@ -105,3 +111,50 @@ class ProcessFaultInjector:
             if p.target == child.name and p.killed_at is not None and any(child is k for k in self.killed):
                 return f"fault {p.fault.spec} injected: "
         return ""
+
+
+@dataclass
+class _Cut:
+    fault: Partition
+    cut_at: float | None = None  # time.monotonic() [s]
+    healed: bool = False
+
+
+class LinkFaultInjector:
+    """Cuts and heals the agents' links named by the partitions; see the module doc."""
+
+    def __init__(
+        self,
+        faults: Iterable[object],
+        set_loss: Callable[[str, float], None],
+        loss: float,
+        stream: IO[str] | None = None,
+    ) -> None:
+        """`set_loss(node, percent)` sets a host's link loss; `loss` [%] is the run's own."""
+        self.cuts = [_Cut(f) for f in faults if isinstance(f, Partition)]
+        self.set_loss = set_loss
+        self.loss = loss
+        self.stream = stream
+        self.log: list[str] = []  # one line per cut and per heal
+
+    def _note(self, line: str) -> None:
+        self.log.append(line)
+        if self.stream is not None:
+            self.stream.write(f"\nrun: {line}\n")
+            self.stream.flush()
+
+    def tick(self, sim_time: float) -> None:
+        now = time.monotonic()
+        for c in self.cuts:
+            node = f"agent_{c.fault.agent_id}"
+            if c.cut_at is None and sim_time >= c.fault.at:
+                self.set_loss(node, 100.0)
+                c.cut_at = now
+                self._note(f"fault {c.fault.spec}: {node}'s link cut at t = {sim_time:.2f} s sim")
+            elif c.cut_at is not None and not c.healed and now - c.cut_at >= c.fault.duration:
+                self.set_loss(node, self.loss)
+                c.healed = True
+                self._note(
+                    f"fault {c.fault.spec}: {node}'s link back ({self.loss:g}% loss) "
+                    f"{now - c.cut_at:.2f} s after the cut, at t = {sim_time:.2f} s sim"
+                )

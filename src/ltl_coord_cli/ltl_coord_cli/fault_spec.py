@@ -9,6 +9,8 @@ frozen dataclass. Kinds of this module (process faults):
   seconds later (the node resumes from the event history and the simulator's copy of its last
   command), without it the simulator names the silent agent and the run stops (exit 3).
 - `kill-sim@T`: at sim time T [s] the orchestrator sends SIGKILL to the simulator's process group.
+- `partition:ID@T,for:S` (`--hosts netns`): at sim time T [s] every UDP datagram on agent ID's
+  link is dropped, both directions, for S wall seconds; then the link's loss is what it was.
 - `events:delay=S,drop=P,dup=P,reorder=P,seed=N` (any subset): every agent node injects these faults
   on the goal events it receives (`ltl_coord_core.event_faults`: bounds, re-publication); passed
   to the agents as their `event_faults` parameter. At most one per run.
@@ -47,6 +49,16 @@ class KillSimulator:
 
     spec: str
     at: float  # [s] sim time
+
+
+@dataclass(frozen=True)
+class Partition:
+    """Cut agent `agent_id`'s link at sim time `at` for `duration` wall seconds."""
+
+    spec: str
+    agent_id: int
+    at: float  # [s] sim time
+    duration: float  # [s] wall
 
 
 @dataclass(frozen=True)
@@ -100,6 +112,25 @@ def _parse_kill_agent(spec: str, rest: str) -> KillAgent:
     return KillAgent(spec, int(agent), _time(spec, at.strip(), "time T"), restart)
 
 
+def _parse_partition(spec: str, rest: str) -> Partition:
+    form = "expected partition:ID@T,for:S"
+    if not rest.startswith(":"):
+        raise _error(spec, form)
+    head, _, option = rest[1:].partition(",")
+    agent, at_sign, at = head.partition("@")
+    if not at_sign:
+        raise _error(spec, f"no time: {form}")
+    if not re.fullmatch(r"[0-9]+", agent.strip()):
+        raise _error(spec, f"agent id {agent.strip()!r} is not a non-negative integer")
+    name, colon, value = option.partition(":")
+    if name.strip() != "for" or not colon:
+        raise _error(spec, f"no duration: {form}")
+    duration = _time(spec, value.strip(), "duration S")
+    if duration <= 0:
+        raise _error(spec, f"duration S must be positive, got {value.strip()}")
+    return Partition(spec, int(agent), _time(spec, at.strip(), "time T"), duration)
+
+
 def _parse_kill_sim(spec: str, rest: str) -> KillSimulator:
     if not rest.startswith("@"):
         raise _error(spec, "expected kill-sim@T")
@@ -118,6 +149,7 @@ def _parse_events(spec: str, rest: str) -> EventFaultSpec:
 _PARSERS: dict[str, Callable[[str, str], object]] = {
     "kill-agent": _parse_kill_agent,
     "kill-sim": _parse_kill_sim,
+    "partition": _parse_partition,
     "events": _parse_events,
 }
 
@@ -139,6 +171,12 @@ def check_faults(faults: Iterable[object], agent_ids: Iterable[int], step_timeou
     ids = sorted(agent_ids)
     gone: dict[str, str] = {}  # target -> the spec that killed it for good
     for f in sorted(faults, key=lambda f: getattr(f, "at", 0.0)):
+        if isinstance(f, Partition):
+            if f.agent_id not in ids:
+                raise _error(
+                    f.spec, f"unknown agent id {f.agent_id} (scenario ids: {', '.join(map(str, ids))})"
+                )
+            continue
         if isinstance(f, KillAgent):
             if f.agent_id not in ids:
                 raise _error(

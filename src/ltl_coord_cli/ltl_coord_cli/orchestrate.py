@@ -66,7 +66,8 @@ class RunOptions:
     progress: bool = True
     record: bool = False  # write every topic of the run to RUN_DIR/run.mcap
     event_faults: str = ""  # faults injected on every agent's received events ('' = none)
-    # process faults (`ltl_coord_cli.fault_spec.KillAgent` / `KillSimulator`) this orchestrator injects
+    # process and link faults (`ltl_coord_cli.fault_spec.KillAgent` / `KillSimulator` / `Partition`)
+    # this orchestrator injects
     faults: tuple = ()
     # (host, port) of the Foxglove bridge node serving the live team; None = no bridge
     foxglove: tuple[str, int] | None = None
@@ -483,6 +484,21 @@ def _fault_injector(
     return injector
 
 
+def _link_injector(options: RunOptions, hosts, stream: IO[str], outcome: RunOutcome):
+    """The partition injector of `options.faults` (None without partitions or virtual hosts); its
+    log is the outcome's."""
+    from ltl_coord_cli.fault_injection import LinkFaultInjector
+    from ltl_coord_cli.fault_spec import Partition
+
+    if hosts is None or not any(isinstance(f, Partition) for f in options.faults):
+        return None
+    injector = LinkFaultInjector(
+        options.faults, hosts.set_loss, options.loss, stream if options.progress else None
+    )
+    injector.log = outcome.faults
+    return injector
+
+
 class _DeferredInterrupt:
     """Ctrl-C (SIGINT) while a run is supervised: the handler only notes it, and `check` raises
     KeyboardInterrupt at the supervision loop's own points. Python's default handler raises it
@@ -658,6 +674,7 @@ def run_distributed(
         if on_started is not None:
             on_started(children)
         injector = _fault_injector(options, env, out_dir, stream, outcome, on_host)
+        links = _link_injector(options, hosts, stream, outcome)
         while True:
             spin(0.1)
             progress.show(
@@ -665,6 +682,8 @@ def run_distributed(
             )
             if injector is not None:
                 injector.tick(observer.sim_time, children)
+            if links is not None:
+                links.tick(observer.sim_time)
             dead = next(
                 (
                     c

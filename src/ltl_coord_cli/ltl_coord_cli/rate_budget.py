@@ -51,7 +51,10 @@ class CalibrationError(RuntimeError):
 
 def calibrate(options, period: float) -> Budget:
     """Run `CALIBRATION_STEPS` lockstep steps of `options`' team (an `orchestrate.RunOptions`;
-    no faults, no recording, no progress, no live view) in a scratch directory; its steps/s."""
+    no faults, no recording, no progress, no live view, and on virtual hosts no packet loss) in a
+    scratch directory; its steps/s. Loss is left out because lockstep waits for every lost
+    datagram's resend and realtime does not: what it costs realtime are late and missing
+    commands, which the run counts, not a lower budget."""
     from ltl_coord_cli.orchestrate import run_distributed
     from ltl_coord_core.exit_codes import ExitCode
     from ltl_coord_core.sim import rundir
@@ -69,6 +72,7 @@ def calibrate(options, period: float) -> Budget:
             faults=(),
             event_faults="",
             foxglove=None,
+            loss=0.0,
         )
         outcome = run_distributed(calib)
         if outcome.exit_code == ExitCode.INTERRUPTED:

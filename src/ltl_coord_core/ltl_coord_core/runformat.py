@@ -155,7 +155,7 @@ class Summary(TypedDict):
     late_commands: NotRequired[int]
     missing_commands: NotRequired[int]
     invalid_commands: NotRequired[int]
-    invalid_events: NotRequired[int]  # goal events naming no point of interest (not recorded)
+    rejected_claims: NotRequired[int]  # goal events the physics contradicts (not recorded)
     handover_steps: NotRequired[int]
     handover_overlap_steps: NotRequired[int]
     longest_handover_overlap: NotRequired[float]

@@ -10,7 +10,14 @@ that share of the UDP datagrams on every host's link, each direction). Figures: 
 trajectory equal the one-host run's (lockstep: reliable QoS retransmits what the links lose).
 Needs root for the namespaces (one line and exit 2 otherwise).
 
-    ltl-coord bench multihost [SCENARIO] [--duration S] [--loss P ...] [--static-peers] [--out FILE]
+`--mode realtime` (at `--rate`, default 1, not calibrated: the rows are the measurement) runs the
+same rows in realtime: nothing waits for a resend, so the figures are what the team did under
+the losses: late, missing and expired commands, collisions, connectivity breaks and hybrid
+violations, the largest kappa divergence [turns] and the longest stretch without an active agent
+[steps].
+
+    ltl-coord bench multihost [SCENARIO] [--duration S] [--loss P ...] [--static-peers]
+                              [--mode lockstep|realtime] [--rate X] [--out FILE]
 """
 
 from __future__ import annotations
@@ -62,6 +69,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="S",
         help="wall time one lockstep step may wait for an agent (default 60 s: losses stall steps)",
     )
+    p.add_argument(
+        "--mode",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="lockstep (default: equality with the one-host run) or realtime (what the losses did)",
+    )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="realtime: sim seconds per wall second (default 1)",
+    )
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
 
 
@@ -82,6 +102,7 @@ def one_run(
     loss: float,
     static_peers: bool,
     step_timeout: float,
+    rate: float | None = None,
 ) -> dict:
     """One `ltl-coord run` in a process of its own: in a process that had already run a local
     team, the netns run's observer discovered no node (observed; Fast DDS keeps state per process)."""
@@ -104,6 +125,8 @@ def one_run(
     ]
     if hosts == "netns":
         cmd += ["--loss", str(loss)] + (["--static-peers"] if static_peers else [])
+    if rate is not None:
+        cmd += ["--mode", "realtime", "--rate", str(rate), "--force-rate"]
     t0 = time.monotonic()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     errors = [ln for ln in proc.stderr.splitlines() if "error" in ln]
@@ -114,8 +137,31 @@ def one_run(
         "cause": errors[-1] if errors else "",
         "total_wall_s": time.monotonic() - t0,
     }
-    record.update(summary_figures(out_dir, proc.returncode == 0))
+    record.update(summary_figures(out_dir, proc.returncode in (0, 1)))
+    if rate is not None and record["ok"]:
+        record.update(realtime_figures(out_dir))
+    elif proc.returncode != 0:
+        record["ok"] = False
     return record
+
+
+def realtime_figures(out_dir: Path) -> dict:
+    """A realtime row's figures from its summary.json: what the team did under the losses."""
+    import json
+
+    s = json.loads((out_dir / "summary.json").read_text())
+    return {
+        "late_commands": s["late_commands"],
+        "missing_commands": s["missing_commands"],
+        "expired_commands": s["expired_commands"],
+        "collisions": len(s["collisions"]),
+        "connectivity_breaks": len(s["connectivity_breaks"]),
+        "hybrid_violations": len(s["hybrid_violations"]),
+        "kappa_divergence": s["kappa_divergence"],
+        "longest_no_active_steps": s["longest_no_active_steps"],
+        "min_clearance_m": s["min_clearance"],
+        "rate_final": s["rate_final"],
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -128,28 +174,40 @@ def run(args: argparse.Namespace) -> int:
         if not (np.isfinite(p) and 0 <= p < 100):
             raise CliError(f"--loss must be a percentage in [0, 100), got {p:g}")
     check_support(need_nft=any(p > 0 for p in losses))
+    if not (np.isfinite(args.rate) and args.rate > 0):
+        raise CliError(f"--rate must be a positive number, got {args.rate:g}")
+    rate = args.rate if args.mode == "realtime" else None
     scenario = load(args.scenario)
     record = {
         **record_header("multihost", False),
         "scenario": scenario.name,
         "duration_s": args.duration,
         "static_peers": args.static_peers,
+        "mode": args.mode,
+        "rate": rate,
         "rows": [],
     }
     with tempfile.TemporaryDirectory(prefix="bench-multihost-") as tmp:
         reference = Path(tmp) / "local"
         record["rows"].append(
-            one_run(scenario, args.duration, reference, "local", 0.0, False, args.step_timeout)
+            one_run(scenario, args.duration, reference, "local", 0.0, False, args.step_timeout, rate)
         )
         for i, loss in enumerate(losses):
             out = Path(tmp) / f"netns{i}"
-            row = one_run(scenario, args.duration, out, "netns", loss, args.static_peers, args.step_timeout)
-            if row.get("ok") and record["rows"][0].get("ok"):
+            row = one_run(
+                scenario, args.duration, out, "netns", loss, args.static_peers, args.step_timeout, rate
+            )
+            if rate is None and row.get("ok") and record["rows"][0].get("ok"):
                 row["same_as_local"] = _same_run(out, reference)
             record["rows"].append(row)
     record["load_after"] = procs.load()
-    print_record(record)
+    if rate is None:
+        print_record(record)
+    else:
+        print_realtime_record(record)
     write_json(args.out, record)
+    if rate is not None:
+        return 0 if all(r.get("ok") and r.get("invariants_ok") for r in record["rows"]) else 1
     return 0 if all(r.get("ok") and r.get("same_as_local", True) for r in record["rows"]) else 1
 
 
@@ -172,6 +230,56 @@ def print_record(record: dict) -> None:
         same = {True: "yes", False: "NO", None: "(reference)"}[r.get("same_as_local")]
         rows.append([where, f"{r['wall_s']:.1f}", f"{r['steps_per_second']:.0f}", ratio, same])
     print(table(("hosts", "wall [s]", "steps/s", "wall / one host", "events + trajectory = one host"), rows))
+    print(
+        f"(load average {record['load_before']['load_1min']} before, "
+        f"{record['load_after']['load_1min']} after, "
+        f"{record['machine']['cores']} cores)"
+    )
+
+
+def print_realtime_record(record: dict) -> None:
+    print(
+        f"== realtime run across virtual hosts: {record['scenario']}, {record['duration_s']:g} s sim "
+        f"at rate {record['rate']:g}" + (", static peers" if record["static_peers"] else "") + " =="
+    )
+    rows = []
+    for r in record["rows"]:
+        where = "one host (shm)" if r["hosts"] == "local" else f"netns, loss {r['loss_percent']:g} %"
+        if not r.get("ok"):
+            rows.append(
+                [where] + ["-"] * 7 + [f"FAILED (exit {r['exit_code']}): {r.get('cause') or 'no summary'}"]
+            )
+            continue
+        violations = f"{r['collisions']}/{r['connectivity_breaks']}/{r['hybrid_violations']}"
+        rows.append(
+            [
+                where,
+                f"{r['real_time_factor']:.2f}",
+                str(r["late_commands"]),
+                str(r["missing_commands"]),
+                str(r["expired_commands"]),
+                violations,
+                f"{r['kappa_divergence']}",
+                str(r["longest_no_active_steps"]),
+                "ok" if r["invariants_ok"] else "INVARIANT BROKEN",
+            ]
+        )
+    print(
+        table(
+            (
+                "hosts",
+                "real-time factor",
+                "late",
+                "missing",
+                "expired",
+                "collisions/breaks/hybrid",
+                "max kappa divergence",
+                "longest no active [steps]",
+                "run",
+            ),
+            rows,
+        )
+    )
     print(
         f"(load average {record['load_before']['load_1min']} before, "
         f"{record['load_after']['load_1min']} after, "

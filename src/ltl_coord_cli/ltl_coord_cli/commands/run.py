@@ -117,6 +117,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "sends SIGKILL to agent ID at sim time T [s] and, with restart-after, starts it "
         "again S wall seconds later (it resumes exactly: lockstep result unchanged); "
         "kill-sim@T kills the simulator at sim time T; "
+        "partition:ID@T,for:S (--hosts netns) drops every datagram on agent ID's link from "
+        "sim time T for S wall seconds; "
         "events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset) makes every agent "
         "delay (uniform in [0, S] s, S <= 1), lose (P < 1; its events are re-published), "
         "duplicate and reorder the goal events it receives",
@@ -322,7 +324,8 @@ def _check_hosts(args: argparse.Namespace) -> None:
     if args.hosts == "netns":
         from ltl_coord_cli.hosts import check_support
 
-        check_support(need_nft=args.loss > 0)
+        cuts = any(text.strip().startswith("partition") for text in args.fault)
+        check_support(need_nft=args.loss > 0 or cuts)
 
 
 def _event_faults(args: argparse.Namespace) -> str:
@@ -338,14 +341,17 @@ def _event_faults(args: argparse.Namespace) -> str:
 
 
 def _process_faults(args: argparse.Namespace, scenario) -> tuple:
-    """The kill-agent/kill-sim faults of `--fault`, checked against the scenario and options
-    (`ltl_coord_cli.fault_spec`); CliError naming the spec before anything starts."""
-    from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, check_faults, parse_fault
+    """The kill-agent/kill-sim/partition faults of `--fault`, checked against the scenario and
+    options (`ltl_coord_cli.fault_spec`); CliError naming the spec before anything starts."""
+    from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition, check_faults, parse_fault
 
     faults = [parse_fault(text) for text in args.fault]
-    process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator))
+    process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator | Partition))
     if process and args.backend != "ros":
-        raise CliError(f"--fault {process[0].spec!r}: process faults need --backend ros")
+        raise CliError(f"--fault {process[0].spec!r}: process and link faults need --backend ros")
+    cut = next((f for f in process if isinstance(f, Partition)), None)
+    if cut is not None and args.hosts != "netns":
+        raise CliError(f"--fault {cut.spec!r}: a partition needs --hosts netns (a link of its own)")
     if math.isfinite(args.step_timeout) and args.step_timeout > 0:
         check_faults(process, (a.id for a in scenario.agents), args.step_timeout)
     return process

@@ -350,6 +350,31 @@ class TeamStepper:
         self.rec_gd[i, r] = goal_distance
         return True
 
+    def claim_problem(self, event: GoalEvent, step: int) -> str | None:
+        """Why the physics contradicts `event` (emitted at `step`), or None: it must name a point
+        of interest, come from a team member, and that agent's true position at the step must be
+        within its radius of the point (Definition 1: ||x_i(t_k) - c|| < r_i). A step outside the
+        recorded window cannot be checked (None)."""
+        c = self.scenario.points.get(event.point)
+        if c is None:
+            return f"names {event.point!r}, no point of interest of the scenario"
+        r = self.row.get(event.agent)
+        if r is None:
+            return f"agent {event.agent} is not in the team"
+        if not self._base <= step < self.recorded:
+            return None
+        x = self.rec_x[step - self._base, r]
+        # the agent's own test, on the state it was sent (hybrid.HybridState.goal_reached)
+        d0, d1, d2 = float(x[0]) - float(c[0]), float(x[1]) - float(c[1]), float(x[2]) - float(c[2])
+        distance = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        radius = self.scenario.agent(event.agent).radius
+        if not distance < radius:
+            return (
+                f"agent {event.agent} was {distance:.3f} m from {event.point} at step {step} "
+                f"(its radius {radius:g} m)"
+            )
+        return None
+
     def record_event(self, event: GoalEvent, step: int) -> bool:
         """A goal event from the event topic; kept once per turn, only for steps < the last one
         (a recorded exchange before the end time)."""

@@ -88,7 +88,7 @@ SESSION_KEYS = (
     "late_commands",
     "missing_commands",
     "invalid_commands",
-    "invalid_events",
+    "rejected_claims",
     "handover_steps",
     "handover_overlap_steps",
     "longest_handover_overlap",
@@ -239,7 +239,7 @@ class TeamSession:
         self.late_commands = 0
         self.missing_commands = 0
         self.invalid_commands = 0
-        self.invalid_events = 0  # goal events naming no point of interest of the scenario
+        self.rejected_claims = 0  # goal events the physics contradicts (`TeamStepper.claim_problem`)
         self.events_received = 0
         self.events: dict[int, RelayedEvent] = {}  # turn -> first copy received
         self._events_republished = 0
@@ -511,15 +511,13 @@ class TeamSession:
 
     def offer_event(self, event: GoalEvent, step: int) -> bool:
         """A goal event from the event topic (emitted at `step`); True when it is new to the record.
-        An event naming no point of interest of the scenario cannot be a plan step's goal: it is
-        counted (`invalid_events`), noted and kept out of the record and of the re-sent history."""
-        if event.point not in self.sim.scenario.points:
-            self.invalid_events += 1
-            self._note(
-                "warn",
-                f"goal event of turn {event.turn} from agent {event.agent} names {event.point!r}, "
-                "no point of interest of the scenario: ignored",
-            )
+        An event the physics contradicts (`TeamStepper.claim_problem`: no point of interest, not a
+        team member, the agent not at the point) is a rejected claim: counted (`rejected_claims`),
+        noted, and kept out of the record and of the history re-sent to restarted agents."""
+        problem = self.sim.claim_problem(event, step)
+        if problem is not None:
+            self.rejected_claims += 1
+            self._note("warn", f"goal event of turn {event.turn} rejected: {problem}")
             return False
         self.events.setdefault(event.turn, RelayedEvent(step, event))
         if event.turn < self.events_received:
@@ -649,7 +647,7 @@ class TeamSession:
             "late_commands": self.late_commands,
             "missing_commands": self.missing_commands,
             "invalid_commands": self.invalid_commands,
-            "invalid_events": self.invalid_events,
+            "rejected_claims": self.rejected_claims,
             "handover_steps": sim.handover_steps,
             "handover_overlap_steps": sim.overlap_steps,
             "longest_handover_overlap": sim.longest_overlap,
