@@ -43,15 +43,18 @@ def wait_for_children(cli: subprocess.Popen, count: int = 6, timeout: float = 90
     raise AssertionError(f"the orchestrator did not start {count} processes")
 
 
-def wait_for_start(cli: subprocess.Popen, out: Path, timeout: float = 90.0) -> list[psutil.Process]:
-    """The orchestrator's 6 children once the simulator logged that time started."""
+def wait_for_start(
+    cli: subprocess.Popen, out: Path, timeout: float = 90.0, count: int = 6
+) -> list[psutil.Process]:
+    """The orchestrator's `count` children (the paper team's simulator and 5 agents) once the
+    simulator logged that time started."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         assert cli.poll() is None, cli.communicate()
         log = out / "simulator.log"
         if log.exists() and "time starts" in log.read_text(errors="replace"):
             children = psutil.Process(cli.pid).children(recursive=True)
-            if len(children) >= 6:
+            if len(children) >= count:
                 return children
         time.sleep(0.2)
     raise AssertionError("the distributed run did not start")

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import psutil
 import pytest
 
@@ -36,6 +37,7 @@ LOSS_DURATION = 10.0  # [s] sim: at 5 % loss the steps that lost a datagram wait
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
 FAST_EVENTS = ROOT / "tests" / "data" / "fast_events.yaml"  # goal events every ~0.6 s sim
 FAST_DURATION = 6.0  # [s] sim
+FAST_WIDE = ROOT / "tests" / "data" / "fast_events_wide.yaml"  # d_con 8 m, no gravity
 SNIFF_SECONDS = 4.0  # [s] wall: longer than the 3 s period of the participants' announcements
 
 
@@ -64,7 +66,6 @@ def reference(scenario, tmp_path_factory) -> Path:
 def _assert_same_run(out: Path, reference: Path) -> None:
     assert rundir.read_events(out) == rundir.read_events(reference)
     traj, ref = rundir.read_trajectory(out), rundir.read_trajectory(reference)
-    import numpy as np
 
     for key in TRAJECTORY_KEYS:
         np.testing.assert_array_equal(traj[key], ref[key], err_msg=key)
@@ -118,15 +119,15 @@ def test_loss_rules_drop_udp_both_ways():
 RUN_TIMEOUT = 300.0  # [s] wall: a generous bound on a short run over the links
 
 
-def _run_cli(out: Path, *args: str, while_running=None) -> tuple[subprocess.Popen, str, str]:
+def _run_cli(out: Path, *args: str, while_running=None, nodes: int = 6) -> tuple[subprocess.Popen, str, str]:
     """`ltl-coord run --hosts netns ARGS` in its own process (as a user runs it: a process that
     created a participant on the host's own network before cannot discover the team's), with
-    `while_running(cli, children)` called once time has started; returns the finished process, its
-    standard output and its standard error."""
+    `while_running(cli, children)` called once time has started (and its `nodes` nodes exist);
+    returns the finished process, its standard output and its standard error."""
     cli = start_run("--hosts", "netns", "--out", str(out), "--no-plot", "--quiet", *args)
     try:
-        children = wait_for_start(cli, out)
         if while_running is not None:
+            children = wait_for_start(cli, out, count=nodes)
             while_running(cli, children)
         stdout, stderr = cli.communicate(timeout=RUN_TIMEOUT)
     finally:
@@ -223,7 +224,7 @@ def test_netns_lockstep_run_with_5_percent_loss_equals_the_inprocess_run(scenari
 def _active_and_passive_at(reference: Path, t: float) -> tuple[int, int]:
     """From the in-process run: the agent active at sim time t, and another one (passive then)."""
     traj = rundir.read_trajectory(reference)
-    k = int(round(t / 0.01))
+    k = round(t / 0.01)
     ids = [int(a) for a in traj["agent_ids"]]
     active = [ids[r] for r in range(len(ids)) if traj["mode"][k, r] == 1]
     assert len(active) == 1, active
@@ -258,6 +259,61 @@ def test_netns_lockstep_partitions_of_the_active_and_of_a_passive_agent_wait_and
             stdout,
         )
         assert back and float(back[1]) >= 2.0, stdout
+    assert _ours(cli.pid) == set()
+
+
+def test_netns_realtime_partitions_hold_the_cut_agent_passive_and_lose_no_event(tmp_path):
+    """Realtime, the fast-events team with d_con 8 m and no gravity: agents 1 and 3 cut off for
+    2 s each. The wall clock goes on: the cut agent's commands are missing, its held command
+    expires after held_age_max and it coasts on zero force (passive); when its turn comes the
+    team waits for its goal. After each heal it gets every event it missed (reliable,
+    transient-local): at the end every agent's kappa_i is the one the event count gives, and the
+    turns went round in priority order."""
+    out = tmp_path / "run"
+    cli, stdout, stderr = _run_cli(
+        out,
+        str(FAST_WIDE),
+        "--mode",
+        "realtime",
+        "--rate",
+        "0.5",
+        "--force-rate",
+        "--duration",
+        "8",
+        "--fault",
+        "partition:1@1,for:2",
+        "--fault",
+        "partition:3@4,for:2",
+    )
+    assert cli.returncode == 0, stderr
+    s = rundir.read_summary(out)
+    assert s["ok"] and not (s["collisions"] or s["connectivity_breaks"] or s["hybrid_violations"])
+    assert s["timed_out_agents"] == [] and s["missing_commands"] > 0 and s["expired_commands"] > 0
+    assert "agent_1's link back" in stdout and "agent_3's link back" in stdout, stdout
+    events = rundir.read_events(out)
+    assert [e["turn"] for e in events] == list(range(len(events))) and len(events) >= 4, events
+    order = [e["agent"] for e in events]
+    assert order == [(1, 2, 3)[i % 3] for i in range(len(order))], order
+    traj = rundir.read_trajectory(out)
+    # kappa_i in 1..N moves on by one per event (kappa mod N + 1). From t = 6 s (both links back
+    # for a second of sim time or more), at every step 0.2 s or more after the newest event
+    # every agent's kappa_i is the one the number of events so far gives
+    times = [e["time"] for e in events]
+    checked = 0
+    for k in np.flatnonzero(traj["time"] >= 6.0):
+        t = float(traj["time"][k])
+        if any(t - 0.2 < te <= t for te in times):
+            continue
+        expected = sum(te <= t for te in times) % 3 + 1
+        assert set(traj["kappa"][k].tolist()) == {expected}, (t, traj["kappa"][k], expected)
+        checked += 1
+    assert checked >= 50, checked
+    print(
+        f"realtime partitions: {len(events)} events, missing {s['missing_commands']}, "
+        f"late {s['late_commands']}, expired {s['expired_commands']}, "
+        f"kappa divergence {s['kappa_divergence']}, longest without an active agent "
+        f"{s['longest_no_active_steps']} steps, real-time factor {s['real_time_factor']:.2f}"
+    )
     assert _ours(cli.pid) == set()
 
 

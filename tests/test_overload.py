@@ -189,6 +189,46 @@ def test_a_silent_agent_is_not_slow():
     assert g.check(k) is None
 
 
+def test_an_agent_that_went_silent_is_not_slow_but_is_named_for_the_user():
+    """M steps 0.02 s wall apart; row 2 answers on time, then nothing over the last 30 steps
+    (0.6 s: a cut link, a dead process): more than the response's share missing, but no command
+    within SILENCE, so the rate stays; the warning's list names it."""
+    g, clock = _guard("slow")
+    k = _steps(g, clock, 0, M - 30, 0.02)
+    k = _steps(g, clock, k, 30, 0.02, miss_rows=(2,), answer_rows=(0, 1))
+    stats = g.commands.stats(clock(), since=0.0)
+    assert stats.agent_missing_share()[2] == pytest.approx(30 / M) and 30 / M > overload.RESPONSE_THRESHOLD
+    assert overload.SILENCE < 30 * 0.02
+    assert g.slow_agents(g.shares(), overload.SHARE_THRESHOLD, silent_too=True) == (3,)
+    assert g.slow_agents(g.shares(), overload.SHARE_THRESHOLD) == ()
+    assert g.check(k) is None and g.pace.rate == 1.0
+
+
+def test_a_silence_is_not_held_against_the_agent_once_it_answers_again():
+    """Row 2 silent for 0.6 s, then on time again (a link healed): the window of the next
+    decision starts after the silence, so no slow-down at all."""
+    g, clock = _guard("slow")
+    k = _steps(g, clock, 0, M - 30, 0.02)
+    k = _steps(g, clock, k, 30, 0.02, miss_rows=(2,), answer_rows=(0, 1))
+    assert g.silent_agents() == (3,) and g.check(k) is None
+    k = _steps(g, clock, k, 5, 0.02, miss_rows=(2,))  # its late answers to the held-back steps
+    k = _steps(g, clock, k, M - 5, 0.02)
+    assert g.silent_agents() == () and g.check(k) is None
+    assert g.pace.rate == 1.0 and g.slowdowns == 0
+
+
+def test_an_agent_answering_in_bursts_is_slow():
+    """The same steps missing, but row 2 still answers one step in ten of the last 30, so within
+    every SILENCE: slow, the rate goes down."""
+    g, clock = _guard("slow")
+    k = _steps(g, clock, 0, M - 30, 0.02)
+    for _ in range(3):
+        k = _steps(g, clock, k, 1, 0.02)
+        k = _steps(g, clock, k, 9, 0.02, miss_rows=(2,), answer_rows=(0, 1))
+    action = g.check(k)
+    assert isinstance(action, Slowed) and action.agents == (3,)
+
+
 def test_slow_lowers_to_what_the_slowest_agent_answers():
     g, clock = _guard("slow", rate=4.0)
     # M steps 0.01 s wall apart; row 1 answers each step late: 100 answers per second

@@ -88,7 +88,7 @@ def monitor_status(session: TeamSession, stamp: TimeMsg) -> MonitorStatus:
     if guard is not None:  # realtime: the shares of the last seconds, the rate, expired commands
         w = guard.shares()
         m.missing_share, m.late_share, m.share_window = w.missing_share, w.late_share, w.span
-        m.slow_agents = list(guard.slow_agents(w, overload.SHARE_THRESHOLD))
+        m.slow_agents = list(guard.slow_agents(w, overload.SHARE_THRESHOLD, silent_too=True))
         m.expired_commands = guard.expired_commands
         m.rate = guard.pace.rate
     m.header.stamp = stamp

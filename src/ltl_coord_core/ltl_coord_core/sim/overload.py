@@ -18,8 +18,11 @@ at the pace of the wall clock.
   was served since the last rate change (decided once per `MIN_DECISION_STEPS` periods of sim
   time); the user is warned above `SHARE_THRESHOLD`.
 
-An agent that sent nothing at all in the window is silent, not slow: the step-timeout rule names it
-(lowering the rate would not bring it back) and its held command expires meanwhile.
+An agent that sent nothing in the last `SILENCE` seconds of wall time is silent, not slow (a dead
+process, a cut link): lowering the rate would not bring it back, so no decision is taken while an
+agent is silent, and the next window starts after it (its silence is not held against it once it
+answers again); its held command expires meanwhile and the step-timeout rule names it if it stays
+silent. An agent that is only slow answers some of its observations in any such stretch.
 """
 
 from __future__ import annotations
@@ -58,6 +61,9 @@ RATE_FLOOR_FRACTION = 1.0 / 64.0  # [1] the lowest rate `slow` uses, a fraction 
 # [1/s] ... but not fewer steps per second than this (unless the requested rate asks for fewer):
 # slower, an agent's commands would come further apart than the step timeout and its watchdog allow
 FLOOR_STEPS_PER_SECOND = 2.0
+# [s] wall: an agent with no command in this long is silent, not slow (5 buckets; a slow agent
+# answers in bursts, and a pause of a loaded host's scheduler is a tenth of a second or two)
+SILENCE = 0.5
 HELD_AGE_MAX = 0.05  # [s] sim: the longest a command is held before it expires (5 periods of 0.01 s)
 
 BoolArray = NDArray[np.bool_]
@@ -415,13 +421,28 @@ class OverloadGuard:
         """The counts of the last `window` seconds (what the progress line shows)."""
         return self.commands.stats(self.clock())
 
-    def slow_agents(self, stats: WindowStats, threshold: float | None = None) -> tuple[int, ...]:
+    def slow_agents(
+        self, stats: WindowStats, threshold: float | None = None, *, silent_too: bool = False
+    ) -> tuple[int, ...]:
         """Agents missing more than `threshold` (default the response's) of the steps that did send
-        commands (a silent one is the step timeout's)."""
+        commands, and did within the last `SILENCE` seconds (a silent one is the step timeout's);
+        `silent_too`: the silent ones as well (whose commands are missing, for the user)."""
         limit = self.threshold if threshold is None else threshold
         share = stats.agent_missing_share()
+        now = self.clock()
+        recent = self.commands.stats(now, since=now - SILENCE).arrivals
         return tuple(
-            int(self.ids[r]) for r in range(len(self.ids)) if share[r] > limit and stats.arrivals[r] > 0
+            int(self.ids[r])
+            for r in range(len(self.ids))
+            if share[r] > limit and stats.arrivals[r] > 0 and (silent_too or recent[r] > 0)
+        )
+
+    def silent_agents(self) -> tuple[int, ...]:
+        """Agents served observations but without a single command in the last `SILENCE` [s]."""
+        now = self.clock()
+        recent = self.commands.stats(now, since=now - SILENCE)
+        return tuple(
+            int(self.ids[r]) for r in range(len(self.ids)) if recent.served[r] > 0 and recent.arrivals[r] == 0
         )
 
     def check(self, k: int, t_ns: int | None = None) -> OverloadAction | None:
@@ -432,6 +453,12 @@ class OverloadGuard:
             return None
         self._sim_since = 0.0
         now = self.clock()
+        if self.silent_agents():
+            # no judgement while an agent is silent, and its silence is not held against it (nor
+            # against the others) once it answers again: the next window starts now
+            self._since = now
+            self.commands.cut(now)
+            return None
         stats = self.commands.stats(now, since=self._since)
         slow = self.slow_agents(stats)
         current = self.pace.rate
