@@ -32,7 +32,9 @@ REASON = vhosts.unsupported(need_nft=True)
 pytestmark = [pytest.mark.integration, pytest.mark.skipif(REASON is not None, reason=REASON or "")]
 
 ROOT = Path(__file__).resolve().parent.parent
-DURATION = 20.0  # [s] sim: 2000 lockstep steps, every per-step message over the links
+# [s] sim: 3000 lockstep steps, every per-step message over the links; at about 300 steps/s the
+# run outlasts the sniffer's 4 s after the start
+DURATION = 30.0
 LOSS_DURATION = 10.0  # [s] sim: at 5 % loss the steps that lost a datagram wait for its resend
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
 FAST_EVENTS = ROOT / "tests" / "data" / "fast_events.yaml"  # goal events every ~0.6 s sim
@@ -147,6 +149,21 @@ class IsolationProbe:
         self.shm_private: dict[str, bool] = {}
 
     def __call__(self, cli: subprocess.Popen, children: list[psutil.Process]) -> None:
+        # the nodes' /dev/shm first, at the start, then the announcements while the run goes on
+        host_shm = os.stat("/dev/shm").st_dev
+        for c in children:
+            # the snapshot also holds short-lived helpers of the host wrapper (mount, sh) that may
+            # be gone by now; the nodes live until the run ends
+            try:
+                if "python" not in c.name():
+                    continue
+                shm = Path(f"/proc/{c.pid}/root/dev/shm")
+                names = sorted(p.name for p in shm.iterdir())
+                private = os.stat(shm).st_dev != host_shm
+            except (psutil.NoSuchProcess, FileNotFoundError, ProcessLookupError):
+                continue
+            self.shm[str(c.pid)] = names
+            self.shm_private[str(c.pid)] = private
         switch = next(n for n in _ours(cli.pid) if n.endswith("-switch"))
         sniff = subprocess.run(
             [
@@ -164,20 +181,6 @@ class IsolationProbe:
             check=True,
         )
         self.announced = json.loads(sniff.stdout)
-        host_shm = os.stat("/dev/shm").st_dev
-        for c in children:
-            # the snapshot also holds short-lived helpers of the host wrapper (mount, sh) that may
-            # be gone by now; the nodes live until the run ends
-            try:
-                if "python" not in c.name():
-                    continue
-                shm = Path(f"/proc/{c.pid}/root/dev/shm")
-                names = sorted(p.name for p in shm.iterdir())
-                private = os.stat(shm).st_dev != host_shm
-            except (psutil.NoSuchProcess, FileNotFoundError, ProcessLookupError):
-                continue
-            self.shm[str(c.pid)] = names
-            self.shm_private[str(c.pid)] = private
 
 
 def test_netns_lockstep_run_is_isolated_and_equals_the_inprocess_run(scenario, reference, tmp_path):

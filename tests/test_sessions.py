@@ -163,7 +163,9 @@ def test_resume_answers_last_accepted_command_or_fresh_start(scenario):
     assert first.restore == Restore(session.sim.ids[0], True) and first.resend_state and first.events == []
     _answer_all(session)
     event = GoalEvent(0, 0.01, session.sim.ids[0], "c2", frozenset({"r1"}), 0, (1.0, 2.0, 0.0))
-    session.offer_event(event, 0)
+    # the claim must hold for the record to keep it: the agent was at c2 at step 0
+    session.sim.rec_x[0, 0] = scenario.points["c2"]
+    assert session.offer_event(event, 0)
     answer = session.resume(2)
     expected = _command(session.sim.ids[2], 0)
     assert answer.restore == Restore(
