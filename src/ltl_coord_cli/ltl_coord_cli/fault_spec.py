@@ -93,8 +93,8 @@ def _time(spec: str, text: str, what: str) -> float:
     return value
 
 
-def _parse_kill_agent(spec: str, rest: str) -> KillAgent:
-    form = "expected kill-agent:ID@T[,restart-after:S]"
+def _agent_at(spec: str, rest: str, form: str) -> tuple[int, str, str]:
+    """`:ID@T[,OPTION]` of an agent's fault: (the agent id, T's text, OPTION's text or '')."""
     if not rest.startswith(":"):
         raise _error(spec, form)
     head, _, option = rest[1:].partition(",")
@@ -103,32 +103,31 @@ def _parse_kill_agent(spec: str, rest: str) -> KillAgent:
         raise _error(spec, f"no time: {form}")
     if not re.fullmatch(r"[0-9]+", agent.strip()):
         raise _error(spec, f"agent id {agent.strip()!r} is not a non-negative integer")
+    return int(agent), at.strip(), option
+
+
+def _parse_kill_agent(spec: str, rest: str) -> KillAgent:
+    form = "expected kill-agent:ID@T[,restart-after:S]"
+    agent, at, option = _agent_at(spec, rest, form)
     restart = None
     if option:
         name, colon, value = option.partition(":")
         if name.strip() != "restart-after" or not colon:
             raise _error(spec, f"unknown option {option!r}: {form}")
         restart = _time(spec, value.strip(), "restart-after")
-    return KillAgent(spec, int(agent), _time(spec, at.strip(), "time T"), restart)
+    return KillAgent(spec, agent, _time(spec, at, "time T"), restart)
 
 
 def _parse_partition(spec: str, rest: str) -> Partition:
     form = "expected partition:ID@T,for:S"
-    if not rest.startswith(":"):
-        raise _error(spec, form)
-    head, _, option = rest[1:].partition(",")
-    agent, at_sign, at = head.partition("@")
-    if not at_sign:
-        raise _error(spec, f"no time: {form}")
-    if not re.fullmatch(r"[0-9]+", agent.strip()):
-        raise _error(spec, f"agent id {agent.strip()!r} is not a non-negative integer")
+    agent, at, option = _agent_at(spec, rest, form)
     name, colon, value = option.partition(":")
     if name.strip() != "for" or not colon:
         raise _error(spec, f"no duration: {form}")
     duration = _time(spec, value.strip(), "duration S")
     if duration <= 0:
         raise _error(spec, f"duration S must be positive, got {value.strip()}")
-    return Partition(spec, int(agent), _time(spec, at.strip(), "time T"), duration)
+    return Partition(spec, agent, _time(spec, at, "time T"), duration)
 
 
 def _parse_kill_sim(spec: str, rest: str) -> KillSimulator:
