@@ -324,7 +324,9 @@ def _check_hosts(args: argparse.Namespace) -> None:
     if args.hosts == "netns":
         from ltl_coord_cli.hosts import check_support
 
-        cuts = any(text.strip().startswith("partition") for text in args.fault)
+        from ltl_coord_cli.fault_spec import Partition, parse_fault
+
+        cuts = any(isinstance(parse_fault(text), Partition) for text in args.fault)
         check_support(need_nft=args.loss > 0 or cuts)
 
 

@@ -24,6 +24,9 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 __all__ = [
     "ApplyResult",
     "Conflict",
@@ -91,6 +94,16 @@ class Conflict:
     kept: GoalEvent
     rejected: GoalEvent
     reason: str
+
+
+def goal_distance(
+    x: Sequence[float] | NDArray[np.float64], c: Sequence[float] | NDArray[np.float64]
+) -> float:
+    """||x_i - c|| [m] of Definition 1 (agent i is at c iff it is below r_i), in plain floats."""
+    d0 = float(x[0]) - float(c[0])
+    d1 = float(x[1]) - float(c[1])
+    d2 = float(x[2]) - float(c[2])
+    return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
 def next_priority(kappa: int, num_agents: int) -> int:
@@ -193,11 +206,7 @@ class HybridAgent:
         """Active and ||x_i - c|| < r_i (Definition 1); always False while passive."""
         if not self.active:
             return False
-        c = self.goal.position
-        d0 = float(x[0]) - float(c[0])
-        d1 = float(x[1]) - float(c[1])
-        d2 = float(x[2]) - float(c[2])
-        return math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) < self.radius
+        return goal_distance(x, self.goal.position) < self.radius
 
     # -- transitions ---------------------------------------------------------------------
 

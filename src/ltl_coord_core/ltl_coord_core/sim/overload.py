@@ -429,13 +429,12 @@ class OverloadGuard:
         `silent_too`: the silent ones as well (whose commands are missing, for the user)."""
         limit = self.threshold if threshold is None else threshold
         share = stats.agent_missing_share()
-        now = self.clock()
-        recent = self.commands.stats(now, since=now - SILENCE).arrivals
-        return tuple(
-            int(self.ids[r])
-            for r in range(len(self.ids))
-            if share[r] > limit and stats.arrivals[r] > 0 and (silent_too or recent[r] > 0)
-        )
+        slow = [r for r in range(len(self.ids)) if share[r] > limit and stats.arrivals[r] > 0]
+        if slow and not silent_too:
+            now = self.clock()
+            recent = self.commands.stats(now, since=now - SILENCE).arrivals
+            slow = [r for r in slow if recent[r] > 0]
+        return tuple(int(self.ids[r]) for r in slow)
 
     def silent_agents(self) -> tuple[int, ...]:
         """Agents served observations but without a single command in the last `SILENCE` [s]."""

@@ -46,7 +46,7 @@ import numpy as np
 
 from ltl_coord_core.control.barrier import beta_col, beta_con
 from ltl_coord_core.control.control_law import initial_neighbours
-from ltl_coord_core.control.hybrid import GoalEvent
+from ltl_coord_core.control.hybrid import GoalEvent, goal_distance
 from ltl_coord_core.control.sample_time import HoldGrid, seconds
 from ltl_coord_core.runformat import BACKENDS, FORMAT_VERSION
 from ltl_coord_core.scenario import Scenario
@@ -363,10 +363,8 @@ class TeamStepper:
             return f"agent {event.agent} is not in the team"
         if not self._base <= step < self.recorded:
             return None
-        x = self.rec_x[step - self._base, r]
-        # the agent's own test, on the state it was sent (hybrid.HybridState.goal_reached)
-        d0, d1, d2 = float(x[0]) - float(c[0]), float(x[1]) - float(c[1]), float(x[2]) - float(c[2])
-        distance = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        # the agent's own test (HybridState.goal_reached), on the state it was sent
+        distance = goal_distance(self.rec_x[step - self._base, r], c)
         radius = self.scenario.agent(event.agent).radius
         if not distance < radius:
             return (
