@@ -322,9 +322,8 @@ def _check_hosts(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.loss) and 0 <= args.loss < 100):
         raise CliError(f"--loss must be a percentage in [0, 100), got {args.loss:g}")
     if args.hosts == "netns":
-        from ltl_coord_cli.hosts import check_support
-
         from ltl_coord_cli.fault_spec import Partition, parse_fault
+        from ltl_coord_cli.hosts import check_support
 
         cuts = any(isinstance(parse_fault(text), Partition) for text in args.fault)
         check_support(need_nft=args.loss > 0 or cuts)
