@@ -193,10 +193,11 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
     [
         # lockstep: the step after the kill is never answered
         ("lockstep", "agent_3 did not answer step", (1.0, 5.0)),
-        # realtime holds an agent's latest command, but not for good: 2 s wall without a command is
-        # 1 s sim at rate 0.5 after its last command, just before the kill at 1 s (plus a loaded
-        # host's lag)
-        ("realtime", "agent_3 sent no command for 2 s", (1.5, 10.0)),
+        # realtime holds an agent's latest command, but not for good: after 0.05 s sim the passive
+        # zero force is applied and the agent falls; the run stops either when its silence reaches
+        # the 2 s wall timeout (1 s sim at rate 0.5) or, first, when its fall breaks an invariant
+        # (named as its fault): both name agent_3 and its silence
+        ("realtime", "agent_3 sent no command", (1.05, 10.0)),
     ],
 )
 def test_kill_without_restart_stops_the_run_naming_the_agent(mode, silent, sim_time_range, tmp_path):

@@ -314,6 +314,63 @@ def test_realtime_expired_held_commands_become_passive_zero(scenario):
     assert summary["held_age_max"] == pytest.approx(0.05)
 
 
+def test_bounded_hold_names_the_rows_it_replaces(scenario):
+    """`replaced` by the age rule itself: agent 1 answered the observation of t = 0, the others
+    nothing (-T). Over the hold from 4 T nobody is older than 5 T; from 5 T the others are (6 T);
+    from 6 T agent 1 too (6 T). The rows `applied` zeroes are those."""
+    session, _ = _session(scenario, "realtime")
+    session.start()
+    aid = session.sim.ids[0]
+    session.offer_command(0, _command(aid, 0, MODE_ACTIVE, u=(1.0, 2.0, 3.0)))
+    held, period_ns, n = session.held, session.sim.period_ns, session.sim.n
+    for k, expected in ((4, [False] * n), (5, [False] + [True] * (n - 1)), (6, [True] * n)):
+        replaced = session.policy.replaced(held, k * period_ns)
+        assert replaced.tolist() == expected, k
+        u, modes = session.policy.applied(held, k, 0.0, k * period_ns)
+        assert not u[replaced].any() and not modes[replaced].any()
+        assert (u[~replaced] == held.u[~replaced]).all()
+
+
+class _BrokenRow:
+    """A policy whose row-1 input is non-finite (a violation before integrating), that row
+    replaced or not."""
+
+    def __init__(self, replaced: bool) -> None:
+        self.row_replaced = replaced
+
+    def applied(self, held: HeldCommands, step: int, now: float, t_ns: int):
+        u = held.u.copy()
+        u[1] = np.nan
+        return u, held.modes.copy()
+
+    def replaced(self, held: HeldCommands, t_ns: int):
+        out = np.zeros(len(held.step), dtype=bool)
+        out[1] = self.row_replaced
+        return out
+
+
+@pytest.mark.parametrize("replaced", [True, False])
+def test_realtime_violation_over_a_replaced_command_is_the_agents_fault(scenario, replaced):
+    """An invariant that breaks while a row's command was replaced stops the run as a fault naming
+    that agent (its silence first, the violation after it, kept in the summary); with every
+    command applied as sent it is the violation it is."""
+    session, clock = _session(scenario, "realtime")
+    session.policy = _BrokenRow(replaced)
+    session.start()
+    clock.advance(1.5 * session.sim.period)
+    session.tick_realtime()
+    bad = session.sim.ids[1]
+    summary, code = session.finish({})
+    assert summary["non_finite"] and not summary["ok"]
+    if replaced:
+        assert code == ExitCode.FAULT and summary["timed_out_agents"] == [bad]
+        assert summary["stop_reason"].startswith(f"agent_{bad} sent no command since the start (0.00 s sim)")
+        assert summary["stop_reason"].endswith("before the non-finite control input at t = 0 s")
+    else:
+        assert code == ExitCode.VIOLATION and summary["timed_out_agents"] == []
+        assert summary["stop_reason"] == "non-finite control input at t = 0 s"
+
+
 def _late_team(session: TeamSession, clock: ManualClock, steps: int) -> None:
     """`steps` ticks one period apart; after each, every agent answers the step before the newest
     (a team one step behind: every step integrated without a command of its own)."""

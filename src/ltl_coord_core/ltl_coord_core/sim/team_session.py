@@ -34,6 +34,9 @@ commands and events to the same methods. So both backends apply one set of rules
   they keep up) and `stop` ends the run naming the agents behind (`ExitCode.FAULT`). Which held
   command is applied at a tick is decided in one place, a `CommandPolicy` (default `BoundedHold`:
   the newest command for at most `held_age_max` [s] sim, then the passive zero-force command).
+  An invariant that breaks over a hold in which some agents' commands were replaced (a killed or
+  cut-off agent falls under gravity long before its silence reaches `step_timeout`) stops the run
+  as a fault (`ExitCode.FAULT`) naming those agents, the violation kept in the summary.
 - a command that names another agent, or a mode that is not a command, is invalid (counted, dropped).
 - an event conflict an agent reports (it could not apply a goal event) is a `hybrid_conflict`
   violation and stops the run (`ExitCode.VIOLATION` through the summary's `ok`).
@@ -166,6 +169,10 @@ class CommandPolicy(Protocol):
         self, held: HeldCommands, step: int, now: float, t_ns: int
     ) -> tuple[NDArray[np.float64], NDArray[np.int8]]: ...
 
+    def replaced(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
+        """(N,) the rows whose held command `applied` replaces over the hold from `t_ns` [ns]."""
+        ...
+
 
 class HoldLatest:
     """Each agent's newest command, however old (zero force, passive, before the first)."""
@@ -174,6 +181,9 @@ class HoldLatest:
         self, held: HeldCommands, step: int, now: float, t_ns: int
     ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
         return held.u.copy(), held.modes.copy()
+
+    def replaced(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
+        return np.zeros(len(held.step), dtype=bool)
 
 
 class BoundedHold:
@@ -188,8 +198,14 @@ class BoundedHold:
     def applied(
         self, held: HeldCommands, step: int, now: float, t_ns: int
     ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
-        answered = np.where(held.step >= 0, held.time_ns, -self.period_ns)  # [ns]
-        return self.guard.expire_at(t_ns, held.u, held.modes, answered, self.period_ns)
+        return self.guard.expire_at(t_ns, held.u, held.modes, self._answered(held), self.period_ns)
+
+    def replaced(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
+        return self.guard.bound.expired_at(self._answered(held), t_ns, self.period_ns)
+
+    def _answered(self, held: HeldCommands) -> NDArray[np.int64]:
+        """(N,) t of the observation each held command answers [ns]; -T before the first."""
+        return np.where(held.step >= 0, held.time_ns, -self.period_ns)
 
 
 class Outcome(NamedTuple):
@@ -456,6 +472,8 @@ class TeamSession:
             answered = held.step == self.served_step
             saturated = bool(np.any(held.hold_saturated & answered & (nxt == t + hold)))
             sim.advance(u, modes, 0, allow_handover=True, hold_ns=hold, saturated=saturated)
+            if sim.stop_reason:
+                self._blame_replaced(self.policy.replaced(held, t))
             if sim.k == k:  # stopped before integrating
                 break
             advanced = True
@@ -479,6 +497,31 @@ class TeamSession:
         if sim.finished:
             self.end()
         return advanced or bool(due)
+
+    def _blame_replaced(self, replaced: NDArray[np.bool_]) -> None:
+        """Realtime: an invariant broke over a hold in which some agents' commands had been
+        replaced by the passive zero force (an agent killed, cut off or far behind falls under
+        gravity before its silence reaches `step_timeout`): the run stops as the fault it is,
+        naming those agents and their silence, then the violation (kept in the summary)."""
+        sim = self.sim
+        rows = np.flatnonzero(replaced)
+        if not len(rows) or self.exit_code != ExitCode.OK:
+            return
+        self.timed_out = [int(sim.ids[r]) for r in rows]
+        held = self.held
+        silence = ", ".join(
+            f"agent_{sim.ids[r]} sent no command for {(sim.t_ns - held.time_ns[r]) / 1e9:.2f} s sim "
+            f"(last: step {held.step[r]})"
+            if held.step[r] >= 0
+            else f"agent_{sim.ids[r]} sent no command since the start ({sim.time:.2f} s sim)"
+            for r in rows
+        )
+        whose = "its held command" if len(rows) == 1 else "their held commands"
+        reason = f"{silence}: {whose} expired (passive zero force) before the {sim.stop_reason}"
+        self._note("error", f"{reason}: stopping the run")
+        sim.stop_reason = reason
+        self.exit_code = ExitCode.FAULT
+        self.end()
 
     def _respond_to_overload(self, action: overload.OverloadAction | None) -> None:
         """A rate change is noted (the pace already follows it; `tick_period` changed); a stop ends
