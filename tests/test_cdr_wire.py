@@ -59,6 +59,7 @@ def test_field_lists_are_the_generated_classes():
     kinds = {
         "boolean": "bool",
         "uint8": "u8",
+        "uint8[32]": "tag",
         "uint32": "u32",
         "uint64": "u64",
         "int64": "i64",
@@ -146,6 +147,7 @@ def test_observation_bytes_and_fields(stamp, frame, aid, step, x, v, r, rad, tur
     assert deserialize_message(ours, msgs.Observation) == m
     d = cdr_wire.decode_observation(oracle)
     assert d == (
+        bytes(32),
         (stamp, frame),
         aid,
         step,
@@ -231,6 +233,7 @@ def test_control_input_bytes_and_fields(
     _equal_but_padding(ours, oracle, cdr_wire.CONTROL_INPUT_FIELDS)
     assert deserialize_message(ours, msgs.ControlInput) == m
     assert cdr_wire.decode_control_input(oracle) == (
+        bytes(32),
         (stamp, frame),
         aid,
         step,
@@ -277,3 +280,25 @@ def test_truncated_or_foreign_bytes_are_a_wire_error(cut):
         cdr_wire.decode_observation(b[:cut])
     with pytest.raises(cdr_wire.WireError):
         cdr_wire.decode_control_input(b"\x01\x00\x00\x00" + bytes(60))  # big-endian header
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    tag=st.binary(min_size=32, max_size=32), frame=frames, services=st.lists(st.text(max_size=5), max_size=3)
+)
+def test_the_tag_is_bytes_4_to_36_of_every_protected_message(tag, frame, services):
+    """What `ltl_coord_core.auth.tags` relies on, checked against rclpy's own serialization."""
+    for cls in (
+        msgs.Observation,
+        msgs.ControlInput,
+        msgs.GoalReached,
+        msgs.Restore,
+        msgs.ResumeRequest,
+        msgs.AgentStatus,
+    ):
+        m = cls()
+        m.tag = list(tag)
+        m.header.frame_id = frame
+        if cls is msgs.GoalReached:
+            m.services = services
+        assert serialize_message(m)[4:36] == tag, cls.__name__

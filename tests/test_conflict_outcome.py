@@ -5,7 +5,8 @@ turn, step, agent and plan index; another point) reaches every agent. An agent t
 already must reject the other copy (`AgentCore.offer_event`); the run stops with a
 `hybrid_conflict` violation naming that agent and the event's agent, at the event's time t_k,
 value = the turn. In-process the copy is relayed at once to every agent (`InProcessTeam.relay`);
-over ROS a helper node publishes it on `/events` when it sees turn 0, and the agents report the
+over ROS a helper node holding the team key (a team member: an outsider's copy is refused for
+its tag) publishes it on `/events` when it sees turn 0, and the agents report the
 conflict in AgentStatus (`event_conflicts`, `conflict_*`). Expected, from the plant alone: every
 violation is (hybrid_conflict, t of turn 0, (some agent, the emitter), 0.0); ok is False; the exit
 code is 1; the summaries have the same keys; the other copy names no point of interest, so the
@@ -22,6 +23,9 @@ from pathlib import Path
 import pytest
 
 from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_core.auth import tags
+from ltl_coord_core.auth.keyfile import TeamKey, write_key_file
+from ltl_coord_core.auth.tags import MessageAuth
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.scenario import load_scenario
@@ -59,10 +63,12 @@ def _planted_inprocess(out: Path) -> tuple[RunResult, GoalEvent]:
 
 
 class Forger(threading.Thread):
-    """A node that publishes, once, a different copy of the first GoalReached it sees on /events."""
+    """A node that publishes, once, a different copy of the first GoalReached it sees on /events,
+    signed with the team key."""
 
-    def __init__(self) -> None:
+    def __init__(self, key: TeamKey) -> None:
         super().__init__(daemon=True)
+        self.auth = MessageAuth(key)
         self.sent = threading.Event()
         self.stop = threading.Event()
         self.ready = threading.Event()
@@ -70,6 +76,7 @@ class Forger(threading.Thread):
     def run(self) -> None:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
+        from rclpy.serialization import serialize_message
 
         from ltl_coord_msgs.msg import GoalReached
         from ltl_coord_ros import qos
@@ -82,7 +89,7 @@ class Forger(threading.Thread):
         def on_event(m: GoalReached) -> None:
             if m.turn == 0 and not self.sent.is_set():
                 m.point = _forged_point(m.point)
-                pub.publish(m)
+                pub.publish(self.auth.sign(tags.EVENT, serialize_message(m)))
                 self.sent.set()
 
         node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event, qos.EVENTS)
@@ -102,7 +109,9 @@ class Forger(threading.Thread):
 def outcomes(tmp_path_factory):
     base = tmp_path_factory.mktemp("conflict")
     inproc, first = _planted_inprocess(base / "inprocess")
-    forger = Forger()
+    key = TeamKey.new()
+    write_key_file(base / "team.key", key)
+    forger = Forger(key)
     forger.start()
     assert forger.ready.wait(30.0)
     scenario = load_scenario(FAST)
@@ -113,6 +122,7 @@ def outcomes(tmp_path_factory):
         duration=ROS_DURATION,
         mode="lockstep",
         progress=False,
+        team_key_file=base / "team.key",
     )
     try:
         outcome = run_distributed(options)

@@ -31,6 +31,7 @@ from cli_run import assert_gone, start_run, wait_for_children, wait_for_sim_time
 from ltl_coord_cli import orchestrate
 from ltl_coord_cli.fault_spec import parse_fault
 from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
+from ltl_coord_core.auth.keyfile import TeamKey, write_key_file
 from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
@@ -145,6 +146,8 @@ def test_orchestrated_restart_of_a_passive_and_of_the_active_agent_keeps_the_run
 def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
     out = tmp_path / "run"
     figures = {}
+    key = tmp_path / "team.key"  # the run's team key, also for the process started by hand
+    write_key_file(key, TeamKey.new())
 
     def kill_and_restart(children: list[Child]) -> None:
         wait_for_sim_time(BY_HAND_KILL_AT)
@@ -157,7 +160,7 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
         log_path = out / "agent_1.by_hand.log"
         with open(log_path, "wb") as log:
             popen = subprocess.Popen(
-                orchestrate.agent_command(1, Path(scenario.path).resolve()),
+                orchestrate.agent_command(1, Path(scenario.path).resolve(), team_key_file=key),
                 stdin=subprocess.DEVNULL,
                 stdout=log,
                 stderr=subprocess.STDOUT,
@@ -173,6 +176,7 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
         duration=DURATION,
         progress=False,
         step_timeout=RESTART_STEP_TIMEOUT,
+        team_key_file=key,
     )
     outcome = run_distributed(options, on_started=kill_and_restart)
     assert outcome.exit_code == 0 and not outcome.cause, outcome.cause

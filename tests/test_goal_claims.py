@@ -1,7 +1,7 @@
 """The simulator's check of a goal event against the physics (`TeamStepper.claim_problem`, through
 `TeamSession.offer_event`): an in-process run's own events pass; the same events changed to name
-another point, an agent outside the team, or a point the agent was not at are rejected claims,
-counted and kept out of the record. Expected distances come from the run's trajectory and the
+another point, an agent outside the team or not the turn's, or a point the agent was not at are
+rejected claims, counted and kept out of the record. Expected distances come from the run's trajectory and the
 scenario's points, not from the check."""
 
 from __future__ import annotations
@@ -67,3 +67,17 @@ def test_a_rejected_claim_is_counted_and_kept_out_of_the_record(team):
     assert t.session.offer_event(forged, k) is False
     assert t.session.rejected_claims == before + 1
     assert turn not in t.sim.events and turn not in t.session.events
+
+
+def test_a_claim_by_an_agent_whose_turn_it_is_not_is_rejected(team):
+    """Turn t belongs to the agent of priority (t mod N) + 1 (the scenario's priorities, Algorithm
+    1); the same event under another team member's id is refused even where that agent stands."""
+    t, events = team
+    event, k = events[0]
+    n = len(t.sim.scenario.agents)
+    owner = next(a for a in t.sim.scenario.agents if a.priority == event.turn % n + 1)
+    assert owner.id == event.agent
+    other = next(a for a in t.sim.scenario.agents if a.id != event.agent)
+    assert t.sim.claim_problem(dataclasses.replace(event, agent=other.id), k) == (
+        f"turn {event.turn} is the priority-{owner.priority} agent's, not agent {other.id}'s"
+    )

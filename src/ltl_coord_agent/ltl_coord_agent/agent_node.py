@@ -13,6 +13,11 @@ watchdog) -> the messages of its `AgentReply`. Topics (relative names, resolved 
   every event conflict), `plan` (Plan, transient-local, once at start), `resume` (ResumeRequest,
   until its first answer) and, when active and at its goal, one GoalReached on `/events`.
 
+With `team_key_file` every message it publishes is signed, and an observation, event or restore
+without the team's tag (an observation of an older step than one accepted, a restore that does not
+answer this process's own request: replays) has no effect; refusals are counted per topic and
+reason and reported in `status` (`ltl_coord_ros.team_auth`).
+
 Restart and watchdog: see `ltl_coord_core.agent_session`. The watchdog's zero command is sent,
 then the node exits with code 3 (`ExitCode.FAULT`).
 
@@ -24,6 +29,7 @@ Run by hand (the simulator publishes the observations this node answers):
 
 from __future__ import annotations
 
+import secrets
 import sys
 from typing import Any
 
@@ -38,6 +44,7 @@ from ltl_coord_agent.event_link import FaultyEventLink
 from ltl_coord_agent.parameters import declare_parameters
 from ltl_coord_core.agent_core import InvalidInput
 from ltl_coord_core.agent_session import AgentReply, AgentSession
+from ltl_coord_core.auth import tags
 from ltl_coord_core.clock import SteadyClock
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.planner import NoPlanError
@@ -47,6 +54,7 @@ from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Observati
 from ltl_coord_msgs.msg import Restore as RestoreMsg
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done
+from ltl_coord_ros.team_auth import TeamAuth
 
 WARN_THROTTLE = 5.0  # [s] of wall time between two warnings of the same kind
 # [s] wall between two resume requests before the first answer: the simulator starts time on the
@@ -87,6 +95,13 @@ class AgentNode(Node):
         self.exit_code = ExitCode.OK
         self.cmd = ControlInput(agent_id=p.agent_id)  # reused (objects mode)
         self.status = AgentStatus(agent_id=p.agent_id, priority=spec.priority)  # reused
+        self.team = TeamAuth(self, p.team_key)
+        self.request_id = secrets.randbits(64)  # this process's resume requests; echoed by the restore
+        ns = self.get_namespace()
+        self.observation_topic, self.restore_topic = (
+            f"{ns}/{qos.OBSERVATION_TOPIC}",
+            f"{ns}/{qos.RESTORE_TOPIC}",
+        )
 
         def pub(msg_type: Any, topic: str, profile: Any) -> Any:
             return self.create_publisher(msg_type, topic, profile, event_callbacks=qos.NO_PUB_EVENTS)
@@ -104,30 +119,43 @@ class AgentNode(Node):
             self._on_observation,
             qos.OBSERVATION,
             event_callbacks=qos.NO_SUB_EVENTS,
-            raw=cdr_wire.SERIALIZED_IO,
+            raw=cdr_wire.SERIALIZED_IO or self.team.enabled,
         )
         self.create_subscription(
-            GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS, event_callbacks=qos.NO_SUB_EVENTS
+            GoalReached,
+            qos.EVENTS_TOPIC,
+            self._on_event,
+            qos.EVENTS,
+            event_callbacks=qos.NO_SUB_EVENTS,
+            raw=True,
         )
         self.restore_sub = self.create_subscription(
             RestoreMsg,
             qos.RESTORE_TOPIC,
-            lambda m: self._publish(self.session.offer_restore(conversions.restore_of_msg(m))),
+            self._on_restore,
             qos.COMMAND,
             event_callbacks=qos.NO_SUB_EVENTS,
+            raw=True,
         )
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.resume_timer = self.create_timer(RESUME_REQUEST_PERIOD, self._request_resume, clock=steady)
         self.create_timer(WATCHDOG_PERIOD, self._check_watchdog, clock=steady)
         self.fault_link = (
-            FaultyEventLink(self, p.event_faults, p.agent_id, steady, self.events_pub, self._offer_event)
+            FaultyEventLink(
+                self,
+                p.event_faults,
+                p.agent_id,
+                steady,
+                lambda m: self.team.publish(tags.EVENT, self.events_pub, m),
+                self._offer_event,
+            )
             if p.event_faults.active
             else None
         )
         self._request_resume()
         msg = conversions.plan_msg(p.agent_id, spec.formula, plan, scenario.gains.beta)
         msg.header.stamp = self.get_clock().now().to_msg()
-        self.plan_pub.publish(msg)
+        self.plan_pub.publish(msg)  # for the record and the viewers: it changes nobody's behaviour
         self.get_logger().info(
             f"agent {p.agent_id} (priority {spec.priority}) task {spec.formula!r}: plan "
             f"prefix [{_plan_word(plan.prefix)}] suffix [{_plan_word(plan.suffix)}] cost "
@@ -138,6 +166,8 @@ class AgentNode(Node):
         """Observation (or its bytes, decoded) -> the step's state and sensing samples -> session ->
         published replies. The state goes first: the core answers step k once it has both, so the
         step's command comes with the sensing's reply."""
+        if isinstance(m, bytes) and not self.team.accept(tags.OBSERVATION, self.observation_topic, m):
+            return
         try:
             state, sensing = conversions.observation_samples(
                 cdr_wire.decode_observation(m) if isinstance(m, bytes) else m
@@ -148,12 +178,17 @@ class AgentNode(Node):
         except InvalidInput as exc:
             self._publish(self.session.drop(exc))
             return
+        if not self.team.fresh(tags.OBSERVATION, self.observation_topic, 0, state.step):
+            return
         self._publish(self.session.offer_state(state))
         self._publish(self.session.offer_sensing(sensing))
 
     # -- events, restart and watchdog --------------------------------------------------------
 
-    def _on_event(self, m: GoalReached) -> None:
+    def _on_event(self, raw: bytes) -> None:
+        m = self.team.decode(tags.EVENT, qos.EVENTS_TOPIC, raw, GoalReached)
+        if m is None:
+            return
         if self.fault_link is not None:
             self.fault_link.received(m)
         else:
@@ -162,9 +197,19 @@ class AgentNode(Node):
     def _offer_event(self, m: GoalReached) -> None:
         self._publish(self.session.offer_event(conversions.goal_event(m), m.step))
 
+    def _on_restore(self, raw: bytes) -> None:
+        m = self.team.decode(tags.RESTORE, self.restore_topic, raw, RestoreMsg)
+        if m is None:
+            return
+        if self.team.enabled and m.request_id != self.request_id:  # another process's restore
+            self.team.refuse(self.restore_topic, tags.REPLAY)
+            return
+        self._publish(self.session.offer_restore(conversions.restore_of_msg(m)))
+
     def _request_resume(self) -> None:
         if self.session.wants_resume and self._matched():
-            self.resume_pub.publish(ResumeRequest(agent_id=self.params.agent_id))
+            request = ResumeRequest(agent_id=self.params.agent_id, request_id=self.request_id)
+            self.team.publish(tags.RESUME, self.resume_pub, request)
 
     def _matched(self) -> bool:
         """Every per-step endpoint is matched from this side. Only then is a request sent: the
@@ -185,7 +230,7 @@ class AgentNode(Node):
         cmd = self.session.check_watchdog() if not self.done.done() else None
         if cmd is None:
             return
-        self.control_pub.publish(conversions.fill_control_input(self.cmd, cmd))
+        self.team.publish(tags.CONTROL, self.control_pub, conversions.fill_control_input(self.cmd, cmd))
         # delivered before the process exits (the dead simulator's reader never acknowledges: bounded wait)
         self.control_pub.wait_for_all_acked(Duration(nanoseconds=int(ZERO_COMMAND_ACK * 1e9)))
         core = self.session.core
@@ -219,7 +264,7 @@ class AgentNode(Node):
         for cmd, out in zip(reply.commands, reply.outputs):
             if out.event is not None:
                 msg = conversions.goal_reached(out.event, out.step, out.goal_position)
-                self.events_pub.publish(msg)
+                self.team.publish(tags.EVENT, self.events_pub, msg)
                 if self.fault_link is not None:
                     self.fault_link.published(msg)
                 ev = out.event
@@ -228,7 +273,7 @@ class AgentNode(Node):
                     f"services {{{', '.join(sorted(ev.services))}}}, turn {ev.turn}"
                 )
             while status is not None and status.output is out:
-                self.status_pub.publish(conversions.fill_status(self.status, status))
+                self._publish_status(status)
                 status = next(statuses, None)
             if out.missing_initial:
                 log.warn(
@@ -236,13 +281,18 @@ class AgentNode(Node):
                     throttle_duration_sec=WARN_THROTTLE,
                 )
             # serialized straight from the numbers (cdr_wire): no message object per step
-            self.control_pub.publish(
-                conversions.command_bytes(cmd)
-                if cdr_wire.SERIALIZED_IO
-                else conversions.fill_control_input(self.cmd, cmd)
-            )
+            if cdr_wire.SERIALIZED_IO:
+                self.team.publish_bytes(tags.CONTROL, self.control_pub, conversions.command_bytes(cmd))
+            else:
+                self.team.publish(
+                    tags.CONTROL, self.control_pub, conversions.fill_control_input(self.cmd, cmd)
+                )
         for rest in ([status] if status is not None else []) + list(statuses):
-            self.status_pub.publish(conversions.fill_status(self.status, rest))
+            self._publish_status(rest)
+
+    def _publish_status(self, report: Any) -> None:
+        msg = conversions.fill_rejections(conversions.fill_status(self.status, report), self.team.rejections)
+        self.team.publish(tags.STATUS, self.status_pub, msg)
 
 
 def main(args: list[str] | None = None) -> int:

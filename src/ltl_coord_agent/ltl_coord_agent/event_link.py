@@ -7,7 +7,6 @@ number of copies), so every agent still receives every event."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 from rclpy.clock import Clock
 from rclpy.node import Node
@@ -25,12 +24,12 @@ class FaultyEventLink:
         faults: EventFaults,
         agent_id: int,
         clock: Clock,
-        events_pub: Any,
+        publish: Callable[[GoalReached], None],
         deliver: Callable[[GoalReached], None],
     ) -> None:
         self.node = node
         self.clock = clock
-        self.events_pub = events_pub
+        self.publish = publish  # an event onto the event topic (signed)
         self.deliver = deliver
         self.link: EventInjector[GoalReached] = EventInjector(faults, stream=agent_id)
         self.republisher: Republisher[GoalReached] | None = Republisher() if faults.drop > 0 else None
@@ -49,7 +48,7 @@ class FaultyEventLink:
         now = self.now()
         if self.republisher is not None:
             for msg in self.republisher.due(now):
-                self.events_pub.publish(msg)
+                self.publish(msg)
         for msg in self.link.due(now):
             self.deliver(msg)
         if not (len(self.link) or (self.republisher is not None and len(self.republisher))):

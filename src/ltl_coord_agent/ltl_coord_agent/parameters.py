@@ -8,9 +8,11 @@ from pathlib import Path
 from rclpy.node import Node
 
 from ltl_coord_core.agent_session import DEFAULT_STATE_TIMEOUT
+from ltl_coord_core.auth.keyfile import TeamKey
 from ltl_coord_core.event_faults import EventFaults, parse_event_faults
 from ltl_coord_core.ltl.budget import DEFAULT_MAX_EDGES, DEFAULT_MAX_STATES, DEFAULT_SECONDS, Budget
 from ltl_coord_ros.parameters import float_param, int_param, mode_param, string_param
+from ltl_coord_ros.team_auth import key_param
 
 
 @dataclass(frozen=True)
@@ -22,6 +24,7 @@ class AgentParameters:
     # injected on the /events subscription (none by default)
     event_faults: EventFaults = field(default_factory=EventFaults)
     budget: Budget = field(default_factory=Budget)  # of this agent's LTL translation and plan
+    team_key: TeamKey | None = None  # None: messages neither signed nor checked
 
 
 def declare_parameters(node: Node) -> AgentParameters:
@@ -77,4 +80,6 @@ def declare_parameters(node: Node) -> AgentParameters:
         raise ValueError(
             f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` (got agent_id {agent_id})"
         )
-    return AgentParameters(agent_id, Path(scenario), mode, state_timeout, event_faults, budget)
+    return AgentParameters(
+        agent_id, Path(scenario), mode, state_timeout, event_faults, budget, key_param(node)
+    )

@@ -1,6 +1,7 @@
 """Checks of a run that trust nothing they can recompute: summary.json's headline figures from the
 trajectory and events, the kinematics step by step from eq. (1), the applied commands against the
-agents' own recorded outputs.
+agents' own recorded outputs (those with the team's tag, when the run directory holds its
+team.key), and what the run refused.
 
 Like `ltl_coord_cli.checker` this uses no control or simulator code: only the arrays, the
 scenario's constants and the paper's equations restated here.
@@ -17,6 +18,9 @@ import numpy as np
 
 from ltl_coord_cli.check_result import CheckResult
 from ltl_coord_cli.run_files import RunFiles
+from ltl_coord_core.auth import tags
+from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, KeyFileError, read_key_file
+from ltl_coord_core.auth.tags import MessageAuth
 
 # relative and absolute slack of a recomputed figure against summary.json (float64 round trips)
 REL_TOL = 1e-9
@@ -253,8 +257,9 @@ def check_kinematics(run: RunFiles) -> CheckResult:
 RECORDING_FILE = "run.mcap"
 
 
-def recorded_commands(path: Path) -> dict[int, dict[int, np.ndarray]]:
-    """agent id -> step -> force (3,) [N] of every ControlInput on `/agent_<id>/control` in the bag."""
+def recorded_commands(path: Path, auth: MessageAuth | None = None) -> dict[int, dict[int, np.ndarray]]:
+    """agent id -> step -> force (3,) [N] of every ControlInput on `/agent_<id>/control` in the bag;
+    with `auth`, only those carrying the team's tag (the bag also holds what outsiders sent)."""
     from mcap.reader import make_reader
 
     from ltl_coord_ros.cdr_wire import decode_control_input
@@ -264,6 +269,8 @@ def recorded_commands(path: Path) -> dict[int, dict[int, np.ndarray]]:
         for _schema, channel, message in make_reader(stream).iter_messages():
             parts = channel.topic.strip("/").split("/")
             if len(parts) != 2 or parts[1] != "control" or not parts[0].startswith("agent_"):
+                continue
+            if auth is not None and auth.check(tags.CONTROL, message.data) is not None:
                 continue
             m = decode_control_input(message.data)
             out.setdefault(int(m.agent_id), {})[int(m.step)] = np.array(m.force, dtype=float)
@@ -283,8 +290,13 @@ def check_commands(run: RunFiles) -> CheckResult:
             True,
             f"not checked: no {RECORDING_FILE} (run without --record)",
         )
+    key_path = run.run_dir / TEAM_KEY_FILE
     try:
-        commands = recorded_commands(path)
+        auth = MessageAuth(read_key_file(key_path)) if key_path.exists() else None
+    except KeyFileError as exc:
+        return CheckResult("applied commands are the agents'", False, "team key unreadable", (str(exc),))
+    try:
+        commands = recorded_commands(path, auth)
     except (McapError, WireError, struct.error, ValueError, OSError, EOFError) as exc:
         return CheckResult(
             "applied commands are the agents'",
@@ -321,8 +333,31 @@ def check_commands(run: RunFiles) -> CheckResult:
     return CheckResult(
         "applied commands are the agents'",
         not forged,
-        f"{compared} applied commands compared with {RECORDING_FILE}, {forged} differ",
+        f"{compared} applied commands compared with {RECORDING_FILE}"
+        + (" (those with the team's tag)" if auth is not None else "")
+        + f", {forged} differ",
         violations,
+    )
+
+
+def check_refusals(run: RunFiles) -> CheckResult:
+    """What the run refused (summary.json): messages without the team's tag or replayed, per
+    receiver and topic, and goal claims the physics contradicts. They had no effect (the other
+    checks say whether anything did), so this check reports and does not fail."""
+    refused = run.summary.get("rejected_messages") or {}
+    claims = int(run.summary.get("rejected_claims") or 0)
+    lines = tuple(
+        f"{receiver} refused on {topic}: "
+        + ", ".join(f"{n} {reason}" for reason, n in sorted(reasons.items()))
+        for receiver, by_topic in sorted(refused.items())
+        for topic, reasons in sorted(by_topic.items())
+    )
+    total = sum(n for by_topic in refused.values() for reasons in by_topic.values() for n in reasons.values())
+    return CheckResult(
+        "refused messages and claims",
+        True,
+        f"{total} messages refused, {claims} goal claims rejected",
+        lines,
     )
 
 
@@ -330,4 +365,5 @@ FIGURE_CHECKS: tuple[Callable[[RunFiles], CheckResult], ...] = (
     check_summary_figures,
     check_kinematics,
     check_commands,
+    check_refusals,
 )

@@ -19,6 +19,7 @@ def user_error_types() -> tuple[type[BaseException], ...]:
     The CLI prints these as one line with exit status 2; anything else is a bug and keeps its
     traceback."""
     from ltl_coord_cli.domain_lease import LeaseError
+    from ltl_coord_core.auth.keyfile import KeyFileError
     from ltl_coord_core.ltl.errors import LtlSyntaxError
     from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
     from ltl_coord_core.ltl.translate import TranslationLimitError
@@ -26,6 +27,7 @@ def user_error_types() -> tuple[type[BaseException], ...]:
     from ltl_coord_core.scenario import ScenarioError
 
     return (
+        KeyFileError,
         ScenarioError,
         RunFormatError,
         LtlSyntaxError,

@@ -28,11 +28,13 @@ import threading
 import time
 from collections.abc import Callable, Mapping
 from contextlib import contextmanager, nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
 from ltl_coord_cli.hosts import OBSERVER_HOST
+from ltl_coord_cli.sros2 import enclave_of
+from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, TeamKey, write_key_file
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.budget import Budget
 from ltl_coord_core.scenario import load_scenario
@@ -77,6 +79,13 @@ class RunOptions:
     hosts: str = "local"
     static_peers: bool = False  # netns: discovery by ROS_STATIC_PEERS (unicast) instead of multicast
     loss: float = 0.0  # [%] netns: UDP datagrams dropped on every host's link, each direction
+    # the team key file every node signs and checks its messages with (`ltl_coord_core.auth`);
+    # None: a fresh key for this run, RUN_DIR/team.key (mode 0600; kept: `check` verifies the
+    # recorded commands' tags with it, and no later run uses it)
+    team_key_file: Path | None = None
+    authenticate: bool = True  # False: no key at all (nodes neither sign nor check; benchmarks)
+    strict: bool = False  # the simulator stops the run (exit 1) at the first refused message
+    sros2_keystore: Path | None = None  # every node in its enclave `sros2.enclave_of(name)`
 
 
 @dataclass
@@ -118,6 +127,7 @@ def agent_command(
     event_faults: str = "",
     state_timeout: float | None = None,
     budget: Budget | None = None,
+    team_key_file: Path | None = None,
 ) -> list[str]:
     """Command line of one agent process (also what a user types to run an agent by hand).
 
@@ -141,6 +151,8 @@ def agent_command(
     if budget is not None and budget != Budget():  # the LTL budget of the agent's own planning
         cmd += ["-p", f"max_states:={budget.max_states}", "-p", f"max_edges:={budget.max_edges}"]
         cmd += ["-p", f"plan_seconds:={float(budget.seconds)}"]
+    if team_key_file is not None:  # a path, never the key: the command line is public
+        cmd += ["-p", f"team_key_file:={team_key_file}"]
     return cmd
 
 
@@ -174,6 +186,10 @@ def simulator_command(options: RunOptions) -> list[str]:
     ]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]
+    if options.team_key_file is not None:
+        cmd += ["-p", f"team_key_file:={options.team_key_file}"]
+    if options.strict:
+        cmd += ["-p", "strict:=true"]
     return cmd
 
 
@@ -475,6 +491,7 @@ def _fault_injector(
             event_faults=options.event_faults,
             state_timeout=agent_state_timeout(options),
             budget=options.budget,
+            team_key_file=options.team_key_file,
         )
         name = f"agent_{agent_id}"
         return _spawn(name, on_host(name, cmd), env, out_dir, log_name=f"{name}.restart{n}")
@@ -555,6 +572,12 @@ def run_distributed(
             dds = {k: str(profile) for k in dds}
         dds.update(host_environment(plan, options.static_peers))
     env.update(dds)
+    if options.sros2_keystore is not None:
+        env.update(
+            ROS_SECURITY_KEYSTORE=str(options.sros2_keystore),
+            ROS_SECURITY_ENABLE="true",
+            ROS_SECURITY_STRATEGY="Enforce",
+        )
     env["PYTHONUNBUFFERED"] = "1"
     env["RCUTILS_COLORIZED_OUTPUT"] = "0"
     children: list[Child] = []
@@ -573,7 +596,11 @@ def run_distributed(
     hosts = None
 
     def on_host(name: str, cmd: list[str]) -> list[str]:
-        """`cmd` run on node `name`'s virtual host (netns), else as it is."""
+        """`cmd` run on node `name`'s virtual host (netns), else as it is; in its SROS2 enclave
+        with `sros2_keystore`."""
+        if options.sros2_keystore is not None:
+            at = cmd.index("--ros-args") + 1
+            cmd = cmd[:at] + ["--enclave", enclave_of(name)] + cmd[at:]
         return cmd if hosts is None else hosts.command(name, cmd)
 
     def on_observer_host():
@@ -589,6 +616,9 @@ def run_distributed(
         interrupt.check()
 
     try:
+        if options.team_key_file is None and options.authenticate:
+            write_key_file(out_dir / TEAM_KEY_FILE, TeamKey.new())
+            options = replace(options, team_key_file=out_dir / TEAM_KEY_FILE)
         # Fast DDS shared-memory segments left by processes killed earlier (kill -9, crashes).
         shm_cleanup()
         if plan is not None:
@@ -607,6 +637,7 @@ def run_distributed(
                             event_faults=options.event_faults,
                             state_timeout=agent_state_timeout(options),
                             budget=options.budget,
+                            team_key_file=options.team_key_file,
                         ),
                     ),
                     env,

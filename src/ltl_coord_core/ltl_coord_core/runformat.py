@@ -156,6 +156,8 @@ class Summary(TypedDict):
     missing_commands: NotRequired[int]
     invalid_commands: NotRequired[int]
     rejected_claims: NotRequired[int]  # goal events the physics contradicts (not recorded)
+    # messages refused for their tag: {receiver ("simulator", "agent_<id>"): {topic: {reason: n}}}
+    rejected_messages: NotRequired[dict[str, dict[str, dict[str, int]]]]
     handover_steps: NotRequired[int]
     handover_overlap_steps: NotRequired[int]
     longest_handover_overlap: NotRequired[float]

@@ -3,6 +3,10 @@
 uint8 MODE_PASSIVE=0
 uint8 MODE_ACTIVE=1
 
+# HMAC-SHA256 tag over this message's bytes, bound to the run and the message's kind
+# (ltl_coord_core/auth/tags.py); all zero from a node without the team key. First, so that it is at
+# byte 4 of the serialized message [1].
+uint8[32] tag
 # stamp: simulation time of the step this status describes [s].
 std_msgs/Header header
 # Id of the agent.
@@ -47,3 +51,8 @@ uint32 conflict_agent
 float64 conflict_time
 # ... and why it could not be applied.
 string conflict_reason
+# Messages this agent refused for their tag since start (ltl_coord_core/auth/tags.py), parallel
+# arrays: topic (as resolved by the agent), reason and count [1].
+string[] rejected_topics
+string[] rejected_reasons
+uint32[] rejected_counts

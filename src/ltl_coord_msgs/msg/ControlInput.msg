@@ -7,6 +7,10 @@ uint8 MODE_ACTIVE=1
 # Value of event_turn when no goal-reached event was emitted at this step.
 int64 NO_EVENT=-1
 
+# HMAC-SHA256 tag over this message's bytes, bound to the run and the message's kind
+# (ltl_coord_core/auth/tags.py); all zero from a node without the team key. First, so that it is at
+# byte 4 of the serialized message [1].
+uint8[32] tag
 # stamp: simulation time t_k of the step answered [s].
 std_msgs/Header header
 # Id of the commanding agent.

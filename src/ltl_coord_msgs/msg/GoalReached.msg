@@ -2,6 +2,10 @@
 # current plan point and provided the plan step's services. Broadcast on the team topic `/events`
 # (reliable, transient-local) and applied once by every agent (idempotent by turn).
 
+# HMAC-SHA256 tag over this message's bytes, bound to the run and the message's kind
+# (ltl_coord_core/auth/tags.py); all zero from a node without the team key. First, so that it is at
+# byte 4 of the serialized message [1].
+uint8[32] tag
 # stamp: simulation time at which the goal was reached [s].
 std_msgs/Header header
 # Id of the agent that reached its goal.

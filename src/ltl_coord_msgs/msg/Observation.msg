@@ -4,6 +4,10 @@
 # World frame: right-handed, SI units (REP 103). The neighbour arrays are parallel: element n of
 # each describes the same neighbour.
 
+# HMAC-SHA256 tag over this message's bytes, bound to the run and the message's kind
+# (ltl_coord_core/auth/tags.py); all zero from a node without the team key. First, so that it is at
+# byte 4 of the serialized message [1].
+uint8[32] tag
 # stamp: simulation time t_k of this step [s]; frame_id: the world frame ("world").
 std_msgs/Header header
 # Id of the observing agent (as in the scenario file).

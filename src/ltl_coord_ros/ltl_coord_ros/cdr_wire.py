@@ -32,13 +32,16 @@ import struct
 from functools import lru_cache
 from typing import NamedTuple
 
+from ltl_coord_core.auth.tags import TAG_BYTES, ZERO_TAG
+
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR_LE, options 0
 # The nodes use these codecs unless LTL_COORD_MESSAGES=objects (rclpy message objects, for
 # comparing the two in `ltl-coord bench distributed`); both put the same bytes on the wire.
 SERIALIZED_IO = os.environ.get("LTL_COORD_MESSAGES", "serialized") != "objects"
 _BASE = len(ENCAPSULATION)
 
-# (field name, kind) in .msg order; `header` = std_msgs/Header (int32 sec, uint32 nanosec, string),
+# (field name, kind) in .msg order; `tag` = uint8[32] (the HMAC tag, `ltl_coord_core.auth.tags`:
+# first, so at byte 4 whatever follows), `header` = std_msgs/Header (int32 sec, uint32 nanosec, string),
 # `vec3` = geometry_msgs/Point or Vector3 (3 float64), `seq_*` = unbounded sequences
 AGENT_STATE_FIELDS = (
     ("header", "header"),
@@ -50,6 +53,7 @@ AGENT_STATE_FIELDS = (
     ("turns_completed", "u32"),
 )
 OBSERVATION_FIELDS = (
+    ("tag", "tag"),
     ("header", "header"),
     ("agent_id", "u32"),
     ("step", "u64"),
@@ -65,6 +69,7 @@ OBSERVATION_FIELDS = (
     ("neighbor_sensing_radii", "seq_f64"),
 )
 CONTROL_INPUT_FIELDS = (
+    ("tag", "tag"),
     ("header", "header"),
     ("agent_id", "u32"),
     ("step", "u64"),
@@ -112,7 +117,10 @@ def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> st
         pos += size * count
 
     for _, kind in fields:
-        if kind == "header":
+        if kind == "tag":
+            fmt.append(f"{TAG_BYTES}s")
+            pos += TAG_BYTES
+        elif kind == "header":
             put("i", 4)
             put("I", 4)
             put("I", 4)
@@ -146,10 +154,12 @@ def _lengths(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple[int, ...]
     pos = 0
     try:
         for _, kind in fields:
-            if kind == "header":
-                n = struct.unpack_from("<I", buf, _BASE + 8)[0]
+            if kind == "tag":
+                pos += TAG_BYTES
+            elif kind == "header":
+                n = struct.unpack_from("<I", buf, _BASE + pos + 8)[0]
                 out.append(n)
-                pos = 12 + n
+                pos += 12 + n
             elif kind == "vec3":
                 pos += -pos % 8 + 24
             elif kind.startswith("seq_"):
@@ -175,7 +185,10 @@ def _unpack(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple:
     """Fields of a message whose only variable-length part is its header's frame_id."""
     if len(buf) < _BASE + 12 or buf[:2] != ENCAPSULATION[:2]:
         raise WireError(f"not a little-endian CDR message ({len(buf)} bytes, header {buf[:4].hex()})")
-    s = _struct(fields, (_FRAME_LEN.unpack_from(buf, _BASE + 8)[0],))
+    tag = TAG_BYTES if fields[0][1] == "tag" else 0
+    if len(buf) < _BASE + tag + 12:
+        raise WireError(f"truncated message ({len(buf)} bytes)")
+    s = _struct(fields, (_FRAME_LEN.unpack_from(buf, _BASE + tag + 8)[0],))
     if s.size + _BASE > len(buf):
         raise WireError(f"truncated message ({len(buf)} bytes, layout needs {s.size + _BASE})")
     return s.unpack_from(buf, _BASE)
@@ -220,6 +233,7 @@ class AgentStateWire(NamedTuple):
 
 
 class ObservationWire(NamedTuple):
+    tag: bytes
     header: HeaderWire
     agent_id: int
     step: int
@@ -238,6 +252,7 @@ class ObservationWire(NamedTuple):
 
 
 class ControlInputWire(NamedTuple):
+    tag: bytes
     header: HeaderWire
     agent_id: int
     step: int
@@ -336,6 +351,7 @@ def encode_observation(
         )
     s = _struct(OBSERVATION_FIELDS, (len(frame), k, k, k, k, k))
     return ENCAPSULATION + s.pack(
+        ZERO_TAG,
         sec,
         nanosec,
         len(frame),
@@ -386,9 +402,9 @@ def decode_observation(buf: bytes) -> ObservationWire:
     lengths = _lengths(OBSERVATION_FIELDS, buf)
     v = _struct(OBSERVATION_FIELDS, lengths).unpack_from(buf, _BASE)
     _, n_ids, n_pos, n_vel, n_r, n_d = lengths
-    # sec, nanosec, frame length, frame, agent_id, step, position (3), velocity (3), radius,
+    # tag, sec, nanosec, frame length, frame, agent_id, step, position (3), velocity (3), radius,
     # sensing_radius, turns_completed
-    i = 15
+    i = 16
     ids = v[i + 1 : i + 1 + n_ids]
     i += 1 + n_ids
     flat = v[i + 1 : i + 1 + 3 * n_pos]
@@ -399,14 +415,15 @@ def decode_observation(buf: bytes) -> ObservationWire:
     i += 1 + n_r
     d_con = v[i + 1 : i + 1 + n_d]
     return ObservationWire(
-        _header(v),
-        v[4],
+        v[0],
+        _header(v[1:]),
         v[5],
-        Vec3(*v[6:9]),
-        Vec3(*v[9:12]),
-        v[12],
+        v[6],
+        Vec3(*v[7:10]),
+        Vec3(*v[10:13]),
         v[13],
         v[14],
+        v[15],
         ids,
         tuple(Vec3(*flat[j : j + 3]) for j in range(0, len(flat), 3)),
         tuple(Vec3(*vflat[j : j + 3]) for j in range(0, len(vflat), 3)),
@@ -440,6 +457,7 @@ def encode_control_input(
     frame = frame_id + b"\x00"
     s = _struct(CONTROL_INPUT_FIELDS, (len(frame),))
     return ENCAPSULATION + s.pack(
+        ZERO_TAG,
         sec,
         nanosec,
         len(frame),
@@ -484,5 +502,18 @@ def control_input_bytes(m) -> bytes:
 def decode_control_input(buf: bytes) -> ControlInputWire:
     v = _unpack(CONTROL_INPUT_FIELDS, buf)
     return ControlInputWire(
-        _header(v), v[4], v[5], Vec3(*v[6:9]), v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16], v[17]
+        v[0],
+        _header(v[1:]),
+        v[5],
+        v[6],
+        Vec3(*v[7:10]),
+        v[10],
+        v[11],
+        v[12],
+        v[13],
+        v[14],
+        v[15],
+        v[16],
+        v[17],
+        v[18],
     )

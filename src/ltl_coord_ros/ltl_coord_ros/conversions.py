@@ -12,6 +12,7 @@ import numpy as np
 
 from ltl_coord_core.agent_core import InvalidInput, SensingSample, StateSample
 from ltl_coord_core.agent_session import StatusReport
+from ltl_coord_core.auth.rejections import Rejections
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, Command, EventConflict, Restore
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.ltl.planner import Plan as CorePlan
@@ -192,6 +193,23 @@ def fill_status(msg: AgentStatus, report: StatusReport) -> AgentStatus:
         msg.conflict_turn, msg.conflict_agent = c.turn, c.agent
         msg.conflict_time, msg.conflict_reason = c.time, c.reason
     return msg
+
+
+def fill_rejections(msg: AgentStatus, rejections: Rejections) -> AgentStatus:
+    """The refused-message counts into the (reused) AgentStatus `msg`."""
+    rows = [(t, r, n) for t, reasons in rejections.summary().items() for r, n in reasons.items()]
+    msg.rejected_topics = [t for t, _, _ in rows]
+    msg.rejected_reasons = [r for _, r, _ in rows]
+    msg.rejected_counts = [min(n, 2**32 - 1) for _, _, n in rows]
+    return msg
+
+
+def status_rejections(m: AgentStatus) -> Rejections:
+    """The refused-message counts an AgentStatus reports."""
+    out = Rejections()
+    for topic, reason, n in zip(m.rejected_topics, m.rejected_reasons, m.rejected_counts):
+        out.by_topic.setdefault(topic, {})[reason] = int(n)
+    return out
 
 
 def status_conflict(m: AgentStatus) -> EventConflict | None:

@@ -7,8 +7,10 @@ from pathlib import Path
 
 from rclpy.node import Node
 
+from ltl_coord_core.auth.keyfile import TeamKey
 from ltl_coord_core.sim import overload
 from ltl_coord_ros.parameters import bool_param, float_param, mode_param, string_param
+from ltl_coord_ros.team_auth import key_param
 
 
 @dataclass(frozen=True)
@@ -23,6 +25,8 @@ class SimulatorParameters:
     observer_period: float  # [s] sim time between /clock, AgentState, /team/poses, /team/markers, /monitor
     on_overload: str  # realtime: one of overload.OVERLOAD_RESPONSES
     held_age_max: float  # [s] sim: realtime, a held command expires after it
+    team_key: TeamKey | None  # None: messages neither signed nor checked
+    strict: bool  # the first refused message stops the run (exit 1)
 
 
 def declare_parameters(node: Node) -> SimulatorParameters:
@@ -79,5 +83,9 @@ def declare_parameters(node: Node) -> SimulatorParameters:
             "agent's passive zero-force command is applied (counted) [s]",
             0.0,
             1e6,
+        ),
+        team_key=key_param(node),
+        strict=bool_param(
+            node, "strict", False, "Stop the run (exit 1) at the first message refused by the team key"
         ),
     )

@@ -24,6 +24,13 @@ written (`TeamSession.finish`, `backend` = "ros") and the node exits with an `Ex
 fell behind, 130 = interrupted, 2 = bad parameters. Realtime: the session's overload rules set the
 pace; the node restarts its tick timer when they change the rate or the next hold changes the
 tick period (`TeamSession.tick_period`).
+
+With `team_key_file` every observation, restore and re-published event is signed, and a command,
+resume request or event without the team's tag (or a command of an older step than one accepted
+from its agent: a replay) has no effect; refusals are counted per topic and reason
+(`rejected_messages` in the summary, with the counts the agents report in their status) and,
+with `strict`, the first one stops the run (exit 1). Status messages are checked too (their
+event conflicts stop a run).
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from rclpy.task import Future
 from rclpy.timer import Timer
 from std_srvs.srv import Trigger
 
+from ltl_coord_core.auth import tags
 from ltl_coord_core.clock import SteadyClock
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.scenario import load_scenario
@@ -48,6 +56,7 @@ from ltl_coord_core.sim.team_session import SessionConfig, TeamSession
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Plan, ResumeRequest
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done
+from ltl_coord_ros.team_auth import TeamAuth
 from ltl_coord_sim import observers
 from ltl_coord_sim.parameters import declare_parameters
 from ltl_coord_sim.team_publishers import TeamPublishers
@@ -76,18 +85,27 @@ class SimulatorNode(Node):
         self.last_log = 0.0
         self.realtime_timer: Timer | None = None  # realtime: restarted when the rate changes
         self.tick_period = 0.0  # [s] wall, of realtime_timer
-        self.out = TeamPublishers(self, self.session, self.scenario, round(p.observer_period * 1e9))
-        raw = cdr_wire.SERIALIZED_IO  # commands taken serialized, decoded by cdr_wire
+        self.team = TeamAuth(self, p.team_key, self._on_refused if p.strict else None)
+        self.session.rejections = self.team.rejections
+        self.request_ids = [0] * sim.n  # per row, the newest resume request's id
+        self.out = TeamPublishers(
+            self, self.session, self.scenario, round(p.observer_period * 1e9), self.team
+        )
+        # commands taken serialized (decoded by cdr_wire), also to check their tags
+        raw = cdr_wire.SERIALIZED_IO or self.team.enabled
         sub = self._subscription
         per_agent = self._per_agent
+        self.control_topics = [qos.agent_topic(a, qos.CONTROL_TOPIC) for a in sim.ids]
+        self.resume_topics = [qos.agent_topic(a, qos.RESUME_TOPIC) for a in sim.ids]
         self.control_subs = per_agent(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND, self._on_control, raw=raw)
-        self.status_subs = per_agent(AgentStatus, qos.STATUS_TOPIC, qos.STATUS, self._on_status)
+        self.status_topics = [qos.agent_topic(a, qos.STATUS_TOPIC) for a in sim.ids]
+        self.status_subs = per_agent(AgentStatus, qos.STATUS_TOPIC, qos.STATUS, self._on_status, raw=True)
         self.plan_subs = {
             a: sub(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), qos.PLAN, lambda m, a=a: self._on_plan(a, m))
             for a in sim.ids
         }
-        per_agent(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND, self._on_resume)
-        sub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS, self._on_event)
+        per_agent(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND, self._on_resume, raw=True)
+        sub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS, self._on_event, raw=True)
         self.create_service(Trigger, qos.START_SERVICE, self._on_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.steady = steady
@@ -188,11 +206,16 @@ class SimulatorNode(Node):
     def _on_control(self, r: int, m: Any) -> None:
         """A ControlInput (serialized with raw subscriptions: `ltl_coord_ros.cdr_wire`)."""
         if isinstance(m, bytes):
+            topic = self.control_topics[r]
+            if not self.team.accept(tags.CONTROL, topic, m):
+                return
             try:
                 m = cdr_wire.decode_control_input(m)
             except cdr_wire.WireError as exc:
                 self.session.offer_malformed(r, str(exc))
                 self._log_notices()
+                return
+            if not self.team.fresh(tags.CONTROL, topic, m.agent_id, m.step):
                 return
         if self.session.offer_command(r, conversions.command_of(m)):
             self._publish_step()
@@ -200,15 +223,19 @@ class SimulatorNode(Node):
         else:
             self._log_notices()
 
-    def _on_resume(self, r: int, m: ResumeRequest) -> None:
-        if m.agent_id != self.sim.ids[r]:
+    def _on_resume(self, r: int, raw: bytes) -> None:
+        m = self.team.decode(tags.RESUME, self.resume_topics[r], raw, ResumeRequest)
+        if m is None or m.agent_id != self.sim.ids[r]:
             return
+        if m.request_id != self.request_ids[r]:  # a new process: its steps start from its restore
+            self.request_ids[r] = m.request_id
+            self.team.steps.forget(m.agent_id)
         answer = self.session.resume(r)
         if answer is None:
             if not self.session.started and self.params.autostart and not self.unmatched_agents():
                 self._start()  # the last agent to be ready starts time at once
             return
-        self.out.resume(r, answer)
+        self.out.resume(r, answer, m.request_id)
         if answer.notice is not None:
             self.get_logger().info(answer.notice.text, throttle_duration_sec=1.0)
 
@@ -219,14 +246,29 @@ class SimulatorNode(Node):
         if sub is not None:
             self.destroy_subscription(sub)
 
-    def _on_status(self, r: int, m: AgentStatus) -> None:
-        if m.agent_id == self.sim.ids[r]:
+    def _on_status(self, r: int, raw: bytes) -> None:
+        m = self.team.decode(tags.STATUS, self.status_topics[r], raw, AgentStatus)
+        if m is not None and m.agent_id == self.sim.ids[r]:
             self.session.offer_status(
                 r, m.dropped_messages, m.event_conflicts, conversions.status_conflict(m)
             )
+            refused = conversions.status_rejections(m)
+            if refused.by_topic != self.session.agent_rejections.get(r, {}):
+                self.session.offer_rejections(r, refused.by_topic)
+                if self.params.strict and refused.total:
+                    topic, reasons = next(iter(refused.by_topic.items()))
+                    self._on_refused(f"{topic} at agent_{m.agent_id}", next(iter(reasons)))
             self._log_notices()
 
-    def _on_event(self, m: GoalReached) -> None:
+    def _on_refused(self, topic: str, reason: str) -> None:
+        """`strict`: the first refused message stops the run."""
+        self.session.stop_refused(topic, reason)
+        self._log_notices()
+
+    def _on_event(self, raw: bytes) -> None:
+        m = self.team.decode(tags.EVENT, qos.EVENTS_TOPIC, raw, GoalReached)
+        if m is None:
+            return
         event = conversions.goal_event(m)  # t_k of the emitting step (the record keeps the step's own t_k)
         if self.session.offer_event(event, m.step):
             self.get_logger().info(

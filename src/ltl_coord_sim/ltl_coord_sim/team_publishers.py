@@ -2,7 +2,8 @@
 (every agent in lockstep; realtime, the agents whose requested sample time came; the only
 per-step output); at the observer rate (`observer_period` of sim time) and at every goal
 event, off the critical path and best-effort, `/clock`, every agent's AgentState, `/team/poses`,
-`/monitor` and `/team/markers`; restores and re-published events on a resume."""
+`/monitor` and `/team/markers`; restores and re-published events on a resume. Observations,
+restores and events are signed with the team key (`ltl_coord_ros.team_auth`)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from visualization_msgs.msg import MarkerArray
 
+from ltl_coord_core.auth import tags
 from ltl_coord_core.scenario import Scenario
 from ltl_coord_core.sim.stepper import Sensed
 from ltl_coord_core.sim.team_session import Resume, TeamSession
@@ -21,12 +23,16 @@ from ltl_coord_msgs.msg import AgentState, GoalReached, MonitorStatus, Observati
 from ltl_coord_msgs.msg import Restore as RestoreMsg
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.stamps import set_stamp_ns, stamp_of_ns
+from ltl_coord_ros.team_auth import TeamAuth
 from ltl_coord_sim import observers
 
 
 class TeamPublishers:
-    def __init__(self, node: Node, session: TeamSession, scenario: Scenario, observer_period_ns: int) -> None:
+    def __init__(
+        self, node: Node, session: TeamSession, scenario: Scenario, observer_period_ns: int, auth: TeamAuth
+    ) -> None:
         self.node = node
+        self.auth = auth
         self.session = session
         self.scenario = scenario
         self.observer_period_ns = observer_period_ns  # [ns] sim between observer messages (0: none)
@@ -106,7 +112,9 @@ class TeamPublishers:
         sim = self.session.sim
         k, aid, turns = sim.k, sim.ids[r], self.session.turns_completed
         if cdr_wire.SERIALIZED_IO:
-            self.observation[r].publish(
+            self.auth.publish_bytes(
+                tags.OBSERVATION,
+                self.observation[r],
                 cdr_wire.encode_observation(
                     stamp.sec,
                     stamp.nanosec,
@@ -123,7 +131,7 @@ class TeamPublishers:
                     s.velocities.ravel().tolist(),
                     s.radii.tolist(),
                     s.d_con.tolist(),
-                )
+                ),
             )
             return
         m = self.observation_msgs[r]
@@ -134,16 +142,21 @@ class TeamPublishers:
         m.neighbor_positions = [Point(x=q[0], y=q[1], z=q[2]) for q in s.positions.tolist()]
         m.neighbor_velocities = [Vector3(x=q[0], y=q[1], z=q[2]) for q in s.velocities.tolist()]
         m.neighbor_radii, m.neighbor_sensing_radii = s.radii.tolist(), s.d_con.tolist()
-        self.observation[r].publish(m)
+        self.auth.publish(tags.OBSERVATION, self.observation[r], m)
 
-    def resume(self, r: int, answer: Resume) -> None:
-        """The answer to row r's resume request: events again, the Restore, the step's observation again."""
+    def resume(self, r: int, answer: Resume, request_id: int) -> None:
+        """The answer to row r's resume request `request_id`: events again, the Restore (carrying
+        the request's id), the step's observation again."""
         if answer.events:
             if self.events is None:
                 self.events = self._pub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
             for step, event in answer.events:
-                self.events.publish(conversions.goal_reached(event, step, event.position))
-        self.restore[r].publish(conversions.restore_msg(answer.restore))
+                self.auth.publish(
+                    tags.EVENT, self.events, conversions.goal_reached(event, step, event.position)
+                )
+        restore = conversions.restore_msg(answer.restore)
+        restore.request_id = request_id
+        self.auth.publish(tags.RESTORE, self.restore[r], restore)
         if answer.resend_state:
             sim = self.session.sim
             self.send_observation(

@@ -32,12 +32,14 @@ HELP = "distributed lockstep run (default the paper's): steps/s, wall, real-time
 # (executor, traffic, serialization): the floor (EventsExecutor, one observation + one command,
 # message objects), the same with serialized bytes (how the nodes send), and the real run's traffic
 MESSAGES = ("serialized", "objects")
+AUTH = ("both", "on", "off")
 FLOORS = (
     ("single", "minimal", "objects"),
     ("events", "minimal", "objects"),
     ("events", "minimal", "raw"),
     ("events", "full", "objects"),
     ("events", "full", "raw"),
+    ("events", "full", "tagged"),
 )
 
 
@@ -56,6 +58,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default="serialized",
         help="how the nodes send the per-step messages: serialized CDR bytes (default, "
         "ltl_coord_ros.cdr_wire) or rclpy message objects",
+    )
+    p.add_argument(
+        "--auth",
+        choices=AUTH,
+        default="both",
+        help="the run with message authentication (on, the default of `ltl-coord run`), without "
+        "(off) or both in this invocation, on first (default both: the cost of the tags)",
     )
     p.add_argument("--quick", action="store_true", help="short run (smoke test)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
@@ -89,29 +98,34 @@ def distributed_run(
     step_timeout: float = 30.0,
     messages: str = "serialized",
     foxglove: tuple[str, int] | None = None,
+    authenticate: bool = True,
 ) -> dict:
     """One orchestrated run; figures from its summary.json plus the discovery time.
 
     `messages`: "serialized" (the nodes' default: per-step messages as CDR bytes, `cdr_wire`) or
     "objects" (rclpy message objects; environment LTL_COORD_MESSAGES=objects in the nodes);
-    `foxglove`: (host, port) of a Foxglove bridge node to start with the run (None: none)."""
+    `foxglove`: (host, port) of a Foxglove bridge node to start with the run (None: none);
+    `authenticate`: every message signed and checked with a fresh team key (the default of `run`)."""
     if messages not in MESSAGES:
         raise CliError(f"messages must be one of {', '.join(MESSAGES)}, got {messages!r}")
     previous = os.environ.get("LTL_COORD_MESSAGES")
     os.environ["LTL_COORD_MESSAGES"] = messages
     try:
-        record = _distributed_run(scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove)
+        record = _distributed_run(
+            scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove, authenticate
+        )
     finally:
         if previous is None:
             os.environ.pop("LTL_COORD_MESSAGES", None)
         else:
             os.environ["LTL_COORD_MESSAGES"] = previous
     record["messages"] = messages
+    record["authenticated"] = authenticate
     return record
 
 
 def _distributed_run(
-    scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove=None
+    scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove=None, authenticate=True
 ) -> dict:
     api, why = orchestration()
     if api is None:
@@ -134,6 +148,7 @@ def _distributed_run(
         step_timeout=step_timeout,
         progress=True,  # as `ltl-coord run` without --quiet: the observer node and its display
         foxglove=foxglove,
+        authenticate=authenticate,
     )
     t0 = time.monotonic()
     outcome = run_distributed(options, on_started=started)
@@ -178,7 +193,13 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration if args.duration is not None else (5.0 if args.quick else None)
     floor_steps = args.floor_steps if args.floor_steps is not None else (300 if args.quick else 3000)
     record = measure(
-        scenario, duration, floor_steps, floors=not args.no_floor, quick=args.quick, messages=args.messages
+        scenario,
+        duration,
+        floor_steps,
+        floors=not args.no_floor,
+        quick=args.quick,
+        messages=args.messages,
+        auth=args.auth,
     )
     print_record(record)
     write_json(args.out, record)
@@ -192,6 +213,7 @@ def measure(
     floors: bool = True,
     quick: bool = False,
     messages: str = "serialized",
+    auth: str = "on",
 ) -> dict:
     n = len(scenario.agents)
     record = {
@@ -208,13 +230,20 @@ def measure(
             )
     path = critical_path.measure(scenario, 300 if quick else CRITICAL_PATH_STEPS)
     record["critical_path"] = path.as_dict()
-    cpu0 = critical_path.children_cpu()
-    with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
-        record["run"] = distributed_run(scenario, duration, Path(tmp) / "run", messages=messages)
-    run_steps = record["run"].get("steps")
-    if run_steps:
-        # every process of the run (start-up included), per step [us]
-        record["run"]["cpu_us_per_step"] = (critical_path.children_cpu() - cpu0) / run_steps * 1e6
+    record["runs"] = []
+    for on in (True, False) if auth == "both" else (auth == "on",):
+        cpu0 = critical_path.children_cpu()
+        with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
+            run = distributed_run(scenario, duration, Path(tmp) / "run", messages=messages, authenticate=on)
+        if run.get("steps"):
+            # every process of the run (start-up included), per step [us]
+            run["cpu_us_per_step"] = (critical_path.children_cpu() - cpu0) / run["steps"] * 1e6
+        record["runs"].append(run)
+    record["run"] = record["runs"][0]
+    if len(record["runs"]) == 2 and all(r.get("steps_per_second") for r in record["runs"]):
+        on_run, off_run = record["runs"]
+        # the tags' cost: the share of the unauthenticated run's steps/s the authenticated one loses
+        record["tag_cost"] = 1.0 - on_run["steps_per_second"] / off_run["steps_per_second"]
     run_sps = record["run"].get("steps_per_second")
     target_sim = scenario.simulation.duration
     if run_sps:
@@ -252,6 +281,25 @@ def print_record(record: dict) -> None:
             ["goals reached", r["goals_reached"]],
         ]
         print(table(("figure", "value"), rows))
+    runs = record.get("runs", [r])
+    if len(runs) == 2:
+        print("message authentication (HMAC-SHA256 tags on every protected message), same invocation:")
+        print(
+            table(
+                ("tags", "steps/s", "wall [s]", "CPU of all processes [us/step]"),
+                [
+                    [
+                        "on" if x.get("authenticated", True) else "off",
+                        f"{x['steps_per_second']:.0f}" if x.get("steps_per_second") else "FAILED",
+                        f"{x['wall_s']:.2f}" if x.get("wall_s") else "-",
+                        f"{x['cpu_us_per_step']:.0f}" if x.get("cpu_us_per_step") else "-",
+                    ]
+                    for x in runs
+                ],
+            )
+        )
+        if "tag_cost" in record:
+            print(f"cost of the tags: {100 * record['tag_cost']:.1f} % of the steps/s without them")
     if record["floors"]:
         print("messaging floor, same layout, same invocation (run/floor = run steps/s over floor steps/s):")
         print(floor_table(record["floors"]))

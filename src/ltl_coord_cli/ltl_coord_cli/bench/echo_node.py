@@ -26,11 +26,16 @@ from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 import json
 import os
 import sys
 import time
 from dataclasses import dataclass
+
+from ltl_coord_core.auth import tags
+from ltl_coord_core.auth.keyfile import TeamKey
+from ltl_coord_core.auth.tags import MessageAuth
 
 STOP_STEP = 2**63
 MARK = 0x0123456789ABCDEF  # step value that locates the step field in a serialized template
@@ -53,6 +58,7 @@ class _SimProgress:
     cpu1: float = 0.0  # [s] process CPU at t1
     last: float = 0.0  # [s] perf_counter of the last progress
     resends: int = 0
+    refused: int = 0  # --tag: commands whose tag did not check (none expected)
     ready: float = 0.0  # [s] wall time when every endpoint matched (0: not yet)
 
 
@@ -94,6 +100,15 @@ def _per_step_qos(depth: int | None):
 def _cpu() -> float:
     t = os.times()
     return t.user + t.system
+
+
+def _auth(a: argparse.Namespace) -> MessageAuth:
+    """With --tag, the team's tags under a fixed benchmark key (the processes must agree on it; it
+    protects nothing), else off."""
+    if not a.tag:
+        return MessageAuth(None)
+    seed = hashlib.sha256(b"ltl-coord bench key").digest()
+    return MessageAuth(TeamKey(seed, seed[:16]))
 
 
 def run_sim(a: argparse.Namespace) -> int:
@@ -144,11 +159,13 @@ def run_sim(a: argparse.Namespace) -> int:
             raw_obs.append((b, b.find(struct.pack("<Q", MARK))))
         ctl_off = bytes(serialize_message(ControlInput(step=MARK))).find(struct.pack("<Q", MARK))
 
+    auth = _auth(a)
+
     def publish(k: int) -> None:
         if raw_obs:
             for r, (b, off) in enumerate(raw_obs):
                 struct.pack_into("<Q", b, off, k)
-                obs_pubs[r].publish(bytes(b))
+                obs_pubs[r].publish(auth.sign(tags.OBSERVATION, bytes(b)))
             box.last = time.perf_counter()
             return
         for r, i in enumerate(ids):
@@ -157,6 +174,9 @@ def run_sim(a: argparse.Namespace) -> int:
 
     def on_control(r: int, m) -> None:
         k = box.k
+        if a.raw and auth.check(tags.CONTROL, m) is not None:
+            box.refused += 1
+            return
         step = struct.unpack_from("<Q", m, ctl_off)[0] if a.raw else m.step
         if step != k or got[r] or not box.started:
             return
@@ -241,6 +261,7 @@ def run_sim(a: argparse.Namespace) -> int:
         "match_s": (box.ready - t_init) if box.ready else None,
         "steps_done": box.k,
         "resends": box.resends,
+        "refused": box.refused,
     }
     if ok:
         wall = box.t1 - box.t0
@@ -300,12 +321,16 @@ def run_agent(a: argparse.Namespace) -> int:
             status_pub.publish(AgentStatus(agent_id=a.id, step=step))
         return True
 
+    auth = _auth(a)
+
     def on_raw_observation(m) -> None:
+        if auth.check(tags.OBSERVATION, m) is not None:
+            return
         step = struct.unpack_from("<Q", m, st_off)[0]
         if not count(step):
             return
         struct.pack_into("<Q", tmpl, ctl_off, step)
-        control_pub.publish(bytes(tmpl))
+        control_pub.publish(auth.sign(tags.CONTROL, bytes(tmpl)))
 
     def on_observation(m) -> None:
         if not count(m.step):
@@ -414,6 +439,11 @@ def main(argv: list[str] | None = None) -> int:
             help="serialized messages (CDR bytes patched in place) instead of message objects",
         )
         q.add_argument("--timeout", type=float, default=120.0, help="[s] wall")
+        q.add_argument(
+            "--tag",
+            action="store_true",
+            help="with --raw: sign every message and check every message received, as the team does",
+        )
         q.add_argument(
             "--depth",
             type=int,

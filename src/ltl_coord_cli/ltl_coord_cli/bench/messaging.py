@@ -50,7 +50,7 @@ EXECUTORS = ("single", "events")
 TRAFFIC = ("minimal", "full")
 # objects: rclpy message objects (rclpy converts and serializes them); raw: serialized bytes
 # (`publish(bytes)`, `raw=True` subscriptions), what the run's nodes send per step
-SERIALIZATIONS = ("objects", "raw")
+SERIALIZATIONS = ("objects", "raw", "tagged")
 _PROFILES = Path(str(resources.files("ltl_coord_cli.bench") / "fastdds"))
 UDP_PROFILE = _PROFILES / "udp_only.xml"
 SHM_PROFILE = _PROFILES / "shm_only.xml"
@@ -146,8 +146,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--serialization",
         action="append",
         choices=SERIALIZATIONS,
-        help="objects: rclpy message objects; raw: serialized bytes as the run's nodes "
-        "send them (repeatable; default both)",
+        help="objects: rclpy message objects; raw: serialized bytes; tagged: serialized bytes "
+        "signed and checked with the team's HMAC, as the run's nodes send them (repeatable; "
+        "default all three)",
     )
     p.add_argument(
         "--syscalls",
@@ -190,8 +191,10 @@ def measure_floor(
     if serialization not in SERIALIZATIONS:
         raise CliError(f"serialization must be one of {', '.join(SERIALIZATIONS)}, got {serialization!r}")
     common = ["--executor", executor, "--traffic", traffic, "--timeout", f"{timeout:g}", *echo_args]
-    if serialization == "raw":
+    if serialization in ("raw", "tagged"):
         common.append("--raw")
+    if serialization == "tagged":  # the bytes signed and checked with the team's HMAC
+        common.append("--tag")
     spawned = time.time()
 
     def agent_cmd(i: int) -> list[str]:

@@ -16,4 +16,5 @@ COMMANDS = (
     "node",
     "bag",
     "campaign",
+    "keys",
 )

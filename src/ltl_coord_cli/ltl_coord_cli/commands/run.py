@@ -148,6 +148,24 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         f"protocol at HOST:PORT (default {DEFAULT_FOXGLOVE}), from a bridge node of its own",
     )
     p.add_argument(
+        "--team-key",
+        metavar="FILE",
+        help="ros backend: sign and check every message with this team key file (ltl-coord keys new; "
+        "default: a fresh key made for the run)",
+    )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="ros backend: stop the run with exit 1 at the first message refused by the team key "
+        "(default: refuse it, count it and run on)",
+    )
+    p.add_argument(
+        "--sros2-keystore",
+        metavar="DIR",
+        help="ros backend: also run every node in its SROS2 enclave /ltl_coord/<node> of keystore DIR "
+        "(needs a Fast DDS with the DDS Security plugins)",
+    )
+    p.add_argument(
         "--hosts",
         choices=("local", "netns"),
         default="local",
@@ -418,6 +436,38 @@ def _write_errors(staged: StagedRunDir) -> Iterator[None]:
         raise error from None
 
 
+def _team_key_arg(path: str | None) -> Path | None:
+    """--team-key FILE checked now (owner-only mode, format), so a bad file starts nothing."""
+    if path is None:
+        return None
+    from ltl_coord_core.auth.keyfile import KeyFileError, read_key_file
+
+    try:
+        read_key_file(path)
+    except KeyFileError as exc:
+        raise CliError(f"--team-key {exc}") from None
+    return Path(path).resolve()
+
+
+def _keystore_arg(path: str | None) -> Path | None:
+    """--sros2-keystore DIR: a directory, and a Fast DDS that can use it (one line otherwise)."""
+    if path is None:
+        return None
+    from ltl_coord_cli.sros2 import fastdds_library, missing_plugins
+
+    if not Path(path).is_dir():
+        raise CliError(f"--sros2-keystore {path}: not a directory")
+    lib = fastdds_library()
+    missing = missing_plugins(lib)
+    if missing:
+        raise CliError(
+            f"--sros2-keystore {path}: the Fast DDS here ({lib.name if lib else 'not found'}) was built "
+            f"without the DDS Security plugins ({', '.join(missing)}), so SROS2 enclaves cannot be "
+            "used; every message is still signed with the run's team key (HMAC)"
+        )
+    return Path(path).resolve()
+
+
 def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
     """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent; in
     realtime the rate is checked first, before the run directory is created (a refused rate
@@ -439,6 +489,8 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0):
         raise CliError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
     foxglove = foxglove_address(args.foxglove) if args.foxglove is not None else None
+    team_key_file = _team_key_arg(args.team_key)
+    keystore = _keystore_arg(args.sros2_keystore)
     options = RunOptions(
         scenario=Path(scenario.path).resolve(),
         agent_ids=tuple(a.id for a in scenario.agents),
@@ -457,6 +509,9 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         hosts=args.hosts,
         static_peers=args.static_peers,
         loss=args.loss,
+        team_key_file=team_key_file,
+        strict=args.strict,
+        sros2_keystore=keystore,
     )
     if args.mode == "realtime":
         options = replace(options, rate=_check_rate(args, options, scenario.simulation.control_period))

@@ -352,15 +352,20 @@ class TeamStepper:
 
     def claim_problem(self, event: GoalEvent, step: int) -> str | None:
         """Why the physics contradicts `event` (emitted at `step`), or None: it must name a point
-        of interest, come from a team member, and that agent's true position at the step must be
-        within its radius of the point (Definition 1: ||x_i(t_k) - c|| < r_i). A step outside the
-        recorded window cannot be checked (None)."""
+        of interest, come from the team member the turn order makes active, and that agent's true
+        position at the step must be within its radius of the point (Definition 1:
+        ||x_i(t_k) - c|| < r_i). A step outside the recorded window cannot be checked (None)."""
         c = self.scenario.points.get(event.point)
         if c is None:
             return f"names {event.point!r}, no point of interest of the scenario"
         r = self.row.get(event.agent)
         if r is None:
             return f"agent {event.agent} is not in the team"
+        # Algorithm 1: kappa cycles through the priorities, so turn t is the agent of priority
+        # (t mod N) + 1's, the one agent active then
+        priority = event.turn % self.n + 1
+        if self.scenario.agent(event.agent).priority != priority:
+            return f"turn {event.turn} is the priority-{priority} agent's, not agent {event.agent}'s"
         if not self._base <= step < self.recorded:
             return None
         # the agent's own test (HybridState.goal_reached), on the state it was sent

@@ -59,6 +59,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from ltl_coord_core.auth.rejections import Rejections
 from ltl_coord_core.clock import Clock
 from ltl_coord_core.commands import (
     MODE_ACTIVE,
@@ -92,6 +93,7 @@ SESSION_KEYS = (
     "missing_commands",
     "invalid_commands",
     "rejected_claims",
+    "rejected_messages",
     "handover_steps",
     "handover_overlap_steps",
     "longest_handover_overlap",
@@ -256,6 +258,10 @@ class TeamSession:
         self.missing_commands = 0
         self.invalid_commands = 0
         self.rejected_claims = 0  # goal events the physics contradicts (`TeamStepper.claim_problem`)
+        # messages without the team's tag, refused by this process and (as their status says) by
+        # each agent: per topic, per reason
+        self.rejections = Rejections()
+        self.agent_rejections: dict[int, dict[str, dict[str, int]]] = {}
         self.events_received = 0
         self.events: dict[int, RelayedEvent] = {}  # turn -> first copy received
         self._events_republished = 0
@@ -575,6 +581,29 @@ class TeamSession:
             self.offer_conflict(r, last_conflict)  # the newest (a status is sent per conflict)
             self.conflicts_by_agent[r] = conflicts
 
+    def offer_rejections(self, r: int, by_topic: Mapping[str, Mapping[str, int]]) -> None:
+        """Row r's status: the messages its agent refused so far, per topic and reason."""
+        self.agent_rejections[r] = {t: dict(c) for t, c in by_topic.items()}
+
+    def rejected_messages(self) -> dict[str, dict[str, dict[str, int]]]:
+        """{receiver: {topic: {reason: count}}}: "simulator" and each agent that refused any."""
+        out = {"simulator": self.rejections.summary()} if self.rejections.total else {}
+        for r, by_topic in sorted(self.agent_rejections.items()):
+            if by_topic:
+                out[f"agent_{self.sim.ids[r]}"] = {
+                    t: dict(sorted(c.items())) for t, c in sorted(by_topic.items())
+                }
+        return out
+
+    def stop_refused(self, topic: str, reason: str) -> None:
+        """`strict`: a refused message stops the run as a violation of the closed team (exit 1)."""
+        if self.sim.stop_reason:
+            return
+        self._note("error", f"refused a message on {topic} ({reason}) with strict on: stopping the run")
+        self.sim.stop(f"refused a message on {topic} ({reason}; strict)")
+        self.exit_code = ExitCode.VIOLATION
+        self.end()
+
     def offer_conflict(self, r: int, conflict: EventConflict) -> None:
         """Row r could not apply a goal event: a hybrid_conflict violation; the run stops."""
         sim = self.sim
@@ -691,6 +720,7 @@ class TeamSession:
             "missing_commands": self.missing_commands,
             "invalid_commands": self.invalid_commands,
             "rejected_claims": self.rejected_claims,
+            "rejected_messages": self.rejected_messages(),
             "handover_steps": sim.handover_steps,
             "handover_overlap_steps": sim.overlap_steps,
             "longest_handover_overlap": sim.longest_overlap,

@@ -1,0 +1,166 @@
+"""Attacks on a live team by an outsider on its domain without the team key (`attackers.Outsider`):
+forged goal events before the run (transient-local) and mid-run, forged commands and observations
+at 100 Hz, replays of this run's own earlier commands and of messages recorded in an earlier run.
+Expected from the attack-free run: the lockstep record (events.jsonl, trajectories) equals the
+in-process run's exactly, and summary.json counts the refusals by topic and reason."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from attackers import Outsider
+from cli_run import start_run
+from ltl_coord_cli.checker import check_run
+from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_core.auth.keyfile import TeamKey, write_key_file
+from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.scenario import load_scenario
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.inprocess import run_inprocess
+
+pytestmark = pytest.mark.integration
+
+ROOT = Path(__file__).resolve().parent.parent
+FAST = ROOT / "tests" / "data" / "fast_events.yaml"  # a goal event about every 0.3 s
+DURATION = 5.0  # [s] sim
+TARGET = 2  # the agent whose control and observation topics are attacked
+TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
+
+
+def _options(out: Path, duration: float, **kw) -> RunOptions:
+    scenario = load_scenario(FAST)
+    return RunOptions(
+        scenario=FAST,
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=duration,
+        progress=False,
+        **kw,
+    )
+
+
+def _run_with(outsider: Outsider, options: RunOptions):
+    outsider.start()
+    assert outsider.ready.wait(30.0)
+    try:
+        return run_distributed(options)
+    finally:
+        outsider.stop.set()
+        outsider.join(30.0)
+
+
+@pytest.fixture(scope="module")
+def attacked(tmp_path_factory):
+    base = tmp_path_factory.mktemp("attacks")
+    reference = base / "inprocess"
+    run_inprocess(load_scenario(FAST), duration=DURATION, out_dir=reference)
+    recorder = Outsider(TARGET, attack=False)
+    earlier = _run_with(recorder, _options(base / "earlier", 1.0))
+    assert earlier.exit_code == 0 and not earlier.cause, earlier
+    assert recorder.recorded.control and recorder.recorded.events, "nothing recorded in the earlier run"
+    outsider = Outsider(TARGET, attack=True, earlier=recorder.recorded)
+    outcome = _run_with(outsider, _options(base / "attacked", DURATION, record=True))
+    return reference, base / "attacked", outcome, outsider
+
+
+def test_the_attacked_lockstep_run_equals_the_attack_free_run(attacked):
+    reference, out, outcome, _ = attacked
+    assert outcome.exit_code == ExitCode.OK and not outcome.cause, outcome
+    events = rundir.read_events(out)
+    assert len(events) >= 5 and events == rundir.read_events(reference)
+    traj, ref = rundir.read_trajectory(out), rundir.read_trajectory(reference)
+    for key in TRAJECTORY_KEYS:
+        np.testing.assert_array_equal(traj[key], ref[key], err_msg=key)
+    summary = rundir.read_summary(out)
+    assert summary["ok"] and not summary["stop_reason"]
+
+
+def test_every_attack_is_refused_and_counted_by_topic_and_reason(attacked):
+    _, out, _, outsider = attacked
+    sent = outsider.sent
+    assert min(sent.forged_commands, sent.forged_events, sent.replayed_own, sent.replayed_earlier) > 0, sent
+    refused = rundir.read_summary(out)["rejected_messages"]
+    sim = refused["simulator"]
+    control = sim[f"/agent_{TARGET}/control"]
+    # zero tags (typed forgeries), made-up tags and the earlier run's commands, this run's own old ones
+    assert control["unsigned"] > 0 and control["bad_tag"] > 0 and control["replay"] > 0, control
+    assert control["replay"] <= sent.replayed_own
+    # the two forged events before the run (zero tags) and the earlier run's events (its key)
+    assert sim["/events"]["unsigned"] >= 2 and sim["/events"]["bad_tag"] >= 1, sim
+    # the agents refuse them too (reported in their status), the target also the forged observations
+    for aid in (1, 2, 3):
+        assert refused[f"agent_{aid}"]["/events"]["unsigned"] >= 2, refused
+    assert refused[f"agent_{TARGET}"][f"/agent_{TARGET}/observation"]["unsigned"] > 0, refused
+    print(f"attacks sent: {sent}; refused: {refused}")
+
+
+def test_check_passes_the_attacked_run_and_reports_what_it_refused(attacked):
+    """The bag holds the outsider's commands too; `check` keeps only those with the team's tag
+    (the run directory's team.key) and finds every applied input among them."""
+    _, out, _, _ = attacked
+    results = {r.name: r for r in check_run(out)}
+    assert all(r.ok for r in results.values()), [r for r in results.values() if not r.ok]
+    commands = results["applied commands are the agents'"]
+    assert "(those with the team's tag)" in commands.detail and commands.detail.endswith(", 0 differ")
+    refused = rundir.read_summary(out)["rejected_messages"]
+    total = sum(n for t in refused.values() for r in t.values() for n in r.values())
+    assert results["refused messages and claims"].detail.startswith(f"{total} messages refused")
+
+
+def test_strict_stops_the_run_at_the_first_refused_message(tmp_path):
+    outcome = _run_with(Outsider(TARGET, attack=True), _options(tmp_path / "run", 60.0, strict=True))
+    assert outcome.exit_code == ExitCode.VIOLATION, outcome
+    summary = rundir.read_summary(tmp_path / "run")
+    assert not summary["ok"] and "strict" in summary["stop_reason"], summary["stop_reason"]
+    assert summary["stop_reason"].startswith("refused a message on ")
+
+
+def test_a_team_key_file_others_can_read_is_refused_in_one_line(tmp_path):
+    key = tmp_path / "team.key"
+    write_key_file(key, TeamKey.new())
+    os.chmod(key, 0o644)
+    cli = start_run("--no-plot", "--duration", "1", "--out", str(tmp_path / "run"), "--team-key", str(key))
+    _, stderr = cli.communicate(timeout=120)
+    assert cli.returncode == 2, stderr
+    assert stderr.strip() == (
+        f"ltl-coord run: error: --team-key {key}: mode 0644 lets others read the team key (chmod 600 {key})"
+    )
+    assert not (tmp_path / "run").exists()
+    # a node started by hand with it: the same line, exit 2, before it joins any team
+    agent = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "ltl_coord_agent.agent_node",
+            "--ros-args",
+            "-r",
+            "__ns:=/agent_1",
+            "-p",
+            "agent_id:=1",
+            "-p",
+            f"scenario:={FAST}",
+            "-p",
+            f"team_key_file:={key}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert agent.returncode == 2, agent.stderr
+    assert f"agent_node: error: {key}: mode 0644 lets others read the team key" in agent.stderr
+
+
+def test_sros2_keystore_here_fails_naming_the_missing_plugins(tmp_path):
+    cli = start_run(
+        "--no-plot", "--duration", "1", "--out", str(tmp_path / "run"), "--sros2-keystore", str(tmp_path)
+    )
+    _, stderr = cli.communicate(timeout=120)
+    assert cli.returncode == 2
+    (line,) = stderr.strip().splitlines()
+    assert "without the DDS Security plugins (builtin.PKI-DH" in line and "--sros2-keystore" in line
