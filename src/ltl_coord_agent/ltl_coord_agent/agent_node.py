@@ -111,32 +111,21 @@ class AgentNode(Node):
         self.events_pub = pub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
         self.plan_pub = pub(Plan, qos.PLAN_TOPIC, qos.PLAN)
         self.resume_pub = pub(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND)
+
+        def sub(msg_type: Any, topic: str, callback: Any, profile: Any, raw: bool = True) -> Any:
+            """Raw: every protected message's tag is checked on the bytes received."""
+            return self.create_subscription(
+                msg_type, topic, callback, profile, event_callbacks=qos.NO_SUB_EVENTS, raw=raw
+            )
+
         # the observation (state and sensing of one step) arrives serialized and is decoded by
         # `cdr_wire` (same fields, a fraction of rclpy's conversion cost per step)
-        self.observation_sub = self.create_subscription(
-            Observation,
-            qos.OBSERVATION_TOPIC,
-            self._on_observation,
-            qos.OBSERVATION,
-            event_callbacks=qos.NO_SUB_EVENTS,
-            raw=cdr_wire.SERIALIZED_IO or self.team.enabled,
+        raw_observation = cdr_wire.SERIALIZED_IO or self.team.enabled
+        self.observation_sub = sub(
+            Observation, qos.OBSERVATION_TOPIC, self._on_observation, qos.OBSERVATION, raw=raw_observation
         )
-        self.create_subscription(
-            GoalReached,
-            qos.EVENTS_TOPIC,
-            self._on_event,
-            qos.EVENTS,
-            event_callbacks=qos.NO_SUB_EVENTS,
-            raw=True,
-        )
-        self.restore_sub = self.create_subscription(
-            RestoreMsg,
-            qos.RESTORE_TOPIC,
-            self._on_restore,
-            qos.COMMAND,
-            event_callbacks=qos.NO_SUB_EVENTS,
-            raw=True,
-        )
+        sub(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS)
+        self.restore_sub = sub(RestoreMsg, qos.RESTORE_TOPIC, self._on_restore, qos.COMMAND)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.resume_timer = self.create_timer(RESUME_REQUEST_PERIOD, self._request_resume, clock=steady)
         self.create_timer(WATCHDOG_PERIOD, self._check_watchdog, clock=steady)
