@@ -8,11 +8,14 @@ with a raw subscription: `accept` checks the tag of exactly the received bytes a
 refusal per topic and reason (`ltl_coord_core.auth.rejections`); `fresh` refuses an older step of
 the same sender (a replay). Jazzy's message info has no publisher GID, so at the first refusal
 on a topic, and whenever a publisher appears on it after that, the topic's publishers are logged
-with node name and GID: the team's own are the expected ones, any other is who is talking.
+with node name and GID: the team's own are the expected ones, any other is who is talking. The
+graph is asked at most once per `NAME_PERIOD` per topic: a flood of forgeries is counted, not
+answered with a graph query per message.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -23,6 +26,8 @@ from ltl_coord_core.auth.keyfile import TeamKey, read_key_file
 from ltl_coord_core.auth.rejections import Rejections
 from ltl_coord_core.auth.tags import MessageAuth, StepWindow
 from ltl_coord_ros.parameters import string_param
+
+NAME_PERIOD = 1.0  # [s] wall between two looks at one topic's publishers
 
 
 def key_param(node: Node) -> TeamKey | None:
@@ -55,6 +60,7 @@ class TeamAuth:
         self.steps = StepWindow()
         self.on_refused = on_refused  # (topic, reason) after counting (`--strict` stops the run)
         self._named: dict[str, set[str]] = {}  # topic -> publisher GIDs already logged
+        self._looked: dict[str, float] = {}  # topic -> monotonic time of the last look [s]
         if key is None:
             node.get_logger().warn("no team_key_file: messages are neither signed nor checked")
 
@@ -98,6 +104,10 @@ class TeamAuth:
             self.on_refused(topic, reason)
 
     def _name_publishers(self, topic: str, reason: str) -> None:
+        now = time.monotonic()
+        if now - self._looked.get(topic, -NAME_PERIOD) < NAME_PERIOD:
+            return
+        self._looked[topic] = now
         seen = self._named.setdefault(topic, set())
         infos = self.node.get_publishers_info_by_topic(topic)
         new = [i for i in infos if _gid(i.endpoint_gid) not in seen]
