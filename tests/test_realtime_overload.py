@@ -68,10 +68,13 @@ def test_slow_lowers_the_rate_keeps_the_invariants_and_reports_the_real_time_fac
 
 def test_stop_ends_the_run_with_exit_3_naming_the_agents_before_any_violation(tmp_path):
     code, _stdout, stderr, _wall, s = _run(
-        tmp_path, "--rate", IMPOSSIBLE_RATE, "--force-rate", "--duration", DURATION, "--on-overload", "stop"
+        tmp_path,
+        *("--rate", IMPOSSIBLE_RATE, "--force-rate", "--duration", DURATION, "--on-overload", "stop"),
+        *("--held-age", "0.08"),
     )
     assert code == 3, stderr
     assert s is not None and s["on_overload"] == "stop" and s["overloaded_agents"]
+    assert s["held_age_max"] == pytest.approx(0.08)  # 8 periods of 0.01 s: the simulator got it
     assert not (s["collisions"] or s["connectivity_breaks"] or s["non_finite"] or s["hybrid_violations"])
     line = stderr.strip().splitlines()[-1]
     assert line.startswith("ltl-coord run: error: realtime run stopped: "), stderr

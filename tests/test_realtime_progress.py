@@ -84,6 +84,7 @@ def test_lockstep_progress_has_no_shares():
     [
         (["--force-rate"], "--force-rate"),
         (["--on-overload", "stop"], "--on-overload"),
+        (["--held-age", "0.5"], "--held-age"),
         (["--backend", "inprocess", "--mode", "realtime", "--force-rate"], "--force-rate"),
     ],
 )
@@ -91,6 +92,13 @@ def test_realtime_flags_need_realtime_mode(args, flag, capsys):
     assert main(["run", *args]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"ltl-coord run: error: {flag} needs --mode realtime (ros backend)"
+
+
+@pytest.mark.parametrize("value", ["-0.1", "nan", "2e6"])
+def test_held_age_outside_the_parameter_range(value, capsys):
+    assert main(["run", "--mode", "realtime", "--held-age", value, "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"ltl-coord run: error: --held-age must be between 0 and 1e+06 s, got {float(value):g}"
 
 
 def test_rate_above_the_parameter_range(capsys):

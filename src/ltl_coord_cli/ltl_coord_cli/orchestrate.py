@@ -38,7 +38,7 @@ from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, TeamKey, write_key_file
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.budget import Budget
 from ltl_coord_core.scenario import load_scenario
-from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, SHARE_THRESHOLD
+from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, HELD_AGE_MAX, SHARE_THRESHOLD
 
 if TYPE_CHECKING:  # the ROS messages are imported when a run starts
     from ltl_coord_msgs.msg import GoalReached, MonitorStatus
@@ -63,6 +63,7 @@ class RunOptions:
     mode: str = "lockstep"
     rate: float = 1.0  # realtime: sim seconds per wall second
     on_overload: str = DEFAULT_RESPONSE  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
+    held_age_max: float = HELD_AGE_MAX  # [s] sim, realtime: a held command expires after it
     step_timeout: float = 10.0  # [s] wall, lockstep
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
@@ -183,6 +184,8 @@ def simulator_command(options: RunOptions) -> list[str]:
         f"rate:={float(options.rate)}",
         "-p",
         f"on_overload:={options.on_overload}",
+        "-p",
+        f"held_age_max:={float(options.held_age_max)}",
     ]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]

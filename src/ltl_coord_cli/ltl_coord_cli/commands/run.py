@@ -25,9 +25,10 @@ from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
 from ltl_coord_cli.errors import CliError
 from ltl_coord_cli.run_output import StagedRunDir
 from ltl_coord_cli.scenario_arg import load_scenario_arg
-from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, OVERLOAD_RESPONSES
+from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, HELD_AGE_MAX, OVERLOAD_RESPONSES
 
 MAX_RATE = 1e3  # [1] the simulator's `rate` parameter range
+MAX_HELD_AGE = 1e6  # [s] sim: the simulator's `held_age_max` parameter range
 RATE_AUTO = "auto"  # --rate: the calibration chooses
 
 DEFAULT_FOXGLOVE = "127.0.0.1:8765"
@@ -98,6 +99,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="realtime mode, when agents miss more than 20%% of the steps over the last "
         "2 s (a warning line above 5%%): slow (default) lowers the rate to what they "
         "answer and raises it again once they keep up; stop ends the run naming them (exit 3)",
+    )
+    p.add_argument(
+        "--held-age",
+        type=float,
+        default=None,
+        metavar="S",
+        help="realtime mode: sim time an agent's newest command is held when no newer one came; "
+        "older, the agent's passive zero-force command is applied (default 0.05 s). Longer rides "
+        "out the pauses of a shared machine's scheduler; a stale command is applied meanwhile",
     )
     p.add_argument(
         "--step-timeout",
@@ -277,7 +287,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise CliError(f"--duration must be a positive number of seconds, got {args.duration:g}")
-    for flag, given in (("--force-rate", args.force_rate), ("--on-overload", args.on_overload is not None)):
+    for flag, given in (
+        ("--force-rate", args.force_rate),
+        ("--on-overload", args.on_overload is not None),
+        ("--held-age", args.held_age is not None),
+    ):
         if given and (args.backend != "ros" or args.mode != "realtime"):
             raise CliError(f"{flag} needs --mode realtime (ros backend)")
     if args.duration is not None and args.duration > DURATION[1]:
@@ -486,6 +500,10 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
             raise CliError(f"--rate {RATE_AUTO} is chosen by the calibration that --force-rate skips")
     elif not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE):
         raise CliError(f"--rate must be a positive number up to {MAX_RATE:g}, got {args.rate:g}")
+    if args.held_age is not None and not (
+        math.isfinite(args.held_age) and 0 <= args.held_age <= MAX_HELD_AGE
+    ):
+        raise CliError(f"--held-age must be between 0 and {MAX_HELD_AGE:g} s, got {args.held_age:g}")
     if not (math.isfinite(args.step_timeout) and args.step_timeout > 0):
         raise CliError(f"--step-timeout must be a positive number of seconds, got {args.step_timeout:g}")
     foxglove = foxglove_address(args.foxglove) if args.foxglove is not None else None
@@ -499,6 +517,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         mode=args.mode,
         rate=1.0 if args.rate == RATE_AUTO else args.rate,
         on_overload=args.on_overload or DEFAULT_RESPONSE,
+        held_age_max=HELD_AGE_MAX if args.held_age is None else args.held_age,
         step_timeout=args.step_timeout,
         progress=not args.quiet,
         record=args.record,
