@@ -1,6 +1,7 @@
 """An outsider on the team's domain (a plain rclpy node in a thread, without the team key), for
-the attack tests: forged goal events (transient-local before the run, and mid-run), forged
-commands and observations at 100 Hz, replays of this run's own earlier commands and of messages
+the attack tests: forged goal events (transient-local before the run, and mid-run), calls of the
+simulator's start service (before the team is ready, and while it is), forged commands and
+observations at 100 Hz, replays of this run's own earlier commands and of messages
 recorded in an earlier run. It also records the raw bytes it sees, for the next run's replays."""
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from collections import deque
 from dataclasses import dataclass, field
 
 FORGE_PERIOD = 0.01  # [s] wall: 100 Hz
+START_PERIOD = 0.1  # [s] wall between two forged start calls
+START_CALLS = 40  # forged start calls at most (from before the team is ready until into the run)
 REPLAY_AGE = 20  # [messages]: a command replayed is this many commands old
 
 
@@ -29,6 +32,7 @@ class Sent:
     forged_events: int = 0
     forged_commands: int = 0
     forged_observations: int = 0
+    forged_starts: int = 0
     replayed_own: int = 0
     replayed_earlier: int = 0
 
@@ -43,6 +47,7 @@ class Outsider(threading.Thread):
         self.sent = Sent()
         self.ready = threading.Event()
         self.stop = threading.Event()
+        self.start_answers: list[tuple[bool, str]] = []  # (success, message) of each forged start
 
     def run(self) -> None:
         import rclpy
@@ -50,6 +55,7 @@ class Outsider(threading.Thread):
         from rosgraph_msgs.msg import Clock
 
         from ltl_coord_msgs.msg import ControlInput, GoalReached, Observation
+        from ltl_coord_msgs.srv import Start
         from ltl_coord_ros import cdr_wire, qos
 
         ctx = rclpy.Context()
@@ -124,6 +130,23 @@ class Outsider(threading.Thread):
                 pubs["control"].publish(self.earlier.control[tick["n"] % len(self.earlier.control)])  # type: ignore[attr-defined]
                 self.sent.replayed_earlier += 1
 
+        start_client = node.create_client(Start, qos.START_SERVICE)
+
+        def on_start_answer(future) -> None:
+            answer = future.result()
+            self.start_answers.append((bool(answer.success), answer.message))
+
+        def forge_start() -> None:
+            if self.sent.forged_starts >= START_CALLS or not start_client.service_is_ready():
+                return
+            request = Start.Request()
+            if self.sent.forged_starts % 2:
+                request.tag = list(secrets.token_bytes(32))  # a made-up tag; else the zero tag
+            start_client.call_async(request).add_done_callback(on_start_answer)
+            self.sent.forged_starts += 1
+
+        if self.attack:
+            node.create_timer(START_PERIOD, forge_start)
         node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event, qos.EVENTS, raw=True)
         node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event_typed, qos.EVENTS)
         node.create_subscription(Clock, qos.CLOCK_TOPIC, on_clock, qos.CLOCK)

@@ -1,6 +1,6 @@
 """Attacks on a live team by an outsider on its domain without the team key (`attackers.Outsider`):
-forged goal events before the run (transient-local) and mid-run, forged commands and observations
-at 100 Hz, replays of this run's own earlier commands and of messages recorded in an earlier run.
+forged goal events before the run (transient-local) and mid-run, forged calls of the start service,
+forged commands and observations at 100 Hz, replays of this run's own earlier commands and of messages recorded in an earlier run.
 Expected from the attack-free run: the lockstep record (events.jsonl, trajectories) equals the
 in-process run's exactly, and summary.json counts the refusals by topic and reason."""
 
@@ -84,7 +84,16 @@ def test_the_attacked_lockstep_run_equals_the_attack_free_run(attacked):
 def test_every_attack_is_refused_and_counted_by_topic_and_reason(attacked):
     _, out, _, outsider = attacked
     sent = outsider.sent
-    assert min(sent.forged_commands, sent.forged_events, sent.replayed_own, sent.replayed_earlier) > 0, sent
+    assert (
+        min(
+            sent.forged_commands,
+            sent.forged_events,
+            sent.forged_starts,
+            sent.replayed_own,
+            sent.replayed_earlier,
+        )
+        > 0
+    ), sent
     refused = rundir.read_summary(out)["rejected_messages"]
     sim = refused["simulator"]
     control = sim[f"/agent_{TARGET}/control"]
@@ -93,6 +102,13 @@ def test_every_attack_is_refused_and_counted_by_topic_and_reason(attacked):
     assert control["replay"] <= sent.replayed_own
     # the two forged events before the run (zero tags) and the earlier run's events (its key)
     assert sim["/events"]["unsigned"] >= 2 and sim["/events"]["bad_tag"] >= 1, sim
+    # every forged start call was refused, also those while the team was ready and the orchestrator
+    # had not started it yet (the simulator's own start is the orchestrator's signed call)
+    answers = outsider.start_answers
+    assert answers and all(not ok and msg.startswith("refused") for ok, msg in answers), answers
+    start = sim["/simulator/start"]
+    assert start["unsigned"] >= 1 and start["bad_tag"] >= 1, start
+    assert len(answers) <= start["unsigned"] + start["bad_tag"] <= sent.forged_starts, (start, sent)
     # the agents refuse them too (reported in their status), the target also the forged observations
     for aid in (1, 2, 3):
         assert refused[f"agent_{aid}"]["/events"]["unsigned"] >= 2, refused

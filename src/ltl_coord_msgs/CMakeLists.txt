@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MonitorStatus.msg"
   "msg/ResumeRequest.msg"
   "msg/Restore.msg"
+  "srv/Start.srv"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

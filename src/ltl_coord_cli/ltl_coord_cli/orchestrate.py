@@ -34,7 +34,9 @@ from typing import IO, TYPE_CHECKING, Any
 
 from ltl_coord_cli.hosts import OBSERVER_HOST
 from ltl_coord_cli.sros2 import enclave_of
-from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, TeamKey, write_key_file
+from ltl_coord_core.auth import tags
+from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, TeamKey, read_key_file, write_key_file
+from ltl_coord_core.auth.tags import MessageAuth
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.budget import Budget
 from ltl_coord_core.scenario import load_scenario
@@ -320,14 +322,15 @@ def stop_children(children: list, grace_periods: tuple[float, float] = STOP_GRAC
 class _Observer:
     """A small rclpy node in its own context: graph discovery, the start call, progress."""
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, key: TeamKey | None) -> None:
         import rclpy
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
-        from std_srvs.srv import Trigger
 
         from ltl_coord_msgs.msg import GoalReached, MonitorStatus
+        from ltl_coord_msgs.srv import Start
         from ltl_coord_ros import qos
+        from ltl_coord_ros.team_auth import signed_message
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
@@ -341,8 +344,9 @@ class _Observer:
         self.node.create_subscription(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS)
         self.monitor: MonitorStatus | None = None  # the latest: realtime late/missing shares, rate
         self.node.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER)
-        self.start_client = self.node.create_client(Trigger, qos.START_SERVICE)
-        self.trigger = Trigger
+        self.start_client = self.node.create_client(Start, qos.START_SERVICE)
+        # the request is the same at every call: signed once (the simulator refuses an unsigned one)
+        self.start_request = signed_message(MessageAuth(key), tags.START, Start.Request())
 
     def _on_event(self, m: GoalReached) -> None:
         self.events.setdefault(m.turn, m)  # the first copy of each turn
@@ -363,7 +367,7 @@ class _Observer:
         """(started, message) of one call of the simulator's start service."""
         if not self.start_client.service_is_ready():
             return False, "start service not available yet"
-        future = self.start_client.call_async(self.trigger.Request())
+        future = self.start_client.call_async(self.start_request)
         deadline = time.monotonic() + timeout
         while not future.done() and time.monotonic() < deadline:
             self.spin(0.05)
@@ -663,7 +667,9 @@ def run_distributed(
                 stream.write(f"run: live view: open Foxglove, connection ws://{host}:{port}\n")
             stream.flush()
         with _process_environment(dds), on_observer_host():
-            observer = _Observer(domain_id)
+            observer = _Observer(
+                domain_id, read_key_file(options.team_key_file) if options.team_key_file is not None else None
+            )
         sim = children[0]
         expected = {SIM_NODE} | {("agent", f"/agent_{a}") for a in options.agent_ids}
         if options.foxglove is not None:

@@ -42,6 +42,13 @@ def key_param(node: Node) -> TeamKey | None:
     return read_key_file(path) if path else None
 
 
+def signed_message(auth: MessageAuth, kind: str, msg: Any) -> Any:
+    """A copy of message object `msg` with its tag set (a service request; unchanged when off)."""
+    if not auth.enabled:
+        return msg
+    return deserialize_message(auth.sign(kind, serialize_message(msg)), type(msg))
+
+
 def _node_of(info: Any) -> str:
     return info.node_namespace.rstrip("/") + "/" + info.node_name if info.node_name else "?"
 
@@ -85,6 +92,11 @@ class TeamAuth:
             return True
         self.refuse(topic, reason)
         return False
+
+    def accept_message(self, kind: str, name: str, msg: Any) -> bool:
+        """`accept` for a message object (a service request, which rclpy hands over decoded): its
+        serialization is the bytes its sender tagged (`signed_message`)."""
+        return not self.auth.enabled or self.accept(kind, name, serialize_message(msg))
 
     def fresh(self, kind: str, topic: str, sender: int, step: int) -> bool:
         """False (counted as a replay) when `step` is older than one accepted from `sender`."""

@@ -17,7 +17,8 @@ each agent at the sample times its commands request (`TeamSession.tick_realtime`
 
 Start: with `autostart`, as soon as every agent's topics are matched from both sides (this node's
 subscription and publisher counts, and the agent's first resume request, which it sends once its
-own endpoints are matched); else on `/simulator/start` (std_srvs/Trigger; it fails, naming the
+own endpoints are matched); else on `/simulator/start` (ltl_coord_msgs/Start, signed with the team
+key like the messages: an unsigned or forged request is refused and counted; it fails, naming the
 agents, until they are). At the end the run directory is
 written (`TeamSession.finish`, `backend` = "ros") and the node exits with an `ExitCode`:
 0 = run fine, 1 = invariant broken, 3 = an agent did not answer or (realtime, `on_overload` = `stop`)
@@ -45,7 +46,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rclpy.timer import Timer
-from std_srvs.srv import Trigger
 
 from ltl_coord_core.auth import tags
 from ltl_coord_core.clock import SteadyClock
@@ -54,6 +54,7 @@ from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim.stepper import TeamStepper
 from ltl_coord_core.sim.team_session import SessionConfig, TeamSession
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Plan, ResumeRequest
+from ltl_coord_msgs.srv import Start
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done
 from ltl_coord_ros.team_auth import TeamAuth
@@ -106,7 +107,7 @@ class SimulatorNode(Node):
         }
         per_agent(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND, self._on_resume, raw=True)
         sub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS, self._on_event, raw=True)
-        self.create_service(Trigger, qos.START_SERVICE, self._on_start)
+        self.create_service(Start, qos.START_SERVICE, self._on_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.steady = steady
         self.create_timer(0.05, self._housekeeping, clock=steady)
@@ -157,7 +158,11 @@ class SimulatorNode(Node):
             < 1
         ]
 
-    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+    def _on_start(self, request: Start.Request, response: Start.Response) -> Start.Response:
+        if not self.team.accept_message(tags.START, qos.START_SERVICE, request):
+            response.success = False
+            response.message = "refused: the request does not carry the team's tag"
+            return response
         missing = [] if self.session.started else self.unmatched_agents()
         response.success = not missing
         response.message = (

@@ -45,7 +45,8 @@ EVENT = "event"
 RESTORE = "restore"
 RESUME = "resume"
 STATUS = "status"
-KINDS = (OBSERVATION, CONTROL, EVENT, RESTORE, RESUME, STATUS)
+START = "start"  # the simulator's start service request
+KINDS = (OBSERVATION, CONTROL, EVENT, RESTORE, RESUME, STATUS, START)
 
 
 class MessageAuth:
@@ -53,13 +54,19 @@ class MessageAuth:
 
     def __init__(self, key: TeamKey | None) -> None:
         self.enabled = key is not None
-        self._key = key.key if key is not None else b""
-        self._prefix = {
-            kind: (key.run_nonce if key is not None else b"") + kind.encode() + b"\x00" for kind in KINDS
-        }
+        # one HMAC per kind, keyed and fed its prefix once: a tag copies it (the key's pads are
+        # not hashed again per message: 2.7 us instead of 3.7 us for a 444-byte observation)
+        self._keyed = (
+            {kind: hmac.new(key.key, key.run_nonce + kind.encode() + b"\x00", "sha256") for kind in KINDS}
+            if key is not None
+            else {}
+        )
 
     def _tag(self, kind: str, buf: bytes) -> bytes:
-        return hmac.digest(self._key, self._prefix[kind] + buf[:2] + buf[_END:].rstrip(b"\x00"), "sha256")
+        h = self._keyed[kind].copy()
+        h.update(buf[:2])
+        h.update(buf[_END:].rstrip(b"\x00"))
+        return h.digest()
 
     def sign(self, kind: str, buf: bytes) -> bytes:
         """`buf` (a protected message's CDR bytes) with its tag set (unchanged when off)."""
