@@ -189,6 +189,21 @@ def test_a_silent_agent_is_not_slow():
     assert g.check(k) is None
 
 
+def test_an_agent_not_answering_yet_does_not_keep_the_others_from_being_slowed():
+    """A high rate: M steps 1 ms wall apart (0.05 s), rows 0 and 1 answer each step late, row 2
+    not at all yet. Served for 0.05 s, less than SILENCE, row 2 is not silent: the decision is
+    taken, and it slows the team down for rows 0 and 1 (row 2 has no answer to be slow in)."""
+    g, clock = _guard("slow", rate=4.0)
+    k = _steps(g, clock, 0, M, 0.001, miss_rows=(0, 1, 2), answer_rows=(0, 1))
+    assert M * 0.001 < overload.SILENCE - overload.BUCKET
+    assert g.silent_agents() == ()
+    action = g.check(k)
+    assert isinstance(action, Slowed) and action.agents == (1, 2), action
+    # the same row 2 after SILENCE without a command: silent (the step timeout's case)
+    k = _steps(g, clock, k, 60, 0.01, miss_rows=(0, 1, 2), answer_rows=(0, 1))
+    assert g.silent_agents() == (3,)
+
+
 def test_an_agent_that_went_silent_is_not_slow_but_is_named_for_the_user():
     """M steps 0.02 s wall apart; row 2 answers on time, then nothing over the last 30 steps
     (0.6 s: a cut link, a dead process): more than the response's share missing, but no command

@@ -206,6 +206,15 @@ class CommandWindow:
         if late:
             b.late[row] += 1
 
+    def first_served(self, now: float) -> FloatArray:
+        """[s] wall per row: the start of the oldest bucket within the window that served it
+        (inf: none did)."""
+        out = np.full(self.n, math.inf)
+        for b in self._buckets:
+            if b.start >= now - self.window:
+                out = np.where((b.served > 0) & ~np.isfinite(out), b.start, out)
+        return out
+
     def stats(self, now: float, since: float = -math.inf) -> WindowStats:
         """Counts of the buckets that started within the window and at or after `since` [s]."""
         lo = max(now - self.window, since)
@@ -437,11 +446,16 @@ class OverloadGuard:
         return tuple(int(self.ids[r]) for r in slow)
 
     def silent_agents(self) -> tuple[int, ...]:
-        """Agents served observations but without a single command in the last `SILENCE` [s]."""
+        """Agents served observations throughout the last `SILENCE` [s] (to a bucket) without a
+        single command in it. One served for less (the run's first tenths of a second at a high
+        rate: its first answer may still be on its way) is not silent yet."""
         now = self.clock()
         recent = self.commands.stats(now, since=now - SILENCE)
+        served_long = self.commands.first_served(now) <= now - SILENCE + self.commands.bucket
         return tuple(
-            int(self.ids[r]) for r in range(len(self.ids)) if recent.served[r] > 0 and recent.arrivals[r] == 0
+            int(self.ids[r])
+            for r in range(len(self.ids))
+            if recent.served[r] > 0 and recent.arrivals[r] == 0 and served_long[r]
         )
 
     def check(self, k: int, t_ns: int | None = None) -> OverloadAction | None:
