@@ -109,6 +109,7 @@ def test_every_attack_is_refused_and_counted_by_topic_and_reason(attacked):
     start = sim["/simulator/start"]
     assert start["unsigned"] >= 1 and start["bad_tag"] >= 1, start
     assert len(answers) <= start["unsigned"] + start["bad_tag"] <= sent.forged_starts, (start, sent)
+    assert "refused a call of /simulator/start" in (out / "simulator.log").read_text()
     # the agents refuse them too (reported in their status), the target also the forged observations
     for aid in (1, 2, 3):
         assert refused[f"agent_{aid}"]["/events"]["unsigned"] >= 2, refused

@@ -10,7 +10,8 @@ the same sender (a replay). Jazzy's message info has no publisher GID, so at the
 on a topic, and whenever a publisher appears on it after that, the topic's publishers are logged
 with node name and GID: the team's own are the expected ones, any other is who is talking. The
 graph is asked at most once per `NAME_PERIOD` per topic: a flood of forgeries is counted, not
-answered with a graph query per message.
+answered with a graph query per message. A service request (the simulator's start call) is
+checked by its serialization (`accept_call`); its refusals are counted under the service's name.
 """
 
 from __future__ import annotations
@@ -93,10 +94,25 @@ class TeamAuth:
         self.refuse(topic, reason)
         return False
 
-    def accept_message(self, kind: str, name: str, msg: Any) -> bool:
-        """`accept` for a message object (a service request, which rclpy hands over decoded): its
-        serialization is the bytes its sender tagged (`signed_message`)."""
-        return not self.auth.enabled or self.accept(kind, name, serialize_message(msg))
+    def accept_call(self, kind: str, service: str, request: Any) -> bool:
+        """A service request (rclpy hands it over decoded): its serialization is the bytes its
+        caller tagged (`signed_message`). A refusal is counted under the service's name and logged
+        at most once per `NAME_PERIOD` (a request carries no caller GID in rclpy)."""
+        if not self.auth.enabled:
+            return True
+        reason = self.auth.check(kind, serialize_message(request))
+        if reason is None:
+            return True
+        self.rejections.add(service, reason)
+        now = time.monotonic()
+        if now - self._looked.get(service, -NAME_PERIOD) >= NAME_PERIOD:
+            self._looked[service] = now
+            self.node.get_logger().error(
+                f"refused a call of {service} ({reason}; {self.rejections.total} refused so far)"
+            )
+        if self.on_refused is not None:
+            self.on_refused(service, reason)
+        return False
 
     def fresh(self, kind: str, topic: str, sender: int, step: int) -> bool:
         """False (counted as a replay) when `step` is older than one accepted from `sender`."""

@@ -159,7 +159,7 @@ class SimulatorNode(Node):
         ]
 
     def _on_start(self, request: Start.Request, response: Start.Response) -> Start.Response:
-        if not self.team.accept_message(tags.START, qos.START_SERVICE, request):
+        if not self.team.accept_call(tags.START, qos.START_SERVICE, request):
             response.success = False
             response.message = "refused: the request does not carry the team's tag"
             return response
