@@ -370,9 +370,9 @@ def test_summary_keys_are_the_neutral_ones():
     assert tuple(g.summary()) == overload.OVERLOAD_KEYS == tuple(overload.neutral_summary())
 
 
-def test_tick_period_is_a_quarter_period_at_the_current_rate():
+def test_tick_period_is_one_period_at_the_current_rate():
     g, clock = _guard("slow", rate=2.0)
-    assert g.tick_period == pytest.approx(T / 2.0 / 4.0)
+    assert g.tick_period == pytest.approx(T / 2.0)
     _steps(g, clock, 0, M, 0.01, miss_rows=(0,))
     assert isinstance(g.check(M), Slowed)
-    assert g.tick_period == pytest.approx(T / g.pace.rate / 4.0) and g.pace.rate < 2.0
+    assert g.tick_period == pytest.approx(T / g.pace.rate) and g.pace.rate < 2.0

@@ -125,7 +125,7 @@ def test_a_late_short_request_is_served_without_a_new_step(scenario):
 
 @pytest.mark.parametrize(
     "request_ns, fraction",
-    [(T, 1 / 4), (T // 4, 1 / 4), (T // 8, 1 / 8), (T // 16, 1 / 16), (T // 128, 1 / 16)],
+    [(T, 1), (T // 2, 1 / 4), (T // 4, 1 / 4), (T // 8, 1 / 8), (T // 16, 1 / 16), (T // 128, 1 / 16)],
 )
 def test_the_tick_follows_the_next_hold_down_to_a_sixteenth(scenario, request_ns, fraction):
     session, clock = _session(scenario)

@@ -409,7 +409,7 @@ def test_realtime_overload_slow_lowers_the_rate_and_the_tick(scenario):
     session, clock = _overload_session(scenario, "slow")
     session.start()
     period = session.sim.period
-    assert session.tick_period == pytest.approx(period / 4.0)  # rate 1: a quarter period
+    assert session.tick_period == pytest.approx(period)  # rate 1, regular grid: one period
     _late_team(session, clock, overload.MIN_DECISION_STEPS + 5)
     assert not session.finishing and session.exit_code == ExitCode.OK
     summary, _ = session.finish({})
@@ -417,7 +417,7 @@ def test_realtime_overload_slow_lowers_the_rate_and_the_tick(scenario):
     assert summary["slowdowns"] == 1 and old == 1.0
     # a slow-down goes at least to DECREASE_MAX of the rate, never below the floor (2 steps/s)
     assert 2 * period <= new <= overload.DECREASE_MAX
-    assert summary["rate_final"] == new and session.tick_period == pytest.approx(period / new / 4.0)
+    assert summary["rate_final"] == new and session.tick_period == pytest.approx(period / new)
     assert any(level == "warn" and "rate lowered" in text for level, text in session.notices())
 
 

@@ -4,8 +4,8 @@ a short lockstep run of the same team on the ROS backend before a realtime run, 
 
 Lockstep is the fastest the team can go: a step is integrated as soon as every agent answered, so
 its steps/s is one over the mean round trip (simulator -> every agent -> simulator). Realtime needs
-more than the mean: each answer must arrive within 3/4 of a period (the simulator's tick is a
-quarter period), on time for almost every step, so the round trip's tail counts. `HEADROOM` is the
+more than the mean: each answer must arrive within the period (the simulator's tick comes at the
+step's due time), on time for almost every step, so the round trip's tail counts. `HEADROOM` is the
 fraction of the lockstep steps/s a realtime rate may ask for.
 """
 
@@ -19,7 +19,7 @@ from pathlib import Path
 # Steps of the calibration run: long enough that the first, slower steps (caches, first messages
 # of each topic) are a small part, short next to the processes' start-up.
 CALIBRATION_STEPS = 300
-# [1] share of the lockstep steps/s a realtime rate may use: answers within 3/4 of a period for
+# [1] share of the lockstep steps/s a realtime rate may use: answers within the period for
 # (nearly) every step on a loaded machine, and the calibration's own noise
 HEADROOM = 0.5
 

@@ -24,7 +24,8 @@ written (`TeamSession.finish`, `backend` = "ros") and the node exits with an `Ex
 0 = run fine, 1 = invariant broken, 3 = an agent did not answer or (realtime, `on_overload` = `stop`)
 fell behind, 130 = interrupted, 2 = bad parameters. Realtime: the session's overload rules set the
 pace; the node restarts its tick timer when they change the rate or the next hold changes the
-tick period (`TeamSession.tick_period`).
+tick period (`TeamSession.tick_period`: one period on the regular grid, the timer started at the
+pace's anchor so that it fires at the due times).
 
 With `team_key_file` every observation, restore and re-published event is signed, and a command,
 resume request or event without the team's tag (or a command of an older step than one accepted
@@ -36,6 +37,7 @@ event conflicts stop a run).
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -188,7 +190,10 @@ class SimulatorNode(Node):
         if self.realtime_timer is not None:
             self.destroy_timer(self.realtime_timer)
         self.tick_period = self.session.tick_period  # [s] wall
-        self.realtime_timer = self.create_timer(self.tick_period, self._realtime_tick, clock=self.steady)
+        # rclpy truncates the period to whole ns: rounded up instead, so the ticks never drift ahead
+        # of the due times they are started on (a tick before its step is due integrates nothing)
+        period = (math.ceil(self.tick_period * 1e9) + 0.5) / 1e9
+        self.realtime_timer = self.create_timer(period, self._realtime_tick, clock=self.steady)
 
     # -- publishing --------------------------------------------------------------------------
 

@@ -53,7 +53,7 @@ MIN_DECISION_STEPS = 50
 DECREASE_MAX = 0.7  # [1] a slow-down lowers the rate at least to this fraction of the current one
 DECREASE_MIN = 0.1  # [1] ... and at most to this fraction in one decision
 # [1] the new rate asks for at most this fraction of the steps/s the slowest agent answered: its
-# answer must come within 3/4 of a period (the tick is a quarter period), with room for jitter
+# answer must come within the period (the tick comes at the due time), with room for jitter
 ANSWER_MARGIN = 0.6
 INCREASE = 1.25  # [1] factor of a raise after a full window without overload
 RAISE_CEILING = 0.9  # [1] a raise stays below this fraction of the lowest rate that overloaded
@@ -529,9 +529,12 @@ class OverloadGuard:
 
     @property
     def tick_period(self) -> float:
-        """[s] wall between two realtime ticks at the current rate: a quarter period, so a step is
-        integrated at most T/4 late and an agent has at least 3/4 of a period to answer."""
-        return self.period / self.pace.rate / 4.0
+        """[s] wall between two realtime ticks at the current rate: one period. The node starts its
+        periodic tick timer at the pace's anchor (the start, a rate change, a hold that was cut
+        short), so the ticks come at the due times themselves: a step is integrated the timer's
+        latency after it is due, an agent has nearly a whole period to answer, and the simulator
+        wakes once per step (a quarter-period tick cost it 12 % of a core more at 100 Hz)."""
+        return self.period / self.pace.rate
 
     def summary(self) -> dict[str, object]:
         """summary.json keys of the overload rules (`rate_changes`: [wall s, step, rate] rows);

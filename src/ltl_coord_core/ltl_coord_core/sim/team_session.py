@@ -412,15 +412,21 @@ class TeamSession:
 
     @property
     def tick_period(self) -> float:
-        """[s] wall between two `tick_realtime` calls: the guard's (a quarter period at the current
-        rate), shorter while the next hold is: that hold, down to T / 2^`TICK_HALVINGS`, at the
-        rate (it changes with the rate and the holds: the caller restarts its timer)."""
+        """[s] wall between two `tick_realtime` calls. On the regular grid the guard's: one period
+        at the current rate, the caller's timer started at the pace's anchor, so it fires at the
+        due times. While the next hold is shorter: a quarter of that, and the hold itself once it
+        is shorter, down to T / 2^`TICK_HALVINGS` (a shortened hold gives up the wall time a tick
+        is late, which moves the due times off a periodic timer's phase; ticking within the hold
+        finds them). It changes with the rate and the holds: the caller restarts its timer."""
         guard = self.overload
         if guard is None:
             return math.inf
-        quarter = self.sim.period_ns >> 2
-        floor = self.sim.period_ns >> TICK_HALVINGS
-        return guard.tick_period * max(min(self._next_hold_ns, quarter), floor) / quarter
+        period = self.sim.period_ns
+        if self._next_hold_ns >= period:
+            return guard.tick_period
+        quarter = period >> 2
+        floor = period >> TICK_HALVINGS
+        return guard.tick_period / 4.0 * max(min(self._next_hold_ns, quarter), floor) / quarter
 
     def next_sample_ns(self) -> NDArray[np.int64]:
         """Realtime: per row, the t [ns] of its next observation: `served_ns` plus its newest
