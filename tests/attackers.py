@@ -6,11 +6,11 @@ recorded in an earlier run. It also records the raw bytes it sees, for the next 
 
 from __future__ import annotations
 
-import os
 import secrets
-import threading
 from collections import deque
 from dataclasses import dataclass, field
+
+from node_thread import NodeThread
 
 FORGE_PERIOD = 0.01  # [s] wall: 100 Hz
 START_PERIOD = 0.1  # [s] wall between two forged start calls
@@ -37,30 +37,23 @@ class Sent:
     replayed_earlier: int = 0
 
 
-class Outsider(threading.Thread):
+class Outsider(NodeThread):
     def __init__(self, target: int, attack: bool, earlier: Recorded | None = None) -> None:
-        super().__init__(daemon=True)
+        super().__init__("outsider")
         self.target = target  # the agent whose control and observation topics are attacked
         self.attack = attack  # False: only record
         self.earlier = earlier or Recorded()
         self.recorded = Recorded()
         self.sent = Sent()
-        self.ready = threading.Event()
-        self.stop = threading.Event()
         self.start_answers: list[tuple[bool, str]] = []  # (success, message) of each forged start
 
-    def run(self) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+    def build(self, node) -> None:
         from rosgraph_msgs.msg import Clock
 
         from ltl_coord_msgs.msg import ControlInput, GoalReached, Observation
         from ltl_coord_msgs.srv import Start
         from ltl_coord_ros import cdr_wire, qos
 
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
-        node = rclpy.create_node("outsider", context=ctx)
         control_topic = qos.agent_topic(self.target, qos.CONTROL_TOPIC)
         observation_topic = qos.agent_topic(self.target, qos.OBSERVATION_TOPIC)
         events_pub = node.create_publisher(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
@@ -150,16 +143,6 @@ class Outsider(threading.Thread):
         node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event, qos.EVENTS, raw=True)
         node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event_typed, qos.EVENTS)
         node.create_subscription(Clock, qos.CLOCK_TOPIC, on_clock, qos.CLOCK)
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        self.ready.set()
-        try:
-            while not self.stop.is_set():
-                executor.spin_once(timeout_sec=0.05)
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
 
     def _event(self, msg_type, turn: int):
         m = msg_type(agent_id=1, turn=turn, step=1, plan_index=0, point="a1", services=["p1"])

@@ -16,7 +16,6 @@ simulator keeps the real one in the record, whichever reached it first.
 from __future__ import annotations
 
 import dataclasses
-import os
 import threading
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import InProcessTeam, RunResult, result_of
+from node_thread import NodeThread
 
 ROOT = Path(__file__).resolve().parent.parent
 FAST = ROOT / "tests" / "data" / "fast_events.yaml"
@@ -62,28 +62,21 @@ def _planted_inprocess(out: Path) -> tuple[RunResult, GoalEvent]:
     return result_of(team, out), first
 
 
-class Forger(threading.Thread):
+class Forger(NodeThread):
     """A node that publishes, once, a different copy of the first GoalReached it sees on /events,
     signed with the team key."""
 
     def __init__(self, key: TeamKey) -> None:
-        super().__init__(daemon=True)
+        super().__init__("forger")
         self.auth = MessageAuth(key)
         self.sent = threading.Event()
-        self.stop = threading.Event()
-        self.ready = threading.Event()
 
-    def run(self) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+    def build(self, node) -> None:
         from rclpy.serialization import serialize_message
 
         from ltl_coord_msgs.msg import GoalReached
         from ltl_coord_ros import qos
 
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
-        node = rclpy.create_node("forger", context=ctx)
         pub = node.create_publisher(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
 
         def on_event(m: GoalReached) -> None:
@@ -93,16 +86,6 @@ class Forger(threading.Thread):
                 self.sent.set()
 
         node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event, qos.EVENTS)
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        self.ready.set()
-        try:
-            while not self.stop.is_set():
-                executor.spin_once(timeout_sec=0.1)
-        finally:
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
 
 
 @pytest.fixture(scope="module")

@@ -25,7 +25,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from ltl_coord_core.auth.keyfile import TeamKey, read_key_file
 from ltl_coord_core.auth.rejections import Rejections
-from ltl_coord_core.auth.tags import MessageAuth, StepWindow
+from ltl_coord_core.auth.tags import REPLAY, MessageAuth, StepWindow
 from ltl_coord_ros.parameters import string_param
 
 NAME_PERIOD = 1.0  # [s] wall between two looks at one topic's publishers
@@ -76,9 +76,6 @@ class TeamAuth:
     def enabled(self) -> bool:
         return self.auth.enabled
 
-    def sign(self, kind: str, buf: bytes) -> bytes:
-        return self.auth.sign(kind, buf)
-
     def publish_bytes(self, kind: str, pub: Any, buf: bytes) -> None:
         pub.publish(self.auth.sign(kind, buf))
 
@@ -96,54 +93,49 @@ class TeamAuth:
 
     def accept_call(self, kind: str, service: str, request: Any) -> bool:
         """A service request (rclpy hands it over decoded): its serialization is the bytes its
-        caller tagged (`signed_message`). A refusal is counted under the service's name and logged
-        at most once per `NAME_PERIOD` (a request carries no caller GID in rclpy)."""
+        caller tagged (`signed_message`); a refusal is counted under the service's name."""
         if not self.auth.enabled:
             return True
         reason = self.auth.check(kind, serialize_message(request))
         if reason is None:
             return True
-        self.rejections.add(service, reason)
-        now = time.monotonic()
-        if now - self._looked.get(service, -NAME_PERIOD) >= NAME_PERIOD:
-            self._looked[service] = now
-            self.node.get_logger().error(
-                f"refused a call of {service} ({reason}; {self.rejections.total} refused so far)"
-            )
-        if self.on_refused is not None:
-            self.on_refused(service, reason)
+        self.refuse(service, reason, service=True)
         return False
 
     def fresh(self, kind: str, topic: str, sender: int, step: int) -> bool:
         """False (counted as a replay) when `step` is older than one accepted from `sender`."""
         if not self.auth.enabled or not self.steps.replayed(kind, sender, step):
             return True
-        self.refuse(topic, "replay")
+        self.refuse(topic, REPLAY)
         return False
 
     def decode(self, kind: str, topic: str, buf: bytes, msg_type: Any) -> Any | None:
         """A typed protected message from its bytes, None when refused."""
         return deserialize_message(buf, msg_type) if self.accept(kind, topic, buf) else None
 
-    def refuse(self, topic: str, reason: str) -> None:
-        self.rejections.add(topic, reason)
-        self._name_publishers(topic, reason)
+    def refuse(self, name: str, reason: str, service: bool = False) -> None:
+        """Counted under topic or service `name`, reported (`_report`), then `on_refused`."""
+        self.rejections.add(name, reason)
+        self._report(name, reason, service)
         if self.on_refused is not None:
-            self.on_refused(topic, reason)
+            self.on_refused(name, reason)
 
-    def _name_publishers(self, topic: str, reason: str) -> None:
+    def _report(self, name: str, reason: str, service: bool) -> None:
+        """At most once per `NAME_PERIOD` per name: a topic's publishers are logged when one is
+        new; a service's refused call is logged plainly (rclpy gives its callback no caller GID)."""
         now = time.monotonic()
-        if now - self._looked.get(topic, -NAME_PERIOD) < NAME_PERIOD:
+        if now - self._looked.get(name, -NAME_PERIOD) < NAME_PERIOD:
             return
-        self._looked[topic] = now
-        seen = self._named.setdefault(topic, set())
-        infos = self.node.get_publishers_info_by_topic(topic)
+        self._looked[name] = now
+        so_far = f"{reason}; {self.rejections.total} refused so far"
+        if service:
+            self.node.get_logger().error(f"refused a call of {name} ({so_far})")
+            return
+        seen = self._named.setdefault(name, set())
+        infos = self.node.get_publishers_info_by_topic(name)
         new = [i for i in infos if _gid(i.endpoint_gid) not in seen]
         if not new:
             return
         seen.update(_gid(i.endpoint_gid) for i in new)
         who = ", ".join(f"{_node_of(i)} (gid {_gid(i.endpoint_gid)})" for i in infos)
-        self.node.get_logger().error(
-            f"refused a message on {topic} ({reason}; {self.rejections.total} refused so far); "
-            f"its publishers: {who}"
-        )
+        self.node.get_logger().error(f"refused a message on {name} ({so_far}); its publishers: {who}")
