@@ -71,7 +71,8 @@ class Outsider(NodeThread):
 
         def on_control(raw: bytes) -> None:
             self.recorded.control.append(raw)
-            if self.attack and len(recent) == REPLAY_AGE and len(self.recorded.control) % 10 == 0:
+            replay = self.attack and "control" in pubs and len(recent) == REPLAY_AGE
+            if replay and len(self.recorded.control) % 10 == 0:
                 pubs["control"].publish(recent[0])  # type: ignore[attr-defined]
                 self.sent.replayed_own += 1
             recent.append(raw)
@@ -93,10 +94,11 @@ class Outsider(NodeThread):
         def on_clock(_m: Clock) -> None:
             if state["started"]:
                 return
-            state["started"] = True  # the run is on: attach to its per-step topics now
+            # the run is on: attach to its per-step topics now (before, an endpoint here would count
+            # as the team's in the simulator's start-up matching)
+            state["started"] = True
             pubs["control"] = node.create_publisher(ControlInput, control_topic, qos.COMMAND)
             pubs["observation"] = node.create_publisher(Observation, observation_topic, qos.OBSERVATION)
-            node.create_subscription(ControlInput, control_topic, on_control, qos.COMMAND, raw=True)
             node.create_subscription(
                 Observation, observation_topic, on_observation, qos.OBSERVATION, raw=True
             )
@@ -140,6 +142,9 @@ class Outsider(NodeThread):
 
         if self.attack:
             node.create_timer(START_PERIOD, forge_start)
+        # the commands are read from before the run (the start-up matching counts the control topic's
+        # publishers, not its readers): a short run is over before a reader made at its start matches
+        node.create_subscription(ControlInput, control_topic, on_control, qos.COMMAND, raw=True)
         node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event, qos.EVENTS, raw=True)
         node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event_typed, qos.EVENTS)
         node.create_subscription(Clock, qos.CLOCK_TOPIC, on_clock, qos.CLOCK)
