@@ -29,6 +29,7 @@ pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parent.parent
 FAST = ROOT / "tests" / "data" / "fast_events.yaml"  # a goal event about every 0.3 s
 DURATION = 5.0  # [s] sim
+EARLIER_DURATION = 3.0  # [s] sim: the run the outsider records for its replays
 TARGET = 2  # the agent whose control and observation topics are attacked
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
 
@@ -61,7 +62,8 @@ def attacked(tmp_path_factory):
     reference = base / "inprocess"
     run_inprocess(load_scenario(FAST), duration=DURATION, out_dir=reference)
     recorder = Outsider(TARGET, attack=False)
-    earlier = _run_with(recorder, _options(base / "earlier", 1.0))
+    # long enough for the outsider, made before the team, to be discovered and matched by it
+    earlier = _run_with(recorder, _options(base / "earlier", EARLIER_DURATION))
     assert earlier.exit_code == 0 and not earlier.cause, earlier
     assert recorder.recorded.control and recorder.recorded.events, "nothing recorded in the earlier run"
     outsider = Outsider(TARGET, attack=True, earlier=recorder.recorded)
