@@ -4,6 +4,7 @@ here from the documented formula with `hashlib` (not with the module under test)
 from __future__ import annotations
 
 import hashlib
+import hmac
 import json
 import os
 import stat
@@ -156,3 +157,18 @@ def test_a_symlink_or_a_directory_is_not_a_key_file(tmp_path):
         read_key_file(link)
     with pytest.raises(KeyFileError, match="not a regular file"):
         read_key_file(tmp_path)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    key=st.binary(min_size=1, max_size=130),
+    nonce=st.binary(min_size=16, max_size=16),
+    buf=messages,
+    kind=st.sampled_from(KINDS),
+)
+def test_the_tag_is_pythons_hmac_sha256_for_any_key_length(key, nonce, buf, kind):
+    """A second derivation: the standard library's HMAC over the same bytes, keys shorter and
+    longer than SHA-256's 64-byte block included."""
+    data = nonce + kind.encode() + b"\x00" + buf[:2] + buf[36:].rstrip(b"\x00")
+    signed = MessageAuth(TeamKey(key, nonce)).sign(kind, buf)
+    assert signed[4:36] == hmac.new(key, data, "sha256").digest()

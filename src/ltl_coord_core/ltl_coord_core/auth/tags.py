@@ -22,6 +22,7 @@ with a key refuses a zero tag as `UNSIGNED` and any other wrong one as `BAD_TAG`
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 
 from ltl_coord_core.auth.keyfile import TeamKey
@@ -30,6 +31,7 @@ TAG_OFFSET = 4  # [bytes] after the CDR encapsulation header
 TAG_BYTES = 32  # [bytes] HMAC-SHA256
 ZERO_TAG = bytes(TAG_BYTES)
 _END = TAG_OFFSET + TAG_BYTES
+_BLOCK = 64  # [bytes] SHA-256's block, HMAC's key length (RFC 2104)
 
 # the reasons a message is refused (`rejected_messages` in summary.json counts them per topic)
 UNSIGNED = "unsigned"  # zero tag: a publisher without the team key
@@ -54,19 +56,28 @@ class MessageAuth:
 
     def __init__(self, key: TeamKey | None) -> None:
         self.enabled = key is not None
-        # one HMAC per kind, keyed and fed its prefix once: a tag copies it (the key's pads are
-        # not hashed again per message: 2.7 us instead of 3.7 us for a 444-byte observation)
-        self._keyed = (
-            {kind: hmac.new(key.key, key.run_nonce + kind.encode() + b"\x00", "sha256") for kind in KINDS}
-            if key is not None
-            else {}
-        )
+        # RFC 2104 with the two padded keys hashed once: per kind, the inner SHA-256 fed
+        # (key ^ ipad) | prefix, and the outer fed key ^ opad; a tag copies both. Two hashlib
+        # contexts copy faster than OpenSSL's HMAC context (`hmac.new(...).copy()`): 12.5 us
+        # against 20.9 us per 444-byte observation with the caches evicted, 1.3 against 2.0 us hot
+        self._inner: dict[str, hashlib._Hash] = {}
+        self._outer = hashlib.sha256()
+        if key is not None:
+            k = key.key if len(key.key) <= _BLOCK else hashlib.sha256(key.key).digest()
+            k = k.ljust(_BLOCK, b"\x00")
+            self._outer.update(bytes(b ^ 0x5C for b in k))
+            ipad = bytes(b ^ 0x36 for b in k)
+            self._inner = {
+                kind: hashlib.sha256(ipad + key.run_nonce + kind.encode() + b"\x00") for kind in KINDS
+            }
 
     def _tag(self, kind: str, buf: bytes) -> bytes:
-        h = self._keyed[kind].copy()
-        h.update(buf[:2])
-        h.update(buf[_END:].rstrip(b"\x00"))
-        return h.digest()
+        # HMAC(K, m) = H((K ^ opad) | H((K ^ ipad) | m))
+        inner = self._inner[kind].copy()
+        inner.update(buf[:2] + buf[_END:].rstrip(b"\x00"))
+        outer = self._outer.copy()
+        outer.update(inner.digest())
+        return outer.digest()
 
     def sign(self, kind: str, buf: bytes) -> bytes:
         """`buf` (a protected message's CDR bytes) with its tag set (unchanged when off)."""
