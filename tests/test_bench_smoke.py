@@ -70,6 +70,50 @@ def test_messaging_floor_writes_positive_figures(tmp_path):
     assert "steps/s" in proc.stdout and "events" in proc.stdout and "raw" in proc.stdout
 
 
+def test_distributed_bench_measures_the_tags_in_pairs_launched_in_turn(tmp_path):
+    """The run, then pairs of runs with and without tags at the same time: each pair's ratio and the
+    cost are recomputed here from the pair's steps/s."""
+    out = tmp_path / "distributed.json"
+    proc = _cli(
+        "bench", "distributed", "--quick", "--no-floor", "--duration", "1",
+        "--tag-pairs", "2", "--tag-duration", "2", "--out", str(out),
+        timeout=240,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    record = json.loads(out.read_text())
+    assert record["run"]["ok"] and record["run"]["authenticated"] is True
+    assert record["tag_pair_failures"] == []
+    pairs = record["tag_pairs"]
+    assert [p["first"] for p in pairs] == ["on", "off"]
+    for p in pairs:
+        for key in (
+            "on_steps_per_second",
+            "off_steps_per_second",
+            "on_cpu_us_per_step",
+            "off_cpu_us_per_step",
+        ):
+            assert p[key] > 0, key
+        assert p["ratio"] == pytest.approx(p["on_steps_per_second"] / p["off_steps_per_second"])
+    ratios = sorted(p["on_steps_per_second"] / p["off_steps_per_second"] for p in pairs)
+    assert record["tag_cost"] == pytest.approx(1 - (ratios[0] + ratios[1]) / 2)
+    assert "cost of the tags" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--tag-pairs", "-1"], "--tag-pairs must be 0 or more, got -1"),
+        (["--tag-duration", "0"], "--tag-duration must be a positive number of seconds, got 0"),
+        (["--tag-duration", "nan"], "--tag-duration must be a positive number of seconds, got nan"),
+    ],
+)
+def test_distributed_bench_refuses_a_bad_tag_pair_argument(args, message):
+    proc = _cli("bench", "distributed", *args, timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [f"ltl-coord bench: error: {message}"]
+    assert proc.stdout == ""
+
+
 def test_twenty_processes_discover_each_other():
     from ltl_coord_cli.bench.mesh import mesh_discovery
 

@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ltl_coord_cli.bench import critical_path
+from ltl_coord_cli.bench import critical_path, tag_cost
 from ltl_coord_cli.bench import processes as procs
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import floor_table, measure_floor, write_json
@@ -63,8 +63,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--auth",
         choices=AUTH,
         default="both",
-        help="the run with message authentication (on, the default of `ltl-coord run`), without "
-        "(off) or both in this invocation, on first (default both: the cost of the tags)",
+        help="the run with message authentication (on, the default of `ltl-coord run`) or without "
+        "(off); both (default): the run with it, then the tags' cost in --tag-pairs pairs of runs "
+        "with and without tags at the same time",
+    )
+    p.add_argument(
+        "--tag-pairs",
+        type=int,
+        metavar="K",
+        help=f"pairs measuring the tags' cost with --auth both (default {tag_cost.PAIRS}, --quick 1; "
+        "0: none)",
+    )
+    p.add_argument(
+        "--tag-duration",
+        type=float,
+        metavar="S",
+        help=f"simulated time [s] of each run of a pair (default {tag_cost.DURATION:g}, --quick 5)",
     )
     p.add_argument("--quick", action="store_true", help="short run (smoke test)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
@@ -189,6 +203,10 @@ def summary_figures(out_dir: Path, exited_ok: bool) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.tag_pairs is not None and args.tag_pairs < 0:
+        raise CliError(f"--tag-pairs must be 0 or more, got {args.tag_pairs}")
+    if args.tag_duration is not None and not 0 < args.tag_duration < float("inf"):
+        raise CliError(f"--tag-duration must be a positive number of seconds, got {args.tag_duration:g}")
     scenario = load(args.scenario)
     duration = args.duration if args.duration is not None else (5.0 if args.quick else None)
     floor_steps = args.floor_steps if args.floor_steps is not None else (300 if args.quick else 3000)
@@ -200,10 +218,14 @@ def run(args: argparse.Namespace) -> int:
         quick=args.quick,
         messages=args.messages,
         auth=args.auth,
+        tag_pairs=args.tag_pairs if args.tag_pairs is not None else (1 if args.quick else tag_cost.PAIRS),
+        tag_duration=args.tag_duration
+        if args.tag_duration is not None
+        else (5.0 if args.quick else tag_cost.DURATION),
     )
     print_record(record)
     write_json(args.out, record)
-    return 0 if record["run"].get("ok") else 1
+    return 0 if record["run"].get("ok") and not record.get("tag_pair_failures") else 1
 
 
 def measure(
@@ -214,7 +236,11 @@ def measure(
     quick: bool = False,
     messages: str = "serialized",
     auth: str = "on",
+    tag_pairs: int = 0,
+    tag_duration: float = tag_cost.DURATION,
 ) -> dict:
+    """The floors, the critical path and the run (authenticated unless `auth` is "off"); with
+    `auth` "both", also `tag_pairs` pairs of `tag_duration` s runs measuring the tags' cost."""
     n = len(scenario.agents)
     record = {
         **record_header("distributed", quick),
@@ -230,20 +256,24 @@ def measure(
             )
     path = critical_path.measure(scenario, 300 if quick else CRITICAL_PATH_STEPS)
     record["critical_path"] = path.as_dict()
-    record["runs"] = []
-    for on in (True, False) if auth == "both" else (auth == "on",):
-        cpu0 = critical_path.children_cpu()
-        with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
-            run = distributed_run(scenario, duration, Path(tmp) / "run", messages=messages, authenticate=on)
-        if run.get("steps"):
-            # every process of the run (start-up included), per step [us]
-            run["cpu_us_per_step"] = (critical_path.children_cpu() - cpu0) / run["steps"] * 1e6
-        record["runs"].append(run)
-    record["run"] = record["runs"][0]
-    if len(record["runs"]) == 2 and all(r.get("steps_per_second") for r in record["runs"]):
-        on_run, off_run = record["runs"]
-        # the tags' cost: the share of the unauthenticated run's steps/s the authenticated one loses
-        record["tag_cost"] = 1.0 - on_run["steps_per_second"] / off_run["steps_per_second"]
+    cpu0 = critical_path.children_cpu()
+    with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
+        run = distributed_run(
+            scenario, duration, Path(tmp) / "run", messages=messages, authenticate=auth != "off"
+        )
+    if run.get("steps"):
+        # every process of the run (start-up included), per step [us]
+        run["cpu_us_per_step"] = (critical_path.children_cpu() - cpu0) / run["steps"] * 1e6
+    record["run"] = run
+    if auth == "both" and tag_pairs > 0:
+        pairs, failures = tag_cost.measure_pairs(
+            Path(scenario.path).resolve(), tag_duration, tag_pairs, messages
+        )
+        record["tag_duration"] = tag_duration
+        record["tag_pairs"] = tag_cost.as_records(pairs)
+        record["tag_pair_failures"] = failures
+        if pairs:
+            record["tag_cost"] = tag_cost.cost(pairs)
     run_sps = record["run"].get("steps_per_second")
     target_sim = scenario.simulation.duration
     if run_sps:
@@ -281,25 +311,36 @@ def print_record(record: dict) -> None:
             ["goals reached", r["goals_reached"]],
         ]
         print(table(("figure", "value"), rows))
-    runs = record.get("runs", [r])
-    if len(runs) == 2:
-        print("message authentication (HMAC-SHA256 tags on every protected message), same invocation:")
+    if "tag_pairs" in record:
+        pairs = record["tag_pairs"]
+        print(
+            "message authentication (HMAC-SHA256 tags on every protected message): the team with "
+            f"tags and without, at the same time, {record['tag_duration']:g} s simulated each:"
+        )
         print(
             table(
-                ("tags", "steps/s", "wall [s]", "CPU of all processes [us/step]"),
+                ("pair", "launched first", "steps/s on", "steps/s off", "on / off", "CPU on / off [us/step]"),
                 [
                     [
-                        "on" if x.get("authenticated", True) else "off",
-                        f"{x['steps_per_second']:.0f}" if x.get("steps_per_second") else "FAILED",
-                        f"{x['wall_s']:.2f}" if x.get("wall_s") else "-",
-                        f"{x['cpu_us_per_step']:.0f}" if x.get("cpu_us_per_step") else "-",
+                        i + 1,
+                        p["first"],
+                        f"{p['on_steps_per_second']:.0f}",
+                        f"{p['off_steps_per_second']:.0f}",
+                        f"{p['ratio']:.3f}",
+                        f"{p['on_cpu_us_per_step']:.0f} / {p['off_cpu_us_per_step']:.0f}",
                     ]
-                    for x in runs
+                    for i, p in enumerate(pairs)
                 ],
             )
         )
+        for failure in record["tag_pair_failures"]:
+            print(f"FAILED: {failure}")
         if "tag_cost" in record:
-            print(f"cost of the tags: {100 * record['tag_cost']:.1f} % of the steps/s without them")
+            ratios = [p["ratio"] for p in pairs]
+            print(
+                f"cost of the tags: {100 * record['tag_cost']:.1f} % of the steps/s without them "
+                f"(1 - median on/off of {len(pairs)} pairs; pairs {min(ratios):.3f}-{max(ratios):.3f})"
+            )
     if record["floors"]:
         print("messaging floor, same layout, same invocation (run/floor = run steps/s over floor steps/s):")
         print(floor_table(record["floors"]))
