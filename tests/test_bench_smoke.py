@@ -8,8 +8,10 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -112,6 +114,37 @@ def test_distributed_bench_refuses_a_bad_tag_pair_argument(args, message):
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [f"ltl-coord bench: error: {message}"]
     assert proc.stdout == ""
+
+
+def _cmdline(p: psutil.Process) -> str:
+    try:
+        return " ".join(p.cmdline())
+    except psutil.Error:  # gone or a zombie by now
+        return ""
+
+
+def test_the_pairs_teams_stop_when_the_benchmark_is_killed():
+    """SIGKILL leaves the benchmark no chance to clean up: each pair's run stops its own team."""
+    bench = subprocess.Popen(
+        [sys.executable, "-m", "ltl_coord_cli.main", "bench", "distributed", "--quick", "--no-floor",
+         "--duration", "1", "--tag-pairs", "1", "--tag-duration", "1000"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert bench.poll() is None, "the benchmark ended before its pair ran"
+            assert time.monotonic() < deadline, "no pair of 2 runs with 6 nodes each started"
+            procs = psutil.Process(bench.pid).children(recursive=True)
+            runs = [p for p in procs if "ltl_coord_cli.bench.tag_cost" in _cmdline(p)]
+            if len(runs) == 2 and len(procs) >= 14:
+                break
+            time.sleep(0.1)
+    finally:
+        bench.kill()
+        bench.wait()
+    _, alive = psutil.wait_procs(procs, timeout=30)  # a pair runs for minutes
+    assert alive == [], [_cmdline(p)[:120] for p in alive]
 
 
 def test_twenty_processes_discover_each_other():
