@@ -56,6 +56,11 @@ STOP_GRACE = (5.0, 3.0)  # [s] after SIGINT, after SIGTERM
 STARTUP_POLL = 0.05
 
 
+def another_simulator(domain_id: int) -> str:
+    """Why a start reply without the team's tag is refused: not this team's simulator sent it."""
+    return f"another simulator answers /simulator/start on ROS_DOMAIN_ID={domain_id}"
+
+
 @dataclass(frozen=True)
 class RunOptions:
     scenario: Path
@@ -267,8 +272,8 @@ def start_hosts(plan, loss: float):
     return hosts.__enter__()
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when the orchestrator dies (Linux prctl PR_SET_PDEATHSIG)."""
+def die_with_parent() -> None:
+    """In the child before exec: SIGTERM when its parent dies (Linux prctl PR_SET_PDEATHSIG)."""
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
     except OSError:
@@ -287,7 +292,7 @@ def _spawn(
             stderr=subprocess.STDOUT,
             env=env,
             start_new_session=True,
-            preexec_fn=_die_with_parent,
+            preexec_fn=die_with_parent,
         )
     return Child(name, popen, log_path)
 
@@ -319,7 +324,7 @@ def stop_children(children: list, grace_periods: tuple[float, float] = STOP_GRAC
         c.popen.wait()
 
 
-class _Observer:
+class RunObserver:
     """A small rclpy node in its own context: graph discovery, the start call, progress."""
 
     def __init__(self, domain_id: int, key: TeamKey | None) -> None:
@@ -330,9 +335,10 @@ class _Observer:
         from ltl_coord_msgs.msg import GoalReached, MonitorStatus
         from ltl_coord_msgs.srv import Start
         from ltl_coord_ros import qos
-        from ltl_coord_ros.team_auth import signed_message
+        from ltl_coord_ros.team_auth import refusal, signed_message
 
         self.rclpy = rclpy
+        self.domain_id = domain_id
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("ltl_coord_run", context=self.context)
@@ -345,8 +351,11 @@ class _Observer:
         self.monitor: MonitorStatus | None = None  # the latest: realtime late/missing shares, rate
         self.node.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER)
         self.start_client = self.node.create_client(Start, qos.START_SERVICE)
+        self.auth = MessageAuth(key)
         # the request is the same at every call: signed once (the simulator refuses an unsigned one)
-        self.start_request = signed_message(MessageAuth(key), tags.START, Start.Request())
+        self.start_request = signed_message(self.auth, tags.START, Start.Request())
+        self.refusal = refusal
+        self.refused_replies = 0  # start replies without the team's tag (another simulator's)
 
     def _on_event(self, m: GoalReached) -> None:
         self.events.setdefault(m.turn, m)  # the first copy of each turn
@@ -374,6 +383,12 @@ class _Observer:
         if not future.done():
             return False, "no answer from the start service"
         result = future.result()
+        # the first reply wins: when it is another simulator's, the call is repeated
+        reason = self.refusal(self.auth, tags.STARTED, result)
+        if reason is not None:
+            self.refused_replies += 1
+            why = another_simulator(self.domain_id)
+            return False, f"{self.refused_replies} replies refused ({reason}): {why}"
         return bool(result.success), result.message
 
     def close(self) -> None:
@@ -667,7 +682,7 @@ def run_distributed(
                 stream.write(f"run: live view: open Foxglove, connection ws://{host}:{port}\n")
             stream.flush()
         with _process_environment(dds), on_observer_host():
-            observer = _Observer(
+            observer = RunObserver(
                 domain_id, read_key_file(options.team_key_file) if options.team_key_file is not None else None
             )
         sim = children[0]
@@ -711,6 +726,11 @@ def run_distributed(
             outcome.cause = f"the run did not start within {options.startup_timeout:g} s ({message})"
             return outcome
         wall0 = time.monotonic()
+        if observer.refused_replies:
+            stream.write(
+                f"run: warning: refused {observer.refused_replies} start replies without the team's "
+                f"tag: {another_simulator(domain_id)}\n"
+            )
         if on_started is not None:
             on_started(children)
         injector = _fault_injector(options, env, out_dir, stream, outcome, on_host)

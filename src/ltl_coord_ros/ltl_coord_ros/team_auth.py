@@ -50,6 +50,11 @@ def signed_message(auth: MessageAuth, kind: str, msg: Any) -> Any:
     return deserialize_message(auth.sign(kind, serialize_message(msg)), type(msg))
 
 
+def refusal(auth: MessageAuth, kind: str, msg: Any) -> str | None:
+    """Why message object `msg` (a service reply) is refused, None when it carries the tag."""
+    return auth.check(kind, serialize_message(msg)) if auth.enabled else None
+
+
 def _node_of(info: Any) -> str:
     return info.node_namespace.rstrip("/") + "/" + info.node_name if info.node_name else "?"
 

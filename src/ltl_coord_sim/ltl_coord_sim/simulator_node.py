@@ -59,7 +59,7 @@ from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Plan, Res
 from ltl_coord_msgs.srv import Start
 from ltl_coord_ros import cdr_wire, conversions, qos
 from ltl_coord_ros.spinning import spin_until_done
-from ltl_coord_ros.team_auth import TeamAuth
+from ltl_coord_ros.team_auth import TeamAuth, signed_message
 from ltl_coord_sim import observers
 from ltl_coord_sim.parameters import declare_parameters
 from ltl_coord_sim.team_publishers import TeamPublishers
@@ -161,10 +161,11 @@ class SimulatorNode(Node):
         ]
 
     def _on_start(self, request: Start.Request, response: Start.Response) -> Start.Response:
+        """Time starts once every agent is matched; the reply is signed (`tags.STARTED`)."""
         if not self.team.accept_call(tags.START, qos.START_SERVICE, request):
             response.success = False
             response.message = "refused: the request does not carry the team's tag"
-            return response
+            return signed_message(self.team.auth, tags.STARTED, response)
         missing = [] if self.session.started else self.unmatched_agents()
         response.success = not missing
         response.message = (
@@ -176,7 +177,7 @@ class SimulatorNode(Node):
         )
         if response.success and not self.session.started:
             self._start()
-        return response
+        return signed_message(self.team.auth, tags.STARTED, response)
 
     def _start(self) -> None:
         self.get_logger().info("every agent is matched: time starts")

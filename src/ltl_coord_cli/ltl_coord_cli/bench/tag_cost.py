@@ -16,16 +16,16 @@ progress display (to the child's log).
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
 import os
-import signal
 import statistics
 import subprocess
 import sys
 import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+from ltl_coord_cli.orchestrate import die_with_parent
 
 PAIRS = 6  # pairs in `bench distributed` (--tag-pairs)
 DURATION = 100.0  # [s] simulated time of each run of a pair (--tag-duration)
@@ -63,18 +63,7 @@ def _child_cmd(scenario: Path, duration: float, auth: str, messages: str, out: P
         auth,
         messages,
         str(out),
-        str(os.getpid()),
     ]
-
-
-def _interrupt_when_orphaned(parent: int) -> None:
-    """Linux: SIGINT (the run's own clean stop: its team is shut down) when the benchmark that
-    started this child dies, also by SIGKILL; a child whose parent is already gone stops now."""
-    if sys.platform.startswith("linux"):
-        pr_set_pdeathsig = 1
-        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGINT)
-    if os.getppid() != parent:
-        raise SystemExit("the benchmark that started this run is gone")
 
 
 def measure_pairs(
@@ -96,6 +85,7 @@ def measure_pairs(
                             _child_cmd(scenario, duration, auth, messages, out),
                             env=env,
                             stdin=subprocess.DEVNULL,
+                            preexec_fn=die_with_parent,  # the run and its team end with the benchmark
                             stdout=log,
                             stderr=subprocess.STDOUT,
                         ),
@@ -139,9 +129,7 @@ def _one_run(argv: list[str]) -> int:
     p.add_argument("auth", choices=("on", "off"))
     p.add_argument("messages")
     p.add_argument("out", type=Path)
-    p.add_argument("parent", type=int)
     a = p.parse_args(argv)
-    _interrupt_when_orphaned(a.parent)
 
     from ltl_coord_cli.bench import critical_path
     from ltl_coord_cli.bench.distributed import distributed_run, load

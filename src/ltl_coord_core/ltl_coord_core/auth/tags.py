@@ -48,7 +48,8 @@ RESTORE = "restore"
 RESUME = "resume"
 STATUS = "status"
 START = "start"  # the simulator's start service request
-KINDS = (OBSERVATION, CONTROL, EVENT, RESTORE, RESUME, STATUS, START)
+STARTED = "started"  # its reply
+KINDS = (OBSERVATION, CONTROL, EVENT, RESTORE, RESUME, STATUS, START, STARTED)
 
 
 class MessageAuth:
