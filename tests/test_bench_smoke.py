@@ -77,8 +77,8 @@ def test_distributed_bench_measures_the_tags_in_pairs_launched_in_turn(tmp_path)
     cost are recomputed here from the pair's steps/s."""
     out = tmp_path / "distributed.json"
     proc = _cli(
-        "bench", "distributed", "--quick", "--no-floor", "--duration", "1",
-        "--tag-pairs", "2", "--tag-duration", "2", "--out", str(out),
+        "bench", "distributed", "--quick", "--no-floor", "--duration", "0.2",
+        "--tag-pairs", "2", "--tag-duration", "0.5", "--out", str(out),
         timeout=240,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -127,7 +127,7 @@ def test_the_pairs_teams_stop_when_the_benchmark_is_killed():
     """SIGKILL leaves the benchmark no chance to clean up: each pair's run stops its own team."""
     bench = subprocess.Popen(
         [sys.executable, "-m", "ltl_coord_cli.main", "bench", "distributed", "--quick", "--no-floor",
-         "--duration", "1", "--tag-pairs", "1", "--tag-duration", "1000"],
+         "--duration", "0.2", "--tag-pairs", "1", "--tag-duration", "1000"],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )  # fmt: skip
     try:
