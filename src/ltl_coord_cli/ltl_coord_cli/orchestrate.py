@@ -335,7 +335,7 @@ class RunObserver:
         from ltl_coord_msgs.msg import GoalReached, MonitorStatus
         from ltl_coord_msgs.srv import Start
         from ltl_coord_ros import qos
-        from ltl_coord_ros.team_auth import refusal, signed_message
+        from ltl_coord_ros.team_auth import signed_message
 
         self.rclpy = rclpy
         self.domain_id = domain_id
@@ -354,7 +354,6 @@ class RunObserver:
         self.auth = MessageAuth(key)
         # the request is the same at every call: signed once (the simulator refuses an unsigned one)
         self.start_request = signed_message(self.auth, tags.START, Start.Request())
-        self.refusal = refusal
         self.refused_replies = 0  # start replies without the team's tag (another simulator's)
 
     def _on_event(self, m: GoalReached) -> None:
@@ -382,9 +381,11 @@ class RunObserver:
             self.spin(0.05)
         if not future.done():
             return False, "no answer from the start service"
+        from ltl_coord_ros.team_auth import refusal
+
         result = future.result()
         # the first reply wins: when it is another simulator's, the call is repeated
-        reason = self.refusal(self.auth, tags.STARTED, result)
+        reason = refusal(self.auth, tags.STARTED, result)
         if reason is not None:
             self.refused_replies += 1
             why = another_simulator(self.domain_id)

@@ -138,6 +138,19 @@ def distributed_run(
     return record
 
 
+def lockstep_run_with_cpu(scenario, duration: float | None, messages: str, authenticate: bool) -> dict:
+    """`distributed_run` in a temporary directory, plus `cpu_us_per_step`: the CPU of every
+    process of the run (start-up included) per step [us]."""
+    cpu0 = critical_path.children_cpu()
+    with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
+        run = distributed_run(
+            scenario, duration, Path(tmp) / "run", messages=messages, authenticate=authenticate
+        )
+    if run.get("steps"):
+        run["cpu_us_per_step"] = (critical_path.children_cpu() - cpu0) / run["steps"] * 1e6
+    return run
+
+
 def _distributed_run(
     scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove=None, authenticate=True
 ) -> dict:
@@ -256,15 +269,7 @@ def measure(
             )
     path = critical_path.measure(scenario, 300 if quick else CRITICAL_PATH_STEPS)
     record["critical_path"] = path.as_dict()
-    cpu0 = critical_path.children_cpu()
-    with tempfile.TemporaryDirectory(prefix="bench-distributed-") as tmp:
-        run = distributed_run(
-            scenario, duration, Path(tmp) / "run", messages=messages, authenticate=auth != "off"
-        )
-    if run.get("steps"):
-        # every process of the run (start-up included), per step [us]
-        run["cpu_us_per_step"] = (critical_path.children_cpu() - cpu0) / run["steps"] * 1e6
-    record["run"] = run
+    record["run"] = lockstep_run_with_cpu(scenario, duration, messages, authenticate=auth != "off")
     if auth == "both" and tag_pairs > 0:
         pairs, failures = tag_cost.measure_pairs(
             Path(scenario.path).resolve(), tag_duration, tag_pairs, messages

@@ -9,8 +9,8 @@ there, so the ratio of their steps/s is the ratio of their CPU per step, which i
 Each team leases a domain of its own (a ROS_DOMAIN_ID set for the benchmark is not passed on: two
 teams on one domain would hear each other). The launch order alternates from pair to pair (the team
 launched first is matched first). Each run is a child process (`python -m
-ltl_coord_cli.bench.tag_cost`) doing `distributed_run`, the path of `ltl-coord run` with its
-progress display (to the child's log).
+ltl_coord_cli.bench.tag_cost`) doing `lockstep_run_with_cpu` (`distributed_run`), the path of
+`ltl-coord run` with its progress display (to the child's log).
 """
 
 from __future__ import annotations
@@ -131,18 +131,9 @@ def _one_run(argv: list[str]) -> int:
     p.add_argument("out", type=Path)
     a = p.parse_args(argv)
 
-    from ltl_coord_cli.bench import critical_path
-    from ltl_coord_cli.bench.distributed import distributed_run, load
+    from ltl_coord_cli.bench.distributed import load, lockstep_run_with_cpu
 
-    scenario = load(str(a.scenario))
-    with tempfile.TemporaryDirectory(prefix="bench-tag-run-") as tmp:
-        cpu0 = critical_path.children_cpu()
-        run = distributed_run(
-            scenario, a.duration, Path(tmp) / "run", messages=a.messages, authenticate=a.auth == "on"
-        )
-        if run.get("steps"):
-            # every process of the run (start-up included), per step [us]
-            run["cpu_us_per_step"] = (critical_path.children_cpu() - cpu0) / run["steps"] * 1e6
+    run = lockstep_run_with_cpu(load(str(a.scenario)), a.duration, a.messages, authenticate=a.auth == "on")
     a.out.write_text(json.dumps(run))
     return 0 if run.get("ok") else 1
 
