@@ -19,3 +19,43 @@ def test_children_cpu_counts_a_reaped_child():
     before = critical_path.children_cpu()
     subprocess.run([sys.executable, "-c", "sum(i * i for i in range(3_000_000))"], check=True)
     assert critical_path.children_cpu() > before
+
+
+def test_the_cpu_budget_adds_the_tagged_floor_and_the_computation():
+    """Hand-computed: 3 agents, tagged full floor 400 + 3 x 150 = 850 us, computation 90 + 60 =
+    150 us, so 1000 us at least per step: 2 cores give 2000 steps/s, 0.8 of a 2500 steps/s floor."""
+    from ltl_coord_cli.bench.distributed import cpu_budget
+
+    def floor(traffic, serialization, sps, sim, agent):
+        return {
+            "executor": "events",
+            "traffic": traffic,
+            "serialization": serialization,
+            "steps_per_second": sps,
+            "sim_cpu_us_per_step": sim,
+            "agent_cpu_us_per_step": agent,
+        }
+
+    record = {
+        "machine": {"cores": 2},
+        "floors": [
+            floor("minimal", "objects", 900.0, 700.0, 250.0),
+            floor("minimal", "raw", 2500.0, 280.0, 120.0),
+            floor("full", "raw", 1600.0, 360.0, 140.0),
+            floor("full", "tagged", 1400.0, 400.0, 150.0),
+        ],
+        "critical_path": {"simulator_us": 90.0, "agents_total_us": 60.0, "agent_us": [20.0] * 3},
+        "run": {"agents": 3, "cpu_us_per_step": 2600.0},
+    }
+    budget = cpu_budget(record)
+    assert budget == {
+        "messaging_us": 850.0,
+        "computation_us": 150.0,
+        "least_us": 1000.0,
+        "best_steps_per_second": 2000.0,
+        "best_to_minimal_floor": 0.8,
+        "run_us": 2600.0,
+        "nodes_own_us": 1600.0,
+    }
+    record["floors"].pop()  # no tagged floor (e.g. --no-floor): no budget
+    assert cpu_budget(record) is None

@@ -48,9 +48,11 @@ def test_messaging_floor_writes_positive_figures(tmp_path):
         "objects",
         "--serialization",
         "raw",
+        "--serialization",
+        "tagged",
         "--out",
         str(out),
-        timeout=90,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     record = json.loads(out.read_text())
@@ -58,15 +60,21 @@ def test_messaging_floor_writes_positive_figures(tmp_path):
     assert record["machine"]["cores"] >= 1
     floors = record["floors"]
     assert [(f["executor"], f["serialization"]) for f in floors] == [
-        ("single", "objects"),
-        ("single", "raw"),
-        ("events", "objects"),
-        ("events", "raw"),
+        (executor, serialization)
+        for executor in ("single", "events")
+        for serialization in ("objects", "raw", "tagged")
     ]
     for f in floors:
         assert f["ok"] is True
         assert f["agents"] == 3 and f["steps"] == 300
-        for key in ("steps_per_second", "wall_s", "discovery_s", "sim_cpu_us_per_step"):
+        # every agent ends at the (signed, with tags) stop observation and reports its CPU
+        for key in (
+            "steps_per_second",
+            "wall_s",
+            "discovery_s",
+            "sim_cpu_us_per_step",
+            "agent_cpu_us_per_step",
+        ):
             assert f[key] > 0, key
         assert f["steps_per_second"] == pytest.approx(300 / f["wall_s"])
     assert "steps/s" in proc.stdout and "events" in proc.stdout and "raw" in proc.stdout

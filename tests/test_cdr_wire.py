@@ -49,7 +49,7 @@ def _equal_but_padding(ours: bytes, oracle: bytes, fields) -> None:
     assert len(ours) <= len(oracle) <= len(ours) + 8 * sum(k.startswith("seq_") for _, k in fields)
     oracle = oracle[: len(ours)]
     lengths = cdr_wire._lengths(fields, oracle)
-    pads = _padding(cdr_wire._struct(fields, lengths).format)
+    pads = _padding(cdr_wire.LAYOUTS[fields].struct(lengths).format)
     diff = [i for i in range(len(ours)) if ours[i] != oracle[i] and i - 4 not in pads]
     assert not diff, (diff, ours.hex(), oracle.hex())
     assert all(ours[4 + i] == 0 for i in pads)
@@ -166,7 +166,35 @@ def test_observation_bytes_and_fields(stamp, frame, aid, step, x, v, r, rad, tur
     )
     assert (d.header.stamp.nanosec, d.position.z, d.velocity.x) == (stamp[1], x[2], v[0])
     assert [(q.x, q.y, q.z) for q in d.neighbor_velocities] == [row[2] for row in rows]
+    assert cdr_wire.decode_observation_flat(oracle) == d[:10] + d[14:] + d[12:14]
     _equal_but_padding(cdr_wire.observation_bytes(m), oracle, cdr_wire.OBSERVATION_FIELDS)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    frame=frames,
+    ids=st.lists(u32, max_size=5),
+    positions=st.lists(vec, max_size=5),
+    velocities=st.lists(vec, max_size=5),
+    radii=st.lists(f64, max_size=5),
+    sensing=st.lists(f64, max_size=5),
+)
+def test_observation_sequences_of_any_lengths_decode(frame, ids, positions, velocities, radii, sensing):
+    """Sequences of different lengths (not what the simulator sends; a foreign or broken
+    publisher may) decode as rclpy serialized them, through the field-by-field layout."""
+    m = msgs.Observation(agent_id=3, step=7, neighbor_ids=ids, neighbor_radii=radii)
+    m.header.frame_id = frame
+    m.neighbor_positions = [Point(x=q[0], y=q[1], z=q[2]) for q in positions]
+    m.neighbor_velocities = [Vector3(x=q[0], y=q[1], z=q[2]) for q in velocities]
+    m.neighbor_sensing_radii = sensing
+    f = cdr_wire.decode_observation_flat(serialize_message(m))
+    assert (f.header.frame_id, f.agent_id, f.step) == (frame, 3, 7)
+    assert f.neighbor_ids == tuple(ids)
+    assert f.positions_flat == tuple(c for q in positions for c in q)
+    assert f.velocities_flat == tuple(c for q in velocities for c in q)
+    assert (f.neighbor_radii, f.neighbor_sensing_radii) == (tuple(radii), tuple(sensing))
+    d = cdr_wire.decode_observation(serialize_message(m))
+    assert d.neighbor_positions == tuple(positions) and d.neighbor_velocities == tuple(velocities)
 
 
 def test_observation_arrays_must_be_parallel():
@@ -248,6 +276,24 @@ def test_control_input_bytes_and_fields(
         hold,
         saturated,
     )
+    assert cdr_wire.decode_control_input_flat(oracle) == (
+        bytes(32),
+        *stamp,
+        len(frame.encode()) + 1,
+        frame.encode() + b"\x00",
+        aid,
+        step,
+        *f,
+        mode,
+        turn,
+        a,
+        kappa,
+        s,
+        gd,
+        a_next,
+        hold,
+        saturated,
+    )
     _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
 
 
@@ -279,7 +325,11 @@ def test_truncated_or_foreign_bytes_are_a_wire_error(cut):
     with pytest.raises(cdr_wire.WireError):
         cdr_wire.decode_observation(b[:cut])
     with pytest.raises(cdr_wire.WireError):
+        cdr_wire.decode_observation_flat(b[:cut])
+    with pytest.raises(cdr_wire.WireError):
         cdr_wire.decode_control_input(b"\x01\x00\x00\x00" + bytes(60))  # big-endian header
+    with pytest.raises(cdr_wire.WireError):
+        cdr_wire.decode_control_input_flat(b"\x01\x00\x00\x00" + bytes(60))
 
 
 @settings(max_examples=50, deadline=None)

@@ -47,6 +47,7 @@ def test_command_round_trips_through_bytes_and_objects():
         True,
     )
     assert conversions.command_of(cdr_wire.decode_control_input(conversions.command_bytes(c))) == c
+    assert conversions.command_of_flat(cdr_wire.decode_control_input_flat(conversions.command_bytes(c))) == c
     assert conversions.command_of(conversions.fill_control_input(ControlInput(), c)) == c
 
 
@@ -123,12 +124,13 @@ def test_observation_gives_the_state_and_sensing_of_its_step():
 
 def test_observation_message_object_gives_the_same_samples():
     raw = _observation_bytes([0.1, 0.2, 0.3, -1.0, -2.0, -3.0])
-    ours = conversions.observation_samples(cdr_wire.decode_observation(raw))
     theirs = conversions.observation_samples(deserialize_message(raw, Observation))
-    for a, b in zip(ours, theirs):
-        assert a._fields == b._fields
-        for x, y in zip(a, b):
-            assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
+    for decode in (cdr_wire.decode_observation, cdr_wire.decode_observation_flat):
+        ours = conversions.observation_samples(decode(raw))
+        for a, b in zip(ours, theirs):
+            assert a._fields == b._fields
+            for x, y in zip(a, b):
+                assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
 
 
 def test_observation_with_fewer_velocities_than_neighbours_is_invalid():
@@ -136,7 +138,8 @@ def test_observation_with_fewer_velocities_than_neighbours_is_invalid():
     m.neighbor_positions = [Point(), Point()]
     m.neighbor_velocities = [Vector3()]
     m.neighbor_sensing_radii = [3.0, 5.0]
-    for form in (m, cdr_wire.decode_observation(serialize_message(m))):
+    raw = serialize_message(m)
+    for form in (m, cdr_wire.decode_observation(raw), cdr_wire.decode_observation_flat(raw)):
         with pytest.raises(InvalidInput) as exc:
             conversions.observation_samples(form)
         assert exc.value.kind == "wrong_size"

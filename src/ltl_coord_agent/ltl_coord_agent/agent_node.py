@@ -159,7 +159,7 @@ class AgentNode(Node):
             return
         try:
             state, sensing = conversions.observation_samples(
-                cdr_wire.decode_observation(m) if isinstance(m, bytes) else m
+                cdr_wire.decode_observation_flat(m) if isinstance(m, bytes) else m
             )
         except cdr_wire.WireError as exc:
             self._publish(self.session.drop(InvalidInput("malformed", f"{qos.OBSERVATION_TOPIC}: {exc}")))

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import os
 import struct
-from functools import lru_cache
 from typing import NamedTuple
 
 from ltl_coord_core.auth.tags import TAG_BYTES, ZERO_TAG
@@ -100,19 +99,27 @@ class WireError(ValueError):
     """A serialized message that does not have the expected layout (truncated, wrong header)."""
 
 
-def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> struct.Struct:
+def _layout(
+    fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]
+) -> tuple[struct.Struct, tuple[int, ...]]:
     """The struct format of a message whose strings/sequences have `lengths` (in field order;
-    string lengths count the NUL), with explicit pad bytes for CDR alignment."""
+    string lengths count the NUL), with explicit pad bytes for CDR alignment, and where each of
+    those lengths is written (offsets from the first byte after the encapsulation header)."""
     fmt = ["<"]
+    counts: list[int] = []
     pos = 0  # offset from the first byte after the encapsulation header
     it = iter(lengths)
 
-    def put(code: str, size: int, count: int = 1) -> None:
+    def align(size: int) -> None:
         nonlocal pos
         pad = -pos % size
         if pad:
             fmt.append(f"{pad}x")
             pos += pad
+
+    def put(code: str, size: int, count: int = 1) -> None:
+        nonlocal pos
+        align(size)
         fmt.append(f"{count}{code}" if count != 1 else code)
         pos += size * count
 
@@ -123,6 +130,7 @@ def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> st
         elif kind == "header":
             put("i", 4)
             put("I", 4)
+            counts.append(pos)
             put("I", 4)
             n = next(it)
             fmt.append(f"{n}s")  # frame_id bytes + NUL (alignment 1)
@@ -131,6 +139,8 @@ def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> st
             put("d", 8, 3)
         elif kind.startswith("seq_"):
             n = next(it)
+            align(4)
+            counts.append(pos)
             put("I", 4)
             elem = kind[4:]
             if n:
@@ -138,12 +148,30 @@ def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> st
                 put(code, size, 3 * n if elem == "vec3" else n)
         else:
             put(*_PRIMITIVE[kind])
-    return struct.Struct("".join(fmt))
+    return struct.Struct("".join(fmt)), tuple(counts)
 
 
-@lru_cache(maxsize=512)
-def _struct(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> struct.Struct:
-    return _layout(fields, lengths)
+class _Layouts:
+    """The layouts of one message type by their string/sequence lengths, built once each (a run
+    sees a few per type; keyed by the lengths alone, so a lookup hashes a few ints)."""
+
+    def __init__(self, fields: tuple[tuple[str, str], ...]) -> None:
+        self.fields = fields
+        self._by_lengths: dict[tuple[int, ...], tuple[struct.Struct, tuple[int, ...]]] = {}
+
+    def get(self, lengths: tuple[int, ...]) -> tuple[struct.Struct, tuple[int, ...]]:
+        """The struct of `lengths` and where each length is written [bytes from the buffer's
+        start, encapsulation header included], in field order."""
+        hit = self._by_lengths.get(lengths)
+        if hit is None:
+            if len(self._by_lengths) >= 512:  # lengths from a stream of odd messages: stay bounded
+                self._by_lengths.clear()
+            s, counts = _layout(self.fields, lengths)
+            hit = self._by_lengths[lengths] = (s, tuple(_BASE + at for at in counts))
+        return hit
+
+    def struct(self, lengths: tuple[int, ...]) -> struct.Struct:
+        return self.get(lengths)[0]
 
 
 def _lengths(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple[int, ...]:
@@ -181,20 +209,24 @@ def _lengths(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple[int, ...]
     return tuple(out)
 
 
-def _unpack(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple:
+def _unpack(layouts: _Layouts, buf: bytes) -> tuple:
     """Fields of a message whose only variable-length part is its header's frame_id."""
     if len(buf) < _BASE + 12 or buf[:2] != ENCAPSULATION[:2]:
         raise WireError(f"not a little-endian CDR message ({len(buf)} bytes, header {buf[:4].hex()})")
-    tag = TAG_BYTES if fields[0][1] == "tag" else 0
+    tag = TAG_BYTES if layouts.fields[0][1] == "tag" else 0
     if len(buf) < _BASE + tag + 12:
         raise WireError(f"truncated message ({len(buf)} bytes)")
-    s = _struct(fields, (_FRAME_LEN.unpack_from(buf, _BASE + tag + 8)[0],))
+    s = layouts.struct((_FRAME_LEN.unpack_from(buf, _BASE + tag + 8)[0],))
     if s.size + _BASE > len(buf):
         raise WireError(f"truncated message ({len(buf)} bytes, layout needs {s.size + _BASE})")
     return s.unpack_from(buf, _BASE)
 
 
 _FRAME_LEN = struct.Struct("<I")
+_AGENT_STATE = _Layouts(AGENT_STATE_FIELDS)
+_OBSERVATION = _Layouts(OBSERVATION_FIELDS)
+_CONTROL_INPUT = _Layouts(CONTROL_INPUT_FIELDS)
+LAYOUTS = {x.fields: x for x in (_AGENT_STATE, _OBSERVATION, _CONTROL_INPUT)}  # by field list
 
 
 def _frame(raw: bytes) -> str:
@@ -251,6 +283,51 @@ class ObservationWire(NamedTuple):
     velocities_flat: tuple[float, ...]  # vx0, vy0, vz0, vx1, ... [m/s] (not a message field)
 
 
+class ObservationFlat(NamedTuple):
+    """An Observation as the agent node reads it each step: `ObservationWire` without the
+    per-neighbour Vec3 tuples (the neighbours' coordinates only as the flat runs)."""
+
+    tag: bytes
+    header: HeaderWire
+    agent_id: int
+    step: int
+    position: Vec3  # [m]
+    velocity: Vec3  # [m/s]
+    radius: float  # [m]
+    sensing_radius: float  # [m]
+    turns_completed: int
+    neighbor_ids: tuple[int, ...]
+    positions_flat: tuple[float, ...]  # x0, y0, z0, x1, ... [m]
+    velocities_flat: tuple[float, ...]  # vx0, vy0, vz0, vx1, ... [m/s]
+    neighbor_radii: tuple[float, ...]  # [m]
+    neighbor_sensing_radii: tuple[float, ...]  # [m]
+
+
+class ControlInputFlat(NamedTuple):
+    """A ControlInput's values in wire order (one `struct` unpack, no nested tuples): what the
+    simulator reads from each command."""
+
+    tag: bytes
+    sec: int  # [s]
+    nanosec: int  # [ns]
+    frame_length: int  # [bytes] NUL included
+    frame_id: bytes  # with its NUL
+    agent_id: int
+    step: int
+    force_x: float  # [N]
+    force_y: float  # [N]
+    force_z: float  # [N]
+    mode: int
+    event_turn: int
+    a_hat: float
+    kappa: int
+    plan_index: int
+    goal_distance: float  # [m]
+    a_hat_next: float
+    hold_ns: int  # [ns]
+    hold_saturated: bool
+
+
 class ControlInputWire(NamedTuple):
     tag: bytes
     header: HeaderWire
@@ -288,7 +365,7 @@ def encode_agent_state(
 ) -> bytes:
     """Serialized AgentState; `frame_id` as bytes without the NUL; position/velocity 3 floats."""
     frame = frame_id + b"\x00"
-    s = _struct(AGENT_STATE_FIELDS, (len(frame),))
+    s = _AGENT_STATE.struct((len(frame),))
     return ENCAPSULATION + s.pack(
         sec, nanosec, len(frame), frame, agent_id, step, *position, *velocity, radius, turns_completed
     )
@@ -311,7 +388,7 @@ def agent_state_bytes(m) -> bytes:
 
 
 def decode_agent_state(buf: bytes) -> AgentStateWire:
-    v = _unpack(AGENT_STATE_FIELDS, buf)
+    v = _unpack(_AGENT_STATE, buf)
     return AgentStateWire(_header(v), v[4], v[5], Vec3(*v[6:9]), Vec3(*v[9:12]), v[12], v[13])
 
 
@@ -349,7 +426,7 @@ def encode_observation(
             f"Observation: {k} ids but {len(positions_flat)} position and {len(velocities_flat)} "
             f"velocity coordinates, {len(radii)} radii, {len(sensing_radii)} sensing radii"
         )
-    s = _struct(OBSERVATION_FIELDS, (len(frame), k, k, k, k, k))
+    s = _OBSERVATION.struct((len(frame), k, k, k, k, k))
     return ENCAPSULATION + s.pack(
         ZERO_TAG,
         sec,
@@ -398,12 +475,31 @@ def observation_bytes(m) -> bytes:
     )
 
 
-def decode_observation(buf: bytes) -> ObservationWire:
+def _observation_layout(buf: bytes) -> tuple[tuple[int, ...], struct.Struct]:
+    """The lengths of a serialized Observation (its frame_id and five neighbour sequences) and
+    their struct. The usual message (every sequence as long as the ids) is recognised from the
+    cached layout of its frame and id count; any other, and any length the buffer cannot hold
+    (no layout is built for it), goes through the field-by-field `_lengths`."""
+    size = len(buf)
+    if size >= _BASE + TAG_BYTES + 12 and buf[:2] == ENCAPSULATION[:2]:
+        frame = _FRAME_LEN.unpack_from(buf, _BASE + TAG_BYTES + 8)[0]
+        first = _OBSERVATION.get((frame, 0, 0, 0, 0, 0))[1][1] if frame < size else size
+        k = _FRAME_LEN.unpack_from(buf, first)[0] if first + 4 <= size else size
+        if k < size:
+            usual = (frame, k, k, k, k, k)
+            s, counts = _OBSERVATION.get(usual)
+            if s.size + _BASE <= size and all(_FRAME_LEN.unpack_from(buf, at)[0] == k for at in counts[2:]):
+                return usual, s
     lengths = _lengths(OBSERVATION_FIELDS, buf)
-    v = _struct(OBSERVATION_FIELDS, lengths).unpack_from(buf, _BASE)
+    return lengths, _OBSERVATION.struct(lengths)
+
+
+def decode_observation_flat(buf: bytes) -> ObservationFlat:
+    lengths, s = _observation_layout(buf)
+    v = s.unpack_from(buf, _BASE)
     _, n_ids, n_pos, n_vel, n_r, n_d = lengths
     # tag, sec, nanosec, frame length, frame, agent_id, step, position (3), velocity (3), radius,
-    # sensing_radius, turns_completed
+    # sensing_radius, turns_completed, then each sequence's count and elements
     i = 16
     ids = v[i + 1 : i + 1 + n_ids]
     i += 1 + n_ids
@@ -414,7 +510,7 @@ def decode_observation(buf: bytes) -> ObservationWire:
     radii = v[i + 1 : i + 1 + n_r]
     i += 1 + n_r
     d_con = v[i + 1 : i + 1 + n_d]
-    return ObservationWire(
+    return ObservationFlat(
         v[0],
         _header(v[1:]),
         v[5],
@@ -425,10 +521,22 @@ def decode_observation(buf: bytes) -> ObservationWire:
         v[14],
         v[15],
         ids,
-        tuple(Vec3(*flat[j : j + 3]) for j in range(0, len(flat), 3)),
-        tuple(Vec3(*vflat[j : j + 3]) for j in range(0, len(vflat), 3)),
+        flat,
+        vflat,
         radii,
         d_con,
+    )
+
+
+def decode_observation(buf: bytes) -> ObservationWire:
+    f = decode_observation_flat(buf)
+    flat, vflat = f.positions_flat, f.velocities_flat
+    return ObservationWire(
+        *f[:10],
+        tuple(Vec3(*flat[j : j + 3]) for j in range(0, len(flat), 3)),
+        tuple(Vec3(*vflat[j : j + 3]) for j in range(0, len(vflat), 3)),
+        f.neighbor_radii,
+        f.neighbor_sensing_radii,
         flat,
         vflat,
     )
@@ -455,7 +563,7 @@ def encode_control_input(
     hold_saturated: bool,
 ) -> bytes:
     frame = frame_id + b"\x00"
-    s = _struct(CONTROL_INPUT_FIELDS, (len(frame),))
+    s = _CONTROL_INPUT.struct((len(frame),))
     return ENCAPSULATION + s.pack(
         ZERO_TAG,
         sec,
@@ -499,21 +607,17 @@ def control_input_bytes(m) -> bytes:
     )
 
 
+def decode_control_input_flat(buf: bytes) -> ControlInputFlat:
+    return ControlInputFlat._make(_unpack(_CONTROL_INPUT, buf))
+
+
 def decode_control_input(buf: bytes) -> ControlInputWire:
-    v = _unpack(CONTROL_INPUT_FIELDS, buf)
+    f = decode_control_input_flat(buf)
     return ControlInputWire(
-        v[0],
-        _header(v[1:]),
-        v[5],
-        v[6],
-        Vec3(*v[7:10]),
-        v[10],
-        v[11],
-        v[12],
-        v[13],
-        v[14],
-        v[15],
-        v[16],
-        v[17],
-        v[18],
+        f.tag,
+        HeaderWire(Stamp(f.sec, f.nanosec), _frame(f.frame_id)),
+        f.agent_id,
+        f.step,
+        Vec3(f.force_x, f.force_y, f.force_z),
+        *f[10:],
     )

@@ -25,11 +25,12 @@ WORLD = "world"
 
 
 def observation_samples(m: Any) -> tuple[StateSample, SensingSample]:
-    """An Observation (or `cdr_wire.ObservationWire`) as the state and sensing samples of its step;
-    t_k [ns] from the stamp. Raises `InvalidInput` ("wrong_size") when there are not as many
-    neighbour velocities as ids (the core checks the other arrays itself)."""
+    """An Observation (or its `cdr_wire` decoding, `ObservationFlat` or `ObservationWire`) as the
+    state and sensing samples of its step; t_k [ns] from the stamp. Raises `InvalidInput`
+    ("wrong_size") when there are not as many neighbour velocities as ids (the core checks the
+    other arrays itself)."""
     p, v = m.position, m.velocity
-    if isinstance(m, cdr_wire.ObservationWire):
+    if isinstance(m, (cdr_wire.ObservationFlat, cdr_wire.ObservationWire)):
         positions = np.array(m.positions_flat, dtype=float)
         velocities = np.array(m.velocities_flat, dtype=float)
     else:
@@ -69,6 +70,26 @@ def command_of(m: Any) -> Command:
         m.step,
         stamp_ns(m.header.stamp),
         (f.x, f.y, f.z),
+        m.mode,
+        m.event_turn,
+        m.a_hat,
+        m.kappa,
+        m.plan_index,
+        m.goal_distance,
+        m.a_hat_next,
+        m.hold_ns,
+        m.hold_saturated,
+    )
+
+
+def command_of_flat(m: cdr_wire.ControlInputFlat) -> Command:
+    """A decoded ControlInput's values (`cdr_wire.decode_control_input_flat`) as a `Command`: the
+    same as `command_of` of its `ControlInputWire`."""
+    return Command(
+        m.agent_id,
+        m.step,
+        m.sec * 1_000_000_000 + m.nanosec,
+        (m.force_x, m.force_y, m.force_z),
         m.mode,
         m.event_turn,
         m.a_hat,

@@ -221,14 +221,17 @@ class SimulatorNode(Node):
             if not self.team.accept(tags.CONTROL, topic, m):
                 return
             try:
-                m = cdr_wire.decode_control_input(m)
+                flat = cdr_wire.decode_control_input_flat(m)
             except cdr_wire.WireError as exc:
                 self.session.offer_malformed(r, str(exc))
                 self._log_notices()
                 return
-            if not self.team.fresh(tags.CONTROL, topic, m.agent_id, m.step):
+            if not self.team.fresh(tags.CONTROL, topic, flat.agent_id, flat.step):
                 return
-        if self.session.offer_command(r, conversions.command_of(m)):
+            command = conversions.command_of_flat(flat)
+        else:
+            command = conversions.command_of(m)
+        if self.session.offer_command(r, command):
             self._publish_step()
             self._log_progress()
         else:

@@ -289,8 +289,52 @@ def measure(
         for f in record["floors"]:
             if f.get("steps_per_second"):
                 f["run_to_floor"] = run_sps / f["steps_per_second"]
+    record["cpu_budget"] = cpu_budget(record)
     record["load_after"] = procs.load()
     return record
+
+
+def _floor(record: dict, traffic: str, serialization: str) -> dict | None:
+    return next(
+        (
+            f
+            for f in record["floors"]
+            if f["executor"] == "events"
+            and f["traffic"] == traffic
+            and f.get("serialization") == serialization
+            and f.get("steps_per_second")
+        ),
+        None,
+    )
+
+
+def cpu_budget(record: dict) -> dict | None:
+    """Where a step's CPU goes, from the figures of this invocation: the echo of the protocol's
+    own traffic (full, tagged: what no run of it can send with less) plus the computation
+    (in-process, caches hot) is the least CPU per step of any run; on the machine's cores that
+    bounds the steps/s any run can reach, given also as a ratio to the minimal serialized floor.
+    What the run spends beyond that is its nodes' own per-message work. None without the floors."""
+    full, minimal = _floor(record, "full", "tagged"), _floor(record, "minimal", "raw")
+    path = record.get("critical_path")
+    if full is None or minimal is None or path is None or "agent_cpu_us_per_step" not in full:
+        return None
+    n = record["run"].get("agents") or len(path["agent_us"])
+    cores = record["machine"]["cores"]
+    messaging = full["sim_cpu_us_per_step"] + n * full["agent_cpu_us_per_step"]  # [us/step]
+    computation = path["simulator_us"] + path["agents_total_us"]  # [us/step]
+    least = messaging + computation
+    out = {
+        "messaging_us": messaging,
+        "computation_us": computation,
+        "least_us": least,
+        "best_steps_per_second": cores * 1e6 / least,
+        "best_to_minimal_floor": cores * 1e6 / least / minimal["steps_per_second"],
+    }
+    run_cpu = record["run"].get("cpu_us_per_step")
+    if run_cpu:
+        out["run_us"] = run_cpu
+        out["nodes_own_us"] = run_cpu - least
+    return out
 
 
 def print_record(record: dict) -> None:
@@ -379,6 +423,26 @@ def print_record(record: dict) -> None:
             )
         print(f"computation on the critical path (in-process, same sessions, {path['steps']} steps):")
         print(table(("figure", "value"), rows))
+    budget = record.get("cpu_budget")
+    if budget:
+        cores = record["machine"]["cores"]
+        rows = [
+            [
+                "messaging: the run's traffic, tagged (floor: simulator + agents)",
+                f"{budget['messaging_us']:.0f}",
+            ],
+            ["computation (in-process, above)", f"{budget['computation_us']:.0f}"],
+            ["least CPU of any run of this protocol", f"{budget['least_us']:.0f}"],
+        ]
+        if "run_us" in budget:
+            rows.append(["the run (start-up included)", f"{budget['run_us']:.0f}"])
+            rows.append(["the nodes' own per-message work (run - least)", f"{budget['nodes_own_us']:.0f}"])
+        print("CPU per step [us/step]:")
+        print(table(("figure", "value"), rows))
+        print(
+            f"best any run can reach on {cores} cores: {budget['best_steps_per_second']:.0f} steps/s, "
+            f"{budget['best_to_minimal_floor']:.2f} of the minimal serialized floor"
+        )
     print(
         f"(load average {record['load_before']['load_1min']} before, "
         f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"

@@ -245,8 +245,11 @@ def run_sim(a: argparse.Namespace) -> int:
     executor.spin_until_future_complete(done, timeout_sec=a.timeout)
     ok = done.done()
     stop = Observation(step=STOP_STEP)
+    # serialized and signed like every observation: a tag-checking agent refuses an unsigned stop
+    # (it would never report its CPU and end only when stopped)
+    stop_msg = auth.sign(tags.OBSERVATION, serialize_message(stop)) if a.raw else stop
     for p in obs_pubs:
-        p.publish(stop)
+        p.publish(stop_msg)
     linger = time.perf_counter() + 0.5
     while time.perf_counter() < linger:
         executor.spin_once(timeout_sec=0.05)
