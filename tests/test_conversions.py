@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pytest
 from geometry_msgs.msg import Point, Vector3
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 
 from ltl_coord_core.agent_core import InvalidInput, StepOutput
@@ -133,6 +135,58 @@ def test_observation_message_object_gives_the_same_samples():
                 assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
 
 
+def _same_samples(ours, theirs) -> None:
+    for a, b in zip(ours, theirs, strict=True):
+        assert a._fields == b._fields
+        for x, y in zip(a, b, strict=True):
+            if isinstance(x, np.ndarray):
+                assert x.dtype == y.dtype and x.shape == y.shape
+                assert x.tobytes() == y.tobytes()  # bit for bit, NaN payloads included
+            else:
+                assert x == y
+
+
+_coordinate = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    frame=st.text(max_size=6),
+    rows=st.lists(
+        st.tuples(st.integers(0, 2**32 - 1), st.lists(_coordinate, min_size=8, max_size=8)), max_size=7
+    ),
+    own=st.lists(_coordinate, min_size=6, max_size=6),
+    stamp=st.tuples(st.integers(0, 2**31 - 1), st.integers(0, 999_999_999)),
+)
+def test_samples_of_the_bytes_are_those_of_the_decoded_message(frame, rows, own, stamp):
+    """The agent's path (arrays on the received bytes) against rclpy's own deserialization."""
+    m = Observation(agent_id=3, step=11, radius=0.5, sensing_radius=4.0, turns_completed=2)
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.header.frame_id = frame
+    m.position.x, m.position.y, m.position.z = own[:3]
+    m.velocity.x, m.velocity.y, m.velocity.z = own[3:]
+    m.neighbor_ids = [i for i, _ in rows]
+    m.neighbor_positions = [Point(x=c[0], y=c[1], z=c[2]) for _, c in rows]
+    m.neighbor_velocities = [Vector3(x=c[3], y=c[4], z=c[5]) for _, c in rows]
+    m.neighbor_radii = [c[6] for _, c in rows]
+    m.neighbor_sensing_radii = [c[7] for _, c in rows]
+    raw = serialize_message(m)
+    assert cdr_wire.decode_observation_runs(raw) is not None  # the usual layout
+    _same_samples(conversions.observation_samples_of_bytes(raw), conversions.observation_samples(m))
+
+
+def test_samples_of_bytes_with_sequences_of_other_lengths_take_the_decoded_path():
+    m = Observation(agent_id=2, step=7, neighbor_ids=[1, 4], neighbor_radii=[0.2, 0.4, 0.6])
+    m.neighbor_positions = [Point(x=1.0), Point(y=2.0)]
+    m.neighbor_velocities = [Vector3(), Vector3(z=-1.0)]
+    m.neighbor_sensing_radii = [3.0, 5.0]
+    raw = serialize_message(m)
+    assert cdr_wire.decode_observation_runs(raw) is None
+    _same_samples(conversions.observation_samples_of_bytes(raw), conversions.observation_samples(m))
+    with pytest.raises(cdr_wire.WireError):
+        conversions.observation_samples_of_bytes(raw[:60])
+
+
 def test_observation_with_fewer_velocities_than_neighbours_is_invalid():
     m = Observation(agent_id=2, step=7, neighbor_ids=[1, 4], neighbor_radii=[0.2, 0.4])
     m.neighbor_positions = [Point(), Point()]
@@ -143,3 +197,6 @@ def test_observation_with_fewer_velocities_than_neighbours_is_invalid():
         with pytest.raises(InvalidInput) as exc:
             conversions.observation_samples(form)
         assert exc.value.kind == "wrong_size"
+    with pytest.raises(InvalidInput) as exc:
+        conversions.observation_samples_of_bytes(raw)
+    assert exc.value.kind == "wrong_size"

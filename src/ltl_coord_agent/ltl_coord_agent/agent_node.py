@@ -158,8 +158,10 @@ class AgentNode(Node):
         if isinstance(m, bytes) and not self.team.accept(tags.OBSERVATION, self.observation_topic, m):
             return
         try:
-            state, sensing = conversions.observation_samples(
-                cdr_wire.decode_observation_flat(m) if isinstance(m, bytes) else m
+            state, sensing = (
+                conversions.observation_samples_of_bytes(m)
+                if isinstance(m, bytes)
+                else conversions.observation_samples(m)
             )
         except cdr_wire.WireError as exc:
             self._publish(self.session.drop(InvalidInput("malformed", f"{qos.OBSERVATION_TOPIC}: {exc}")))

@@ -99,14 +99,22 @@ class WireError(ValueError):
     """A serialized message that does not have the expected layout (truncated, wrong header)."""
 
 
-def _layout(
-    fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]
-) -> tuple[struct.Struct, tuple[int, ...]]:
-    """The struct format of a message whose strings/sequences have `lengths` (in field order;
-    string lengths count the NUL), with explicit pad bytes for CDR alignment, and where each of
-    those lengths is written (offsets from the first byte after the encapsulation header)."""
+class Layout(NamedTuple):
+    """One message layout: its struct and where things are [bytes from the buffer's start,
+    encapsulation header included]."""
+
+    struct: struct.Struct  # unpacks from byte `_BASE` on
+    counts: tuple[int, ...]  # each string/sequence length, in field order
+    starts: tuple[int, ...]  # each field's data (a sequence's first element), in field order
+
+
+def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> Layout:
+    """The layout of a message whose strings/sequences have `lengths` (in field order; string
+    lengths count the NUL): its struct format with explicit pad bytes for CDR alignment, where
+    each of those lengths and each field's data are."""
     fmt = ["<"]
     counts: list[int] = []
+    starts: list[int] = []
     pos = 0  # offset from the first byte after the encapsulation header
     it = iter(lengths)
 
@@ -125,9 +133,12 @@ def _layout(
 
     for _, kind in fields:
         if kind == "tag":
+            starts.append(pos)
             fmt.append(f"{TAG_BYTES}s")
             pos += TAG_BYTES
         elif kind == "header":
+            align(4)
+            starts.append(pos)
             put("i", 4)
             put("I", 4)
             counts.append(pos)
@@ -136,6 +147,8 @@ def _layout(
             fmt.append(f"{n}s")  # frame_id bytes + NUL (alignment 1)
             pos += n
         elif kind == "vec3":
+            align(8)
+            starts.append(pos)
             put("d", 8, 3)
         elif kind.startswith("seq_"):
             n = next(it)
@@ -143,12 +156,21 @@ def _layout(
             counts.append(pos)
             put("I", 4)
             elem = kind[4:]
+            code, size = ("d", 8) if elem == "vec3" else _PRIMITIVE[elem]
             if n:
-                code, size = ("d", 8) if elem == "vec3" else _PRIMITIVE[elem]
+                align(size)
+                starts.append(pos)
                 put(code, size, 3 * n if elem == "vec3" else n)
+            else:
+                starts.append(pos)
         else:
-            put(*_PRIMITIVE[kind])
-    return struct.Struct("".join(fmt)), tuple(counts)
+            code, size = _PRIMITIVE[kind]
+            align(size)
+            starts.append(pos)
+            put(code, size)
+    return Layout(
+        struct.Struct("".join(fmt)), tuple(_BASE + at for at in counts), tuple(_BASE + at for at in starts)
+    )
 
 
 class _Layouts:
@@ -157,21 +179,18 @@ class _Layouts:
 
     def __init__(self, fields: tuple[tuple[str, str], ...]) -> None:
         self.fields = fields
-        self._by_lengths: dict[tuple[int, ...], tuple[struct.Struct, tuple[int, ...]]] = {}
+        self._by_lengths: dict[tuple[int, ...], Layout] = {}
 
-    def get(self, lengths: tuple[int, ...]) -> tuple[struct.Struct, tuple[int, ...]]:
-        """The struct of `lengths` and where each length is written [bytes from the buffer's
-        start, encapsulation header included], in field order."""
+    def get(self, lengths: tuple[int, ...]) -> Layout:
         hit = self._by_lengths.get(lengths)
         if hit is None:
             if len(self._by_lengths) >= 512:  # lengths from a stream of odd messages: stay bounded
                 self._by_lengths.clear()
-            s, counts = _layout(self.fields, lengths)
-            hit = self._by_lengths[lengths] = (s, tuple(_BASE + at for at in counts))
+            hit = self._by_lengths[lengths] = _layout(self.fields, lengths)
         return hit
 
     def struct(self, lengths: tuple[int, ...]) -> struct.Struct:
-        return self.get(lengths)[0]
+        return self.get(lengths).struct
 
 
 def _lengths(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple[int, ...]:
@@ -475,29 +494,36 @@ def observation_bytes(m) -> bytes:
     )
 
 
-def _observation_layout(buf: bytes) -> tuple[tuple[int, ...], struct.Struct]:
-    """The lengths of a serialized Observation (its frame_id and five neighbour sequences) and
-    their struct. The usual message (every sequence as long as the ids) is recognised from the
-    cached layout of its frame and id count; any other, and any length the buffer cannot hold
-    (no layout is built for it), goes through the field-by-field `_lengths`."""
+def _usual_observation(buf: bytes) -> Layout | None:
+    """The layout of a serialized Observation whose five neighbour sequences are as long as its
+    ids (the simulator's), recognised from the cached layout of its frame and id count; None for
+    any other, and for any length the buffer cannot hold (no layout is built for it)."""
     size = len(buf)
-    if size >= _BASE + TAG_BYTES + 12 and buf[:2] == ENCAPSULATION[:2]:
-        frame = _FRAME_LEN.unpack_from(buf, _BASE + TAG_BYTES + 8)[0]
-        first = _OBSERVATION.get((frame, 0, 0, 0, 0, 0))[1][1] if frame < size else size
-        k = _FRAME_LEN.unpack_from(buf, first)[0] if first + 4 <= size else size
-        if k < size:
-            usual = (frame, k, k, k, k, k)
-            s, counts = _OBSERVATION.get(usual)
-            if s.size + _BASE <= size and all(_FRAME_LEN.unpack_from(buf, at)[0] == k for at in counts[2:]):
-                return usual, s
-    lengths = _lengths(OBSERVATION_FIELDS, buf)
-    return lengths, _OBSERVATION.struct(lengths)
+    if size < _BASE + TAG_BYTES + 12 or buf[:2] != ENCAPSULATION[:2]:
+        return None
+    frame = _FRAME_LEN.unpack_from(buf, _BASE + TAG_BYTES + 8)[0]
+    first = _OBSERVATION.get((frame, 0, 0, 0, 0, 0)).counts[1] if frame < size else size
+    k = _FRAME_LEN.unpack_from(buf, first)[0] if first + 4 <= size else size
+    if k >= size:
+        return None
+    layout = _OBSERVATION.get((frame, k, k, k, k, k))
+    if layout.struct.size + _BASE > size or any(
+        _FRAME_LEN.unpack_from(buf, at)[0] != k for at in layout.counts[2:]
+    ):
+        return None
+    return layout
 
 
 def decode_observation_flat(buf: bytes) -> ObservationFlat:
-    lengths, s = _observation_layout(buf)
+    layout = _usual_observation(buf)
+    if layout is None:
+        lengths = _lengths(OBSERVATION_FIELDS, buf)
+        s = _OBSERVATION.struct(lengths)
+        n_ids, n_pos, n_vel, n_r, n_d = lengths[1:]
+    else:
+        s = layout.struct
+        n_ids = n_pos = n_vel = n_r = n_d = _FRAME_LEN.unpack_from(buf, layout.counts[1])[0]
     v = s.unpack_from(buf, _BASE)
-    _, n_ids, n_pos, n_vel, n_r, n_d = lengths
     # tag, sec, nanosec, frame length, frame, agent_id, step, position (3), velocity (3), radius,
     # sensing_radius, turns_completed, then each sequence's count and elements
     i = 16
@@ -526,6 +552,43 @@ def decode_observation_flat(buf: bytes) -> ObservationFlat:
         radii,
         d_con,
     )
+
+
+class ObservationRuns(NamedTuple):
+    """A serialized Observation of the usual layout (`decode_observation_runs`): its scalar
+    fields, its ids, and where its float64 runs are in the buffer, for arrays built on the bytes
+    themselves (`numpy.frombuffer`) instead of one Python float per coordinate."""
+
+    sec: int  # [s]
+    nanosec: int  # [ns]
+    agent_id: int
+    step: int
+    radius: float  # [m]
+    sensing_radius: float  # [m]
+    turns_completed: int
+    neighbor_ids: tuple[int, ...]
+    state_at: int  # [bytes] position x, y, z [m] then velocity x, y, z [m/s]: 6 float64
+    positions_at: int  # [bytes] the neighbours' x0, y0, z0, x1, ... [m]: 3 k float64
+    velocities_at: int  # [bytes] their vx0, vy0, vz0, vx1, ... [m/s]: 3 k float64
+    radii_at: int  # [bytes] their radii [m]: k float64
+    sensing_radii_at: int  # [bytes] their sensing radii [m]: k float64
+
+
+_OBSERVATION_HEAD = _Layouts(OBSERVATION_FIELDS[:9])  # tag ... turns_completed
+
+
+def decode_observation_runs(buf: bytes) -> ObservationRuns | None:
+    """The scalars, ids and float64 runs of an Observation whose neighbour sequences are all as
+    long as its ids; None for any other (decode it with `decode_observation_flat`)."""
+    layout = _usual_observation(buf)
+    if layout is None:
+        return None
+    frame = _FRAME_LEN.unpack_from(buf, layout.counts[0])[0]
+    v = _OBSERVATION_HEAD.struct((frame,)).unpack_from(buf, _BASE)
+    starts = layout.starts
+    k = _FRAME_LEN.unpack_from(buf, layout.counts[1])[0]
+    ids = struct.unpack_from(f"<{k}I", buf, starts[9])
+    return ObservationRuns(v[1], v[2], v[5], v[6], v[13], v[14], v[15], ids, starts[4], *starts[10:14])
 
 
 def decode_observation(buf: bytes) -> ObservationWire:

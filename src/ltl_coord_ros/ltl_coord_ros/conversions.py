@@ -62,6 +62,34 @@ def observation_samples(m: Any) -> tuple[StateSample, SensingSample]:
     return state, sensing
 
 
+def observation_samples_of_bytes(buf: bytes) -> tuple[StateSample, SensingSample]:
+    """A serialized Observation as its samples (`observation_samples` of its decoding): the
+    simulator's usual layout read as its scalars and ids, the arrays built on the bytes (the
+    agent's per-step path); any other through `cdr_wire.decode_observation_flat` (raises
+    `cdr_wire.WireError` when malformed)."""
+    r = cdr_wire.decode_observation_runs(buf)
+    if r is None:
+        return observation_samples(cdr_wire.decode_observation_flat(buf))
+    k = len(r.neighbor_ids)
+    xv = np.frombuffer(buf, _F64, 6, r.state_at)
+    state = StateSample(
+        r.agent_id, r.step, xv[:3], xv[3:], r.turns_completed, r.sec * 1_000_000_000 + r.nanosec
+    )
+    sensing = SensingSample(
+        r.agent_id,
+        r.step,
+        r.neighbor_ids,
+        np.frombuffer(buf, _F64, 3 * k, r.positions_at).reshape(k, 3),
+        np.frombuffer(buf, _F64, k, r.radii_at),
+        np.frombuffer(buf, _F64, k, r.sensing_radii_at),
+        np.frombuffer(buf, _F64, 3 * k, r.velocities_at).reshape(k, 3),
+    )
+    return state, sensing
+
+
+_F64 = np.dtype("<f8")
+
+
 def command_of(m: Any) -> Command:
     """A ControlInput (or `cdr_wire.ControlInputWire`) as a `Command`."""
     f = m.force
