@@ -67,6 +67,8 @@ def test_field_lists_are_the_generated_classes():
         "std_msgs/Header": "header",
         "geometry_msgs/Point": "vec3",
         "geometry_msgs/Vector3": "vec3",
+        "string": "string",
+        "sequence<string>": "seq_string",
         "sequence<uint32>": "seq_u32",
         "sequence<double>": "seq_f64",
         "sequence<geometry_msgs/Point>": "seq_vec3",
@@ -76,6 +78,7 @@ def test_field_lists_are_the_generated_classes():
         (msgs.AgentState, cdr_wire.AGENT_STATE_FIELDS),
         (msgs.Observation, cdr_wire.OBSERVATION_FIELDS),
         (msgs.ControlInput, cdr_wire.CONTROL_INPUT_FIELDS),
+        (msgs.AgentStatus, cdr_wire.AGENT_STATUS_FIELDS),
     ):
         generated = [(name, kinds[t]) for name, t in cls.get_fields_and_field_types().items()]
         assert generated == list(fields), cls.__name__
@@ -166,7 +169,18 @@ def test_observation_bytes_and_fields(stamp, frame, aid, step, x, v, r, rad, tur
     )
     assert (d.header.stamp.nanosec, d.position.z, d.velocity.x) == (stamp[1], x[2], v[0])
     assert [(q.x, q.y, q.z) for q in d.neighbor_velocities] == [row[2] for row in rows]
-    assert cdr_wire.decode_observation_flat(oracle) == d[:10] + d[14:] + d[12:14]
+    runs = cdr_wire.decode_observation_runs(oracle)
+    assert runs is not None
+    assert runs[:8] == (*stamp, aid, step, r, rad, turns, tuple(row[0] for row in rows))
+    k = len(rows)
+    for at, values in (
+        (runs.state_at, (*x, *v)),
+        (runs.positions_at, flat),
+        (runs.velocities_at, vflat),
+        (runs.radii_at, [row[3] for row in rows]),
+        (runs.sensing_radii_at, [row[4] for row in rows]),
+    ):
+        assert struct.unpack_from(f"<{len(values)}d", oracle, at) == tuple(values), (at, k)
     _equal_but_padding(cdr_wire.observation_bytes(m), oracle, cdr_wire.OBSERVATION_FIELDS)
 
 
@@ -187,14 +201,16 @@ def test_observation_sequences_of_any_lengths_decode(frame, ids, positions, velo
     m.neighbor_positions = [Point(x=q[0], y=q[1], z=q[2]) for q in positions]
     m.neighbor_velocities = [Vector3(x=q[0], y=q[1], z=q[2]) for q in velocities]
     m.neighbor_sensing_radii = sensing
-    f = cdr_wire.decode_observation_flat(serialize_message(m))
-    assert (f.header.frame_id, f.agent_id, f.step) == (frame, 3, 7)
-    assert f.neighbor_ids == tuple(ids)
-    assert f.positions_flat == tuple(c for q in positions for c in q)
-    assert f.velocities_flat == tuple(c for q in velocities for c in q)
-    assert (f.neighbor_radii, f.neighbor_sensing_radii) == (tuple(radii), tuple(sensing))
-    d = cdr_wire.decode_observation(serialize_message(m))
+    raw = serialize_message(m)
+    d = cdr_wire.decode_observation(raw)
+    assert (d.header.frame_id, d.agent_id, d.step) == (frame, 3, 7)
+    assert d.neighbor_ids == tuple(ids)
     assert d.neighbor_positions == tuple(positions) and d.neighbor_velocities == tuple(velocities)
+    assert d.positions_flat == tuple(c for q in positions for c in q)
+    assert d.velocities_flat == tuple(c for q in velocities for c in q)
+    assert (d.neighbor_radii, d.neighbor_sensing_radii) == (tuple(radii), tuple(sensing))
+    usual = len({len(ids), len(positions), len(velocities), len(radii), len(sensing)}) == 1
+    assert (cdr_wire.decode_observation_runs(raw) is not None) == usual
 
 
 def test_observation_arrays_must_be_parallel():
@@ -297,6 +313,88 @@ def test_control_input_bytes_and_fields(
     _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
 
 
+texts = st.text(st.characters(blacklist_characters="\x00"), max_size=12)  # a ROS string ends at its NUL
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    stamp=stamps,
+    frame=frames,
+    ints=st.lists(u32, min_size=11, max_size=11),
+    step=u64,
+    mode=st.integers(0, 255),
+    goal=texts,
+    position=vec,
+    floats=st.lists(f64, min_size=5, max_size=5),
+    reason=texts,
+    rejected=st.lists(st.tuples(texts, texts, u32), max_size=4),
+    extra_counts=st.lists(u32, max_size=2),
+)
+def test_agent_status_fields(
+    stamp, frame, ints, step, mode, goal, position, floats, reason, rejected, extra_counts
+):
+    """Decoded from rclpy's serialization (the simulator's reading of every status), strings and
+    string sequences included; the count sequence may be longer than the string ones."""
+    m = msgs.AgentStatus(
+        agent_id=ints[0],
+        step=step,
+        priority=ints[1],
+        kappa=ints[2],
+        plan_index=ints[3],
+        turns_applied=ints[4],
+        mode=mode,
+        goal_point=goal,
+        goal_distance=floats[0],
+        a_hat=floats[1],
+        min_beta_col=floats[2],
+        min_beta_con=floats[3],
+        dropped_messages=ints[5],
+        event_conflicts=ints[6],
+        conflict_turn=ints[7],
+        conflict_agent=ints[8],
+        conflict_time=floats[4],
+        conflict_reason=reason,
+        rejected_topics=[t for t, _, _ in rejected],
+        rejected_reasons=[r for _, r, _ in rejected],
+        rejected_counts=[n for _, _, n in rejected] + extra_counts,
+    )
+    m.tag = list(range(ints[9] % 200, ints[9] % 200 + 32))
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.header.frame_id = frame
+    m.goal_position.x, m.goal_position.y, m.goal_position.z = position
+    d = cdr_wire.decode_agent_status(serialize_message(m))
+    assert d == (
+        bytes(m.tag),
+        (stamp, frame),
+        ints[0],
+        step,
+        *ints[1:5],
+        mode,
+        goal,
+        position,
+        *floats[:4],
+        *ints[5:9],
+        floats[4],
+        reason,
+        tuple(t for t, _, _ in rejected),
+        tuple(r for _, r, _ in rejected),
+        tuple(n for _, _, n in rejected) + tuple(extra_counts),
+    )
+    assert d._fields == tuple(name for name, _ in cdr_wire.AGENT_STATUS_FIELDS)
+
+
+@pytest.mark.parametrize("cut", [0, 10, 40, 80, 120, 150])
+def test_a_truncated_status_or_one_with_too_many_strings_is_a_wire_error(cut):
+    m = msgs.AgentStatus(goal_point="c1", rejected_topics=["/events"], rejected_reasons=["bad_tag"])
+    b = serialize_message(m)
+    with pytest.raises(cdr_wire.WireError):
+        cdr_wire.decode_agent_status(b[: min(cut, len(b) - 8)])
+    count_at = b.index(struct.pack("<I", 1) + struct.pack("<I", len("/events") + 1))
+    forged = b[:count_at] + struct.pack("<I", 2**31) + b[count_at + 4 :]
+    with pytest.raises(cdr_wire.WireError):
+        cdr_wire.decode_agent_status(forged)
+
+
 def test_non_finite_values_survive():
     nan, inf = float("nan"), float("inf")
     b = cdr_wire.encode_agent_state(0, 0, b"world", 1, 2, (nan, inf, -inf), (0.0, 0.0, 0.0), 1.0, 0)
@@ -324,8 +422,7 @@ def test_truncated_or_foreign_bytes_are_a_wire_error(cut):
     assert len(b) > 150
     with pytest.raises(cdr_wire.WireError):
         cdr_wire.decode_observation(b[:cut])
-    with pytest.raises(cdr_wire.WireError):
-        cdr_wire.decode_observation_flat(b[:cut])
+    assert cdr_wire.decode_observation_runs(b[:cut]) is None
     with pytest.raises(cdr_wire.WireError):
         cdr_wire.decode_control_input(b"\x01\x00\x00\x00" + bytes(60))  # big-endian header
     with pytest.raises(cdr_wire.WireError):

@@ -14,6 +14,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from ltl_coord_core.agent_core import InvalidInput, StepOutput
 from ltl_coord_core.agent_session import StatusReport
+from ltl_coord_core.auth.rejections import Rejections
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, Observation
@@ -49,7 +50,7 @@ def test_command_round_trips_through_bytes_and_objects():
         True,
     )
     assert conversions.command_of(cdr_wire.decode_control_input(conversions.command_bytes(c))) == c
-    assert conversions.command_of_flat(cdr_wire.decode_control_input_flat(conversions.command_bytes(c))) == c
+    assert conversions.command_of(cdr_wire.decode_control_input_flat(conversions.command_bytes(c))) == c
     assert conversions.command_of(conversions.fill_control_input(ControlInput(), c)) == c
 
 
@@ -89,6 +90,16 @@ def test_status_carries_the_newest_conflict():
     msg = conversions.fill_status(AgentStatus(), StatusReport(None, 0, 1, c))
     assert conversions.status_conflict(msg) == c and msg.event_conflicts == 1
     assert math.isclose(msg.conflict_time, 0.34)
+    # the simulator reads the status from its bytes: the same conflict and refusals
+    refused = Rejections()
+    refused.add("/agent_1/observation", "bad_tag")
+    refused.add("/agent_1/observation", "bad_tag")
+    refused.add("/events", "unsigned")
+    conversions.fill_rejections(msg, refused)
+    wire = cdr_wire.decode_agent_status(serialize_message(msg))
+    assert conversions.status_conflict(wire) == c
+    assert conversions.status_rejections(wire).by_topic == refused.by_topic
+    assert conversions.status_rejections(msg).by_topic == refused.by_topic
 
 
 def _observation_bytes(velocities_flat) -> bytes:
@@ -127,12 +138,11 @@ def test_observation_gives_the_state_and_sensing_of_its_step():
 def test_observation_message_object_gives_the_same_samples():
     raw = _observation_bytes([0.1, 0.2, 0.3, -1.0, -2.0, -3.0])
     theirs = conversions.observation_samples(deserialize_message(raw, Observation))
-    for decode in (cdr_wire.decode_observation, cdr_wire.decode_observation_flat):
-        ours = conversions.observation_samples(decode(raw))
-        for a, b in zip(ours, theirs):
-            assert a._fields == b._fields
-            for x, y in zip(a, b):
-                assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
+    ours = conversions.observation_samples(cdr_wire.decode_observation(raw))
+    for a, b in zip(ours, theirs):
+        assert a._fields == b._fields
+        for x, y in zip(a, b):
+            assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y
 
 
 def _same_samples(ours, theirs) -> None:
@@ -193,7 +203,7 @@ def test_observation_with_fewer_velocities_than_neighbours_is_invalid():
     m.neighbor_velocities = [Vector3()]
     m.neighbor_sensing_radii = [3.0, 5.0]
     raw = serialize_message(m)
-    for form in (m, cdr_wire.decode_observation(raw), cdr_wire.decode_observation_flat(raw)):
+    for form in (m, cdr_wire.decode_observation(raw)):
         with pytest.raises(InvalidInput) as exc:
             conversions.observation_samples(form)
         assert exc.value.kind == "wrong_size"

@@ -8,7 +8,10 @@ Python object for every nested Header, Time, Point, Vector3) is about half of a 
 with one `struct` call per message, so the nodes publish `bytes` (rclpy's `publish` accepts a
 serialized message) and subscribe with `raw=True`. Decoded messages are NamedTuples with the
 message's field names and nesting (`m.header.stamp.sec`, `m.position.x`), so node code reads them
-as it reads message objects; `*_bytes(m)` serialize a filled message object. The wire format is
+as it reads message objects; `*_bytes(m)` serialize a filled message object. On the per-step path
+the nodes read less: `decode_control_input_flat` (the values in wire order, one unpack) and
+`decode_observation_runs` (an observation's scalars and ids, and where its float64 runs are, for
+arrays built on the received bytes). The wire format is
 unchanged — any ROS tool
 (`ltl-coord topic echo`, bag recording, a C++ node) sees ordinary messages.
 
@@ -67,6 +70,32 @@ OBSERVATION_FIELDS = (
     ("neighbor_radii", "seq_f64"),
     ("neighbor_sensing_radii", "seq_f64"),
 )
+AGENT_STATUS_FIELDS = (
+    ("tag", "tag"),
+    ("header", "header"),
+    ("agent_id", "u32"),
+    ("step", "u64"),
+    ("priority", "u32"),
+    ("kappa", "u32"),
+    ("plan_index", "u32"),
+    ("turns_applied", "u32"),
+    ("mode", "u8"),
+    ("goal_point", "string"),
+    ("goal_position", "vec3"),
+    ("goal_distance", "f64"),
+    ("a_hat", "f64"),
+    ("min_beta_col", "f64"),
+    ("min_beta_con", "f64"),
+    ("dropped_messages", "u32"),
+    ("event_conflicts", "u32"),
+    ("conflict_turn", "u32"),
+    ("conflict_agent", "u32"),
+    ("conflict_time", "f64"),
+    ("conflict_reason", "string"),
+    ("rejected_topics", "seq_string"),
+    ("rejected_reasons", "seq_string"),
+    ("rejected_counts", "seq_u32"),
+)
 CONTROL_INPUT_FIELDS = (
     ("tag", "tag"),
     ("header", "header"),
@@ -104,14 +133,15 @@ class Layout(NamedTuple):
     encapsulation header included]."""
 
     struct: struct.Struct  # unpacks from byte `_BASE` on
-    counts: tuple[int, ...]  # each string/sequence length, in field order
+    counts: tuple[int, ...]  # where each entry of the layout's lengths is written, in order
     starts: tuple[int, ...]  # each field's data (a sequence's first element), in field order
 
 
 def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> Layout:
     """The layout of a message whose strings/sequences have `lengths` (in field order; string
-    lengths count the NUL): its struct format with explicit pad bytes for CDR alignment, where
-    each of those lengths and each field's data are."""
+    lengths count the NUL; a string sequence has its count, then each string's length): its
+    struct format with explicit pad bytes for CDR alignment, where each of those lengths is
+    written (`counts`, one per entry of `lengths`) and where each field's data starts."""
     fmt = ["<"]
     counts: list[int] = []
     starts: list[int] = []
@@ -150,6 +180,26 @@ def _layout(fields: tuple[tuple[str, str], ...], lengths: tuple[int, ...]) -> La
             align(8)
             starts.append(pos)
             put("d", 8, 3)
+        elif kind == "string":
+            align(4)
+            counts.append(pos)
+            put("I", 4)
+            starts.append(pos)
+            n = next(it)
+            fmt.append(f"{n}s")  # bytes + NUL (alignment 1)
+            pos += n
+        elif kind == "seq_string":
+            align(4)
+            counts.append(pos)
+            put("I", 4)
+            starts.append(pos)
+            for _ in range(next(it)):  # each element: its length (in `lengths` too), bytes + NUL
+                align(4)
+                counts.append(pos)
+                put("I", 4)
+                n = next(it)
+                fmt.append(f"{n}s")
+                pos += n
         elif kind.startswith("seq_"):
             n = next(it)
             align(4)
@@ -194,7 +244,8 @@ class _Layouts:
 
 
 def _lengths(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple[int, ...]:
-    """The string/sequence lengths of a serialized message (read at their aligned offsets)."""
+    """The string/sequence lengths of a serialized message (read at their aligned offsets; a string
+    sequence gives its count, then each string's length)."""
     if len(buf) < _BASE + 12 or buf[:2] != ENCAPSULATION[:2]:
         raise WireError(f"not a little-endian CDR message ({len(buf)} bytes, header {buf[:4].hex()})")
     out = []
@@ -209,6 +260,21 @@ def _lengths(fields: tuple[tuple[str, str], ...], buf: bytes) -> tuple[int, ...]
                 pos += 12 + n
             elif kind == "vec3":
                 pos += -pos % 8 + 24
+            elif kind in ("string", "seq_string"):
+                pos += -pos % 4
+                n = struct.unpack_from("<I", buf, _BASE + pos)[0]
+                out.append(n)
+                pos += 4
+                if kind == "string":
+                    pos += n
+                    continue
+                if n > len(buf):  # more strings than bytes: not a message
+                    raise WireError(f"truncated message ({len(buf)} bytes, {n} strings)")
+                for _ in range(n):
+                    pos += -pos % 4
+                    length = struct.unpack_from("<I", buf, _BASE + pos)[0]
+                    out.append(length)
+                    pos += 4 + length
             elif kind.startswith("seq_"):
                 pos += -pos % 4
                 n = struct.unpack_from("<I", buf, _BASE + pos)[0]
@@ -245,7 +311,8 @@ _FRAME_LEN = struct.Struct("<I")
 _AGENT_STATE = _Layouts(AGENT_STATE_FIELDS)
 _OBSERVATION = _Layouts(OBSERVATION_FIELDS)
 _CONTROL_INPUT = _Layouts(CONTROL_INPUT_FIELDS)
-LAYOUTS = {x.fields: x for x in (_AGENT_STATE, _OBSERVATION, _CONTROL_INPUT)}  # by field list
+_AGENT_STATUS = _Layouts(AGENT_STATUS_FIELDS)
+LAYOUTS = {x.fields: x for x in (_AGENT_STATE, _OBSERVATION, _CONTROL_INPUT, _AGENT_STATUS)}  # by field list
 
 
 def _frame(raw: bytes) -> str:
@@ -300,26 +367,6 @@ class ObservationWire(NamedTuple):
     neighbor_sensing_radii: tuple[float, ...]  # [m]
     positions_flat: tuple[float, ...]  # x0, y0, z0, x1, ... [m] (not a message field)
     velocities_flat: tuple[float, ...]  # vx0, vy0, vz0, vx1, ... [m/s] (not a message field)
-
-
-class ObservationFlat(NamedTuple):
-    """An Observation as the agent node reads it each step: `ObservationWire` without the
-    per-neighbour Vec3 tuples (the neighbours' coordinates only as the flat runs)."""
-
-    tag: bytes
-    header: HeaderWire
-    agent_id: int
-    step: int
-    position: Vec3  # [m]
-    velocity: Vec3  # [m/s]
-    radius: float  # [m]
-    sensing_radius: float  # [m]
-    turns_completed: int
-    neighbor_ids: tuple[int, ...]
-    positions_flat: tuple[float, ...]  # x0, y0, z0, x1, ... [m]
-    velocities_flat: tuple[float, ...]  # vx0, vy0, vz0, vx1, ... [m/s]
-    neighbor_radii: tuple[float, ...]  # [m]
-    neighbor_sensing_radii: tuple[float, ...]  # [m]
 
 
 class ControlInputFlat(NamedTuple):
@@ -514,7 +561,7 @@ def _usual_observation(buf: bytes) -> Layout | None:
     return layout
 
 
-def decode_observation_flat(buf: bytes) -> ObservationFlat:
+def decode_observation(buf: bytes) -> ObservationWire:
     layout = _usual_observation(buf)
     if layout is None:
         lengths = _lengths(OBSERVATION_FIELDS, buf)
@@ -536,7 +583,7 @@ def decode_observation_flat(buf: bytes) -> ObservationFlat:
     radii = v[i + 1 : i + 1 + n_r]
     i += 1 + n_r
     d_con = v[i + 1 : i + 1 + n_d]
-    return ObservationFlat(
+    return ObservationWire(
         v[0],
         _header(v[1:]),
         v[5],
@@ -547,10 +594,12 @@ def decode_observation_flat(buf: bytes) -> ObservationFlat:
         v[14],
         v[15],
         ids,
-        flat,
-        vflat,
+        tuple(Vec3(*flat[j : j + 3]) for j in range(0, len(flat), 3)),
+        tuple(Vec3(*vflat[j : j + 3]) for j in range(0, len(vflat), 3)),
         radii,
         d_con,
+        flat,
+        vflat,
     )
 
 
@@ -579,7 +628,7 @@ _OBSERVATION_HEAD = _Layouts(OBSERVATION_FIELDS[:9])  # tag ... turns_completed
 
 def decode_observation_runs(buf: bytes) -> ObservationRuns | None:
     """The scalars, ids and float64 runs of an Observation whose neighbour sequences are all as
-    long as its ids; None for any other (decode it with `decode_observation_flat`)."""
+    long as its ids; None for any other (decode it with `decode_observation`)."""
     layout = _usual_observation(buf)
     if layout is None:
         return None
@@ -589,20 +638,6 @@ def decode_observation_runs(buf: bytes) -> ObservationRuns | None:
     k = _FRAME_LEN.unpack_from(buf, layout.counts[1])[0]
     ids = struct.unpack_from(f"<{k}I", buf, starts[9])
     return ObservationRuns(v[1], v[2], v[5], v[6], v[13], v[14], v[15], ids, starts[4], *starts[10:14])
-
-
-def decode_observation(buf: bytes) -> ObservationWire:
-    f = decode_observation_flat(buf)
-    flat, vflat = f.positions_flat, f.velocities_flat
-    return ObservationWire(
-        *f[:10],
-        tuple(Vec3(*flat[j : j + 3]) for j in range(0, len(flat), 3)),
-        tuple(Vec3(*vflat[j : j + 3]) for j in range(0, len(vflat), 3)),
-        f.neighbor_radii,
-        f.neighbor_sensing_radii,
-        flat,
-        vflat,
-    )
 
 
 # -- ControlInput ----------------------------------------------------------------------------
@@ -684,3 +719,77 @@ def decode_control_input(buf: bytes) -> ControlInputWire:
         Vec3(f.force_x, f.force_y, f.force_z),
         *f[10:],
     )
+
+
+# -- AgentStatus -----------------------------------------------------------------------------
+
+
+class AgentStatusWire(NamedTuple):
+    tag: bytes
+    header: HeaderWire
+    agent_id: int
+    step: int
+    priority: int
+    kappa: int
+    plan_index: int
+    turns_applied: int
+    mode: int
+    goal_point: str
+    goal_position: Vec3  # [m]
+    goal_distance: float  # [m]
+    a_hat: float
+    min_beta_col: float
+    min_beta_con: float
+    dropped_messages: int
+    event_conflicts: int
+    conflict_turn: int
+    conflict_agent: int
+    conflict_time: float  # [s]
+    conflict_reason: str
+    rejected_topics: tuple[str, ...]
+    rejected_reasons: tuple[str, ...]
+    rejected_counts: tuple[int, ...]
+
+
+def decode_agent_status(buf: bytes) -> AgentStatusWire:
+    """An AgentStatus from its bytes (the simulator reads every agent's at the status rate)."""
+    lengths = _lengths(AGENT_STATUS_FIELDS, buf)
+    v = _AGENT_STATUS.struct(lengths).unpack_from(buf, _BASE)
+    # tag, sec, nanosec, frame length, frame, agent_id ... mode (7), goal_point length and bytes,
+    # goal_position (3), goal_distance ... conflict_time (9), conflict_reason length and bytes
+    i = 28
+    topics, i = _strings(v, i)
+    reasons, i = _strings(v, i)
+    return AgentStatusWire(
+        v[0],
+        _header(v[1:]),
+        v[5],
+        v[6],
+        v[7],
+        v[8],
+        v[9],
+        v[10],
+        v[11],
+        _frame(v[13]),
+        Vec3(*v[14:17]),
+        v[17],
+        v[18],
+        v[19],
+        v[20],
+        v[21],
+        v[22],
+        v[23],
+        v[24],
+        v[25],
+        _frame(v[27]),
+        topics,
+        reasons,
+        tuple(v[i + 1 : i + 1 + v[i]]),
+    )
+
+
+def _strings(v: tuple, i: int) -> tuple[tuple[str, ...], int]:
+    """The string sequence whose count is `v[i]` (each string its length and bytes), and the
+    index after it."""
+    n = v[i]
+    return tuple(_frame(v[i + 2 + 2 * j]) for j in range(n)), i + 1 + 2 * n

@@ -19,18 +19,18 @@ from ltl_coord_core.ltl.planner import Plan as CorePlan
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Plan, PlanStep
 from ltl_coord_msgs.msg import Restore as RestoreMsg
 from ltl_coord_ros import cdr_wire
-from ltl_coord_ros.stamps import set_stamp, set_stamp_ns, split_ns, stamp_ns, stamp_seconds
+from ltl_coord_ros.stamps import ns_of, set_stamp, set_stamp_ns, split_ns, stamp_ns, stamp_seconds
 
 WORLD = "world"
+_F64 = np.dtype("<f8")  # CDR little-endian float64
 
 
 def observation_samples(m: Any) -> tuple[StateSample, SensingSample]:
-    """An Observation (or its `cdr_wire` decoding, `ObservationFlat` or `ObservationWire`) as the
-    state and sensing samples of its step; t_k [ns] from the stamp. Raises `InvalidInput`
-    ("wrong_size") when there are not as many neighbour velocities as ids (the core checks the
-    other arrays itself)."""
+    """An Observation (or `cdr_wire.ObservationWire`) as the state and sensing samples of its step;
+    t_k [ns] from the stamp. Raises `InvalidInput` ("wrong_size") when there are not as many
+    neighbour velocities as ids (the core checks the other arrays itself)."""
     p, v = m.position, m.velocity
-    if isinstance(m, (cdr_wire.ObservationFlat, cdr_wire.ObservationWire)):
+    if isinstance(m, cdr_wire.ObservationWire):
         positions = np.array(m.positions_flat, dtype=float)
         velocities = np.array(m.velocities_flat, dtype=float)
     else:
@@ -65,16 +65,14 @@ def observation_samples(m: Any) -> tuple[StateSample, SensingSample]:
 def observation_samples_of_bytes(buf: bytes) -> tuple[StateSample, SensingSample]:
     """A serialized Observation as its samples (`observation_samples` of its decoding): the
     simulator's usual layout read as its scalars and ids, the arrays built on the bytes (the
-    agent's per-step path); any other through `cdr_wire.decode_observation_flat` (raises
+    agent's per-step path); any other through `cdr_wire.decode_observation` (raises
     `cdr_wire.WireError` when malformed)."""
     r = cdr_wire.decode_observation_runs(buf)
     if r is None:
-        return observation_samples(cdr_wire.decode_observation_flat(buf))
+        return observation_samples(cdr_wire.decode_observation(buf))
     k = len(r.neighbor_ids)
     xv = np.frombuffer(buf, _F64, 6, r.state_at)
-    state = StateSample(
-        r.agent_id, r.step, xv[:3], xv[3:], r.turns_completed, r.sec * 1_000_000_000 + r.nanosec
-    )
+    state = StateSample(r.agent_id, r.step, xv[:3], xv[3:], r.turns_completed, ns_of(r.sec, r.nanosec))
     sensing = SensingSample(
         r.agent_id,
         r.step,
@@ -87,37 +85,19 @@ def observation_samples_of_bytes(buf: bytes) -> tuple[StateSample, SensingSample
     return state, sensing
 
 
-_F64 = np.dtype("<f8")
-
-
 def command_of(m: Any) -> Command:
-    """A ControlInput (or `cdr_wire.ControlInputWire`) as a `Command`."""
-    f = m.force
+    """A ControlInput, its `cdr_wire.ControlInputWire` or its values in wire order
+    (`cdr_wire.ControlInputFlat`: the simulator's per-step path) as a `Command`."""
+    if isinstance(m, cdr_wire.ControlInputFlat):
+        t_ns, u = ns_of(m.sec, m.nanosec), (m.force_x, m.force_y, m.force_z)
+    else:
+        f = m.force
+        t_ns, u = stamp_ns(m.header.stamp), (f.x, f.y, f.z)
     return Command(
         m.agent_id,
         m.step,
-        stamp_ns(m.header.stamp),
-        (f.x, f.y, f.z),
-        m.mode,
-        m.event_turn,
-        m.a_hat,
-        m.kappa,
-        m.plan_index,
-        m.goal_distance,
-        m.a_hat_next,
-        m.hold_ns,
-        m.hold_saturated,
-    )
-
-
-def command_of_flat(m: cdr_wire.ControlInputFlat) -> Command:
-    """A decoded ControlInput's values (`cdr_wire.decode_control_input_flat`) as a `Command`: the
-    same as `command_of` of its `ControlInputWire`."""
-    return Command(
-        m.agent_id,
-        m.step,
-        m.sec * 1_000_000_000 + m.nanosec,
-        (m.force_x, m.force_y, m.force_z),
+        t_ns,
+        u,
         m.mode,
         m.event_turn,
         m.a_hat,
@@ -253,16 +233,17 @@ def fill_rejections(msg: AgentStatus, rejections: Rejections) -> AgentStatus:
     return msg
 
 
-def status_rejections(m: AgentStatus) -> Rejections:
-    """The refused-message counts an AgentStatus reports."""
+def status_rejections(m: AgentStatus | cdr_wire.AgentStatusWire) -> Rejections:
+    """The refused-message counts an AgentStatus (or its `cdr_wire` decoding) reports."""
     out = Rejections()
     for topic, reason, n in zip(m.rejected_topics, m.rejected_reasons, m.rejected_counts):
         out.by_topic.setdefault(topic, {})[reason] = int(n)
     return out
 
 
-def status_conflict(m: AgentStatus) -> EventConflict | None:
-    """The newest event conflict an AgentStatus reports (None when it reports none)."""
+def status_conflict(m: AgentStatus | cdr_wire.AgentStatusWire) -> EventConflict | None:
+    """The newest event conflict an AgentStatus (or its `cdr_wire` decoding) reports (None when it
+    reports none)."""
     if m.event_conflicts == 0:
         return None
     return EventConflict(m.conflict_turn, m.conflict_agent, m.conflict_time, m.conflict_reason)

@@ -19,7 +19,12 @@ class StampLike(Protocol):
 
 def stamp_ns(stamp: StampLike) -> int:
     """The stamp as an integer number of ns."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    return ns_of(int(stamp.sec), int(stamp.nanosec))
+
+
+def ns_of(sec: int, nanosec: int) -> int:
+    """A stamp's two fields (a decoded message's sec [s] and nanosec [ns]) as ns."""
+    return sec * 1_000_000_000 + nanosec
 
 
 def stamp_seconds(stamp: StampLike) -> float:

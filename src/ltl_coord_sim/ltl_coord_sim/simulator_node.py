@@ -203,8 +203,11 @@ class SimulatorNode(Node):
         self._log_notices()
 
     def _log_notices(self) -> None:
+        notices = self.session.notices()  # after nearly every message, nearly always none
+        if not notices:
+            return
         log = self.get_logger()
-        for level, text in self.session.notices():
+        for level, text in notices:
             if level == "error":
                 log.error(text)
             elif level == "warn":
@@ -221,17 +224,14 @@ class SimulatorNode(Node):
             if not self.team.accept(tags.CONTROL, topic, m):
                 return
             try:
-                flat = cdr_wire.decode_control_input_flat(m)
+                m = cdr_wire.decode_control_input_flat(m)
             except cdr_wire.WireError as exc:
                 self.session.offer_malformed(r, str(exc))
                 self._log_notices()
                 return
-            if not self.team.fresh(tags.CONTROL, topic, flat.agent_id, flat.step):
+            if not self.team.fresh(tags.CONTROL, topic, m.agent_id, m.step):
                 return
-            command = conversions.command_of_flat(flat)
-        else:
-            command = conversions.command_of(m)
-        if self.session.offer_command(r, command):
+        if self.session.offer_command(r, conversions.command_of(m)):
             self._publish_step()
             self._log_progress()
         else:
@@ -261,8 +261,15 @@ class SimulatorNode(Node):
             self.destroy_subscription(sub)
 
     def _on_status(self, r: int, raw: bytes) -> None:
-        m = self.team.decode(tags.STATUS, self.status_topics[r], raw, AgentStatus)
-        if m is not None and m.agent_id == self.sim.ids[r]:
+        topic = self.status_topics[r]
+        if not self.team.accept(tags.STATUS, topic, raw):
+            return
+        try:
+            m = cdr_wire.decode_agent_status(raw)
+        except cdr_wire.WireError:
+            self.team.refuse(topic, tags.MALFORMED)  # counted and reported with the refusals
+            return
+        if m.agent_id == self.sim.ids[r]:
             self.session.offer_status(
                 r, m.dropped_messages, m.event_conflicts, conversions.status_conflict(m)
             )

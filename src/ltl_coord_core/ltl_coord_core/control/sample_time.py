@@ -57,6 +57,7 @@ inside the zero-order hold's stable range (omega T < 2).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -307,9 +308,11 @@ class SampleTimeRule:
         return self._saturated
 
 
-def team_hold(grid: HoldGrid, t_ns: int, requests_ns: ArrayLike) -> int:
+def team_hold(grid: HoldGrid, t_ns: int, requests_ns: Sequence[int] | NDArray[np.int64]) -> int:
     """The hold from t_k = ``t_ns`` [ns] for the agents' requests [ns]: the longest aligned grid hold
     T / 2^j (j in [j_align(t_k), J]) not longer than the smallest request; T / 2^J when the smallest
     is shorter (a request off the grid is rounded down to it)."""
-    least = int(np.min(requests_ns))
+    # Python's min over a handful of ints: a numpy reduction costs more than the rest of the rule
+    values = requests_ns.tolist() if isinstance(requests_ns, np.ndarray) else requests_ns
+    least = int(min(values))
     return grid.hold_ns(max(grid.aligned(t_ns), grid.halvings_of(least)))

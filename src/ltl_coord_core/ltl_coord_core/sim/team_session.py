@@ -293,8 +293,10 @@ class TeamSession:
         return self.sim.events_emitted if self.lockstep else self.events_received
 
     def notices(self) -> list[Notice]:
-        """The log lines since the last call."""
-        out, self._notices = self._notices, []
+        """The log lines since the last call (not to be changed by the caller)."""
+        out = self._notices
+        if out:
+            self._notices = []
         return out
 
     def _note(self, level: str, text: str) -> None:
@@ -433,11 +435,14 @@ class TeamSession:
         command's hold (T before the first), cut to the grid hold aligned at `served_ns`."""
         grid = self.sim.grid
         held = self.held
-        out = self.served_ns.copy()
-        for r in range(self.sim.n):
-            request = int(held.hold_ns[r]) if held.step[r] >= 0 else grid.period_ns
-            out[r] += team_hold(grid, int(out[r]), [max(request, 1)])
-        return out
+        # over Python ints (a handful of rows, several times per tick: numpy indexing costs more)
+        served = self.served_ns.tolist()
+        requests = [
+            h if k >= 0 else grid.period_ns for h, k in zip(held.hold_ns.tolist(), held.step.tolist())
+        ]
+        return np.array(
+            [t + team_hold(grid, t, [max(h, 1)]) for t, h in zip(served, requests)], dtype=np.int64
+        )
 
     def _serve_due(self, due: set[int]) -> NDArray[np.int64]:
         """The rows due an observation at the current t join `due` (served now); the rows' next
