@@ -36,7 +36,7 @@ _BLOCK = 64  # [bytes] SHA-256's block, HMAC's key length (RFC 2104)
 # the reasons a message is refused (`rejected_messages` in summary.json counts them per topic)
 UNSIGNED = "unsigned"  # zero tag: a publisher without the team key
 BAD_TAG = "bad_tag"  # forged, altered, of another run or of another kind
-MALFORMED = "malformed"  # too short to hold a tag
+MALFORMED = "malformed"  # too short to hold a tag, or (a status) not decodable
 REPLAY = "replay"  # a valid tag on a step older than one already accepted from that sender
 REASONS = (UNSIGNED, BAD_TAG, MALFORMED, REPLAY)
 
