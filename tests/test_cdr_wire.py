@@ -313,7 +313,8 @@ def test_control_input_bytes_and_fields(
     _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
 
 
-texts = st.text(st.characters(blacklist_characters="\x00"), max_size=12)  # a ROS string ends at its NUL
+# what a ROS string can hold: UTF-8 (no lone surrogates), ending at its NUL
+texts = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"), max_size=12)
 
 
 @settings(max_examples=200, deadline=None)
