@@ -231,8 +231,11 @@ def test_kill_without_restart_stops_the_run_naming_the_agent(mode, silent, sim_t
     assert silent in stderr and "Traceback" not in stderr, stderr
     assert_gone(children)
     summary = rundir.read_summary(out)
-    assert summary["timed_out_agents"] == [3] and not summary["ok"]
-    assert summary["stop_reason"].startswith(silent)
+    # on failure, what every process said (once a live agent was also named as silent here, and
+    # nothing in the assertion showed why)
+    logs = stderr + "".join(f"\n--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted(out.glob("*.log")))
+    assert summary["timed_out_agents"] == [3] and not summary["ok"], logs
+    assert summary["stop_reason"].startswith(silent), logs
     assert sim_time_range[0] <= summary["sim_time"] < sim_time_range[1]
     assert np.isfinite(rundir.read_trajectory(out)["x"][:100]).all()  # the first second is kept
     assert rundir.read_events(out) == []  # no goal in that time, but the file is written
