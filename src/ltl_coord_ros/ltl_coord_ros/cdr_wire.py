@@ -541,10 +541,11 @@ def observation_bytes(m) -> bytes:
     )
 
 
-def _usual_observation(buf: bytes) -> Layout | None:
-    """The layout of a serialized Observation whose five neighbour sequences are as long as its
-    ids (the simulator's), recognised from the cached layout of its frame and id count; None for
-    any other, and for any length the buffer cannot hold (no layout is built for it)."""
+def _usual_observation(buf: bytes) -> tuple[Layout, int, int] | None:
+    """The layout, frame length and id count of a serialized Observation whose five neighbour
+    sequences are as long as its ids (the simulator's), recognised from the cached layout of its
+    frame and id count; None for any other, and for any length the buffer cannot hold (no layout
+    is built for it)."""
     size = len(buf)
     if size < _BASE + TAG_BYTES + 12 or buf[:2] != ENCAPSULATION[:2]:
         return None
@@ -558,18 +559,18 @@ def _usual_observation(buf: bytes) -> Layout | None:
         _FRAME_LEN.unpack_from(buf, at)[0] != k for at in layout.counts[2:]
     ):
         return None
-    return layout
+    return layout, frame, k
 
 
 def decode_observation(buf: bytes) -> ObservationWire:
-    layout = _usual_observation(buf)
-    if layout is None:
+    usual = _usual_observation(buf)
+    if usual is None:
         lengths = _lengths(OBSERVATION_FIELDS, buf)
         s = _OBSERVATION.struct(lengths)
         n_ids, n_pos, n_vel, n_r, n_d = lengths[1:]
     else:
-        s = layout.struct
-        n_ids = n_pos = n_vel = n_r = n_d = _FRAME_LEN.unpack_from(buf, layout.counts[1])[0]
+        s = usual[0].struct
+        n_ids = n_pos = n_vel = n_r = n_d = usual[2]
     v = s.unpack_from(buf, _BASE)
     # tag, sec, nanosec, frame length, frame, agent_id, step, position (3), velocity (3), radius,
     # sensing_radius, turns_completed, then each sequence's count and elements
@@ -629,13 +630,12 @@ _OBSERVATION_HEAD = _Layouts(OBSERVATION_FIELDS[:9])  # tag ... turns_completed
 def decode_observation_runs(buf: bytes) -> ObservationRuns | None:
     """The scalars, ids and float64 runs of an Observation whose neighbour sequences are all as
     long as its ids; None for any other (decode it with `decode_observation`)."""
-    layout = _usual_observation(buf)
-    if layout is None:
+    usual = _usual_observation(buf)
+    if usual is None:
         return None
-    frame = _FRAME_LEN.unpack_from(buf, layout.counts[0])[0]
+    layout, frame, k = usual
     v = _OBSERVATION_HEAD.struct((frame,)).unpack_from(buf, _BASE)
     starts = layout.starts
-    k = _FRAME_LEN.unpack_from(buf, layout.counts[1])[0]
     ids = struct.unpack_from(f"<{k}I", buf, starts[9])
     return ObservationRuns(v[1], v[2], v[5], v[6], v[13], v[14], v[15], ids, starts[4], *starts[10:14])
 
