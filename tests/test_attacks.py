@@ -28,7 +28,7 @@ pytestmark = pytest.mark.integration
 
 ROOT = Path(__file__).resolve().parent.parent
 FAST = ROOT / "tests" / "data" / "fast_events.yaml"  # a goal event about every 0.3 s
-DURATION = 5.0  # [s] sim
+DURATION = 10.0  # [s] sim: long enough for the outsider, made before the team, to be matched while it runs
 EARLIER_DURATION = 3.0  # [s] sim: the run the outsider records for its replays
 TARGET = 2  # the agent whose control and observation topics are attacked
 TRAJECTORY_KEYS = ("x", "v", "u", "a_hat", "mode", "kappa", "plan_index")
