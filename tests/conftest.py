@@ -1,6 +1,6 @@
 """Session-wide test environment: localhost-only DDS discovery and a ROS_DOMAIN_ID of our own.
 
-Every test session leases a free domain id (see ltl_coord_cli.domain_lease), so two suites on one
+Every test session leases a free domain id (see ltl_coord_cli.launch.domain_lease), so two suites on one
 host never cross-talk. Slow tests (marked `slow`) run only with --run-slow.
 """
 
@@ -10,7 +10,7 @@ import os
 
 import pytest
 
-from ltl_coord_cli.domain_lease import acquire_domain_id
+from ltl_coord_cli.launch.domain_lease import acquire_domain_id
 
 _LEASE = None
 

@@ -15,7 +15,7 @@ import time
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from ltl_coord_cli.message_dict import message_to_dict
+from ltl_coord_cli.outputs.message_dict import message_to_dict
 from msg_samples import sample_messages
 
 QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

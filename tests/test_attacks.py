@@ -16,8 +16,9 @@ import pytest
 
 from attackers import Outsider
 from cli_run import start_run
-from ltl_coord_cli.checker import check_run
-from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_cli.launch.options import RunOptions
+from ltl_coord_cli.launch.orchestrate import run_distributed
+from ltl_coord_cli.outputs.checker import check_run
 from ltl_coord_core.auth.keyfile import TeamKey, write_key_file
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.scenario import load_scenario

@@ -80,7 +80,7 @@ def test_stream_to_rejects_a_keep_outside_the_window(
 def test_a_run_directorys_record_is_read_memory_mapped_and_equal_to_numpys(scenario, plans, tmp_path):
     # The streamed record's writer stores the arrays uncompressed (as np.savez does), so the readers
     # map them page by page instead of loading a long run whole; a compressed file is still read.
-    from ltl_coord_cli.run_files import read_trajectory
+    from ltl_coord_cli.outputs.run_files import read_trajectory
     from ltl_coord_core.sim.inprocess import run_inprocess
 
     run_inprocess(scenario, duration=0.5, out_dir=tmp_path / "run", plans=plans)

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_cli.checker import CHECKS
 from ltl_coord_cli.main import main
+from ltl_coord_cli.outputs.checker import CHECKS
 
 ROOT = Path(__file__).resolve().parent.parent
 DURATION = 125.0  # [s] of the paper run: the first goals of agents 1, 2, 3 (t ~ 44, 70, 123 s)
@@ -170,7 +170,7 @@ def test_a_missing_file_is_a_clean_error(capsys, copy):
 
 
 def test_the_checker_imports_no_control_or_simulator_code():
-    cli = ROOT / "src" / "ltl_coord_cli" / "ltl_coord_cli"
+    cli = ROOT / "src" / "ltl_coord_cli" / "ltl_coord_cli" / "outputs"
     tree = ast.parse((cli / "checker.py").read_text())
     tree_files = ast.parse((cli / "run_files.py").read_text())
     names = [n.module for t in (tree, tree_files) for n in ast.walk(t) if isinstance(n, ast.ImportFrom)]
@@ -237,7 +237,7 @@ def test_a_late_handover_in_realtime_allows_only_the_previous_agent(capsys, copy
 def test_a_short_handover_overlap_in_realtime_is_allowed_a_long_one_is_not(capsys, copy):
     """Realtime: the previous and the next turn's agents may both be held active for at most
     HANDOVER_OVERLAP_MAX (0.5 s) in a row; any other agent, or longer, is a violation."""
-    from ltl_coord_cli.checker import HANDOVER_OVERLAP_MAX
+    from ltl_coord_cli.outputs.checker import HANDOVER_OVERLAP_MAX
     from ltl_coord_core.sim.stepper import HANDOVER_OVERLAP_MAX as SIMULATOR_BOUND
 
     assert HANDOVER_OVERLAP_MAX == SIMULATOR_BOUND == 0.5

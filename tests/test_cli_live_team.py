@@ -17,7 +17,7 @@ import pytest
 import yaml
 
 from cli_run import wait_for_nodes
-from ltl_coord_cli.checker import CHECKS
+from ltl_coord_cli.outputs.checker import CHECKS
 
 ROOT = Path(__file__).resolve().parent.parent
 # realtime mode, half speed: the team is up for DURATION / RATE = 60 s of wall time however fast
@@ -201,7 +201,7 @@ def test_bag_matches_the_runs_own_log(finished):
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
 
-    from ltl_coord_cli.message_dict import get_message_class
+    from ltl_coord_cli.outputs.message_dict import get_message_class
 
     out = finished["out"]
     summary = json.loads((out / "summary.json").read_text())

@@ -21,7 +21,8 @@ from pathlib import Path
 
 import pytest
 
-from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_cli.launch.options import RunOptions
+from ltl_coord_cli.launch.orchestrate import run_distributed
 from ltl_coord_core.auth import tags
 from ltl_coord_core.auth.keyfile import TeamKey, write_key_file
 from ltl_coord_core.auth.tags import MessageAuth

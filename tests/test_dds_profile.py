@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from ltl_coord_cli.orchestrate import DDS_PROFILE_VARIABLES, dds_environment, team_profile
+from ltl_coord_cli.launch.dds import DDS_PROFILE_VARIABLES, dds_environment, team_profile
 
 NS = "{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}"
 BENCH_PROFILES = Path(__file__).resolve().parent.parent / "src/ltl_coord_cli/ltl_coord_cli/bench/fastdds"

@@ -1,5 +1,5 @@
 """The distributed run: the simulator node and one OS process per agent (6 processes for the paper
-scenario), started and supervised by `ltl_coord_cli.orchestrate` / `ltl-coord run`.
+scenario), started and supervised by `ltl_coord_cli.launch.orchestrate` / `ltl-coord run`.
 
 Reference: the in-process run (`ltl_coord_core.sim.inprocess`, written independently of the ROS nodes)
 of the same scenario and seed. Lockstep mode must reproduce it: same goal events (agents, points,
@@ -18,7 +18,8 @@ import psutil
 import pytest
 
 from cli_run import assert_gone, start_run, wait_for_sim_time, wait_for_start
-from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_cli.launch.options import RunOptions
+from ltl_coord_cli.launch.orchestrate import run_distributed
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from ltl_coord_cli.domain_lease import PID_LINE, LeaseError, acquire_domain_id, lock_dir
+from ltl_coord_cli.launch.domain_lease import PID_LINE, LeaseError, acquire_domain_id, lock_dir
 
 
 @pytest.fixture

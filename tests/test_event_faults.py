@@ -389,7 +389,7 @@ def test_heavy_losses_only_slow_a_lockstep_step_by_the_recovery_bound(fast, fast
 
 def test_fault_spec_events_kind_and_its_errors():
     from ltl_coord_cli.errors import CliError
-    from ltl_coord_cli.fault_spec import EventFaultSpec, parse_fault
+    from ltl_coord_cli.launch.fault_spec import EventFaultSpec, parse_fault
 
     f = parse_fault("events:delay=0.05,drop=0.2,dup=0.1,reorder=0.1,seed=3")
     assert isinstance(f, EventFaultSpec)
@@ -412,7 +412,7 @@ def test_fault_spec_events_kind_and_its_errors():
 
 
 def test_agent_command_passes_the_event_faults_parameter_only_when_set():
-    from ltl_coord_cli.orchestrate import agent_command
+    from ltl_coord_cli.launch.node_commands import agent_command
 
     plain = agent_command(2, Path("/s.yaml"), "realtime")
     assert not any("event_faults" in a for a in plain)

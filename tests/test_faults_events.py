@@ -20,7 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_cli.launch.options import RunOptions
+from ltl_coord_cli.launch.orchestrate import run_distributed
 from ltl_coord_core.event_faults import recovery_bound
 from ltl_coord_core.scenario import default_scenario_path, load_scenario
 from ltl_coord_core.sim import rundir
@@ -142,7 +143,7 @@ def test_realtime_run_with_event_faults_keeps_one_active_agent_and_reports_the_d
 
 
 def test_an_agent_node_rejects_a_bad_event_faults_parameter(tmp_path):
-    from ltl_coord_cli.orchestrate import agent_command
+    from ltl_coord_cli.launch.node_commands import agent_command
 
     cmd = agent_command(1, FAST.resolve(), event_faults="drop=1.5")
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=60)

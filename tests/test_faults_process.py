@@ -28,9 +28,11 @@ import numpy as np
 import pytest
 
 from cli_run import assert_gone, start_run, wait_for_children, wait_for_sim_time
-from ltl_coord_cli import orchestrate
-from ltl_coord_cli.fault_spec import parse_fault
-from ltl_coord_cli.orchestrate import Child, RunOptions, run_distributed
+from ltl_coord_cli.launch import node_commands
+from ltl_coord_cli.launch.fault_spec import parse_fault
+from ltl_coord_cli.launch.options import RunOptions
+from ltl_coord_cli.launch.orchestrate import run_distributed
+from ltl_coord_cli.launch.processes import Child
 from ltl_coord_core.auth.keyfile import TeamKey, write_key_file
 from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.sim import rundir
@@ -160,7 +162,7 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
         log_path = out / "agent_1.by_hand.log"
         with open(log_path, "wb") as log:
             popen = subprocess.Popen(
-                orchestrate.agent_command(1, Path(scenario.path).resolve(), team_key_file=key),
+                node_commands.agent_command(1, Path(scenario.path).resolve(), team_key_file=key),
                 stdin=subprocess.DEVNULL,
                 stdout=log,
                 stderr=subprocess.STDOUT,
@@ -298,7 +300,7 @@ def _by_hand_team(
         duration=1000.0,
     )
     sim_cmd = [
-        a.replace("autostart:=false", "autostart:=true") for a in orchestrate.simulator_command(options)
+        a.replace("autostart:=false", "autostart:=true") for a in node_commands.simulator_command(options)
     ]
     out.mkdir(parents=True)
 
@@ -316,7 +318,7 @@ def _by_hand_team(
     sim = spawn(sim_cmd, "simulator")
     agents = {
         a.id: spawn(
-            orchestrate.agent_command(a.id, options.scenario, state_timeout=state_timeout), f"agent_{a.id}"
+            node_commands.agent_command(a.id, options.scenario, state_timeout=state_timeout), f"agent_{a.id}"
         )
         for a in scenario.agents
     }

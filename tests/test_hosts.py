@@ -1,4 +1,4 @@
-"""A team across virtual hosts (`ltl_coord_cli.hosts`, `ltl-coord run --hosts netns`): every node in
+"""A team across virtual hosts (`ltl_coord_cli.launch.hosts`, `ltl-coord run --hosts netns`): every node in
 its own network namespace with a private /dev/shm, UDP over a bridge, packet loss by nftables.
 
 Independent references: the announced locators are read off the wire by a parser of the RTPS
@@ -23,8 +23,8 @@ import psutil
 import pytest
 
 from cli_run import start_run, wait_for_start
-from ltl_coord_cli import hosts as vhosts
 from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.launch import hosts as vhosts
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 

@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from ltl_coord_cli.msg_definition import SEPARATOR, MsgDefinitionError, field_types, full_definition
+from ltl_coord_ros.msg_definition import SEPARATOR, MsgDefinitionError, field_types, full_definition
 
 TEXT = """\
 # comment geometry_msgs/Point ignored

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from ltl_coord_cli.message_dict import message_to_dict
+from ltl_coord_cli.outputs.message_dict import message_to_dict
 from msg_samples import sample_messages
 
 HERE = Path(__file__).resolve().parent

@@ -7,12 +7,12 @@ import signal
 
 import pytest
 
-from ltl_coord_cli.orchestrate import _DeferredInterrupt
+from ltl_coord_cli.launch.interrupt import DeferredInterrupt
 
 
 def test_a_sigint_is_noted_then_raised_at_the_check_and_the_old_handler_comes_back():
     before = signal.getsignal(signal.SIGINT)
-    interrupt = _DeferredInterrupt()
+    interrupt = DeferredInterrupt()
     try:
         interrupt.check()  # nothing yet
         os.kill(os.getpid(), signal.SIGINT)  # no KeyboardInterrupt here, where it arrives

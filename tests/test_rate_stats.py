@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ltl_coord_cli.rate_stats import RateStats
+from ltl_coord_cli.outputs.rate_stats import RateStats
 
 
 def test_no_report_before_two_messages():

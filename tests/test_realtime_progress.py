@@ -1,6 +1,6 @@
 """What `ltl-coord run` tells the user about realtime overload without starting a team: the refusal
-line of a rate above the calibrated budget (`ltl_coord_cli.rate_budget`), the progress line's
-late/missing shares and the warning line when the missing share crosses 5% (`orchestrate._Progress`
+line of a rate above the calibrated budget (`ltl_coord_cli.launch.rate_budget`), the progress line's
+late/missing shares and the warning line when the missing share crosses 5% (`launch.progress.Progress`
 fed MonitorStatus messages), and the flags that need realtime mode."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import io
 
 import pytest
 
+from ltl_coord_cli.launch.progress import Progress
+from ltl_coord_cli.launch.rate_budget import HEADROOM, Budget, refusal
 from ltl_coord_cli.main import main
-from ltl_coord_cli.orchestrate import _Progress
-from ltl_coord_cli.rate_budget import HEADROOM, Budget, refusal
 from ltl_coord_msgs.msg import MonitorStatus
 
 
@@ -43,7 +43,7 @@ def _monitor(missing: float, late: float, rate: float = 4.0, slow=(3, 4)) -> Mon
 
 def test_progress_line_shows_the_shares_and_a_lowered_rate():
     out = io.StringIO()
-    p = _Progress(out, 160.0, True, rate=4.0)
+    p = Progress(out, 160.0, True, rate=4.0)
     p.show(10.0, 5.0, {}, force=True, monitor=_monitor(0.012, 0.004))
     p.show(12.0, 6.0, {}, force=True, monitor=_monitor(0.01, 0.0, rate=1.5))
     first, second = out.getvalue().splitlines()
@@ -53,7 +53,7 @@ def test_progress_line_shows_the_shares_and_a_lowered_rate():
 
 def test_warning_once_per_crossing_of_five_percent():
     out = io.StringIO()
-    p = _Progress(out, 160.0, True, rate=4.0)
+    p = Progress(out, 160.0, True, rate=4.0)
     for missing in (0.01, 0.049, 0.2, 0.3, 0.04, 0.06):
         p.show(1.0, 1.0, {}, force=True, monitor=_monitor(missing, missing / 2))
     warnings = [ln for ln in out.getvalue().splitlines() if ln.startswith("run: warning:")]
@@ -67,14 +67,14 @@ def test_warning_once_per_crossing_of_five_percent():
 
 def test_warning_also_without_progress_lines():
     out = io.StringIO()
-    p = _Progress(out, 160.0, False, rate=4.0)  # --quiet
+    p = Progress(out, 160.0, False, rate=4.0)  # --quiet
     p.show(1.0, 1.0, {}, force=True, monitor=_monitor(0.5, 0.1))
     assert out.getvalue().startswith("run: warning: 50.0% of the commands missing")
 
 
 def test_lockstep_progress_has_no_shares():
     out = io.StringIO()
-    p = _Progress(out, 160.0, True, rate=None)
+    p = Progress(out, 160.0, True, rate=None)
     p.show(1.0, 1.0, {}, force=True, monitor=_monitor(0.5, 0.1))
     assert "missing" not in out.getvalue()
 

@@ -18,13 +18,29 @@ from ltl_coord_cli.main import main
 ROOT = Path(__file__).resolve().parent.parent
 PUBLISHER = ROOT / "tests" / "team_publisher.py"
 STATES = 150  # state messages the stand-in sends
+# what every rclpy node may publish by itself (its parameter declarations, its log): recorded like
+# any topic, but not among what the stand-in sends; whether one arrives depends on how soon the
+# recorder matches the new node
+ROS_GRAPH_TOPICS = ("/parameter_events", "/rosout")
+
+
+def bag_counts(out: Path) -> dict[str, int]:
+    """Messages per topic in the bag, read with the mcap library."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    with open(out, "rb") as stream:
+        for _, channel, _ in make_reader(stream).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
+
 
 pytestmark = pytest.mark.integration
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    from ltl_coord_cli.recording import Recorder
+    from ltl_coord_cli.launch.recording import Recorder
 
     out = tmp_path_factory.mktemp("bag") / "run.mcap"
     env = dict(os.environ)
@@ -64,7 +80,7 @@ def test_read_back_with_two_decoders(recorded):
     from mcap_ros2.decoder import DecoderFactory
     from rclpy.serialization import deserialize_message
 
-    from ltl_coord_cli.message_dict import get_message_class, message_to_dict
+    from ltl_coord_cli.outputs.message_dict import get_message_class, message_to_dict
 
     out, sent, _ = recorded
     per_topic: dict[str, list] = {}
@@ -74,7 +90,9 @@ def test_read_back_with_two_decoders(recorded):
             assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
             typed = deserialize_message(message.data, get_message_class(schema.name))
             per_topic.setdefault(channel.topic, []).append((decoded, message_to_dict(typed), message))
-    assert {t: len(v) for t, v in per_topic.items() if v} == sent
+    assert {t: len(v) for t, v in per_topic.items() if v and t not in ROS_GRAPH_TOPICS} == sent
+    for event, _, _ in per_topic.get("/parameter_events", []):
+        assert event.node in ("/agent_1/agent", "/simulator"), event.node  # the stand-in's nodes
     states = per_topic["/agent_1/state"]
     assert [typed["step"] for _, typed, _ in states] == list(range(STATES))
     for decoded, typed, message in states:
@@ -136,7 +154,9 @@ def test_bag_info_prints_topics_types_counts_duration(recorded, capsys):
     out, sent, _ = recorded
     assert main(["bag", "info", str(out)]) == 0
     text = capsys.readouterr().out
-    assert f"Messages:          {sum(sent.values())}" in text
+    in_bag = bag_counts(out)
+    assert {t: n for t, n in in_bag.items() if t not in ROS_GRAPH_TOPICS} == sent
+    assert f"Messages:          {sum(in_bag.values())}" in text
     lines = {
         line.split("|")[0].split("Topic:")[1].strip(): line
         for line in text.splitlines()

@@ -71,7 +71,7 @@ def test_mp4_is_at_most_30_s_and_under_10_mb(run_dir: Path):
 def test_gif_fallback_without_ffmpeg(run_dir: Path, tmp_path: Path):
     from PIL import Image
 
-    from ltl_coord_cli.animation import GIF_FPS, MAX_SECONDS, animate_run
+    from ltl_coord_cli.outputs.animation import GIF_FPS, MAX_SECONDS, animate_run
 
     anim = animate_run(run_dir, tmp_path, use_ffmpeg=False)
     assert anim.path == tmp_path / "team.gif" and anim.poster.is_file()
@@ -84,7 +84,7 @@ def test_gif_fallback_without_ffmpeg(run_dir: Path, tmp_path: Path):
 
 
 def test_frame_rows_time_lapse_bounds():
-    from ltl_coord_cli.animation import frame_rows
+    from ltl_coord_cli.outputs.animation import frame_rows
 
     t = np.arange(100001) * 0.01  # the 1000 s paper run
     rows = frame_rows(t, 10, 24.0)

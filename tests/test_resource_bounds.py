@@ -142,7 +142,7 @@ def test_buchi_reports_the_budget_cleanly(capsys):
 
 
 def test_a_ros_team_over_the_participant_limit_is_refused_before_starting(capsys, tmp_path):
-    from ltl_coord_cli.team_size import MAX_PARTICIPANTS
+    from ltl_coord_cli.launch.team_size import MAX_PARTICIPANTS
     from ltl_coord_core.scenario_gen import generate_scenario
 
     agents = MAX_PARTICIPANTS - 1  # + simulator + observer = limit + 1
@@ -158,7 +158,7 @@ def test_a_ros_team_over_the_participant_limit_is_refused_before_starting(capsys
 
 def test_recording_counts_one_more_participant():
     from ltl_coord_cli.errors import CliError
-    from ltl_coord_cli.team_size import MAX_PARTICIPANTS, check_ros_team
+    from ltl_coord_cli.launch.team_size import MAX_PARTICIPANTS, check_ros_team
 
     check_ros_team(MAX_PARTICIPANTS - 2, record=False)
     with pytest.raises(CliError, match="recorder"):
@@ -214,7 +214,7 @@ def test_a_streamed_record_keeps_a_fixed_window_and_equals_the_in_memory_one(tmp
 
 
 def test_agent_command_passes_a_raised_budget_to_the_agent_node():
-    from ltl_coord_cli.orchestrate import agent_command
+    from ltl_coord_cli.launch.node_commands import agent_command
 
     plain = agent_command(2, Path("/s.yaml"), "lockstep")
     assert agent_command(2, Path("/s.yaml"), "lockstep", budget=Budget()) == plain

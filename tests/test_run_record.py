@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from ltl_coord_cli.bag_info import read_bag_info
+from ltl_coord_cli.outputs.bag_info import read_bag_info
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = pytest.mark.integration

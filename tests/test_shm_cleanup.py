@@ -1,4 +1,4 @@
-"""Stale Fast DDS shared memory: `ltl_coord_cli.shm_cleanup` removes exactly the
+"""Stale Fast DDS shared memory: `ltl_coord_cli.launch.shm_cleanup` removes exactly the
 families no live process holds. Unit part on a private directory (locks and mappings held by a
 child process); integration part with real participants: kill -9 one, clean up, the live one keeps
 its segments and still answers, a fresh participant exchanges messages."""
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from ltl_coord_cli import shm_cleanup
+from ltl_coord_cli.launch import shm_cleanup
 
 HERE = Path(__file__).resolve().parent
 PARTICIPANT = HERE / "shm_participant.py"

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from ltl_coord_cli.orchestrate import RunObserver
+from ltl_coord_cli.launch.observer import RunObserver
 from ltl_coord_core.auth import tags
 from ltl_coord_core.auth.keyfile import TeamKey
 from ltl_coord_core.auth.tags import MessageAuth

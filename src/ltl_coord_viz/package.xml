@@ -12,7 +12,7 @@
   <exec_depend>ltl_coord_msgs</exec_depend>
   <exec_depend>ltl_coord_core</exec_depend>
   <exec_depend>ltl_coord_ros</exec_depend>
-  <!-- the .msg definition text of the ros2msg schemas (ltl_coord_cli.msg_definition) -->
+  <!-- the .msg definition text of the ros2msg schemas (ltl_coord_ros.msg_definition) -->
   <exec_depend>ltl_coord_cli</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 

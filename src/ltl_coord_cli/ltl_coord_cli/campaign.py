@@ -7,7 +7,7 @@ campaign's duration) and runs it with `ltl_coord_core.sim.inprocess.run_inproces
 total it reports collisions, connectivity breaks, non-finite states/inputs, hybrid violations,
 goals reached, the smallest clearance and the largest initial-edge ratio seen.
 
-The first `ros_runs` scenarios are also run with the ROS backend (`ltl_coord_cli.orchestrate.
+The first `ros_runs` scenarios are also run with the ROS backend (`ltl_coord_cli.launch.orchestrate.
 run_distributed`, lockstep, the scenario written to `<out>/ros/run-<index>/scenario.yaml`) and
 compared with their in-process run: the event sequences (turn, time, agent, point, services, plan
 index) must be equal and the trajectories (time, x, v, mode) bit for bit (the determinism
@@ -314,7 +314,8 @@ def compare_runs(
 
 def ros_check(spec: RunSpec, text: str, work_dir: Path, step_timeout: float = 30.0) -> RosCheck:
     """Run `spec`'s scenario in-process and with the ROS backend in lockstep; compare them."""
-    from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+    from ltl_coord_cli.launch.options import RunOptions
+    from ltl_coord_cli.launch.orchestrate import run_distributed
     from ltl_coord_core.scenario import load_scenario
     from ltl_coord_core.sim import rundir
     from ltl_coord_core.sim.inprocess import run_inprocess

@@ -1,4 +1,6 @@
-"""The errors the CLI turns into one clean line and a non-zero exit instead of a traceback."""
+"""The error the CLI turns into one clean line and a non-zero exit instead of a traceback.
+
+The bottom of the package: every layer may import it, it imports only the core."""
 
 from __future__ import annotations
 
@@ -11,31 +13,6 @@ class CliError(Exception):
     def __init__(self, message: str, code: int = ExitCode.USAGE):
         super().__init__(message)
         self.code = code
-
-
-def user_error_types() -> tuple[type[BaseException], ...]:
-    """Every exception type that only bad input (a file, a key, an argument) can cause.
-
-    The CLI prints these as one line with exit status 2; anything else is a bug and keeps its
-    traceback."""
-    from ltl_coord_cli.domain_lease import LeaseError
-    from ltl_coord_core.auth.keyfile import KeyFileError
-    from ltl_coord_core.ltl.errors import LtlSyntaxError
-    from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
-    from ltl_coord_core.ltl.translate import TranslationLimitError
-    from ltl_coord_core.runformat import RunFormatError
-    from ltl_coord_core.scenario import ScenarioError
-
-    return (
-        KeyFileError,
-        ScenarioError,
-        RunFormatError,
-        LtlSyntaxError,
-        TranslationLimitError,
-        NoPlanError,
-        PlanInputError,
-        LeaseError,
-    )
 
 
 def one_line(exc: BaseException) -> str:

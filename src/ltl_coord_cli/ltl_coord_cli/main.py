@@ -1,4 +1,6 @@
-"""Entry point of `scripts/ltl-coord`: argparse front end over the subcommand modules."""
+"""Entry point of `scripts/ltl-coord`: argparse front end over the subcommand modules.
+
+The top of the package: it may import every layer (the verbs, and the error types of each)."""
 
 from __future__ import annotations
 
@@ -7,7 +9,7 @@ import importlib
 import sys
 
 from ltl_coord_cli.commands import COMMANDS
-from ltl_coord_cli.errors import CliError, one_line, user_error_types
+from ltl_coord_cli.errors import CliError, one_line
 from ltl_coord_core.exit_codes import ExitCode
 
 
@@ -23,6 +25,31 @@ def build_parser() -> argparse.ArgumentParser:
         module = importlib.import_module(f"ltl_coord_cli.commands.{name}")
         module.add_parser(sub)
     return parser
+
+
+def user_error_types() -> tuple[type[BaseException], ...]:
+    """Every exception type that only bad input (a file, a key, an argument) can cause.
+
+    The CLI prints these as one line with exit status 2; anything else is a bug and keeps its
+    traceback."""
+    from ltl_coord_cli.launch.domain_lease import LeaseError
+    from ltl_coord_core.auth.keyfile import KeyFileError
+    from ltl_coord_core.ltl.errors import LtlSyntaxError
+    from ltl_coord_core.ltl.planner import NoPlanError, PlanInputError
+    from ltl_coord_core.ltl.translate import TranslationLimitError
+    from ltl_coord_core.runformat import RunFormatError
+    from ltl_coord_core.scenario import ScenarioError
+
+    return (
+        KeyFileError,
+        ScenarioError,
+        RunFormatError,
+        LtlSyntaxError,
+        TranslationLimitError,
+        NoPlanError,
+        PlanInputError,
+        LeaseError,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,7 +35,6 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
-from ltl_coord_cli.msg_definition import full_definition
 from ltl_coord_core.scenario import load_scenario
 from ltl_coord_core.scene import (
     LOG_SCHEMA,
@@ -47,6 +46,7 @@ from ltl_coord_core.scene import (
 )
 from ltl_coord_msgs.msg import AgentStatus, GoalReached, MonitorStatus, Plan
 from ltl_coord_ros import qos
+from ltl_coord_ros.msg_definition import full_definition
 from ltl_coord_ros.spinning import spin_until_done
 
 SCENE_CHANNEL = "/scene"

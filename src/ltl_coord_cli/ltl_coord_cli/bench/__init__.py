@@ -1,1 +1,4 @@
-"""Benchmark kinds of `ltl-coord bench` (one module per kind) and their shared helpers."""
+"""Benchmark kinds of `ltl-coord bench` (one module per kind) and their shared helpers.
+
+May import: the core, `launch/`, `outputs/`, `errors` and the ROS packages; never `commands/`.
+"""

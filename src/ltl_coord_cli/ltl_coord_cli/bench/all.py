@@ -121,8 +121,9 @@ def _inprocess(quick: bool) -> dict:
 
 def _distributed(quick: bool, duration: float | None = None) -> dict:
     from ltl_coord_cli.bench import distributed
+    from ltl_coord_cli.bench.team_run import load
 
-    scenario = distributed.load(None)
+    scenario = load(None)
     duration = duration if duration is not None else (5.0 if quick else None)
     rec = distributed.measure(scenario, duration, 300 if quick else 3000, quick=quick)
     distributed.print_record(rec)
@@ -130,9 +131,10 @@ def _distributed(quick: bool, duration: float | None = None) -> dict:
 
 
 def _process(quick: bool) -> dict:
-    from ltl_coord_cli.bench import distributed, process
+    from ltl_coord_cli.bench import process
+    from ltl_coord_cli.bench.team_run import load
 
-    rec = process.measure(distributed.load(None), 8.0 if quick else 60.0, 0.5, quick=quick)
+    rec = process.measure(load(None), 8.0 if quick else 60.0, 0.5, quick=quick)
     process.print_record(rec)
     return rec
 

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ltl_coord_cli.bench import processes as procs
-from ltl_coord_cli.bench.distributed import distributed_run, load
 from ltl_coord_cli.bench.measure import machine, table
 from ltl_coord_cli.bench.messaging import write_json
+from ltl_coord_cli.bench.team_run import distributed_run, load
 
 HELP = "lockstep run with and without the Foxglove bridge and a connected client: steps/s"
 VARIANTS = ("none", "bridge", "client")

@@ -91,9 +91,9 @@ COMPARE = ("default", "shm", "async", "datasharing", "depth1", "team")
 
 def variant_setup(name: str) -> tuple[dict[str, str], tuple[str, ...]]:
     """(environment, echo_node arguments) of variant `name`; "team" is the profile the
-    orchestrator sets for a team's nodes (`ltl_coord_cli.orchestrate.dds_environment`)."""
+    orchestrator sets for a team's nodes (`ltl_coord_cli.launch.orchestrate.dds_environment`)."""
     if name == "team":
-        from ltl_coord_cli.orchestrate import dds_environment
+        from ltl_coord_cli.launch.dds import dds_environment
 
         return dds_environment({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}), ()
     try:

@@ -32,9 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from ltl_coord_cli.bench import processes as procs
-from ltl_coord_cli.bench.distributed import load, summary_figures
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import write_json
+from ltl_coord_cli.bench.team_run import load, summary_figures
 from ltl_coord_cli.errors import CliError
 
 HELP = "lockstep run on virtual hosts (netns, UDP) at 0/5/20 %% packet loss vs. one host: wall, steps/s"
@@ -165,7 +165,7 @@ def realtime_figures(out_dir: Path) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.hosts import check_support
+    from ltl_coord_cli.launch.hosts import check_support
 
     losses = tuple(args.loss) if args.loss else DEFAULT_LOSSES
     if not (np.isfinite(args.duration) and args.duration > 0):

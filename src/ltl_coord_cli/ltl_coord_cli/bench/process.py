@@ -18,9 +18,9 @@ import time
 from pathlib import Path
 
 from ltl_coord_cli.bench import processes as procs
-from ltl_coord_cli.bench.distributed import distributed_run, load
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import write_json
+from ltl_coord_cli.bench.team_run import distributed_run, load
 
 HELP = "per-process cost in realtime mode at 100 Hz: CPU share of a core, peak RSS (psutil)"
 TARGET_CPU_PERCENT = 10.0

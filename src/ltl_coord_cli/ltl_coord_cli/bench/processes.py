@@ -20,8 +20,8 @@ GRACE = (3.0, 2.0)  # [s] after SIGINT, after SIGTERM
 
 @contextmanager
 def leased_domain():
-    """A ROS_DOMAIN_ID of our own for the block (see ltl_coord_cli.domain_lease)."""
-    from ltl_coord_cli.domain_lease import acquire_domain_id
+    """A ROS_DOMAIN_ID of our own for the block (see ltl_coord_cli.launch.domain_lease)."""
+    from ltl_coord_cli.launch.domain_lease import acquire_domain_id
 
     lease = acquire_domain_id()
     try:
@@ -91,7 +91,7 @@ def python_module(module: str, *args: str) -> list[str]:
 def stop(children: Iterable[Child]) -> None:
     """Stop every live child (its process group): SIGINT, SIGTERM, SIGKILL; reap all (the
     orchestrator's `stop_children`, with the benchmarks' shorter grace periods)."""
-    from ltl_coord_cli.orchestrate import stop_children
+    from ltl_coord_cli.launch.processes import stop_children
 
     stop_children(list(children), GRACE)
 

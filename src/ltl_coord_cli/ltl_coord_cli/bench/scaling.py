@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from ltl_coord_cli.bench import processes as procs
-from ltl_coord_cli.bench.distributed import distributed_run
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import measure_floor, write_json
+from ltl_coord_cli.bench.team_run import distributed_run
 from ltl_coord_cli.errors import CliError
 
 HELP = "scaling N = 2, 5, 10, 20 (generated scenarios, lockstep): steps/s, discovery time, bend"

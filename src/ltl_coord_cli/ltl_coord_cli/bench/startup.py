@@ -1,7 +1,7 @@
 """`ltl-coord bench startup`: where a distributed run's start-up time goes, per Fast DDS profile.
 
 For the paper team and generated teams of N agents (`ltl_coord_core.scenario_gen`, seed 1), a
-short orchestrated lockstep run (`ltl_coord_cli.orchestrate.run_distributed`, 0.2 s simulated)
+short orchestrated lockstep run (`ltl_coord_cli.launch.orchestrate.run_distributed`, 0.2 s simulated)
 measures processes spawned -> the simulator's time started, split at each process's "ready" log
 line (the simulator's "waiting for /simulator/start", an agent's plan line: Python imports,
 planning and endpoint creation done): spawned -> last process ready is start-up CPU, last ready ->
@@ -52,7 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def measure_once(agents: int | None, profile: str) -> dict:
     """One start-up in this process (`agents` None: the paper team); the figures of the module doc."""
-    from ltl_coord_cli.orchestrate import DDS_PROFILE_VARIABLES, RunOptions, run_distributed
+    from ltl_coord_cli.launch.dds import DDS_PROFILE_VARIABLES
+    from ltl_coord_cli.launch.options import RunOptions
+    from ltl_coord_cli.launch.orchestrate import run_distributed
     from ltl_coord_core.scenario import default_scenario_path, load_scenario
     from ltl_coord_core.scenario_gen import GeneratorOptions, write_scenario
 

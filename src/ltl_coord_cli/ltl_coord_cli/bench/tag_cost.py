@@ -25,7 +25,8 @@ import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ltl_coord_cli.orchestrate import die_with_parent
+from ltl_coord_cli.bench.team_run import load, lockstep_run_with_cpu
+from ltl_coord_cli.launch.processes import die_with_parent
 
 PAIRS = 6  # pairs in `bench distributed` (--tag-pairs)
 DURATION = 100.0  # [s] simulated time of each run of a pair (--tag-duration)
@@ -130,8 +131,6 @@ def _one_run(argv: list[str]) -> int:
     p.add_argument("messages")
     p.add_argument("out", type=Path)
     a = p.parse_args(argv)
-
-    from ltl_coord_cli.bench.distributed import load, lockstep_run_with_cpu
 
     run = lockstep_run_with_cpu(load(str(a.scenario)), a.duration, a.messages, authenticate=a.auth == "on")
     a.out.write_text(json.dumps(run))

@@ -34,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run_info(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.bag_info import BagError, format_bag_info, read_bag_info
+    from ltl_coord_cli.outputs.bag_info import BagError, format_bag_info, read_bag_info
 
     try:
         print(format_bag_info(read_bag_info(args.file)))
@@ -44,8 +44,8 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_record(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.recording import Recorder
-    from ltl_coord_cli.ros_graph import domain_id
+    from ltl_coord_cli.launch.recording import Recorder
+    from ltl_coord_cli.launch.ros_graph import domain_id
 
     def interrupt(signum, frame):
         raise KeyboardInterrupt

@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
+from ltl_coord_cli.commands.budget_args import add_budget_arguments, budget_from_args
 from ltl_coord_cli.errors import CliError
 
 if TYPE_CHECKING:

@@ -36,7 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ltl_coord_cli.checker import CHECKS, format_table, load_checked_run
+    from ltl_coord_cli.outputs.checker import CHECKS, format_table, load_checked_run
     from ltl_coord_core.runformat import RunFormatError
 
     if args.scenario is not None and not args.scenario:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from ltl_coord_cli.ros_graph import add_domain_argument, observer
+from ltl_coord_cli.launch.ros_graph import add_domain_argument, observer
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

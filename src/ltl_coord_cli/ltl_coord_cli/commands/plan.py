@@ -18,9 +18,9 @@ import argparse
 import json
 import math
 
-from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
+from ltl_coord_cli.commands.budget_args import add_budget_arguments, budget_from_args
+from ltl_coord_cli.commands.scenario_arg import load_scenario_arg
 from ltl_coord_cli.errors import CliError
-from ltl_coord_cli.scenario_arg import load_scenario_arg
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

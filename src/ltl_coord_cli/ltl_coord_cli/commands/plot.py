@@ -25,8 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.plots import plot_run
-    from ltl_coord_cli.run_files import RunDirError
+    from ltl_coord_cli.outputs.plots import plot_run
+    from ltl_coord_cli.outputs.run_files import RunDirError
 
     try:
         paths = plot_run(args.run_dir, args.out)

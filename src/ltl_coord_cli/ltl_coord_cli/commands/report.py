@@ -1,8 +1,8 @@
 """`ltl-coord report RUN_DIR [--no-animation]`: the animation and the one-page report of a run.
 
 Writes the figures (RUN_DIR/plots/*.png, as `ltl-coord plot`), the time-lapse animation
-(RUN_DIR/plots/team.mp4 when ffmpeg is on PATH, else team.gif; `ltl_coord_cli.animation`) and
-RUN_DIR/report.html, self-contained (`ltl_coord_cli.report`), for an existing run directory.
+(RUN_DIR/plots/team.mp4 when ffmpeg is on PATH, else team.gif; `ltl_coord_cli.outputs.animation`) and
+RUN_DIR/report.html, self-contained (`ltl_coord_cli.outputs.report`), for an existing run directory.
 `ltl-coord run` does the same at the end of every run.
 """
 
@@ -32,9 +32,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def write_outputs(run_dir: Path, animation: bool, stream: IO[str]) -> Path:
     """Figures, animation (unless `animation` is False) and report of `run_dir`, printing where
     each went; raises RunDirError (a run file is missing) or OSError (ffmpeg, disk)."""
-    from ltl_coord_cli.animation import animate_run
-    from ltl_coord_cli.plots import PLOT_DIR, plot_run
-    from ltl_coord_cli.report import write_report
+    from ltl_coord_cli.outputs.animation import animate_run
+    from ltl_coord_cli.outputs.plots import PLOT_DIR, plot_run
+    from ltl_coord_cli.outputs.report import write_report
 
     paths = plot_run(run_dir)
     print(f"plots: {run_dir / PLOT_DIR}/ ({', '.join(p.name for p in paths)})", file=stream)
@@ -56,7 +56,7 @@ def write_outputs(run_dir: Path, animation: bool, stream: IO[str]) -> Path:
 def outputs_after_run(run_dir: Path, animation: bool, stream: IO[str] | None = None) -> None:
     """For the end of `ltl-coord run`: a failure is one printed line and never fails the run
     (the run directory is the result)."""
-    from ltl_coord_cli.run_files import RunDirError
+    from ltl_coord_cli.outputs.run_files import RunDirError
 
     stream = sys.stdout if stream is None else stream  # the stream of the moment, not of import time
     try:
@@ -66,7 +66,7 @@ def outputs_after_run(run_dir: Path, animation: bool, stream: IO[str] | None = N
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.run_files import RunDirError
+    from ltl_coord_cli.outputs.run_files import RunDirError
 
     try:
         write_outputs(Path(args.run_dir), not args.no_animation, sys.stdout)

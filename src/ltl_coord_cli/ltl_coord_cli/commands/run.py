@@ -2,11 +2,11 @@
 
 `--backend inprocess` simulates the whole team in this process with the agents' own functions
 (`ltl_coord_core.sim.inprocess`); `--backend ros` (the default) is the distributed run, one ROS 2 node
-per agent (`ltl_coord_cli.orchestrate`), in `--mode lockstep` (default, deterministic: equals the
+per agent (`ltl_coord_cli.launch.orchestrate`), in `--mode lockstep` (default, deterministic: equals the
 in-process run) or `--mode realtime`. Exit status: 0 when the run kept every invariant, 1 when one
 broke (the run directory is still written), 2 for bad input (also a realtime `--rate` above the
 budget a short lockstep calibration of the team measured, unless `--force-rate`:
-`ltl_coord_cli.rate_budget`); ros backend also 3 when a process died, an agent stopped answering or,
+`ltl_coord_cli.launch.rate_budget`); ros backend also 3 when a process died, an agent stopped answering or,
 with `--on-overload stop`, realtime agents fell behind (named in the message), 130 on Ctrl-C.
 """
 
@@ -21,10 +21,10 @@ from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 
-from ltl_coord_cli.budget_args import add_budget_arguments, budget_from_args
+from ltl_coord_cli.commands.budget_args import add_budget_arguments, budget_from_args
+from ltl_coord_cli.commands.scenario_arg import load_scenario_arg
 from ltl_coord_cli.errors import CliError
-from ltl_coord_cli.run_output import StagedRunDir
-from ltl_coord_cli.scenario_arg import load_scenario_arg
+from ltl_coord_cli.outputs.run_output import StagedRunDir
 from ltl_coord_core.sim.overload import DEFAULT_RESPONSE, HELD_AGE_MAX, OVERLOAD_RESPONSES
 
 MAX_RATE = 1e3  # [1] the simulator's `rate` parameter range
@@ -282,7 +282,7 @@ def foxglove_address(text: str) -> tuple[str, int]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.run_output import stage_run_dir
+    from ltl_coord_cli.outputs.run_output import stage_run_dir
     from ltl_coord_core.scenario import DURATION
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -305,7 +305,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--foxglove: the live view needs --backend ros (got --backend {args.backend})")
     _check_hosts(args)
     if args.backend == "ros":
-        from ltl_coord_cli.team_size import check_ros_team
+        from ltl_coord_cli.launch.team_size import check_ros_team
 
         check_ros_team(len(scenario.agents), args.record, foxglove=args.foxglove is not None)
     _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
@@ -354,8 +354,8 @@ def _check_hosts(args: argparse.Namespace) -> None:
     if not (math.isfinite(args.loss) and 0 <= args.loss < 100):
         raise CliError(f"--loss must be a percentage in [0, 100), got {args.loss:g}")
     if args.hosts == "netns":
-        from ltl_coord_cli.fault_spec import Partition, parse_fault
-        from ltl_coord_cli.hosts import check_support
+        from ltl_coord_cli.launch.fault_spec import Partition, parse_fault
+        from ltl_coord_cli.launch.hosts import check_support
 
         cuts = any(isinstance(parse_fault(text), Partition) for text in args.fault)
         check_support(need_nft=args.loss > 0 or cuts)
@@ -363,7 +363,7 @@ def _check_hosts(args: argparse.Namespace) -> None:
 
 def _event_faults(args: argparse.Namespace) -> str:
     """The agents' `event_faults` parameter from the `--fault events:...` spec ('' = none)."""
-    from ltl_coord_cli.fault_spec import EventFaultSpec, parse_fault
+    from ltl_coord_cli.launch.fault_spec import EventFaultSpec, parse_fault
 
     specs = [f for f in (parse_fault(text) for text in args.fault) if isinstance(f, EventFaultSpec)]
     if len(specs) > 1:
@@ -375,8 +375,8 @@ def _event_faults(args: argparse.Namespace) -> str:
 
 def _process_faults(args: argparse.Namespace, scenario) -> tuple:
     """The kill-agent/kill-sim/partition faults of `--fault`, checked against the scenario and
-    options (`ltl_coord_cli.fault_spec`); CliError naming the spec before anything starts."""
-    from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition, check_faults, parse_fault
+    options (`ltl_coord_cli.launch.fault_spec`); CliError naming the spec before anything starts."""
+    from ltl_coord_cli.launch.fault_spec import KillAgent, KillSimulator, Partition, check_faults, parse_fault
 
     faults = [parse_fault(text) for text in args.fault]
     process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator | Partition))
@@ -402,13 +402,13 @@ def _rate_arg(text: str) -> float | str:
 
 def _check_rate(args: argparse.Namespace, options, period: float) -> float:
     """Realtime: the rate to run at. A number is refused above the budget of a short lockstep
-    calibration of the same team (`ltl_coord_cli.rate_budget`), unless --force-rate; `auto` is 1
+    calibration of the same team (`ltl_coord_cli.launch.rate_budget`), unless --force-rate; `auto` is 1
     or the budget's highest rate when that is lower."""
     if args.force_rate:
         if not args.quiet:
             print(f"run: --rate {args.rate:g} not checked (--force-rate)", file=sys.stderr, flush=True)
         return float(args.rate)
-    from ltl_coord_cli.rate_budget import CalibrationError, calibrate, refusal
+    from ltl_coord_cli.launch.rate_budget import CalibrationError, calibrate, refusal
 
     if not args.quiet:
         print(
@@ -439,7 +439,7 @@ def _check_rate(args: argparse.Namespace, options, period: float) -> float:
 @contextlib.contextmanager
 def _write_errors(staged: StagedRunDir) -> Iterator[None]:
     """An OSError the choice of --out causes (no space, read-only) as one line naming --out."""
-    from ltl_coord_cli.run_output import write_error
+    from ltl_coord_cli.outputs.run_output import write_error
 
     try:
         yield
@@ -467,7 +467,7 @@ def _keystore_arg(path: str | None) -> Path | None:
     """--sros2-keystore DIR: a directory, and a Fast DDS that can use it (one line otherwise)."""
     if path is None:
         return None
-    from ltl_coord_cli.sros2 import fastdds_library, missing_plugins
+    from ltl_coord_cli.launch.sros2 import fastdds_library, missing_plugins
 
     if not Path(path).is_dir():
         raise CliError(f"--sros2-keystore {path}: not a directory")
@@ -483,13 +483,14 @@ def _keystore_arg(path: str | None) -> Path | None:
 
 
 def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
-    """The distributed run (`ltl_coord_cli.orchestrate`): simulator + one process per agent; in
+    """The distributed run (`ltl_coord_cli.launch.orchestrate`): simulator + one process per agent; in
     realtime the rate is checked first, before the run directory is created (a refused rate
     leaves none)."""
     from dataclasses import replace
 
-    from ltl_coord_cli.orchestrate import RunOptions, run_distributed
-    from ltl_coord_cli.run_output import stage_run_dir
+    from ltl_coord_cli.launch.options import RunOptions
+    from ltl_coord_cli.launch.orchestrate import run_distributed
+    from ltl_coord_cli.outputs.run_output import stage_run_dir
     from ltl_coord_core.exit_codes import ExitCode
     from ltl_coord_core.sim import rundir
 

@@ -23,7 +23,7 @@ import sys
 import time
 
 from ltl_coord_cli.errors import CliError
-from ltl_coord_cli.ros_graph import (
+from ltl_coord_cli.launch.ros_graph import (
     add_domain_argument,
     compatible_qos,
     describe_qos,
@@ -149,7 +149,7 @@ def _wait_for_publishers(obs, topic: str, wait: float):
 
 
 def _subscribe(obs, topic: str, wait: float, replay_history: bool, callback):
-    from ltl_coord_cli.message_dict import get_message_class
+    from ltl_coord_cli.outputs.message_dict import get_message_class
 
     infos = _wait_for_publishers(obs, topic, wait)
     type_name = obs.topic_type(topic)
@@ -186,7 +186,7 @@ def format_csv_row(values: list[object]) -> str:
 
 
 def run_echo(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.message_dict import message_to_dict
+    from ltl_coord_cli.outputs.message_dict import message_to_dict
 
     topic = _topic_name(args.name)
     limit = 1 if args.once else args.count
@@ -229,7 +229,7 @@ def run_echo(args: argparse.Namespace) -> int:
 
 
 def run_hz(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.rate_stats import RateStats
+    from ltl_coord_cli.outputs.rate_stats import RateStats
 
     topic = _topic_name(args.name)
     try:

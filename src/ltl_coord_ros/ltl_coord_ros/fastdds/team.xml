@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8" ?>
-<!-- Fast DDS profile of the team's nodes started by `ltl-coord run` (ltl_coord_cli.orchestrate
+<!-- Fast DDS profile of the team's nodes started by `ltl-coord run` (ltl_coord_cli.launch.dds
      sets FASTRTPS_DEFAULT_PROFILES_FILE / FASTDDS_DEFAULT_PROFILES_FILE to this file for every
      node it starts, unless the user set either variable). Discovery only: transports, QoS and
      the discovery range (ROS_AUTOMATIC_DISCOVERY_RANGE) stay as rmw_fastrtps sets them, so the

@@ -1,8 +1,8 @@
 """The orchestrator's side of `--fault kill-agent` / `kill-sim` / `partition`
-(`ltl_coord_cli.fault_spec`).
+(`ltl_coord_cli.launch.fault_spec`).
 
 `ProcessFaultInjector.tick(sim_time, children)` is called from the supervision loop of
-`orchestrate.run_distributed`: when the run's sim time (from `/clock`) reaches a fault's T it sends
+`launch.orchestrate.run_distributed`: when the run's sim time (from `/clock`) reaches a fault's T it sends
 SIGKILL to that process group; a killed agent with `restart-after:S` is started again (the same
 agent command, a new log file `agent_<id>.restart<n>.log`) S wall seconds later and replaces the
 dead child in `children`. Until then its death is expected (`expected_dead`) and does not stop the
@@ -24,10 +24,10 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import IO, TYPE_CHECKING
 
-from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition
+from ltl_coord_cli.launch.fault_spec import KillAgent, KillSimulator, Partition
 
 if TYPE_CHECKING:
-    from ltl_coord_cli.orchestrate import Child
+    from ltl_coord_cli.launch.processes import Child
 
 
 @dataclass

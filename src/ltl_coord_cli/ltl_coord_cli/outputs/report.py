@@ -14,7 +14,7 @@ import html
 from pathlib import Path
 from typing import Any
 
-from ltl_coord_cli.run_files import RunFiles, load_run
+from ltl_coord_cli.outputs.run_files import RunFiles, load_run
 
 REPORT_FILE = "report.html"
 FIGURES = (

@@ -55,7 +55,7 @@ def calibrate(options, period: float) -> Budget:
     scratch directory; its steps/s. Loss is left out because lockstep waits for every lost
     datagram's resend and realtime does not: what it costs realtime are late and missing
     commands, which the run counts, not a lower budget."""
-    from ltl_coord_cli.orchestrate import run_distributed
+    from ltl_coord_cli.launch.orchestrate import run_distributed
     from ltl_coord_core.exit_codes import ExitCode
     from ltl_coord_core.sim import rundir
 

@@ -18,7 +18,7 @@ for "the plan word satisfies the formula". Checks:
   (same points, same services, same plan indices), and matches `summary.behaviours`;
 - plans: every plan word prefix . suffix^omega satisfies the agent's formula;
 - summary: every headline figure of summary.json recomputed from the trajectory and events
-  (`ltl_coord_cli.checker_figures`);
+  (`ltl_coord_cli.outputs.checker_figures`);
 - kinematics: positions follow the recorded velocities and velocities the recorded inputs within
   the bound eq. (1) and the scenario's uncertainty parameters give, step by step;
 - commands: the inputs the simulator applied against the agents' own recorded outputs (run.mcap of
@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ltl_coord_cli.check_result import CheckResult
-from ltl_coord_cli.checker_figures import FIGURE_CHECKS
-from ltl_coord_cli.run_files import RunFiles, load_run
+from ltl_coord_cli.outputs.check_result import CheckResult
+from ltl_coord_cli.outputs.checker_figures import FIGURE_CHECKS
+from ltl_coord_cli.outputs.run_files import RunFiles, load_run
 
 # [s] realtime: how long the previous and the next agent may both be active during a hand-over
 # (the contract the simulator enforces, ltl_coord_core.sim.stepper.HANDOVER_OVERLAP_MAX; restated here:

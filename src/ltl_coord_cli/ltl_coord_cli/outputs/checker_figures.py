@@ -3,7 +3,7 @@ trajectory and events, the kinematics step by step from eq. (1), the applied com
 agents' own recorded outputs (those with the team's tag, when the run directory holds its
 team.key), and what the run refused.
 
-Like `ltl_coord_cli.checker` this uses no control or simulator code: only the arrays, the
+Like `ltl_coord_cli.outputs.checker` this uses no control or simulator code: only the arrays, the
 scenario's constants and the paper's equations restated here.
 """
 
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ltl_coord_cli.check_result import CheckResult
-from ltl_coord_cli.run_files import RunFiles
+from ltl_coord_cli.outputs.check_result import CheckResult
+from ltl_coord_cli.outputs.run_files import RunFiles
 from ltl_coord_core.auth import tags
 from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, KeyFileError, read_key_file
 from ltl_coord_core.auth.tags import MessageAuth

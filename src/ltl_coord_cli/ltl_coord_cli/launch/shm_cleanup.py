@@ -24,7 +24,7 @@ To remove, it takes `flock(LOCK_EX | LOCK_NB)` on each dead family's `_el` file 
 holds; a family whose lock is taken meanwhile is kept), re-checks 3 with one fresh scan of /proc
 while holding those locks, unlinks the files (the `_el` file last) and releases the locks.
 
-Command line: `python -m ltl_coord_cli.shm_cleanup [--dry-run] [--grace S] [--dir DIR]`.
+Command line: `python -m ltl_coord_cli.launch.shm_cleanup [--dry-run] [--grace S] [--dir DIR]`.
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from ltl_coord_cli.run_files import RunFiles, load_run
+from ltl_coord_cli.outputs.run_files import RunFiles, load_run
 from ltl_coord_core.sim.monitors import communication_edges
 
 FPS = 10  # frames per second of the animation [1/s]

@@ -25,8 +25,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ltl_coord_cli.msg_definition import MsgDefinitionError, full_definition
-from ltl_coord_cli.ros_graph import compatible_qos
+from ltl_coord_cli.launch.ros_graph import compatible_qos
+from ltl_coord_ros.msg_definition import MsgDefinitionError, full_definition
 
 if TYPE_CHECKING:
     from rclpy.subscription import Subscription
@@ -137,7 +137,7 @@ class Recorder:
     def _main(self) -> None:
         from mcap.writer import CompressionType, Writer
 
-        from ltl_coord_cli.ros_graph import observer
+        from ltl_coord_cli.launch.ros_graph import observer
 
         try:
             self.out_path.parent.mkdir(parents=True, exist_ok=True)
@@ -163,7 +163,7 @@ class Recorder:
             self._ready.set()
 
     def _discover(self, obs, writer) -> None:
-        from ltl_coord_cli.message_dict import get_message_class
+        from ltl_coord_cli.outputs.message_dict import get_message_class
 
         for topic, types in obs.topics():
             if topic in self._subscriptions or topic in self.skipped:

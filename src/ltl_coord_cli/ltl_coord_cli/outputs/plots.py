@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ltl_coord_cli.run_files import RunFiles, load_run
+from ltl_coord_cli.outputs.run_files import RunFiles, load_run
 
 PLOT_DIR = "plots"
 MAX_POINTS = 4000  # samples drawn per curve (decimated evenly; events are marked exactly)
