@@ -142,27 +142,51 @@ def test_buchi_reports_the_budget_cleanly(capsys):
 
 
 def test_a_ros_team_over_the_participant_limit_is_refused_before_starting(capsys, tmp_path):
-    from ltl_coord_cli.launch.team_size import MAX_PARTICIPANTS
+    from ltl_coord_cli.launch.team_size import LOCALHOST_PARTICIPANTS
     from ltl_coord_core.scenario_gen import generate_scenario
 
-    agents = MAX_PARTICIPANTS - 1  # + simulator + observer = limit + 1
+    agents = LOCALHOST_PARTICIPANTS - 1  # + simulator + observer = limit + 1
     path = tmp_path / "team.yaml"
     path.write_text(generate_scenario(agents, 3)[0])
     out = tmp_path / "run"
-    code, err = _cli(capsys, "run", str(path), "--out", str(out))
+    code, err = _cli(capsys, "run", str(path), "--out", str(out), "--discovery", "localhost")
     assert code == 2
     assert f"a ROS team of {agents} agents needs {agents + 2} DDS participants" in err
-    assert f"at most {MAX_PARTICIPANTS} per domain, so at most {MAX_PARTICIPANTS - 2} agents" in err
+    assert (
+        f"at most {LOCALHOST_PARTICIPANTS} per domain, so at most {LOCALHOST_PARTICIPANTS - 2} agents" in err
+    )
+    assert "--discovery server" in err
     assert not out.exists() and not list(tmp_path.glob(".run.partial-*"))
+
+
+def test_the_participant_limit_follows_the_discovery():
+    from ltl_coord_cli.errors import CliError
+    from ltl_coord_cli.launch.team_size import DOMAIN_PARTICIPANTS, check_ros_team
+
+    plenty = 2**40  # [B]
+    check_ros_team(50, record=True, foxglove=True, discovery="server", available=plenty)
+    check_ros_team(DOMAIN_PARTICIPANTS - 2, record=False, discovery="server", available=plenty)
+    with pytest.raises(CliError, match=f"at most {DOMAIN_PARTICIPANTS} per domain"):
+        check_ros_team(DOMAIN_PARTICIPANTS - 1, record=False, discovery="server", available=plenty)
+
+
+def test_a_team_larger_than_the_available_memory_is_refused():
+    from ltl_coord_cli.errors import CliError
+    from ltl_coord_cli.launch.team_size import PROCESS_RSS, check_ros_team
+
+    # 40 agents + the simulator = 41 processes: room for exactly 41, not for 42
+    check_ros_team(40, record=False, discovery="server", available=41 * PROCESS_RSS)
+    with pytest.raises(CliError, match=r"needs 42 processes .* so at most 40 agents"):
+        check_ros_team(41, record=False, discovery="server", available=41 * PROCESS_RSS)
 
 
 def test_recording_counts_one_more_participant():
     from ltl_coord_cli.errors import CliError
-    from ltl_coord_cli.launch.team_size import MAX_PARTICIPANTS, check_ros_team
+    from ltl_coord_cli.launch.team_size import LOCALHOST_PARTICIPANTS, check_ros_team
 
-    check_ros_team(MAX_PARTICIPANTS - 2, record=False)
+    check_ros_team(LOCALHOST_PARTICIPANTS - 2, record=False, available=2**40)
     with pytest.raises(CliError, match="recorder"):
-        check_ros_team(MAX_PARTICIPANTS - 2, record=True)
+        check_ros_team(LOCALHOST_PARTICIPANTS - 2, record=True, available=2**40)
 
 
 # --------------------------------------------------------------------------- bounded record

@@ -184,6 +184,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "198.18.0.0/24; needs root)",
     )
     p.add_argument(
+        "--discovery",
+        choices=("auto", "localhost", "server", "subnet", "static"),
+        default="auto",
+        help="ros backend: how the nodes find each other: localhost (Fast DDS simple discovery on "
+        "127.0.0.1, at most 32 participants), server (a Fast DDS discovery server started with the "
+        "run), subnet or static (--hosts netns: multicast, or unicast to every host); auto "
+        "(default): localhost while the team fits it, else server; subnet on virtual hosts",
+    )
+    p.add_argument(
+        "--discovery-port",
+        type=int,
+        metavar="PORT",
+        help="--discovery server: the server's UDP port (default: a free one of 7300..7399, leased)",
+    )
+    p.add_argument(
         "--static-peers",
         action="store_true",
         help="--hosts netns: discovery by unicast to every host (ROS_STATIC_PEERS), multicast off",
@@ -305,9 +320,10 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--foxglove: the live view needs --backend ros (got --backend {args.backend})")
     _check_hosts(args)
     if args.backend == "ros":
-        from ltl_coord_cli.launch.team_size import check_ros_team
-
-        check_ros_team(len(scenario.agents), args.record, foxglove=args.foxglove is not None)
+        _check_team(args, len(scenario.agents))
+    elif args.discovery != "auto" or args.discovery_port is not None:
+        flag = "--discovery" if args.discovery != "auto" else "--discovery-port"
+        raise CliError(f"{flag} needs --backend ros (got --backend {args.backend})")
     _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
     _event_faults(args)
     if args.duration is not None and args.duration < scenario.simulation.control_period:
@@ -359,6 +375,25 @@ def _check_hosts(args: argparse.Namespace) -> None:
 
         cuts = any(isinstance(parse_fault(text), Partition) for text in args.fault)
         check_support(need_nft=args.loss > 0 or cuts)
+
+
+def _check_team(args: argparse.Namespace, agents: int) -> None:
+    """--discovery resolved (`auto` by the team's size) into args.discovery, its port checked
+    free, and the team's size against what that discovery and this host's memory allow
+    (`ltl_coord_cli.launch.team_size`); CliError before anything starts."""
+    from ltl_coord_cli.launch.discovery import check_mode, check_port, resolve_mode
+    from ltl_coord_cli.launch.team_size import check_ros_team, ros_participants
+
+    foxglove = args.foxglove is not None
+    check_mode(args.discovery, args.hosts, args.static_peers)
+    participants = ros_participants(agents, args.record, foxglove)
+    args.discovery = resolve_mode(args.discovery, args.hosts, args.static_peers, participants)
+    if args.discovery_port is not None:
+        if args.discovery != "server":
+            raise CliError(f"--discovery-port needs --discovery server (this run: {args.discovery})")
+        if args.hosts != "netns":  # a virtual host's ports are its own
+            check_port(args.discovery_port)
+    check_ros_team(agents, args.record, foxglove=foxglove, discovery=args.discovery)
 
 
 def _event_faults(args: argparse.Namespace) -> str:
@@ -527,7 +562,9 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         budget=budget_from_args(args),
         foxglove=foxglove,
         hosts=args.hosts,
-        static_peers=args.static_peers,
+        static_peers=args.discovery == "static",
+        discovery=args.discovery,
+        discovery_port=args.discovery_port,
         loss=args.loss,
         team_key_file=team_key_file,
         strict=args.strict,

@@ -2,7 +2,8 @@
 
 A lease is an exclusive `flock` on `<lock dir>/domain-<id>.lock`, held for the life of the lease
 holder (a pytest session, a `run`). The kernel drops the lock when the process dies, so a crashed
-holder never blocks an id for ever.
+holder never blocks an id for ever. A run's discovery server port is leased the same way
+(`<lock dir>/port-<port>.lock`, `acquire_port`).
 
 The lock directory is private to the user: `$LTL_COORD_LOCK_DIR`, else
 `$XDG_RUNTIME_DIR/ltl-coord-domains`, else `<tmp>/ltl-coord-domains-<uid>`. It must be a real
@@ -96,20 +97,55 @@ def _open_lock(path: Path) -> tuple[int, bool]:
     return fd, False
 
 
-def acquire_domain_id(candidates: range = DEFAULT_RANGE) -> DomainLease:
-    """Lease the first free id of `candidates`; RuntimeError when all are taken."""
+def _lease_first(kind: str, candidates: range, usable=lambda n: True) -> tuple[int, int] | None:
+    """(number, fd) of the first of `candidates` whose lock `<kind>-<n>.lock` is free and that is
+    `usable`, locked; None when there is none."""
     directory = lock_dir()
-    for domain_id in candidates:
-        fd, created = _open_lock(directory / f"domain-{domain_id}.lock")
+    for n in candidates:
+        fd, created = _open_lock(directory / f"{kind}-{n}.lock")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             continue
+        if not usable(n):
+            os.close(fd)
+            continue
         if created or os.fstat(fd).st_size <= PID_LINE:
             os.pwrite(fd, f"{os.getpid():>10}\n".encode(), 0)
-        return DomainLease(domain_id, fd)
+        return n, fd
+    return None
+
+
+def acquire_domain_id(candidates: range = DEFAULT_RANGE) -> DomainLease:
+    """Lease the first free id of `candidates`; RuntimeError when all are taken."""
+    leased = _lease_first("domain", candidates)
+    if leased is not None:
+        return DomainLease(*leased)
     raise RuntimeError(
         f"every ROS_DOMAIN_ID in {candidates.start}..{candidates.stop - 1} is leased "
-        f"by another ltl-coord run on this host (locks in {directory})"
+        f"by another ltl-coord run on this host (locks in {lock_dir()})"
+    )
+
+
+@dataclass
+class PortLease:
+    port: int
+    _fd: int
+
+    def release(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
+def acquire_port(candidates: range, free) -> PortLease:
+    """Lease the first port of `candidates` that no other ltl-coord run holds and for which
+    `free(port)` is true (nothing else listens on it); RuntimeError when there is none."""
+    leased = _lease_first("port", candidates, free)
+    if leased is not None:
+        return PortLease(*leased)
+    raise RuntimeError(
+        f"every UDP port in {candidates.start}..{candidates.stop - 1} is in use or leased "
+        f"by another ltl-coord run on this host (locks in {lock_dir()})"
     )

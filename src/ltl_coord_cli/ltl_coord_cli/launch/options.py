@@ -37,6 +37,9 @@ class RunOptions:
     # (`ltl_coord_cli.launch.hosts`: network namespace, private /dev/shm, UDP over a bridge)
     hosts: str = "local"
     static_peers: bool = False  # netns: discovery by ROS_STATIC_PEERS (unicast) instead of multicast
+    # `localhost`, `server`, `subnet` or `static` (`ltl_coord_cli.launch.discovery`, `auto` resolved)
+    discovery: str = "localhost"
+    discovery_port: int | None = None  # server: its UDP port; None = a leased free one
     loss: float = 0.0  # [%] netns: UDP datagrams dropped on every host's link, each direction
     # the team key file every node signs and checks its messages with (`ltl_coord_core.auth`);
     # None: a fresh key for this run, RUN_DIR/team.key (mode 0600; kept: `check` verifies the

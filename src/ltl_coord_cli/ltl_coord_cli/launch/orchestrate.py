@@ -9,22 +9,26 @@ which the teardown releases in reverse order (the team's processes first):
    DDS profile `ltl_coord_ros/fastdds/team.xml` (faster participant discovery; not when the user
    set FASTRTPS_/FASTDDS_DEFAULT_PROFILES_FILE, `launch.dds`) and the nodes' environment;
 3. team key: a fresh one in the run directory unless the user named a key file;
-4. processes: Fast DDS shared memory left by killed processes swept (`launch.shm_cleanup`), then
+4. discovery server: with `--discovery server`, `fast-discovery-server` on a leased port, ready
+   before any node starts, supervised like them (`launch.discovery`); every participant of the
+   run its client, the Foxglove bridge and the recorder super clients;
+5. processes: Fast DDS shared memory left by killed processes swept (`launch.shm_cleanup`), then
    `simulator_node` (autostart off), one `agent_node` per agent (`launch.node_commands`; no
    use_sim_time in either mode: the agents key everything on the step and t_k their observations
    carry) and, with `RunOptions.foxglove`, the Foxglove bridge node, each in its own process group
    with its log file in the run directory (`launch.processes`);
-5. discovery: the orchestrator's observer node (`launch.observer`) waits until every node is in
+6. discovery: the orchestrator's observer node (`launch.observer`) waits until every node is in
    the ROS graph;
-6. recording: with `--record`, every topic to RUN_DIR/run.mcap (`launch.recording`);
-7. start: the signed call of `/simulator/start`, repeated until the simulator reports every
+7. recording: with `--record`, every topic to RUN_DIR/run.mcap (`launch.recording`);
+8. start: the signed call of `/simulator/start`, repeated until the simulator reports every
    agent's topics matched, which starts time;
-8. supervision: progress (`launch.progress`; realtime: the late and missing shares of the last
+9. supervision: progress (`launch.progress`; realtime: the late and missing shares of the last
    seconds from `/monitor`, a warning line above 5%), the injected faults (`launch.fault_injection`),
    and the first process to end: the simulator's exit ends the run;
-9. teardown: every child stopped (the simulator first: SIGINT makes it write the run directory;
+10. teardown: every child stopped (the simulator first: SIGINT makes it write the run directory;
    SIGINT, then SIGTERM, then SIGKILL after grace periods, whole process groups, so nothing is
-   orphaned), then the recording, the observer, the shared memory, the hosts and the lease.
+   orphaned), then the recording, the observer, the discovery server, the shared memory, the
+   hosts and the leases.
 
 A child that dies first, a start that times out or Ctrl-C names the cause and returns non-zero.
 The simulator writes the run directory (`ltl_coord_core.sim.rundir`).
@@ -42,6 +46,7 @@ from pathlib import Path
 from typing import IO
 
 from ltl_coord_cli.launch.dds import dds_environment, process_environment, team_profile
+from ltl_coord_cli.launch.discovery import SUPER_CLIENT, ServerFailed, discovery_server
 from ltl_coord_cli.launch.fault_injection import LinkFaultInjector, ProcessFaultInjector
 from ltl_coord_cli.launch.fault_spec import Partition
 from ltl_coord_cli.launch.hosts import OBSERVER_HOST, VirtualHosts
@@ -204,8 +209,8 @@ def node_placement(
 
 
 def start_processes(team: TeamProcesses, options: RunOptions) -> Callable[[int], list[str]]:
-    """Stage 4: the simulator first, every agent, the bridge; returns the agents' command (for
-    restarts)."""
+    """Stage 5: the simulator first, every agent, the bridge (a super client of a discovery
+    server: it shows the whole graph); returns the agents' command (for restarts)."""
 
     def agent(agent_id: int) -> list[str]:
         return agent_command(
@@ -222,7 +227,8 @@ def start_processes(team: TeamProcesses, options: RunOptions) -> Callable[[int],
     for aid in options.agent_ids:
         team.add(f"agent_{aid}", agent(aid))
     if options.foxglove is not None:
-        team.add("foxglove_bridge", bridge_command(options))
+        super_client = SUPER_CLIENT if options.discovery == "server" else None
+        team.add("foxglove_bridge", bridge_command(options), env=super_client)
     return agent
 
 
@@ -381,19 +387,28 @@ def run_distributed(
             key_file = team_key_file(out_dir, options.team_key_file, options.authenticate)
             options = _with_key(options, key_file)
             resources.enter_context(swept_shared_memory())
+            dds = dict(network.dds)
+            server = None
+            if options.discovery == "server":
+                server, clients = resources.enter_context(
+                    discovery_server(env, out_dir, domain_id, options.discovery_port, network.hosts)
+                )
+                dds.update(clients)
             team = resources.enter_context(
                 TeamProcesses(
-                    node_environment(env, network.dds, options.sros2_keystore),
+                    node_environment(env, dds, options.sros2_keystore),
                     out_dir,
                     node_placement(network.hosts, options.sros2_keystore),
                 )
             )
             outcome.children = team.children
+            if server is not None:
+                team.services.append(server)
             try:
                 agent = start_processes(team, options)
                 if options.progress:
-                    _announce(stream, domain_id, options, len(team.children))
-                with process_environment(network.dds), network.observer_host():
+                    _announce(stream, domain_id, options, len(team.children), dds.get("ROS_DISCOVERY_SERVER"))
+                with process_environment(dds), network.observer_host():
                     observer = RunObserver(
                         domain_id, read_key_file(key_file) if key_file is not None else None
                     )
@@ -409,7 +424,7 @@ def run_distributed(
                 deadline = time.monotonic() + options.startup_timeout
                 why = wait_for_nodes(observer, team, expected, deadline, spin)
                 if not why and options.record:
-                    with process_environment(network.dds), network.observer_host():
+                    with process_environment(dds), network.observer_host():
                         recorder = _start_recording(out_dir, domain_id, options)
                     resources.callback(recorder.stop)
                 why = why or call_start(observer, team, expected, deadline, spin)
@@ -437,7 +452,7 @@ def run_distributed(
                 team.stop()
                 if outcome.sim_code is None and team.children:
                     outcome.sim_code = team.children[0].popen.returncode
-    except StartFailed as exc:
+    except (StartFailed, ServerFailed) as exc:
         outcome.cause = str(exc)
     except KeyboardInterrupt:
         outcome.exit_code = ExitCode.INTERRUPTED
@@ -451,11 +466,16 @@ def _with_key(options: RunOptions, key_file: Path | None) -> RunOptions:
     return options if key_file == options.team_key_file else replace(options, team_key_file=key_file)
 
 
-def _announce(stream: IO[str], domain_id: int, options: RunOptions, processes: int) -> None:
+def _announce(
+    stream: IO[str], domain_id: int, options: RunOptions, processes: int, server: str | None = None
+) -> None:
     stream.write(
-        f"run: ROS_DOMAIN_ID={domain_id}, {processes} processes "
+        f"run: ROS_DOMAIN_ID={domain_id}"
+        + (f", ROS_DISCOVERY_SERVER={server}" if server else "")
+        + f", {processes + (1 if server else 0)} processes "
         f"(simulator + {len(options.agent_ids)} agents"
         + (", Foxglove bridge" if options.foxglove is not None else "")
+        + (", discovery server" if server else "")
         + f"), logs in {options.out_dir}\n"
     )
     if options.foxglove is not None:
@@ -465,7 +485,7 @@ def _announce(stream: IO[str], domain_id: int, options: RunOptions, processes: i
 
 
 def _start_recording(out_dir: Path, domain_id: int, options: RunOptions):
-    """Stage 6: the recorder of every topic of the team; StartFailed when it cannot start."""
+    """Stage 7: the recorder of every topic of the team; StartFailed when it cannot start."""
     from ltl_coord_cli.launch.recording import start_run_recording
 
     try:

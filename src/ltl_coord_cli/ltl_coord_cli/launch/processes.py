@@ -98,7 +98,9 @@ class TeamProcesses:
     when the `with` block is left) stops them all in the order they were added, once.
 
     `place(name, cmd)` is where node `name` runs: its virtual host and security enclave, or `cmd`
-    as it is. `children` is the live list: a restarted agent replaces its dead child in it."""
+    as it is. `children` is the live list: a restarted agent replaces its dead child in it.
+    `services` are the run's processes another stage started and stops (the discovery server):
+    supervised with the team, a death of one is a fault like a node's."""
 
     def __init__(
         self, env: dict[str, str], log_dir: Path, place: Callable[[str, list[str]], list[str]]
@@ -107,20 +109,28 @@ class TeamProcesses:
         self.log_dir = log_dir
         self.place = place
         self.children: list[Child] = []
+        self.services: list[Child] = []
         self._stopped = False
 
-    def spawn(self, name: str, cmd: list[str], log_name: str | None = None) -> Child:
-        """Node `name` started where it runs, not kept (a restart replaces a child itself)."""
-        return spawn(name, self.place(name, cmd), self.env, self.log_dir, log_name=log_name)
+    def spawn(
+        self, name: str, cmd: list[str], log_name: str | None = None, env: dict[str, str] | None = None
+    ) -> Child:
+        """Node `name` started where it runs, not kept (a restart replaces a child itself); `env`:
+        variables of this node only."""
+        full_env = self.env if not env else {**self.env, **env}
+        return spawn(name, self.place(name, cmd), full_env, self.log_dir, log_name=log_name)
 
-    def add(self, name: str, cmd: list[str]) -> Child:
-        child = self.spawn(name, cmd)
+    def add(self, name: str, cmd: list[str], env: dict[str, str] | None = None) -> Child:
+        child = self.spawn(name, cmd, env=env)
         self.children.append(child)
         return child
 
     def first_dead(self, expected: Callable[[Child], bool] = lambda c: False) -> Child | None:
-        """The first child that has exited, unless its death is `expected`."""
-        return next((c for c in self.children if c.popen.poll() is not None and not expected(c)), None)
+        """The first child or service that has exited, unless its death is `expected`."""
+        return next(
+            (c for c in [*self.services, *self.children] if c.popen.poll() is not None and not expected(c)),
+            None,
+        )
 
     def stop(self) -> None:
         if not self._stopped:

@@ -2,7 +2,9 @@
 
 The observer joins `ROS_DOMAIN_ID` (or `domain`) with the discovery range of the environment
 (LOCALHOST unless set), is hidden (its name starts with `_`, like ros2cli's nodes) and excludes its
-own endpoints from what it reports. QoS choice (`compatible_qos`) follows ros2cli: reliable only if
+own endpoints from what it reports. Under a discovery server (ROS_DISCOVERY_SERVER, or the one a run
+on the domain serves: `launch.discovery.tool_environment`) it is a super client, which the server
+tells the whole graph. QoS choice (`compatible_qos`) follows ros2cli: reliable only if
 every publisher is reliable, transient-local only if every publisher is, so the subscription
 matches every publisher and replays the history of transient-local topics such as `/events` and
 `plan`.
@@ -187,14 +189,19 @@ def observer(requested_domain: int | None, name: str = "ltl_coord_cli") -> Itera
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from ltl_coord_cli.launch.dds import process_environment
+    from ltl_coord_cli.launch.discovery import tool_environment
+
     domain = domain_id(requested_domain)
     context = rclpy.Context()
     # no rclpy signal handlers: Ctrl-C is a plain KeyboardInterrupt, so a recording is finished
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor(context=context)
-    node = rclpy.create_node(
-        f"_{name}_{os.getpid()}", context=context, start_parameter_services=False, enable_rosout=False
-    )
+    # Fast DDS reads the discovery variables when the node's participant is created
+    with process_environment(tool_environment(domain, os.environ)):
+        node = rclpy.create_node(
+            f"_{name}_{os.getpid()}", context=context, start_parameter_services=False, enable_rosout=False
+        )
     executor.add_node(node)
     try:
         yield Observer(node, context, executor, domain)

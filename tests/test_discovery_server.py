@@ -1,0 +1,231 @@
+"""Distributed runs whose participants discover each other through the run's own Fast DDS
+discovery server (`ltl_coord_cli.launch.discovery`), and the `--discovery` choices.
+
+Reference of the large team: its in-process run (`ltl_coord_core.sim.inprocess`, written
+independently of the ROS nodes); lockstep must reproduce it exactly.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cli_run import assert_gone, start_run, wait_for_children
+from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.launch import discovery
+from ltl_coord_cli.launch.options import RunOptions
+from ltl_coord_cli.launch.orchestrate import run_distributed
+from ltl_coord_core.exit_codes import ExitCode
+from ltl_coord_core.scenario_gen import write_scenario
+from ltl_coord_core.sim import rundir
+from ltl_coord_core.sim.inprocess import run_inprocess
+
+ROOT = Path(__file__).resolve().parent.parent
+LARGE_TEAM = 30  # agents: 32 participants, the most the localhost discovery reaches
+LARGE_DURATION = 20.0  # [s] sim
+
+
+def _cli(*argv: str, timeout: float = 180.0) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "ltl_coord_cli.main", *argv],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=timeout,
+    )
+
+
+# --------------------------------------------------------------------------- choices
+
+
+def test_modes_that_cannot_work_with_the_hosts_are_refused():
+    with pytest.raises(CliError, match="--discovery subnet needs --hosts netns"):
+        discovery.check_mode("subnet", "local", False)
+    with pytest.raises(CliError, match="--discovery static needs --hosts netns"):
+        discovery.check_mode("static", "local", False)
+    with pytest.raises(CliError, match="cannot reach the other virtual hosts"):
+        discovery.check_mode("localhost", "netns", False)
+    with pytest.raises(CliError, match="--static-peers is --discovery static"):
+        discovery.check_mode("server", "netns", True)
+    for mode in ("auto", "localhost", "server"):
+        discovery.check_mode(mode, "local", False)
+
+
+def test_auto_keeps_the_simple_discovery_while_the_team_fits_it():
+    from ltl_coord_cli.launch.team_size import LOCALHOST_PARTICIPANTS
+
+    assert discovery.resolve_mode("auto", "local", False, LOCALHOST_PARTICIPANTS) == "localhost"
+    assert discovery.resolve_mode("auto", "local", False, LOCALHOST_PARTICIPANTS + 1) == "server"
+    assert discovery.resolve_mode("auto", "netns", False, 100) == "subnet"
+    assert discovery.resolve_mode("auto", "netns", True, 3) == "static"
+    assert discovery.resolve_mode("server", "local", False, 3) == "server"
+
+
+def test_the_leased_port_skips_a_port_in_use_and_one_another_run_holds(tmp_path, monkeypatch):
+    from ltl_coord_cli.launch.domain_lease import acquire_port
+
+    monkeypatch.setenv("LTL_COORD_LOCK_DIR", str(tmp_path / "locks"))
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind((discovery.LOCALHOST, 0))
+        taken = busy.getsockname()[1]
+        candidates = range(taken, taken + 3)
+        first = acquire_port(candidates, discovery.port_free)
+        second = acquire_port(candidates, discovery.port_free)
+        try:
+            # `taken` is bound by this test; the second lease does not get the first's port
+            assert first.port == taken + 1 and second.port == taken + 2
+            with pytest.raises(RuntimeError, match="in use or leased"):
+                acquire_port(candidates, discovery.port_free)
+        finally:
+            first.release()
+            second.release()
+
+
+def test_a_graph_tool_finds_a_live_runs_server_and_ignores_a_dead_ones(tmp_path, monkeypatch):
+    monkeypatch.setenv("LTL_COORD_LOCK_DIR", str(tmp_path / "locks"))
+    env: dict[str, str] = {}
+    assert discovery.tool_environment(150, env) == {}
+    with discovery.served_record(150, "127.0.0.1:7301"):
+        assert discovery.tool_environment(150, env) == {
+            "ROS_DISCOVERY_SERVER": "127.0.0.1:7301",
+            "ROS_SUPER_CLIENT": "TRUE",
+        }
+        assert discovery.tool_environment(151, env) == {}
+    assert discovery.tool_environment(150, env) == {}
+    # a record left by a run that was killed (its PID is gone) is not followed
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / "locks" / "domain-150.server").write_text(f"127.0.0.1:7301 {dead.pid}\n")
+    assert discovery.tool_environment(150, env) == {}
+    # the user's own server wins
+    assert (
+        discovery.tool_environment(150, {"ROS_DISCOVERY_SERVER": "10.0.0.1:11811"})["ROS_SUPER_CLIENT"]
+        == "TRUE"
+    )
+
+
+def test_a_discovery_port_in_use_is_refused_before_anything_starts(tmp_path):
+    out = tmp_path / "run"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind((discovery.LOCALHOST, 0))
+        port = busy.getsockname()[1]
+        result = _cli("run", "--discovery", "server", "--discovery-port", str(port), "--out", str(out))
+    assert result.returncode == ExitCode.USAGE, result.stderr
+    assert f"--discovery-port {port}" in result.stderr and "in use" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not out.exists() and not list(tmp_path.glob(".run.partial-*"))
+
+
+def test_discovery_options_need_the_ros_backend(tmp_path):
+    result = _cli("run", "--backend", "inprocess", "--discovery", "server", "--out", str(tmp_path / "r"))
+    assert result.returncode == ExitCode.USAGE and "--discovery needs --backend ros" in result.stderr
+
+
+# --------------------------------------------------------------------------- live runs
+
+
+@pytest.mark.integration
+def test_a_killed_discovery_server_is_a_fault_naming_it(tmp_path):
+    out = tmp_path / "run"
+    cli = start_run("--discovery", "server", "--duration", "1000", "--out", str(out))
+    try:
+        children = wait_for_children(cli, count=7)  # server, simulator, 5 agents
+        server = next(p for p in children if "fast-discovery-server" in " ".join(p.cmdline()))
+        # time has started when the simulator says so: the server dies during the run
+        wait_for_log(cli, "time starts")
+        server.kill()
+        _, stderr = cli.communicate(timeout=120)
+    finally:
+        if cli.poll() is None:
+            cli.kill()
+    assert cli.returncode == ExitCode.FAULT, stderr
+    assert "discovery_server" in stderr and "killed by signal 9" in stderr, stderr
+    assert_gone(children)
+    summary = rundir.read_summary(out)  # the simulator still wrote the run directory
+    assert summary["backend"] == "ros" and summary["steps"] > 0
+    assert (out / "discovery_server.log").exists() and rundir.read_events(out) is not None
+
+
+def wait_for_log(cli: subprocess.Popen, text: str, timeout: float = 120.0) -> None:
+    """Until a child's command line says the run's simulator logged `text` (its log file in the
+    staging directory the orchestrator writes to)."""
+    import time
+
+    import psutil
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert cli.poll() is None, cli.communicate()
+        for p in psutil.Process(cli.pid).children(recursive=True):
+            cmd = p.cmdline()
+            out = next((c.split(":=", 1)[1] for c in cmd if c.startswith("out_dir:=")), None)
+            if out is not None:
+                log = Path(out) / "simulator.log"
+                if log.exists() and text in log.read_text(errors="replace"):
+                    return
+        time.sleep(0.1)
+    raise AssertionError(f"the simulator did not log {text!r}")
+
+
+@pytest.fixture(scope="module")
+def large_team(tmp_path_factory):
+    base = tmp_path_factory.mktemp("large")
+    scenario = write_scenario(base / "team.yaml", LARGE_TEAM, 7)
+    return scenario
+
+
+def _graph_lists(domain: int) -> tuple[subprocess.CompletedProcess, subprocess.CompletedProcess]:
+    topics = _cli("topic", "list", "--domain", str(domain), "--wait", "60")
+    nodes = _cli("node", "list", "--domain", str(domain), "--wait", "60")
+    return topics, nodes
+
+
+def test_a_30_agent_team_under_the_server_equals_its_inprocess_run_and_shows_its_graph(large_team, tmp_path):
+    out = tmp_path / "run"
+    listed: dict[str, object] = {}
+
+    def inspect(children) -> None:
+        listed["lists"] = _graph_lists(int(os.environ["ROS_DOMAIN_ID"]))
+        # still running when both lists returned: they saw the team during the run
+        listed["alive"] = children[0].popen.poll() is None
+
+    options = RunOptions(
+        scenario=Path(large_team.path).resolve(),
+        agent_ids=tuple(a.id for a in large_team.agents),
+        out_dir=out,
+        duration=LARGE_DURATION,
+        mode="lockstep",
+        progress=False,
+        discovery="server",
+    )
+    outcome = run_distributed(options, on_started=inspect)
+    assert outcome.exit_code == ExitCode.OK, outcome.cause
+    topics, nodes = listed["lists"]
+    assert topics.returncode == 0 and nodes.returncode == 0, topics.stderr + nodes.stderr
+    assert listed["alive"], "the run ended before the lists returned"
+    node_names = set(nodes.stdout.split())
+    assert {f"/agent_{a.id}/agent" for a in large_team.agents} | {"/simulator"} <= node_names
+    topic_names = {line.split()[0] for line in topics.stdout.splitlines() if line.strip()}
+    for a in large_team.agents:
+        assert any(t.startswith(f"/agent_{a.id}/") for t in topic_names), (a.id, sorted(topic_names))
+    assert (out / "discovery_server.log").exists()
+
+    reference = run_inprocess(large_team, duration=LARGE_DURATION)
+    events = rundir.read_events(out)
+    got = [
+        (e["turn"], e["agent"], e["point"], sorted(e["services"]), e["plan_index"], e["time"]) for e in events
+    ]
+    want = [(e.turn, e.agent, e.point, sorted(e.services), e.plan_index, e.time) for e in reference.events]
+    assert got == want
+    traj = rundir.read_trajectory(out)
+    ref = reference.trajectory
+    for key in ("x", "mode", "agent_ids"):
+        np.testing.assert_array_equal(traj[key], ref[key])
+    summary = rundir.read_summary(out)
+    assert summary["collisions"] == [] and summary["connectivity_breaks"] == []
