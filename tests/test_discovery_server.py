@@ -12,6 +12,7 @@ import socket
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -188,7 +189,7 @@ def _graph_lists(domain: int) -> tuple[subprocess.CompletedProcess, subprocess.C
 
 def test_a_30_agent_team_under_the_server_equals_its_inprocess_run_and_shows_its_graph(large_team, tmp_path):
     out = tmp_path / "run"
-    listed: dict[str, object] = {}
+    listed: dict[str, Any] = {}
 
     def inspect(children) -> None:
         listed["lists"] = _graph_lists(int(os.environ["ROS_DOMAIN_ID"]))
@@ -229,3 +230,87 @@ def test_a_30_agent_team_under_the_server_equals_its_inprocess_run_and_shows_its
         np.testing.assert_array_equal(traj[key], ref[key])
     summary = rundir.read_summary(out)
     assert summary["collisions"] == [] and summary["connectivity_breaks"] == []
+
+
+@pytest.mark.integration
+def test_a_2_agent_team_under_the_localhost_discovery_runs_as_before(tmp_path):
+    """No server, no ROS_DISCOVERY_SERVER, and the run equal to its in-process run."""
+    scenario = write_scenario(tmp_path / "pair.yaml", 2, 7)
+    out = tmp_path / "run"
+    result = _cli(
+        "run",
+        str(tmp_path / "pair.yaml"),
+        "--discovery",
+        "localhost",
+        "--duration",
+        "5",
+        "--out",
+        str(out),
+        "--no-plot",
+        "--no-animation",
+    )
+    assert result.returncode == 0, result.stderr
+    assert "ROS_DISCOVERY_SERVER" not in result.stderr and "discovery server" not in result.stderr
+    assert "3 processes (simulator + 2 agents)" in result.stderr
+    assert not (out / "discovery_server.log").exists()
+    reference = run_inprocess(scenario, duration=5.0)
+    traj, ref = rundir.read_trajectory(out), reference.trajectory
+    for key in ("x", "mode", "agent_ids"):
+        np.testing.assert_array_equal(traj[key], ref[key])
+    assert [e["turn"] for e in rundir.read_events(out)] == [e.turn for e in reference.events]
+
+
+class _LateEndpointsGraph:
+    """A graph whose second node's endpoints arrive `late` spins after its name (as under load)."""
+
+    def __init__(self, late: int) -> None:
+        self.spins = 0
+        self.late = late
+
+    def spin_once(self, timeout_sec: float) -> None:
+        import time
+
+        self.spins += 1
+        time.sleep(timeout_sec)
+
+    def get_name(self) -> str:
+        return "_ltl_coord_cli_1"
+
+    def get_namespace(self) -> str:
+        return "/"
+
+    def _arrived(self) -> bool:
+        return self.spins >= self.late
+
+    def get_node_names_and_namespaces(self):
+        return [("agent", "/agent_1"), ("agent", "/agent_2"), ("_ltl_coord_cli_2", "/")]
+
+    def get_topic_names_and_types(self):
+        topics = [("/agent_1/state", ["ltl_coord_msgs/msg/AgentState"])]
+        return topics + ([("/agent_2/state", ["ltl_coord_msgs/msg/AgentState"])] if self._arrived() else [])
+
+    def get_publishers_info_by_topic(self, topic):
+        return []
+
+    def get_subscriptions_info_by_topic(self, topic):
+        return []
+
+    def get_publisher_names_and_types_by_node(self, name, ns):
+        if ns == "/agent_1" or (ns == "/agent_2" and self._arrived()):
+            return [(f"{ns}/state", ["ltl_coord_msgs/msg/AgentState"])]
+        return []  # the other tool's hidden node has none: it is not waited for
+
+    def get_subscriber_names_and_types_by_node(self, name, ns):
+        return []
+
+
+def test_the_graph_tools_wait_until_every_node_seen_shows_its_endpoints():
+    from ltl_coord_cli.launch.ros_graph import DISCOVERY_SETTLE, Observer
+
+    # the endpoints of agent_2 arrive well after the graph has been quiet for the settle time
+    late = int(3 * DISCOVERY_SETTLE / 0.05)
+    graph = _LateEndpointsGraph(late)
+    obs = Observer(graph, None, graph, 0)  # type: ignore[arg-type]
+    obs.settle(longest=60.0)
+    assert graph.spins >= late
+    assert obs.nodes_without_endpoints(obs.snapshot()) == 0

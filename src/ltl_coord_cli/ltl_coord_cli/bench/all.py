@@ -3,7 +3,7 @@
 In order: the messaging floor (simulator + 5 agents, both executors, default transports and
 UDP only, socket sends per step), the in-process reference run of the paper scenario, the
 distributed lockstep paper run with its floors, the per-process cost in realtime mode at 100 Hz,
-scaling N = 2, 5, 10, 20, and the LTL benchmark (`bench ltl --no-install`). `--skip KIND` leaves
+scaling N = 5, 10, 20, 30, 50, and the LTL benchmark (`bench ltl --no-install`). `--skip KIND` leaves
 one out. `--quick` runs every part in its smoke-test size, except the LTL benchmark, which it
 skips (it takes minutes even with its own --quick; run `ltl-coord bench ltl --quick` for it).
 `--duration S` shortens the distributed paper run (default: the scenario's 1000 s); the table

@@ -51,8 +51,11 @@ def distributed_run(
     messages: str = "serialized",
     foxglove: tuple[str, int] | None = None,
     authenticate: bool = True,
+    discovery: str = "localhost",
 ) -> dict:
     """One orchestrated run; figures from its summary.json plus the discovery time.
+
+    `discovery`: how the participants find each other (`ltl_coord_cli.launch.discovery`, resolved).
 
     `messages`: "serialized" (the nodes' default: per-step messages as CDR bytes, `cdr_wire`) or
     "objects" (rclpy message objects; environment LTL_COORD_MESSAGES=objects in the nodes);
@@ -64,7 +67,16 @@ def distributed_run(
     os.environ["LTL_COORD_MESSAGES"] = messages
     try:
         record = _distributed_run(
-            scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove, authenticate
+            scenario,
+            duration,
+            out_dir,
+            mode,
+            rate,
+            on_started,
+            step_timeout,
+            foxglove,
+            authenticate,
+            discovery,
         )
     finally:
         if previous is None:
@@ -90,7 +102,16 @@ def lockstep_run_with_cpu(scenario, duration: float | None, messages: str, authe
 
 
 def _distributed_run(
-    scenario, duration, out_dir, mode, rate, on_started, step_timeout, foxglove=None, authenticate=True
+    scenario,
+    duration,
+    out_dir,
+    mode,
+    rate,
+    on_started,
+    step_timeout,
+    foxglove=None,
+    authenticate=True,
+    discovery="localhost",
 ) -> dict:
     api, why = orchestration()
     if api is None:
@@ -114,6 +135,7 @@ def _distributed_run(
         progress=True,  # as `ltl-coord run` without --quiet: the observer node and its display
         foxglove=foxglove,
         authenticate=authenticate,
+        discovery=discovery,
     )
     t0 = time.monotonic()
     outcome = run_distributed(options, on_started=started)
@@ -124,6 +146,7 @@ def _distributed_run(
         "exit_code": outcome.exit_code,
         "cause": outcome.cause,
         "total_wall_s": total,
+        "discovery": discovery,
     }
     if "started" in marks:
         record["discovery_s"] = marks["started"] - t0

@@ -81,7 +81,10 @@ class Observer:
         """Spin until the graph (nodes, topics, endpoint counts) stops changing, at most `longest`.
 
         "Stops changing" means unchanged for DISCOVERY_SETTLE seconds, or for as long as the first
-        node took to appear if that was longer (a loaded host discovers slowly, in bursts)."""
+        node took to appear if that was longer (a loaded host discovers slowly, in bursts), and
+        every node seen so far (but the hidden ones, the tools' own) with its endpoints
+        discovered: a node's name arrives with its participant, its endpoints later (under load
+        seconds later), so a quiet graph is not a complete one while a node shows none."""
         start = time.monotonic()
         last = None
         stable_since = start
@@ -100,8 +103,20 @@ class Observer:
             # an empty graph is not "settled": discovery of a team can take seconds under load
             if first_seen is not None and elapsed >= DISCOVERY_MIN:
                 quiet = max(DISCOVERY_SETTLE, first_seen - start)
-                if now - stable_since >= quiet:
+                if now - stable_since >= quiet and not self.nodes_without_endpoints(snapshot):
                     return
+
+    def nodes_without_endpoints(self, snapshot) -> int:
+        """Nodes of `snapshot` (hidden ones aside) of which no endpoint is discovered yet."""
+        _topics, nodes, _counts = snapshot
+        node = self.node
+        return sum(
+            1
+            for name, ns in nodes
+            if not name.startswith("_")
+            and not node.get_publisher_names_and_types_by_node(name, ns)
+            and not node.get_subscriber_names_and_types_by_node(name, ns)
+        )
 
     def snapshot(self):
         topics = tuple(sorted((n, tuple(t)) for n, t in self.node.get_topic_names_and_types()))
