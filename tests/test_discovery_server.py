@@ -314,3 +314,31 @@ def test_the_graph_tools_wait_until_every_node_seen_shows_its_endpoints():
     obs.settle(longest=60.0)
     assert graph.spins >= late
     assert obs.nodes_without_endpoints(obs.snapshot()) == 0
+
+
+@pytest.mark.integration
+def test_a_40_agent_team_runs_and_keeps_every_invariant(tmp_path):
+    """Refused by the localhost discovery's participant limit; `auto` takes the server."""
+    write_scenario(tmp_path / "team40.yaml", 40, 7)
+    out = tmp_path / "run"
+    result = _cli(
+        "run",
+        str(tmp_path / "team40.yaml"),
+        "--duration",
+        "10",
+        "--out",
+        str(out),
+        "--no-plot",
+        "--no-animation",
+        timeout=1200,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "ROS_DISCOVERY_SERVER=127.0.0.1:" in result.stderr and "40 agents" in result.stderr
+    summary = rundir.read_summary(out)
+    assert summary["sim_time"] == pytest.approx(10.0)
+    assert summary["collisions"] == [] and summary["connectivity_breaks"] == []
+    assert summary["non_finite"] == [] and summary["hybrid_violations"] == []
+    assert summary["ok"] and summary["active_overlap_steps"] == 0
+    # the checker recomputes the invariants from the trajectory on its own
+    check = _cli("check", str(out))
+    assert check.returncode == 0, check.stdout + check.stderr

@@ -7,10 +7,13 @@ line (the simulator's "waiting for /simulator/start", an agent's plan line: Pyth
 planning and endpoint creation done): spawned -> last process ready is start-up CPU, last ready ->
 started is discovery. Also the CPU each process used until the start (from /proc). Profiles:
 "team" (what the orchestrator sets, `ltl_coord_ros/fastdds/team.xml`) and "default" (a profile
-file without any setting, `bench/fastdds/no_settings.xml`: Fast DDS's defaults). Each run is its
-own process, since Fast DDS reads the profile once per process (the orchestrator's observer node).
+file without any setting, `bench/fastdds/no_settings.xml`: Fast DDS's defaults). Discovery
+(`--discovery`, repeatable; default localhost): the simple localhost discovery or the run's own
+discovery server (`ltl_coord_cli.launch.discovery`; its process is not in the CPU per process),
+each combination in turn within one invocation. Each run is its own process, since Fast DDS
+reads the profile once per process (the orchestrator's observer node).
 
-    ltl-coord bench startup [--agents N ...] [--profile P ...] [--repeat R] [--out FILE]
+    ltl-coord bench startup [--agents N ...] [--profile P ...] [--discovery D ...] [--repeat R] [--out FILE]
 """
 
 from __future__ import annotations
@@ -46,11 +49,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="a generated team of N agents (repeatable; default: the paper team only)",
     )
     p.add_argument("--profile", action="append", choices=PROFILES, help="(repeatable; default both)")
+    p.add_argument(
+        "--discovery",
+        action="append",
+        choices=("localhost", "server"),
+        help="(repeatable; default localhost)",
+    )
     p.add_argument("--repeat", type=int, default=3, metavar="R", help="runs per team and profile (default 3)")
     p.add_argument("--out", metavar="FILE", help="also write the figures as JSON to FILE")
 
 
-def measure_once(agents: int | None, profile: str) -> dict:
+def measure_once(agents: int | None, profile: str, discovery: str = "localhost") -> dict:
     """One start-up in this process (`agents` None: the paper team); the figures of the module doc."""
     from ltl_coord_cli.launch.dds import DDS_PROFILE_VARIABLES
     from ltl_coord_cli.launch.options import RunOptions
@@ -90,11 +99,13 @@ def measure_once(agents: int | None, profile: str) -> dict:
             duration=0.2,
             progress=False,
             step_timeout=60.0,
+            discovery=discovery,
         )
         spawned = time.time()
         outcome = run_distributed(options, on_started=started)
         ready = _ready_times(out)
     row: dict = {"team": "paper" if agents is None else f"generated {agents}", "profile": profile}
+    row["discovery"] = discovery
     row.update(agents=len(scenario.agents), ok="started" in marks and outcome.exit_code in (0, 1))
     if row["ok"] and ready:
         last = max(ready.values())
@@ -124,8 +135,8 @@ def _ready_times(run_dir: Path) -> dict[str, float]:
     return ready
 
 
-def _one_in_child(agents: int | None, profile: str, timeout: float) -> dict:
-    cmd = [sys.executable, "-m", "ltl_coord_cli.bench.startup", "--one", profile]
+def _one_in_child(agents: int | None, profile: str, timeout: float, discovery: str = "localhost") -> dict:
+    cmd = [sys.executable, "-m", "ltl_coord_cli.bench.startup", "--one", profile, discovery]
     if agents is not None:
         cmd.append(str(agents))
     try:
@@ -146,7 +157,9 @@ def run(args: argparse.Namespace) -> int:
     for _ in range(args.repeat):
         for team in teams:
             for profile in args.profile or PROFILES:
-                record["runs"].append(_one_in_child(team, profile, 120.0 + 5.0 * (team or 5)))
+                for discovery in args.discovery or ["localhost"]:
+                    timeout = 120.0 + 5.0 * (team or 5)
+                    record["runs"].append(_one_in_child(team, profile, timeout, discovery))
     record["load_after"] = procs.load()
 
     def f(x):
@@ -158,6 +171,7 @@ def run(args: argparse.Namespace) -> int:
             (
                 "team",
                 "profile",
+                "discovery",
                 "spawned -> last ready [s]",
                 "last ready -> started [s]",
                 "total [s]",
@@ -167,6 +181,7 @@ def run(args: argparse.Namespace) -> int:
                 [
                     r.get("team", "?"),
                     r["profile"],
+                    r.get("discovery", "localhost"),
                     f(r.get("spawn_to_last_ready_s")),
                     f(r.get("last_ready_to_started_s")),
                     f(r.get("spawn_to_started_s")) if r.get("ok") else "FAILED: " + r.get("cause", "")[:60],
@@ -185,9 +200,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 if __name__ == "__main__":
-    # `python -m ltl_coord_cli.bench.startup --one PROFILE [N]`: one measurement, one JSON line
-    if len(sys.argv) >= 3 and sys.argv[1] == "--one":
-        n = int(sys.argv[3]) if len(sys.argv) > 3 else None
-        print(json.dumps(measure_once(n, sys.argv[2])), flush=True)
+    # `python -m ltl_coord_cli.bench.startup --one PROFILE DISCOVERY [N]`: one measurement, one JSON line
+    if len(sys.argv) >= 4 and sys.argv[1] == "--one":
+        n = int(sys.argv[4]) if len(sys.argv) > 4 else None
+        print(json.dumps(measure_once(n, sys.argv[2], sys.argv[3])), flush=True)
         sys.exit(0)
     sys.exit(2)
