@@ -265,6 +265,30 @@ def test_netns_lockstep_partitions_of_the_active_and_of_a_passive_agent_wait_and
     assert _ours(cli.pid) == set()
 
 
+def test_netns_lockstep_under_a_discovery_server_with_a_partition_equals_the_inprocess_run(
+    scenario, short_reference, tmp_path
+):
+    """The run's discovery server on the observer's host, the others its clients across the
+    switch: the active agent cut off for 2 s, still the in-process run."""
+    active, _passive = _active_and_passive_at(short_reference, 2.0)
+    out = tmp_path / "run"
+    cli, stdout, stderr = _run_cli(
+        out,
+        "--duration",
+        f"{LOSS_DURATION:g}",
+        "--discovery",
+        "server",
+        "--fault",
+        f"partition:{active}@2,for:2",
+    )
+    assert cli.returncode == 0, stderr
+    _assert_same_run(out, short_reference)
+    assert f"agent_{active}'s link back (0% loss)" in stdout, stdout
+    observer_address = f"{vhosts.SUBNET}.{len(scenario.agents) + 2}"
+    assert f"UDPv4:[{observer_address}]:" in (out / "discovery_server.log").read_text()
+    assert _ours(cli.pid) == set()
+
+
 def test_netns_realtime_partitions_hold_the_cut_agent_passive_and_lose_no_event(tmp_path):
     """Realtime, the fast-events team with d_con 8 m and no gravity: agents 1 and 3 cut off for
     2 s each. The wall clock goes on: the cut agent's commands are missing, its held command
