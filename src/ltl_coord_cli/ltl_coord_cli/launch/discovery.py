@@ -16,8 +16,8 @@ Modes (`resolve_mode` picks one for `auto`):
 
 `auto`: on this host `localhost` while the team fits its participant limit, else `server`; on
 virtual hosts `subnet` (`static` with `--static-peers`). Why not the server for every team (its
-start-up costs about the same, see docs/benchmarks.md): it is one more process whose death stops
-every later discovery, so a team that fits the simple discovery does without it.
+start-up costs no more, measured in docs/benchmarks.md): it is one more process whose death ends
+the run, so a team that fits the simple discovery does without it.
 
 While a run's server lives, `<lock dir>/domain-<id>.server` holds its address and the run's PID,
 so that `ltl-coord topic|node|bag --domain ID` reach the team's graph without being told.

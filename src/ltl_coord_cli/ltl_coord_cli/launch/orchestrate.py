@@ -244,7 +244,7 @@ def wait_for_nodes(
     deadline: float,
     spin: Callable[[float], None],
 ) -> str:
-    """Stages 5 and 7 wait here: '' once every node of `expected` is in the graph; raises
+    """Stages 6 and 8 wait here: '' once every node of `expected` is in the graph; raises
     StartFailed when a process dies first; the missing nodes when `deadline` passed."""
     while True:
         dead = team.first_dead()
@@ -267,7 +267,7 @@ def call_start(
     deadline: float,
     spin: Callable[[float], None],
 ) -> str:
-    """Stage 7: the start call until the simulator accepts it (''), at least once, or until
+    """Stage 8: the start call until the simulator accepts it (''), at least once, or until
     `deadline` has passed (then its last answer); a node that left the graph meanwhile is waited
     for again."""
     while True:
@@ -291,7 +291,7 @@ def fault_injectors(
     stream: IO[str] | None,
     log: list[str],
 ) -> tuple[ProcessFaultInjector | None, LinkFaultInjector | None]:
-    """Stage 8's injectors of `faults`: kills and restarts (None without faults), partitions
+    """Stage 9's injectors of `faults`: kills and restarts (None without faults), partitions
     (None without partitions or virtual hosts; `loss` [%] is the link's loss outside them); both
     write to `log`."""
     if not faults:
@@ -318,7 +318,7 @@ def supervise(
     outcome: RunOutcome,
     spin: Callable[[float], None],
 ) -> None:
-    """Stage 8: progress and faults until a process ends; the simulator's exit is the run's."""
+    """Stage 9: progress and faults until a process ends; the simulator's exit is the run's."""
     injector, links = injectors
     sim = team.children[0]
     wall0 = time.monotonic()
