@@ -117,6 +117,8 @@ def _distributed_run(
     if api is None:
         return {"ok": False, "blocked": why}
     RunOptions, run_distributed = api
+    from ltl_coord_cli.launch.team_size import startup_timeout
+
     marks: dict[str, float] = {}
 
     def started(children) -> None:
@@ -136,6 +138,7 @@ def _distributed_run(
         foxglove=foxglove,
         authenticate=authenticate,
         discovery=discovery,
+        startup_timeout=startup_timeout(len(scenario.agents)),
     )
     t0 = time.monotonic()
     outcome = run_distributed(options, on_started=started)

@@ -525,6 +525,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
 
     from ltl_coord_cli.launch.options import RunOptions
     from ltl_coord_cli.launch.orchestrate import run_distributed
+    from ltl_coord_cli.launch.team_size import startup_timeout
     from ltl_coord_cli.outputs.run_output import stage_run_dir
     from ltl_coord_core.exit_codes import ExitCode
     from ltl_coord_core.sim import rundir
@@ -562,6 +563,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         budget=budget_from_args(args),
         foxglove=foxglove,
         hosts=args.hosts,
+        startup_timeout=startup_timeout(len(scenario.agents)),
         static_peers=args.discovery == "static",
         discovery=args.discovery,
         discovery_port=args.discovery_port,

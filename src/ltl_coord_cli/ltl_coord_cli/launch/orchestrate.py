@@ -408,7 +408,11 @@ def run_distributed(
                 agent = start_processes(team, options)
                 if options.progress:
                     _announce(stream, domain_id, options, len(team.children), dds.get("ROS_DISCOVERY_SERVER"))
-                with process_environment(dds), network.observer_host():
+                # under a discovery server the observer is a super client: told every endpoint
+                # (a plain client did not get the simulator's start service matched within 60 s
+                # in one 50-agent start of two on a loaded host)
+                observer_env = {**dds, **SUPER_CLIENT} if server is not None else dds
+                with process_environment(observer_env), network.observer_host():
                     observer = RunObserver(
                         domain_id, read_key_file(key_file) if key_file is not None else None
                     )

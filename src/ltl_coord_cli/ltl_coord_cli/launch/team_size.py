@@ -25,6 +25,17 @@ DOMAIN_PARTICIPANTS = 120  # per ROS domain, any other discovery (Fast DDS port 
 PROCESS_RSS = 100 * 2**20  # [B] resident memory of one team process (agent ~80 MiB, simulator ~95 MiB)
 
 
+STARTUP_TIMEOUT = 60.0  # [s] wall: a team's nodes discovered and matched, teams up to 30 agents
+STARTUP_PER_AGENT = 2.0  # [s] wall more per agent beyond 30
+
+
+def startup_timeout(agents: int) -> float:
+    """[s] wall the start of a team of `agents` may take: every process needs 0.6-0.8 s of CPU to
+    be ready (docs/benchmarks.md), so on 2 busy cores a large team takes long; measured, a
+    50-agent team started in about 55 s at load 16-34, once not within 60 s."""
+    return STARTUP_TIMEOUT + STARTUP_PER_AGENT * max(0, agents - 30)
+
+
 def participant_limit(discovery: str) -> int:
     """Participants of one domain that discover each other under `discovery`."""
     return LOCALHOST_PARTICIPANTS if discovery == "localhost" else DOMAIN_PARTICIPANTS
