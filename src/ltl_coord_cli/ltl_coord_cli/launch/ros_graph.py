@@ -2,7 +2,9 @@
 
 The observer joins `ROS_DOMAIN_ID` (or `domain`) with the discovery range of the environment
 (LOCALHOST unless set), is hidden (its name starts with `_`, like ros2cli's nodes) and excludes its
-own endpoints from what it reports. QoS choice (`compatible_qos`) follows ros2cli: reliable only if
+own endpoints from what it reports. Under a discovery server (ROS_DISCOVERY_SERVER, or the one a run
+on the domain serves: `launch.discovery.tool_environment`) it is a super client, which the server
+tells the whole graph. QoS choice (`compatible_qos`) follows ros2cli: reliable only if
 every publisher is reliable, transient-local only if every publisher is, so the subscription
 matches every publisher and replays the history of transient-local topics such as `/events` and
 `plan`.
@@ -79,7 +81,10 @@ class Observer:
         """Spin until the graph (nodes, topics, endpoint counts) stops changing, at most `longest`.
 
         "Stops changing" means unchanged for DISCOVERY_SETTLE seconds, or for as long as the first
-        node took to appear if that was longer (a loaded host discovers slowly, in bursts)."""
+        node took to appear if that was longer (a loaded host discovers slowly, in bursts), and
+        every node seen so far (but the hidden ones, the tools' own) with its endpoints
+        discovered: a node's name arrives with its participant, its endpoints later (under load
+        seconds later), so a quiet graph is not a complete one while a node shows none."""
         start = time.monotonic()
         last = None
         stable_since = start
@@ -98,8 +103,20 @@ class Observer:
             # an empty graph is not "settled": discovery of a team can take seconds under load
             if first_seen is not None and elapsed >= DISCOVERY_MIN:
                 quiet = max(DISCOVERY_SETTLE, first_seen - start)
-                if now - stable_since >= quiet:
+                if now - stable_since >= quiet and not self.nodes_without_endpoints(snapshot):
                     return
+
+    def nodes_without_endpoints(self, snapshot) -> int:
+        """Nodes of `snapshot` (hidden ones aside) of which no endpoint is discovered yet."""
+        _topics, nodes, _counts = snapshot
+        node = self.node
+        return sum(
+            1
+            for name, ns in nodes
+            if not name.startswith("_")
+            and not node.get_publisher_names_and_types_by_node(name, ns)
+            and not node.get_subscriber_names_and_types_by_node(name, ns)
+        )
 
     def snapshot(self):
         topics = tuple(sorted((n, tuple(t)) for n, t in self.node.get_topic_names_and_types()))
@@ -187,14 +204,19 @@ def observer(requested_domain: int | None, name: str = "ltl_coord_cli") -> Itera
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from ltl_coord_cli.launch.dds import process_environment
+    from ltl_coord_cli.launch.discovery import tool_environment
+
     domain = domain_id(requested_domain)
     context = rclpy.Context()
     # no rclpy signal handlers: Ctrl-C is a plain KeyboardInterrupt, so a recording is finished
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor(context=context)
-    node = rclpy.create_node(
-        f"_{name}_{os.getpid()}", context=context, start_parameter_services=False, enable_rosout=False
-    )
+    # Fast DDS reads the discovery variables when the node's participant is created
+    with process_environment(tool_environment(domain, os.environ)):
+        node = rclpy.create_node(
+            f"_{name}_{os.getpid()}", context=context, start_parameter_services=False, enable_rosout=False
+        )
     executor.add_node(node)
     try:
         yield Observer(node, context, executor, domain)
