@@ -1,16 +1,18 @@
 """Randomized safety campaign (`ltl-coord campaign`): a small clean campaign and its JSON shape, a
 planted violating scenario kept as a regression with a non-zero exit, and the replay of every kept
-regression scenario in tests/data/regressions/."""
+regression scenario in tests/data/regressions/. (Engine, journal and resume: test_campaign_dask.py.)"""
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ltl_coord_cli import campaign
+from ltl_coord_cli.campaign import cluster
+from ltl_coord_cli.campaign import run as campaign
 from ltl_coord_cli.main import main as cli_main
 from ltl_coord_core.scenario import load_scenario, parse_scenario
 from ltl_coord_core.sim.inprocess import run_inprocess
@@ -105,7 +107,7 @@ def test_small_campaign_has_no_violation_and_the_documented_json(tmp_path, capsy
 
 def test_campaign_figures_match_a_direct_run_of_the_same_scenario(tmp_path):
     """Run 0 of a campaign re-simulated directly: the same clearance and edge ratio."""
-    report = campaign.run_campaign(11, 1, 3.0, (3, 3), jobs=1, regression_dir=None)
+    o = campaign.run_one(11, 0, (3, 3), 3.0).outcome
     spec = campaign.run_specs(11, 1, (3, 3), 3.0)[0]
     result = run_inprocess(parse_scenario(campaign.scenario_text(spec)), duration=3.0)
     x = result.trajectory["x"]
@@ -115,13 +117,14 @@ def test_campaign_figures_match_a_direct_run_of_the_same_scenario(tmp_path):
     sampled = min(
         float(np.min(np.linalg.norm(x[:, a] - x[:, b], axis=1) - radii[a] - radii[b])) for a, b in pairs
     )
-    o = report.outcomes[0]
     assert o.min_clearance <= sampled + 1e-12
     assert o.min_clearance == pytest.approx(sampled, abs=1e-3)
 
 
 def test_planted_violation_is_saved_as_regression_and_exits_nonzero(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(campaign, "scenario_text", lambda spec: PLANTED)
+    # worker threads in this process, so that they run the replaced scenario_text
+    monkeypatch.setattr(cluster, "local_engine", functools.partial(cluster.local_engine, processes=False))
     out = tmp_path / "camp"
     reg = tmp_path / "reg"
     code = cli_main(
@@ -154,7 +157,8 @@ def test_planted_violation_is_saved_as_regression_and_exits_nonzero(tmp_path, mo
     run = data["runs_detail"][0]
     assert data["ok"] is False and run["ok"] is False and run["regression"] == str(saved[0])
     assert run["collisions"] + run["connectivity_breaks"] + run["non_finite"] >= 1
-    assert (out / "run-00000" / "trajectory.npz").exists()  # kept for diagnosis
+    assert (out / "run-00000" / "trajectory.npz").exists()  # kept for diagnosis, by the client
+    assert "run 0 (campaign seed 5" in captured.err
     # the same scenario on its own breaks an invariant too (the campaign did not invent it)
     assert not run_inprocess(parse_scenario(PLANTED)).ok
 

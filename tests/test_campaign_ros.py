@@ -5,13 +5,15 @@ distributed run must follow the same variable time grid. Plus the comparison its
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from ltl_coord_cli import campaign
+from ltl_coord_cli.campaign import cluster, ros
+from ltl_coord_cli.campaign import run as campaign
 from ltl_coord_cli.main import main as cli_main
 from ltl_coord_core.control.hybrid import GoalEvent
 
@@ -31,15 +33,15 @@ def test_comparison_finds_an_event_and_a_single_bit_of_difference():
     ev = GoalEvent(0, 0.44, 1, "a1", frozenset({"p1"}), 0, (0.0, 0.8, 0.0))
     ref = _traj()
     as_json = [{"turn": 0, "time": 0.44, "agent": 1, "point": "a1", "services": ["p1"], "plan_index": 0}]
-    assert campaign.compare_runs([ev], ref, as_json, _traj()) == (True, True, 0.0, "")
+    assert ros.compare_runs([ev], ref, as_json, _traj()) == (True, True, 0.0, "")
     later = [{**as_json[0], "time": 0.45}]
-    equal_events, equal_traj, _, diff = campaign.compare_runs([ev], ref, later, _traj())
+    equal_events, equal_traj, _, diff = ros.compare_runs([ev], ref, later, _traj())
     assert not equal_events and equal_traj and diff.startswith("event 0: ros (0, 0.45")
     nudged = _traj()
     nudged["x"][2, 1, 0] = np.nextafter(nudged["x"][2, 1, 0], np.inf)
-    equal_events, equal_traj, max_dx, diff = campaign.compare_runs([ev], ref, as_json, nudged)
+    equal_events, equal_traj, max_dx, diff = ros.compare_runs([ev], ref, as_json, nudged)
     assert equal_events and not equal_traj and 0 < max_dx < 1e-14 and "differ in x" in diff
-    equal_events, equal_traj, max_dx, diff = campaign.compare_runs([ev], ref, as_json, _traj(5))
+    equal_events, equal_traj, max_dx, diff = ros.compare_runs([ev], ref, as_json, _traj(5))
     assert not equal_traj and max_dx is None and "ros 5 rows, in-process 4" in diff
 
 
@@ -49,6 +51,9 @@ def test_ros_subset_equals_the_inprocess_runs(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(
         campaign, "scenario_text", lambda spec: NEAR_CONTACT if spec.index == 0 else generated(spec)
     )
+    # worker threads in this process, so that they run the replaced scenario_text (the ROS runs
+    # on workers of other hosts: test_campaign_dask.py)
+    monkeypatch.setattr(cluster, "local_engine", functools.partial(cluster.local_engine, processes=False))
     out = tmp_path / "camp"
     code = cli_main(
         [
@@ -64,7 +69,7 @@ def test_ros_subset_equals_the_inprocess_runs(tmp_path, monkeypatch, capsys):
             "--agents",
             "2-3",
             "--jobs",
-            "1",
+            "2",
             "--out",
             str(out),
             "--regressions",
@@ -85,6 +90,7 @@ def test_ros_subset_equals_the_inprocess_runs(tmp_path, monkeypatch, capsys):
     run0 = data["runs_detail"][0]
     assert run0["shrunk_steps"] == near["shrunk_steps"] and run0["steps"] > 200
     assert (Path(near["run_dir"]) / "ros" / "trajectory.npz").exists()
+    assert (Path(near["run_dir"]) / "scenario.yaml").read_text() == NEAR_CONTACT
 
 
 def test_bad_ros_runs_argument_is_a_clean_error(tmp_path, capsys):
