@@ -10,7 +10,7 @@ the workers of a running `dask scheduler` (the campaign is then that cluster's c
   (`distributed.scheduler.allowed-failures`, Dask's default 3). The connection waits at most
   `connect_timeout`, then at most `worker_timeout` for a first worker.
 
-Dask's own log lines are kept to errors; the campaign reports lost workers and failed runs itself.
+Dask's own log lines are off; the campaign reports lost workers and failed runs itself.
 """
 
 from __future__ import annotations
@@ -65,8 +65,10 @@ class Engine:
 
 
 def _quiet_dask_logs() -> None:
+    """Dask's log lines in this process off: the campaign says itself what happened to its runs
+    and workers (a result lost with a worker and gathered again is logged there as an error)."""
     for name in ("distributed", "distributed.client", "distributed.scheduler", "distributed.nanny"):
-        logging.getLogger(name).setLevel(logging.ERROR)
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 @contextmanager
@@ -85,7 +87,7 @@ def local_engine(jobs: int, processes: bool = True) -> Iterator[Engine]:
             threads_per_worker=1,
             processes=processes,
             dashboard_address=dashboard,
-            silence_logs=logging.ERROR,
+            silence_logs=logging.CRITICAL,
             preload=[WORKER_SETUP],
         )
     try:

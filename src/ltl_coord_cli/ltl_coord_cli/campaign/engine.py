@@ -80,8 +80,8 @@ def _terminate_as_interrupt() -> Iterator[None]:
 
 
 def _killed_worker_message(exc: BaseException, seed: int, index: int) -> str:
-    tries = getattr(exc, "allowed_failures", None)
-    times = f"{tries} times" if tries is not None else "repeatedly"
+    allowed = getattr(exc, "allowed_failures", None)  # deaths tolerated: it ran allowed + 1 times
+    times = f"{allowed + 1} times" if isinstance(allowed, int) else "repeatedly"
     return (
         f"crashed its worker {times} (Dask KilledWorker; campaign seed {seed}, run {index}): "
         "not retried again"
@@ -194,6 +194,7 @@ def run_campaign(
     workers_lost = 0
     no_worker_since: float | None = None
     token = uuid.uuid4().hex[:8]
+    lost_scheduler = f"lost the connection to the scheduler {engine.scheduler or '(local)'}"
     jobs = engine.jobs or sum(engine.worker_threads().values())
     args = (options.seed, options.agents, options.duration)
 
@@ -210,19 +211,26 @@ def run_campaign(
             )
         pending[future] = task
 
-    def collect(future: Any, task: Task) -> None:
+    def collect(future: Any, task: Task) -> bool:
+        """Journal the finished task; False when its result went with a lost worker before it
+        came here (Dask executes it again: the future stays out)."""
         from distributed import KilledWorker
 
-        status = future.status
-        if status == "finished":
-            result = future.result()
-            if task.kind == "run":
-                side.run_done(result)
-                if side.ros_ready(task.index):
-                    ros_todo.append(Task("ros", task.index))
+        if future.status == "finished":
+            try:
+                result = future.result()
+            except Exception:  # lost meanwhile: its status says what now
+                pass
             else:
-                side.ros_done(result)
-            return
+                if task.kind == "run":
+                    side.run_done(result)
+                    if side.ros_ready(task.index):
+                        ros_todo.append(Task("ros", task.index))
+                else:
+                    side.ros_done(result)
+                return True
+        if future.status != "error":
+            return False
         exc = future.exception()
         if isinstance(exc, KilledWorker):
             message = _killed_worker_message(exc, options.seed, task.index)
@@ -236,10 +244,17 @@ def run_campaign(
             side.run_failed(task.index, message, trace)
         else:
             side.ros_failed(task.index, message)
+        return True
+
+    def threads() -> dict[str, int]:
+        try:
+            return engine.worker_threads()
+        except OSError:  # distributed's CommClosedError among them
+            raise _Lost(lost_scheduler) from None
 
     def look_at_cluster() -> None:
         nonlocal workers_lost, no_worker_since
-        now_workers = set(engine.worker_threads())
+        now_workers = set(threads())
         for address in sorted(seen_workers - now_workers):
             workers_lost += 1
             progress.say(
@@ -270,7 +285,7 @@ def run_campaign(
             look_at_cluster()
             progress.tick(force=True)
             while todo or ros_todo or pending:
-                window = max(WINDOW_MIN, WINDOW_PER_THREAD * sum(engine.worker_threads().values()))
+                window = max(WINDOW_MIN, WINDOW_PER_THREAD * sum(threads().values()))
                 while ros_todo and len(pending) < window:
                     submit(ros_todo.popleft())
                 while todo and len(pending) < window:
@@ -280,15 +295,13 @@ def run_campaign(
                 except TimeoutError:
                     done = set()
                 except FuturesCancelledError:
-                    raise _Lost(
-                        f"lost the connection to the scheduler {engine.scheduler or '(local)'}"
-                    ) from None
+                    raise _Lost(lost_scheduler) from None
                 for future in done:
-                    task = pending.pop(future)
                     if future.status == "cancelled":
-                        raise _Lost(f"lost the connection to the scheduler {engine.scheduler or '(local)'}")
-                    collect(future, task)
-                    future.release()
+                        raise _Lost(lost_scheduler)
+                    if collect(future, pending[future]):
+                        del pending[future]
+                        future.release()
                 look_at_cluster()
                 progress.tick()
     except KeyboardInterrupt:
