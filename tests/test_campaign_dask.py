@@ -160,6 +160,10 @@ def test_resume_with_other_options_is_refused_naming_the_difference(tmp_path, ca
         (["--duration", "3"], "--duration 3 (the campaign's is 2)"),
         (["--agents", "2-4"], "--agents 2-4 (the campaign's is 2-3)"),
         (["--ros-runs", "1"], "--ros-runs 1 (the campaign's is 0)"),
+        (
+            ["--regressions", str(tmp_path / "elsewhere")],
+            f"--regressions {tmp_path / 'elsewhere'} (the campaign's is regressions/ in the campaign directory)",
+        ),
     ):
         assert cli_main(["campaign", "--resume", str(out), *args]) == 2
         err = capsys.readouterr().err
@@ -362,6 +366,6 @@ def test_the_options_of_a_campaign_are_its_journal_header(tmp_path):
             "format": "ltl-coord-campaign-runs",
             "version": 1,
             "campaign": {"seed": 9, "runs": 3, "duration": 30.0, "agents": [2, 8], "ros_runs": 0},
-            "regressions": str(out / "regressions"),
+            "regressions": None,  # the campaign directory's regressions/
         }
     ]

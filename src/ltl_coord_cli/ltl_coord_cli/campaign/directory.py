@@ -54,8 +54,7 @@ def new_campaign(out_dir: Path, requested: Requested) -> tuple[Journal, Contents
         DEFAULT_AGENTS if requested.agents is None else requested.agents,
         requested.ros_runs or 0,
     )
-    regressions = requested.regressions or str(out_dir / REGRESSION_SUBDIR)
-    header = Header(options, regressions)
+    header = Header(options, _absolute(requested.regressions))
     try:
         journal = Journal.create(out_dir / JOURNAL_FILE, header)
     except FileExistsError:
@@ -65,8 +64,21 @@ def new_campaign(out_dir: Path, requested: Requested) -> tuple[Journal, Contents
     return journal, Contents(header)
 
 
+def _absolute(path: str | None) -> str | None:
+    return str(Path(path).resolve()) if path is not None else None
+
+
+def regression_dir(out_dir: Path, header: Header) -> Path:
+    """Where the campaign in `out_dir` saves its violating scenarios."""
+    return Path(header.regressions) if header.regressions is not None else out_dir / REGRESSION_SUBDIR
+
+
 def _agents_text(agents: tuple[int, int]) -> str:
     return f"{agents[0]}-{agents[1]}" if agents[0] != agents[1] else str(agents[0])
+
+
+def _regressions_text(path: str | None) -> str:
+    return path if path is not None else f"{REGRESSION_SUBDIR}/ in the campaign directory"
 
 
 def differences(header: Header, requested: Requested) -> list[str]:
@@ -78,7 +90,7 @@ def differences(header: Header, requested: Requested) -> list[str]:
         ("--duration", requested.duration, o.duration, lambda v: f"{v:g}"),
         ("--agents", requested.agents, o.agents, _agents_text),
         ("--ros-runs", requested.ros_runs, o.ros_runs, str),
-        ("--regressions", requested.regressions, header.regressions, str),
+        ("--regressions", _absolute(requested.regressions), header.regressions, _regressions_text),
     ]
     return [
         f"{flag} {show(given)} (the campaign's is {show(held)})"

@@ -7,7 +7,8 @@ object per line:
 
 - line 1, the header: `{"format": "ltl-coord-campaign-runs", "version": 1, "campaign": {"seed",
   "runs", "duration", "agents", "ros_runs"}, "regressions": DIR}`: what the runs depend on
-  (`CampaignOptions`) and where violating scenarios go;
+  (`CampaignOptions`) and where violating scenarios go (an absolute path from `--regressions`, or
+  null: `regressions/` in the campaign directory, wherever it is by then);
 - `{"session": {"started", "engine"}}` each time a campaign starts or resumes on this directory;
 - `{"run": {...}}`: a `RunOutcome` (the fields of campaign.json's `runs_detail` rows);
 - `{"ros": {...}}`: a `RosCheck` (the fields of campaign.json's `ros_detail` rows).
@@ -39,7 +40,7 @@ class JournalError(ValueError):
 @dataclass(frozen=True)
 class Header:
     options: CampaignOptions
-    regressions: str | None  # where violating scenarios are saved (None: not saved)
+    regressions: str | None  # where violating scenarios are saved (None: the campaign directory's)
 
     def to_json(self) -> dict[str, Any]:
         o = self.options

@@ -153,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
         out_dir = Path(args.out) if args.out else Path("runs") / f"campaign-{stamp}-s{seed}"
         journal, contents = directory.new_campaign(out_dir, requested)
     options = contents.header.options
-    regressions = Path(contents.header.regressions) if contents.header.regressions else None
+    regressions = directory.regression_dir(out_dir, contents.header)
     resume = directory.resume_command(out_dir, scheduler, args.jobs)
     if contents.runs:
         print(
