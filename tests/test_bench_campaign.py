@@ -36,6 +36,7 @@ def test_bench_campaign_prints_three_rows_with_equal_figures(tmp_path):
     measured = rows if reason is None else rows[:2]
     for r in measured:
         assert r["ok"] and r["figures_equal_jobs1"] and r["runs"] == 3 and r["runs_per_minute"] > 0
+        assert r["cpu_s_per_run"] > 0
     assert [r["workers"] for r in measured] == [1, 2, 2][: len(measured)]
     if reason is not None:
         assert rows[2] == {"row": rows[2]["row"], "ok": False, "skipped": reason}

@@ -6,8 +6,9 @@
   gives the local campaign's figures, ROS runs included; with one worker SIGKILLed mid-campaign
   it still does, every run exactly once; with the scheduler killed mid-campaign the runs so far are
   kept and the campaign resumes on a local cluster to the same figures;
-- Ctrl-C part-way, then `--resume`, equals the uninterrupted campaign; a resume with other options
-  is refused naming the difference; a half-written last journal line is run again;
+- Ctrl-C part-way, then `--resume`, equals the uninterrupted campaign; SIGTERM to the client stops
+  it the same way, its workers with it; a resume with other options is refused naming the
+  difference; a half-written last journal line is run again;
 - a run that kills its worker every time is an error naming its (seed, index), not retried for
   ever, and a run whose task raises keeps its traceback; the other runs complete;
 - a bad `--scheduler` is exit 2, an unreachable one a single line after a bounded wait.
@@ -146,6 +147,25 @@ def test_ctrl_c_part_way_then_resume_equals_the_uninterrupted_campaign(reference
     assert_every_run_once_and_equal(out, reference)
     assert json.loads((out / "campaign.json").read_text())["resumed_runs"] == kept
     assert sum(1 for line in journal_lines(out) if "session" in line) == 2
+
+
+def test_sigterm_to_the_client_stops_it_and_its_workers_resumably(tmp_path):
+    """A batch system's SIGTERM, to the campaign's process only: the same clean stop as Ctrl-C, and
+    the local cluster's worker processes end with it."""
+    import psutil
+
+    out = tmp_path / "camp"
+    proc = start(campaign_cmd(*CAMPAIGN, "--jobs", "2", "--out", str(out)))
+    wait_for_runs(proc, out, 3)
+    workers = psutil.Process(proc.pid).children(recursive=True)
+    assert len(workers) >= 2
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=WAIT)
+    assert proc.returncode == 130 and "Traceback" not in err
+    kept = len(runs_of(out))
+    assert kept < RUNS and f"interrupted; {kept} of {RUNS} runs kept" in err
+    _, alive = psutil.wait_procs(workers, timeout=WAIT)
+    assert not alive
 
 
 def test_resume_with_other_options_is_refused_naming_the_difference(tmp_path, capsys):

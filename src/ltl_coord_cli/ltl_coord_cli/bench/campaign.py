@@ -7,8 +7,10 @@ virtual_cluster`: `dask scheduler` and two single-threaded `dask worker`s each o
 namespace, the campaign's client on a fourth; needs root, else the row says why it was left out).
 Figures per row: runs per minute over the campaign's own loop (campaign.json's wall time, from the
 first submission to the last journal line), the whole command's wall time (cluster start and stop
-included), the ratio of runs per minute to the `--jobs 1` row's, and whether every per-run figure
-equals the `--jobs 1` row's (everything but the run's wall time and the regression file's path).
+included), the ratio of runs per minute to the `--jobs 1` row's, the CPU time [s] per run of every
+process of the row (client, scheduler, workers: the children's rusage, which a machine shared with
+other jobs changes much less than wall time), and whether every per-run figure equals the
+`--jobs 1` row's (everything but the run's wall time and the regression file's path).
 Exit status 1 when a row failed or differs.
 
     ltl-coord bench campaign [--runs K] [--seed S] [--duration T] [--agents A-B] [--out FILE]
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import subprocess
 import sys
 import tempfile
@@ -89,6 +92,19 @@ def one_row(name: str, cmd: list[str], out: Path) -> dict:
     return row
 
 
+def _children_cpu() -> float:
+    """[s] user + system time of the waited-for children so far."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _with_cpu(row: dict, cpu: float) -> dict:
+    row["cpu_s"] = cpu
+    if row.get("ok"):
+        row["cpu_s_per_run"] = cpu / row["runs"]
+    return row
+
+
 def run(args: argparse.Namespace) -> int:
     from ltl_coord_cli.commands.campaign import parse_agents
     from ltl_coord_cli.hosts import unsupported
@@ -118,18 +134,20 @@ def run(args: argparse.Namespace) -> int:
         for jobs in (1, 2):
             name = f"local cluster, --jobs {jobs}"
             dirs[name] = Path(tmp) / f"jobs{jobs}"
-            record["rows"].append(
-                one_row(name, [*campaign, "--jobs", str(jobs), "--out", str(dirs[name])], dirs[name])
-            )
+            cpu0 = _children_cpu()
+            row = one_row(name, [*campaign, "--jobs", str(jobs), "--out", str(dirs[name])], dirs[name])
+            record["rows"].append(_with_cpu(row, _children_cpu() - cpu0))
             print(f"bench campaign: {name} done", file=sys.stderr, flush=True)
         name = "virtual hosts, scheduler + 2 workers"
         if netns_reason is None:
             from ltl_coord_cli.campaign.virtual_cluster import VirtualCluster
 
             dirs[name] = Path(tmp) / "netns"
+            cpu0 = _children_cpu()
             with VirtualCluster(workers=2, log_dir=Path(tmp) / "cluster-logs") as vc:
                 cmd = vc.client_command([*campaign, "--scheduler", vc.address, "--out", str(dirs[name])])
-                record["rows"].append(one_row(name, cmd, dirs[name]))
+                row = one_row(name, cmd, dirs[name])
+            record["rows"].append(_with_cpu(row, _children_cpu() - cpu0))  # the cluster's processes too
         else:
             record["rows"].append({"row": name, "ok": False, "skipped": netns_reason})
         reference = record["rows"][0]
@@ -153,10 +171,10 @@ def print_record(record: dict) -> None:
     rows = []
     for r in record["rows"]:
         if "skipped" in r:
-            rows.append([r["row"], "-", "-", "-", "-", f"left out: {r['skipped']}"])
+            rows.append([r["row"], "-", "-", "-", "-", "-", f"left out: {r['skipped']}"])
             continue
         if not r["ok"]:
-            rows.append([r["row"], "-", "-", "-", "-", f"FAILED (exit {r['exit_code']}): {r['cause']}"])
+            rows.append([r["row"], "-", "-", "-", "-", "-", f"FAILED (exit {r['exit_code']}): {r['cause']}"])
             continue
         ratio = f"{r['runs_per_minute'] / ref['runs_per_minute']:.2f}" if ref.get("ok") else "-"
         same = "yes" if r.get("figures_equal_jobs1") else "NO"
@@ -169,6 +187,7 @@ def print_record(record: dict) -> None:
                 f"{r['campaign_wall_s']:.1f}",
                 f"{r['total_wall_s']:.1f}",
                 ratio,
+                f"{r['cpu_s_per_run']:.2f}",
                 same,
             ]
         )
@@ -180,6 +199,7 @@ def print_record(record: dict) -> None:
                 "campaign wall [s]",
                 "command wall [s]",
                 "runs/min / jobs 1",
+                "CPU [s] / run",
                 "per-run figures = jobs 1",
             ),
             rows,
