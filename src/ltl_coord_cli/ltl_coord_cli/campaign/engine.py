@@ -21,6 +21,7 @@ import datetime
 import signal
 import threading
 import time as wallclock
+import traceback
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -54,6 +55,14 @@ class CampaignStopped(Exception):
         self.code = code
         self.held = held  # runs in the journal
         self.total = total
+
+
+class _Lost(Exception):
+    """The cluster is gone from under the campaign (the scheduler, or every worker for too long)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(reason)
+        self.reason = reason
 
 
 @dataclass(frozen=True)
@@ -236,8 +245,6 @@ def run_campaign(
             message = _killed_worker_message(exc, options.seed, task.index)
             trace = ""
         else:
-            import traceback
-
             message = f"the task raised {type(exc).__name__}: {exc}"
             trace = "".join(traceback.format_tb(future.traceback()))
         if task.kind == "run":
@@ -320,9 +327,3 @@ def run_campaign(
         resumed_runs=len(contents.runs),
         workers_lost=workers_lost,
     )
-
-
-class _Lost(Exception):
-    def __init__(self, reason: str) -> None:
-        super().__init__(reason)
-        self.reason = reason
