@@ -114,8 +114,8 @@ LAYER_RULES: dict[str, tuple[str, ...]] = {
         "ltl_coord_cli.campaign",
     ),
     "launch": ("ltl_coord_cli.commands", "ltl_coord_cli.bench", "ltl_coord_cli.campaign"),
-    "bench": ("ltl_coord_cli.commands", "ltl_coord_cli.campaign"),
     "campaign": ("ltl_coord_cli.commands", "ltl_coord_cli.bench"),
+    "bench": ("ltl_coord_cli.commands",),
 }
 
 

@@ -2,7 +2,8 @@
 
 - `main`: the entry point; every verb and every layer's error types;
 - `commands/`: one module per verb, argument parsing and printing only;
-- `campaign/`, `bench/`: randomized safety campaigns and benchmarks, built on the layers below;
+- `bench/`: the benchmarks (campaigns among them);
+- `campaign/`: randomized safety campaigns on Dask;
 - `launch/`: starting and supervising a team of ROS processes (orchestration, virtual hosts,
   faults, domains, shared memory, recording, graph observation, rate budget, team size);
 - `outputs/`: what a run writes and how it is read back, checked and shown (run files, figures,
