@@ -255,3 +255,22 @@ def test_a_real_bug_keeps_its_traceback(monkeypatch):
     monkeypatch.setattr(check, "run", broken)
     with pytest.raises(ZeroDivisionError):
         main(["check", "somewhere"])
+
+
+@pytest.mark.parametrize(
+    ("value", "words"),
+    [
+        (-1.0, ("must be above simulation.a_hat0 = 0",)),
+        (1.5, ("uncertainty bound", "needs a_bar >= 2.22222")),
+        (float("inf"), ("must be finite",)),
+        (30.0, ("held damper", "needs a_bar < ")),
+    ],
+    ids=["negative", "below-uncertainty", "infinite", "unstable"],
+)
+def test_bad_adaptation_bound(capsys, tmp_path, value, words):
+    d = _paper()
+    d["agent_defaults"]["a_bar"] = value
+    path = _write(tmp_path, d)
+    code, _, err = _cli(capsys, "run", str(path), "--backend", "inprocess", "--out", str(tmp_path / "run"))
+    _one_line_error(code, err, str(path), "agent_defaults.a_bar", *words)
+    assert not (tmp_path / "run").exists()

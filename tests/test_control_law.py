@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ltl_coord_core.control import barrier
-from ltl_coord_core.control.adaptation import adapt, adaptation_rate
+from ltl_coord_core.control.adaptation import AdaptationLaw, ProjectionBounds, adapt, adaptation_rate, fade
 from ltl_coord_core.control.control_law import (
     ControlParams,
     PairCache,
@@ -324,7 +324,11 @@ def lyapunov(params, inertia, a_true, x, v, a_hat, goal, active, n0) -> float:
     return value
 
 
-def test_lyapunov_function_does_not_increase_along_closed_loop() -> None:
+@pytest.mark.parametrize("a_bar", [None, 1.7], ids=["paper", "projection"])
+def test_lyapunov_function_does_not_increase_along_closed_loop(a_bar: float | None) -> None:
+    """Under eq. (4) and under its projection (a_bar 1.7: a_in = 1.53 above every a_i, and the
+    estimates reach the layer), V decreases by the proof's dissipation plus, for the projection,
+    the module doc's term c(a_hat) (a_hat - a_i) fbar ||v||^2."""
     n = 5
     rng = np.random.default_rng(3)
     b = rng.uniform(1, 2, size=n)
@@ -343,6 +347,8 @@ def test_lyapunov_function_does_not_increase_along_closed_loop() -> None:
     # agent 2 (row 1) is active; start moving so collision/connectivity terms matter
     v = rng.normal(scale=1.5, size=(n, 3))
     a_hat = np.zeros(n)
+    bounds = None if a_bar is None else ProjectionBounds(0.0, a_bar)
+    laws = [AdaptationLaw(params[i].mu_a, fbar_scale, bounds) for i in range(n)]
     d_con = np.full(n, 4.0)
     n0 = team_n0(x, d_con)
     active = 1
@@ -351,6 +357,7 @@ def test_lyapunov_function_does_not_increase_along_closed_loop() -> None:
     inertia = dyn.inertia
     values = [lyapunov(params, inertia, a_true, x, v, a_hat, goals[active], active, n0)]
     dissipated = 0.0
+    reached = 0.0
     state = np.stack((x, v))
     for k in range(1500):
         x, v = state
@@ -359,7 +366,13 @@ def test_lyapunov_function_does_not_increase_along_closed_loop() -> None:
         #                  = -sum_i (mu_i + alpha_i ||x_i|| (1 + sin(w1_i t + w2_i))) ||v_i||^2
         rate = params[0].mu + alpha * np.linalg.norm(x, axis=1) * (1 + np.sin(w1 * k * period + w2))
         dissipated += period * float(rate @ np.sum(v * v, axis=1))
-        a_hat = np.array([adapt(a_hat[i], params[i].mu_a, fbar_scale, x[i], v[i], period) for i in range(n)])
+        if bounds is not None:
+            # the projection's own term of dV/dt (adaptation module doc), >= 0 here since a_i <= a_in
+            fbar = fbar_scale * np.linalg.norm(x, axis=1)
+            fades = np.array([fade(bounds, a) for a in a_hat])
+            dissipated += period * float(np.sum(fades * (a_hat - a_true) * fbar * np.sum(v * v, axis=1)))
+        a_hat = np.array([laws[i].step(a_hat[i], x[i], v[i], period) for i in range(n)])
+        reached = max(reached, float(a_hat.max()))
         state = integ.advance(k * period, state, u)
         values.append(lyapunov(params, inertia, a_true, state[0], state[1], a_hat, goals[active], active, n0))
     values = np.array(values)
@@ -371,6 +384,8 @@ def test_lyapunov_function_does_not_increase_along_closed_loop() -> None:
     # and it decreases by the dissipation of the proof (rectangle rule at the sampled states)
     assert values[0] - values[-1] == pytest.approx(dissipated, rel=0.02)
     assert values[-1] < 0.9 * values[0]
+    if bounds is not None:
+        assert bounds.inner < reached <= bounds.bar  # the projection acted
 
 
 def test_params_from_scenario_like_spec() -> None:

@@ -23,7 +23,7 @@ from ltl_coord_core.scenario import (
 TOP_ALLOWED = "points, agents, gains, simulation, name, description, agent_defaults"
 AGENT_ALLOWED = (
     "id, priority, initial_position, labels, formula, radius, d_con, inertia, "
-    "gravity, uncertainty, fbar_scale, services"
+    "gravity, uncertainty, fbar_scale, a_bar, services"
 )
 
 
@@ -111,7 +111,7 @@ def test_unknown_gain_key():
     d["gains"]["mu_colx"] = 1.0
     assert error_of(d) == (
         "gains.mu_colx",
-        "unknown key (allowed: mu_c, mu, mu_a, mu_con, mu_col, beta_col_bar, beta_con_bar, beta)",
+        "unknown key (allowed: mu_c, mu, mu_a, mu_con, mu_col, beta_col_bar, beta_con_bar, beta, adaptation)",
     )
 
 
@@ -590,3 +590,121 @@ def test_paper_draws_distinct_per_agent():
     sc = load_scenario(default_scenario_path())
     assert len({a.inertia[0, 0] for a in sc.agents}) == 5
     assert len({a.w1 for a in sc.agents}) == 5
+
+
+# ---------------------------------------------------------------- adaptation law and its bound
+# base(): b_i = 1.5 kg, T = 0.01 s, mu = 25, alpha = 1, fbar_scale = 1, workspace R = 10 m (c1):
+# the held damper allows a_bar < (2 * 1.5 / 0.01 - 25) / 10 = 27.5; the uncertainty bound a_i <= 1
+# must lie at or below the inner edge 0.9 a_bar, so a_bar >= 1 / 0.9.
+
+
+def test_adaptation_defaults_to_projection_with_default_bound():
+    sc = parse(base())
+    assert sc.gains.adaptation == "projection"
+    assert [a.a_bar for a in sc.agents] == [8.0, 8.0, 8.0]
+
+
+def test_paper_law_has_no_bound():
+    d = base()
+    d["gains"]["adaptation"] = "paper"
+    sc = parse(d)
+    assert sc.gains.adaptation == "paper"
+    assert [a.a_bar for a in sc.agents] == [None, None, None]
+
+
+def test_bound_per_agent_and_in_defaults():
+    d = base()
+    d["agent_defaults"]["a_bar"] = 5.0
+    d["agents"][2]["a_bar"] = 20.0
+    assert [a.a_bar for a in parse(d).agents] == [5.0, 5.0, 20.0]
+
+
+def test_default_bound_shrinks_to_the_stable_range():
+    d = base()
+    d["agent_defaults"]["inertia"] = 0.2  # (2 * 0.2 / 0.01 - 25) / 10 = 1.5; 0.9 x 1.5 = 1.35
+    d["agent_defaults"]["uncertainty"]["alpha"] = 0.5
+    assert [a.a_bar for a in parse(d).agents] == pytest.approx([1.35] * 3)
+
+
+def test_unknown_adaptation_law():
+    d = base()
+    d["gains"]["adaptation"] = "sigma"
+    assert error_of(d) == ("gains.adaptation", "must be one of paper, projection, got string 'sigma'")
+
+
+def test_bound_with_paper_law_refused():
+    d = base()
+    d["gains"]["adaptation"] = "paper"
+    d["agents"][1]["a_bar"] = 5.0
+    assert error_of(d) == ("agents[1].a_bar", "gains.adaptation: paper has no bound; remove the key")
+
+
+@pytest.mark.parametrize("value", [-1.0, 0.0, 0.5])
+def test_bound_not_above_a_hat0(value):
+    d = base()
+    d["simulation"]["a_hat0"] = 0.5
+    d["agents"][0]["a_bar"] = value
+    key, message = error_of(d)
+    assert key == "agents[0].a_bar"
+    assert message == f"agent 1: a_bar = {value:g} must be above simulation.a_hat0 = 0.5"
+
+
+def test_bound_not_finite():
+    text = yaml.safe_dump(base(), sort_keys=False).replace(
+        "  fbar_scale: 1.0\n", "  fbar_scale: 1.0\n  a_bar: .inf\n"
+    )
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(text)
+    assert (info.value.key, info.value.message) == ("agent_defaults.a_bar", "must be finite, got inf")
+
+
+def test_bound_not_a_number():
+    d = base()
+    d["agents"][2]["a_bar"] = "high"
+    assert error_of(d) == ("agents[2].a_bar", "must be a number, got string 'high'")
+
+
+def test_bound_below_the_uncertainty_bound():
+    d = base()
+    d["agents"][1]["a_bar"] = 1.1  # inner edge 0.99 < a_i <= 1
+    key, message = error_of(d)
+    assert key == "agents[1].a_bar"
+    assert message == (
+        "agent 2: a_bar = 1.1 leaves the uncertainty bound a_i <= alpha / fbar_scale = 1 above the "
+        "projection's inner edge; needs a_bar >= 1.11111"
+    )
+    d["agents"][1]["a_bar"] = 1.0 / 0.9 + 1e-9
+    parse(d)
+
+
+def test_uncertainty_bound_of_a_random_alpha_is_its_range():
+    d = base()
+    d["agent_defaults"]["uncertainty"]["alpha"] = {"random": [0.5, 3.0]}
+    d["agent_defaults"]["fbar_scale"] = 2.0  # a_i <= 3 / 2: needs a_bar >= 1.5 / 0.9
+    d["agent_defaults"]["a_bar"] = 1.6
+    key, message = error_of(d)
+    assert key == "agent_defaults.a_bar"
+    assert "alpha / fbar_scale = 1.5 " in message and message.endswith("needs a_bar >= 1.66667")
+
+
+def test_bound_beyond_the_stable_damper():
+    d = base()
+    d["agents"][0]["a_bar"] = 27.5
+    key, message = error_of(d)
+    assert key == "agents[0].a_bar"
+    assert message == (
+        "agent 1: a_bar = 27.5 makes the held damper (a_bar fbar_scale R + mu) T / b_i >= 2 at the "
+        "workspace size R = 10 m (b_i = 1.5 kg); needs a_bar < 27.5"
+    )
+    d["agents"][0]["a_bar"] = 27.4
+    parse(d)
+
+
+def test_default_bound_refused_when_no_bound_fits():
+    d = base()
+    d["agent_defaults"]["inertia"] = 0.2  # largest stable 1.5, default 1.35 < 1 / 0.9 ... fits
+    d["agent_defaults"]["uncertainty"]["alpha"] = 1.3  # needs 1.3 / 0.9 = 1.444 > 1.35
+    key, message = error_of(d)
+    assert key == "agents[0].a_bar"
+    assert message.startswith("agent 1: the default a_bar = 1.35 (min(8, 0.9 x the largest stable 1.5))")
+    assert message.endswith("needs a_bar >= 1.44444; set a_bar or gains.adaptation: paper")

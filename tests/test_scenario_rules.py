@@ -98,7 +98,7 @@ def test_unknown_agent_default_key():
     d["agent_defaults"]["colour"] = "red"
     assert error_of(d) == (
         "agent_defaults.colour",
-        "unknown key (allowed: radius, d_con, inertia, gravity, uncertainty, fbar_scale)",
+        "unknown key (allowed: radius, d_con, inertia, gravity, uncertainty, fbar_scale, a_bar)",
     )
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ltl_coord_core.commands import EventConflict
-from ltl_coord_core.control.adaptation import adapt
+from ltl_coord_core.control.adaptation import AdaptationLaw, ProjectionBounds
 from ltl_coord_core.control.control_law import (
     ControlParams,
     PairCache,
@@ -119,7 +119,7 @@ class AgentCore:
     known_ids: frozenset[int]
     control_period: float  # T [s]
     a_hat: float
-    mu_a: float
+    adaptation: AdaptationLaw  # eq. (4) or the projection law (`control.adaptation`)
     hold_rule: SampleTimeRule  # the requested hold of each answer
     latest_only: bool = False
     n0: frozenset[int] | None = None
@@ -158,7 +158,7 @@ class AgentCore:
             known_ids=frozenset(a.id for a in scenario.agents),
             control_period=scenario.simulation.control_period,
             a_hat=float(scenario.simulation.a_hat0),
-            mu_a=float(scenario.gains.mu_a),
+            adaptation=adaptation_law(scenario, spec.id),
             hold_rule=SampleTimeRule(
                 scenario.simulation.control_period,
                 spec.radius,
@@ -398,8 +398,8 @@ class AgentCore:
             self._events[event.turn] = (k, event)
         # the interval since the last answered sample [s] (T before the first)
         elapsed = period if self.last_step < 0 else (t_ns - self.last_time_ns) / 1e9
-        # eq. (4), once per answered sample from the state sampled at t_k
-        self.a_hat = adapt(a_hat, self.mu_a, self.params.fbar_scale, xl, v.tolist(), elapsed)
+        # eq. (4) (or its projection), once per answered sample from the state sampled at t_k
+        self.a_hat = self.adaptation.step(a_hat, xl, v.tolist(), elapsed)
         self.last_time_ns = t_ns
         self.last_step = k
         # positional, in field order (step, time, u, active, event, a_hat, kappa, plan_index,
@@ -446,6 +446,11 @@ class AgentCore:
             raise ValueError(f"agent {self.agent_id}: restore to negative step {last_step}")
         if not math.isfinite(a_hat):
             raise ValueError(f"agent {self.agent_id}: restore with non-finite a_hat {a_hat}")
+        bounds = self.adaptation.bounds
+        if bounds is not None and not bounds.low <= a_hat <= bounds.bar:
+            raise ValueError(
+                f"agent {self.agent_id}: restore with a_hat {a_hat} outside [{bounds.low}, {bounds.bar}]"
+            )
         self._set_n0(n0, "restore")
         self.last_step = int(last_step)
         self.last_time_ns = (
@@ -483,6 +488,13 @@ def _all_finite(values: list[float]) -> bool:
 def _identity(step: int, event: GoalEvent) -> tuple[int, int, int, str, frozenset[str], int]:
     """What two copies of one event must share (not `position`, see the module doc)."""
     return (step, event.turn, event.agent, event.point, event.services, event.plan_index)
+
+
+def adaptation_law(scenario: Scenario, agent_id: int) -> AdaptationLaw:
+    """Agent `agent_id`'s adaptation law as the scenario says (`gains.adaptation`, `a_bar`)."""
+    spec = scenario.agent(agent_id)
+    bounds = None if spec.a_bar is None else ProjectionBounds(scenario.simulation.a_hat0, spec.a_bar)
+    return AdaptationLaw(float(scenario.gains.mu_a), float(spec.fbar_scale), bounds)
 
 
 def scenario_initial_neighbours(scenario: Scenario, agent_id: int) -> frozenset[int]:

@@ -14,7 +14,7 @@ Keys (units in brackets; `scenarios/paper.yaml` is a commented example):
 
     name: str (optional, default: file stem)      description: str (optional)
     points: {NAME: [x, y, z] [m], ...}            (file order kept)
-    agent_defaults: {any of radius, d_con, inertia, gravity, uncertainty, fbar_scale}
+    agent_defaults: {any of radius, d_con, inertia, gravity, uncertainty, fbar_scale, a_bar}
     agents:                                        (list; sorted by id after loading)
       - id: int >= 1, unique
         priority: int, distinct (normalised to 1..N by rank; 1 is active first)
@@ -24,9 +24,11 @@ Keys (units in brackets; `scenarios/paper.yaml` is a commented example):
         gravity: [gx, gy, gz] [N] | {acceleration: [ax, ay, az]} [m/s^2] (g_i = B_i a)
         uncertainty: {alpha: >= 0 [1/s], w1: [rad/s], w2: [rad]}, each a number or {random: [lo, hi]}
         fbar_scale: > 0 (fbar_i(x) = fbar_scale ||x_i||, Assumption 1)
+        a_bar: upper bound of a_hat_i under the projection law (optional; see below)
         labels: {POINT: [service, ...], ...}   services: [..] (optional, default: all in labels)
         formula: LTL over the agent's services
-    gains: {mu_c, mu, mu_a, mu_con, mu_col, beta_col_bar, beta_con_bar: > 0; beta: > 0, default 1}
+    gains: {mu_c, mu, mu_a, mu_con, mu_col, beta_col_bar, beta_con_bar: > 0; beta: > 0, default 1;
+            adaptation: projection (default) | paper}
     simulation: {duration [s], control_period [s], integration_step [s] (divides the period),
                  seed: int >= 0, a_hat0: number (default 0)}
 
@@ -43,10 +45,20 @@ Checked beyond the types: Assumption 2 at t0 (no two agents touch or overlap, no
 min(d_con,i, d_con,j), the graph of edges ||x_i - x_j|| <= min(d_con,i, d_con,j) connected),
 the sensing-radius condition, label points and services defined, formulas parse and use only the
 agent's services.
+
+Adaptation law (`ltl_coord_core.control.adaptation`): `gains.adaptation: paper` is eq. (4), whose
+estimate grows without bound (no `a_bar` key is then allowed); `projection` (the default) keeps
+a_hat_i in [a_hat0, a_bar_i]. `a_bar` (per agent or in agent_defaults) must be finite, above a_hat0,
+leave the scenario's own uncertainty bound a_i <= alpha_max / fbar_scale (alpha_max: alpha, or the
+upper end of its random range) at or below the projection's inner edge a_hat0 + 0.9 (a_bar -
+a_hat0), and keep the held damper of eq. (3) stable at the workspace size R (the largest ||c_k||
+and ||x_i(0)||): (a_bar fbar_scale R + mu) T / b_i < 2, b_i the smallest eigenvalue of B_i.
+Without the key a_bar_i = min(`A_BAR_DEFAULT`, 0.9 x the largest stable value), checked the same.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import zlib
 from dataclasses import dataclass
@@ -104,6 +116,8 @@ class AgentSpec:
     labels: dict[str, frozenset[str]]  # point -> services available there
     services: frozenset[str]  # Psi_i
     formula: str
+    # upper bound of a_hat_i under the projection law [N*s/m^2 for fbar in m]; None: eq. (4)
+    a_bar: float | None = None
 
 
 @dataclass(frozen=True)
@@ -116,6 +130,7 @@ class Gains:
     beta_col_bar: float
     beta_con_bar: float
     beta: float  # plan cost weight of the suffix
+    adaptation: str = "projection"  # "paper": eq. (4); "projection": a_hat_i kept in [a_hat0, a_bar_i]
 
 
 @dataclass(frozen=True)
@@ -329,6 +344,12 @@ DURATION = (0.0, 1e6, " s")
 PERIOD = (1e-6, 10.0, " s")
 A_HAT0 = (0.0, 1e6, "")
 MAX_SUBSTEPS = 10_000
+ADAPTATION_LAWS = ("paper", "projection")
+# Default a_bar_i: in the paper run a_hat_i reaches 6.7 by t = 1000 s while the true a_i < 2, and
+# the held damper of its agents (b_i in (1, 2), R = 17.3 m) allows a_hat_i up to 10.1-21; 8 keeps
+# the projection's inner edge (0.9 x 8 = 7.2) above every estimate of those 1000 s.
+A_BAR_DEFAULT = 8.0
+A_BAR_STABLE_FRACTION = 0.9  # default at most this fraction of the largest stable a_bar
 UINT32_MAX = 2**32 - 1
 PRIORITY = (-(2**31), 2**31 - 1, "")
 
@@ -382,6 +403,7 @@ _TOP_REQUIRED = ("points", "agents", "gains", "simulation")
 _TOP_OPTIONAL = ("name", "description", "agent_defaults")
 _AGENT_REQUIRED = ("id", "priority", "initial_position", "labels", "formula")
 _AGENT_DEFAULTABLE = ("radius", "d_con", "inertia", "gravity", "uncertainty", "fbar_scale")
+_AGENT_OPTIONAL_DEFAULTABLE = ("a_bar",)  # allowed in agent_defaults, required nowhere
 _AGENT_OPTIONAL = ("services",)
 _GAIN_KEYS = ("mu_c", "mu", "mu_a", "mu_con", "mu_col", "beta_col_bar", "beta_con_bar")
 _SIM_REQUIRED = ("duration", "control_period", "integration_step", "seed")
@@ -394,6 +416,7 @@ class _Builder:
         self.data = data
         self.name_default = name_default
         self.path = path
+        self._agent_maps: dict[int, tuple[str, dict[str, Any]]] = {}  # id -> (key path, its mapping)
 
     def build(self) -> Scenario:
         if self.data is None:
@@ -408,6 +431,7 @@ class _Builder:
         points = self._points(top["points"])
         defaults = self._defaults(top.get("agent_defaults", {}))
         agents = self._agents(top["agents"], defaults, points, simulation.seed)
+        agents = self._adaptation_bounds(agents, defaults, gains, simulation, points)
         return Scenario(self.path, name, points, agents, gains, simulation)
 
     # -- sections ------------------------------------------------------------------------
@@ -460,10 +484,15 @@ class _Builder:
     def _gains(self, value: Any) -> Gains:
         key = "gains"
         m = _mapping(value, key)
-        _check_keys(m, key, _GAIN_KEYS, ("beta",))
+        _check_keys(m, key, _GAIN_KEYS, ("beta", "adaptation"))
         vals = {k: _ranged(m[k], _join(key, k), GAIN, open_lo=True) for k in _GAIN_KEYS}
         beta = _ranged(m.get("beta", 1.0), "gains.beta", GAIN, open_lo=True)
-        return Gains(beta=beta, **vals)
+        law = m.get("adaptation", "projection")
+        if law not in ADAPTATION_LAWS:
+            raise ScenarioError(
+                "gains.adaptation", f"must be one of {', '.join(ADAPTATION_LAWS)}, got {_type_name(law)}"
+            )
+        return Gains(beta=beta, adaptation=law, **vals)
 
     def _points(self, value: Any) -> dict[str, np.ndarray]:
         m = _mapping(value, "points")
@@ -473,7 +502,7 @@ class _Builder:
 
     def _defaults(self, value: Any) -> dict[str, tuple[Any, str]]:
         m = _mapping(value, "agent_defaults")
-        _check_keys(m, "agent_defaults", (), _AGENT_DEFAULTABLE)
+        _check_keys(m, "agent_defaults", (), _AGENT_DEFAULTABLE + _AGENT_OPTIONAL_DEFAULTABLE)
         return {k: (v, _join("agent_defaults", k)) for k, v in m.items()}
 
     def _agents(
@@ -493,7 +522,9 @@ class _Builder:
         for index, item in enumerate(value):
             key = _join("agents", index)
             m = _mapping(item, key)
-            _check_keys(m, key, _AGENT_REQUIRED, _AGENT_DEFAULTABLE + _AGENT_OPTIONAL)
+            _check_keys(
+                m, key, _AGENT_REQUIRED, _AGENT_DEFAULTABLE + _AGENT_OPTIONAL_DEFAULTABLE + _AGENT_OPTIONAL
+            )
             for k in _AGENT_DEFAULTABLE:
                 if k not in m and k not in defaults:
                     raise ScenarioError(_join(key, k), "required key missing (not in agent_defaults either)")
@@ -530,6 +561,7 @@ class _Builder:
         ]
         specs.sort(key=lambda a: a.id)
         keys = {agent_id: key for _, key, _, agent_id, _ in raw}
+        self._agent_maps = {agent_id: (key, m) for _, key, m, agent_id, _ in raw}
         _check_sensing_radii(specs, keys)
         _check_assumption_2(specs, keys)
         return tuple(specs)
@@ -592,6 +624,49 @@ class _Builder:
             services=services,
             formula=formula,
         )
+
+    def _adaptation_bounds(
+        self,
+        agents: tuple[AgentSpec, ...],
+        defaults: dict[str, tuple[Any, str]],
+        gains: Gains,
+        sim: SimulationSpec,
+        points: dict[str, np.ndarray],
+    ) -> tuple[AgentSpec, ...]:
+        """Each agent's a_bar_i under the projection law, checked (module doc); None under eq. (4)."""
+        if gains.adaptation == "paper":
+            for key, m in self._agent_maps.values():
+                if "a_bar" in m:
+                    raise ScenarioError(
+                        _join(key, "a_bar"), "gains.adaptation: paper has no bound; remove the key"
+                    )
+            if "a_bar" in defaults:
+                raise ScenarioError(
+                    defaults["a_bar"][1], "gains.adaptation: paper has no bound; remove the key"
+                )
+            return agents
+        # workspace size R [m]: the farthest point of interest or initial position from the origin
+        places = [*points.values(), *(a.initial_position for a in agents)]
+        radius = max(float(np.linalg.norm(p)) for p in places)
+        out = []
+        for spec in agents:
+            key, m = self._agent_maps[spec.id]
+            if "a_bar" in m:
+                given, where = m["a_bar"], _join(key, "a_bar")
+            else:
+                given, where = defaults.get("a_bar", (None, _join(key, "a_bar")))
+            alpha_max = self._alpha_max(spec, m, defaults)
+            a_bar = _adaptation_bound(spec, given, where, gains, sim, radius, alpha_max)
+            out.append(dataclasses.replace(spec, a_bar=a_bar))
+        return tuple(out)
+
+    def _alpha_max(self, spec: AgentSpec, m: dict[str, Any], defaults: dict[str, tuple[Any, str]]) -> float:
+        """The scenario's own bound on alpha_i: the value, or the upper end of its random range."""
+        value = m["uncertainty"] if "uncertainty" in m else defaults["uncertainty"][0]
+        alpha = value["alpha"]
+        if isinstance(alpha, dict):
+            return float(alpha["random"][1])
+        return spec.alpha
 
     # -- agent fields ----------------------------------------------------------------------
 
@@ -712,6 +787,55 @@ class _Builder:
                 f"agent {agent_id}: proposition {unknown[0]!r} is not a service of this agent "
                 f"(services: {', '.join(sorted(services)) or 'none'})",
             )
+
+
+def _adaptation_bound(
+    spec: AgentSpec,
+    given: Any,
+    key: str,
+    gains: Gains,
+    sim: SimulationSpec,
+    radius: float,
+    alpha_max: float,
+) -> float:
+    """a_bar_i: `given` (None: the default) checked against a_hat0, the uncertainty bound and
+    the held damper's stable range at the workspace size `radius` [m] (module doc)."""
+    from ltl_coord_core.control.adaptation import LAYER
+
+    low = sim.a_hat0
+    b_min = float(np.linalg.eigvalsh(spec.inertia)[0])
+    # held damper of eq. (3): (a_bar fbar_scale R + mu) T / b_i < 2  =>  a_bar < stable
+    margin = 2.0 * b_min / sim.control_period - gains.mu
+    stable = margin / (spec.fbar_scale * radius) if radius > 0 else math.inf
+    # Lyapunov argument of the projection: a_i <= a_in = low + (1 - LAYER) (a_bar - low)
+    a_max = alpha_max / spec.fbar_scale
+    needed = low + (a_max - low) / (1.0 - LAYER) if a_max > low else low
+    if given is None:
+        a_bar = min(A_BAR_DEFAULT, A_BAR_STABLE_FRACTION * stable)
+        what = (
+            f"agent {spec.id}: the default a_bar = {a_bar:.6g} (min({_fmt(A_BAR_DEFAULT)}, "
+            f"{A_BAR_STABLE_FRACTION} x the largest stable {stable:.6g}))"
+        )
+        hint = "; set a_bar or gains.adaptation: paper"
+    else:
+        a_bar = _real(given, key)
+        what = f"agent {spec.id}: a_bar = {_fmt(a_bar)}"
+        hint = ""
+    if not a_bar > low:
+        raise ScenarioError(key, f"{what} must be above simulation.a_hat0 = {_fmt(low)}{hint}")
+    if a_bar < needed:
+        raise ScenarioError(
+            key,
+            f"{what} leaves the uncertainty bound a_i <= alpha / fbar_scale = {a_max:.6g} above the "
+            f"projection's inner edge; needs a_bar >= {needed:.6g}{hint}",
+        )
+    if not a_bar < stable:
+        raise ScenarioError(
+            key,
+            f"{what} makes the held damper (a_bar fbar_scale R + mu) T / b_i >= 2 at the workspace "
+            f"size R = {radius:.6g} m (b_i = {b_min:.6g} kg); needs a_bar < {stable:.6g}{hint}",
+        )
+    return a_bar
 
 
 def _check_sensing_radii(specs: list[AgentSpec], keys: dict[int, str]) -> None:

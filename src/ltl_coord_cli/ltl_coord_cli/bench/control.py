@@ -35,7 +35,7 @@ def _per_call_us(fn, number: int = 20000) -> float:
 
 def closed_loop(scenario, goal: np.ndarray, duration: float, step: float) -> tuple[np.ndarray, dict]:
     """Positions at every control step of the fixed-mode closed loop, and its figures."""
-    from ltl_coord_core.control.adaptation import adapt
+    from ltl_coord_core.agent_core import adaptation_law
     from ltl_coord_core.control.control_law import ControlParams, control_input, initial_neighbours
     from ltl_coord_core.sim.dynamics import DynamicsParams
     from ltl_coord_core.sim.integrator import HeldInputIntegrator
@@ -46,6 +46,7 @@ def closed_loop(scenario, goal: np.ndarray, duration: float, step: float) -> tup
     sim = scenario.simulation
     period = sim.control_period
     params = [ControlParams.from_spec(a, scenario.gains) for a in agents]
+    laws = [adaptation_law(scenario, a.id) for a in agents]
     integ = HeldInputIntegrator(DynamicsParams.from_agents(agents), period, step)
     radii = np.array([a.radius for a in agents])
     d_con = np.array([a.d_con for a in agents])
@@ -76,7 +77,7 @@ def closed_loop(scenario, goal: np.ndarray, duration: float, step: float) -> tup
             u[i] = control_input(
                 params[i], x[i], v[i], a_hat[i], goal, active[i], x[nb], radii[nb], d_con[nb], n0[i][nb]
             )
-            a_hat[i] = adapt(a_hat[i], params[i].mu_a, params[i].fbar_scale, x[i], v[i], period)
+            a_hat[i] = laws[i].step(a_hat[i], x[i], v[i], period)
         cpu_control += time.process_time() - c0
         state = integ.advance(k * period, state, u, monitor.observe)
         out[k + 1] = state[0]

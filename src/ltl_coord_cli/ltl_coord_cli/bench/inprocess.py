@@ -3,7 +3,7 @@
 Runs the paper scenario (default 1000 s at 100 Hz control, the target: under 10 s) and
 prints wall time, CPU time, steps/s and the goal times; then times the per-step pieces in
 isolation (one `control_input` per agent, one held-input RK4 period, one monitor observation,
-one `adapt` per agent, and the run loop's own bookkeeping with those pieces stubbed out).
+one adaptation step per agent, and the run loop's own bookkeeping with those pieces stubbed out).
 Also runnable as `python -m ltl_coord_cli.bench.inprocess`.
 """
 
@@ -35,7 +35,7 @@ def _per_call_us(fn, number: int = 20000) -> float:
 
 def breakdown(scenario, trajectory) -> dict[str, float]:
     """Microseconds per control step of each piece, measured on a mid-run state."""
-    from ltl_coord_core.control.adaptation import adapt
+    from ltl_coord_core.agent_core import adaptation_law
     from ltl_coord_core.control.control_law import ControlParams, PairCache, control_input
     from ltl_coord_core.sim.dynamics import DynamicsParams
     from ltl_coord_core.sim.integrator import HeldInputIntegrator
@@ -74,9 +74,11 @@ def breakdown(scenario, trajectory) -> dict[str, float]:
     index = {i: r for r, i in enumerate(trajectory["agent_ids"].tolist())}
     monitor = InvariantMonitor([a.id for a in agents], radii, d_con, [(index[i], index[j]) for i, j in edges])
 
+    laws = [adaptation_law(scenario, a.id) for a in agents]
+
     def adaptation():
         for r in range(n):
-            adapt(1.0, 0.1, 1.0, x[r], v[r], sim.control_period)
+            laws[r].step(1.0, x[r], v[r], sim.control_period)
 
     return {
         "control_input (all agents)": _per_call_us(control, 5000),
@@ -96,6 +98,7 @@ def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
 
     import ltl_coord_core.agent_core as agent_core
     import ltl_coord_core.sim.inprocess as inprocess
+    from ltl_coord_core.control.adaptation import AdaptationLaw
     from ltl_coord_core.sim.integrator import HeldInputIntegrator
 
     zero = np.zeros(3)
@@ -104,7 +107,9 @@ def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
         patches.enter_context(
             mock.patch.object(agent_core, "control_input_and_barriers", lambda *a: (zero, 1.0, 1.0))
         )
-        patches.enter_context(mock.patch.object(agent_core, "adapt", lambda a_hat, *rest: a_hat))
+        patches.enter_context(
+            mock.patch.object(AdaptationLaw, "step", lambda self, a_hat, *rest: a_hat)
+        )
         patches.enter_context(
             mock.patch.object(
                 HeldInputIntegrator, "advance", lambda self, t, state, u, observer=None, hold=None: state
