@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -22,6 +23,8 @@ from ltl_coord_core.control.adaptation import (
     adaptation_rate,
     projection_term,
 )
+from ltl_coord_core.scenario import default_scenario_path, parse_scenario
+from ltl_coord_core.sim.inprocess import run_inprocess
 
 finite = st.floats(min_value=-1e3, max_value=1e3, allow_nan=False, allow_infinity=False)
 vectors = st.lists(finite, min_size=3, max_size=3)
@@ -169,3 +172,28 @@ def test_law_uses_eq4_rate() -> None:
     expected = 8.0 - (8.0 - a) * math.exp(-0.01 * 9.0 / 0.8)
     assert adaptation_rate(0.1, 2.0, x, v) == pytest.approx(9.0)
     assert AdaptationLaw(0.1, 2.0, bounds).step(a, x, v, 0.01) == pytest.approx(expected, rel=1e-14)
+
+
+def _fast_adaptation_scenario(law: str):
+    """The paper scenario with a tenfold adaptation gain and, for the projection, a_bar = 2.5
+    (inner edge 2.25, just above the uncertainty bound a_i < 2): agent 1 reaches it within 60 s."""
+    d = yaml.safe_load(default_scenario_path().read_text())
+    d["gains"]["mu_a"] = 1.0
+    d["gains"]["adaptation"] = law
+    if law == "projection":
+        d["agent_defaults"]["a_bar"] = 2.5
+    return parse_scenario(yaml.safe_dump(d))
+
+
+def test_a_run_whose_bound_is_reached_keeps_the_estimate_there_and_every_invariant(plans) -> None:
+    bounded = run_inprocess(_fast_adaptation_scenario("projection"), duration=60.0, plans=plans)
+    s = bounded.summary
+    assert s["ok"] and not s["collisions"] and not s["connectivity_breaks"] and not s["non_finite"]
+    a = np.asarray(bounded.trajectory["a_hat"])
+    assert np.isfinite(a).all()
+    assert a.max() <= 2.5 and np.all(np.diff(a, axis=0) >= 0.0)
+    assert 2.5 - s["a_hat_final"]["1"] < 1e-3  # agent 1's estimate sits at its bound
+    assert s["goals_reached"] >= 1
+    # the same gain under eq. (4) goes past the bound: the projection is what held it
+    paper = run_inprocess(_fast_adaptation_scenario("paper"), duration=60.0, plans=plans)
+    assert paper.summary["a_hat_max"] > 2.6

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import struct
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -32,6 +33,93 @@ INTERIOR_FACTOR = 1.5
 
 def _close(a: float, b: float, scale: float = 1.0) -> bool:
     return abs(a - b) <= ABS_TOL * scale + REL_TOL * max(abs(a), abs(b))
+
+
+def full_rate_until(run: RunFiles) -> float:
+    """Time [s] before which the record holds every exchange (inf: a record kept whole)."""
+    record = run.summary["record"]
+    until = record["full_rate_until"]
+    return float(until) if record["decimated"] and until is not None else math.inf
+
+
+def consecutive_pairs(run: RunFiles) -> np.ndarray:
+    """(K,) bool: rows k, k + 1 are consecutive exchanges (both before `full_rate_until`)."""
+    t = np.asarray(run.trajectory["time"], dtype=float)
+    return np.asarray(t[1:] < full_rate_until(run))
+
+
+def _window_mismatches(run: RunFiles, clearance: np.ndarray | None, ratio: np.ndarray | None) -> list[str]:
+    """A decimated record's per-window extremes against the summary and the kept rows: the
+    summary's figures are the windows' extremes; no kept row is beyond its window's extreme; a
+    window wholly at full rate, when the monitor saw exactly the samples, equals its rows'."""
+    traj = run.trajectory
+    s = run.summary
+    if "window_start" not in traj:
+        return ["summary.json says the record is decimated, but trajectory.npz has no window arrays"]
+    t = np.asarray(traj["time"], dtype=float)
+    start = np.asarray(traj["window_start"], dtype=float)
+    width = float(s["record"]["window"])
+    out: list[str] = []
+    if len(start) != s["record"]["windows"]:
+        out.append(f"record.windows = {s['record']['windows']!r}, trajectory.npz has {len(start)} windows")
+    if len(start) == 0 or not np.allclose(start, np.arange(len(start)) * width, rtol=0, atol=1e-9):
+        return out + ["the window starts are not the consecutive multiples of record.window"]
+    index = np.minimum(np.floor(t / width + 1e-9).astype(np.int64), len(start) - 1)
+    exact = s["substeps"] == 1
+    full = full_rate_until(run)
+    # windows wholly before full_rate_until: every exchange of theirs is a row
+    whole = (start + width) <= full + 1e-9
+    a_hat = traj.get("a_hat")
+    series = [
+        ("min_clearance", "window_min_clearance", clearance, np.minimum, np.nanmin, "m"),
+        ("max_edge_ratio", "window_max_edge_ratio", ratio, np.maximum, np.nanmax, ""),
+        (
+            "a_hat_max",
+            "window_max_abs_a_hat",
+            None if a_hat is None else np.abs(np.asarray(a_hat, dtype=float)),
+            np.maximum,
+            np.nanmax,
+            "",
+        ),
+    ]
+    for summary_key, key, per_row, better, pick, unit in series:
+        claimed_windows = np.asarray(traj[key], dtype=float)
+        if per_row is None or not np.isfinite(claimed_windows).any():
+            continue
+        overall = float(pick(claimed_windows))
+        claimed = {"min_clearance": s["min_clearance"], "max_edge_ratio": s["max_edge_ratio"]}.get(
+            summary_key, s["a_hat_max"]
+        )
+        if claimed is None or not _close(float(claimed), overall):
+            out.append(f"{summary_key} = {claimed!r}, but the record's windows give {overall:.9g}")
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a row with no finite value: skipped
+            row_value = pick(per_row, axis=1) if per_row.ndim == 2 else per_row
+        rows_per_window = np.full(len(start), np.inf if pick is np.nanmin else -np.inf)
+        finite = np.isfinite(row_value)
+        better.at(rows_per_window, index[finite], row_value[finite])
+        seen = np.isfinite(rows_per_window)
+        sign = 1.0 if pick is np.nanmin else -1.0
+        tol = ABS_TOL + REL_TOL * np.abs(rows_per_window[seen])
+        beyond = np.flatnonzero(sign * (claimed_windows[seen] - rows_per_window[seen]) > tol)
+        if beyond.size:
+            w = int(np.flatnonzero(seen)[beyond[0]])
+            out.append(
+                f"{key}[{w}] (t = {start[w]:g} s) = {claimed_windows[w]:.9g}{unit}, but a recorded "
+                f"sample of that window gives {rows_per_window[w]:.9g}{unit} ({beyond.size} windows)"
+            )
+        if exact or key == "window_max_abs_a_hat":
+            check = whole & seen
+            differ = np.flatnonzero(
+                check & ~np.isclose(claimed_windows, rows_per_window, rtol=REL_TOL, atol=ABS_TOL)
+            )
+            if differ.size:
+                w = int(differ[0])
+                out.append(
+                    f"{key}[{w}] (t = {start[w]:g} s) = {claimed_windows[w]:.9g}{unit}, but its "
+                    f"samples (all recorded) give {rows_per_window[w]:.9g}{unit} ({differ.size} windows)"
+                )
+    return out
 
 
 def _pair_distances(run: RunFiles) -> tuple[list[tuple[int, int]], np.ndarray]:
@@ -60,7 +148,13 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
         elif not isinstance(claimed, (int, float)) or not _close(float(claimed), float(recomputed)):
             out.append(f"{key} = {claimed!r}, but {how} gives {recomputed:.9g}")
 
-    compare("steps", len(t) - 1, s["steps"], f"{len(t)} recorded samples")
+    decimated = bool(s["record"]["decimated"])
+    compare("record.rows", len(t), s["record"]["rows"], "trajectory.npz")
+    if decimated:
+        if s["steps"] < len(t) - 1:
+            out.append(f"steps = {s['steps']!r}, fewer than the {len(t)} recorded samples")
+    else:
+        compare("steps", len(t) - 1, s["steps"], f"{len(t)} recorded samples")
     compare("sim_time", float(t[-1]), s["sim_time"], "the last recorded time")
     if s["sim_time"] > s["duration"] * (1 + REL_TOL) + ABS_TOL:
         out.append(f"sim_time {s['sim_time']!r} s exceeds duration {s['duration']!r} s")
@@ -90,7 +184,9 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
     pairs, dist = _pair_distances(run)
     radii = np.array([a.radius for a in run.agents])
     d_con = np.array([a.d_con for a in run.agents])
-    sampled_only = s["substeps"] == 1  # the monitor saw exactly the recorded samples
+    # the monitor saw exactly the recorded samples
+    sampled_only = s["substeps"] == 1 and not decimated
+    clearance = ratio = None
     if pairs:
         clearance = dist - np.array([radii[a] + radii[b] for a, b in pairs])
         low = float(np.nanmin(clearance))
@@ -129,18 +225,27 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
             out.append(f"connectivity_breaks is empty, but initial edges are broken at {broken} samples")
 
     # holds T_k = t_{k+1} - t_k [s]: shorter than T are counted in short_holds, the least in min_hold
-    holds = np.diff(t)
+    holds = np.diff(t)[consecutive_pairs(run)]
     period = run.control_period
     short = holds < period * (1 - 1e-6)
-    compare("short_holds", int(np.count_nonzero(short)), s["short_holds"], "the recorded times")
-    compare(
-        "min_hold", float(holds[short].min()) if short.any() else period, s["min_hold"], "the recorded times"
-    )
+    if decimated:  # the holds of the decimated part are not in the record: at least those seen
+        if s["short_holds"] < int(np.count_nonzero(short)):
+            out.append(f"short_holds = {s['short_holds']!r}, the recorded times show {int(short.sum())}")
+        out.extend(_decimated_times(run, t))
+        out.extend(_window_mismatches(run, clearance, ratio))
+    else:
+        compare("short_holds", int(np.count_nonzero(short)), s["short_holds"], "the recorded times")
+        compare(
+            "min_hold",
+            float(holds[short].min()) if short.any() else period,
+            s["min_hold"],
+            "the recorded times",
+        )
     if np.any(holds > period * (1 + 1e-6)):
         out.append(f"a recorded hold exceeds control_period {period:g} s: {float(holds.max()):.9g} s")
 
     a_hat = run.trajectory.get("a_hat")
-    if a_hat is not None:
+    if a_hat is not None and not decimated:
         a_hat = np.asarray(a_hat, dtype=float)
         finite = np.isfinite(a_hat)
         compare(
@@ -149,6 +254,8 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
             s["a_hat_max"],
             "the recorded a_hat",
         )
+    if a_hat is not None:
+        a_hat = np.asarray(a_hat, dtype=float)
         for col, aid in enumerate(ids):
             last = float(a_hat[-1, col])
             compare(
@@ -172,6 +279,33 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
     return out
 
 
+def _decimated_times(run: RunFiles, t: np.ndarray) -> list[str]:
+    """Past full_rate_until a decimated record keeps the multiples of the window, the goal
+    events' exchanges and the last one, nothing else, and none of the multiples is missing."""
+    width = float(run.summary["record"]["window"])
+    full = full_rate_until(run)
+    late = t[t >= full]
+    if not len(late):
+        return []
+    grid = np.isclose(late / width, np.round(late / width), rtol=0, atol=1e-6)
+    events = np.array([e["time"] for e in run.events], dtype=float)
+    at_event = np.isin(np.round(late * 1e9), np.round(events * 1e9))
+    allowed = grid | at_event
+    allowed[-1] = True
+    out = []
+    if not allowed.all():
+        bad = late[~allowed]
+        out.append(f"decimated record holds a sample at t = {bad[0]:.9g} s off its window grid ({bad.size})")
+    first = math.ceil(full / width - 1e-9)
+    expected = np.arange(first, math.floor(late[-1] / width + 1e-9) + 1) * width
+    missing = ~np.isin(np.round(expected * 1e9), np.round(late[grid] * 1e9))
+    if missing.any():
+        out.append(
+            f"decimated record lacks the window sample at t = {expected[missing][0]:.9g} s ({missing.sum()})"
+        )
+    return out
+
+
 def check_summary_figures(run: RunFiles) -> CheckResult:
     mismatches = _figure_mismatches(run)
     return CheckResult(
@@ -187,6 +321,7 @@ def check_summary_figures(run: RunFiles) -> CheckResult:
 def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
     """(violations, steps checked) of eq. (1) between consecutive samples k, k+1 (hold h):
 
+    Only consecutive exchanges (a decimated record's full-rate part) are pairs.
     velocity: ||B_i (v_{k+1} - v_k) / h - (u_k - g_i)|| <= max ||f_i|| over the hold, with
     ||f_i|| = alpha_i ||x_i|| |sin(.)| ||v_i|| <= alpha_i ||x_i|| ||v_i|| (the uncertainty model);
     position: ||x_{k+1} - x_k - h v_k|| <= h^2 / 2 max ||dv/dt||, with
@@ -204,7 +339,8 @@ def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
     if len(t) < 2:
         return out, 0
     u_k = u[:-1]
-    missing = ~np.isfinite(u_k).all(axis=2)
+    apart = ~consecutive_pairs(run)[:, None]  # not one hold apart: not checked
+    missing = ~np.isfinite(u_k).all(axis=2) & ~apart
     if missing.any():
         k, c = map(int, np.argwhere(missing)[0])
         out.append(
@@ -225,11 +361,11 @@ def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
         residual_v = np.linalg.norm(
             np.einsum("nij,knj->kni", inertia, v[1:] - v[:-1]) / h[:, :, None] - drive, axis=2
         )
-        bad_v = (residual_v > f_max + 1e-6 * scale) & ~missing
+        bad_v = (residual_v > f_max + 1e-6 * scale) & ~missing & ~apart
         accel = inv_norm * (np.linalg.norm(drive, axis=2) + f_max)  # [m/s^2]
         residual_x = np.linalg.norm(x[1:] - x[:-1] - h[:, :, None] * v[:-1], axis=2)
         bound_x = 0.5 * h * h * accel
-        bad_x = (residual_x > bound_x + 1e-9 * (1.0 + np.linalg.norm(x[1:], axis=2))) & ~missing
+        bad_x = (residual_x > bound_x + 1e-9 * (1.0 + np.linalg.norm(x[1:], axis=2))) & ~missing & ~apart
     for name, bad, resid, bound, unit in (
         ("velocity", bad_v, residual_v, f_max, "N"),
         ("position", bad_x, residual_x, bound_x, "m"),
@@ -241,7 +377,7 @@ def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
                 f"follow eq. (1): residual {resid[k, c]:.6g} {unit} > bound {bound[k, c]:.6g} {unit} "
                 f"({int(bad.sum())} steps)"
             )
-    return out, int((~missing).sum())
+    return out, int((~missing & ~apart).sum())
 
 
 def check_kinematics(run: RunFiles) -> CheckResult:
@@ -305,6 +441,9 @@ def check_commands(run: RunFiles) -> CheckResult:
             (f"{path}: cannot read its commands ({type(exc).__name__}: {exc})",),
         )
     u = np.asarray(run.trajectory["u"], dtype=float)
+    # row k is step k while the record holds every exchange (a decimated record's first part)
+    t = np.asarray(run.trajectory["time"], dtype=float)
+    u = u[: int(np.count_nonzero(t < full_rate_until(run))) + 1]
     realtime = run.summary.get("mode") == "realtime"
     forged = compared = 0
     first = ""

@@ -7,7 +7,9 @@ the checker can read a run without the code that wrote it.
 Files of a run directory:
 
 - `events.jsonl`: one `EventRecord` per line, in turn order.
-- `trajectory.npz`: the arrays of `TRAJECTORY_KEYS`, one row per exchange t_k (see `sim.rundir`).
+- `trajectory.npz`: the arrays of `TRAJECTORY_KEYS`, one row per recorded exchange t_k (see
+  `sim.rundir`); a run longer than its record bound keeps fewer exchanges and the arrays of
+  `WINDOW_KEYS`, one row per window (`sim.record_plan`; summary.json's `record` says how).
 - `summary.json`: a `Summary` (`format_version` first).
 - `scenario.yaml`: a byte copy of the scenario the run used.
 - `PARTIAL`: present only in a run directory that is still being written or whose writer died.
@@ -24,7 +26,7 @@ from typing import Any, NotRequired, TypedDict, TypeGuard
 
 import numpy as np
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 EVENTS_FILE = "events.jsonl"
 TRAJECTORY_FILE = "trajectory.npz"
@@ -51,6 +53,13 @@ TRAJECTORY_KEYS = (
     "beta_con",
 )
 TRAJECTORY_REQUIRED = ("time", "agent_ids", "x")
+# per-window extremes of a decimated record, one row per window [j W, (j + 1) W) of the run
+WINDOW_KEYS = (
+    "window_start",  # [s]
+    "window_min_clearance",  # smallest clearance the monitor saw [m] (inf: no pair)
+    "window_max_edge_ratio",  # largest initial-edge ratio it saw [1] (NaN: no initial edge)
+    "window_max_abs_a_hat",  # largest |a_hat_i| of the window's exchanges (NaN: none recorded)
+)
 # per-sample arrays and the shape of one row (N = number of agents)
 _ROW_SHAPES: dict[str, tuple[str, ...]] = {
     "x": ("N", "3"),
@@ -104,6 +113,18 @@ class ViolationRecord(TypedDict):
     value: float | None
 
 
+class RecordRecord(TypedDict):
+    """summary.json's `record`: how trajectory.npz was kept (`sim.record_plan.RecordPlan`)."""
+
+    decimated: bool
+    max_bytes: int | None  # the bound [bytes]
+    rows: int  # exchanges written
+    stride: int  # W / T
+    window: float  # W [s]
+    full_rate_until: float | None  # [s] every exchange before it is kept (decimated records)
+    windows: int  # rows of the WINDOW_KEYS arrays
+
+
 class Summary(TypedDict):
     """summary.json. Figures [s] and [m] as in the stepper; `None` where JSON has no number."""
 
@@ -149,6 +170,7 @@ class Summary(TypedDict):
     kappa_divergence_time: float | None  # [s]
     active_overlap_steps: int
     longest_no_active_steps: int
+    record: RecordRecord
     # the ROS backend's simulator adds these
     mode: NotRequired[str]
     rate: NotRequired[float | None]
@@ -319,6 +341,16 @@ def summary_of(data: object, source: str) -> Summary:
         for n, item in enumerate(data[key]):
             if not isinstance(item, dict) or not isinstance(item.get("kind"), str):
                 raise RunFormatError(f"{source}: {key}[{n}] must be an object with a kind, got {item!r}")
+    record = want_mapping(data, "record", source)
+    where = f"{source}: record"
+    if not isinstance(record.get("decimated"), bool):
+        raise RunFormatError(f"{where}: decimated must be true or false, got {record.get('decimated')!r}")
+    for key in ("rows", "windows"):
+        want_int(record, key, where)
+    want_int(record, "stride", where, minimum=1)
+    want_number(record, "window", where)
+    if record["decimated"]:
+        want_number(record, "full_rate_until", where)
     summary: Summary = data  # type: ignore[assignment]  # every field above checked
     return summary
 
@@ -355,6 +387,13 @@ def check_trajectory(arrays: Mapping[str, np.ndarray], source: str) -> None:
                 f"{source}: array {key!r} has shape {arrays[key].shape}, expected {want} "
                 f"({rows} samples, {n} agents)"
             )
+    present = [k for k in WINDOW_KEYS if k in arrays]
+    if present and len(present) != len(WINDOW_KEYS):
+        raise RunFormatError(f"{source}: has {', '.join(present)} but not all of {', '.join(WINDOW_KEYS)}")
+    if present:
+        windows = arrays[WINDOW_KEYS[0]].shape
+        if len(windows) != 1 or any(arrays[k].shape != windows for k in WINDOW_KEYS):
+            raise RunFormatError(f"{source}: the window arrays must be 1-d of one length")
     for key in ("pairs", "initial_edges"):
         if key in arrays and (arrays[key].ndim != 2 or arrays[key].shape[1] != 2):
             raise RunFormatError(f"{source}: array {key!r} must have shape (M, 2), got {arrays[key].shape}")

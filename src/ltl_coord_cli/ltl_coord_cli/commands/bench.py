@@ -15,6 +15,7 @@ KINDS = (
     "startup",
     "control",
     "inprocess",
+    "endurance",
     "distributed",
     "process",
     "scaling",

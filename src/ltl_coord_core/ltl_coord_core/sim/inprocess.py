@@ -39,6 +39,7 @@ from ltl_coord_core.ltl.planner import Plan
 from ltl_coord_core.planning import plan_team
 from ltl_coord_core.scenario import Scenario
 from ltl_coord_core.sim.monitors import Violation
+from ltl_coord_core.sim.record_plan import RECORD_MAX_BYTES
 from ltl_coord_core.sim.stepper import TeamStepper
 from ltl_coord_core.sim.team_session import Outcome, SessionConfig, TeamSession
 
@@ -159,13 +160,15 @@ def run_inprocess(
     plans: Mapping[int, Any] | None = None,
     progress: ProgressFn | None = None,
     progress_interval: float = 1.0,
+    record_bytes: int | None = RECORD_MAX_BYTES,
 ) -> RunResult:
-    """Simulate `scenario` for `duration` [s] (default: the scenario's) and write `out_dir`."""
+    """Simulate `scenario` for `duration` [s] (default: the scenario's) and write `out_dir`, its
+    trajectory.npz under about `record_bytes` (None: every exchange; `record_plan`)."""
     wall0 = wallclock.perf_counter()
     team = InProcessTeam(scenario, duration, plans)
     sim = team.sim
     if out_dir is not None:
-        sim.stream_to(out_dir)  # bounded memory however long the run
+        sim.stream_to(out_dir, max_bytes=record_bytes)  # bounded memory and disk however long the run
     last_report = wall0
     last_event: GoalEvent | None = None
     while team.running:

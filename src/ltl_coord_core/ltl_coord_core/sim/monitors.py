@@ -91,6 +91,9 @@ class InvariantMonitor:
         self.max_edge_ratio = 0.0 if len(self._edge) else np.nan
         self.max_edge_ratio_edge: tuple[int, int] | None = None
         self.max_edge_ratio_time = np.nan  # [s]
+        # the extremes since the last `take_window` (the record's per-window figures)
+        self.window_min_clearance = math.inf  # [m]
+        self.window_max_edge_ratio = 0.0 if len(self._edge) else math.nan
         self.collisions: list[Violation] = []
         self.connectivity_breaks: list[Violation] = []
         self.non_finite: list[Violation] = []
@@ -131,6 +134,8 @@ class InvariantMonitor:
     def _check_pairs(self, t: float, dist: FloatArray) -> None:
         clearance = (dist - self._rsum).tolist()  # [m]
         c_min = min(clearance)
+        if c_min < self.window_min_clearance:
+            self.window_min_clearance = c_min
         if c_min < self.min_clearance:
             k = clearance.index(c_min)
             self.min_clearance = c_min
@@ -145,6 +150,8 @@ class InvariantMonitor:
         if self._has_edges:
             ratio = (dist[self._edge] * self._inv_edge_dmin).tolist()
             r_max = max(ratio)
+            if r_max > self.window_max_edge_ratio:
+                self.window_max_edge_ratio = r_max
             if r_max > self.max_edge_ratio:
                 e = ratio.index(r_max)
                 self.max_edge_ratio = r_max
@@ -158,6 +165,14 @@ class InvariantMonitor:
                     )
                 self._broken = broken
                 self._in_break = bool(broken.any())
+
+    def take_window(self) -> tuple[float, float]:
+        """(smallest clearance [m], largest initial-edge ratio) seen since the last call (inf / NaN
+        when nothing was seen), and start a new window."""
+        out = (self.window_min_clearance, self.window_max_edge_ratio)
+        self.window_min_clearance = math.inf
+        self.window_max_edge_ratio = 0.0 if len(self._edge) else math.nan
+        return out
 
     @property
     def ok(self) -> bool:

@@ -162,14 +162,16 @@ class TrajectorySpool:
     def __init__(self, out_dir: str | Path) -> None:
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.rows = 0
+        self.rows = 0  # rows of the per-sample arrays
+        self._rows: dict[str, int] = {}  # key -> rows appended (groups of keys may differ)
         self._files: dict[str, tuple[Path, np.dtype, tuple[int, ...]]] = {}
 
     def _part(self, key: str) -> Path:
         return self.out_dir / f".trajectory.{key}.part"
 
     def append(self, chunk: Mapping[str, np.ndarray]) -> None:
-        """The next rows: every key with the same number of rows, dtype and row shape each time."""
+        """The next rows: every key of the chunk with the same number of rows, each key with the
+        same dtype and row shape each time (keys appended in separate chunks may differ in rows)."""
         rows = {len(a) for a in chunk.values()}
         if len(rows) != 1:
             raise ValueError(f"chunk arrays differ in rows: {sorted(rows)}")
@@ -183,7 +185,15 @@ class TrajectorySpool:
                 raise ValueError(f"chunk array {key!r}: {arr.dtype} {arr.shape[1:]}, expected {known[1:]}")
             with open(known[0], "ab") as fh:
                 fh.write(arr.tobytes())
-        self.rows += rows.pop()
+        count = rows.pop()
+        for key in chunk:
+            self._rows[key] = self._rows.get(key, 0) + count
+        if "time" in chunk:
+            self.rows += count
+
+    def rows_of(self, key: str) -> int:
+        """Rows appended under `key` so far."""
+        return self._rows.get(key, 0)
 
     def finish(self, static: Mapping[str, np.ndarray], order: Iterable[str] = TRAJECTORY_KEYS) -> Path:
         """Write trajectory.npz (atomically) from the spooled rows and the `static` arrays, keys in
@@ -202,7 +212,7 @@ class TrajectorySpool:
                         header = {
                             "descr": np.lib.format.dtype_to_descr(dtype),
                             "fortran_order": False,
-                            "shape": (self.rows, *row),
+                            "shape": (self._rows[key], *row),
                         }
                         np.lib.format.write_array_header_2_0(entry, header)
                         with open(path, "rb") as part:

@@ -10,7 +10,9 @@ long as no hold is shortened. Without `hold_ns` (realtime mode) it holds T. The 
 follow the exchanges (grown as needed); `trajectory()["time"]` holds every t_k. After
 `stream_to(out_dir)` the record is a window of `RECORD_WINDOW` rows: older rows go to disk in
 chunks (`rundir.TrajectorySpool`), so memory stays bounded however long the run; the newest
-`RECORD_KEEP` rows stay in memory for late statuses.
+`RECORD_KEEP` rows stay in memory for late statuses. A streamed record stays under a size bound
+(`stream_to(max_bytes=)`, default `record_plan.RECORD_MAX_BYTES`): past a window at full rate it
+keeps every stride-th exchange and the exact per-window extremes (`ltl_coord_core.sim.record_plan`).
 
 The one implementation of these for both backends: the simulator node drives it from messages,
 the in-process reference run (`ltl_coord_core.sim.inprocess`) from a loop over the agents' `AgentCore`
@@ -31,7 +33,8 @@ max_edge_ratio (+ edge, time), collisions, connectivity_breaks, non_finite, hybr
 hold the requests shortened below the aligned one), short_holds (exchanges held less than T, the
 regrowth included), saturated_holds (held T / 2^J although an agent's rule wanted shorter: its
 command said so), min_hold [s], kappa_divergence (+ _time) and active_overlap_steps
-(`ltl_coord_core.sim.kappa_divergence`), then the caller's extra keys.
+(`ltl_coord_core.sim.kappa_divergence`), record (how trajectory.npz was kept,
+`record_plan.RecordPlan.to_json`), then the caller's extra keys.
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ from ltl_coord_core.sim.dynamics import DynamicsParams
 from ltl_coord_core.sim.integrator import HeldInputIntegrator
 from ltl_coord_core.sim.kappa_divergence import DivergenceTracker
 from ltl_coord_core.sim.monitors import InvariantMonitor, Violation
+from ltl_coord_core.sim.record_plan import RECORD_MAX_BYTES, RecordPlan, plan_record
 
 # [s] realtime: the longest two agents may both be active in the commands the simulator holds
 HANDOVER_OVERLAP_MAX = 0.5
@@ -173,6 +177,11 @@ class TeamStepper:
         self._spilled_all = False  # write() moved every row of a streamed record to disk
         self._flushed = DivergenceTracker(n, self.period)  # over the rows already on disk
         self._flushed_a_max = -np.inf  # max a_hat of the rows already on disk
+        self._plan: RecordPlan | None = None  # which exchanges a streamed record keeps
+        self._next_window_ns = 0  # end of the current record window [ns] (0: no windows)
+        self._window_extremes: list[tuple[int, float, float]] = []  # closed: (index, clearance, ratio)
+        self._window_a: dict[int, float] = {}  # window index -> max |a_hat| of its spilled rows
+        self._windows_written = 0
         self._event_where: dict[int, tuple[int, tuple[float, float, float]]] = {}  # turn -> (t_ns, x)
         self.events_emitted = 0  # events announced in the commands of steps < k
         self.events: dict[int, GoalEvent] = {}
@@ -279,16 +288,27 @@ class TeamStepper:
         """Whether the record streams to disk (`stream_to`)."""
         return self._spool is not None
 
-    def stream_to(self, out_dir: str | Path, window: int | None = None, keep: int | None = None) -> None:
+    def stream_to(
+        self,
+        out_dir: str | Path,
+        window: int | None = None,
+        keep: int | None = None,
+        max_bytes: int | None = RECORD_MAX_BYTES,
+    ) -> None:
         """Write the record to `out_dir` in chunks from now on (call before the first `advance`):
         `window` rows in memory (default `RECORD_WINDOW`), the newest `keep` of them kept at each
-        flush (default `RECORD_KEEP`)."""
+        flush (default `RECORD_KEEP`); trajectory.npz at most about `max_bytes` (None: no bound;
+        `record_plan`)."""
         window = RECORD_WINDOW if window is None else window
         keep = RECORD_KEEP if keep is None else keep
         if self.k or self._spool is not None:
             raise RuntimeError("stream_to must be called once, before the first step")
         if not 0 < keep < window:
             raise ValueError(f"stream_to: keep must be in 1..window - 1, got keep {keep}, window {window}")
+        row_bytes = sum(a.nbytes for a in self._rows(0, 1).values())
+        self._plan = plan_record(self.steps, self.period_ns, row_bytes, max_bytes)
+        if self._plan.decimated:
+            self._next_window_ns = self._plan.window_ns
         self._spool = rundir.TrajectorySpool(out_dir)
         self._keep = keep
         for name in self._RECORDS:
@@ -310,16 +330,72 @@ class TeamStepper:
             arr[keep:] = np.nan if arr.dtype.kind == "f" else 0
         self._base += count
 
-    def _spill(self, count: int) -> None:
-        """Window rows [0, count) to the spool, with the running summary figures."""
-        assert self._spool is not None
+    def _spill(self, count: int, last: bool = False) -> None:
+        """Window rows [0, count) to the spool (those the record plan keeps; `last`: the run's
+        final rows, the last one always kept), with the running summary figures."""
+        assert self._spool is not None and self._plan is not None
         if count <= 0:
+            if last and self._plan.decimated:
+                self._write_windows(final=True)
             return
-        self._spool.append(self._rows(0, count))
+        rows = self._rows(0, count)
+        plan = self._plan
+        if plan.decimated:
+            t_ns = self.rec_t[:count]
+            keep = (t_ns < plan.full_until_ns) | (t_ns % plan.window_ns == 0)
+            for step in self.event_steps.values():
+                if 0 <= step - self._base < count:
+                    keep[step - self._base] = True
+            if last:
+                keep[-1] = True
+            self._note_window_a(t_ns, self.rec_a[:count])
+            rows = {key: arr[keep] for key, arr in rows.items()}
+        self._spool.append(rows)
         self._flushed.update(self.rec_kappa[:count], self.rec_mode[:count])
         a = self.rec_a[:count]
         if np.isfinite(a).any():
             self._flushed_a_max = max(self._flushed_a_max, float(np.nanmax(a)))
+        if plan.decimated:
+            self._write_windows(final=last)
+
+    def _note_window_a(self, t_ns: np.ndarray, a_hat: np.ndarray) -> None:
+        """The largest |a_hat| of spilled rows, per record window."""
+        assert self._plan is not None
+        index = t_ns // self._plan.window_ns
+        with np.errstate(invalid="ignore"):
+            row_max = np.max(np.where(np.isfinite(a_hat), np.abs(a_hat), -np.inf), axis=1)
+        starts = np.flatnonzero(np.r_[True, index[1:] != index[:-1]])
+        for w, m in zip(index[starts].tolist(), np.maximum.reduceat(row_max, starts).tolist()):
+            self._window_a[w] = max(self._window_a.get(w, -math.inf), m)
+
+    def _close_window(self) -> None:
+        """The monitor's extremes of the record window ending now (`advance`, decimated records)."""
+        assert self._plan is not None
+        index = self._next_window_ns // self._plan.window_ns - 1
+        clearance, ratio = self.monitor.take_window()
+        self._window_extremes.append((index, clearance, ratio))
+        self._next_window_ns += self._plan.window_ns
+
+    def _write_windows(self, final: bool) -> None:
+        """Append the windows whose rows are all on disk (all, at the end) to the spool."""
+        assert self._spool is not None and self._plan is not None
+        if final:
+            self._close_window()
+        done = max(self._window_a) if self._window_a and not final else math.inf
+        ready = [w for w in self._window_extremes if w[0] < done]
+        if not ready:
+            return
+        self._window_extremes = self._window_extremes[len(ready) :]
+        a_max = [self._window_a.pop(w[0], -math.inf) for w in ready]
+        self._spool.append(
+            {
+                "window_start": np.array([w[0] * self._plan.window_ns / 1e9 for w in ready]),
+                "window_min_clearance": np.array([w[1] for w in ready]),
+                "window_max_edge_ratio": np.array([w[2] for w in ready]),
+                "window_max_abs_a_hat": np.array([a if a > -math.inf else math.nan for a in a_max]),
+            }
+        )
+        self._windows_written += len(ready)
 
     def _record_state(self) -> None:
         k = self.k
@@ -472,6 +548,8 @@ class TeamStepper:
         self.t_ns += hold_ns
         self._update_distances()
         self._pair_dist = np.sqrt(self._pair_d2)  # [m]
+        if self._next_window_ns and self.t_ns >= self._next_window_ns:
+            self._close_window()
         self.monitor.observe_pairs(self.time, self.state, self._pair_dist)
         self._record_state()
         mon = self.monitor
@@ -642,8 +720,16 @@ class TeamStepper:
             "saturated_holds": self.saturated_holds,
             "min_hold": seconds(self.min_hold_ns),
             **divergence.summary(),
+            "record": self._record_json(),
             **extra,
         }
+
+    def _record_json(self) -> dict[str, object]:
+        """summary.json's `record`: the plan and what was written (everything in memory, unstreamed)."""
+        if self._plan is None or self._spool is None:
+            plan = RecordPlan(None, 0, 1, self.period_ns, self.t_ns + self.period_ns)
+            return plan.to_json(self.recorded, 0)
+        return self._plan.to_json(self._spool.rows, self._windows_written)
 
     def write(
         self,
@@ -658,15 +744,16 @@ class TeamStepper:
         """Write events.jsonl, trajectory.npz and summary.json (via `rundir`); returns the summary.
 
         `trajectory`: `self.trajectory()` when the caller already has it."""
-        summary = self.summary(wall_time, plans, extra, backend=backend)
         if self._spool is not None:
             if Path(out_dir) != self._spool.out_dir:
                 raise ValueError(
                     f"a record streamed to {self._spool.out_dir} is written there, not to {out_dir}"
                 )
             if not self._spilled_all:
-                self._spill(self.recorded - self._base)
+                self._spill(self.recorded - self._base, last=True)
                 self._spilled_all = True
+        summary = self.summary(wall_time, plans, extra, backend=backend)
+        if self._spool is not None:
             self._spool.finish(self._static())
         else:
             rundir.write_trajectory(out_dir, dict(self.trajectory() if trajectory is None else trajectory))
