@@ -46,6 +46,7 @@ SUBSTITUTIONS = {
     "scripts/ltl-coord bench ltl": "scripts/ltl-coord bench ltl --help",
     "scripts/ltl-coord bench all": "scripts/ltl-coord bench all --help",
     "scripts/ltl-coord bench foxglove": "scripts/ltl-coord bench foxglove --help",
+    "scripts/ltl-coord bench endurance": "scripts/ltl-coord bench endurance --duration 20 --window 10",
     "scripts/ltl-coord campaign --runs 500 --seed 2026": "scripts/ltl-coord campaign --runs 2 --seed 2026 --duration 2",
     "scripts/ltl-coord campaign --runs 50 --ros-runs 3": "scripts/ltl-coord campaign --runs 1 --ros-runs 1 --duration 2",
 }

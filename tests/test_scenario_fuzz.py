@@ -98,8 +98,13 @@ def _check(text: str) -> None:
         assert all(
             math.isfinite(float(g)) and abs(float(g)) <= sc.FORCE[1] * sc.INERTIA[1] for g in a.gravity
         )
-    for gain in vars(s.gains).values():
+    gains = dict(vars(s.gains))
+    assert gains.pop("adaptation") in sc.ADAPTATION_LAWS
+    for gain in gains.values():
         assert 0 < gain <= sc.GAIN[1]
+    for a in s.agents:
+        assert (a.a_bar is None) == (s.gains.adaptation == "paper")
+        assert a.a_bar is None or sim.a_hat0 < a.a_bar < math.inf
 
 
 _SETTINGS = dict(

@@ -11,6 +11,12 @@ against the first (ratio of mean gaps), the fewest suffix cycles of an agent, th
 set size of the process and the bytes the run directory takes on disk (its trajectory kept under
 `--record-mb`). The run directory is `--out` (kept) or a temporary one (removed after measuring).
 Exit status 1 when an invariant broke.
+
+`--backend ros` then runs the same team distributed (one process per agent, lockstep, as
+`ltl-coord run`) for the same duration into OUT/ros, prints the same table from its run
+directory (holds as totals only: the files do not hold them per window), and compares its goal
+events (turn, time, agent, point, services, plan index) with the in-process run's (in OUT/inprocess):
+exit status 1 when they differ or an invariant broke in either.
 """
 
 from __future__ import annotations
@@ -39,6 +45,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=256.0,
         help="bound on trajectory.npz [MiB] (default 256; the record is decimated past it)",
+    )
+    p.add_argument(
+        "--backend",
+        choices=("inprocess", "ros"),
+        default="inprocess",
+        help="inprocess (default); ros: also the distributed lockstep team, its events compared",
     )
     p.add_argument("--out", help="run directory to keep (must not exist or be empty)")
     p.add_argument("--json", help="also write the figures to this JSON file")
@@ -119,17 +131,19 @@ def run(args: argparse.Namespace) -> int:
     else:
         out = Path(tempfile.mkdtemp(prefix="ltl-endurance-"))
     plans = plan_team(scenario)
+    inproc = out / "inprocess" if args.backend == "ros" else out
     team = InProcessTeam(scenario, args.duration, plans)
     sim = team.sim
     try:
-        sim.stream_to(out, max_bytes=int(args.record_mb * 2**20))
+        sim.stream_to(inproc, max_bytes=int(args.record_mb * 2**20))
     except ValueError as exc:
         raise CliError(f"--record-mb: {exc}") from None
     last_step = {aid: len(p.prefix) + len(p.suffix) - 1 for aid, p in plans.items()}
     monitor = InvariantMonitor(sim.ids, sim.radii, sim.d_con, sim.initial_edges)
+    monitor.observe(sim.time, sim.state)  # the state at t0 counts in the first window
     print(
         f"endurance: {scenario.name}, {args.duration:g} s in-process, windows of {args.window:g} s, "
-        f"record under {args.record_mb:g} MiB -> {out}",
+        f"record under {args.record_mb:g} MiB -> {inproc}",
         flush=True,
     )
     windows: list[Window] = []
@@ -164,9 +178,9 @@ def run(args: argparse.Namespace) -> int:
             end = current.end
             current = Window(end, min(end + args.window, sim.duration)) if end < sim.duration else None
     wall = time.perf_counter() - wall0
-    result = result_of(team, out)
+    result = result_of(team, inproc)
     s = result.summary
-    disk = _dir_bytes(out)
+    disk = _dir_bytes(inproc)
     peak_rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # [bytes] (Linux: KiB)
     first, last = windows[0].mean_gap, windows[-1].mean_gap
     cadence = last / first if first and last else None
@@ -190,32 +204,140 @@ def run(args: argparse.Namespace) -> int:
         f"(trajectory {'decimated, stride ' + str(record['stride']) if record['decimated'] else 'whole'}, "
         f"{record['rows']} rows)"
     )
+    figures: dict[str, Any] = {
+        "scenario": s["scenario"],
+        "duration": args.duration,
+        "window": args.window,
+        "windows": [w.to_json() for w in windows],
+        "sim_time": s["sim_time"],
+        "steps": s["steps"],
+        "wall_time": wall,
+        "ok": s["ok"],
+        "violations": violations,
+        "cadence_ratio": cadence,
+        "suffix_cycles": {str(a): n for a, n in sorted(cycles.items())},
+        "peak_rss_bytes": peak_rss,
+        "disk_bytes": disk,
+        "record": record,
+    }
+    ok = bool(s["ok"])
+    if args.backend == "ros":
+        figures["ros"] = _ros_run(scenario, args, out / "ros", last_step, result.events)
+        ok = ok and figures["ros"]["ok"] and figures["ros"]["events_identical"]
     if args.json:
-        Path(args.json).write_text(
-            json.dumps(
-                {
-                    "scenario": s["scenario"],
-                    "duration": args.duration,
-                    "window": args.window,
-                    "windows": [w.to_json() for w in windows],
-                    "sim_time": s["sim_time"],
-                    "steps": s["steps"],
-                    "wall_time": wall,
-                    "ok": s["ok"],
-                    "violations": violations,
-                    "cadence_ratio": cadence,
-                    "suffix_cycles": {str(a): n for a, n in sorted(cycles.items())},
-                    "peak_rss_bytes": peak_rss,
-                    "disk_bytes": disk,
-                    "record": record,
-                },
-                indent=2,
-            )
-            + "\n"
-        )
+        Path(args.json).write_text(json.dumps(figures, indent=2) + "\n")
     if not args.out:
         shutil.rmtree(out, ignore_errors=True)
-    return 0 if s["ok"] else 1
+    return 0 if ok else 1
+
+
+def _event_key(e: Any) -> tuple[Any, ...]:
+    return (e["turn"], e["time"], e["agent"], e["point"], sorted(e["services"]), e.get("plan_index"))
+
+
+def _ros_run(
+    scenario: Any, args: argparse.Namespace, out: Path, last_step: dict[int, int], events: list
+) -> dict:
+    """The distributed lockstep team for the same duration; its table from the run directory and
+    its events against the in-process run's."""
+    import numpy as np
+
+    from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+    from ltl_coord_core.sim import rundir
+
+    print(f"distributed lockstep team, {args.duration:g} s -> {out}", flush=True)
+    options = RunOptions(
+        scenario=Path(scenario.path).resolve(),
+        agent_ids=tuple(a.id for a in scenario.agents),
+        out_dir=out,
+        duration=args.duration,
+        mode="lockstep",
+        progress=False,
+    )
+    wall0 = time.perf_counter()
+    outcome = run_distributed(options)
+    wall = time.perf_counter() - wall0
+    if outcome.exit_code not in (0, 1) or not (out / rundir.SUMMARY_FILE).is_file():
+        print(f"distributed run failed: exit {outcome.exit_code} {outcome.cause}")
+        return {
+            "ok": False,
+            "events_identical": False,
+            "exit_code": outcome.exit_code,
+            "cause": outcome.cause,
+        }
+    s = rundir.read_summary(out)
+    ros_events = rundir.read_events(out)
+    traj = rundir.read_trajectory(out)
+    mine = [_event_key(e.to_json()) for e in events]
+    theirs = [_event_key(e) for e in ros_events]
+    identical = mine == theirs
+    start = 0.0
+    cycles = {a.id: 0 for a in scenario.agents}
+    last_goal: float | None = None
+    times = np.asarray(traj["time"])
+    a_hat = np.asarray(traj["a_hat"])
+    while start < s["sim_time"]:
+        w = Window(start, min(start + args.window, float(s["duration"])))
+        for e in ros_events:
+            if w.start <= e["time"] < w.end:
+                w.goals += 1
+                if last_goal is not None:
+                    w.gaps.append(e["time"] - last_goal)
+                last_goal = e["time"]
+                if e.get("plan_index") == last_step[e["agent"]]:
+                    cycles[e["agent"]] += 1
+        w.cycles = dict(cycles)
+        rows = (times >= w.start) & (times < w.end)
+        if "window_start" in traj:
+            sel = (traj["window_start"] >= w.start) & (traj["window_start"] < w.end)
+            w.min_clearance = float(np.min(traj["window_min_clearance"][sel], initial=math.inf))
+            w.max_edge_ratio = float(np.max(traj["window_max_edge_ratio"][sel], initial=-math.inf))
+            w.a_hat_max = float(np.max(traj["window_max_abs_a_hat"][sel], initial=-math.inf))
+        else:  # a record kept whole: the exchanges themselves
+            x = np.asarray(traj["x"])[rows]
+            col = {int(i): c for c, i in enumerate(traj["agent_ids"])}
+            spec = {a.id: a for a in scenario.agents}
+
+            def dist(i: int, j: int, x: np.ndarray = x, col: dict[int, int] = col) -> np.ndarray:
+                return np.asarray(np.linalg.norm(x[:, col[i]] - x[:, col[j]], axis=1))
+
+            w.a_hat_max = float(np.nanmax(a_hat[rows], initial=-math.inf))
+            w.min_clearance = min(
+                (
+                    float(np.min(dist(i, j) - spec[i].radius - spec[j].radius, initial=math.inf))
+                    for i, j in traj["pairs"]
+                ),
+                default=math.inf,
+            )
+            w.max_edge_ratio = max(
+                (
+                    float(np.max(dist(i, j) / min(spec[i].d_con, spec[j].d_con), initial=-math.inf))
+                    for i, j in traj["initial_edges"]
+                ),
+                default=-math.inf,
+            )
+        w.shrunk = w.saturated = 0
+        print(w.line().split("  shrunk")[0], flush=True)
+        start = w.end
+    violations = len(s["collisions"]) + len(s["connectivity_breaks"]) + len(s["non_finite"])
+    violations += len(s["hybrid_violations"])
+    print(
+        f"distributed: simulated {s['sim_time']:g} s in {s['steps']} steps, wall {wall:.1f} s; "
+        f"goals {s['goals_reached']}; violations {violations}; shrunk {s['shrunk_steps']}, "
+        f"saturated {s['saturated_holds']}; on disk {_dir_bytes(out) / 1e6:.1f} MB"
+    )
+    print(
+        "events identical to the in-process run: "
+        + ("yes" if identical else f"NO ({len(theirs)} distributed, {len(mine)} in-process)")
+    )
+    return {
+        "ok": bool(s["ok"]),
+        "events_identical": identical,
+        "violations": violations,
+        "wall_time": wall,
+        "goals": s["goals_reached"],
+        "disk_bytes": _dir_bytes(out),
+    }
 
 
 if __name__ == "__main__":
