@@ -7,6 +7,8 @@ bounded adaptation law this run broke an edge at t = 7302 s."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -20,7 +22,7 @@ SPAN = 5_000.0  # [s] the first and the last part compared
 
 def _mean_gap(times: list[float], lo: float, hi: float) -> float:
     """Mean time between consecutive goal events whose later event lies in [lo, hi) [s]."""
-    gaps = [b - a for a, b in zip(times, times[1:]) if lo <= b < hi]
+    gaps = [b - a for a, b in itertools.pairwise(times) if lo <= b < hi]
     assert len(gaps) >= 10, (lo, hi, len(gaps))
     return float(np.mean(gaps))
 

@@ -20,7 +20,7 @@ PERIOD_NS = 10_000_000  # T of the paper scenario [ns]
 
 
 def test_time_in_ns_fits_the_record_and_the_message_stamps():
-    assert HORIZON_NS < np.iinfo(np.int64).max  # the stepper's rec_t, the run's t_ns
+    assert np.iinfo(np.int64).max > HORIZON_NS  # the stepper's rec_t, the run's t_ns
     grid = HoldGrid.from_period(PERIOD_NS / 1e9)
     finest = grid.hold_ns(grid.halvings)
     for t_ns in (HORIZON_NS, HORIZON_NS + finest, HORIZON_NS + PERIOD_NS - finest):
