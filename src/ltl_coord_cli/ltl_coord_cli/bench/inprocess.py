@@ -107,9 +107,7 @@ def loop_overhead(scenario, plans, duration: float = 20.0) -> float:
         patches.enter_context(
             mock.patch.object(agent_core, "control_input_and_barriers", lambda *a: (zero, 1.0, 1.0))
         )
-        patches.enter_context(
-            mock.patch.object(AdaptationLaw, "step", lambda self, a_hat, *rest: a_hat)
-        )
+        patches.enter_context(mock.patch.object(AdaptationLaw, "step", lambda self, a_hat, *rest: a_hat))
         patches.enter_context(
             mock.patch.object(
                 HeldInputIntegrator, "advance", lambda self, t, state, u, observer=None, hold=None: state
