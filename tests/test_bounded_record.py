@@ -191,3 +191,15 @@ def test_plan_keeps_any_length_under_the_bound():
         assert rows * row + windows * 32 <= 256 * 2**20
     with pytest.raises(ValueError):
         plan_record(10**6, 10_000_000, row, 10_000)
+
+
+def test_checker_rejects_an_estimate_beyond_its_bound(runs, capsys, tmp_path):
+    target = tmp_path / "run"
+    shutil.copytree(runs[3], target)
+    s = runs[2].summary
+    bars = dict(s["adaptation"]["a_bar"])
+    assert s["adaptation"]["law"] == "projection" and bars["1"] == 8.0
+    bars["1"] = s["a_hat_final"]["1"] / 2
+    _summary(target, adaptation={"law": "projection", "a_bar": bars})
+    code, out = _check(capsys, target)
+    assert code == 1 and "agent 1: a recorded a_hat" in out and "exceeds its bound" in out

@@ -265,6 +265,13 @@ def _figure_mismatches(run: RunFiles) -> list[str]:
                 "the last recorded a_hat",
             )
 
+    # the projection law keeps every estimate within its agent's bound (the scenario's a_bar)
+    for col, aid in enumerate(ids):
+        bar = s["adaptation"]["a_bar"].get(str(aid))
+        if bar is not None and a_hat is not None:
+            high = float(np.nanmax(np.abs(a_hat[:, col]), initial=-np.inf))
+            if high > bar:
+                out.append(f"agent {aid}: a recorded a_hat {high:.9g} exceeds its bound a_bar = {bar:g}")
     violations = (
         len(s["collisions"])
         + len(s["connectivity_breaks"])

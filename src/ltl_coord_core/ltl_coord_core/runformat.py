@@ -125,6 +125,13 @@ class RecordRecord(TypedDict):
     windows: int  # rows of the WINDOW_KEYS arrays
 
 
+class AdaptationRecord(TypedDict):
+    """summary.json's `adaptation`: the scenario's law and each agent's bound (null: eq. (4))."""
+
+    law: str  # "paper" or "projection"
+    a_bar: dict[str, float | None]
+
+
 class Summary(TypedDict):
     """summary.json. Figures [s] and [m] as in the stepper; `None` where JSON has no number."""
 
@@ -171,6 +178,7 @@ class Summary(TypedDict):
     active_overlap_steps: int
     longest_no_active_steps: int
     record: RecordRecord
+    adaptation: AdaptationRecord
     # the ROS backend's simulator adds these
     mode: NotRequired[str]
     rate: NotRequired[float | None]
@@ -351,6 +359,14 @@ def summary_of(data: object, source: str) -> Summary:
     want_number(record, "window", where)
     if record["decimated"]:
         want_number(record, "full_rate_until", where)
+    adaptation = want_mapping(data, "adaptation", source)
+    want_str(adaptation, "law", f"{source}: adaptation")
+    bars = want_mapping(adaptation, "a_bar", f"{source}: adaptation")
+    for agent, bar in bars.items():
+        if bar is not None and not _is_number(bar):
+            raise RunFormatError(
+                f"{source}: adaptation: a_bar[{agent}] must be a number or null, got {bar!r}"
+            )
     summary: Summary = data  # type: ignore[assignment]  # every field above checked
     return summary
 

@@ -34,7 +34,8 @@ hold the requests shortened below the aligned one), short_holds (exchanges held 
 regrowth included), saturated_holds (held T / 2^J although an agent's rule wanted shorter: its
 command said so), min_hold [s], kappa_divergence (+ _time) and active_overlap_steps
 (`ltl_coord_core.sim.kappa_divergence`), record (how trajectory.npz was kept,
-`record_plan.RecordPlan.to_json`), then the caller's extra keys.
+`record_plan.RecordPlan.to_json`), adaptation ({law, a_bar: agent -> bound or null}, the
+scenario's `gains.adaptation` and `a_bar`), then the caller's extra keys.
 """
 
 from __future__ import annotations
@@ -721,6 +722,10 @@ class TeamStepper:
             "min_hold": seconds(self.min_hold_ns),
             **divergence.summary(),
             "record": self._record_json(),
+            "adaptation": {
+                "law": self.scenario.gains.adaptation,
+                "a_bar": {str(a.id): a.a_bar for a in self.scenario.agents},
+            },
             **extra,
         }
 
