@@ -274,3 +274,12 @@ def test_bad_adaptation_bound(capsys, tmp_path, value, words):
     code, _, err = _cli(capsys, "run", str(path), "--backend", "inprocess", "--out", str(tmp_path / "run"))
     _one_line_error(code, err, str(path), "agent_defaults.a_bar", *words)
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("value", ["0.5", "nan", "-3"])
+def test_bad_record_bound(capsys, tmp_path, value):
+    code, _, err = _cli(
+        capsys, "run", "--backend", "inprocess", "--record-mb", value, "--out", str(tmp_path / "r")
+    )
+    _one_line_error(code, err, "--record-mb", "must be a number of MiB >= 1")
+    assert not (tmp_path / "r").exists()

@@ -75,6 +75,7 @@ class RunOptions:
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
     record: bool = False  # write every topic of the run to RUN_DIR/run.mcap
+    record_bytes: int | None = None  # [bytes] bound on trajectory.npz; None: the simulator's default
     event_faults: str = ""  # faults injected on every agent's received events ('' = none)
     # process and link faults (`ltl_coord_cli.fault_spec.KillAgent` / `KillSimulator` / `Partition`)
     # this orchestrator injects
@@ -196,6 +197,8 @@ def simulator_command(options: RunOptions) -> list[str]:
     ]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]
+    if options.record_bytes is not None:
+        cmd += ["-p", f"record_bytes:={int(options.record_bytes)}"]
     if options.team_key_file is not None:
         cmd += ["-p", f"team_key_file:={options.team_key_file}"]
     if options.strict:

@@ -9,7 +9,8 @@ from rclpy.node import Node
 
 from ltl_coord_core.auth.keyfile import TeamKey
 from ltl_coord_core.sim import overload
-from ltl_coord_ros.parameters import bool_param, float_param, mode_param, string_param
+from ltl_coord_core.sim.record_plan import RECORD_MAX_BYTES
+from ltl_coord_ros.parameters import bool_param, float_param, int_param, mode_param, string_param
 from ltl_coord_ros.team_auth import key_param
 
 
@@ -19,6 +20,7 @@ class SimulatorParameters:
     mode: str
     duration: float  # [s] sim time; <= 0: the scenario's
     out_dir: str  # run directory ('' = do not write)
+    record_bytes: int  # [bytes] bound on trajectory.npz (`record_plan`); 0 = every exchange
     step_timeout: float  # [s] wall: lockstep, one answer; realtime, between commands
     rate: float  # [1] sim seconds per wall second, realtime
     autostart: bool
@@ -54,6 +56,14 @@ def declare_parameters(node: Node) -> SimulatorParameters:
         mode=mode,
         duration=float_param(node, "duration", 0.0, "Simulated duration [s]; 0 = the scenario's", 0.0, 1e9),
         out_dir=out_dir,
+        record_bytes=int_param(
+            node,
+            "record_bytes",
+            RECORD_MAX_BYTES,
+            "Bound on trajectory.npz [bytes]: past it the record is decimated (0 = keep every step)",
+            0,
+            2**62,
+        ),
         step_timeout=float_param(
             node,
             "step_timeout",

@@ -77,7 +77,8 @@ class SimulatorNode(Node):
         self.scenario = load_scenario(p.scenario)
         self.sim = sim = TeamStepper(self.scenario, duration=p.duration if p.duration > 0 else None)
         if p.out_dir:
-            sim.stream_to(p.out_dir)  # the record goes to disk in chunks: bounded memory for any duration
+            # the record goes to disk in chunks, under its size bound: bounded memory and disk
+            sim.stream_to(p.out_dir, max_bytes=p.record_bytes or None)
         config = SessionConfig(
             "ros", p.mode, p.step_timeout, p.rate, on_overload=p.on_overload, held_age_max=p.held_age_max
         )

@@ -253,6 +253,7 @@ def _ros_run(
         duration=args.duration,
         mode="lockstep",
         progress=False,
+        record_bytes=int(args.record_mb * 2**20),
     )
     wall0 = time.perf_counter()
     outcome = run_distributed(options)

@@ -140,6 +140,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="ros backend: record every topic of the run to RUN_DIR/run.mcap (ROS 2 bag, MCAP)",
     )
     p.add_argument(
+        "--record-mb",
+        type=float,
+        default=256.0,
+        metavar="MB",
+        help="bound on trajectory.npz [MiB] (default 256): a longer run keeps every step for about "
+        "half of it, then every stride-th step with exact per-window extremes",
+    )
+    p.add_argument(
         "--no-plot",
         action="store_true",
         help="do not write the figures, the animation and the report at the end of the run",
@@ -300,6 +308,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.out is not None and not args.out:
         raise CliError("--out: an empty path is not a run directory")
+    if not (math.isfinite(args.record_mb) and args.record_mb >= 1):
+        raise CliError(f"--record-mb: must be a number of MiB >= 1, got {args.record_mb:g}")
     scenario = load_scenario_arg(args.scenario)
     if args.foxglove is not None and args.backend != "ros":
         raise CliError(f"--foxglove: the live view needs --backend ros (got --backend {args.backend})")
@@ -331,7 +341,12 @@ def run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else (lambda p: print(_progress_line(p), file=sys.stderr, flush=True))
     with _write_errors(staged):
         result = run_inprocess(
-            scenario, duration=args.duration, out_dir=staged.staging, plans=plans, progress=progress
+            scenario,
+            duration=args.duration,
+            out_dir=staged.staging,
+            plans=plans,
+            progress=progress,
+            record_bytes=_record_bytes(args),
         )
         staged.commit()
     _print_summary(result.summary, out_dir)
@@ -342,6 +357,11 @@ def run(args: argparse.Namespace) -> int:
             f"invariant violated: {reason}; run directory {out_dir} written", code=result.exit_code
         )
     return 0
+
+
+def _record_bytes(args: argparse.Namespace) -> int:
+    """--record-mb as bytes."""
+    return int(args.record_mb * 2**20)
 
 
 def _check_hosts(args: argparse.Namespace) -> None:
@@ -521,6 +541,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         step_timeout=args.step_timeout,
         progress=not args.quiet,
         record=args.record,
+        record_bytes=_record_bytes(args),
         faults=_process_faults(args, scenario),
         event_faults=_event_faults(args),
         budget=budget_from_args(args),
