@@ -14,7 +14,10 @@ reader never sees a half-written file and an error leaves no partial file behind
   used by u(k); `mode` (K+1, N) md_i in {0, 1}; `kappa`, `plan_index` (K+1, N); `goal_distance`
   (K+1, N) ||x_i - c_{i s_i}|| [m]; `pairs` (Mbar, 2) agent ids of every pair i < j and
   `beta_col` (K+1, Mbar); `initial_edges` (M0, 2) agent ids of E(x(0)) and `beta_con` (K+1, M0).
-  A run stopped early by a violation has fewer rows (up to the last completed step).
+  A run stopped early by a violation has fewer rows (up to the last completed step). A run over
+  its record bound keeps fewer exchanges and the per-window arrays `window_start` [s],
+  `window_min_clearance` [m], `window_max_edge_ratio`, `window_max_abs_a_hat`
+  (`ltl_coord_core.sim.record_plan`; summary.json's `record` says how).
 - `summary.json`: figures of the run, a `ltl_coord_core.runformat.Summary` (`format_version` first).
 - `scenario.yaml`: a byte copy of the scenario file the run used (its random draws are seeded, so
   the copy alone reproduces the run and lets `ltl-coord check`/`plot` work after the original moved).
