@@ -10,9 +10,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from ltl_coord_cli.main import main as cli_main
-from ltl_coord_core.scenario import default_scenario_path
+from ltl_coord_core.scenario import default_scenario_path, parse_scenario
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 
@@ -228,8 +229,15 @@ def test_cli_rejects_nonpositive_duration(capsys):
     assert "--duration must be a positive number of seconds, got 0" in capsys.readouterr().err
 
 
-def test_full_paper_run_first_goals_in_priority_order(scenario, plans, tmp_path):
-    result = run_inprocess(scenario, out_dir=tmp_path, plans=plans)
+@pytest.fixture(scope="module")
+def full_run(scenario, plans, tmp_path_factory):
+    """The 1000 s paper run (the default adaptation law) and its run directory."""
+    out = tmp_path_factory.mktemp("full")
+    return run_inprocess(scenario, out_dir=out, plans=plans), out
+
+
+def test_full_paper_run_first_goals_in_priority_order(full_run):
+    result, _ = full_run
     s = result.summary
     print(
         json.dumps(
@@ -249,3 +257,39 @@ def test_full_paper_run_first_goals_in_priority_order(scenario, plans, tmp_path)
     assert result.ok
     assert s["first_goal_order"] == [1, 2, 3, 4, 5]
     assert all(math.isfinite(v) for v in s["first_goal_times"].values())
+    # the goal events of the 1000 s paper run as the program printed them before the bounded
+    # adaptation law (eq. (4) alone; the default law must not change them: its estimates stay
+    # below the projection's layer, 6.75 < 7.2, for these 1000 s)
+    printed = [(g["turn"], g["agent"], g["point"], f"{g['time']:.2f}") for g in s["goal_times"]]
+    assert printed == PAPER_GOALS_1000
+
+
+# (turn, agent, point, t [s] as printed) of the paper run under eq. (4), 1000 s, seed 1
+PAPER_GOALS_1000 = [
+    (0, 1, "c2", "44.48"),
+    (1, 2, "c4", "70.15"),
+    (2, 3, "c4", "122.75"),
+    (3, 4, "c3", "199.14"),
+    (4, 5, "c1", "398.05"),
+    (5, 1, "c1", "469.96"),
+    (6, 2, "c2", "681.66"),
+    (7, 3, "c2", "806.05"),
+    (8, 4, "c2", "855.47"),
+    (9, 5, "c2", "904.08"),
+]
+
+
+def test_paper_law_and_default_law_give_one_trajectory_over_the_paper_run(full_run, plans, tmp_path):
+    """`gains.adaptation: paper` is eq. (4) as before; the default projection law is eq. (4) bit for
+    bit while the estimates stay below its layer, which they do for the paper's 1000 s."""
+    default, default_dir = full_run
+    data = yaml.safe_load(default_scenario_path().read_text())
+    data["gains"]["adaptation"] = "paper"
+    paper = run_inprocess(parse_scenario(yaml.safe_dump(data)), out_dir=tmp_path, plans=plans)
+    a = rundir.read_trajectory(tmp_path)
+    b = rundir.read_trajectory(default_dir)
+    assert set(a) == set(b)
+    for key in a:
+        assert a[key].tobytes() == b[key].tobytes(), key
+    assert paper.summary["goal_times"] == default.summary["goal_times"]
+    assert default.summary["a_hat_max"] < 0.9 * 8.0
