@@ -88,6 +88,8 @@ def simulator_command(options: RunOptions) -> list[str]:
     ]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]
+    if options.record_bytes is not None:
+        cmd += ["-p", f"record_bytes:={int(options.record_bytes)}"]
     if options.team_key_file is not None:
         cmd += ["-p", f"team_key_file:={options.team_key_file}"]
     if options.strict:

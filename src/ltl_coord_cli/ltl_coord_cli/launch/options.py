@@ -26,6 +26,7 @@ class RunOptions:
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
     record: bool = False  # write every topic of the run to RUN_DIR/run.mcap
+    record_bytes: int | None = None  # [bytes] bound on trajectory.npz; None: the simulator's default
     event_faults: str = ""  # faults injected on every agent's received events ('' = none)
     # process and link faults (`ltl_coord_cli.launch.fault_spec.KillAgent` / `KillSimulator` / `Partition`)
     # this orchestrator injects
