@@ -250,9 +250,11 @@ def test_observation_arrays_must_be_parallel():
     a_next=f64,
     hold=u64,
     saturated=st.booleans(),
+    fs=st.tuples(vec, f64, f64, f64),
+    brake=st.booleans(),
 )
 def test_control_input_bytes_and_fields(
-    stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold, saturated
+    stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold, saturated, fs, brake
 ):
     m = msgs.ControlInput(
         agent_id=aid,
@@ -266,13 +268,34 @@ def test_control_input_bytes_and_fields(
         a_hat_next=a_next,
         hold_ns=hold,
         hold_saturated=saturated,
+        failsafe_kv=fs[1],
+        failsafe_kp=fs[2],
+        failsafe_stop_distance=fs[3],
+        brake=brake,
     )
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
     m.header.frame_id = frame
     m.force.x, m.force.y, m.force.z = f
+    m.failsafe_gravity.x, m.failsafe_gravity.y, m.failsafe_gravity.z = fs[0]
     oracle = serialize_message(m)
     ours = cdr_wire.encode_control_input(
-        stamp[0], stamp[1], frame.encode(), aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold, saturated
+        stamp[0],
+        stamp[1],
+        frame.encode(),
+        aid,
+        step,
+        f,
+        mode,
+        turn,
+        a,
+        kappa,
+        s,
+        gd,
+        a_next,
+        hold,
+        saturated,
+        *fs,
+        brake,
     )
     _equal_but_padding(ours, oracle, cdr_wire.CONTROL_INPUT_FIELDS)
     assert deserialize_message(ours, msgs.ControlInput) == m
@@ -291,6 +314,9 @@ def test_control_input_bytes_and_fields(
         a_next,
         hold,
         saturated,
+        fs[0],
+        *fs[1:],
+        brake,
     )
     assert cdr_wire.decode_control_input_flat(oracle) == (
         bytes(32),
@@ -309,6 +335,9 @@ def test_control_input_bytes_and_fields(
         a_next,
         hold,
         saturated,
+        *fs[0],
+        *fs[1:],
+        brake,
     )
     _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
 

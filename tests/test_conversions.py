@@ -16,6 +16,7 @@ from ltl_coord_core.agent_core import InvalidInput, StepOutput
 from ltl_coord_core.agent_session import StatusReport
 from ltl_coord_core.auth.rejections import Rejections
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
+from ltl_coord_core.control.failsafe import FailsafeLaw
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, Observation
 from ltl_coord_ros import cdr_wire, conversions
@@ -47,6 +48,8 @@ def test_command_round_trips_through_bytes_and_objects():
         0.125,
         0.2500001,
         2_500_000,
+        True,
+        FailsafeLaw((0.0, -0.5, 14.715), 37.5, 812.25, 0.0375),
         True,
     )
     assert conversions.command_of(cdr_wire.decode_control_input(conversions.command_bytes(c))) == c
@@ -210,3 +213,41 @@ def test_observation_with_fewer_velocities_than_neighbours_is_invalid():
     with pytest.raises(InvalidInput) as exc:
         conversions.observation_samples_of_bytes(raw)
     assert exc.value.kind == "wrong_size"
+
+
+@pytest.mark.parametrize("field", ["gravity", "k_v", "k_p", "stop_distance", "brake"])
+def test_the_command_tag_covers_its_failsafe_law(field):
+    """A signed command whose failsafe law (or brake flag) is changed after signing is refused:
+    the tag covers the new fields as every other."""
+    from ltl_coord_core.auth.keyfile import TeamKey
+    from ltl_coord_core.auth.tags import BAD_TAG, CONTROL, MessageAuth
+
+    auth = MessageAuth(TeamKey(bytes(range(32)), bytes(16)))
+    law = FailsafeLaw((0.0, 0.0, -14.7), 40.0, 300.0, 0.05)
+    c = Command(
+        2,
+        10,
+        100_000_000,
+        (1.0, 2.0, 3.0),
+        MODE_ACTIVE,
+        NO_EVENT,
+        0.1,
+        1,
+        0,
+        2.0,
+        0.1,
+        10_000_000,
+        False,
+        law,
+    )
+    signed = auth.sign(CONTROL, conversions.command_bytes(c))
+    assert auth.check(CONTROL, signed) is None
+    if field == "brake":
+        doctored = c._replace(brake=True)
+    elif field == "gravity":
+        doctored = c._replace(failsafe=law._replace(gravity=(0.0, 0.0, 0.0)))
+    else:
+        doctored = c._replace(failsafe=law._replace(**{field: getattr(law, field) * 2}))
+    forged = conversions.command_bytes(doctored)
+    forged = forged[:4] + signed[4:36] + forged[36:]
+    assert auth.check(CONTROL, forged) == BAD_TAG

@@ -15,6 +15,7 @@ from ltl_coord_core.agent_core import StateSample
 from ltl_coord_core.agent_session import AgentSession
 from ltl_coord_core.clock import ManualClock
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
+from ltl_coord_core.control.failsafe import FailsafeLaw
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.sim import overload
@@ -188,7 +189,7 @@ def test_realtime_integrates_what_the_clock_is_due_with_the_policy(scenario):
     class Recording:
         def applied(self, held: HeldCommands, step: int, now: float, t_ns: int):
             calls.append((step, now))
-            return np.zeros((len(held.u), 3)), held.modes.copy()
+            return np.zeros((len(held.u), 3)), held.modes.copy(), {}
 
     session, clock = _session(scenario, "realtime")
     session.policy = Recording()
@@ -278,6 +279,11 @@ def test_watchdog_fires_once_after_the_timeout(scenario, plans):
     assert cmd is not None and cmd.step == 1 and cmd.u == (0.0, 0.0, 0.0) and cmd.mode == MODE_PASSIVE
     assert cmd.time_ns == round(scenario.simulation.control_period * 1e9) and math.isnan(cmd.goal_distance)
     assert cmd.hold_ns == 78_125  # nothing current sensed: the shortest hold T / 2^7
+    # it brakes on the failsafe law of its last answered step (step 0), not on zero force
+    answered = agent.core.last_step
+    assert answered == 0 and cmd.brake
+    assert cmd.failsafe == agent._last_output.failsafe and not cmd.failsafe.is_zero
+    assert cmd.failsafe.gravity == tuple(float(c) for c in scenario.agent(2).gravity)
     assert agent.check_watchdog() is None
 
 
@@ -326,8 +332,9 @@ def test_bounded_hold_names_the_rows_it_replaces(scenario):
     for k, expected in ((4, [False] * n), (5, [False] + [True] * (n - 1)), (6, [True] * n)):
         replaced = session.policy.replaced(held, k * period_ns)
         assert replaced.tolist() == expected, k
-        u, modes = session.policy.applied(held, k, 0.0, k * period_ns)
+        u, modes, brakes = session.policy.applied(held, k, 0.0, k * period_ns)
         assert not u[replaced].any() and not modes[replaced].any()
+        assert brakes == {}  # the commands carry no failsafe law (zero): the passive zero force
         assert (u[~replaced] == held.u[~replaced]).all()
 
 
@@ -341,7 +348,7 @@ class _BrokenRow:
     def applied(self, held: HeldCommands, step: int, now: float, t_ns: int):
         u = held.u.copy()
         u[1] = np.nan
-        return u, held.modes.copy()
+        return u, held.modes.copy(), {}
 
     def replaced(self, held: HeldCommands, t_ns: int):
         out = np.zeros(len(held.step), dtype=bool)
@@ -446,3 +453,50 @@ def test_a_streamed_run_longer_than_its_record_window_ends_normally(scenario, tm
     assert session.housekeeping()  # the end: every controller state of the last exchange is in
     summary, code = session.finish({}, tmp_path)
     assert code == ExitCode.OK and summary["ok"] and summary["steps"] == 50
+
+
+def test_realtime_expired_command_brakes_on_the_law_it_carries(scenario):
+    """Agent 1's command of step 0 carries a failsafe law; past held_age_max (k = 6..9, as in the
+    test above) the simulator brakes that row on it: counted per agent, flagged in the record, and
+    the recorded u of each braked step is the law at the recorded state with x_hold = the position
+    at the first braked step (computed here from the formula, not by the simulator's code)."""
+    session, clock = _session(scenario, "realtime")
+    session.start()
+    sim = session.sim
+    aid = sim.ids[0]
+    g = tuple(float(c) for c in scenario.agents[0].gravity)
+    law = FailsafeLaw(g, 30.0, 200.0, 0.05)
+    session.offer_command(0, _command(aid, 0, MODE_ACTIVE, u=(1.0, 2.0, 3.0))._replace(failsafe=law))
+    clock.advance(10.5 * sim.period)
+    assert session.tick_realtime() and sim.k == 10
+    summary, _ = session.finish({})
+    assert summary["failsafe_steps"][str(aid)] == 4
+    assert all(summary["failsafe_steps"][str(a)] == 0 for a in sim.ids[1:])  # zero law: not braked
+    (interval,) = summary["failsafe_intervals"][str(aid)]
+    assert interval["start"] == pytest.approx(0.06) and interval["duration"] == pytest.approx(0.04)
+    traj = sim.trajectory()
+    assert traj["failsafe"][:, 0].tolist() == [0] * 6 + [1] * 4 + [0]
+    x_hold = traj["x"][6, 0]
+    for k in range(6, 10):
+        want = np.array(g) - 30.0 * traj["v"][k, 0] - 200.0 * (traj["x"][k, 0] - x_hold)
+        assert np.allclose(traj["u"][k, 0], want, rtol=0, atol=1e-12)
+    assert summary["mode"] == "realtime" and traj["mode"][6:10, 0].tolist() == [0] * 4
+
+
+def test_a_braking_command_brakes_at_once_in_lockstep(scenario):
+    """The watchdog's command (`brake`) is its law from the step it answers, in lockstep too."""
+    session, _ = _session(scenario)
+    session.start()
+    sim = session.sim
+    g = tuple(float(c) for c in scenario.agents[1].gravity)
+    law = FailsafeLaw(g, 30.0, 200.0, 0.05)
+    for step in range(3):
+        for r, aid in enumerate(sim.ids):
+            c = _command(aid, step, MODE_ACTIVE if r == 0 else MODE_PASSIVE)
+            if r == 1 and step >= 1:
+                c = c._replace(failsafe=law, brake=True)
+            session.offer_command(r, c)
+    assert sim.k == 3
+    assert sim.failsafe_steps.tolist() == [0, 2] + [0] * (sim.n - 2)
+    traj = sim.trajectory()
+    assert traj["failsafe"][:3, 1].tolist() == [0, 1, 1]

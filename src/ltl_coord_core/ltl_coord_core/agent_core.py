@@ -43,8 +43,10 @@ from ltl_coord_core.control.control_law import (
     initial_mask,
     initial_neighbours,
 )
+from ltl_coord_core.control.failsafe import ZERO_LAW, FailsafeDesign, FailsafeLaw, smallest_margin
 from ltl_coord_core.control.hybrid import ApplyResult, GoalEvent, HybridAgent
 from ltl_coord_core.control.sample_time import SampleTimeRule
+from ltl_coord_core.sim.overload import HELD_AGE_MAX
 
 if TYPE_CHECKING:
     from ltl_coord_core.ltl.planner import Plan
@@ -107,6 +109,7 @@ class StepOutput(NamedTuple):
     missing_initial: frozenset[int]  # initial neighbours not sensed at this step
     hold_ns: int  # requested hold T_k^i from t_k [ns] (`sample_time.SampleTimeRule`)
     hold_saturated: bool = False  # even the shortest hold T / 2^J breaks the agent's rule
+    failsafe: FailsafeLaw = ZERO_LAW  # the onboard law carried with u (`control.failsafe`)
 
 
 @dataclass
@@ -121,6 +124,7 @@ class AgentCore:
     a_hat: float
     mu_a: float
     hold_rule: SampleTimeRule  # the requested hold of each answer
+    failsafe: FailsafeDesign | None = None  # the failsafe law of each answer (None: ZERO_LAW)
     latest_only: bool = False
     n0: frozenset[int] | None = None
     last_step: int = -1
@@ -142,7 +146,12 @@ class AgentCore:
 
     @classmethod
     def from_scenario(
-        cls, scenario: Scenario, agent_id: int, plan: Plan, latest_only: bool = False
+        cls,
+        scenario: Scenario,
+        agent_id: int,
+        plan: Plan,
+        latest_only: bool = False,
+        held_age_max: float = HELD_AGE_MAX,
     ) -> AgentCore:
         spec = next((a for a in scenario.agents if a.id == agent_id), None)
         if spec is None:
@@ -166,6 +175,14 @@ class AgentCore:
                 spec.inertia,
                 spec.gravity,
                 spec.alpha,
+            ),
+            failsafe=FailsafeDesign(
+                spec.inertia,
+                spec.gravity,
+                spec.alpha,
+                held_age_max,
+                scenario.simulation.control_period,
+                scenario.simulation.integration_step,
             ),
             latest_only=latest_only,
         )
@@ -392,6 +409,21 @@ class AgentCore:
         hold = self.hold_rule.request(
             t_ns, x, v, u, sensing.positions, sensing.velocities, sensing.radii, sensing.d_con, nb[0]
         )
+        # the onboard failsafe law sent with u_i(k) (failsafe: gains from own model and margin)
+        law = ZERO_LAW
+        if self.failsafe is not None:
+            margin = smallest_margin(
+                x,
+                self.params.radius,
+                self.params.d_con,
+                sensing.positions,
+                sensing.radii,
+                sensing.d_con,
+                nb[0],
+            )
+            law = self.failsafe.law(
+                x, v, self.hold_rule.accel_bound(x.tolist(), v.tolist(), u.tolist()), margin
+            )
         xl = x.tolist()
         event = h.make_event(t, xl) if active and h.goal_reached(xl) else None
         if event is not None:
@@ -423,6 +455,7 @@ class AgentCore:
             nb[1],
             hold.hold_ns,
             hold.saturated,
+            law,
         )
 
     # -- restart -----------------------------------------------------------------------------

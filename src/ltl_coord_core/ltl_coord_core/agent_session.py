@@ -14,7 +14,9 @@ the first answer a repeat of that step (the simulator re-sends it per resume req
 
 Watchdog: after the first state or sensing, none for `state_timeout` [s] of the injected clock
 means the simulator is gone: `check_watchdog` returns the zero-force passive command for the
-next step (once), requesting the shortest hold T / 2^J (it knows nothing current to hold longer).
+next step (once), requesting the shortest hold T / 2^J (it knows nothing current to hold longer),
+with `brake` set: the simulator applies at once the failsafe law of the last answered step
+(`ltl_coord_core.control.failsafe`), as the simulator does to a held command that expired.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from ltl_coord_core.agent_core import (
 )
 from ltl_coord_core.clock import Clock
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command, EventConflict, Restore
+from ltl_coord_core.control.failsafe import ZERO_LAW
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.ltl.planner import Plan
 from ltl_coord_core.scenario import Scenario
@@ -64,6 +67,7 @@ def command_of(agent_id: int, out: StepOutput, a_hat_next: float) -> Command:
         a_hat_next,
         out.hold_ns,
         out.hold_saturated,
+        out.failsafe,
     )
 
 
@@ -262,8 +266,9 @@ class AgentSession:
         return 0.0 if self.last_input is None else self.clock.now() - self.last_input
 
     def check_watchdog(self) -> Command | None:
-        """The zero-force passive command for the step after the last answered one, once, when no
-        state or sensing came for `state_timeout` [s] after the first; else None."""
+        """The braking passive command for the step after the last answered one, once, when no
+        state or sensing came for `state_timeout` [s] after the first; else None. It asks the
+        simulator to apply at once the failsafe law of the last answered step (`brake`)."""
         if self.last_input is None or self.watchdog_fired or self.silence() <= self.state_timeout:
             return None
         self.watchdog_fired = True
@@ -283,4 +288,7 @@ class AgentSession:
             core.a_hat,
             # nothing sensed recently: the next sample as soon as the grid allows, T / 2^J
             core.hold_rule.grid.hold_ns(core.hold_rule.grid.halvings),
+            False,
+            self._last_output.failsafe if self._last_output is not None else ZERO_LAW,
+            True,
         )

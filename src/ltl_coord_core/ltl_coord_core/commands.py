@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from ltl_coord_core.control.failsafe import ZERO_LAW, FailsafeLaw
+
 MODE_PASSIVE = 0  # md_i = 0 (ControlInput.MODE_PASSIVE)
 MODE_ACTIVE = 1  # md_i = 1 (ControlInput.MODE_ACTIVE)
 NO_EVENT = -1  # Command.event_turn when no goal event was emitted at the step
@@ -29,6 +31,11 @@ class Command(NamedTuple):
     # the agent's sample-time rule was broken even by the shortest hold T / 2^J it requests (not on
     # the ControlInput wire yet: a command decoded from a message says False)
     hold_saturated: bool = False
+    # the onboard failsafe law the simulator applies once this command is held past held_age_max
+    # (`ltl_coord_core.control.failsafe`; ZERO_LAW: the passive zero force) ...
+    failsafe: FailsafeLaw = ZERO_LAW
+    # ... or at once when `brake` (the agent's watchdog: it knows nothing current to command)
+    brake: bool = False
 
 
 class Restore(NamedTuple):

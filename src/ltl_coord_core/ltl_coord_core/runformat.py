@@ -45,6 +45,7 @@ TRAJECTORY_KEYS = (
     "kappa",
     "plan_index",
     "goal_distance",
+    "failsafe",
     "pairs",
     "beta_col",
     "initial_edges",
@@ -61,6 +62,7 @@ _ROW_SHAPES: dict[str, tuple[str, ...]] = {
     "kappa": ("N",),
     "plan_index": ("N",),
     "goal_distance": ("N",),
+    "failsafe": ("N",),
 }
 
 BACKENDS = ("inprocess", "ros")

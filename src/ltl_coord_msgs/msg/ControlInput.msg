@@ -39,3 +39,17 @@ float64 a_hat_next
 uint64 hold_ns
 # True when even the shortest hold T / 2^J does not meet that rule (the request is T / 2^J) [1].
 bool hold_saturated
+# The onboard failsafe law of the robot (ltl_coord_core/control/failsafe.py), applied by the
+# simulator to its current state once this command is held past held_age_max (or at once when
+# `brake`): u_fs = failsafe_gravity - failsafe_kv v_i - failsafe_kp (x_i - x_hold), x_hold = where
+# the robot was when it began to brake. All zero: the passive zero force.
+# g_hat_i, the gravity the law holds against [N] ...
+geometry_msgs/Vector3 failsafe_gravity
+# ... the damping gain K_v [N*s/m] ...
+float64 failsafe_kv
+# ... the position gain K_p [N/m] ...
+float64 failsafe_kp
+# ... and the distance from x_hold the braked robot stays within, as the agent states it [m].
+float64 failsafe_stop_distance
+# True: apply the failsafe law from now on (the agent's watchdog: it knows nothing current) [1].
+bool brake

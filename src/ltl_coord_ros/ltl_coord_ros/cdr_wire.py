@@ -111,6 +111,11 @@ CONTROL_INPUT_FIELDS = (
     ("a_hat_next", "f64"),
     ("hold_ns", "u64"),
     ("hold_saturated", "bool"),
+    ("failsafe_gravity", "vec3"),
+    ("failsafe_kv", "f64"),
+    ("failsafe_kp", "f64"),
+    ("failsafe_stop_distance", "f64"),
+    ("brake", "bool"),
 )
 
 _PRIMITIVE = {
@@ -392,6 +397,13 @@ class ControlInputFlat(NamedTuple):
     a_hat_next: float
     hold_ns: int  # [ns]
     hold_saturated: bool
+    failsafe_gravity_x: float  # [N]
+    failsafe_gravity_y: float  # [N]
+    failsafe_gravity_z: float  # [N]
+    failsafe_kv: float  # [N*s/m]
+    failsafe_kp: float  # [N/m]
+    failsafe_stop_distance: float  # [m]
+    brake: bool
 
 
 class ControlInputWire(NamedTuple):
@@ -409,6 +421,11 @@ class ControlInputWire(NamedTuple):
     a_hat_next: float
     hold_ns: int  # [ns]
     hold_saturated: bool
+    failsafe_gravity: Vec3  # [N]
+    failsafe_kv: float  # [N*s/m]
+    failsafe_kp: float  # [N/m]
+    failsafe_stop_distance: float  # [m]
+    brake: bool
 
 
 def _header(v: tuple) -> HeaderWire:
@@ -659,6 +676,11 @@ def encode_control_input(
     a_hat_next: float,
     hold_ns: int,
     hold_saturated: bool,
+    failsafe_gravity=(0.0, 0.0, 0.0),
+    failsafe_kv: float = 0.0,
+    failsafe_kp: float = 0.0,
+    failsafe_stop_distance: float = 0.0,
+    brake: bool = False,
 ) -> bytes:
     frame = frame_id + b"\x00"
     s = _CONTROL_INPUT.struct((len(frame),))
@@ -680,6 +702,11 @@ def encode_control_input(
         a_hat_next,
         hold_ns,
         hold_saturated,
+        *failsafe_gravity,
+        failsafe_kv,
+        failsafe_kp,
+        failsafe_stop_distance,
+        brake,
     )
 
 
@@ -702,6 +729,11 @@ def control_input_bytes(m) -> bytes:
         m.a_hat_next,
         m.hold_ns,
         m.hold_saturated,
+        (m.failsafe_gravity.x, m.failsafe_gravity.y, m.failsafe_gravity.z),
+        m.failsafe_kv,
+        m.failsafe_kp,
+        m.failsafe_stop_distance,
+        m.brake,
     )
 
 
@@ -717,7 +749,9 @@ def decode_control_input(buf: bytes) -> ControlInputWire:
         f.agent_id,
         f.step,
         Vec3(f.force_x, f.force_y, f.force_z),
-        *f[10:],
+        *f[10:19],
+        Vec3(f.failsafe_gravity_x, f.failsafe_gravity_y, f.failsafe_gravity_z),
+        *f[22:],
     )
 
 

@@ -14,6 +14,7 @@ from ltl_coord_core.agent_core import InvalidInput, SensingSample, StateSample
 from ltl_coord_core.agent_session import StatusReport
 from ltl_coord_core.auth.rejections import Rejections
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, Command, EventConflict, Restore
+from ltl_coord_core.control.failsafe import FailsafeLaw
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.ltl.planner import Plan as CorePlan
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Plan, PlanStep
@@ -90,9 +91,12 @@ def command_of(m: Any) -> Command:
     (`cdr_wire.ControlInputFlat`: the simulator's per-step path) as a `Command`."""
     if isinstance(m, cdr_wire.ControlInputFlat):
         t_ns, u = ns_of(m.sec, m.nanosec), (m.force_x, m.force_y, m.force_z)
+        g = (m.failsafe_gravity_x, m.failsafe_gravity_y, m.failsafe_gravity_z)
     else:
         f = m.force
         t_ns, u = stamp_ns(m.header.stamp), (f.x, f.y, f.z)
+        fg = m.failsafe_gravity
+        g = (fg.x, fg.y, fg.z)
     return Command(
         m.agent_id,
         m.step,
@@ -107,6 +111,8 @@ def command_of(m: Any) -> Command:
         m.a_hat_next,
         m.hold_ns,
         m.hold_saturated,
+        FailsafeLaw(g, m.failsafe_kv, m.failsafe_kp, m.failsafe_stop_distance),
+        bool(m.brake),
     )
 
 
@@ -129,6 +135,11 @@ def command_bytes(c: Command) -> bytes:
         c.a_hat_next,
         c.hold_ns,
         c.hold_saturated,
+        c.failsafe.gravity,
+        c.failsafe.k_v,
+        c.failsafe.k_p,
+        c.failsafe.stop_distance,
+        c.brake,
     )
 
 
@@ -147,6 +158,12 @@ def fill_control_input(msg: ControlInput, c: Command) -> ControlInput:
     msg.goal_distance = c.goal_distance
     msg.hold_ns = c.hold_ns
     msg.hold_saturated = c.hold_saturated
+    fs = c.failsafe
+    msg.failsafe_gravity.x, msg.failsafe_gravity.y, msg.failsafe_gravity.z = fs.gravity
+    msg.failsafe_kv = fs.k_v
+    msg.failsafe_kp = fs.k_p
+    msg.failsafe_stop_distance = fs.stop_distance
+    msg.brake = c.brake
     return msg
 
 

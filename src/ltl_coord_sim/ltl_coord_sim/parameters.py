@@ -9,6 +9,7 @@ from rclpy.node import Node
 
 from ltl_coord_core.auth.keyfile import TeamKey
 from ltl_coord_core.sim import overload
+from ltl_coord_core.sim.team_session import FAILSAFE_RULES
 from ltl_coord_ros.parameters import bool_param, float_param, mode_param, string_param
 from ltl_coord_ros.team_auth import key_param
 
@@ -25,6 +26,7 @@ class SimulatorParameters:
     observer_period: float  # [s] sim time between /clock, AgentState, /team/poses, /team/markers, /monitor
     on_overload: str  # realtime: one of overload.OVERLOAD_RESPONSES
     held_age_max: float  # [s] sim: realtime, a held command expires after it
+    failsafe: str  # one of team_session.FAILSAFE_RULES: what an expired held command becomes
     team_key: TeamKey | None  # None: messages neither signed nor checked
     strict: bool  # the first refused message stops the run (exit 1)
 
@@ -49,6 +51,17 @@ def declare_parameters(node: Node) -> SimulatorParameters:
     )
     if on_overload not in overload.OVERLOAD_RESPONSES:
         raise ValueError(f"parameter on_overload: {on_overload!r} is not one of {choices}")
+    rules = ", ".join(FAILSAFE_RULES)
+    failsafe = string_param(
+        node,
+        "failsafe",
+        FAILSAFE_RULES[0],
+        "What an expired held command becomes: law = the failsafe law it carries (the robot "
+        "brakes and holds), zero = the passive zero force (the former rule, for comparison)",
+        "one of: " + rules,
+    )
+    if failsafe not in FAILSAFE_RULES:
+        raise ValueError(f"parameter failsafe: {failsafe!r} is not one of {rules}")
     return SimulatorParameters(
         scenario=Path(scenario),
         mode=mode,
@@ -80,10 +93,11 @@ def declare_parameters(node: Node) -> SimulatorParameters:
             "held_age_max",
             overload.HELD_AGE_MAX,
             "Realtime: sim time a held command is applied after its step; older, the "
-            "agent's passive zero-force command is applied (counted) [s]",
+            "failsafe law it carries is applied (counted) [s]",
             0.0,
             1e6,
         ),
+        failsafe=failsafe,
         team_key=key_param(node),
         strict=bool_param(
             node, "strict", False, "Stop the run (exit 1) at the first message refused by the team key"

@@ -79,7 +79,13 @@ class SimulatorNode(Node):
         if p.out_dir:
             sim.stream_to(p.out_dir)  # the record goes to disk in chunks: bounded memory for any duration
         config = SessionConfig(
-            "ros", p.mode, p.step_timeout, p.rate, on_overload=p.on_overload, held_age_max=p.held_age_max
+            "ros",
+            p.mode,
+            p.step_timeout,
+            p.rate,
+            on_overload=p.on_overload,
+            held_age_max=p.held_age_max,
+            failsafe=p.failsafe,
         )
         self.session = TeamSession(sim, config, SteadyClock())
         self.plans: dict[int, Plan] = {}

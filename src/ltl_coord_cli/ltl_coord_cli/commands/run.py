@@ -555,7 +555,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
                 f"rate asked {summary['rate_requested']:g}, lowest {summary['rate_min']:.3g}, final "
                 f"{summary['rate_final']:.3g} ({summary['slowdowns']} slow-downs, on overload "
                 f"{summary['on_overload']}); {summary['expired_commands']} held commands expired "
-                f"(older than {summary['held_age_max']:g} s: passive zero force)"
+                f"(older than {summary['held_age_max']:g} s: the failsafe law)"
                 + (
                     f"; behind: {', '.join(f'agent_{a}' for a in summary['overloaded_agents'])}"
                     if summary["overloaded_agents"]

@@ -7,12 +7,17 @@ Sub-step times are ``t_k + s * h`` with ``h = control_period / substeps`` (no ac
 the caller passes t_k). A shorter hold (the agents' adaptive sample times,
 `ltl_coord_core.control.sample_time`) is integrated with ``ceil(substeps * hold / control_period)``
 equal sub-steps (at least one), so a sub-step is never longer than ``integration_step``.
+
+Rows that brake (`Braked`: their onboard failsafe law, `ltl_coord_core.control.failsafe`) have no
+held input: their u is the law's feedback on the current state, evaluated at every RK4 stage of
+every sub-step, as an onboard loop running at the sub-step rate would.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,6 +28,37 @@ FloatArray = NDArray[np.float64]
 Observer = Callable[[float, FloatArray], None]
 RightHandSide = Callable[[float, FloatArray, FloatArray, DynamicsParams], FloatArray]
 _AgentConstants = tuple[float, float, float, float, tuple[float, float, float]]
+_Vec = tuple[float, float, float]
+
+
+class Braked(NamedTuple):
+    """The rows whose input is the failsafe law (FS) of `ltl_coord_core.control.failsafe`:
+    u = gravity - k_v v - k_p (x - x_hold), per row of `rows`."""
+
+    rows: tuple[int, ...]
+    gravity: tuple[_Vec, ...]  # g_hat_i [N]
+    k_v: tuple[float, ...]  # [N*s/m]
+    k_p: tuple[float, ...]  # [N/m]
+    x_hold: tuple[_Vec, ...]  # [m]
+
+    def forces(self, state: FloatArray) -> FloatArray:
+        """(len(rows), 3) [N]: the law at ``state`` (2, N, 3)."""
+        rows = list(self.rows)
+        x = state[0][rows]
+        v = state[1][rows]
+        # (FS): u_fs = g_hat_i - K_v v_i - K_p (x_i - x_hold)
+        out: FloatArray = (
+            np.array(self.gravity)
+            - np.array(self.k_v)[:, None] * v
+            - np.array(self.k_p)[:, None] * (x - np.array(self.x_hold))
+        )
+        return out
+
+    def apply(self, u: FloatArray, state: FloatArray) -> FloatArray:
+        """A copy of ``u`` (N, 3) [N] with the braked rows' law at ``state``."""
+        out = u.copy()
+        out[list(self.rows)] = self.forces(state)
+        return out
 
 
 def substeps_per_period(control_period: float, integration_step: float) -> int:
@@ -108,12 +144,14 @@ class HeldInputIntegrator:
         u: FloatArray,
         observer: Observer | None = None,
         hold: float | None = None,
+        braked: Braked | None = None,
     ) -> FloatArray:
         """State (2, N, 3) at ``t0 + hold`` from ``state`` at ``t0`` under held ``u`` (N, 3).
 
         ``hold`` [s] defaults to ``control_period``. ``observer(t, state)`` (e.g. the invariant
         monitor) is called after every sub-step with its end time and state (do not keep a
-        reference to ``state`` without copying it).
+        reference to ``state`` without copying it). ``braked``: rows whose input is their failsafe
+        law on the current state (their rows of ``u`` are ignored).
         """
         if hold is None or hold == self.control_period:
             n_sub, h = self.substeps, self.step
@@ -122,10 +160,19 @@ class HeldInputIntegrator:
                 raise ValueError(f"hold must be a positive number [s], got {hold!r}")
             n_sub = self.substeps_for(hold)
             h = hold / n_sub
+        if braked is not None and not braked.rows:
+            braked = None
         if self._agents is not None:
-            return self._advance_eq1_scalar(t0, state, u, observer, h, n_sub)
+            return self._advance_eq1_scalar(t0, state, u, observer, h, n_sub, braked)
         params = self.params
         rhs = self._rhs
+        if braked is not None:
+            inner = rhs
+            law = braked
+
+            def rhs(t: float, s: FloatArray, u_held: FloatArray, p: DynamicsParams) -> FloatArray:
+                return inner(t, s, law.apply(u_held, s), p)
+
         for s in range(n_sub):
             t = t0 + s * h
             state = rk4_step(t, state, u, h, params, rhs)
@@ -134,7 +181,14 @@ class HeldInputIntegrator:
         return state
 
     def _advance_eq1_scalar(
-        self, t0: float, state: FloatArray, u: FloatArray, observer: Observer | None, h: float, n_sub: int
+        self,
+        t0: float,
+        state: FloatArray,
+        u: FloatArray,
+        observer: Observer | None,
+        h: float,
+        n_sub: int,
+        braked: Braked | None = None,
     ) -> FloatArray:
         """The fast path: :func:`rk4_step` on :func:`dynamics` for B_i = b_i I_3, agent by agent on
         plain floats (a handful of agents: a few hundred float operations are cheaper than ~60 tiny
@@ -151,13 +205,33 @@ class HeldInputIntegrator:
         sixth = h / 6.0
         xs, vs = state.tolist()
         us = u.tolist()
+        laws = (
+            {}
+            if braked is None
+            else {
+                r: (g, kv, kp, xh)
+                for r, g, kv, kp, xh in zip(
+                    braked.rows, braked.gravity, braked.k_v, braked.k_p, braked.x_hold
+                )
+            }
+        )
         for sub in range(n_sub):
             t = t0 + sub * h
             new_x = []
             new_v = []
-            for (x0, x1, x2), (v0, v1, v2), (u0, u1, u2), (binv, a_s, w1, w2, (g0, g1, g2)) in zip(
-                xs, vs, us, self._agents
-            ):
+            for row, (
+                (x0, x1, x2),
+                (v0, v1, v2),
+                (u0, u1, u2),
+                (binv, a_s, w1, w2, (g0, g1, g2)),
+            ) in enumerate(zip(xs, vs, us, self._agents)):
+                if laws and row in laws:
+                    xb, vb = _rk4_braked(
+                        t, h, (x0, x1, x2), (v0, v1, v2), (binv, a_s, w1, w2, (g0, g1, g2)), laws[row]
+                    )
+                    new_x.append(xb)
+                    new_v.append(vb)
+                    continue
                 # c = B^-1 (u - g), constant over the period
                 c0 = (u0 - g0) * binv
                 c1 = (u1 - g1) * binv
@@ -206,3 +280,43 @@ class HeldInputIntegrator:
                 if observer is not None:
                     observer(t0 + (sub + 1) * h, state)
         return state
+
+
+def _rk4_braked(
+    t: float,
+    h: float,
+    x: _Vec,
+    v: _Vec,
+    agent: _AgentConstants,
+    law: tuple[_Vec, float, float, _Vec],
+) -> tuple[_Vec, _Vec]:
+    """One RK4 sub-step of eq. (1) for a row whose input is its failsafe law (FS) on the stage's
+    own state: ``dv/dt = b^-1 (g_hat - K_v v - K_p (x - x_hold) - g) - s(t) ||x|| v``."""
+    binv, a_s, w1, w2, g = agent
+    gh, kv, kp, xh = law
+
+    def accel(tt: float, y: _Vec, p: _Vec) -> _Vec:
+        k = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2]) * a_s * math.sin(w1 * tt + w2)
+        # eq. (1) with (FS): B dv/dt = u_fs - f - g, u_fs = g_hat - K_v v - K_p (x - x_hold)
+        return (
+            (gh[0] - kv * p[0] - kp * (y[0] - xh[0]) - g[0]) * binv - k * p[0],
+            (gh[1] - kv * p[1] - kp * (y[1] - xh[1]) - g[1]) * binv - k * p[1],
+            (gh[2] - kv * p[2] - kp * (y[2] - xh[2]) - g[2]) * binv - k * p[2],
+        )
+
+    def ax(y: _Vec, c: float, d: _Vec) -> _Vec:
+        return (y[0] + c * d[0], y[1] + c * d[1], y[2] + c * d[2])
+
+    half = 0.5 * h
+    a1 = accel(t, x, v)
+    x2, v2 = ax(x, half, v), ax(v, half, a1)
+    a2 = accel(t + half, x2, v2)
+    x3, v3 = ax(x, half, v2), ax(v, half, a2)
+    a3 = accel(t + half, x3, v3)
+    x4, v4 = ax(x, h, v3), ax(v, h, a3)
+    a4 = accel(t + h, x4, v4)
+    sixth = h / 6.0
+    # RK4: y + h/6 (k1 + 2 k2 + 2 k3 + k4), k = (v, a)
+    xn = tuple(x[i] + sixth * (v[i] + 2.0 * (v2[i] + v3[i]) + v4[i]) for i in range(3))
+    vn = tuple(v[i] + sixth * (a1[i] + 2.0 * (a2[i] + a3[i]) + a4[i]) for i in range(3))
+    return (xn[0], xn[1], xn[2]), (vn[0], vn[1], vn[2])

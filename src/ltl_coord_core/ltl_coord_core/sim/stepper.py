@@ -46,13 +46,14 @@ import numpy as np
 
 from ltl_coord_core.control.barrier import beta_col, beta_con
 from ltl_coord_core.control.control_law import initial_neighbours
+from ltl_coord_core.control.failsafe import FailsafeLaw
 from ltl_coord_core.control.hybrid import GoalEvent, goal_distance
 from ltl_coord_core.control.sample_time import HoldGrid, seconds
 from ltl_coord_core.runformat import BACKENDS, FORMAT_VERSION
 from ltl_coord_core.scenario import Scenario
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.dynamics import DynamicsParams
-from ltl_coord_core.sim.integrator import HeldInputIntegrator
+from ltl_coord_core.sim.integrator import Braked, HeldInputIntegrator
 from ltl_coord_core.sim.kappa_divergence import DivergenceTracker
 from ltl_coord_core.sim.monitors import InvariantMonitor, Violation
 
@@ -165,6 +166,7 @@ class TeamStepper:
         self.rec_gd = np.full((rows, n), np.nan)
         self.rec_d2 = np.full((rows, len(self.pair_i)), np.nan)
         self.rec_t = np.zeros(rows, dtype=np.int64)  # t_k [ns]
+        self.rec_fs = np.zeros((rows, n), dtype=np.int8)  # 1: the row braked over the hold from t_k
         self.k = 0
         self.recorded = 0
         self._base = 0  # exchange of record row 0 (> 0 once rows were streamed to disk)
@@ -183,6 +185,12 @@ class TeamStepper:
         self.overlap_steps = 0  # realtime: samples with two active agents (a hand-over in flight)
         self.longest_overlap = 0.0  # [s] longest run of such samples
         self._overlap_since: float | None = None  # [s] start of the current run
+        # failsafe (`advance(brakes=)`): holds braked per row, each row's x_hold while it brakes,
+        # and the intervals [start s, duration s, distance travelled m, largest |x - x_hold| m]
+        self.failsafe_steps = np.zeros(n, dtype=np.int64)
+        self._x_hold: dict[int, tuple[float, float, float]] = {}
+        self._brake_open: dict[int, list[float]] = {}
+        self.failsafe_intervals: dict[int, list[list[float]]] = {r: [] for r in range(n)}
         self._record_state()
 
     # -- sensing -----------------------------------------------------------------------------
@@ -262,6 +270,7 @@ class TeamStepper:
         "rec_gd",
         "rec_d2",
         "rec_t",
+        "rec_fs",
     )
 
     def _grow_records(self) -> None:
@@ -409,8 +418,14 @@ class TeamStepper:
         allow_handover: bool = False,
         hold_ns: int | None = None,
         saturated: bool = False,
+        brakes: Mapping[int, FailsafeLaw] | None = None,
     ) -> str:
         """Hold `u` (N, 3) [N] over [t_k, t_{k+1}) and move to step k + 1.
+
+        `brakes`: row -> the failsafe law that row's onboard controller applies over this hold
+        instead of its `u` (`ltl_coord_core.control.failsafe`), on the current state at every RK4
+        sub-step; x_hold is the row's position when it began to brake (kept while it brakes from
+        hold to hold). The law's force at t_k is what the record shows as the row's u.
 
         `hold_ns` = T_k [ns]: a grid hold T / 2^j aligned at t_k (`sample_time.HoldGrid`; lockstep:
         `sample_time.team_hold` of the agents' requests); None (realtime mode): T. `saturated`: an
@@ -453,6 +468,9 @@ class TeamStepper:
             else:
                 self.stop_reason = f"{active} agents active at t = {t:g} s (exactly one expected)"
             return self.stop_reason
+        braked = self._braked(brakes or {})
+        if braked is not None:
+            u = braked.apply(u, self.state)
         self.rec_u[k - self._base] = u
         # a NaN/inf anywhere makes the sum non-finite (cheaper than isfinite(u).all() for a handful)
         if not math.isfinite(float(np.add.reduce(u, axis=None))):
@@ -466,10 +484,13 @@ class TeamStepper:
         self._hold_substeps = integ.substeps_for(hold)
         # the monitor sees every sub-step; the last one through the distances computed for sensing
         observer = self._observe_inner if self._hold_substeps > 1 else None
-        self.state = integ.advance(t, self.state, u, observer, hold)
+        x_before = self.state[0].copy() if braked is not None else None
+        self.state = integ.advance(t, self.state, u, observer, hold, braked)
         self.events_emitted += events
         self.k = k + 1
         self.t_ns += hold_ns
+        if braked is not None and x_before is not None:
+            self._count_brakes(braked, x_before)
         self._update_distances()
         self._pair_dist = np.sqrt(self._pair_d2)  # [m]
         self.monitor.observe_pairs(self.time, self.state, self._pair_dist)
@@ -479,6 +500,43 @@ class TeamStepper:
             first = min(mon.collisions + mon.connectivity_breaks + mon.non_finite, key=lambda v: v.time)
             self.stop_reason = f"{first.kind.replace('_', ' ')} at t = {first.time:g} s"
         return self.stop_reason
+
+    def _braked(self, brakes: Mapping[int, FailsafeLaw]) -> Braked | None:
+        """The `Braked` rows of this hold; a row that stopped braking forgets its x_hold."""
+        for r in [r for r in self._x_hold if r not in brakes]:
+            del self._x_hold[r]
+            self._brake_open.pop(r, None)
+        if not brakes:
+            return None
+        rows = tuple(sorted(brakes))
+        x = self.state[0]
+        for r in rows:
+            if r not in self._x_hold:
+                p = x[r].tolist()
+                self._x_hold[r] = (p[0], p[1], p[2])
+                interval = [self.time, 0.0, 0.0, 0.0]
+                self._brake_open[r] = interval
+                self.failsafe_intervals[r].append(interval)
+        return Braked(
+            rows,
+            tuple(brakes[r].gravity for r in rows),
+            tuple(brakes[r].k_v for r in rows),
+            tuple(brakes[r].k_p for r in rows),
+            tuple(self._x_hold[r] for r in rows),
+        )
+
+    def _count_brakes(self, braked: Braked, x_before: np.ndarray) -> None:
+        """Count the hold just integrated (from step k - 1) in the braked rows' record and intervals."""
+        i = self.k - 1 - self._base
+        rows = list(braked.rows)
+        self.rec_fs[i, rows] = 1
+        self.failsafe_steps[rows] += 1
+        x = self.state[0]
+        for r, xh in zip(rows, braked.x_hold):
+            interval = self._brake_open[r]
+            interval[1] = self.time - interval[0]
+            interval[2] += float(np.linalg.norm(x[r] - x_before[r]))
+            interval[3] = max(interval[3], float(np.linalg.norm(x[r] - np.array(xh))))
 
     def _observe_inner(self, t: float, state: np.ndarray) -> None:
         """The monitor at the sub-steps before the last one of a hold."""
@@ -555,6 +613,7 @@ class TeamStepper:
                 "kappa": self.rec_kappa[a:b],
                 "plan_index": self.rec_s[a:b],
                 "goal_distance": self.rec_gd[a:b],
+                "failsafe": self.rec_fs[a:b],
                 "beta_col": beta_col(
                     d2, self.radii[pi] + self.radii[pj], np.minimum(d_con[pi], d_con[pj]), gains.beta_col_bar
                 ),
@@ -641,6 +700,14 @@ class TeamStepper:
             "short_holds": self.short_holds,
             "saturated_holds": self.saturated_holds,
             "min_hold": seconds(self.min_hold_ns),
+            "failsafe_steps": {str(i): int(c) for i, c in zip(ids, self.failsafe_steps)},
+            "failsafe_intervals": {
+                str(ids[r]): [
+                    {"start": a, "duration": d, "distance": s, "displacement": m} for a, d, s, m in spans
+                ]
+                for r, spans in self.failsafe_intervals.items()
+                if spans
+            },
             **divergence.summary(),
             **extra,
         }

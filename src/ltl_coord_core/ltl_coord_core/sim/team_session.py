@@ -33,10 +33,14 @@ commands and events to the same methods. So both backends apply one set of rules
   while agents miss more than 20% of their observations and raises once
   they keep up) and `stop` ends the run naming the agents behind (`ExitCode.FAULT`). Which held
   command is applied at a tick is decided in one place, a `CommandPolicy` (default `BoundedHold`:
-  the newest command for at most `held_age_max` [s] sim, then the passive zero-force command).
-  An invariant that breaks over a hold in which some agents' commands were replaced (a killed or
-  cut-off agent falls under gravity long before its silence reaches `step_timeout`) stops the run
-  as a fault (`ExitCode.FAULT`) naming those agents, the violation kept in the summary.
+  the newest command for at most `held_age_max` [s] sim, then the failsafe law that command
+  carries, `ltl_coord_core.control.failsafe`: the robot's onboard controller brakes and holds its
+  position against its own gravity model; `failsafe` = "zero" keeps the former passive zero-force
+  rule for comparison). A command that asks to brake (`Command.brake`: an agent's watchdog) is
+  its failsafe law at once, in both modes. The stepper counts the braked holds per agent
+  (`failsafe_steps`, `failsafe_intervals`). An invariant that breaks over a hold in which some
+  agents' commands were replaced stops the run as a fault (`ExitCode.FAULT`) naming those
+  agents, the violation kept in the summary.
 - a command that names another agent, or a mode that is not a command, is invalid (counted, dropped).
 - an event conflict an agent reports (it could not apply a goal event) is a `hybrid_conflict`
   violation and stops the run (`ExitCode.VIOLATION` through the summary's `ok`).
@@ -70,6 +74,7 @@ from ltl_coord_core.commands import (
     Restore,
     restore_of,
 )
+from ltl_coord_core.control.failsafe import ZERO_LAW, FailsafeLaw
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.control.sample_time import team_hold
 from ltl_coord_core.exit_codes import ExitCode
@@ -78,6 +83,8 @@ from ltl_coord_core.sim.monitors import Violation
 from ltl_coord_core.sim.stepper import TeamStepper
 
 MODES = ("lockstep", "realtime")
+# what replaces an expired held command: the failsafe law it carries, or the former passive zero
+FAILSAFE_RULES = ("law", "zero")
 FINAL_WAIT = 3.0  # [s] wall: how long the last commands and events may take to arrive
 REALTIME_CATCH_UP = 10  # realtime: at most this many holds integrated per tick
 # realtime: the tick period follows the next hold down to T / 2^TICK_HALVINGS (wall = sim / rate),
@@ -113,6 +120,7 @@ class SessionConfig:
     final_wait: float = FINAL_WAIT  # [s] wall
     on_overload: str = overload.DEFAULT_RESPONSE  # realtime: one of overload.OVERLOAD_RESPONSES
     held_age_max: float = overload.HELD_AGE_MAX  # [s] sim: realtime, a held command expires after it
+    failsafe: str = "law"  # one of FAILSAFE_RULES: what an expired held command becomes
 
 
 class Notice(NamedTuple):
@@ -148,6 +156,8 @@ class HeldCommands:
     hold_ns: NDArray[np.int64]  # (N,) the hold each command requests [ns] (0 before the first)
     hold_saturated: NDArray[np.bool_]  # (N,) that request broke its agent's rule (T / 2^J)
     time_ns: NDArray[np.int64]  # (N,) t of the observation each command answers [ns] (0 before)
+    laws: list[FailsafeLaw]  # (N,) the failsafe law each command carries (ZERO_LAW before the first)
+    brake: NDArray[np.bool_]  # (N,) the command asks for its failsafe law at once
 
     @classmethod
     def empty(cls, n: int) -> HeldCommands:
@@ -160,16 +170,26 @@ class HeldCommands:
             np.zeros(n, dtype=np.int64),
             np.zeros(n, dtype=bool),
             np.zeros(n, dtype=np.int64),
+            [ZERO_LAW] * n,
+            np.zeros(n, dtype=bool),
         )
+
+    def brakes(self, rows: NDArray[np.bool_] | None = None) -> dict[int, FailsafeLaw]:
+        """Row -> failsafe law of the rows whose command asks to brake, and of `rows` (N,) (their
+        held command expired); a row whose law is the zero force is left out (its u is zero)."""
+        want = self.brake if rows is None else (self.brake | rows)
+        return {r: self.laws[r] for r in np.flatnonzero(want).tolist() if not self.laws[r].is_zero}
+
+
+Applied = tuple[NDArray[np.float64], NDArray[np.int8], dict[int, FailsafeLaw]]
 
 
 class CommandPolicy(Protocol):
-    """Realtime: the input (u (N, 3) [N], modes (N,)) applied over the hold from step `step` at
-    sim time `t_ns` [ns], integrated at clock time `now` [s], from the held commands."""
+    """Realtime: the input (u (N, 3) [N], modes (N,), row -> failsafe law of the rows that brake)
+    applied over the hold from step `step` at sim time `t_ns` [ns], integrated at clock time
+    `now` [s], from the held commands."""
 
-    def applied(
-        self, held: HeldCommands, step: int, now: float, t_ns: int
-    ) -> tuple[NDArray[np.float64], NDArray[np.int8]]: ...
+    def applied(self, held: HeldCommands, step: int, now: float, t_ns: int) -> Applied: ...
 
     def replaced(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
         """(N,) the rows whose held command `applied` replaces over the hold from `t_ns` [ns]."""
@@ -179,31 +199,38 @@ class CommandPolicy(Protocol):
 class HoldLatest:
     """Each agent's newest command, however old (zero force, passive, before the first)."""
 
-    def applied(
-        self, held: HeldCommands, step: int, now: float, t_ns: int
-    ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
-        return held.u.copy(), held.modes.copy()
+    def applied(self, held: HeldCommands, step: int, now: float, t_ns: int) -> Applied:
+        return held.u.copy(), held.modes.copy(), held.brakes()
 
     def replaced(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
-        return np.zeros(len(held.step), dtype=bool)
+        return held.brake.copy()
 
 
 class BoundedHold:
     """Each agent's newest command while it is at most the guard's age bound old (sim time since
-    the observation it answers; T before the first command); older, the agent's passive zero-force
-    command (what its own watchdog commands), counted by the guard."""
+    the observation it answers; T before the first command); older, passive and braking on the
+    failsafe law that command carries (what its own watchdog asks for; `rule` "zero": the passive
+    zero-force command instead), counted by the guard."""
 
-    def __init__(self, guard: overload.OverloadGuard, period_ns: int) -> None:
+    def __init__(self, guard: overload.OverloadGuard, period_ns: int, rule: str = "law") -> None:
+        if rule not in FAILSAFE_RULES:
+            raise ValueError(f"failsafe rule {rule!r} is not one of {', '.join(FAILSAFE_RULES)}")
         self.guard = guard
         self.period_ns = period_ns  # T [ns]
+        self.rule = rule
 
-    def applied(
-        self, held: HeldCommands, step: int, now: float, t_ns: int
-    ) -> tuple[NDArray[np.float64], NDArray[np.int8]]:
-        return self.guard.expire_at(t_ns, held.u, held.modes, self._answered(held), self.period_ns)
+    def applied(self, held: HeldCommands, step: int, now: float, t_ns: int) -> Applied:
+        u, modes = self.guard.expire_at(t_ns, held.u, held.modes, self._answered(held), self.period_ns)
+        if self.rule == "zero":
+            u[held.brake] = 0.0
+            modes[held.brake] = 0
+            return u, modes, {}
+        expired = self.guard.bound.expired_at(self._answered(held), t_ns, self.period_ns)
+        modes[held.brake] = 0
+        return u, modes, held.brakes(expired)
 
     def replaced(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
-        return self.guard.bound.expired_at(self._answered(held), t_ns, self.period_ns)
+        return self.guard.bound.expired_at(self._answered(held), t_ns, self.period_ns) | held.brake
 
     def _answered(self, held: HeldCommands) -> NDArray[np.int64]:
         """(N,) t of the observation each held command answers [ns]; -T before the first."""
@@ -241,7 +268,9 @@ class TeamSession:
             )
         )
         default: CommandPolicy = (
-            HoldLatest() if self.overload is None else BoundedHold(self.overload, stepper.period_ns)
+            HoldLatest()
+            if self.overload is None
+            else BoundedHold(self.overload, stepper.period_ns, config.failsafe)
         )
         self.policy: CommandPolicy = policy if policy is not None else default
         n = stepper.n
@@ -360,6 +389,8 @@ class TeamSession:
         held.hold_ns[r] = min(int(cmd.hold_ns), self.sim.period_ns)
         held.hold_saturated[r] = cmd.hold_saturated
         held.time_ns[r] = cmd.time_ns
+        held.laws[r] = cmd.failsafe
+        held.brake[r] = cmd.brake
         self.last_cmd[r] = cmd
 
     def _admit_lockstep(self, r: int, cmd: Command) -> bool:
@@ -384,12 +415,14 @@ class TeamSession:
             return False
         k = sim.k
         held = self.held
+        brakes = held.brakes() if self.config.failsafe == "law" else {}
         sim.advance(
             held.u.copy(),
             held.modes.copy(),
             int(np.count_nonzero(held.event)),
             hold_ns=team_hold(sim.grid, sim.t_ns, held.hold_ns),
             saturated=bool(held.hold_saturated.any()),
+            brakes=brakes,
         )
         if sim.k == k:  # stopped before integrating (no single active agent, non-finite input)
             self.end()
@@ -484,11 +517,11 @@ class TeamSession:
             missing = served & (held.step != k)
             self.missing_commands += int(np.count_nonzero(missing))
             guard.count_step(k, held.step, served, hold / 1e9)
-            u, modes = self.policy.applied(held, k, now, t)
+            u, modes, brakes = self.policy.applied(held, k, now, t)
             # the hold ends at the next sample of a row whose rule was broken even by T / 2^J
             answered = held.step == self.served_step
             saturated = bool(np.any(held.hold_saturated & answered & (nxt == t + hold)))
-            sim.advance(u, modes, 0, allow_handover=True, hold_ns=hold, saturated=saturated)
+            sim.advance(u, modes, 0, allow_handover=True, hold_ns=hold, saturated=saturated, brakes=brakes)
             if sim.stop_reason:
                 self._blame_replaced(self.policy.replaced(held, t))
             if sim.k == k:  # stopped before integrating
@@ -517,9 +550,9 @@ class TeamSession:
 
     def _blame_replaced(self, replaced: NDArray[np.bool_]) -> None:
         """Realtime: an invariant broke over a hold in which some agents' commands had been
-        replaced by the passive zero force (an agent killed, cut off or far behind falls under
-        gravity before its silence reaches `step_timeout`): the run stops as the fault it is,
-        naming those agents and their silence, then the violation (kept in the summary)."""
+        replaced by their failsafe (an agent killed, cut off or far behind): the run stops as the
+        fault it is, naming those agents and their silence, then the violation (kept in the
+        summary)."""
         sim = self.sim
         rows = np.flatnonzero(replaced)
         if not len(rows) or self.exit_code != ExitCode.OK:
@@ -534,7 +567,8 @@ class TeamSession:
             for r in rows
         )
         whose = "its held command" if len(rows) == 1 else "their held commands"
-        reason = f"{silence}: {whose} expired (passive zero force) before the {sim.stop_reason}"
+        instead = "passive zero force" if self.config.failsafe == "zero" else "failsafe law"
+        reason = f"{silence}: {whose} expired ({instead}) before the {sim.stop_reason}"
         self._note("error", f"{reason}: stopping the run")
         sim.stop_reason = reason
         self.exit_code = ExitCode.FAULT
