@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,6 +29,8 @@ ABS_TOL = 1e-9
 # eq. (1) bounds hold along the continuous trajectory; between two samples ||x|| ||v|| is taken as
 # at most this factor times its larger end value (holds are short against the motion's time scale)
 INTERIOR_FACTOR = 1.5
+# [1] relative slack of a braked row's applied force against the failsafe law recomputed here
+FAILSAFE_TOL = 1e-9
 
 
 def _close(a: float, b: float, scale: float = 1.0) -> bool:
@@ -257,28 +260,150 @@ def check_kinematics(run: RunFiles) -> CheckResult:
 RECORDING_FILE = "run.mcap"
 
 
-def recorded_commands(path: Path, auth: MessageAuth | None = None) -> dict[int, dict[int, np.ndarray]]:
-    """agent id -> step -> force (3,) [N] of every ControlInput on `/agent_<id>/control` in the bag;
-    with `auth`, only those carrying the team's tag (the bag also holds what outsiders sent)."""
+class RecordedCommand(NamedTuple):
+    """What the checker reads of one ControlInput in the bag."""
+
+    time_ns: int  # t of the observation it answers [ns]
+    force: tuple[float, float, float]  # u_i [N]
+    law: tuple[tuple[float, float, float], float, float]  # failsafe (g_hat [N], K_v [N*s/m], K_p [N/m])
+    brake: bool  # the command asks for its failsafe law at once
+
+
+def recorded_commands(path: Path, auth: MessageAuth | None = None) -> dict[int, dict[int, RecordedCommand]]:
+    """agent id -> step -> `RecordedCommand` of every ControlInput on `/agent_<id>/control` in the
+    bag; with `auth`, only those carrying the team's tag (the bag also holds what outsiders sent)."""
     from mcap.reader import make_reader
 
-    from ltl_coord_ros.cdr_wire import decode_control_input
+    from ltl_coord_ros.cdr_wire import decode_control_input_flat
 
-    out: dict[int, dict[int, np.ndarray]] = {}
+    out: dict[int, dict[int, RecordedCommand]] = {}
+    logged: dict[tuple[int, int], int] = {}  # (agent, step) -> log time of the copy kept
     with open(path, "rb") as stream:
-        for _schema, channel, message in make_reader(stream).iter_messages():
+        # in file order (sorting half a million messages by log time was most of a long run's
+        # check); of two copies of one agent's step the later logged one is kept, as before
+        for _schema, channel, message in make_reader(stream).iter_messages(log_time_order=False):
             parts = channel.topic.strip("/").split("/")
             if len(parts) != 2 or parts[1] != "control" or not parts[0].startswith("agent_"):
                 continue
             if auth is not None and auth.check(tags.CONTROL, message.data) is not None:
                 continue
-            m = decode_control_input(message.data)
-            out.setdefault(int(m.agent_id), {})[int(m.step)] = np.array(m.force, dtype=float)
+            m = decode_control_input_flat(message.data)
+            key = (int(m.agent_id), int(m.step))
+            if logged.get(key, -1) > message.log_time:
+                continue
+            logged[key] = message.log_time
+            out.setdefault(key[0], {})[key[1]] = RecordedCommand(
+                int(m.sec) * 1_000_000_000 + int(m.nanosec),
+                (m.force_x, m.force_y, m.force_z),
+                (
+                    (m.failsafe_gravity_x, m.failsafe_gravity_y, m.failsafe_gravity_z),
+                    m.failsafe_kv,
+                    m.failsafe_kp,
+                ),
+                bool(m.brake),
+            )
     return out
 
 
+def failsafe_force(
+    law: tuple[tuple[float, float, float], float, float], x_hold: np.ndarray, x: np.ndarray, v: np.ndarray
+) -> np.ndarray:
+    """The onboard failsafe law restated: u_fs = g_hat - K_v v - K_p (x - x_hold) [N]."""
+    g, k_v, k_p = law
+    return np.array(g) - k_v * v - k_p * (x - x_hold)
+
+
+def _law_matches(applied: np.ndarray, expected: np.ndarray) -> bool:
+    scale = max(1.0, float(np.abs(expected).max()))
+    return bool(np.all(np.abs(applied - expected) <= FAILSAFE_TOL * scale))
+
+
+class _AgentCommands:
+    """One agent's recorded commands in step order, and what the simulator may apply at step k
+    (module doc of `check_commands`): a pointer `lo` to the oldest command it may still hold (the
+    held command's step never decreases), moved forward only."""
+
+    def __init__(self, mine: Mapping[int, RecordedCommand], realtime: bool, max_age_ns: int) -> None:
+        self.steps = sorted(mine)
+        self.cmds = [mine[s] for s in self.steps]
+        self.by_step = dict(mine)
+        self.realtime = realtime
+        self.max_age_ns = max_age_ns
+        self.lo = 0  # index into steps: the oldest command the simulator may hold from now on
+        self.hi = 0  # index into steps: the first command of a step > k
+        self.fresh = 0  # index into steps: the first command not expired at the last t_k asked
+        self.matched = False  # some applied input was one of these commands (`lo` is one received)
+
+    def advance_to(self, k: int) -> None:
+        while self.hi < len(self.steps) and self.steps[self.hi] <= k:
+            self.hi += 1
+
+    def expired(self, i: int, t_ns: int) -> bool:
+        return t_ns - self.cmds[i].time_ns > self.max_age_ns
+
+    def force_of(self, k: int, t_ns: int, applied: tuple[float, float, float]) -> str | None:
+        """Why `applied` is not a force the simulator may apply at step k (None: it may)."""
+        if not self.realtime:
+            c = self.by_step.get(k)
+            if c is None or c.force == applied:
+                return None
+            return "is not the command the agent published for it"
+        if self.hi == 0:  # no command yet: the simulator applies zero
+            return None if applied == (0.0, 0.0, 0.0) else "comes before any command of the agent"
+        # before the first command it received (none may have arrived yet) the simulator also
+        # holds zero: `matched` says one was applied, so `lo` is a command it did receive
+        # the newest candidates: from `lo` on, within held_age_max; the oldest that matches
+        # becomes `lo` (older ones may not be applied any more)
+        # the first command not expired at t_k (expiry only grows with t_k: moved forward only)
+        while self.fresh < self.hi and self.expired(self.fresh, t_ns):
+            self.fresh += 1
+        for i in range(max(self.lo, self.fresh), self.hi):
+            if self.cmds[i].force == applied and not self.cmds[i].brake:
+                self.lo = i
+                self.matched = True
+                return None
+        # the former rule (or a command that carries no law): zero force once the held one expired
+        if applied == (0.0, 0.0, 0.0) and (not self.matched or self.expired(self.lo, t_ns)):
+            return None
+        return "is not a command the agent published within held_age_max"
+
+    def law_of(
+        self, k: int, t_ns: int, applied: np.ndarray, x_hold: np.ndarray, x: np.ndarray, v: np.ndarray
+    ) -> str | None:
+        """Why `applied` is not the failsafe law of a command the simulator may brake on at step k:
+        held past held_age_max, or asking to brake (None: it is)."""
+        if not self.realtime:
+            c = self.by_step.get(k)
+            if c is None:
+                return None
+            if not c.brake:
+                return "braked although its command does not ask to"
+            ok = _law_matches(applied, failsafe_force(c.law, x_hold, x, v))
+            return None if ok else "is not the failsafe law of its command at the recorded state"
+        early = False
+        for i in range(self.lo, self.hi):
+            c = self.cmds[i]
+            if not _law_matches(applied, failsafe_force(c.law, x_hold, x, v)):
+                continue
+            if c.brake or self.expired(i, t_ns):
+                self.lo = i
+                self.matched = True
+                return None
+            early = True
+        if early:
+            return "braked on the law of a command still within held_age_max (too early)"
+        return "is not the failsafe law of a command it may hold, at the recorded state"
+
+
 def check_commands(run: RunFiles) -> CheckResult:
-    """Every applied input u_k (trajectory 'u') is a command its agent published (run.mcap)."""
+    """Every applied input u_k (trajectory 'u') is what the simulator may apply from the commands
+    its agent published (run.mcap): lockstep, the command of step k (or, on a row the trajectory
+    flags as braked, the failsafe law of a command asking to brake); realtime, a command of a step
+    <= k that answers an observation within held_age_max of t_k, never older than one applied
+    before it (the held command's step never decreases), or, flagged as braked, the failsafe law
+    of a command held past held_age_max (or asking to brake) at the recorded state with x_hold =
+    the position at the first braked step, or zero force once the held command expired (the former
+    rule). One pass over the run (each agent's commands walked once): linear in its length."""
     from mcap.exceptions import McapError
 
     from ltl_coord_ros.cdr_wire import WireError
@@ -304,27 +429,39 @@ def check_commands(run: RunFiles) -> CheckResult:
             f"{path}: unreadable",
             (f"{path}: cannot read its commands ({type(exc).__name__}: {exc})",),
         )
-    u = np.asarray(run.trajectory["u"], dtype=float)
+    traj = run.trajectory
+    u = np.asarray(traj["u"], dtype=float)
+    x = np.asarray(traj["x"], dtype=float)
+    v = np.asarray(traj["v"], dtype=float) if "v" in traj else np.zeros_like(x)
+    braked = np.asarray(traj["failsafe"]) if "failsafe" in traj else np.zeros(u.shape[:2], dtype=np.int8)
+    t_ns = np.rint(np.asarray(traj["time"], dtype=float) * 1e9).astype(np.int64).tolist()
     realtime = run.summary.get("mode") == "realtime"
-    forged = compared = 0
+    age = run.summary.get("held_age_max")
+    max_age_ns = round(float(age) * 1e9) if realtime and isinstance(age, (int, float)) else 2**62
+    forged = compared = braked_steps = 0
     first = ""
     for c, agent in enumerate(run.agents):
-        mine = commands.get(agent.id, {})
-        steps = sorted(mine)
+        walk = _AgentCommands(commands.get(agent.id, {}), realtime, max_age_ns)
+        u_c = u[:, c].tolist()
+        x_hold = x[0, c]
         for k in range(len(u) - 1):
-            if not np.isfinite(u[k, c]).all():
+            walk.advance_to(k)
+            applied = u_c[k]
+            if not all(map(math.isfinite, applied)):
                 continue
-            # realtime: the simulator holds the latest command, one of those with step <= k
-            candidates = [mine[s] for s in steps if s <= k] if realtime else ([mine[k]] if k in mine else [])
-            if not candidates:
+            if not realtime and k not in walk.by_step:
                 continue
             compared += 1
-            if not any(np.array_equal(u[k, c], f) for f in candidates):
+            if braked[k, c]:
+                braked_steps += 1
+                if k == 0 or not braked[k - 1, c]:
+                    x_hold = x[k, c]
+                why = walk.law_of(k, t_ns[k], u[k, c], x_hold, x[k, c], v[k, c])
+            else:
+                why = walk.force_of(k, t_ns[k], (applied[0], applied[1], applied[2]))
+            if why is not None:
                 forged += 1
-                first = first or (
-                    f"agent {agent.id} at step {k}: applied {u[k, c].tolist()} N is not a "
-                    "command the agent published"
-                )
+                first = first or f"agent {agent.id} at step {k}: applied {applied} N {why}"
     violations = (
         (f"{forged} of {compared} applied commands differ from the agents' recorded outputs; first: {first}",)
         if forged
@@ -335,6 +472,7 @@ def check_commands(run: RunFiles) -> CheckResult:
         not forged,
         f"{compared} applied commands compared with {RECORDING_FILE}"
         + (" (those with the team's tag)" if auth is not None else "")
+        + (f", {braked_steps} of them braked on the failsafe law" if braked_steps else "")
         + f", {forged} differ",
         violations,
     )
