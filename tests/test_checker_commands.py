@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_cli.checker import load_checked_run
-from ltl_coord_cli.checker_figures import check_commands
+from ltl_coord_cli.outputs.checker import load_checked_run
+from ltl_coord_cli.outputs.checker_figures import check_commands
 from ltl_coord_core.clock import ManualClock
 from ltl_coord_core.commands import MODE_ACTIVE, MODE_PASSIVE, NO_EVENT, Command
 from ltl_coord_core.control.failsafe import FailsafeLaw
