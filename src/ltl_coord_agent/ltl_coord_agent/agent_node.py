@@ -106,11 +106,12 @@ class AgentNode(Node):
         def pub(msg_type: Any, topic: str, profile: Any) -> Any:
             return self.create_publisher(msg_type, topic, profile, event_callbacks=qos.NO_PUB_EVENTS)
 
-        self.control_pub = pub(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND)
+        observation_qos, command_qos = qos.per_step(p.mode)
+        self.control_pub = pub(ControlInput, qos.CONTROL_TOPIC, command_qos)
         self.status_pub = pub(AgentStatus, qos.STATUS_TOPIC, qos.STATUS)
         self.events_pub = pub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
         self.plan_pub = pub(Plan, qos.PLAN_TOPIC, qos.PLAN)
-        self.resume_pub = pub(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND)
+        self.resume_pub = pub(ResumeRequest, qos.RESUME_TOPIC, qos.RESUME)
 
         def sub(msg_type: Any, topic: str, callback: Any, profile: Any, raw: bool = True) -> Any:
             """Raw: every protected message's tag is checked on the bytes received."""
@@ -122,10 +123,10 @@ class AgentNode(Node):
         # `cdr_wire` (same fields, a fraction of rclpy's conversion cost per step)
         raw_observation = cdr_wire.SERIALIZED_IO or self.team.enabled
         self.observation_sub = sub(
-            Observation, qos.OBSERVATION_TOPIC, self._on_observation, qos.OBSERVATION, raw=raw_observation
+            Observation, qos.OBSERVATION_TOPIC, self._on_observation, observation_qos, raw=raw_observation
         )
         sub(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS)
-        self.restore_sub = sub(RestoreMsg, qos.RESTORE_TOPIC, self._on_restore, qos.COMMAND)
+        self.restore_sub = sub(RestoreMsg, qos.RESTORE_TOPIC, self._on_restore, qos.RESUME)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.resume_timer = self.create_timer(RESUME_REQUEST_PERIOD, self._request_resume, clock=steady)
         self.create_timer(WATCHDOG_PERIOD, self._check_watchdog, clock=steady)

@@ -106,14 +106,15 @@ class SimulatorNode(Node):
         per_agent = self._per_agent
         self.control_topics = [qos.agent_topic(a, qos.CONTROL_TOPIC) for a in sim.ids]
         self.resume_topics = [qos.agent_topic(a, qos.RESUME_TOPIC) for a in sim.ids]
-        self.control_subs = per_agent(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND, self._on_control, raw=raw)
+        command_qos = qos.per_step(p.mode)[1]
+        self.control_subs = per_agent(ControlInput, qos.CONTROL_TOPIC, command_qos, self._on_control, raw=raw)
         self.status_topics = [qos.agent_topic(a, qos.STATUS_TOPIC) for a in sim.ids]
         self.status_subs = per_agent(AgentStatus, qos.STATUS_TOPIC, qos.STATUS, self._on_status, raw=True)
         self.plan_subs = {
             a: sub(Plan, qos.agent_topic(a, qos.PLAN_TOPIC), qos.PLAN, lambda m, a=a: self._on_plan(a, m))
             for a in sim.ids
         }
-        per_agent(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND, self._on_resume, raw=True)
+        per_agent(ResumeRequest, qos.RESUME_TOPIC, qos.RESUME, self._on_resume, raw=True)
         sub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS, self._on_event, raw=True)
         self.create_service(Start, qos.START_SERVICE, self._on_start)
         steady = Clock(clock_type=ClockType.STEADY_TIME)

@@ -46,12 +46,13 @@ class TeamPublishers:
         ]
         for m in self.observation_msgs:
             m.header.frame_id = conversions.WORLD
+        observation_qos = qos.per_step(session.config.mode)[0]
         self.observation = [
-            self._pub(Observation, qos.agent_topic(a, qos.OBSERVATION_TOPIC), qos.OBSERVATION)
+            self._pub(Observation, qos.agent_topic(a, qos.OBSERVATION_TOPIC), observation_qos)
             for a in sim.ids
         ]
         self.restore = [
-            self._pub(RestoreMsg, qos.agent_topic(a, qos.RESTORE_TOPIC), qos.COMMAND) for a in sim.ids
+            self._pub(RestoreMsg, qos.agent_topic(a, qos.RESTORE_TOPIC), qos.RESUME) for a in sim.ids
         ]
         self.events: Any = None  # created at the first re-publication of events
         self.clock = self._pub(ClockMsg, qos.CLOCK_TOPIC, qos.CLOCK)
