@@ -13,6 +13,7 @@ from ltl_coord_core.sim import overload
 from ltl_coord_core.sim.overload import (
     CommandWindow,
     HeldAgeBound,
+    Lossy,
     OverloadGuard,
     Raised,
     RealtimePace,
@@ -233,15 +234,96 @@ def test_a_silence_is_not_held_against_the_agent_once_it_answers_again():
 
 
 def test_an_agent_answering_in_bursts_is_slow():
-    """The same steps missing, but row 2 still answers one step in ten of the last 30, so within
-    every SILENCE: slow, the rate goes down."""
+    """The same steps missing, but row 2 still answers one step in ten of the last 30 (a step
+    late: an agent that does not keep up), so within every SILENCE: slow, the rate goes down."""
     g, clock = _guard("slow")
     k = _steps(g, clock, 0, M - 30, 0.02)
     for _ in range(3):
-        k = _steps(g, clock, k, 1, 0.02)
+        k = _steps(g, clock, k, 1, 0.02, miss_rows=(2,))
         k = _steps(g, clock, k, 9, 0.02, miss_rows=(2,), answer_rows=(0, 1))
     action = g.check(k)
     assert isinstance(action, Slowed) and action.agents == (3,)
+
+
+def _lossy_steps(g: OverloadGuard, clock: FakeClock, k0: int, count: int, lost_rows, every: int) -> int:
+    """`count` steps 0.01 s wall apart; rows in `lost_rows` lose the command of every `every`-th
+    step (never arrives), and their next command, on time, shows it lost."""
+    n = len(g.ids)
+    u = np.ones((n, 3))
+    modes = np.array([1] + [0] * (n - 1), dtype=np.int8)
+    held = np.full(n, k0 - 1, dtype=np.int64)
+    k = k0
+    for i in range(count):
+        for r in range(n):
+            dropped = r in lost_rows and i % every == 0
+            if not dropped:
+                g.on_command(r, late=False, lost=int(held[r] < k - 1))
+                held[r] = k
+        g.on_step(k, u, modes, held.copy())
+        clock.now += 0.01
+        k += 1
+    return k
+
+
+def test_commands_lost_on_the_link_are_not_overload():
+    """Row 1 loses every second command (50% missing, far above the response's share), but every
+    command of it that arrives is on time: loss. The rate stays (with `stop` too), the guard says
+    what it saw, and the window counts the losses its later commands showed."""
+    for response in ("slow", "stop"):
+        g, clock = _guard(response)
+        k = _lossy_steps(g, clock, 0, M, lost_rows=(1,), every=2)
+        stats = g.commands.stats(clock(), since=0.0)
+        assert stats.agent_missing_share()[1] == pytest.approx(0.5)
+        assert stats.lost[1] == M // 2  # each shown by the next command, on time
+        assert stats.agent_overload_share()[1] == 0.0
+        action = g.check(k)
+        assert isinstance(action, Lossy) and action.agents == (2,), action
+        assert action.lost_share == pytest.approx(0.5) and action.overload_share == 0.0
+        assert g.pace.rate == 1.0 and g.slowdowns == 0 and g.overloaded_agents == ()
+        assert g.summary()["lossy_agents"] == [2]
+
+
+def test_a_slow_agent_is_overload_also_on_a_lossy_link():
+    """Row 0 loses every fourth command (13 of M = 50: above the response's share), row 2 answers
+    every step late (it cannot keep up): row 2 slows the run down, row 0 is not named for it."""
+    g, clock = _guard("slow")
+    n = 3
+    u = np.ones((n, 3))
+    modes = np.array([1, 0, 0], dtype=np.int8)
+    k = 0
+    held = np.full(n, -1, dtype=np.int64)
+    for i in range(M):
+        if i % 4:
+            g.on_command(0, late=False, lost=int(held[0] < k - 1))
+            held[0] = k
+        g.on_command(1, late=False)
+        held[1] = k
+        g.on_command(2, late=True)
+        held[2] = k - 1
+        g.on_step(k, u, modes, held.copy())
+        clock.now += 0.01
+        k += 1
+    action = g.check(k)
+    assert isinstance(action, Slowed) and action.agents == (3,), action
+    # row 2 misses every step (1/3 of the team's), row 0 13 of them, each shown lost by the next
+    assert action.missing_share == pytest.approx((M + 13) / (3 * M))
+    assert action.overload_share == pytest.approx(1 / 3)
+    assert g.overloaded_agents == (3,)
+
+
+def test_a_lossy_team_is_raised_again_after_a_slow_down():
+    """After a slow-down the team keeps up with 25% of row 1's commands lost: those that arrive
+    are on time, so the rate is raised again (missing samples alone do not hold it down)."""
+    g, clock = _guard("slow", rate=2.0)
+    k = _steps(g, clock, 0, M, 0.01, miss_rows=(0,))
+    assert isinstance(g.check(k), Slowed)
+    low = g.pace.rate
+    actions = []
+    for _ in range(8):
+        k = _lossy_steps(g, clock, k, M, lost_rows=(1,), every=4)
+        actions.append(g.check(k))
+    assert any(isinstance(a, Raised) for a in actions), actions
+    assert g.pace.rate > low
 
 
 def test_slow_lowers_to_what_the_slowest_agent_answers():

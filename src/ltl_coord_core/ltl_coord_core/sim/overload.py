@@ -7,16 +7,22 @@ at the pace of the wall clock.
 - `CommandWindow`: per agent, over the last seconds of wall time, how many observations it was
   served (each agent at its own sample times, `team_session`), how many of them its command did
   not answer before the next hold was integrated (missing), how many commands arrived after their
-  step (late) and how many arrived at all.
+  step (late), how many arrived at all, and how many observations were found lost (no command of
+  theirs ever came, and the command of a later one arrived on time: `AnswerLedger`).
 - `RealtimePace`: the sim time the wall clock asks for, at a rate that may be lowered during the
   run, with the history of rate changes (the real-time factor reported is the one that happened).
 - `OverloadGuard`: the three together with an injected clock; `check` gives the response to an
   overloaded team: `slow` lowers the rate to what the slow agents are measured to answer, and
   raises it again (never above the requested rate, nor 90% of the lowest rate that overloaded) once
-  the team keeps up (under 5% missing for a full window); `stop` ends the run naming the slow
-  agents. An agent is behind when it misses more than `RESPONSE_THRESHOLD` of the observations it
-  was served since the last rate change (decided once per `MIN_DECISION_STEPS` periods of sim
-  time); the user is warned above `SHARE_THRESHOLD`.
+  the team keeps up (under 5% missing for a full window, not counting the samples lost on the
+  link); `stop` ends the run naming the slow agents. An agent is behind when it misses more than
+  `RESPONSE_THRESHOLD` of the observations it was served since the last rate change, not counting
+  those found lost on the link (decided once per `MIN_DECISION_STEPS` periods of sim time); the
+  user is warned above `SHARE_THRESHOLD`. A missing command whose successor arrived on time is
+  loss, not a slow agent (`AnswerLedger`): an agent that misses as many but only by loss is not
+  overloaded, a lower rate would not bring its samples back, so the rate stays and the user is
+  told (`Lossy`). Over a lossy link (best-effort realtime traffic) that is the common case; an
+  agent that cannot keep up answers late, and what it misses is not shown lost.
 
 An agent that sent nothing in the last `SILENCE` seconds of wall time is silent, not slow (a dead
 process, a cut link): lowering the rate would not bring it back, so no decision is taken while an
@@ -116,19 +122,21 @@ class _Bucket:
     late: IntArray
     arrivals: IntArray
     served: IntArray
+    lost: IntArray
     sim: float = 0.0  # [s] sim integrated
 
     @classmethod
     def empty(cls, start: float, n: int) -> _Bucket:
-        return cls(start, 0, _zeros(n), _zeros(n), _zeros(n), _zeros(n))
+        return cls(start, 0, _zeros(n), _zeros(n), _zeros(n), _zeros(n), _zeros(n))
 
 
 @dataclass(frozen=True)
 class WindowStats:
     """Counts over `span` [s] of wall time: `steps` (holds) integrated over `sim` [s] of sim time;
     per agent row `served` (observations it was served whose next hold was integrated), `missing`
-    (those its command did not answer by then), `late` (commands that arrived after their step)
-    and `arrivals` (commands received, late ones included)."""
+    (those its command did not answer by then), `late` (commands that arrived after their step),
+    `arrivals` (commands received, late ones included) and `lost` (observations found lost on the
+    link, when the on-time command of a later one arrived)."""
 
     span: float
     steps: int
@@ -136,6 +144,7 @@ class WindowStats:
     late: IntArray
     arrivals: IntArray
     served: IntArray
+    lost: IntArray
     sim: float = 0.0
 
     @property
@@ -155,6 +164,23 @@ class WindowStats:
         """Per row, the share of its served observations without a command of its own [1]."""
         served = np.maximum(self.served, 1)
         return np.where(self.served > 0, self.missing / served, 0.0)
+
+    def agent_lost_share(self) -> FloatArray:
+        """Per row, the share of its served observations found lost on the link [1]."""
+        served = np.maximum(self.served, 1)
+        return np.where(self.served > 0, self.lost / served, 0.0)
+
+    def agent_overload_share(self) -> FloatArray:
+        """Per row, the share of its served observations without a command of its own that were
+        not found lost on the link (late, skipped, not answered yet) [1]."""
+        served = np.maximum(self.served, 1)
+        return np.where(self.served > 0, np.maximum(self.missing - self.lost, 0) / served, 0.0)
+
+    @property
+    def overload_share(self) -> float:
+        """The team's share of missing commands not found lost on the link [1]."""
+        expected = self.expected
+        return float(np.maximum(self.missing - self.lost, 0).sum()) / expected if expected else 0.0
 
 
 class CommandWindow:
@@ -199,10 +225,12 @@ class CommandWindow:
             b.served += served
             b.missing += missing & served
 
-    def arrival(self, now: float, row: int, late: bool) -> None:
-        """A command of row `row` arrived (`late`: after its step was integrated)."""
+    def arrival(self, now: float, row: int, late: bool, lost: int = 0) -> None:
+        """A command of row `row` arrived (`late`: after its step was integrated); `lost`: the
+        observations before it it shows were lost on the link."""
         b = self._current(now)
         b.arrivals[row] += 1
+        b.lost[row] += lost
         if late:
             b.late[row] += 1
 
@@ -219,7 +247,7 @@ class CommandWindow:
         """Counts of the buckets that started within the window and at or after `since` [s]."""
         lo = max(now - self.window, since)
         chosen = [b for b in self._buckets if b.start >= lo]
-        missing, late, arrivals, served = (_zeros(self.n) for _ in range(4))
+        missing, late, arrivals, served, lost = (_zeros(self.n) for _ in range(5))
         steps = 0
         sim = 0.0
         for b in chosen:
@@ -229,8 +257,9 @@ class CommandWindow:
             late += b.late
             arrivals += b.arrivals
             served += b.served
+            lost += b.lost
         span = max(now - chosen[0].start, 0.0) if chosen else 0.0
-        return WindowStats(span, steps, missing, late, arrivals, served, sim)
+        return WindowStats(span, steps, missing, late, arrivals, served, lost, sim)
 
 
 @dataclass(frozen=True)
@@ -305,12 +334,26 @@ class RealtimePace:
 
 @dataclass(frozen=True)
 class Slowed:
-    """`slow`: the rate went from `old` to `new` [1]; `agents` were behind."""
+    """`slow`: the rate went from `old` to `new` [1]; `agents` were behind (`missing_share` of the
+    team's commands missing, `overload_share` of them not by loss on the link)."""
 
     old: float
     new: float
     agents: tuple[int, ...]
     missing_share: float
+    overload_share: float = 0.0
+
+
+@dataclass(frozen=True)
+class Lossy:
+    """`agents` missed more than the response's share of their observations (up to
+    `missing_share`), but by loss on the link (at least `lost_share` of their observations found
+    lost, at most `overload_share` missing otherwise), not overload; the rate stays."""
+
+    agents: tuple[int, ...]
+    missing_share: float
+    lost_share: float
+    overload_share: float
 
 
 @dataclass(frozen=True)
@@ -330,7 +373,7 @@ class Stop:
     reason: str
 
 
-OverloadAction = Slowed | Raised | Stop
+OverloadAction = Slowed | Raised | Stop | Lossy
 
 
 @dataclass
@@ -351,6 +394,7 @@ class OverloadGuard:
     expired_commands: int = field(init=False, default=0)
     slowdowns: int = field(init=False, default=0)
     overloaded_agents: tuple[int, ...] = field(init=False, default=())
+    lossy_agents: tuple[int, ...] = field(init=False, default=())  # behind on time: lost samples
     _since: float = field(init=False, default=0.0)
     _sim_since: float = field(init=False, default=0.0)  # [s] sim integrated since the last decision
     _ceiling: float = field(init=False, default=math.inf)
@@ -381,8 +425,10 @@ class OverloadGuard:
         """[ns] the sim time the clock asks for now."""
         return self.pace.target_ns(self.clock())
 
-    def on_command(self, row: int, late: bool) -> None:
-        self.commands.arrival(self.clock(), row, late)
+    def on_command(self, row: int, late: bool, lost: int = 0) -> None:
+        """A command of `row` arrived (`late`: after its step); `lost`: the observations before it
+        found lost on the link (`AnswerLedger.answered`)."""
+        self.commands.arrival(self.clock(), row, late, lost)
 
     def on_step(
         self, k: int, u: FloatArray, modes: Int8Array, cmd_step: IntArray
@@ -473,7 +519,12 @@ class OverloadGuard:
             self.commands.cut(now)
             return None
         stats = self.commands.stats(now, since=self._since)
-        slow = self.slow_agents(stats)
+        behind = self.slow_agents(stats)
+        over = stats.agent_overload_share()
+        rows = {int(a): r for r, a in enumerate(self.ids)}
+        # missing beyond what was lost on the link: the agent (or its host) cannot keep up
+        slow = tuple(a for a in behind if over[rows[a]] > self.threshold)
+        lossy = tuple(a for a in behind if a not in slow)
         current = self.pace.rate
         if slow:
             self.overloaded_agents = tuple(sorted(set(self.overloaded_agents) | set(slow)))
@@ -487,12 +538,26 @@ class OverloadGuard:
             self._ceiling = min(self._ceiling, current * RAISE_CEILING)
             self._change(now, k, new, t_ns)
             self.slowdowns += 1
-            return Slowed(current, new, slow, share)
-        if current < self.rate and now - self._since >= self.window and stats.missing_share < SHARE_THRESHOLD:
+            return Slowed(current, new, slow, share, stats.overload_share)
+        if (
+            current < self.rate
+            and now - self._since >= self.window
+            and stats.overload_share < SHARE_THRESHOLD
+        ):
             new = min(self.rate, self._ceiling, current * INCREASE)
             if new > current * (1 + 1e-9):
                 self._change(now, k, new, t_ns)
                 return Raised(current, new)
+        if lossy:
+            self.lossy_agents = tuple(sorted(set(self.lossy_agents) | set(lossy)))
+            lost = stats.agent_lost_share()
+            missing = stats.agent_missing_share()
+            return Lossy(
+                lossy,
+                max(float(missing[rows[a]]) for a in lossy),
+                min(float(lost[rows[a]]) for a in lossy),
+                max(float(over[rows[a]]) for a in lossy),
+            )
         return None
 
     def _answerable_rate(self, slow: tuple[int, ...], stats: WindowStats) -> float:
@@ -521,10 +586,12 @@ class OverloadGuard:
         rows = {int(a): r for r, a in enumerate(self.ids)}
         parts = ", ".join(f"agent_{a} {share[rows[a]]:.0%}" for a in slow)
         floor = "" if self.response == "stop" else f" at the lowest rate {rate:g}"
+        lost = stats.agent_lost_share()
+        losses = ", ".join(f"{lost[rows[a]]:.0%}" for a in slow)
         return (
             f"{parts} of the last {stats.steps} steps ({stats.span:.2f} s wall) without a command "
-            f"of their own (rate {rate:g}{floor}, threshold {self.threshold:.0%}): the team does not "
-            "keep up"
+            f"of their own, {losses} of them lost on the link (rate {rate:g}{floor}, threshold "
+            f"{self.threshold:.0%}): the team does not keep up"
         )
 
     @property
@@ -550,6 +617,7 @@ class OverloadGuard:
             "held_age_max": self.bound.max_age_steps * self.period,
             "expired_commands": self.expired_commands,
             "overloaded_agents": list(self.overloaded_agents),
+            "lossy_agents": list(self.lossy_agents),
         }
 
 
@@ -566,6 +634,7 @@ def neutral_summary() -> dict[str, object]:
         "held_age_max": None,
         "expired_commands": 0,
         "overloaded_agents": [],
+        "lossy_agents": [],
     }
 
 
