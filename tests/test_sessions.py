@@ -500,3 +500,67 @@ def test_a_braking_command_brakes_at_once_in_lockstep(scenario):
     assert sim.failsafe_steps.tolist() == [0, 2] + [0] * (sim.n - 2)
     traj = sim.trajectory()
     assert traj["failsafe"][:3, 1].tolist() == [0, 1, 1]
+
+
+def test_realtime_lost_commands_are_counted_per_agent_and_the_rate_stays(scenario):
+    """Row 1's command of every third step never arrives (lost on a best-effort link), every other
+    command comes on time: each loss is counted for agent 2 once its next command arrives, nothing
+    is late, and the overload rules keep the rate (a third missing is loss, not overload)."""
+    session, clock = _overload_session(scenario, "slow")
+    session.start()
+    sim = session.sim
+    steps = overload.MIN_DECISION_STEPS + 16  # 0.66 s sim: zero-force commands collide at 0.73 s
+    dropped = 0
+    clock.advance(sim.period / 2)  # the ticks half-way between two due times
+    for i in range(steps):
+        for r, aid in enumerate(sim.ids):
+            if r == 1 and i % 3 == 0:
+                dropped += 1
+                continue
+            session.offer_command(r, _command(aid, sim.k, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+        clock.advance(sim.period)
+        assert session.tick_realtime() and sim.k == i + 1, (sim.stop_reason, session.notices())
+    summary, code = session.finish({})
+    lost_agent = str(sim.ids[1])
+    # steps 0, 3, ..., 63 lost, each shown by the command of the step after it
+    assert dropped == steps // 3 == 22 and (steps - 1) % 3 != 0
+    assert summary["lost_commands"] == dropped
+    answers = summary["answers_by_agent"]
+    assert answers[lost_agent] == {
+        "on_time": steps - dropped,
+        "late": 0,
+        "lost": dropped,
+        "skipped": 0,
+        "open": 1,  # the newest step's observation, not answered yet
+    }
+    for aid in sim.ids:
+        if str(aid) != lost_agent:
+            assert answers[str(aid)] == {"on_time": steps, "late": 0, "lost": 0, "skipped": 0, "open": 1}
+    assert summary["late_commands"] == 0 and summary["slowdowns"] == 0 and code == ExitCode.OK
+    assert summary["rate_final"] == 1.0 and summary["lossy_agents"] == [sim.ids[1]]
+    notes = [text for level, text in session.notices() if level == "warn"]
+    assert any("loss, not overload" in text and f"agent_{sim.ids[1]}" in text for text in notes), notes
+
+
+def test_realtime_a_late_agent_on_a_lossy_link_is_slowed_for(scenario):
+    """Row 1 loses every third command, row 2 answers every step a step late (it cannot keep up):
+    the guard lowers the rate for agent 3 only; what row 2 never answered is skipped, not lost."""
+    session, clock = _overload_session(scenario, "slow")
+    session.start()
+    sim = session.sim
+    clock.advance(sim.period / 2)
+    for i in range(overload.MIN_DECISION_STEPS + 5):
+        for r, aid in enumerate(sim.ids):
+            if r == 1 and i % 3 == 0:
+                continue
+            step = sim.k - 1 if r == 2 else sim.k
+            if step >= 0:
+                session.offer_command(r, _command(aid, step, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+        clock.advance(sim.period)
+        session.tick_realtime()
+    summary, _ = session.finish({})
+    assert summary["slowdowns"] == 1 and summary["overloaded_agents"] == [sim.ids[2]]
+    answers = summary["answers_by_agent"][str(sim.ids[2])]
+    assert answers["lost"] == 0 and answers["late"] > 0 and answers["on_time"] == 0
+    warn = [text for level, text in session.notices() if level == "warn" and "rate lowered" in text]
+    assert warn and f"agent_{sim.ids[2]} behind" in warn[0] and "overload" in warn[0]

@@ -156,6 +156,10 @@ class Summary(TypedDict):
     rate: NotRequired[float | None]
     late_commands: NotRequired[int]
     missing_commands: NotRequired[int]
+    # realtime: observations whose command never came while a later one's came on time (lost on
+    # the link, either way), and per agent id what became of each observation sent (lockstep: {})
+    lost_commands: NotRequired[int]
+    answers_by_agent: NotRequired[dict[str, dict[str, int]]]  # {"on_time", "late", "lost", "skipped", "open"}
     invalid_commands: NotRequired[int]
     rejected_claims: NotRequired[int]  # goal events the physics contradicts (not recorded)
     # messages refused for their tag: {receiver ("simulator", "agent_<id>"): {topic: {reason: n}}}
@@ -177,6 +181,7 @@ class Summary(TypedDict):
     held_age_max: NotRequired[float | None]  # [s] sim
     expired_commands: NotRequired[int]
     overloaded_agents: NotRequired[list[int]]
+    lossy_agents: NotRequired[list[int]]  # behind with their commands on time: samples lost on the link
 
 
 # --------------------------------------------------------------------------- field checks

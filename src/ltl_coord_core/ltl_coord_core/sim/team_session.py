@@ -27,7 +27,9 @@ commands and events to the same methods. So both backends apply one set of rules
   catches up as before, at most `REALTIME_CATCH_UP` holds, and the rows due meanwhile get the
   newest step. A row is missing for an observation when the hold from it is integrated before
   its command of that step came (also when a catch-up went past its sample time, as before);
-  late, missing and non-finite commands are counted; an agent silent for `step_timeout` stops
+  late, missing and non-finite commands are counted, and per agent what became of each
+  observation sent (`answer_ledger.AnswerLedger`: on time, late, lost on the best-effort link,
+  skipped by an agent that did not keep up); an agent silent for `step_timeout` stops
   the run (`ExitCode.FAULT`). The overload rules (`ltl_coord_core.sim.overload.OverloadGuard`)
   decide the pace (which sim time the clock asks for, at a rate `on_overload` = `slow` lowers
   while agents miss more than 20% of their observations and raises once
@@ -79,6 +81,7 @@ from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.control.sample_time import team_hold
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.sim import overload
+from ltl_coord_core.sim.answer_ledger import AnswerLedger
 from ltl_coord_core.sim.monitors import Violation
 from ltl_coord_core.sim.stepper import TeamStepper
 
@@ -98,6 +101,8 @@ SESSION_KEYS = (
     "rate",
     "late_commands",
     "missing_commands",
+    "lost_commands",
+    "answers_by_agent",
     "invalid_commands",
     "rejected_claims",
     "rejected_messages",
@@ -285,6 +290,7 @@ class TeamSession:
         self._answered = 0  # lockstep: agents whose command of the current step was accepted
         self.late_commands = 0
         self.missing_commands = 0
+        self.ledger = AnswerLedger(n)  # realtime: per row, what became of each observation sent
         self.invalid_commands = 0
         self.rejected_claims = 0  # goal events the physics contradicts (`TeamStepper.claim_problem`)
         # messages without the team's tag, refused by this process and (as their status says) by
@@ -344,6 +350,8 @@ class TeamSession:
         self.held.wall[:] = self.wall0  # realtime: silence counts from the start
         if self.overload is not None:
             self.overload.start()
+            for r in range(self.sim.n):
+                self.ledger.served(r, 0)
 
     def end(self) -> None:
         """No more steps: the run finishes once the last answers and events are in."""
@@ -437,7 +445,8 @@ class TeamSession:
         if cmd.step < k:
             self.late_commands += 1
         if cmd.step <= k and self.overload is not None:
-            self.overload.on_command(r, late=cmd.step < k)
+            late = cmd.step < k
+            self.overload.on_command(r, late, self.ledger.answered(r, int(cmd.step), late))
         if cmd.step > self.held.step[r] and cmd.step <= k:
             if not all(map(math.isfinite, cmd.u)):
                 self.invalid_commands += 1
@@ -541,6 +550,7 @@ class TeamSession:
         for r in due:
             self.served_ns[r] = sim.t_ns
             self.served_step[r] = sim.k
+            self.ledger.served(r, sim.k)
         self.due = sorted(due)
         if not sim.finished:
             self._next_hold_ns = team_hold(sim.grid, sim.t_ns, self.next_sample_ns() - sim.t_ns)
@@ -587,6 +597,15 @@ class TeamSession:
             )
             return
         who = ", ".join(f"agent_{a}" for a in action.agents)
+        if isinstance(action, overload.Lossy):
+            self._note(
+                "warn",
+                f"{who}: up to {action.missing_share:.0%} of their commands missing, but lost on "
+                f"the link (at least {action.lost_share:.0%} of their observations, at most "
+                f"{action.overload_share:.0%} missing otherwise): loss, not overload; rate kept "
+                f"(t = {t:.2f} s)",
+            )
+            return
         if isinstance(action, overload.Stop):
             self._note(
                 "error",
@@ -597,8 +616,8 @@ class TeamSession:
         else:
             self._note(
                 "warn",
-                f"{who} behind ({action.missing_share:.0%} of the team's commands missing): "
-                f"rate lowered from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
+                f"{who} behind ({action.missing_share:.0%} of the team's commands missing, "
+                f"{action.overload_share:.0%} not lost on the link: overload): rate lowered from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
             )
 
     # -- events, status, conflicts -----------------------------------------------------------
@@ -681,9 +700,12 @@ class TeamSession:
             # at most twice the step timeout however often an agent asks
             self._timeout_restarted_at = sim.k
             self.step_wall = self.clock.now()
+        if not self.lockstep:  # a new process does not answer what its former one was sent
+            self.ledger.forget(r)
         if resend and not self.lockstep:  # realtime: the observation sent again is its newest sample
             self.served_ns[r] = sim.t_ns
             self.served_step[r] = sim.k
+            self.ledger.served(r, sim.k)
         notice = None
         if last is not None or sim.k > 0:  # not a fresh agent's request that crossed the start
             what = f"step {last.step}" if last is not None else "none"
@@ -748,6 +770,20 @@ class TeamSession:
         """Clock time since the start [s] (0 before it)."""
         return self.clock.now() - self.wall0 if self.started else 0.0
 
+    def _answers_by_agent(self) -> dict[str, dict[str, int]]:
+        """Realtime, per agent id: what became of the observations sent to it (`AnswerLedger`)."""
+        led = self.ledger
+        return {
+            str(a): {
+                "on_time": int(led.on_time[r]),
+                "late": int(led.late[r]),
+                "lost": int(led.lost[r]),
+                "skipped": int(led.skipped[r]),
+                "open": led.open(r),
+            }
+            for r, a in enumerate(self.sim.ids)
+        }
+
     def finish(
         self,
         plans: Mapping[int, Any],
@@ -763,6 +799,8 @@ class TeamSession:
             "rate": self.config.rate if not self.lockstep else None,
             "late_commands": self.late_commands,
             "missing_commands": self.missing_commands,
+            "lost_commands": int(self.ledger.lost.sum()),
+            "answers_by_agent": {} if self.lockstep else self._answers_by_agent(),
             "invalid_commands": self.invalid_commands,
             "rejected_claims": self.rejected_claims,
             "rejected_messages": self.rejected_messages(),

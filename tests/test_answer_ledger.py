@@ -1,0 +1,61 @@
+"""What became of each realtime observation (`ltl_coord_core.sim.answer_ledger`), from scripted
+step sequences counted by hand."""
+
+from __future__ import annotations
+
+from ltl_coord_core.sim.answer_ledger import AnswerLedger
+
+
+def _counts(led: AnswerLedger, row: int) -> tuple[int, int, int, int, int]:
+    return (
+        int(led.on_time[row]),
+        int(led.late[row]),
+        int(led.lost[row]),
+        int(led.skipped[row]),
+        led.open(row),
+    )
+
+
+def test_a_gap_answered_on_time_is_lost_and_late_answers_are_late():
+    led = AnswerLedger(2)
+    for step in range(6):
+        led.served(0, step)
+    assert led.answered(0, 0, late=False) == 0
+    # steps 1 and 2 never answered; 3 answered on time: they were lost on the link
+    assert led.answered(0, 3, late=False) == 2
+    assert led.answered(0, 4, late=True) == 0
+    assert _counts(led, 0) == (2, 1, 2, 0, 1)
+    assert _counts(led, 1) == (0, 0, 0, 0, 0)
+
+
+def test_a_gap_answered_late_is_skipped_not_lost():
+    """A slow agent takes only the newest observation: what it never took is overload."""
+    led = AnswerLedger(1)
+    for step in range(7):
+        led.served(0, step)
+    assert led.answered(0, 3, late=True) == 0
+    assert led.answered(0, 6, late=True) == 0
+    assert _counts(led, 0) == (0, 2, 0, 5, 0)
+
+
+def test_repeats_resends_and_steps_never_served_change_nothing():
+    led = AnswerLedger(1)
+    led.served(0, 0)
+    led.served(0, 0)  # the same observation sent again (a resume request)
+    led.served(0, 2)  # the simulator caught up past step 1: never sent
+    assert led.answered(0, 0, late=False) == 0
+    assert led.answered(0, 0, late=False) == 0  # a repeat
+    assert led.answered(0, 1, late=True) == 0  # a step not sent (open is 2): nothing
+    assert _counts(led, 0) == (1, 0, 0, 0, 1)
+    assert led.answered(0, 2, late=False) == 0
+    assert _counts(led, 0) == (2, 0, 0, 0, 0)
+
+
+def test_a_restarted_agent_does_not_answer_its_former_process_s_observations():
+    led = AnswerLedger(1)
+    for step in range(4):
+        led.served(0, step)
+    led.forget(0)
+    led.served(0, 4)
+    assert led.answered(0, 4, late=False) == 0
+    assert _counts(led, 0) == (1, 0, 0, 0, 0)
