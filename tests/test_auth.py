@@ -98,6 +98,20 @@ def test_step_window_refuses_older_steps_per_sender_and_forgets_a_restarted_one(
     assert not w.replayed("control", 1, 0)
 
 
+def test_gaps_in_the_step_sequence_are_not_replays_and_the_next_message_is_accepted():
+    """Realtime over a lossy link: steps 3, 4, 7 and 8 never arrive. Every message that does
+    keeps its tag and is fresh; a captured older one sent again after them is still a replay."""
+    auth, w = MessageAuth(KEY), StepWindow()
+    signed = {
+        k: auth.sign("control", bytes(4) + bytes(32) + k.to_bytes(8, "little") + b"u") for k in range(11)
+    }
+    for k in (0, 1, 2, 5, 6, 9, 10):
+        assert auth.check("control", signed[k]) is None
+        assert not w.replayed("control", 2, k), k
+    assert auth.check("control", signed[6]) is None and w.replayed("control", 2, 6)
+    assert w.replayed("control", 2, 7)  # a lost step arriving after a later one: too old to act on
+
+
 def test_rejections_count_per_topic_and_reason():
     r = Rejections()
     assert r.add("/agent_3/control", BAD_TAG)
