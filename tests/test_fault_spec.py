@@ -6,7 +6,14 @@ from __future__ import annotations
 import pytest
 
 from ltl_coord_cli.errors import CliError
-from ltl_coord_cli.launch.fault_spec import KillAgent, KillSimulator, Partition, check_faults, parse_fault
+from ltl_coord_cli.launch.fault_spec import (
+    KillAgent,
+    KillSimulator,
+    Partition,
+    SlowAgent,
+    check_faults,
+    parse_fault,
+)
 
 IDS = (1, 2, 3, 4, 5)
 
@@ -160,3 +167,30 @@ def test_the_link_injector_cuts_at_the_sim_time_and_heals_after_the_wall_duratio
     injector.tick(50.0)
     assert calls == [("agent_3", 100.0), ("agent_3", 5.0)]
     assert len(injector.log) == 2 and "link back (5% loss) 1.50 s after the cut" in injector.log[1]
+
+
+def test_slow_agent():
+    assert parse_fault("slow-agent:2,step:0.03") == SlowAgent("slow-agent:2,step:0.03", 2, 0.03)
+    check_faults([parse_fault("slow-agent:5,step:1")], IDS, 10.0)
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("slow-agent:2", "--fault 'slow-agent:2': expected slow-agent:ID,step:S"),
+        ("slow-agent:2,delay:1", "--fault 'slow-agent:2,delay:1': expected slow-agent:ID,step:S"),
+        ("slow-agent:x,step:1", "--fault 'slow-agent:x,step:1': agent id 'x' is not a non-negative integer"),
+        ("slow-agent:2,step:0", "--fault 'slow-agent:2,step:0': step 0 s is not in (0, 60] s"),
+        ("slow-agent:2,step:fast", "--fault 'slow-agent:2,step:fast': step 'fast' is not a number"),
+    ],
+)
+def test_bad_slow_agents_name_the_spec_and_the_problem(spec, message):
+    with pytest.raises(CliError) as err:
+        parse_fault(spec)
+    assert str(err.value) == message
+
+
+def test_a_slow_agent_must_be_in_the_scenario():
+    with pytest.raises(CliError) as err:
+        check_faults([parse_fault("slow-agent:9,step:0.1")], IDS, 10.0)
+    assert str(err.value) == "--fault 'slow-agent:9,step:0.1': unknown agent id 9 (scenario ids: 1, 2, 3, 4, 5)"

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import secrets
 import sys
+import time
 from typing import Any
 
 import rclpy
@@ -172,8 +173,12 @@ class AgentNode(Node):
             return
         if not self.team.fresh(tags.OBSERVATION, self.observation_topic, 0, state.step):
             return
-        self._publish(self.session.offer_state(state))
-        self._publish(self.session.offer_sensing(sensing))
+        t0 = time.monotonic()
+        replies = (self.session.offer_state(state), self.session.offer_sensing(sensing))
+        if self.params.min_step_time > 0:  # a `slow-agent` fault: the step's answer comes this late
+            time.sleep(max(self.params.min_step_time - (time.monotonic() - t0), 0.0))
+        for reply in replies:
+            self._publish(reply)
 
     # -- events, restart and watchdog --------------------------------------------------------
 

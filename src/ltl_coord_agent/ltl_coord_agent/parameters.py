@@ -25,6 +25,9 @@ class AgentParameters:
     event_faults: EventFaults = field(default_factory=EventFaults)
     budget: Budget = field(default_factory=Budget)  # of this agent's LTL translation and plan
     team_key: TeamKey | None = None  # None: messages neither signed nor checked
+    # [s] wall: each observation the agent answers takes at least this long (0: as fast as it
+    # goes); fault injection, a slower on-board computer
+    min_step_time: float = 0.0
 
 
 def declare_parameters(node: Node) -> AgentParameters:
@@ -76,10 +79,19 @@ def declare_parameters(node: Node) -> AgentParameters:
             node, "plan_seconds", DEFAULT_SECONDS, "LTL budget: wall time of the translation [s]", 1e-3, 1e6
         ),
     )
+    min_step_time = float_param(
+        node,
+        "min_step_time",
+        0.0,
+        "Fault injection: each observation this agent answers takes at least this long, a "
+        "slower on-board computer (0 = as fast as it goes) [s]",
+        0.0,
+        60.0,
+    )
     if agent_id <= 0:
         raise ValueError(
             f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` (got agent_id {agent_id})"
         )
     return AgentParameters(
-        agent_id, Path(scenario), mode, state_timeout, event_faults, budget, key_param(node)
+        agent_id, Path(scenario), mode, state_timeout, event_faults, budget, key_param(node), min_step_time
     )

@@ -310,6 +310,7 @@ def run(args: argparse.Namespace) -> int:
         check_ros_team(len(scenario.agents), args.record, foxglove=args.foxglove is not None)
     _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
     _event_faults(args)
+    _slow_steps(args, scenario)
     if args.duration is not None and args.duration < scenario.simulation.control_period:
         raise CliError(
             f"--duration {args.duration:g} s is shorter than one control period "
@@ -371,6 +372,22 @@ def _event_faults(args: argparse.Namespace) -> str:
     if specs and args.backend != "ros":
         raise CliError(f"--fault {specs[0].spec!r}: event faults need --backend ros")
     return specs[0].parameter if specs and specs[0].faults.active else ""
+
+
+def _slow_steps(args: argparse.Namespace, scenario) -> tuple[tuple[int, float], ...]:
+    """(agent id, step [s]) of the `--fault slow-agent:...` specs, checked against the scenario."""
+    from ltl_coord_cli.launch.fault_spec import SlowAgent, check_faults, parse_fault
+
+    specs = [f for f in (parse_fault(text) for text in args.fault) if isinstance(f, SlowAgent)]
+    if specs and args.backend != "ros":
+        raise CliError(f"--fault {specs[0].spec!r}: a slow agent needs --backend ros")
+    check_faults(specs, (a.id for a in scenario.agents), args.step_timeout)
+    seen: dict[int, str] = {}
+    for f in specs:
+        if f.agent_id in seen:
+            raise CliError(f"--fault {f.spec!r}: agent {f.agent_id} is already slowed by {seen[f.agent_id]!r}")
+        seen[f.agent_id] = f.spec
+    return tuple((f.agent_id, f.step) for f in specs)
 
 
 def _process_faults(args: argparse.Namespace, scenario) -> tuple:
@@ -524,6 +541,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         record=args.record,
         faults=_process_faults(args, scenario),
         event_faults=_event_faults(args),
+        slow_steps=_slow_steps(args, scenario),
         budget=budget_from_args(args),
         foxglove=foxglove,
         hosts=args.hosts,

@@ -11,6 +11,10 @@ frozen dataclass. Kinds of this module (process faults):
 - `kill-sim@T`: at sim time T [s] the orchestrator sends SIGKILL to the simulator's process group.
 - `partition:ID@T,for:S` (`--hosts netns`): at sim time T [s] every UDP datagram on agent ID's
   link is dropped, both directions, for S wall seconds; then the link's loss is what it was.
+- `slow-agent:ID,step:S`: agent ID's control step takes at least S wall seconds for the whole run
+  (a slower on-board computer: its node waits out the rest of S after each observation it
+  answers; passed as its `min_step_time` parameter). In realtime its commands come late and the
+  overload rules respond; in lockstep it only slows the run.
 - `events:delay=S,drop=P,dup=P,reorder=P,seed=N` (any subset): every agent node injects these faults
   on the goal events it receives (`ltl_coord_core.event_faults`: bounds, re-publication); passed
   to the agents as their `event_faults` parameter. At most one per run.
@@ -74,6 +78,15 @@ class EventFaultSpec:
         return self.faults.to_text()
 
 
+@dataclass(frozen=True)
+class SlowAgent:
+    """Agent `agent_id`'s control step takes at least `step` wall seconds."""
+
+    spec: str
+    agent_id: int
+    step: float  # [s] wall
+
+
 ProcessFault = KillAgent | KillSimulator
 
 
@@ -130,6 +143,20 @@ def _parse_partition(spec: str, rest: str) -> Partition:
     return Partition(spec, agent, _time(spec, at, "time T"), duration)
 
 
+def _parse_slow_agent(spec: str, rest: str) -> SlowAgent:
+    form = "expected slow-agent:ID,step:S"
+    agent, comma, option = rest[1:].partition(",") if rest.startswith(":") else ("", "", "")
+    name, colon, value = option.partition(":")
+    if not comma or name.strip() != "step" or not colon:
+        raise _error(spec, form)
+    if not re.fullmatch(r"[0-9]+", agent.strip()):
+        raise _error(spec, f"agent id {agent.strip()!r} is not a non-negative integer")
+    step = _time(spec, value.strip(), "step")
+    if not 0 < step <= 60:
+        raise _error(spec, f"step {step:g} s is not in (0, 60] s")
+    return SlowAgent(spec, int(agent), step)
+
+
 def _parse_kill_sim(spec: str, rest: str) -> KillSimulator:
     if not rest.startswith("@"):
         raise _error(spec, "expected kill-sim@T")
@@ -150,6 +177,7 @@ _PARSERS: dict[str, Callable[[str, str], object]] = {
     "kill-sim": _parse_kill_sim,
     "partition": _parse_partition,
     "events": _parse_events,
+    "slow-agent": _parse_slow_agent,
 }
 
 
@@ -170,7 +198,7 @@ def check_faults(faults: Iterable[object], agent_ids: Iterable[int], step_timeou
     ids = sorted(agent_ids)
     gone: dict[str, str] = {}  # target -> the spec that killed it for good
     for f in sorted(faults, key=lambda f: getattr(f, "at", 0.0)):
-        if isinstance(f, Partition):
+        if isinstance(f, Partition | SlowAgent):
             if f.agent_id not in ids:
                 raise _error(
                     f.spec, f"unknown agent id {f.agent_id} (scenario ids: {', '.join(map(str, ids))})"

@@ -28,11 +28,13 @@ def agent_command(
     state_timeout: float | None = None,
     budget: Budget | None = None,
     team_key_file: Path | None = None,
+    min_step_time: float = 0.0,
 ) -> list[str]:
     """Command line of one agent process (also what a user types to run an agent by hand).
 
     `event_faults`: the agent node's `event_faults` parameter ('' = none, not passed), a checked
-    `key=value,...` text (`ltl_coord_core.event_faults`), passed YAML-quoted."""
+    `key=value,...` text (`ltl_coord_core.event_faults`), passed YAML-quoted. `min_step_time` [s]
+    wall: the shortest control step of the agent (a `slow-agent` fault; 0 = none, not passed)."""
     cmd = _executable("ltl_coord_agent.agent_node") + [
         "--ros-args",
         "-r",
@@ -51,6 +53,8 @@ def agent_command(
     if budget is not None and budget != Budget():  # the LTL budget of the agent's own planning
         cmd += ["-p", f"max_states:={budget.max_states}", "-p", f"max_edges:={budget.max_edges}"]
         cmd += ["-p", f"plan_seconds:={float(budget.seconds)}"]
+    if min_step_time > 0:
+        cmd += ["-p", f"min_step_time:={float(min_step_time)}"]
     if team_key_file is not None:  # a path, never the key: the command line is public
         cmd += ["-p", f"team_key_file:={team_key_file}"]
     return cmd

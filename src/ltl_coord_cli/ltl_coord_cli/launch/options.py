@@ -27,6 +27,8 @@ class RunOptions:
     progress: bool = True
     record: bool = False  # write every topic of the run to RUN_DIR/run.mcap
     event_faults: str = ""  # faults injected on every agent's received events ('' = none)
+    # (agent id, [s] wall): agents whose control step takes at least that long (`slow-agent` faults)
+    slow_steps: tuple[tuple[int, float], ...] = ()
     # process and link faults (`ltl_coord_cli.launch.fault_spec.KillAgent` / `KillSimulator` / `Partition`)
     # this orchestrator injects
     faults: tuple = ()

@@ -207,12 +207,15 @@ def start_processes(team: TeamProcesses, options: RunOptions) -> Callable[[int],
     """Stage 4: the simulator first, every agent, the bridge; returns the agents' command (for
     restarts)."""
 
+    slow = dict(options.slow_steps)
+
     def agent(agent_id: int) -> list[str]:
         return agent_command(
             agent_id,
             options.scenario,
             options.mode,
             event_faults=options.event_faults,
+            min_step_time=slow.get(agent_id, 0.0),
             state_timeout=agent_state_timeout(options),
             budget=options.budget,
             team_key_file=options.team_key_file,
