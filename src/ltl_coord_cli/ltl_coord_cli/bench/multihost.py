@@ -11,8 +11,11 @@ trajectory equal the one-host run's (lockstep: reliable QoS retransmits what the
 Needs root for the namespaces (one line and exit 2 otherwise).
 
 `--mode realtime` (at `--rate`, default 1, not calibrated: the rows are the measurement) runs the
-same rows in realtime: nothing waits for a resend, so the figures are what the team did under
-the losses: late, missing and expired commands, collisions, connectivity breaks and hybrid
+same rows in realtime: the per-step traffic is best-effort (nothing is resent), so the figures are
+what the team did under the losses: the real-time factor, per agent the observations lost on the
+link and the commands that came late (`answers_by_agent` of the summary), the share lost beside
+its binomial expectation (1 - (1 - p)^4: an observation and its command each cross two lossy
+links), missing and expired commands, slow-downs, collisions, connectivity breaks and hybrid
 violations, the largest kappa divergence [turns] and the longest stretch without an active agent
 [steps].
 
@@ -150,7 +153,14 @@ def realtime_figures(out_dir: Path) -> dict:
     import json
 
     s = json.loads((out_dir / "summary.json").read_text())
+    answers = s.get("answers_by_agent") or {}
+    served = sum(sum(a.values()) for a in answers.values())
     return {
+        "lost_by_agent": {a: c["lost"] for a, c in answers.items()},
+        "late_by_agent": {a: c["late"] for a, c in answers.items()},
+        "lost_commands": s["lost_commands"],
+        "observations_served": served,
+        "slowdowns": s["slowdowns"],
         "late_commands": s["late_commands"],
         "missing_commands": s["missing_commands"],
         "expired_commands": s["expired_commands"],
@@ -237,6 +247,15 @@ def print_record(record: dict) -> None:
     )
 
 
+def expected_lost_share(loss_percent: float) -> float:
+    """[1] the share of observations lost (it or its command) when each host link drops
+    `loss_percent` % of the datagrams in each direction, independently: an observation crosses the
+    simulator's output and its agent's input, the command the agent's output and the simulator's
+    input, so it is answered with probability (1 - p)^4."""
+    p = loss_percent / 100.0
+    return 1.0 - (1.0 - p) ** 4
+
+
 def print_realtime_record(record: dict) -> None:
     print(
         f"== realtime run across virtual hosts: {record['scenario']}, {record['duration_s']:g} s sim "
@@ -247,17 +266,24 @@ def print_realtime_record(record: dict) -> None:
         where = "one host (shm)" if r["hosts"] == "local" else f"netns, loss {r['loss_percent']:g} %"
         if not r.get("ok"):
             rows.append(
-                [where] + ["-"] * 7 + [f"FAILED (exit {r['exit_code']}): {r.get('cause') or 'no summary'}"]
+                [where] + ["-"] * 11 + [f"FAILED (exit {r['exit_code']}): {r.get('cause') or 'no summary'}"]
             )
             continue
         violations = f"{r['collisions']}/{r['connectivity_breaks']}/{r['hybrid_violations']}"
+        per_agent = " ".join(f"{a}:{n}/{r['late_by_agent'][a]}" for a, n in r["lost_by_agent"].items())
+        served = r["observations_served"]
+        share = f"{r['lost_commands'] / served:.1%}" if served else "-"
         rows.append(
             [
                 where,
                 f"{r['real_time_factor']:.2f}",
+                per_agent,
+                share,
+                f"{expected_lost_share(r['loss_percent']):.1%}",
                 str(r["late_commands"]),
                 str(r["missing_commands"]),
                 str(r["expired_commands"]),
+                str(r["slowdowns"]),
                 violations,
                 f"{r['kappa_divergence']}",
                 str(r["longest_no_active_steps"]),
@@ -269,9 +295,13 @@ def print_realtime_record(record: dict) -> None:
             (
                 "hosts",
                 "real-time factor",
+                "lost/late per agent",
+                "lost",
+                "binomial",
                 "late",
                 "missing",
                 "expired",
+                "slow-downs",
                 "collisions/breaks/hybrid",
                 "max kappa divergence",
                 "longest no active [steps]",
