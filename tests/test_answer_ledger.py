@@ -59,3 +59,21 @@ def test_a_restarted_agent_does_not_answer_its_former_process_s_observations():
     led.served(0, 4)
     assert led.answered(0, 4, late=False) == 0
     assert _counts(led, 0) == (1, 0, 0, 0, 0)
+
+
+def test_the_benchmark_s_binomial_expectation_matches_a_simulated_lossy_round_trip():
+    """Monte Carlo of the virtual hosts' loss: every datagram is dropped on its sender's output
+    and on its receiver's input, each with probability p; an observation and its command make
+    four such trials."""
+    import numpy as np
+
+    from ltl_coord_cli.bench.multihost import expected_lost_share
+
+    rng = np.random.default_rng(7)
+    n = 200_000
+    for percent in (5.0, 20.0):
+        p = percent / 100.0
+        dropped = rng.random((n, 4)) < p  # sim out, agent in, agent out, sim in
+        share = float(dropped.any(axis=1).mean())
+        sigma = (share * (1 - share) / n) ** 0.5
+        assert abs(share - expected_lost_share(percent)) < 4 * sigma, (percent, share)
