@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from ltl_coord_cli.errors import CliError
-from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition, check_faults, parse_fault
+from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition, Stall, check_faults, parse_fault
 
 IDS = (1, 2, 3, 4, 5)
 
@@ -160,3 +160,42 @@ def test_the_link_injector_cuts_at_the_sim_time_and_heals_after_the_wall_duratio
     injector.tick(50.0)
     assert calls == [("agent_3", 100.0), ("agent_3", 5.0)]
     assert len(injector.log) == 2 and "link back (5% loss) 1.50 s after the cut" in injector.log[1]
+
+
+def test_stalls_of_agents_all_agents_and_the_simulator():
+    assert parse_fault("stall-agent:3@15+1") == Stall("stall-agent:3@15+1", (3,), False, 15.0, 1.0)
+    assert parse_fault("stall-agents:1,4@2.5+0.2") == Stall(
+        "stall-agents:1,4@2.5+0.2", (1, 4), False, 2.5, 0.2
+    )
+    assert parse_fault("stall-all@3+2") == Stall("stall-all@3+2", None, False, 3.0, 2.0)
+    assert parse_fault("stall-sim@6+2") == Stall("stall-sim@6+2", (), True, 6.0, 2.0)
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("stall-agent:3@15", "--fault 'stall-agent:3@15': no duration: expected stall-agent:ID@T+D"),
+        ("stall-agent:3@15+0", "--fault 'stall-agent:3@15+0': duration D must be positive, got 0"),
+        (
+            "stall-agent:1,2@1+1",
+            "--fault 'stall-agent:1,2@1+1': one agent id: expected stall-agent:ID@T+D "
+            "(several: stall-agents:ID,ID@T+D)",
+        ),
+        ("stall-agents:1,1@1+1", "--fault 'stall-agents:1,1@1+1': an agent id is named twice"),
+        ("stall-agents:a@1+1", "--fault 'stall-agents:a@1+1': agent id 'a' is not a non-negative integer"),
+        ("stall-all+2", "--fault 'stall-all+2': expected stall-all@T+D"),
+        ("stall-sim@x+1", "--fault 'stall-sim@x+1': time T 'x' is not a number"),
+    ],
+)
+def test_stall_errors_name_the_spec(spec, message):
+    with pytest.raises(CliError) as err:
+        parse_fault(spec)
+    assert str(err.value) == message
+
+
+def test_a_stall_of_an_unknown_agent_is_refused():
+    with pytest.raises(CliError) as err:
+        check_faults([parse_fault("stall-agents:2,9@1+1")], IDS, 10.0)
+    assert (
+        str(err.value) == "--fault 'stall-agents:2,9@1+1': unknown agent id 9 (scenario ids: 1, 2, 3, 4, 5)"
+    )

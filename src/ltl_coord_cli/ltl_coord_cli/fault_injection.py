@@ -13,6 +13,10 @@ command) names the silent agent and stops the run.
 the agent's link drops every datagram (`VirtualHosts.set_loss`, 100%), and S wall seconds later it
 has the run's loss again. The processes live on; whatever the reliable topics did not deliver
 meanwhile is repaired once the link is back.
+
+`StallInjector.tick(sim_time, children)`, from the same loop: when the sim time reaches a stall's T
+the named process groups get SIGSTOP, and D wall seconds later SIGCONT; `release()` (the
+orchestrator's cleanup) continues whatever is still stopped, so no process is left stopped.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import IO, TYPE_CHECKING
 
-from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition
+from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition, Stall
 
 if TYPE_CHECKING:
     from ltl_coord_cli.orchestrate import Child
@@ -158,3 +162,73 @@ class LinkFaultInjector:
                     f"fault {c.fault.spec}: {node}'s link back ({self.loss:g}% loss) "
                     f"{now - c.cut_at:.2f} s after the cut, at t = {sim_time:.2f} s sim"
                 )
+
+
+@dataclass
+class _Stop:
+    fault: Stall
+    stopped: list[Child] | None = None  # the children stopped (None: not yet)
+    stopped_at: float | None = None  # time.monotonic() [s]
+    continued: bool = False
+
+
+class StallInjector:
+    """Stops and continues the children named by the stalls; see the module doc."""
+
+    def __init__(self, faults: Iterable[object], stream: IO[str] | None = None) -> None:
+        self.stops = [_Stop(f) for f in faults if isinstance(f, Stall)]
+        self.stream = stream
+        self.log: list[str] = []  # one line per stop and per continue
+
+    def _note(self, line: str) -> None:
+        self.log.append(line)
+        if self.stream is not None:
+            self.stream.write(f"\nrun: {line}\n")
+            self.stream.flush()
+
+    @staticmethod
+    def _targets(fault: Stall, children: list[Child]) -> list[Child]:
+        names = {"simulator"} if fault.simulator else set()
+        if fault.agent_ids is None:
+            names |= {c.name for c in children if c.name.startswith("agent_")}
+        else:
+            names |= {f"agent_{a}" for a in fault.agent_ids}
+        return [c for c in children if c.name in names and c.popen.poll() is None]
+
+    @staticmethod
+    def _signal(children: list[Child], sig: signal.Signals) -> None:
+        for c in children:
+            try:
+                os.killpg(c.popen.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def tick(self, sim_time: float, children: list[Child]) -> None:
+        now = time.monotonic()
+        for s in self.stops:
+            if s.stopped is None and sim_time >= s.fault.at:
+                s.stopped = self._targets(s.fault, children)
+                self._signal(s.stopped, signal.SIGSTOP)
+                s.stopped_at = now
+                names = ", ".join(c.name for c in s.stopped) or "nothing (no such process alive)"
+                self._note(f"fault {s.fault.spec}: SIGSTOP to {names} at t = {sim_time:.2f} s sim")
+            elif s.stopped is not None and s.stopped_at is not None and not s.continued:
+                if now - s.stopped_at >= s.fault.duration:
+                    self._continue(s, now, f" at t = {sim_time:.2f} s sim")
+
+    def _continue(self, s: _Stop, now: float, where: str = "") -> None:
+        assert s.stopped is not None and s.stopped_at is not None
+        self._signal(s.stopped, signal.SIGCONT)
+        s.continued = True
+        names = ", ".join(c.name for c in s.stopped)
+        if names:
+            self._note(
+                f"fault {s.fault.spec}: SIGCONT to {names} {now - s.stopped_at:.2f} s after the stop{where}"
+            )
+
+    def release(self) -> None:
+        """Continue every child still stopped (the run ended during a stall)."""
+        now = time.monotonic()
+        for s in self.stops:
+            if s.stopped is not None and not s.continued:
+                self._continue(s, now, " (the run ended)")

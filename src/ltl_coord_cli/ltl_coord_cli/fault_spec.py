@@ -11,6 +11,13 @@ frozen dataclass. Kinds of this module (process faults):
 - `kill-sim@T`: at sim time T [s] the orchestrator sends SIGKILL to the simulator's process group.
 - `partition:ID@T,for:S` (`--hosts netns`): at sim time T [s] every UDP datagram on agent ID's
   link is dropped, both directions, for S wall seconds; then the link's loss is what it was.
+- `stall-agent:ID@T+D`, `stall-agents:ID,ID,...@T+D`, `stall-all@T+D` (every agent) and
+  `stall-sim@T+D`: at sim time T [s] the orchestrator sends SIGSTOP to those process groups and
+  SIGCONT D wall seconds later (a process that does not run for a while: a loaded host, a
+  debugger, a swapped-out robot computer). In lockstep a stall only delays the run; in realtime
+  the stalled agents' held commands expire and their robots brake on their failsafe law
+  (`ltl_coord_core.control.failsafe`) until they answer again; a stall longer than
+  `--step-timeout` stops the run naming them (exit 3).
 - `events:delay=S,drop=P,dup=P,reorder=P,seed=N` (any subset): every agent node injects these faults
   on the goal events it receives (`ltl_coord_core.event_faults`: bounds, re-publication); passed
   to the agents as their `event_faults` parameter. At most one per run.
@@ -57,6 +64,18 @@ class Partition:
 
     spec: str
     agent_id: int
+    at: float  # [s] sim time
+    duration: float  # [s] wall
+
+
+@dataclass(frozen=True)
+class Stall:
+    """SIGSTOP agents `agent_ids` (None: every agent) and/or the simulator at sim time `at`,
+    SIGCONT `duration` wall seconds later."""
+
+    spec: str
+    agent_ids: tuple[int, ...] | None  # None: every agent of the scenario
+    simulator: bool
     at: float  # [s] sim time
     duration: float  # [s] wall
 
@@ -130,6 +149,60 @@ def _parse_partition(spec: str, rest: str) -> Partition:
     return Partition(spec, agent, _time(spec, at, "time T"), duration)
 
 
+def _at_plus(spec: str, text: str, form: str) -> tuple[float, float]:
+    """`T+D` of a stall: (T [s] sim, D [s] wall, positive)."""
+    at, plus, duration = text.partition("+")
+    if not plus:
+        raise _error(spec, f"no duration: {form}")
+    d = _time(spec, duration.strip(), "duration D")
+    if d <= 0:
+        raise _error(spec, f"duration D must be positive, got {duration.strip()}")
+    return _time(spec, at.strip(), "time T"), d
+
+
+def _parse_stall_agents(spec: str, rest: str, form: str) -> Stall:
+    if not rest.startswith(":"):
+        raise _error(spec, form)
+    ids, at_sign, when = rest[1:].partition("@")
+    if not at_sign:
+        raise _error(spec, f"no time: {form}")
+    agents = []
+    for part in ids.split(","):
+        if not re.fullmatch(r"[0-9]+", part.strip()):
+            raise _error(spec, f"agent id {part.strip()!r} is not a non-negative integer")
+        agents.append(int(part))
+    if len(set(agents)) != len(agents):
+        raise _error(spec, "an agent id is named twice")
+    at, duration = _at_plus(spec, when, form)
+    return Stall(spec, tuple(agents), False, at, duration)
+
+
+def _parse_stall_agent(spec: str, rest: str) -> Stall:
+    form = "expected stall-agent:ID@T+D"
+    stall = _parse_stall_agents(spec, rest, form)
+    if stall.agent_ids is not None and len(stall.agent_ids) != 1:
+        raise _error(spec, f"one agent id: {form} (several: stall-agents:ID,ID@T+D)")
+    return stall
+
+
+def _parse_stall_many(spec: str, rest: str) -> Stall:
+    return _parse_stall_agents(spec, rest, "expected stall-agents:ID,ID,...@T+D")
+
+
+def _parse_stall_all(spec: str, rest: str) -> Stall:
+    if not rest.startswith("@"):
+        raise _error(spec, "expected stall-all@T+D")
+    at, duration = _at_plus(spec, rest[1:], "expected stall-all@T+D")
+    return Stall(spec, None, False, at, duration)
+
+
+def _parse_stall_sim(spec: str, rest: str) -> Stall:
+    if not rest.startswith("@"):
+        raise _error(spec, "expected stall-sim@T+D")
+    at, duration = _at_plus(spec, rest[1:], "expected stall-sim@T+D")
+    return Stall(spec, (), True, at, duration)
+
+
 def _parse_kill_sim(spec: str, rest: str) -> KillSimulator:
     if not rest.startswith("@"):
         raise _error(spec, "expected kill-sim@T")
@@ -149,6 +222,10 @@ _PARSERS: dict[str, Callable[[str, str], object]] = {
     "kill-agent": _parse_kill_agent,
     "kill-sim": _parse_kill_sim,
     "partition": _parse_partition,
+    "stall-agent": _parse_stall_agent,
+    "stall-agents": _parse_stall_many,
+    "stall-all": _parse_stall_all,
+    "stall-sim": _parse_stall_sim,
     "events": _parse_events,
 }
 
@@ -170,6 +247,13 @@ def check_faults(faults: Iterable[object], agent_ids: Iterable[int], step_timeou
     ids = sorted(agent_ids)
     gone: dict[str, str] = {}  # target -> the spec that killed it for good
     for f in sorted(faults, key=lambda f: getattr(f, "at", 0.0)):
+        if isinstance(f, Stall):
+            unknown = [a for a in f.agent_ids or () if a not in ids]
+            if unknown:
+                raise _error(
+                    f.spec, f"unknown agent id {unknown[0]} (scenario ids: {', '.join(map(str, ids))})"
+                )
+            continue
         if isinstance(f, Partition):
             if f.agent_id not in ids:
                 raise _error(

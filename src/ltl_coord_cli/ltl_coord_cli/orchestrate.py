@@ -71,6 +71,7 @@ class RunOptions:
     rate: float = 1.0  # realtime: sim seconds per wall second
     on_overload: str = DEFAULT_RESPONSE  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
     held_age_max: float = HELD_AGE_MAX  # [s] sim, realtime: a held command expires after it
+    failsafe: str = "law"  # what an expired command becomes (`team_session.FAILSAFE_RULES`)
     step_timeout: float = 10.0  # [s] wall, lockstep
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
@@ -193,6 +194,8 @@ def simulator_command(options: RunOptions) -> list[str]:
         f"on_overload:={options.on_overload}",
         "-p",
         f"held_age_max:={float(options.held_age_max)}",
+        "-p",
+        f"failsafe:={options.failsafe}",
     ]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]
@@ -539,6 +542,19 @@ def _link_injector(options: RunOptions, hosts, stream: IO[str], outcome: RunOutc
     return injector
 
 
+def _stall_injector(options: RunOptions, stream: IO[str], outcome: RunOutcome):
+    """The SIGSTOP/SIGCONT injector of `options.faults` (None without stalls); its log is the
+    outcome's."""
+    from ltl_coord_cli.fault_injection import StallInjector
+    from ltl_coord_cli.fault_spec import Stall
+
+    if not any(isinstance(f, Stall) for f in options.faults):
+        return None
+    injector = StallInjector(options.faults, stream if options.progress else None)
+    injector.log = outcome.faults
+    return injector
+
+
 class _DeferredInterrupt:
     """Ctrl-C (SIGINT) while a run is supervised: the handler only notes it, and `check` raises
     KeyboardInterrupt at the supervision loop's own points. Python's default handler raises it
@@ -617,6 +633,7 @@ def run_distributed(
     )
     recorder = None
     hosts = None
+    stalls = None
 
     def on_host(name: str, cmd: list[str]) -> list[str]:
         """`cmd` run on node `name`'s virtual host (netns), else as it is; in its SROS2 enclave
@@ -736,6 +753,7 @@ def run_distributed(
             on_started(children)
         injector = _fault_injector(options, env, out_dir, stream, outcome, on_host)
         links = _link_injector(options, hosts, stream, outcome)
+        stalls = _stall_injector(options, stream, outcome)
         while True:
             spin(0.1)
             progress.show(
@@ -745,6 +763,8 @@ def run_distributed(
                 injector.tick(observer.sim_time, children)
             if links is not None:
                 links.tick(observer.sim_time)
+            if stalls is not None:
+                stalls.tick(observer.sim_time, children)
             dead = next(
                 (
                     c
@@ -780,6 +800,8 @@ def run_distributed(
     finally:
         try:
             progress.end()
+            if stalls is not None:
+                stalls.release()  # a stopped process would not stop on SIGINT
             # the simulator first (SIGINT makes it write the run directory), then the agents
             stop_children(children)
             if recorder is not None:

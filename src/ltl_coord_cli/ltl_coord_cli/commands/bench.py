@@ -20,6 +20,7 @@ KINDS = (
     "scaling",
     "foxglove",
     "multihost",
+    "stalls",
     "all",
 )
 

@@ -106,7 +106,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="S",
         help="realtime mode: sim time an agent's newest command is held when no newer one came; "
-        "older, the agent's passive zero-force command is applied (default 0.05 s). Longer rides "
+        "older, its robot brakes on the failsafe law the command carries (default 0.05 s). Longer rides "
         "out the pauses of a shared machine's scheduler; a stale command is applied meanwhile",
     )
     p.add_argument(
@@ -129,6 +129,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "kill-sim@T kills the simulator at sim time T; "
         "partition:ID@T,for:S (--hosts netns) drops every datagram on agent ID's link from "
         "sim time T for S wall seconds; "
+        "stall-agent:ID@T+D, stall-agents:ID,ID@T+D, stall-all@T+D, stall-sim@T+D stop those "
+        "processes (SIGSTOP) at sim time T and continue them D wall seconds later; "
         "events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset) makes every agent "
         "delay (uniform in [0, S] s, S <= 1), lose (P < 1; its events are re-published), "
         "duplicate and reorder the goal events it receives",
@@ -376,10 +378,10 @@ def _event_faults(args: argparse.Namespace) -> str:
 def _process_faults(args: argparse.Namespace, scenario) -> tuple:
     """The kill-agent/kill-sim/partition faults of `--fault`, checked against the scenario and
     options (`ltl_coord_cli.fault_spec`); CliError naming the spec before anything starts."""
-    from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition, check_faults, parse_fault
+    from ltl_coord_cli.fault_spec import KillAgent, KillSimulator, Partition, Stall, check_faults, parse_fault
 
     faults = [parse_fault(text) for text in args.fault]
-    process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator | Partition))
+    process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator | Partition | Stall))
     if process and args.backend != "ros":
         raise CliError(f"--fault {process[0].spec!r}: process and link faults need --backend ros")
     cut = next((f for f in process if isinstance(f, Partition)), None)
