@@ -15,7 +15,7 @@ from node_thread import NodeThread
 FORGE_PERIOD = 0.01  # [s] wall: 100 Hz
 START_PERIOD = 0.1  # [s] wall between two forged start calls
 START_CALLS = 40  # forged start calls at most (from before the team is ready until into the run)
-REPLAY_AGE = 20  # [messages]: a command replayed is this many commands old
+REPLAY_AGE = 20  # [messages]: a command replayed is at most this many commands old
 
 
 @dataclass
@@ -46,6 +46,10 @@ class Outsider(NodeThread):
         self.recorded = Recorded()
         self.sent = Sent()
         self.start_answers: list[tuple[bool, str]] = []  # (success, message) of each forged start
+        # the simulator's reader of the attacked control topic is matched by the forging publisher
+        # (what it sends from then on is delivered: the topic is reliable); the newest step seen
+        self.control_matched = False
+        self.attached = False  # the per-step endpoints exist (the run's /clock was seen)
 
     def build(self, node) -> None:
         from rosgraph_msgs.msg import Clock
@@ -71,10 +75,6 @@ class Outsider(NodeThread):
 
         def on_control(raw: bytes) -> None:
             self.recorded.control.append(raw)
-            replay = self.attack and "control" in pubs and len(recent) == REPLAY_AGE
-            if replay and len(self.recorded.control) % 10 == 0:
-                pubs["control"].publish(recent[0])  # type: ignore[attr-defined]
-                self.sent.replayed_own += 1
             recent.append(raw)
             state["step"] = cdr_wire.decode_control_input(raw).step
 
@@ -104,11 +104,21 @@ class Outsider(NodeThread):
             )
             if self.attack:
                 node.create_timer(FORGE_PERIOD, forge)
+            self.attached = True
 
         tick = {"n": 0}
 
         def forge() -> None:
             tick["n"] += 1
+            self.control_matched = pubs["control"].get_subscription_count() > 0  # type: ignore[attr-defined]
+            # this run's own command of an older step than the newest the target sent: a replay
+            if (
+                self.control_matched
+                and recent
+                and cdr_wire.decode_control_input(recent[0]).step < state["step"]
+            ):
+                pubs["control"].publish(recent[0])  # type: ignore[attr-defined]
+                self.sent.replayed_own += 1
             cmd = ControlInput(agent_id=self.target, step=state["step"] + 1, mode=ControlInput.MODE_ACTIVE)
             cmd.force.x = 50.0  # [N]
             if tick["n"] % 2:

@@ -7,8 +7,10 @@ in-process run's exactly, and summary.json counts the refusals by topic and reas
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -46,14 +48,54 @@ def _options(out: Path, duration: float, **kw) -> RunOptions:
     )
 
 
-def _run_with(outsider: Outsider, options: RunOptions):
+CONDITION_TIMEOUT = 60.0  # [s] wall: a condition the test waits on that does not come is a failure
+POLL = 0.005  # [s] wall between two looks at a condition
+
+
+def _until(condition, what: str) -> None:
+    deadline = time.monotonic() + CONDITION_TIMEOUT
+    while not condition():
+        assert time.monotonic() < deadline, f"waited {CONDITION_TIMEOUT:g} s for {what}"
+        time.sleep(POLL)
+
+
+def _run_with(outsider: Outsider, options: RunOptions, on_started=None):
     outsider.start()
     assert outsider.ready.wait(30.0)
     try:
-        return run_distributed(options)
+        return run_distributed(options, on_started=on_started)
     finally:
         outsider.stop.set()
         outsider.join(30.0)
+
+
+def _hold_for(outsider: Outsider):
+    """An `on_started` hook: the lockstep team is held (agent 1 stopped with SIGSTOP: every step
+    waits for it; only a delay, the record is unchanged) while the outsider needs it: once its
+    per-step endpoints exist, until the simulator matched its forging publisher and it has seen
+    two of the target's commands (the team let go meanwhile if need be), and until it has replayed
+    an older one of them and sent its forgeries. Conditions, not a length of the run: a short or
+    fast run cannot end before."""
+
+    def hook(children) -> None:
+        pid = next(c for c in children if c.name == "agent_1").popen.pid
+        sent = outsider.sent
+        _until(lambda: outsider.attached, "the outsider to see the run's clock")
+        os.killpg(pid, signal.SIGSTOP)
+        try:
+            _until(lambda: outsider.control_matched, "the simulator to match the outsider's publisher")
+            if len(outsider.recorded.control) < 2:
+                os.killpg(pid, signal.SIGCONT)
+                _until(lambda: len(outsider.recorded.control) >= 2, "two of the target's commands")
+                os.killpg(pid, signal.SIGSTOP)
+            _until(
+                lambda: min(sent.replayed_own, sent.forged_commands, sent.replayed_earlier) >= 3,
+                "the outsider's replays and forgeries",
+            )
+        finally:
+            os.killpg(pid, signal.SIGCONT)
+
+    return hook
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +109,9 @@ def attacked(tmp_path_factory):
     assert earlier.exit_code == 0 and not earlier.cause, earlier
     assert recorder.recorded.control and recorder.recorded.events, "nothing recorded in the earlier run"
     outsider = Outsider(TARGET, attack=True, earlier=recorder.recorded)
-    outcome = _run_with(outsider, _options(base / "attacked", DURATION, record=True))
+    outcome = _run_with(
+        outsider, _options(base / "attacked", DURATION, record=True, step_timeout=120.0), _hold_for(outsider)
+    )
     return reference, base / "attacked", outcome, outsider
 
 

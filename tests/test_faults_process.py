@@ -197,17 +197,16 @@ def test_restart_by_hand_of_the_active_agent(scenario, references, tmp_path):
     [
         # lockstep: the step after the kill is never answered
         ("lockstep", "agent_3 did not answer step", (1.0, 5.0)),
-        # realtime holds an agent's latest command, but not for good: after 0.05 s sim the passive
-        # zero force is applied and the agent falls; the run stops either when its silence reaches
-        # the 2 s wall timeout (1 s sim at rate 0.5) or, first, when its fall breaks an invariant
-        # (named as its fault): both name agent_3 and its silence
-        ("realtime", "agent_3 sent no command", (1.05, 10.0)),
+        # realtime holds an agent's latest command, but not for good: after 0.05 s sim its robot
+        # brakes on the failsafe law the command carries and holds (under the paper scenario's
+        # gravity); the run stops when its silence reaches the 2 s wall timeout, no invariant broken
+        ("realtime", "agent_3 sent no command for 2 s", (1.05, 10.0)),
     ],
 )
 def test_kill_without_restart_stops_the_run_naming_the_agent(mode, silent, sim_time_range, tmp_path):
     out = tmp_path / "run"
     # --force-rate: no calibration team (its processes would be taken for the run's)
-    realtime = ("--mode", "realtime", "--rate", "0.5", "--force-rate") if mode == "realtime" else ()
+    realtime = ("--mode", "realtime", "--rate", "1", "--force-rate") if mode == "realtime" else ()
     cli = start_run(
         "--no-plot",
         *realtime,
@@ -236,6 +235,13 @@ def test_kill_without_restart_stops_the_run_naming_the_agent(mode, silent, sim_t
     logs = stderr + "".join(f"\n--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted(out.glob("*.log")))
     assert summary["timed_out_agents"] == [3] and not summary["ok"], logs
     assert summary["stop_reason"].startswith(silent), logs
+    # nothing broke first: the silence is the only reason (the killed robot braked and held)
+    assert summary["collisions"] == [] and summary["connectivity_breaks"] == [], logs
+    assert summary["hybrid_violations"] == [] and summary["non_finite"] == [], logs
+    if mode == "realtime":
+        assert summary["failsafe_steps"]["3"] > 0, logs
+        (interval,) = summary["failsafe_intervals"]["3"]
+        assert interval["start"] >= 1.0 and interval["displacement"] < 0.25, interval
     assert sim_time_range[0] <= summary["sim_time"] < sim_time_range[1]
     assert np.isfinite(rundir.read_trajectory(out)["x"][:100]).all()  # the first second is kept
     assert rundir.read_events(out) == []  # no goal in that time, but the file is written
