@@ -67,6 +67,11 @@ def sample_messages() -> dict[str, object]:
             kappa=3,
             plan_index=2,
             goal_distance=1.625,
+            failsafe_gravity=Vector3(x=0.0, y=0.0, z=-14.715),
+            failsafe_kv=37.5,
+            failsafe_kp=812.25,
+            failsafe_stop_distance=0.0375,
+            brake=True,
         ),
         "GoalReached": m.GoalReached(
             header=_header(14),
@@ -123,5 +128,6 @@ def sample_messages() -> dict[str, object]:
             nonfinite=0,
             late_commands=12,
             missing_commands=3,
+            braked_agents=[2, 5],
         ),
     }

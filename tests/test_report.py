@@ -129,3 +129,21 @@ def test_report_command_on_a_missing_run_dir_is_one_clear_line(tmp_path: Path, c
     assert main(["report", str(tmp_path / "nope")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"ltl-coord report: error: run directory {tmp_path / 'nope'} does not exist"]
+
+
+def test_the_report_lists_every_failsafe_interval():
+    from types import SimpleNamespace
+
+    from ltl_coord_cli.report import _failsafe_section
+
+    spans = {
+        "3": [{"start": 15.0, "duration": 0.95, "distance": 0.0021, "displacement": 0.0012}],
+        "1": [
+            {"start": 2.0, "duration": 0.5, "distance": 0.001, "displacement": 0.0008},
+            {"start": 9.5, "duration": 2.0, "distance": 0.004, "displacement": 0.003},
+        ],
+    }
+    html = "\n".join(_failsafe_section(SimpleNamespace(summary={"failsafe_intervals": spans})))
+    rows = re.findall(r"<tr><td>(\d+)</td><td>([\d.]+)</td><td>([\d.]+)</td>", html)
+    assert rows == [("1", "2.00", "0.50"), ("1", "9.50", "2.00"), ("3", "15.00", "0.95")], html
+    assert _failsafe_section(SimpleNamespace(summary={"failsafe_intervals": {}})) == []

@@ -131,3 +131,15 @@ def test_timestamps_carry_into_the_seconds():
     # 1.9999999999 s is 2 s to the nanosecond; 0.25 s is exact in binary
     assert log_entry(1.9999999999, 0, 1, "A", (), np.zeros(3))["timestamp"] == {"sec": 2, "nsec": 0}
     assert log_entry(0.25, 0, 1, "A", (), np.zeros(3))["timestamp"] == {"sec": 0, "nsec": 250_000_000}
+
+
+def test_a_braked_agent_is_red_and_labelled_whatever_its_mode():
+    layout = _layout()
+    x = np.array([[0.5, 0.0, 1.0], [2.0, 1.0, 0.0], [6.0, -1.0, 2.0]])
+    snap = TeamSnapshot(time=1.0, step=100, positions=x, active_id=2, braked_ids=frozenset({2, 5}))
+    update = json.loads(json.dumps(scene_update(layout, snap)))
+    colour = {a: _entity(update, f"agent_{a}")["spheres"][0]["color"] for a in (1, 2, 5)}
+    assert colour[2] == colour[5] == {"r": 0.9, "g": 0.1, "b": 0.1, "a": 0.9}
+    assert colour[1] != colour[2]
+    assert _entity(update, "agent_5")["texts"][0]["text"] == "agent 5 (braked)"
+    assert _entity(update, "agent_1")["texts"][0]["text"] == "agent 1"

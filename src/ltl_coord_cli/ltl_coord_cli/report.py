@@ -164,6 +164,33 @@ def _safety_section(run: RunFiles) -> list[str]:
         if key in s:
             out.append(_row(key.replace("_", " "), _fmt(s.get(key))))
     out.append("</table>")
+    return out + _failsafe_section(run)
+
+
+def _failsafe_section(run: RunFiles) -> list[str]:
+    """The intervals in which a robot braked on its failsafe law (its commands had stopped)."""
+    intervals = run.summary.get("failsafe_intervals") or {}
+    if not isinstance(intervals, dict) or not intervals:
+        return []
+    out = [
+        "<h3>Failsafe intervals (a robot braked and held: its commands had stopped)</h3>",
+        '<table id="failsafe">',
+        "<thead>"
+        + _row("agent", "start [s]", "duration [s]", "travelled [m]", "from x_hold at most [m]", header=True)
+        + "</thead><tbody>",
+    ]
+    for agent, spans in sorted(intervals.items(), key=lambda kv: int(kv[0])):
+        for span in spans:
+            out.append(
+                _row(
+                    _e(agent),
+                    f"{float(span['start']):.2f}",
+                    f"{float(span['duration']):.2f}",
+                    f"{float(span['distance']):.4f}",
+                    f"{float(span['displacement']):.4f}",
+                )
+            )
+    out.append("</tbody></table>")
     return out
 
 

@@ -4,8 +4,9 @@ Pure (no ROS, no Foxglove import): the Foxglove bridge node feeds it what it sen
 observer topics and serves the result; tests feed it arrays.
 
 Entities of one update (ids are stable, so every update replaces the previous one):
-- `agent_<id>`: a sphere of diameter 2 r_i at x_i, orange when the agent is the active one, blue
-  otherwise, with a label `agent <id>`;
+- `agent_<id>`: a sphere of diameter 2 r_i at x_i, red while its robot brakes on its failsafe law
+  (its commands stopped), else orange when the agent is the active one, blue otherwise, with a
+  label `agent <id>` (`agent <id> (braked)` while it brakes);
 - `goal`: the active agent's current goal point, a small sphere;
 - `points`: the points of interest (cubes) with their names;
 - `sensing_edges`: the edge set E(x(t)) of section II, pairs within min(d_con,i, d_con,j), grey;
@@ -29,6 +30,7 @@ JsonObject = dict[str, JsonValue]
 
 ACTIVE_COLOUR = (1.0, 0.55, 0.0, 0.9)
 PASSIVE_COLOUR = (0.2, 0.45, 0.95, 0.75)
+BRAKED_COLOUR = (0.9, 0.1, 0.1, 0.9)
 GOAL_COLOUR = (1.0, 0.85, 0.1, 1.0)
 POINT_COLOUR = (0.95, 0.8, 0.1, 1.0)
 SENSING_EDGE_COLOUR = (0.6, 0.6, 0.6, 0.6)
@@ -75,6 +77,7 @@ class TeamSnapshot:
     active_id: int | None = None  # the agent whose mode is active, if known
     goal: NDArray[np.float64] | None = None  # the active agent's goal point (3,) [m]
     extra: dict[str, str] = field(default_factory=dict)  # shown as entity metadata
+    braked_ids: frozenset[int] = frozenset()  # agents whose robot brakes on its failsafe law
 
 
 def margin_colour(ratio: float) -> Rgba:
@@ -154,14 +157,15 @@ def scene_update(layout: TeamLayout, snap: TeamSnapshot) -> JsonObject:
         raise ValueError(f"positions have shape {x.shape}, the team has {len(layout.ids)} agents")
     entities: list[JsonValue] = []
     for r, agent_id in enumerate(layout.ids):
-        colour = ACTIVE_COLOUR if agent_id == snap.active_id else PASSIVE_COLOUR
+        braked = agent_id in snap.braked_ids
+        colour = BRAKED_COLOUR if braked else ACTIVE_COLOUR if agent_id == snap.active_id else PASSIVE_COLOUR
         label_at = x[r] + np.array([0.0, 0.0, float(layout.radii[r]) + 0.5])
         entities.append(
             _entity(
                 snap,
                 f"agent_{agent_id}",
                 spheres=[_sphere(x[r], 2.0 * float(layout.radii[r]), colour)],
-                texts=[_text(label_at, f"agent {agent_id}")],
+                texts=[_text(label_at, f"agent {agent_id}" + (" (braked)" if braked else ""))],
             )
         )
     if snap.goal is not None and snap.active_id is not None:

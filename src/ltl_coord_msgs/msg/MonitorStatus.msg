@@ -32,7 +32,10 @@ float64 late_share
 float64 share_window
 # Agents missing more than 5% of the steps in that window (while sending commands) [id].
 uint32[] slow_agents
-# Held commands replaced by the passive zero-force command since start (older than the bound).
+# Held commands replaced by their failsafe law since start (older than the bound).
 uint32 expired_commands
 # Sim seconds per wall second the simulator runs at now (realtime; lowered on overload) [1].
 float64 rate
+# Agents whose robot brakes on its failsafe law over the hold from `step` (their commands stopped:
+# ltl_coord_core/control/failsafe.py) [id].
+uint32[] braked_agents

@@ -91,6 +91,7 @@ def monitor_status(session: TeamSession, stamp: TimeMsg) -> MonitorStatus:
         m.slow_agents = list(guard.slow_agents(w, overload.SHARE_THRESHOLD, silent_too=True))
         m.expired_commands = guard.expired_commands
         m.rate = guard.pace.rate
+    m.braked_agents = [sim.ids[r] for r in sim.braked_rows]
     m.header.stamp = stamp
     if mon.min_clearance_pair:
         m.min_clearance_pair = list(mon.min_clearance_pair)

@@ -255,11 +255,13 @@ class FoxgloveBridge(Node):
             g = latest.goal_position
             goal = np.array([g.x, g.y, g.z])
         step = None
+        braked: frozenset[int] = frozenset()
         if self.monitor_raw is not None:
             monitor = deserialize_message(self.monitor_raw, MonitorStatus)
+            braked = frozenset(int(a) for a in monitor.braked_agents)  # the newest the simulator said
             if _seconds(monitor.header.stamp) == t:
                 step = int(monitor.step)
-        return TeamSnapshot(time=t, step=step, positions=x, active_id=active_id, goal=goal)
+        return TeamSnapshot(time=t, step=step, positions=x, active_id=active_id, goal=goal, braked_ids=braked)
 
     def _tick(self) -> None:
         """At most `rate` times per wall second: the newest scene and monitor sample, if a client

@@ -252,6 +252,13 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
         f"{len(summary['connectivity_breaks'])}, non-finite: {len(summary['non_finite'])}, "
         f"hybrid violations: {len(summary['hybrid_violations'])}"
     )
+    for agent, spans in sorted((summary.get("failsafe_intervals") or {}).items(), key=lambda kv: int(kv[0])):
+        shown = ", ".join(
+            f"t = {s['start']:.2f} s for {s['duration']:.2f} s, {1000 * s['distance']:.1f} mm travelled"
+            for s in spans[:3]
+        )
+        more = f" and {len(spans) - 3} more" if len(spans) > 3 else ""
+        print(f"  agent {agent} braked on its failsafe law {len(spans)} time(s): {shown}{more}")
 
 
 def _plot(args: argparse.Namespace, out_dir: Path) -> None:

@@ -501,6 +501,11 @@ class TeamStepper:
             self.stop_reason = f"{first.kind.replace('_', ' ')} at t = {first.time:g} s"
         return self.stop_reason
 
+    @property
+    def braked_rows(self) -> list[int]:
+        """The rows braking on their failsafe law over the last integrated hold."""
+        return sorted(self._x_hold)
+
     def _braked(self, brakes: Mapping[int, FailsafeLaw]) -> Braked | None:
         """The `Braked` rows of this hold; a row that stopped braking forgets its x_hold."""
         for r in [r for r in self._x_hold if r not in brakes]:
