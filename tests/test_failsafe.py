@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -157,3 +158,28 @@ def test_integrator_applies_the_law_on_every_substep_as_the_linear_ode_solution(
         s2 = ref.advance(t, s2, u, None, None, braked)
         t += 0.01
     assert np.allclose(s2, state, atol=1e-12)
+
+
+@settings(max_examples=50, deadline=None)
+@given(
+    k=st.integers(0, 4),
+    data=st.data(),
+)
+def test_the_margin_the_law_uses_is_the_hold_rules_smallest_margin(k, data):
+    """The agent takes the margin of its failsafe law from its sample-time rule's last request;
+    against the vectorised restatement (`smallest_margin`)."""
+    from ltl_coord_core.control.failsafe import smallest_margin
+    from ltl_coord_core.control.sample_time import SampleTimeRule
+
+    coords = st.floats(-6.0, 6.0)
+    x = np.array(data.draw(st.tuples(coords, coords, coords)))
+    pos = np.array([data.draw(st.tuples(coords, coords, coords)) for _ in range(k)]).reshape(k, 3)
+    radii = np.array([data.draw(st.floats(0.1, 1.0)) for _ in range(k)])
+    d_cons = np.array([data.draw(st.floats(3.0, 8.0)) for _ in range(k)])
+    initial = np.array([data.draw(st.booleans()) for _ in range(k)], dtype=bool)
+    rule = SampleTimeRule(PERIOD, 0.5, 4.0, np.eye(3), (0.0, 0.0, -9.81), 1.0)
+    rule.request(0, x, np.zeros(3), np.zeros(3), pos, np.zeros((k, 3)), radii, d_cons, initial)
+    want = smallest_margin(x, 0.5, 4.0, pos, radii, d_cons, initial)
+    assert (
+        rule.last_margin == pytest.approx(want, rel=1e-12, abs=1e-12) if k else rule.last_margin == math.inf
+    )

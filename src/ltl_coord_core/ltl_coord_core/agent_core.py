@@ -43,7 +43,7 @@ from ltl_coord_core.control.control_law import (
     initial_mask,
     initial_neighbours,
 )
-from ltl_coord_core.control.failsafe import ZERO_LAW, FailsafeDesign, FailsafeLaw, smallest_margin
+from ltl_coord_core.control.failsafe import ZERO_LAW, FailsafeDesign, FailsafeLaw
 from ltl_coord_core.control.hybrid import ApplyResult, GoalEvent, HybridAgent
 from ltl_coord_core.control.sample_time import SampleTimeRule
 from ltl_coord_core.sim.overload import HELD_AGE_MAX
@@ -410,20 +410,14 @@ class AgentCore:
             t_ns, x, v, u, sensing.positions, sensing.velocities, sensing.radii, sensing.d_con, nb[0]
         )
         # the onboard failsafe law sent with u_i(k) (failsafe: gains from own model and margin)
+        # (the margin and A_i the hold rule just computed: the same numbers, not computed twice)
         law = ZERO_LAW
         if self.failsafe is not None:
-            margin = smallest_margin(
-                x,
-                self.params.radius,
-                self.params.d_con,
-                sensing.positions,
-                sensing.radii,
-                sensing.d_con,
-                nb[0],
-            )
-            law = self.failsafe.law(
-                x, v, self.hold_rule.accel_bound(x.tolist(), v.tolist(), u.tolist()), margin
-            )
+            rule = self.hold_rule
+            accel = rule.last_accel
+            if accel is None:
+                accel = rule.accel_bound(x.tolist(), v.tolist(), u.tolist())
+            law = self.failsafe.law(x, v, accel, rule.last_margin)
         xl = x.tolist()
         event = h.make_event(t, xl) if active and h.goal_reached(xl) else None
         if event is not None:

@@ -132,13 +132,15 @@ class FailsafeDesign:
         """The law sent with the command of t_k: own ``x`` [m], ``v`` [m/s], the bound A_i
         [m/s^2] under the held u_i(k) and the smallest ``margin`` [m] (inf: nothing sensed)."""
         lam = self.lam_max
-        speed = math.sqrt(float(np.dot(v, v)))
+        v0, v1, v2 = (float(c) for c in v)
+        x0, x1, x2 = (float(c) for c in x)
+        speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
         # V: the speed bound at engagement, |v(t_k)| + A_i tau [m/s]
         v_bound = speed + accel_bound * self.tau
         target = max(STOP_FRACTION * margin, MIN_STOP_DISTANCE) if math.isfinite(margin) else math.inf
         # K_p = lambda_max V^2 / D^2 (module doc), at least lambda_max MIN_RATE^2 [N/m]
         k_p = max(lam * (v_bound / target) ** 2 if math.isfinite(target) else 0.0, lam * MIN_RATE**2)
-        reach = math.sqrt(float(np.dot(x, x))) + v_bound * self.tau  # [m] |x| at engagement, bound
+        reach = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2) + v_bound * self.tau  # [m] |x| at engagement, bound
         k_v = self._damping(k_p, reach, v_bound)
         if k_v > self.k_v_max:
             # the loop cannot be that stiff: the largest K_p whose K_v fits, found by bisection

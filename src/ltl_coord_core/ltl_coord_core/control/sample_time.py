@@ -174,6 +174,10 @@ class SampleTimeRule:
         self._holds = [seconds(self.grid.hold_ns(j)) for j in range(self.grid.halvings + 1)]
         self._requests = [HoldRequest(j, self.grid.hold_ns(j), False) for j in range(self.grid.halvings + 1)]
         self._saturated = HoldRequest(self.grid.halvings, self.grid.hold_ns(self.grid.halvings), True)
+        # of the last `request`: the smallest margin [m] (inf: nothing sensed) and A_i [m/s^2]
+        # (None: not computed, nothing sensed), what the agent's failsafe law is chosen from
+        self.last_margin = math.inf
+        self.last_accel: float | None = None
 
     def accel_bound(self, x: list[float], v: list[float], u: list[float]) -> float:
         """A_i = ||B_i^-1|| (|u_i - g_i| + |alpha_i| ||x_i|| |v_i|) [m/s^2] (bound of eq. (1)'s a_i)."""
@@ -202,10 +206,12 @@ class SampleTimeRule:
         grid = self.grid
         j0 = 0 if t_ns % grid.period_ns == 0 else grid.aligned(t_ns)
         if len(radii) == 0:
+            self.last_margin = math.inf
+            self.last_accel = None
             return self._requests[j0]
         xl = x.tolist()
         vl = v.tolist()
-        accel = self.accel_bound(xl, vl, u.tolist())
+        accel = self.last_accel = self.accel_bound(xl, vl, u.tolist())
         neighbours = (
             positions.tolist(),
             velocities.tolist(),
@@ -239,6 +245,7 @@ class SampleTimeRule:
             speed2 = s0 * s0 + s1 * s1 + s2 * s2
             if speed2 > closing2:
                 closing2 = speed2
+        self.last_margin = least
         fastest = math.sqrt(closing2)
         tightest = self.fraction * least
         tau = self._holds[j0]
