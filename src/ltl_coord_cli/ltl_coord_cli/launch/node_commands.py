@@ -89,6 +89,8 @@ def simulator_command(options: RunOptions) -> list[str]:
         f"on_overload:={options.on_overload}",
         "-p",
         f"held_age_max:={float(options.held_age_max)}",
+        "-p",
+        f"failsafe:={options.failsafe}",
     ]
     if options.duration is not None:
         cmd += ["-p", f"duration:={float(options.duration)}"]

@@ -22,6 +22,7 @@ class RunOptions:
     rate: float = 1.0  # realtime: sim seconds per wall second
     on_overload: str = DEFAULT_RESPONSE  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
     held_age_max: float = HELD_AGE_MAX  # [s] sim, realtime: a held command expires after it
+    failsafe: str = "law"  # what an expired command becomes (`team_session.FAILSAFE_RULES`)
     step_timeout: float = 10.0  # [s] wall, lockstep
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True

@@ -42,8 +42,8 @@ from pathlib import Path
 from typing import IO
 
 from ltl_coord_cli.launch.dds import dds_environment, process_environment, team_profile
-from ltl_coord_cli.launch.fault_injection import LinkFaultInjector, ProcessFaultInjector
-from ltl_coord_cli.launch.fault_spec import Partition
+from ltl_coord_cli.launch.fault_injection import LinkFaultInjector, ProcessFaultInjector, StallInjector
+from ltl_coord_cli.launch.fault_spec import Partition, Stall
 from ltl_coord_cli.launch.hosts import OBSERVER_HOST, VirtualHosts
 from ltl_coord_cli.launch.interrupt import DeferredInterrupt
 from ltl_coord_cli.launch.node_commands import (
@@ -279,6 +279,10 @@ def call_start(
         spin(STARTUP_POLL)
 
 
+# stage 8's fault injectors: process kills and restarts, link partitions, stalls
+Injectors = tuple[ProcessFaultInjector | None, LinkFaultInjector | None, StallInjector | None]
+
+
 def fault_injectors(
     faults: tuple,
     loss: float,
@@ -287,12 +291,12 @@ def fault_injectors(
     hosts: VirtualHosts | None,
     stream: IO[str] | None,
     log: list[str],
-) -> tuple[ProcessFaultInjector | None, LinkFaultInjector | None]:
+) -> Injectors:
     """Stage 8's injectors of `faults`: kills and restarts (None without faults), partitions
-    (None without partitions or virtual hosts; `loss` [%] is the link's loss outside them); both
-    write to `log`."""
+    (None without partitions or virtual hosts; `loss` [%] is the link's loss outside them),
+    stalls (SIGSTOP/SIGCONT; None without stalls); all write to `log`."""
     if not faults:
-        return None, None
+        return None, None, None
 
     def respawn(agent_id: int, n: int) -> Child:
         name = f"agent_{agent_id}"
@@ -304,19 +308,23 @@ def fault_injectors(
     if hosts is not None and any(isinstance(f, Partition) for f in faults):
         link = LinkFaultInjector(faults, hosts.set_loss, loss, stream)
         link.log = log
-    return process, link
+    stalls = None
+    if any(isinstance(f, Stall) for f in faults):
+        stalls = StallInjector(faults, stream)
+        stalls.log = log
+    return process, link, stalls
 
 
 def supervise(
     observer: RunObserver,
     team: TeamProcesses,
     progress: Progress,
-    injectors: tuple[ProcessFaultInjector | None, LinkFaultInjector | None],
+    injectors: Injectors,
     outcome: RunOutcome,
     spin: Callable[[float], None],
 ) -> None:
     """Stage 8: progress and faults until a process ends; the simulator's exit is the run's."""
-    injector, links = injectors
+    injector, links, stalls = injectors
     sim = team.children[0]
     wall0 = time.monotonic()
 
@@ -336,6 +344,8 @@ def supervise(
             injector.tick(observer.sim_time, team.children)
         if links is not None:
             links.tick(observer.sim_time)
+        if stalls is not None:
+            stalls.tick(observer.sim_time, team.children)
         dead = team.first_dead(expected=injector.expected_dead if injector is not None else lambda c: False)
         if dead is None:
             continue
@@ -392,6 +402,7 @@ def run_distributed(
                 )
             )
             outcome.children = team.children
+            injectors: Injectors = (None, None, None)
             try:
                 agent = start_processes(team, options)
                 if options.progress:
@@ -437,6 +448,8 @@ def run_distributed(
                 supervise(observer, team, progress, injectors, outcome, spin)
             finally:
                 progress.end()
+                if injectors[2] is not None:
+                    injectors[2].release()  # a stopped process would not stop on SIGINT
                 team.stop()
                 if outcome.sim_code is None and team.children:
                     outcome.sim_code = team.children[0].popen.returncode
