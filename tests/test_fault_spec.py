@@ -1,4 +1,4 @@
-"""`--fault` specs of process faults (`ltl_coord_cli.fault_spec`): the dataclasses they parse to and
+"""`--fault` specs of process faults (`ltl_coord_cli.launch.fault_spec`): the dataclasses they parse to and
 the exact message of every error (each names the spec and the problem)."""
 
 from __future__ import annotations
@@ -146,7 +146,7 @@ def test_bad_partitions_name_the_spec_and_the_problem(spec, message):
 
 
 def test_the_link_injector_cuts_at_the_sim_time_and_heals_after_the_wall_duration(monkeypatch):
-    from ltl_coord_cli import fault_injection
+    from ltl_coord_cli.launch import fault_injection
 
     now = [100.0]
     monkeypatch.setattr(fault_injection.time, "monotonic", lambda: now[0])

@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ltl_coord_cli.fault_spec import parse_fault
-from ltl_coord_cli.orchestrate import RunOptions, run_distributed
+from ltl_coord_cli.launch.fault_spec import parse_fault
+from ltl_coord_cli.launch.options import RunOptions
+from ltl_coord_cli.launch.orchestrate import run_distributed
 from ltl_coord_core.sim import rundir
 from ltl_coord_core.sim.inprocess import run_inprocess
 

@@ -134,7 +134,7 @@ def test_report_command_on_a_missing_run_dir_is_one_clear_line(tmp_path: Path, c
 def test_the_report_lists_every_failsafe_interval():
     from types import SimpleNamespace
 
-    from ltl_coord_cli.report import _failsafe_section
+    from ltl_coord_cli.outputs.report import _failsafe_section
 
     spans = {
         "3": [{"start": 15.0, "duration": 0.95, "distance": 0.0021, "displacement": 0.0012}],

@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ltl_coord_cli.bench.distributed import load, orchestration
+from ltl_coord_cli.bench.team_run import load
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import write_json
 from ltl_coord_cli.errors import CliError
@@ -62,12 +62,10 @@ def schedule(ids: list[int], count: int, seed: int, longest: float = STALL_MAX) 
 
 
 def one_run(scenario, specs: list[str], duration: float, rule: str, step_timeout: float) -> dict[str, Any]:
-    from ltl_coord_cli.fault_spec import parse_fault
+    from ltl_coord_cli.launch.fault_spec import parse_fault
+    from ltl_coord_cli.launch.options import RunOptions
+    from ltl_coord_cli.launch.orchestrate import run_distributed
 
-    api, why = orchestration()
-    if api is None:
-        return {"rule": rule, "ok": False, "blocked": why}
-    RunOptions, run_distributed = api
     with tempfile.TemporaryDirectory(prefix="bench-stalls-") as tmp:
         out = Path(tmp) / "run"
         options = RunOptions(
