@@ -233,4 +233,6 @@ def test_bad_slow_agents_name_the_spec_and_the_problem(spec, message):
 def test_a_slow_agent_must_be_in_the_scenario():
     with pytest.raises(CliError) as err:
         check_faults([parse_fault("slow-agent:9,step:0.1")], IDS, 10.0)
-    assert str(err.value) == "--fault 'slow-agent:9,step:0.1': unknown agent id 9 (scenario ids: 1, 2, 3, 4, 5)"
+    assert (
+        str(err.value) == "--fault 'slow-agent:9,step:0.1': unknown agent id 9 (scenario ids: 1, 2, 3, 4, 5)"
+    )

@@ -22,9 +22,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ltl_coord_cli.bench.team_run import load
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import write_json
+from ltl_coord_cli.bench.team_run import load
 from ltl_coord_cli.errors import CliError
 
 HELP = "random SIGSTOP stalls of a realtime team under gravity: failsafe law against zero force"

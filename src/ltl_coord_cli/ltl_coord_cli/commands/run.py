@@ -394,7 +394,9 @@ def _slow_steps(args: argparse.Namespace, scenario) -> tuple[tuple[int, float], 
     seen: dict[int, str] = {}
     for f in specs:
         if f.agent_id in seen:
-            raise CliError(f"--fault {f.spec!r}: agent {f.agent_id} is already slowed by {seen[f.agent_id]!r}")
+            raise CliError(
+                f"--fault {f.spec!r}: agent {f.agent_id} is already slowed by {seen[f.agent_id]!r}"
+            )
         seen[f.agent_id] = f.spec
     return tuple((f.agent_id, f.step) for f in specs)
 
@@ -402,7 +404,14 @@ def _slow_steps(args: argparse.Namespace, scenario) -> tuple[tuple[int, float], 
 def _process_faults(args: argparse.Namespace, scenario) -> tuple:
     """The kill-agent/kill-sim/partition faults of `--fault`, checked against the scenario and
     options (`ltl_coord_cli.launch.fault_spec`); CliError naming the spec before anything starts."""
-    from ltl_coord_cli.launch.fault_spec import KillAgent, KillSimulator, Partition, Stall, check_faults, parse_fault
+    from ltl_coord_cli.launch.fault_spec import (
+        KillAgent,
+        KillSimulator,
+        Partition,
+        Stall,
+        check_faults,
+        parse_fault,
+    )
 
     faults = [parse_fault(text) for text in args.fault]
     process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator | Partition | Stall))

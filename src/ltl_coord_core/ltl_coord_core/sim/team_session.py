@@ -617,7 +617,8 @@ class TeamSession:
             self._note(
                 "warn",
                 f"{who} behind ({action.missing_share:.0%} of the team's commands missing, "
-                f"{action.overload_share:.0%} not lost on the link: overload): rate lowered from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
+                f"{action.overload_share:.0%} not lost on the link: overload): rate lowered "
+                f"from {action.old:.3g} to {action.new:.3g} at t = {t:.2f} s",
             )
 
     # -- events, status, conflicts -----------------------------------------------------------
