@@ -353,6 +353,108 @@ def test_netns_an_agent_host_started_again_5_s_later_gets_the_event_history(fast
     assert _ours(cli.pid) == set()
 
 
+REALTIME_DURATION = 40.0  # [s] sim: the paper scenario's first events, 4,000 steps per agent
+RATE_TOLERANCE = 0.05  # [1] the real-time factor within 5 % of the requested rate 1
+
+
+@pytest.fixture(scope="module")
+def realtime_reference(scenario, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("reference") / "run"
+    run_inprocess(scenario, duration=REALTIME_DURATION, out_dir=out)
+    return out
+
+
+def _realtime_run(out: Path, loss: float, *args: str) -> dict:
+    cli, _, stderr = _run_cli(
+        out,
+        "--mode",
+        "realtime",
+        "--rate",
+        "1",
+        "--force-rate",  # the claim is rate 1 itself, not the rate the calibration would allow
+        "--loss",
+        f"{loss:g}",
+        *args,
+    )
+    assert cli.returncode == 0, stderr
+    assert _ours(cli.pid) == set()
+    s = rundir.read_summary(out)
+    assert s["ok"] and s["mode"] == "realtime", s["stop_reason"]
+    assert not (s["collisions"] or s["connectivity_breaks"] or s["non_finite"] or s["hybrid_violations"])
+    return s
+
+
+def _observations_sent(s: dict) -> int:
+    return sum(sum(counts.values()) for counts in s["answers_by_agent"].values())
+
+
+@pytest.mark.parametrize("loss", [5.0, 20.0])
+def test_netns_realtime_over_lossy_links_holds_rate_1_and_counts_what_was_lost(scenario, loss, tmp_path):
+    """Best-effort per-step traffic: a lost observation or command is not resent, the team goes on
+    with the next sample on time, so the wall clock is kept. The losses are counted per agent
+    from the step numbers, at the rate the links drop datagrams: each link drops `loss` % of the
+    UDP datagrams each way, an observation and its command cross four such drops, so a sample is
+    lost with probability 1 - (1 - p)^4 (binomial; 18.5 % at 5 %, 59 % at 20 %)."""
+    load = os.getloadavg()[0]
+    s = _realtime_run(tmp_path / "run", loss, "--duration", f"{REALTIME_DURATION:g}")
+    # sim time over the simulator's steady (wall) clock from the start to the last step
+    factor = s["real_time_factor"]
+    assert s["steps"] == round(REALTIME_DURATION / 0.01)
+    assert abs(factor - 1.0) <= RATE_TOLERANCE, (factor, s["rate_changes"], f"load {load:.1f}")
+    assert s["slowdowns"] == 0 and s["rate_final"] == 1.0
+    expected = 1.0 - (1.0 - loss / 100.0) ** 4
+    sent = _observations_sent(s)
+    assert sent >= len(scenario.agents) * s["steps"] * 0.9  # the agents were observed every step, about
+    share = s["lost_commands"] / sent
+    assert expected / 2 <= share <= expected * 2, (share, expected, s["answers_by_agent"])
+    for aid, counts in s["answers_by_agent"].items():
+        assert counts["lost"] > 0, (aid, counts)
+    print(
+        f"realtime, {loss:g} % loss: real-time factor {factor:.3f}, lost {share:.1%} of {sent} "
+        f"observations (binomial {expected:.1%}), late {s['late_commands']}, expired "
+        f"{s['expired_commands']}, per agent {s['answers_by_agent']} (load {load:.1f} at the start)"
+    )
+
+
+def test_netns_realtime_without_loss_gives_the_events_and_invariants_of_the_inprocess_run(
+    realtime_reference, tmp_path
+):
+    """0 % loss: the team reaches the same goals in the same turns as the in-process run (the
+    realtime one may have one event fewer or more at the end: its timing is the wall clock's),
+    every invariant holds, nothing is lost."""
+    out = tmp_path / "run"
+    s = _realtime_run(out, 0.0, "--duration", f"{REALTIME_DURATION:g}")
+    ref = rundir.read_summary(realtime_reference)
+    assert ref["ok"]
+
+    def sequence(run: Path) -> list[tuple]:
+        return [(e["turn"], e["agent"], e["point"]) for e in rundir.read_events(run)]
+
+    got, expected = sequence(out), sequence(realtime_reference)
+    assert abs(len(got) - len(expected)) <= 1 and len(expected) >= 3, (got, expected)
+    n = min(len(got), len(expected))
+    assert got[:n] == expected[:n]
+    assert s["lost_commands"] <= _observations_sent(s) * 0.01, s["answers_by_agent"]
+    assert abs(s["real_time_factor"] - 1.0) <= RATE_TOLERANCE, (s["real_time_factor"], s["rate_changes"])
+
+
+def test_netns_realtime_a_slow_agent_is_overload_and_slowed_for_also_over_a_lossy_link(scenario, tmp_path):
+    """Agent 2's control step takes 3 periods (30 ms wall at rate 1), with 5 % loss on every link:
+    its commands come late, which the overload rules tell from loss: the rate is lowered for it,
+    the simulator's log says it was overload, and what it never answered is not counted lost."""
+    out = tmp_path / "run"
+    s = _realtime_run(out, 5.0, "--duration", "6", "--fault", "slow-agent:2,step:0.03")
+    assert s["slowdowns"] >= 1 and s["rate_min"] < 1.0 / 3.0, s["rate_changes"]
+    assert 2 in s["overloaded_agents"], s["overloaded_agents"]
+    slow = s["answers_by_agent"]["2"]
+    assert slow["late"] > 0 and slow["skipped"] > 0, slow
+    log = (out / "simulator.log").read_text(errors="replace")
+    assert re.search(
+        r"agent_2[^\n]* behind \(\d+% of the team's commands missing, \d+% not lost on the link: overload\)",
+        log,
+    ), log[-3000:]
+
+
 def test_a_sigkilled_run_leaves_namespaces_the_next_run_removes(tmp_path):
     out = tmp_path / "run"
     cli = start_run("--hosts", "netns", "--duration", "1000", "--out", str(out), "--no-plot", "--quiet")
