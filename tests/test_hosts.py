@@ -399,7 +399,7 @@ def test_netns_realtime_over_lossy_links_holds_rate_1_and_counts_what_was_lost(s
     s = _realtime_run(tmp_path / "run", loss, "--duration", f"{REALTIME_DURATION:g}")
     # sim time over the simulator's steady (wall) clock from the start to the last step
     factor = s["real_time_factor"]
-    assert s["steps"] == round(REALTIME_DURATION / 0.01)
+    assert s["sim_time"] == pytest.approx(REALTIME_DURATION)
     assert abs(factor - 1.0) <= RATE_TOLERANCE, (factor, s["rate_changes"], f"load {load:.1f}")
     assert s["slowdowns"] == 0 and s["rate_final"] == 1.0
     expected = 1.0 - (1.0 - loss / 100.0) ** 4

@@ -89,6 +89,10 @@ MODES = ("lockstep", "realtime")
 # what replaces an expired held command: the failsafe law it carries, or the former passive zero
 FAILSAFE_RULES = ("law", "zero")
 FINAL_WAIT = 3.0  # [s] wall: how long the last commands and events may take to arrive
+# [s] wall, realtime: the last step's commands are best-effort, so one lost on the link never
+# comes; waiting FINAL_WAIT for it made the run 3 s longer (a real-time factor of 0.93 over 40 s
+# at 5 % loss, measured), so realtime waits this long at most (20 periods at rate 1)
+REALTIME_FINAL_WAIT = 0.2
 REALTIME_CATCH_UP = 10  # realtime: at most this many holds integrated per tick
 # realtime: the tick period follows the next hold down to T / 2^TICK_HALVINGS (wall = sim / rate),
 # so an agent asking for T / 4 near contact is observed on time; with shorter holds a tick still
@@ -728,7 +732,10 @@ class TeamSession:
         if self.finishing_since is not None:
             expected = sim.events_emitted if self.lockstep else 0
             complete = len(sim.events) >= expected and sim.last_controller_state_complete()
-            return complete or now - self.finishing_since > self.config.final_wait
+            wait = self.config.final_wait
+            if not self.lockstep:
+                wait = min(wait, REALTIME_FINAL_WAIT)
+            return complete or now - self.finishing_since > wait
         if self.lockstep and sim.stop_reason:
             if now - self.step_wall > self.config.final_wait:
                 self.end()
