@@ -128,12 +128,12 @@ class FailsafeDesign:
         # the fastest mode K_v / lambda_min stays within STIFFNESS / h [N*s/m]
         self.k_v_max = STIFFNESS * self.lam_min / float(loop_step)
 
-    def law(self, x: ArrayLike, v: ArrayLike, accel_bound: float, margin: float) -> FailsafeLaw:
+    def law(self, x: FloatArray, v: FloatArray, accel_bound: float, margin: float) -> FailsafeLaw:
         """The law sent with the command of t_k: own ``x`` [m], ``v`` [m/s], the bound A_i
         [m/s^2] under the held u_i(k) and the smallest ``margin`` [m] (inf: nothing sensed)."""
         lam = self.lam_max
-        v0, v1, v2 = (float(c) for c in v)
-        x0, x1, x2 = (float(c) for c in x)
+        v0, v1, v2 = np.asarray(v, dtype=float).tolist()
+        x0, x1, x2 = np.asarray(x, dtype=float).tolist()
         speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
         # V: the speed bound at engagement, |v(t_k)| + A_i tau [m/s]
         v_bound = speed + accel_bound * self.tau
