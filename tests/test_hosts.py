@@ -268,7 +268,7 @@ def test_netns_lockstep_partitions_of_the_active_and_of_a_passive_agent_wait_and
 def test_netns_realtime_partitions_hold_the_cut_agent_passive_and_lose_no_event(tmp_path):
     """Realtime, the fast-events team with d_con 8 m and no gravity: agents 1 and 3 cut off for
     2 s each. The wall clock goes on: the cut agent's commands are missing, its held command
-    expires after held_age_max and it coasts on zero force (passive); when its turn comes the
+    expires after held_age_max and it brakes on its failsafe law (passive); when its turn comes the
     team waits for its goal. After each heal it gets every event it missed (reliable,
     transient-local): at the end every agent's kappa_i is the one the event count gives, and the
     turns went round in priority order."""
