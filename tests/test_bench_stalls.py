@@ -7,7 +7,7 @@ import itertools
 import re
 
 from ltl_coord_cli.bench.stalls import ALL_EVERY, GAP_MIN, STALL_MAX, STALL_MIN, schedule
-from ltl_coord_cli.fault_spec import Stall, check_faults, parse_fault
+from ltl_coord_cli.launch.fault_spec import Stall, check_faults, parse_fault
 from ltl_coord_cli.main import main
 
 
