@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import secrets
 import sys
+import time
 from typing import Any
 
 import rclpy
@@ -106,11 +107,12 @@ class AgentNode(Node):
         def pub(msg_type: Any, topic: str, profile: Any) -> Any:
             return self.create_publisher(msg_type, topic, profile, event_callbacks=qos.NO_PUB_EVENTS)
 
-        self.control_pub = pub(ControlInput, qos.CONTROL_TOPIC, qos.COMMAND)
+        observation_qos, command_qos = qos.per_step(p.mode)
+        self.control_pub = pub(ControlInput, qos.CONTROL_TOPIC, command_qos)
         self.status_pub = pub(AgentStatus, qos.STATUS_TOPIC, qos.STATUS)
         self.events_pub = pub(GoalReached, qos.EVENTS_TOPIC, qos.EVENTS)
         self.plan_pub = pub(Plan, qos.PLAN_TOPIC, qos.PLAN)
-        self.resume_pub = pub(ResumeRequest, qos.RESUME_TOPIC, qos.COMMAND)
+        self.resume_pub = pub(ResumeRequest, qos.RESUME_TOPIC, qos.RESUME)
 
         def sub(msg_type: Any, topic: str, callback: Any, profile: Any, raw: bool = True) -> Any:
             """Raw: every protected message's tag is checked on the bytes received."""
@@ -122,10 +124,10 @@ class AgentNode(Node):
         # `cdr_wire` (same fields, a fraction of rclpy's conversion cost per step)
         raw_observation = cdr_wire.SERIALIZED_IO or self.team.enabled
         self.observation_sub = sub(
-            Observation, qos.OBSERVATION_TOPIC, self._on_observation, qos.OBSERVATION, raw=raw_observation
+            Observation, qos.OBSERVATION_TOPIC, self._on_observation, observation_qos, raw=raw_observation
         )
         sub(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS)
-        self.restore_sub = sub(RestoreMsg, qos.RESTORE_TOPIC, self._on_restore, qos.COMMAND)
+        self.restore_sub = sub(RestoreMsg, qos.RESTORE_TOPIC, self._on_restore, qos.RESUME)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.resume_timer = self.create_timer(RESUME_REQUEST_PERIOD, self._request_resume, clock=steady)
         self.create_timer(WATCHDOG_PERIOD, self._check_watchdog, clock=steady)
@@ -171,8 +173,12 @@ class AgentNode(Node):
             return
         if not self.team.fresh(tags.OBSERVATION, self.observation_topic, 0, state.step):
             return
-        self._publish(self.session.offer_state(state))
-        self._publish(self.session.offer_sensing(sensing))
+        t0 = time.monotonic()
+        replies = (self.session.offer_state(state), self.session.offer_sensing(sensing))
+        if self.params.min_step_time > 0:  # a `slow-agent` fault: the step's answer comes this late
+            time.sleep(max(self.params.min_step_time - (time.monotonic() - t0), 0.0))
+        for reply in replies:
+            self._publish(reply)
 
     # -- events, restart and watchdog --------------------------------------------------------
 

@@ -22,6 +22,7 @@ KINDS = (
     "foxglove",
     "multihost",
     "campaign",
+    "stalls",
     "all",
 )
 

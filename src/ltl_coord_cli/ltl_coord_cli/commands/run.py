@@ -106,7 +106,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="S",
         help="realtime mode: sim time an agent's newest command is held when no newer one came; "
-        "older, the agent's passive zero-force command is applied (default 0.05 s). Longer rides "
+        "older, its robot brakes on the failsafe law the command carries (default 0.05 s). Longer rides "
         "out the pauses of a shared machine's scheduler; a stale command is applied meanwhile",
     )
     p.add_argument(
@@ -129,6 +129,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "kill-sim@T kills the simulator at sim time T; "
         "partition:ID@T,for:S (--hosts netns) drops every datagram on agent ID's link from "
         "sim time T for S wall seconds; "
+        "stall-agent:ID@T+D, stall-agents:ID,ID@T+D, stall-all@T+D, stall-sim@T+D stop those "
+        "processes (SIGSTOP) at sim time T and continue them D wall seconds later; "
         "events:delay=S,drop=P,dup=P,reorder=P,seed=N (any subset) makes every agent "
         "delay (uniform in [0, S] s, S <= 1), lose (P < 1; its events are re-published), "
         "duplicate and reorder the goal events it receives",
@@ -273,6 +275,13 @@ def _print_summary(summary: dict, out_dir: Path) -> None:
         f"{len(summary['connectivity_breaks'])}, non-finite: {len(summary['non_finite'])}, "
         f"hybrid violations: {len(summary['hybrid_violations'])}"
     )
+    for agent, spans in sorted((summary.get("failsafe_intervals") or {}).items(), key=lambda kv: int(kv[0])):
+        shown = ", ".join(
+            f"t = {s['start']:.2f} s for {s['duration']:.2f} s, {1000 * s['distance']:.1f} mm travelled"
+            for s in spans[:3]
+        )
+        more = f" and {len(spans) - 3} more" if len(spans) > 3 else ""
+        print(f"  agent {agent} braked on its failsafe law {len(spans)} time(s): {shown}{more}")
 
 
 def _plot(args: argparse.Namespace, out_dir: Path) -> None:
@@ -336,6 +345,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{flag} needs --backend ros (got --backend {args.backend})")
     _process_faults(args, scenario)  # a bad --fault spec fails here, before planning and starting
     _event_faults(args)
+    _slow_steps(args, scenario)
     if args.duration is not None and args.duration < scenario.simulation.control_period:
         raise CliError(
             f"--duration {args.duration:g} s is shorter than one control period "
@@ -428,13 +438,38 @@ def _event_faults(args: argparse.Namespace) -> str:
     return specs[0].parameter if specs and specs[0].faults.active else ""
 
 
+def _slow_steps(args: argparse.Namespace, scenario) -> tuple[tuple[int, float], ...]:
+    """(agent id, step [s]) of the `--fault slow-agent:...` specs, checked against the scenario."""
+    from ltl_coord_cli.launch.fault_spec import SlowAgent, check_faults, parse_fault
+
+    specs = [f for f in (parse_fault(text) for text in args.fault) if isinstance(f, SlowAgent)]
+    if specs and args.backend != "ros":
+        raise CliError(f"--fault {specs[0].spec!r}: a slow agent needs --backend ros")
+    check_faults(specs, (a.id for a in scenario.agents), args.step_timeout)
+    seen: dict[int, str] = {}
+    for f in specs:
+        if f.agent_id in seen:
+            raise CliError(
+                f"--fault {f.spec!r}: agent {f.agent_id} is already slowed by {seen[f.agent_id]!r}"
+            )
+        seen[f.agent_id] = f.spec
+    return tuple((f.agent_id, f.step) for f in specs)
+
+
 def _process_faults(args: argparse.Namespace, scenario) -> tuple:
     """The kill-agent/kill-sim/partition faults of `--fault`, checked against the scenario and
     options (`ltl_coord_cli.launch.fault_spec`); CliError naming the spec before anything starts."""
-    from ltl_coord_cli.launch.fault_spec import KillAgent, KillSimulator, Partition, check_faults, parse_fault
+    from ltl_coord_cli.launch.fault_spec import (
+        KillAgent,
+        KillSimulator,
+        Partition,
+        Stall,
+        check_faults,
+        parse_fault,
+    )
 
     faults = [parse_fault(text) for text in args.fault]
-    process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator | Partition))
+    process = tuple(f for f in faults if isinstance(f, KillAgent | KillSimulator | Partition | Stall))
     if process and args.backend != "ros":
         raise CliError(f"--fault {process[0].spec!r}: process and link faults need --backend ros")
     cut = next((f for f in process if isinstance(f, Partition)), None)
@@ -581,6 +616,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
         record_bytes=_record_bytes(args),
         faults=_process_faults(args, scenario),
         event_faults=_event_faults(args),
+        slow_steps=_slow_steps(args, scenario),
         budget=budget_from_args(args),
         foxglove=foxglove,
         hosts=args.hosts,
@@ -616,7 +652,7 @@ def _run_ros(args: argparse.Namespace, scenario, out_dir: Path) -> int:
                 f"rate asked {summary['rate_requested']:g}, lowest {summary['rate_min']:.3g}, final "
                 f"{summary['rate_final']:.3g} ({summary['slowdowns']} slow-downs, on overload "
                 f"{summary['on_overload']}); {summary['expired_commands']} held commands expired "
-                f"(older than {summary['held_age_max']:g} s: passive zero force)"
+                f"(older than {summary['held_age_max']:g} s: the failsafe law)"
                 + (
                     f"; behind: {', '.join(f'agent_{a}' for a in summary['overloaded_agents'])}"
                     if summary["overloaded_agents"]

@@ -22,12 +22,15 @@ class RunOptions:
     rate: float = 1.0  # realtime: sim seconds per wall second
     on_overload: str = DEFAULT_RESPONSE  # realtime: `slow` or `stop` (`ltl_coord_core.sim.overload`)
     held_age_max: float = HELD_AGE_MAX  # [s] sim, realtime: a held command expires after it
+    failsafe: str = "law"  # what an expired command becomes (`team_session.FAILSAFE_RULES`)
     step_timeout: float = 10.0  # [s] wall, lockstep
     startup_timeout: float = 60.0  # [s] wall: nodes discovered and matched
     progress: bool = True
     record: bool = False  # write every topic of the run to RUN_DIR/run.mcap
     record_bytes: int | None = None  # [bytes] bound on trajectory.npz; None: the simulator's default
     event_faults: str = ""  # faults injected on every agent's received events ('' = none)
+    # (agent id, [s] wall): agents whose control step takes at least that long (`slow-agent` faults)
+    slow_steps: tuple[tuple[int, float], ...] = ()
     # process and link faults (`ltl_coord_cli.launch.fault_spec.KillAgent` / `KillSimulator` / `Partition`)
     # this orchestrator injects
     faults: tuple = ()
