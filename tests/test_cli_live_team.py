@@ -162,8 +162,9 @@ def test_topic_info_of_the_event_and_control_topics(team):
     )
     lines = r.stdout.splitlines()
     assert "Publisher count: 1" in lines  # the simulator subscribes, and so does the recorder
-    assert any(ln.startswith("  /agent_2/agent  QoS: RELIABLE, VOLATILE") for ln in lines)
-    assert any(ln.startswith("  /simulator  QoS: RELIABLE, VOLATILE") for ln in lines)
+    # realtime: a command is sensor data, the newest on time or none (best effort, keep last 1)
+    assert any(ln.startswith("  /agent_2/agent  QoS: BEST_EFFORT, VOLATILE") for ln in lines), lines
+    assert any(ln.startswith("  /simulator  QoS: BEST_EFFORT, VOLATILE") for ln in lines), lines
 
 
 def test_echo_shows_the_latched_plan_and_live_poses(team):

@@ -328,10 +328,14 @@ def check_summary_figures(run: RunFiles) -> CheckResult:
     )
 
 
-def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
-    """(violations, steps checked) of eq. (1) between consecutive samples k, k+1 (hold h):
+def kinematic_residuals(run: RunFiles) -> tuple[list[str], int, int]:
+    """(violations, steps checked, braked holds) of eq. (1) between consecutive samples k, k+1
+    (hold h):
 
-    Only consecutive exchanges (a decimated record's full-rate part) are pairs.
+    Only consecutive exchanges (a decimated record's full-rate part) are pairs, and only holds of
+    a held input: on a braked hold (trajectory key `failsafe`) the onboard failsafe law acts on
+    the state at every sub-step, so the input is not u_k over the hold (`check_commands` checks
+    that law against the recorded state; here such holds are counted, not checked).
     velocity: ||B_i (v_{k+1} - v_k) / h - (u_k - g_i)|| <= max ||f_i|| over the hold, with
     ||f_i|| = alpha_i ||x_i|| |sin(.)| ||v_i|| <= alpha_i ||x_i|| ||v_i|| (the uncertainty model);
     position: ||x_{k+1} - x_k - h v_k|| <= h^2 / 2 max ||dv/dt||, with
@@ -339,7 +343,7 @@ def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
     """
     traj = run.trajectory
     if "v" not in traj or "u" not in traj or not run.dynamics:
-        return ["trajectory.npz lacks the 'v' or 'u' array (no kinematics to check)"], 0
+        return ["trajectory.npz lacks the 'v' or 'u' array (no kinematics to check)"], 0, 0
     t = np.asarray(traj["time"], dtype=float)
     x = np.asarray(traj["x"], dtype=float)
     v = np.asarray(traj["v"], dtype=float)
@@ -347,9 +351,14 @@ def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
     h = np.diff(t)[:, None]  # [s]
     out: list[str] = []
     if len(t) < 2:
-        return out, 0
+        return out, 0, 0
     u_k = u[:-1]
     apart = ~consecutive_pairs(run)[:, None]  # not one hold apart: not checked
+    braked = np.zeros(u_k.shape[:2], dtype=bool)
+    if "failsafe" in traj:
+        braked = np.asarray(traj["failsafe"])[:-1] != 0
+        braked &= ~apart
+        apart = apart | braked
     missing = ~np.isfinite(u_k).all(axis=2) & ~apart
     if missing.any():
         k, c = map(int, np.argwhere(missing)[0])
@@ -387,15 +396,16 @@ def kinematic_residuals(run: RunFiles) -> tuple[list[str], int]:
                 f"follow eq. (1): residual {resid[k, c]:.6g} {unit} > bound {bound[k, c]:.6g} {unit} "
                 f"({int(bad.sum())} steps)"
             )
-    return out, int((~missing & ~apart).sum())
+    return out, int((~missing & ~apart).sum()), int(braked.sum())
 
 
 def check_kinematics(run: RunFiles) -> CheckResult:
-    violations, checked = kinematic_residuals(run)
+    violations, checked, braked = kinematic_residuals(run)
     return CheckResult(
         "kinematics follow eq. (1)",
         not violations,
-        f"{checked} agent-steps: positions from velocities, velocities from inputs",
+        f"{checked} agent-steps: positions from velocities, velocities from inputs"
+        + (f" ({braked} braked on the failsafe law: see applied commands)" if braked else ""),
         tuple(violations),
     )
 
