@@ -183,3 +183,22 @@ def test_the_margin_the_law_uses_is_the_hold_rules_smallest_margin(k, data):
     assert (
         rule.last_margin == pytest.approx(want, rel=1e-12, abs=1e-12) if k else rule.last_margin == math.inf
     )
+
+
+@pytest.mark.parametrize("held_age_max", [0.05, 0.5])
+def test_an_agent_states_its_distance_for_the_runs_held_age(scenario, plans, held_age_max) -> None:
+    """The agent's law assumes the delay the simulator really allows before it engages:
+    tau = held_age_max + T (module doc), so a longer hold states a longer stopping distance."""
+    from ltl_coord_core.agent_session import AgentSession
+    from ltl_coord_core.clock import SteadyClock
+
+    session = AgentSession.from_scenario(scenario, 1, plans[1], SteadyClock(), held_age_max=held_age_max)
+    assert session.core.failsafe.tau == pytest.approx(held_age_max + scenario.simulation.control_period)
+
+
+def test_the_orchestrator_hands_the_agents_the_runs_held_age(tmp_path) -> None:
+    from ltl_coord_cli.launch.node_commands import agent_command
+
+    cmd = agent_command(1, tmp_path / "s.yaml", "realtime", held_age_max=0.3)
+    assert cmd[cmd.index("held_age_max:=0.3") - 1] == "-p"
+    assert not any(a.startswith("held_age_max:=") for a in agent_command(1, tmp_path / "s.yaml"))

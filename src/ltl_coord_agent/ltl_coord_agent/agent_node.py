@@ -91,6 +91,7 @@ class AgentNode(Node):
             SteadyClock(),
             latest_only=p.mode == "realtime",
             state_timeout=p.state_timeout,
+            held_age_max=p.held_age_max,
         )
         self.done: Future = Future()
         self.exit_code = ExitCode.OK

@@ -11,6 +11,7 @@ from ltl_coord_core.agent_session import DEFAULT_STATE_TIMEOUT
 from ltl_coord_core.auth.keyfile import TeamKey
 from ltl_coord_core.event_faults import EventFaults, parse_event_faults
 from ltl_coord_core.ltl.budget import DEFAULT_MAX_EDGES, DEFAULT_MAX_STATES, DEFAULT_SECONDS, Budget
+from ltl_coord_core.sim.overload import HELD_AGE_MAX
 from ltl_coord_ros.parameters import float_param, int_param, mode_param, string_param
 from ltl_coord_ros.team_auth import key_param
 
@@ -28,6 +29,9 @@ class AgentParameters:
     # [s] wall: each observation the agent answers takes at least this long (0: as fast as it
     # goes); fault injection, a slower on-board computer
     min_step_time: float = 0.0
+    # [s] sim: how long the simulator holds a command before it applies the command's failsafe
+    # law (the simulator's held_age_max); the stopping distance the agent states assumes it
+    held_age_max: float = HELD_AGE_MAX
 
 
 def declare_parameters(node: Node) -> AgentParameters:
@@ -88,10 +92,27 @@ def declare_parameters(node: Node) -> AgentParameters:
         0.0,
         60.0,
     )
+    held_age_max = float_param(
+        node,
+        "held_age_max",
+        HELD_AGE_MAX,
+        "Realtime: how long the simulator holds a command before it applies the command's failsafe "
+        "law, as the simulator's held_age_max; the stopping distance this agent states assumes it [s]",
+        0.0,
+        60.0,
+    )
     if agent_id <= 0:
         raise ValueError(
             f"start with `--ros-args -r __ns:=/agent_<id> -p agent_id:=<id>` (got agent_id {agent_id})"
         )
     return AgentParameters(
-        agent_id, Path(scenario), mode, state_timeout, event_faults, budget, key_param(node), min_step_time
+        agent_id,
+        Path(scenario),
+        mode,
+        state_timeout,
+        event_faults,
+        budget,
+        key_param(node),
+        min_step_time,
+        held_age_max,
     )

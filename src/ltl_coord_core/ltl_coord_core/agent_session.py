@@ -40,6 +40,7 @@ from ltl_coord_core.control.failsafe import ZERO_LAW
 from ltl_coord_core.control.hybrid import GoalEvent
 from ltl_coord_core.ltl.planner import Plan
 from ltl_coord_core.scenario import Scenario
+from ltl_coord_core.sim.overload import HELD_AGE_MAX
 
 # Steps between two status reports when nothing changes (a status is also due at every change of
 # mode, kappa, plan index, turns applied or dropped count, at every goal event and at every event
@@ -138,8 +139,13 @@ class AgentSession:
         clock: Clock,
         latest_only: bool = False,
         state_timeout: float = DEFAULT_STATE_TIMEOUT,
+        held_age_max: float = HELD_AGE_MAX,
     ) -> AgentSession:
-        core = AgentCore.from_scenario(scenario, agent_id, plan, latest_only=latest_only)
+        """`held_age_max` [s] sim: how long the simulator holds a command before its failsafe law
+        (the agent's stated stopping distance assumes it)."""
+        core = AgentCore.from_scenario(
+            scenario, agent_id, plan, latest_only=latest_only, held_age_max=held_age_max
+        )
         return cls(core, scenario_initial_neighbours(scenario, agent_id), clock, state_timeout)
 
     @property

@@ -29,12 +29,15 @@ def agent_command(
     budget: Budget | None = None,
     team_key_file: Path | None = None,
     min_step_time: float = 0.0,
+    held_age_max: float | None = None,
 ) -> list[str]:
     """Command line of one agent process (also what a user types to run an agent by hand).
 
     `event_faults`: the agent node's `event_faults` parameter ('' = none, not passed), a checked
     `key=value,...` text (`ltl_coord_core.event_faults`), passed YAML-quoted. `min_step_time` [s]
-    wall: the shortest control step of the agent (a `slow-agent` fault; 0 = none, not passed)."""
+    wall: the shortest control step of the agent (a `slow-agent` fault; 0 = none, not passed).
+    `held_age_max` [s] sim: the simulator's, which the agent's failsafe law assumes (None: the
+    default, not passed)."""
     cmd = _executable("ltl_coord_agent.agent_node") + [
         "--ros-args",
         "-r",
@@ -55,6 +58,8 @@ def agent_command(
         cmd += ["-p", f"plan_seconds:={float(budget.seconds)}"]
     if min_step_time > 0:
         cmd += ["-p", f"min_step_time:={float(min_step_time)}"]
+    if held_age_max is not None:
+        cmd += ["-p", f"held_age_max:={float(held_age_max)}"]
     if team_key_file is not None:  # a path, never the key: the command line is public
         cmd += ["-p", f"team_key_file:={team_key_file}"]
     return cmd
