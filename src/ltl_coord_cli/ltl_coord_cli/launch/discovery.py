@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ltl_coord_cli.errors import CliError
-from ltl_coord_cli.launch.processes import Child
+from ltl_coord_cli.launch.processes import Child, pid_alive
 
 if TYPE_CHECKING:
     from ltl_coord_cli.launch.hosts import VirtualHosts
@@ -129,23 +129,13 @@ def _record_path(domain: int) -> Path:
     return lock_dir() / f"domain-{domain}.server"
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def known_server(domain: int) -> str | None:
     """ROS_DISCOVERY_SERVER of the run on `domain` that serves one on this host, else None (also
     when the run that wrote the record is gone)."""
     try:
         text = _record_path(domain).read_text()
         address, pid = text.split()
-        alive = _alive(int(pid))
+        alive = pid_alive(int(pid))
     except (OSError, ValueError, RuntimeError):
         return None
     return address if alive else None

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ltl_coord_cli.errors import CliError
+from ltl_coord_cli.launch.processes import pid_alive
 
 NAME_PREFIX = "ltlc-"
 NETNS_DIR = Path("/run/netns")
@@ -205,16 +206,6 @@ def our_namespaces() -> list[str]:
     return sorted(n for n in names if _LEFTOVER.fullmatch(n))
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def _namespace_in_use(name: str) -> bool:
     proc = subprocess.run(["ip", "netns", "pids", name], capture_output=True, text=True)
     return proc.returncode == 0 and bool(proc.stdout.strip())
@@ -227,7 +218,7 @@ def remove_leftovers() -> list[str]:
     for name in our_namespaces():
         match = _LEFTOVER.fullmatch(name)
         assert match is not None
-        if _pid_alive(int(match["pid"])) or _namespace_in_use(name):
+        if pid_alive(int(match["pid"])) or _namespace_in_use(name):
             continue
         if subprocess.run(["ip", "netns", "del", name], capture_output=True).returncode == 0:
             removed.append(name)

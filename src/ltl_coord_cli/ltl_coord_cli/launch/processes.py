@@ -34,6 +34,17 @@ class Child:
         return [ln for ln in lines if "RTPS_TRANSPORT_SHM" not in ln][-count:]
 
 
+def pid_alive(pid: int) -> bool:
+    """Whether process `pid` exists (a process of another user counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def die_with_parent() -> None:
     """In the child before exec: SIGTERM when its parent dies (Linux prctl PR_SET_PDEATHSIG)."""
     try:
