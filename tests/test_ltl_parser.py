@@ -257,6 +257,21 @@ def test_error_is_a_value_error_and_pickles():
     assert (again.position, again.text, str(again)) == (err.position, err.text, str(err))
 
 
+@pytest.mark.parametrize("text", ["a &", "a b", "a $ b", "X " * 300 + "a", "a & \"\""])
+def test_error_pickles_with_its_context_and_traceback_as_dask_sends_it(text):
+    """Dask pickles a task's exception with its traceback, cause and context (tblib's reducers,
+    installed for every exception class defined when `distributed` is imported): a campaign worker
+    hands a scenario's syntax error back so. lark's own exception holds the parser's local
+    callbacks, so the error must not keep it as its context."""
+    from tblib import pickling_support
+
+    err = _error(text)
+    pickling_support.install(err)
+    again = pickle.loads(pickle.dumps(err))
+    assert (again.position, again.text, str(again)) == (err.position, err.text, str(err))
+    assert err.__context__ is None and err.__cause__ is None
+
+
 @given(st.text(alphabet='ab!&|()UXFG<->[] "', max_size=20))
 @settings(max_examples=300, deadline=None)
 def test_parser_never_raises_anything_but_syntax_errors(text):

@@ -357,17 +357,28 @@ def parse_ltl(text: str) -> Formula:
     try:
         # With a transformer, LALR parsing returns the transformer's result for the start rule.
         part = cast(_Part, _lark().parse(text))
-    except _Rejected as exc:
-        raise LtlSyntaxError(exc.message, exc.position, text) from None
-    except lark.exceptions.UnexpectedCharacters as exc:
-        raise LtlSyntaxError(_describe_char(text, exc.pos_in_stream), exc.pos_in_stream, text) from None
-    except lark.exceptions.UnexpectedEOF as exc:
-        raise LtlSyntaxError(
+    except (_Rejected, lark.exceptions.LarkError) as exc:
+        error = _syntax_error(exc, text)
+    else:
+        return part.formula
+    # Raised outside the handler, so it carries no `__context__`: lark's exception holds the parser
+    # state (local callbacks), which pickling with the context (tblib's, as Dask installs) cannot.
+    raise error
+
+
+def _syntax_error(exc: Exception, text: str) -> LtlSyntaxError:
+    """The `LtlSyntaxError` that names the place of lark's (or a callback's) rejection."""
+    if isinstance(exc, _Rejected):
+        return LtlSyntaxError(exc.message, exc.position, text)
+    if isinstance(exc, lark.exceptions.UnexpectedCharacters):
+        return LtlSyntaxError(_describe_char(text, exc.pos_in_stream), exc.pos_in_stream, text)
+    if isinstance(exc, lark.exceptions.UnexpectedEOF):
+        return LtlSyntaxError(
             f"unexpected end of formula, expected {_expected(exc.expected, text, len(text))}",
             len(text),
             text,
-        ) from None
-    except lark.exceptions.UnexpectedToken as exc:
+        )
+    if isinstance(exc, lark.exceptions.UnexpectedToken):
         # lark sets `token` in an untyped __init__; the older stubs beside it do not declare it.
         tok: lark.Token = exc.token  # type: ignore[attr-defined, unused-ignore]
         pos = len(text) if tok.type == "$END" else tok.start_pos
@@ -376,7 +387,5 @@ def parse_ltl(text: str) -> Formula:
             message = f"unexpected end of formula, expected {expected}"
         else:
             message = f"unexpected {_describe_token(tok)}, expected {expected}"
-        raise LtlSyntaxError(message, pos, text) from None
-    except lark.exceptions.LarkError as exc:
-        raise LtlSyntaxError(f"cannot parse formula: {exc}", 0, text) from None
-    return part.formula
+        return LtlSyntaxError(message, pos, text)
+    return LtlSyntaxError(f"cannot parse formula: {exc}", 0, text)
