@@ -409,7 +409,9 @@ def _realtime_run(out: Path, loss: float, *args: str) -> dict:
 
 
 def _observations_sent(s: dict) -> int:
-    return sum(sum(counts.values()) for counts in s["answers_by_agent"].values())
+    return sum(
+        c["on_time"] + c["late"] + c["lost"] + c["skipped"] + c["open"] for c in s["answers_by_agent"].values()
+    )
 
 
 @pytest.mark.parametrize("loss", [5.0, 20.0])
@@ -418,7 +420,8 @@ def test_netns_realtime_over_lossy_links_holds_rate_1_and_counts_what_was_lost(s
     with the next sample on time, so the wall clock is kept. The losses are counted per agent
     from the step numbers, at the rate the links drop datagrams: each link drops `loss` % of the
     UDP datagrams each way, an observation and its command cross four such drops, so a sample is
-    lost with probability 1 - (1 - p)^4 (binomial; 18.5 % at 5 %, 59 % at 20 %)."""
+    lost with probability 1 - (1 - p)^4 (binomial; 18.5 % at 5 %, 59 % at 20 %): the observation
+    with q = 1 - (1 - p)^2, its command with (1 - q) q (told apart by the commands' count)."""
     load = os.getloadavg()[0]
     s = _realtime_run(tmp_path / "run", loss, "--duration", f"{REALTIME_DURATION:g}")
     # sim time over the simulator's steady (wall) clock from the start to the last step
@@ -427,15 +430,20 @@ def test_netns_realtime_over_lossy_links_holds_rate_1_and_counts_what_was_lost(s
     assert abs(factor - 1.0) <= RATE_TOLERANCE, (factor, s["rate_changes"], f"load {load:.1f}")
     assert s["slowdowns"] == 0 and s["rate_final"] == 1.0
     expected = 1.0 - (1.0 - loss / 100.0) ** 4
+    q = 1.0 - (1.0 - loss / 100.0) ** 2
     sent = _observations_sent(s)
     assert sent >= len(scenario.agents) * s["steps"] * 0.9  # the agents were observed every step, about
-    share = s["lost_commands"] / sent
+    share = s["lost_samples"] / sent
     assert expected / 2 <= share <= expected * 2, (share, expected, s["answers_by_agent"])
+    assert s["lost_samples"] == s["lost_observations"] + s["lost_commands"]
+    for key, want in (("lost_observations", q), ("lost_commands", (1 - q) * q)):
+        assert want / 2 <= s[key] / sent <= want * 2, (key, s[key] / sent, want, s["answers_by_agent"])
     for aid, counts in s["answers_by_agent"].items():
-        assert counts["lost"] > 0, (aid, counts)
+        assert counts["lost_observations"] > 0 and counts["lost_commands"] > 0, (aid, counts)
     print(
         f"realtime, {loss:g} % loss: real-time factor {factor:.3f}, lost {share:.1%} of {sent} "
-        f"observations (binomial {expected:.1%}), late {s['late_commands']}, expired "
+        f"observations (binomial {expected:.1%}; observations {s['lost_observations'] / sent:.1%}, "
+        f"binomial {q:.1%}; commands {s['lost_commands'] / sent:.1%}, binomial {(1 - q) * q:.1%}), late {s['late_commands']}, expired "
         f"{s['expired_commands']}, per agent {s['answers_by_agent']} (load {load:.1f} at the start)"
     )
 
@@ -459,7 +467,7 @@ def test_netns_realtime_without_loss_gives_the_events_and_invariants_of_the_inpr
     assert abs(len(got) - len(expected)) <= 1, (got, expected)
     n = min(len(got), len(expected))
     assert got[:n] == expected[:n]
-    assert s["lost_commands"] <= _observations_sent(s) * 0.01, s["answers_by_agent"]
+    assert s["lost_samples"] <= _observations_sent(s) * 0.01, s["answers_by_agent"]
     assert abs(s["real_time_factor"] - 1.0) <= RATE_TOLERANCE, (s["real_time_factor"], s["rate_changes"])
 
 

@@ -503,39 +503,58 @@ def test_a_braking_command_brakes_at_once_in_lockstep(scenario):
 
 
 def test_realtime_lost_commands_are_counted_per_agent_and_the_rate_stays(scenario):
-    """Row 1's command of every third step never arrives (lost on a best-effort link), every other
-    command comes on time: each loss is counted for agent 2 once its next command arrives, nothing
-    is late, and the overload rules keep the rate (a third missing is loss, not overload)."""
+    """Row 1 loses the sample of every third step on a best-effort link: at steps 0, 6, 12, ... its
+    command (the agent answered and counted it), at steps 3, 9, ... the observation (the agent
+    never saw it, its count does not move); every other command comes on time. Each loss is
+    counted for agent 2 once its next command arrives, split by the commands' count, nothing is
+    late, and the overload rules keep the rate (a third missing is loss, not overload)."""
     session, clock = _overload_session(scenario, "slow")
     session.start()
     sim = session.sim
     steps = overload.MIN_DECISION_STEPS + 16  # 0.66 s sim: zero-force commands collide at 0.73 s
-    dropped = 0
+    dropped = lost_commands = 0
+    sent = {aid: 0 for aid in sim.ids}
     clock.advance(sim.period / 2)  # the ticks half-way between two due times
     for i in range(steps):
         for r, aid in enumerate(sim.ids):
-            if r == 1 and i % 3 == 0:
+            lost = r == 1 and i % 3 == 0
+            if not (lost and i % 6 == 3):  # the observation reached the agent: it answers
+                sent[aid] += 1
+            if lost:
                 dropped += 1
+                lost_commands += i % 6 == 0
                 continue
-            session.offer_command(r, _command(aid, sim.k, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+            c = _command(aid, sim.k, MODE_ACTIVE if r == 0 else MODE_PASSIVE)
+            session.offer_command(r, c._replace(commands_sent=sent[aid]))
         clock.advance(sim.period)
         assert session.tick_realtime() and sim.k == i + 1, (sim.stop_reason, session.notices())
     summary, code = session.finish({})
     lost_agent = str(sim.ids[1])
     # steps 0, 3, ..., 63 lost, each shown by the command of the step after it
-    assert dropped == steps // 3 == 22 and (steps - 1) % 3 != 0
-    assert summary["lost_commands"] == dropped
+    assert dropped == steps // 3 == 22 and (steps - 1) % 3 != 0 and lost_commands == 11
+    assert summary["lost_samples"] == dropped
+    assert summary["lost_commands"] == 11 and summary["lost_observations"] == 11
     answers = summary["answers_by_agent"]
     assert answers[lost_agent] == {
         "on_time": steps - dropped,
         "late": 0,
         "lost": dropped,
+        "lost_observations": 11,
+        "lost_commands": 11,
         "skipped": 0,
         "open": 1,  # the newest step's observation, not answered yet
     }
     for aid in sim.ids:
         if str(aid) != lost_agent:
-            assert answers[str(aid)] == {"on_time": steps, "late": 0, "lost": 0, "skipped": 0, "open": 1}
+            assert answers[str(aid)] == {
+                "on_time": steps,
+                "late": 0,
+                "lost": 0,
+                "lost_observations": 0,
+                "lost_commands": 0,
+                "skipped": 0,
+                "open": 1,
+            }
     assert summary["late_commands"] == 0 and summary["slowdowns"] == 0 and code == ExitCode.OK
     assert summary["rate_final"] == 1.0 and summary["lossy_agents"] == [sim.ids[1]]
     notes = [text for level, text in session.notices() if level == "warn"]

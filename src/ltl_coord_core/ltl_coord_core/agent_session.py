@@ -51,8 +51,9 @@ DEFAULT_STATE_TIMEOUT = 15.0  # [s] wall; see the agent node's parameter `state_
 _Sample = TypeVar("_Sample", StateSample, SensingSample, GoalEvent)
 
 
-def command_of(agent_id: int, out: StepOutput, a_hat_next: float) -> Command:
-    """The command of one answered step; `a_hat_next` = a_hat_i(t_{k+1}) [N*s/m^2 for fbar in m]."""
+def command_of(agent_id: int, out: StepOutput, a_hat_next: float, sent: int = 0) -> Command:
+    """The command of one answered step; `a_hat_next` = a_hat_i(t_{k+1}) [N*s/m^2 for fbar in m];
+    `sent`: the commands published so far with this one (`Command.commands_sent`)."""
     u = out.u.tolist()
     return Command(
         agent_id,
@@ -69,6 +70,8 @@ def command_of(agent_id: int, out: StepOutput, a_hat_next: float) -> Command:
         out.hold_ns,
         out.hold_saturated,
         out.failsafe,
+        False,
+        sent,
     )
 
 
@@ -126,6 +129,7 @@ class AgentSession:
         self.watchdog_fired = False
         self.dropped: dict[str, int] = {}
         self.dropped_total = 0
+        self.commands_sent = 0  # [1] by this process: each command carries the count
         self._conflicts_reported = 0
         self._last_status_key: tuple[int, int, int, int, int] | None = None
         self._last_output: StepOutput | None = None
@@ -250,7 +254,8 @@ class AgentSession:
                 self._last_status_key = key
                 statuses.append(self._status(out))
             # a_hat_i(t_{k+1}): what the core holds after this step (eq. (4))
-            commands.append(command_of(aid, out, outputs[n + 1].a_hat if n < last else core.a_hat))
+            a_hat_next = outputs[n + 1].a_hat if n < last else core.a_hat
+            commands.append(command_of(aid, out, a_hat_next, self._count_sent()))
         if outputs:
             self._last_output = outputs[-1]
         if conflicts and not statuses:
@@ -297,4 +302,10 @@ class AgentSession:
             False,
             self._last_output.failsafe if self._last_output is not None else ZERO_LAW,
             True,
+            self._count_sent(),
         )
+
+    def _count_sent(self) -> int:
+        """The count the next command carries (`Command.commands_sent`)."""
+        self.commands_sent += 1
+        return self.commands_sent

@@ -36,6 +36,9 @@ class Command(NamedTuple):
     failsafe: FailsafeLaw = ZERO_LAW
     # ... or at once when `brake` (the agent's watchdog: it knows nothing current to command)
     brake: bool = False
+    # commands the agent's process published so far, this one included (0: not counted); the
+    # simulator splits what was lost on a best-effort link by it (`sim.answer_ledger`)
+    commands_sent: int = 0
 
 
 class Restore(NamedTuple):

@@ -187,9 +187,14 @@ class Summary(TypedDict):
     late_commands: NotRequired[int]
     missing_commands: NotRequired[int]
     # realtime: observations whose command never came while a later one's came on time (lost on
-    # the link, either way), and per agent id what became of each observation sent (lockstep: {})
+    # the link, either way), of them those that never reached their agent and those whose command
+    # was lost (`sim.answer_ledger`), and per agent id what became of each observation sent
+    # (lockstep: {})
+    lost_samples: NotRequired[int]
+    lost_observations: NotRequired[int]
     lost_commands: NotRequired[int]
-    answers_by_agent: NotRequired[dict[str, dict[str, int]]]  # {"on_time", "late", "lost", "skipped", "open"}
+    # {"on_time", "late", "lost", "lost_observations", "lost_commands", "skipped", "open"}
+    answers_by_agent: NotRequired[dict[str, dict[str, int]]]
     invalid_commands: NotRequired[int]
     rejected_claims: NotRequired[int]  # goal events the physics contradicts (not recorded)
     # messages refused for their tag: {receiver ("simulator", "agent_<id>"): {topic: {reason: n}}}

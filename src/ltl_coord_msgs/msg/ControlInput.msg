@@ -53,3 +53,8 @@ float64 failsafe_kp
 float64 failsafe_stop_distance
 # True: apply the failsafe law from now on (the agent's watchdog: it knows nothing current) [1].
 bool brake
+# Commands this agent's process has published so far, this one included (1 for its first): in
+# realtime, where per-step traffic is best-effort, the simulator tells from the gap between two
+# commands it received how many of the observations in between the agent answered (their commands
+# were lost on the link) and how many never reached it (sim/answer_ledger.py); 0: not counted [1].
+uint64 commands_sent

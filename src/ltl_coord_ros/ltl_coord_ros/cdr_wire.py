@@ -116,6 +116,7 @@ CONTROL_INPUT_FIELDS = (
     ("failsafe_kp", "f64"),
     ("failsafe_stop_distance", "f64"),
     ("brake", "bool"),
+    ("commands_sent", "u64"),
 )
 
 _PRIMITIVE = {
@@ -404,6 +405,7 @@ class ControlInputFlat(NamedTuple):
     failsafe_kp: float  # [N/m]
     failsafe_stop_distance: float  # [m]
     brake: bool
+    commands_sent: int
 
 
 class ControlInputWire(NamedTuple):
@@ -426,6 +428,7 @@ class ControlInputWire(NamedTuple):
     failsafe_kp: float  # [N/m]
     failsafe_stop_distance: float  # [m]
     brake: bool
+    commands_sent: int
 
 
 def _header(v: tuple) -> HeaderWire:
@@ -681,6 +684,7 @@ def encode_control_input(
     failsafe_kp: float = 0.0,
     failsafe_stop_distance: float = 0.0,
     brake: bool = False,
+    commands_sent: int = 0,
 ) -> bytes:
     frame = frame_id + b"\x00"
     s = _CONTROL_INPUT.struct((len(frame),))
@@ -707,6 +711,7 @@ def encode_control_input(
         failsafe_kp,
         failsafe_stop_distance,
         brake,
+        commands_sent,
     )
 
 
@@ -734,6 +739,7 @@ def control_input_bytes(m) -> bytes:
         m.failsafe_kp,
         m.failsafe_stop_distance,
         m.brake,
+        m.commands_sent,
     )
 
 

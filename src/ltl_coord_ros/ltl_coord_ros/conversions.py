@@ -113,6 +113,7 @@ def command_of(m: Any) -> Command:
         m.hold_saturated,
         FailsafeLaw(g, m.failsafe_kv, m.failsafe_kp, m.failsafe_stop_distance),
         bool(m.brake),
+        int(m.commands_sent),
     )
 
 
@@ -140,6 +141,7 @@ def command_bytes(c: Command) -> bytes:
         c.failsafe.k_p,
         c.failsafe.stop_distance,
         c.brake,
+        c.commands_sent,
     )
 
 
@@ -164,6 +166,7 @@ def fill_control_input(msg: ControlInput, c: Command) -> ControlInput:
     msg.failsafe_kp = fs.k_p
     msg.failsafe_stop_distance = fs.stop_distance
     msg.brake = c.brake
+    msg.commands_sent = c.commands_sent
     return msg
 
 

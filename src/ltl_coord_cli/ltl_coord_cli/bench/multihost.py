@@ -154,10 +154,12 @@ def realtime_figures(out_dir: Path) -> dict:
 
     s = json.loads((out_dir / "summary.json").read_text())
     answers = s.get("answers_by_agent") or {}
-    served = sum(sum(a.values()) for a in answers.values())
+    served = sum(a["on_time"] + a["late"] + a["lost"] + a["skipped"] + a["open"] for a in answers.values())
     return {
         "lost_by_agent": {a: c["lost"] for a, c in answers.items()},
         "late_by_agent": {a: c["late"] for a, c in answers.items()},
+        "lost_samples": s["lost_samples"],
+        "lost_observations": s["lost_observations"],
         "lost_commands": s["lost_commands"],
         "observations_served": served,
         "slowdowns": s["slowdowns"],
@@ -256,6 +258,14 @@ def expected_lost_share(loss_percent: float) -> float:
     return 1.0 - (1.0 - p) ** 4
 
 
+def expected_lost_split(loss_percent: float) -> tuple[float, float]:
+    """[1] of `expected_lost_share`: the observation lost, q = 1 - (1 - p)^2, and its command lost
+    after the observation arrived, (1 - q) q."""
+    p = loss_percent / 100.0
+    q = 1.0 - (1.0 - p) ** 2
+    return q, (1.0 - q) * q
+
+
 def print_realtime_record(record: dict) -> None:
     print(
         f"== realtime run across virtual hosts: {record['scenario']}, {record['duration_s']:g} s sim "
@@ -272,14 +282,20 @@ def print_realtime_record(record: dict) -> None:
         violations = f"{r['collisions']}/{r['connectivity_breaks']}/{r['hybrid_violations']}"
         per_agent = " ".join(f"{a}:{n}/{r['late_by_agent'][a]}" for a, n in r["lost_by_agent"].items())
         served = r["observations_served"]
-        share = f"{r['lost_commands'] / served:.1%}" if served else "-"
+        share = (
+            f"{r['lost_samples'] / served:.1%} ({r['lost_observations'] / served:.1%} + "
+            f"{r['lost_commands'] / served:.1%})"
+            if served
+            else "-"
+        )
+        q_obs, q_cmd = expected_lost_split(r["loss_percent"])
         rows.append(
             [
                 where,
                 f"{r['real_time_factor']:.2f}",
                 per_agent,
                 share,
-                f"{expected_lost_share(r['loss_percent']):.1%}",
+                f"{expected_lost_share(r['loss_percent']):.1%} ({q_obs:.1%} + {q_cmd:.1%})",
                 str(r["late_commands"]),
                 str(r["missing_commands"]),
                 str(r["expired_commands"]),
@@ -296,8 +312,8 @@ def print_realtime_record(record: dict) -> None:
                 "hosts",
                 "real-time factor",
                 "lost/late per agent",
-                "lost",
-                "binomial",
+                "lost (obs + cmd)",
+                "binomial (obs + cmd)",
                 "late",
                 "missing",
                 "expired",

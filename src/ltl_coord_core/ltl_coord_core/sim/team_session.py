@@ -105,6 +105,8 @@ SESSION_KEYS = (
     "rate",
     "late_commands",
     "missing_commands",
+    "lost_samples",
+    "lost_observations",
     "lost_commands",
     "answers_by_agent",
     "invalid_commands",
@@ -450,7 +452,8 @@ class TeamSession:
             self.late_commands += 1
         if cmd.step <= k and self.overload is not None:
             late = cmd.step < k
-            self.overload.on_command(r, late, self.ledger.answered(r, int(cmd.step), late))
+            lost = self.ledger.answered(r, int(cmd.step), late, cmd.commands_sent)
+            self.overload.on_command(r, late, lost)
         if cmd.step > self.held.step[r] and cmd.step <= k:
             if not all(map(math.isfinite, cmd.u)):
                 self.invalid_commands += 1
@@ -786,6 +789,8 @@ class TeamSession:
                 "on_time": int(led.on_time[r]),
                 "late": int(led.late[r]),
                 "lost": int(led.lost[r]),
+                "lost_observations": int(led.lost_observations[r]),
+                "lost_commands": int(led.lost_commands[r]),
                 "skipped": int(led.skipped[r]),
                 "open": led.open(r),
             }
@@ -807,7 +812,9 @@ class TeamSession:
             "rate": self.config.rate if not self.lockstep else None,
             "late_commands": self.late_commands,
             "missing_commands": self.missing_commands,
-            "lost_commands": int(self.ledger.lost.sum()),
+            "lost_samples": int(self.ledger.lost.sum()),
+            "lost_observations": int(self.ledger.lost_observations.sum()),
+            "lost_commands": int(self.ledger.lost_commands.sum()),
             "answers_by_agent": {} if self.lockstep else self._answers_by_agent(),
             "invalid_commands": self.invalid_commands,
             "rejected_claims": self.rejected_claims,
