@@ -424,8 +424,9 @@ def test_netns_realtime_over_lossy_links_holds_rate_1_and_counts_what_was_lost(s
     # sim time over the simulator's steady (wall) clock from the start to the last step
     factor = s["real_time_factor"]
     assert s["sim_time"] == pytest.approx(REALTIME_DURATION)
-    assert abs(factor - 1.0) <= RATE_TOLERANCE, (factor, s["rate_changes"], f"load {load:.1f}")
-    assert s["slowdowns"] == 0 and s["rate_final"] == 1.0
+    warnings = [line for line in (tmp_path / "run" / "simulator.log").read_text().splitlines() if "WARN" in line]
+    assert abs(factor - 1.0) <= RATE_TOLERANCE, (factor, s["rate_changes"], f"load {load:.1f}", warnings)
+    assert s["slowdowns"] == 0 and s["rate_final"] == 1.0, warnings
     expected = 1.0 - (1.0 - loss / 100.0) ** 4
     sent = _observations_sent(s)
     assert sent >= len(scenario.agents) * s["steps"] * 0.9  # the agents were observed every step, about

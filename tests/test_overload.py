@@ -171,6 +171,41 @@ def test_decision_waits_for_enough_steps():
     assert isinstance(g.check(k), Stop)
 
 
+def test_a_stall_early_in_the_run_is_ridden_out():
+    """Row 1 stalls 0.25 s right after the start (its answers to 25 of the first M steps come a
+    step late), then keeps up: 50 % of the first decision's steps, behind but not far behind
+    (FAR_BEHIND_THRESHOLD), and the window never spans WINDOW with it behind, so the rate stays."""
+    g, clock = _guard("stop")
+    k = _steps(g, clock, 0, 25, 0.01, miss_rows=(1,))
+    k = _steps(g, clock, k, M - 25, 0.01)
+    stats = g.commands.stats(clock(), since=0.0)
+    share = stats.agent_overload_share()[1]
+    assert share == pytest.approx(25 / M)
+    assert overload.RESPONSE_THRESHOLD < share <= overload.FAR_BEHIND_THRESHOLD
+    assert g.check(k) is None
+    for _ in range(10):
+        k = _steps(g, clock, k, M, 0.01)
+        assert g.check(k) is None
+    assert g.pace.rate == 1.0 and g.slowdowns == 0 and g.overloaded_agents == ()
+
+
+def test_an_agent_a_little_behind_is_answered_once_the_window_is_full():
+    """Row 1 misses 3 of every 10 steps (30 %: behind, not far behind) from the start: no response
+    while the window since the start spans less than WINDOW, `stop` once it spans it."""
+    g, clock = _guard("stop")
+    actions = []
+    k = 0
+    while clock.now - 100.0 < overload.WINDOW + 0.5:
+        for i in range(M // 10):
+            k = _steps(g, clock, k, 3, 0.01, miss_rows=(1,))
+            k = _steps(g, clock, k, 7, 0.01)
+        actions.append((clock.now - 100.0, g.check(k)))
+    early = [a for t, a in actions if t < overload.WINDOW]
+    late = [a for t, a in actions if t >= overload.WINDOW]
+    assert early and all(a is None for a in early), actions
+    assert isinstance(late[0], Stop) and late[0].agents == (2,), actions
+
+
 def test_stop_names_the_slow_agents():
     g, clock = _guard("stop", ids=(4, 7, 9))
     k = _steps(g, clock, 0, M, 0.01, miss_rows=(1, 2))

@@ -17,8 +17,10 @@ at the pace of the wall clock.
   the team keeps up (under 5% missing for a full window, not counting the samples lost on the
   link); `stop` ends the run naming the slow agents. An agent is behind when it misses more than
   `RESPONSE_THRESHOLD` of the observations it was served since the last rate change, not counting
-  those found lost on the link (decided once per `MIN_DECISION_STEPS` periods of sim time); the
-  user is warned above `SHARE_THRESHOLD`. A missing command whose successor arrived on time is
+  those found lost on the link (decided once per `MIN_DECISION_STEPS` periods of sim time; before
+  the window since the start or the change spans `WINDOW`, only an agent far behind, missing more
+  than `FAR_BEHIND_THRESHOLD`, is responded to: a short stall is not); the user is warned above
+  `SHARE_THRESHOLD`. A missing command whose successor arrived on time is
   loss, not a slow agent (`AnswerLedger`): an agent that misses as many but only by loss is not
   overloaded, a lower rate would not bring its samples back, so the rate stays and the user is
   told (`Lossy`). Over a lossy link (best-effort realtime traffic) that is the common case; an
@@ -51,6 +53,12 @@ SHARE_THRESHOLD = 0.05  # [1] share of missing commands above which the user is 
 # agent misses the steps it catches up) is a few percent of a window and needs no response; a team
 # that cannot keep up misses most steps (the paper team at rate 4 on a loaded 2-core host: 67-100%)
 RESPONSE_THRESHOLD = 0.2
+# [1] ... and one missing more than this share is far behind: answered at the first decision. An
+# agent behind by less is answered only once the window since the start (or the last rate change)
+# spans `WINDOW`: a process that stalls for a tenth or two of a second early in a run misses 20-40%
+# of the first `MIN_DECISION_STEPS` steps and then keeps up, and a rate lowered for that would be
+# held below the requested one for the rest of the run (`RAISE_CEILING`)
+FAR_BEHIND_THRESHOLD = 0.5
 WINDOW = 2.0  # [s] wall: the shares cover this much of the past
 BUCKET = 0.1  # [s] wall: granularity of the window
 # steps integrated between two decisions (and since the last rate change): a few tenths of a
@@ -387,6 +395,7 @@ class OverloadGuard:
     clock: Callable[[], float]
     held_age: float = HELD_AGE_MAX  # [s] sim
     threshold: float = RESPONSE_THRESHOLD
+    far_behind: float = FAR_BEHIND_THRESHOLD
     window: float = WINDOW
     pace: RealtimePace = field(init=False)
     commands: CommandWindow = field(init=False)
@@ -522,9 +531,12 @@ class OverloadGuard:
         behind = self.slow_agents(stats)
         over = stats.agent_overload_share()
         rows = {int(a): r for r, a in enumerate(self.ids)}
-        # missing beyond what was lost on the link: the agent (or its host) cannot keep up
-        slow = tuple(a for a in behind if over[rows[a]] > self.threshold)
-        lossy = tuple(a for a in behind if a not in slow)
+        # missing beyond what was lost on the link: the agent (or its host) cannot keep up; by a
+        # little, shown over a whole window, or far behind
+        limit = self.threshold if now - self._since >= self.window else max(self.threshold, self.far_behind)
+        slow = tuple(a for a in behind if over[rows[a]] > limit)
+        # (behind by a little before the window is full: neither, until it is)
+        lossy = tuple(a for a in behind if over[rows[a]] <= self.threshold)
         current = self.pace.rate
         if slow:
             self.overloaded_agents = tuple(sorted(set(self.overloaded_agents) | set(slow)))
