@@ -252,9 +252,10 @@ def test_observation_arrays_must_be_parallel():
     saturated=st.booleans(),
     fs=st.tuples(vec, f64, f64, f64),
     brake=st.booleans(),
+    sent=u64,
 )
 def test_control_input_bytes_and_fields(
-    stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold, saturated, fs, brake
+    stamp, frame, aid, step, f, mode, turn, a, kappa, s, gd, a_next, hold, saturated, fs, brake, sent
 ):
     m = msgs.ControlInput(
         agent_id=aid,
@@ -272,6 +273,7 @@ def test_control_input_bytes_and_fields(
         failsafe_kp=fs[2],
         failsafe_stop_distance=fs[3],
         brake=brake,
+        commands_sent=sent,
     )
     m.header.stamp.sec, m.header.stamp.nanosec = stamp
     m.header.frame_id = frame
@@ -296,6 +298,7 @@ def test_control_input_bytes_and_fields(
         saturated,
         *fs,
         brake,
+        sent,
     )
     _equal_but_padding(ours, oracle, cdr_wire.CONTROL_INPUT_FIELDS)
     assert deserialize_message(ours, msgs.ControlInput) == m
@@ -317,6 +320,7 @@ def test_control_input_bytes_and_fields(
         fs[0],
         *fs[1:],
         brake,
+        sent,
     )
     assert cdr_wire.decode_control_input_flat(oracle) == (
         bytes(32),
@@ -338,6 +342,7 @@ def test_control_input_bytes_and_fields(
         *fs[0],
         *fs[1:],
         brake,
+        sent,
     )
     _equal_but_padding(cdr_wire.control_input_bytes(m), oracle, cdr_wire.CONTROL_INPUT_FIELDS)
 

@@ -51,6 +51,7 @@ def test_command_round_trips_through_bytes_and_objects():
         True,
         FailsafeLaw((0.0, -0.5, 14.715), 37.5, 812.25, 0.0375),
         True,
+        2**40 + 7,
     )
     assert conversions.command_of(cdr_wire.decode_control_input(conversions.command_bytes(c))) == c
     assert conversions.command_of(cdr_wire.decode_control_input_flat(conversions.command_bytes(c))) == c

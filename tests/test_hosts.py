@@ -410,7 +410,8 @@ def _realtime_run(out: Path, loss: float, *args: str) -> dict:
 
 def _observations_sent(s: dict) -> int:
     return sum(
-        c["on_time"] + c["late"] + c["lost"] + c["skipped"] + c["open"] for c in s["answers_by_agent"].values()
+        c["on_time"] + c["late"] + c["lost"] + c["skipped"] + c["open"]
+        for c in s["answers_by_agent"].values()
     )
 
 
@@ -427,7 +428,9 @@ def test_netns_realtime_over_lossy_links_holds_rate_1_and_counts_what_was_lost(s
     # sim time over the simulator's steady (wall) clock from the start to the last step
     factor = s["real_time_factor"]
     assert s["sim_time"] == pytest.approx(REALTIME_DURATION)
-    warnings = [line for line in (tmp_path / "run" / "simulator.log").read_text().splitlines() if "WARN" in line]
+    warnings = [
+        line for line in (tmp_path / "run" / "simulator.log").read_text().splitlines() if "WARN" in line
+    ]
     assert abs(factor - 1.0) <= RATE_TOLERANCE, (factor, s["rate_changes"], f"load {load:.1f}", warnings)
     assert s["slowdowns"] == 0 and s["rate_final"] == 1.0, warnings
     expected = 1.0 - (1.0 - loss / 100.0) ** 4

@@ -257,7 +257,7 @@ def test_error_is_a_value_error_and_pickles():
     assert (again.position, again.text, str(again)) == (err.position, err.text, str(err))
 
 
-@pytest.mark.parametrize("text", ["a &", "a b", "a $ b", "X " * 300 + "a", "a & \"\""])
+@pytest.mark.parametrize("text", ["a &", "a b", "a $ b", "X " * 300 + "a", 'a & ""'])
 def test_error_pickles_with_its_context_and_traceback_as_dask_sends_it(text):
     """Dask pickles a task's exception with its traceback, cause and context (tblib's reducers,
     installed for every exception class defined when `distributed` is imported): a campaign worker

@@ -287,6 +287,25 @@ def test_watchdog_fires_once_after_the_timeout(scenario, plans):
     assert agent.check_watchdog() is None
 
 
+def test_agent_commands_carry_their_count_the_watchdog_s_too(scenario, plans):
+    """Each command carries how many the process has published with it: 1 for the first, one more
+    for each after, the watchdog's braking command included."""
+    agent, clock = _agent(scenario, plans)
+    sim = TeamStepper(scenario, duration=1.0)
+    row = sim.ids.index(2)
+    counts = []
+    for _ in range(3):
+        state, sensing = samples_of(sim, row)
+        agent.offer_state(state)
+        counts += [c.commands_sent for c in agent.offer_sensing(sensing).commands]
+        sim.advance(np.zeros((sim.n, 3)), np.array([1] + [0] * (sim.n - 1), np.int8), 0)
+        assert not sim.stop_reason, sim.stop_reason
+    clock.advance(TIMEOUT + 0.01)
+    cmd = agent.check_watchdog()
+    assert cmd is not None
+    assert counts + [cmd.commands_sent] == [1, 2, 3, 4]
+
+
 def test_dropped_input_is_counted_by_kind(scenario, plans):
     agent, _ = _agent(scenario, plans)
     bad = StateSample(2, 0, np.array([np.nan, 0.0, 0.0]), np.zeros(3), 0, 0)
