@@ -196,7 +196,7 @@ def test_an_agent_a_little_behind_is_answered_once_the_window_is_full():
     actions = []
     k = 0
     while clock.now - 100.0 < overload.WINDOW + 0.5:
-        for i in range(M // 10):
+        for _ in range(M // 10):
             k = _steps(g, clock, k, 3, 0.01, miss_rows=(1,))
             k = _steps(g, clock, k, 7, 0.01)
         actions.append((clock.now - 100.0, g.check(k)))

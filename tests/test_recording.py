@@ -176,3 +176,72 @@ def test_bag_info_of_a_bad_file_is_a_clean_error(tmp_path, capsys):
     assert "not a readable MCAP file" in capsys.readouterr().err
     assert main(["bag", "info", str(tmp_path / "missing.mcap")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+BURST = 20_000  # messages published while the recorder's process is stopped
+BURST_DEPTH = 5  # the burst writer's KEEP_LAST history
+
+
+def test_messages_lost_to_a_stopped_recorder_are_counted_and_reported(tmp_path):
+    """The recorder's process is stopped (SIGSTOP) while a reliable KEEP_LAST 5 writer publishes
+    20,000 messages: what the writer's history replaced before the recorder took it can never be
+    resent. Every message is either in the bag or counted lost (the DDS layer's `message_lost`),
+    some are lost, the bag's metadata names them, and the report is one line saying so."""
+    import signal
+
+    from mcap.reader import make_reader
+
+    from ltl_coord_cli.outputs.bag_info import LOST_METADATA, format_bag_info, read_bag_info
+
+    child = ROOT / "tests" / "recorder_child.py"
+    topic = "/burst"
+    out = tmp_path / "burst.mcap"
+
+    def start(*args: str) -> subprocess.Popen:
+        return subprocess.Popen(
+            [sys.executable, str(child), *args],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+
+    pub = start("publish", topic, str(BURST), str(BURST_DEPTH))
+    rec = None
+    try:
+        assert pub.stdout.readline().strip() == "ready", pub.stderr.read()
+        rec = start("record", str(out), topic)
+        assert rec.stdout.readline().strip() == "ready", rec.stderr.read()
+        os.kill(rec.pid, signal.SIGSTOP)
+        try:
+            pub.stdin.write("go\n")
+            pub.stdin.flush()
+            assert pub.stdout.readline().strip() == f"sent {BURST}", pub.stderr.read()
+        finally:
+            os.kill(rec.pid, signal.SIGCONT)
+        # the recorder catches up (what the writer still holds, then the gap for the rest) and
+        # stops once each message sent is recorded or counted lost
+        rec.stdin.write(f"{BURST}\n")
+        rec.stdin.close()
+        lines = dict(line.split(" ", 1) for line in rec.stdout.read().splitlines())
+        assert rec.wait(timeout=60) == 0, rec.stderr.read()
+    finally:
+        pub.stdin.close()
+        pub.wait(timeout=30)
+        if rec is not None and rec.poll() is None:
+            rec.kill()
+    counts = json.loads(lines["counts"])
+    lost = json.loads(lines["lost"])
+    report = json.loads(lines["report"])
+    print(f"recorded {counts[topic]}, lost {lost.get(topic, 0)} of {BURST}")
+    assert lost.get(topic, 0) > 0, (counts, lost)
+    assert counts[topic] + lost[topic] == BURST, (counts, lost)
+    assert bag_counts(out).get(topic, 0) == counts[topic]
+    with open(out, "rb") as stream:
+        metadata = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}
+    assert json.loads(metadata[LOST_METADATA]["lost_messages"]) == lost
+    info = read_bag_info(out)
+    assert info.lost == lost
+    assert f"Lost by the recorder: {lost[topic]} ({topic} {lost[topic]})" in format_bag_info(info)
+    assert report is not None and "\n" not in report
+    assert f"lost {lost[topic]} messages ({topic} {lost[topic]})" in report and str(out) in report

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import signal
+import sys
 import time
 
 from ltl_coord_cli.errors import CliError
@@ -67,4 +68,7 @@ def run_record(args: argparse.Namespace) -> int:
     print(f"recorded {sum(counts.values())} messages on {len(counts)} topics into {args.out}")
     for topic, why in sorted(recorder.skipped.items()):
         print(f"  not recorded: {topic} ({why})")
+    report = recorder.lost_report()
+    if report:
+        print(f"ltl-coord bag record: warning: {report}", file=sys.stderr)
     return 0

@@ -43,7 +43,7 @@ from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, ExitStack, contextmanager, nullcontext
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from ltl_coord_cli.launch.dds import dds_environment, process_environment, team_profile
 from ltl_coord_cli.launch.discovery import SUPER_CLIENT, ServerFailed, discovery_server
@@ -65,6 +65,9 @@ from ltl_coord_cli.launch.sros2 import enclave_of
 from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, TeamKey, read_key_file, write_key_file
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.scenario import load_scenario
+
+if TYPE_CHECKING:
+    from ltl_coord_cli.launch.recording import Recorder
 
 SIM_NODE = ("simulator", "/")
 BRIDGE_NODE = ("foxglove_bridge", "/")
@@ -445,7 +448,7 @@ def run_distributed(
                 if not why and options.record:
                     with process_environment(dds), network.observer_host():
                         recorder = _start_recording(out_dir, domain_id, options)
-                    resources.callback(recorder.stop)
+                    resources.callback(_stop_recording, recorder, stream)
                 why = why or call_start(observer, team, expected, deadline, spin)
                 if why:
                     raise StartFailed(f"the run did not start within {options.startup_timeout:g} s ({why})")
@@ -503,6 +506,15 @@ def _announce(
         host, port = options.foxglove
         stream.write(f"run: live view: open Foxglove, connection ws://{host}:{port}\n")
     stream.flush()
+
+
+def _stop_recording(recorder: Recorder, stream: IO[str]) -> None:
+    """The recorder's teardown: the file closed, and a warning when it lost messages."""
+    recorder.stop()
+    report = recorder.lost_report()
+    if report:
+        stream.write(f"run: warning: {report}\n")
+        stream.flush()
 
 
 def _start_recording(out_dir: Path, domain_id: int, options: RunOptions):

@@ -10,6 +10,11 @@ definition with dependencies (encoding `ros2msg`), message encoding `cdr`, chann
 `topic_type_hash`; log time = receipt time, publish time = the publisher's source timestamp
 [ns since the epoch]. Readable by `ros2 bag info FILE`, Foxglove and `mcap_ros2`.
 
+Messages the DDS layer reports lost to a recording subscription (its `message_lost` event: a
+reliable writer's KEEP_LAST history replaced them before they reached the recorder) are counted per
+topic (`Recorder.lost`) and written into the file's metadata `ltl_coord_recorder` (`lost_messages`,
+JSON topic -> count), so a bag that is not complete says so.
+
     with Recorder(run_dir / "run.mcap", domain=42) as rec:   # starts a background thread
         rec.wait_for_topics(["/events", "/clock"], timeout=10)
         ...                                                   # the run
@@ -18,6 +23,7 @@ definition with dependencies (encoding `ros2msg`), message encoding `cdr`, chann
 
 from __future__ import annotations
 
+import json
 import os
 import threading
 import time
@@ -26,12 +32,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ltl_coord_cli.launch.ros_graph import compatible_qos
+from ltl_coord_cli.outputs.bag_info import LOST_METADATA
 from ltl_coord_ros.msg_definition import MsgDefinitionError, full_definition
 
 if TYPE_CHECKING:
     from rclpy.subscription import Subscription
 
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE [ns]
+DRAIN_QUIET = 0.3  # [s] without a message before a stopping recorder closes its file
+# [s] at most that long draining: a live team never falls quiet (a recording stopped by hand
+# takes this long more), a finished run's backlog on a loaded host takes a fraction of it
+DRAIN_MAX = 2.0
 READER_DEPTH = 20000  # samples queued per topic while the recorder catches up (bursts, load)
 
 
@@ -88,6 +99,7 @@ class Recorder:
         self.only = set(topics) if topics is not None else None
         self.discovery_period = discovery_period
         self.counts: dict[str, int] = {}
+        self.lost: dict[str, int] = {}  # topic -> messages the DDS layer reported lost to us
         self.skipped: dict[str, str] = {}  # topic -> why it is not recorded
         self._channels: dict[str, int] = {}
         self._subscriptions: dict[str, Subscription] = {}
@@ -153,16 +165,35 @@ class Recorder:
                         self._discover(obs, writer)
                         next_discovery = now + self.discovery_period
                     obs.executor.spin_once(timeout_sec=0.02)
-                # drain what already arrived
-                end = time.monotonic() + 0.3
-                while time.monotonic() < end:
-                    obs.executor.spin_once(timeout_sec=0.01)
+                self._drain(obs)
+                if self.lost:
+                    lost = json.dumps(self.lost, sort_keys=True)
+                    writer.add_metadata(LOST_METADATA, {"lost_messages": lost})
                 writer.finish()
         except BaseException as exc:  # reported to the caller by start()/stop()
             self._error = exc
             self._ready.set()
 
+    def _drain(self, obs) -> None:
+        """What arrived before `stop`: the callbacks until none has run for `DRAIN_QUIET` [s]
+        (the publishers of a finished run send nothing more; a fixed wait lost the last steps of
+        a lockstep run on a loaded host: under load the queued callbacks take longer than it),
+        at most `DRAIN_MAX` [s]."""
+        last = -1
+        quiet_since = time.monotonic()
+        deadline = quiet_since + DRAIN_MAX
+        while True:
+            obs.executor.spin_once(timeout_sec=0.02)
+            now = time.monotonic()
+            seen = sum(self.counts.values()) + sum(self.lost.values())
+            if seen != last:
+                last, quiet_since = seen, now
+            elif now - quiet_since >= DRAIN_QUIET or now >= deadline:
+                return
+
     def _discover(self, obs, writer) -> None:
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
         from ltl_coord_cli.outputs.message_dict import get_message_class
 
         for topic, types in obs.topics():
@@ -193,9 +224,34 @@ class Recorder:
 
             on_message = self._writer_callback(writer, topic, channel)
             profile = compatible_qos(publishers, depth=READER_DEPTH)
-            sub = obs.node.create_subscription(cls, topic, on_message, profile, raw=True)
+            events = SubscriptionEventCallbacks(message_lost=self._lost_callback(topic))
+            sub = obs.node.create_subscription(
+                cls, topic, on_message, profile, raw=True, event_callbacks=events
+            )
             with self._lock:
                 self._subscriptions[topic] = sub
+
+    def _lost_callback(self, topic: str):
+        def on_lost(info) -> None:
+            self.note_lost(topic, int(info.total_count_change))
+
+        return on_lost
+
+    def note_lost(self, topic: str, count: int) -> None:
+        """`count` more messages of `topic` lost before they reached the recorder."""
+        if count > 0:
+            self.lost[topic] = self.lost.get(topic, 0) + count
+
+    def lost_report(self) -> str | None:
+        """One line naming what the recorder lost, or None when the bag holds everything it was sent."""
+        if not self.lost:
+            return None
+        total = sum(self.lost.values())
+        parts = ", ".join(f"{t} {n}" for t, n in sorted(self.lost.items()))
+        return (
+            f"the recorder lost {total} messages ({parts}): it fell behind the publishers' history; "
+            f"{self.out_path} is incomplete there"
+        )
 
     def _writer_callback(self, writer, topic: str, channel: int):
         # two required parameters: rclpy then passes the MessageInfo (source timestamp)

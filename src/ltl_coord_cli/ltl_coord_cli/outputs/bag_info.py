@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
 from datetime import UTC
 from pathlib import Path
+
+# MCAP metadata record in which the recorder names the messages it lost (`lost_messages`: JSON
+# topic -> count), written only when it lost some
+LOST_METADATA = "ltl_coord_recorder"
 
 
 class BagError(ValueError):
@@ -27,6 +32,7 @@ class BagInfo:
     end_ns: int
     messages: int
     topics: tuple[TopicInfo, ...]
+    lost: dict[str, int] = field(default_factory=dict)  # topic -> messages the recorder lost
 
     @property
     def duration(self) -> float:
@@ -45,7 +51,14 @@ def read_bag_info(path: str | Path) -> BagInfo:
         raise BagError(f"{path} does not exist")
     try:
         with open(path, "rb") as stream:
-            summary = make_reader(stream).get_summary()
+            reader = make_reader(stream)
+            summary = reader.get_summary()
+            lost = {
+                topic: int(n)
+                for record in reader.iter_metadata()
+                if record.name == LOST_METADATA
+                for topic, n in json.loads(record.metadata.get("lost_messages", "{}")).items()
+            }
     except (McapError, ValueError, OSError, EOFError) as exc:
         raise BagError(f"{path} is not a readable MCAP file ({exc})") from None
     if summary is None or summary.statistics is None:
@@ -69,6 +82,7 @@ def read_bag_info(path: str | Path) -> BagInfo:
         stats.message_end_time,
         stats.message_count,
         tuple(topics),
+        lost,
     )
 
 
@@ -96,4 +110,8 @@ def format_bag_info(info: BagInfo) -> str:
             f"  Topic: {t.name:<{width_t}} | Type: {t.type:<{width_y}} | Count: {t.count:>7} | "
             f"Serialization Format: {t.encoding}"
         )
+    if info.lost:
+        parts = ", ".join(f"{t} {n}" for t, n in sorted(info.lost.items()))
+        total = sum(info.lost.values())
+        lines.append(f"Lost by the recorder: {total} ({parts}): the bag is incomplete there")
     return "\n".join(lines)
