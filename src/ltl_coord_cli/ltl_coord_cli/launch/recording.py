@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ltl_coord_cli.launch.ros_graph import compatible_qos
-from ltl_coord_cli.outputs.bag_info import LOST_METADATA
+from ltl_coord_cli.outputs.bag_info import LOST_METADATA, lost_per_topic
 from ltl_coord_ros.msg_definition import MsgDefinitionError, full_definition
 
 if TYPE_CHECKING:
@@ -246,10 +246,9 @@ class Recorder:
         """One line naming what the recorder lost, or None when the bag holds everything it was sent."""
         if not self.lost:
             return None
-        total = sum(self.lost.values())
-        parts = ", ".join(f"{t} {n}" for t, n in sorted(self.lost.items()))
         return (
-            f"the recorder lost {total} messages ({parts}): it fell behind the publishers' history; "
+            f"the recorder lost {sum(self.lost.values())} messages ({lost_per_topic(self.lost)}): it "
+            "fell behind the publishers' history; "
             f"{self.out_path} is incomplete there"
         )
 

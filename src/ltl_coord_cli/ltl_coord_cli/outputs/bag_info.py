@@ -12,6 +12,11 @@ from pathlib import Path
 LOST_METADATA = "ltl_coord_recorder"
 
 
+def lost_per_topic(lost: dict[str, int]) -> str:
+    """`TOPIC n, ...`: what a recorder lost, per topic."""
+    return ", ".join(f"{t} {n}" for t, n in sorted(lost.items()))
+
+
 class BagError(ValueError):
     """The file is missing or not a readable MCAP file."""
 
@@ -111,7 +116,8 @@ def format_bag_info(info: BagInfo) -> str:
             f"Serialization Format: {t.encoding}"
         )
     if info.lost:
-        parts = ", ".join(f"{t} {n}" for t, n in sorted(info.lost.items()))
         total = sum(info.lost.values())
-        lines.append(f"Lost by the recorder: {total} ({parts}): the bag is incomplete there")
+        lines.append(
+            f"Lost by the recorder: {total} ({lost_per_topic(info.lost)}): the bag is incomplete there"
+        )
     return "\n".join(lines)
