@@ -218,30 +218,36 @@ def test_a_half_written_last_line_is_not_a_result_and_runs_again(tmp_path):
     assert contents.runs[0] == first
 
 
-def test_a_run_that_kills_its_worker_every_time_is_an_error_and_the_others_complete(tmp_path):
+def _planted_campaign(tmp_path, runs, run_fn):
+    """A new campaign of `runs` runs (seed 5, N = 2..3, 1 s) on a local cluster of 2 workers
+    with a planted `run_fn`: its directory, its report and what it said."""
     out = tmp_path / "camp"
-    requested = directory.Requested(seed=5, runs=5, duration=1.0, agents=(2, 3))
+    requested = directory.Requested(seed=5, runs=runs, duration=1.0, agents=(2, 3))
     log, contents = directory.new_campaign(out, requested)
-    options = contents.header.options
     said = io.StringIO()
     with cluster.local_engine(2) as eng:
         report = engine.run_campaign(
-            options,
+            contents.header.options,
             out,
             None,
             eng,
             log,
             contents,
-            Progress(5, 0, stream=said),
-            run_fn=campaign_tasks.crash_or_raise,
+            Progress(runs, 0, stream=said),
+            run_fn=run_fn,
         )
     log.close()
+    return out, report, said
+
+
+def test_a_run_that_kills_its_worker_every_time_is_an_error_and_the_others_complete(tmp_path):
+    out, report, said = _planted_campaign(tmp_path, 5, campaign_tasks.crash_or_raise)
     runs = {r["index"]: r for r in runs_of(out)}
     assert sorted(runs) == list(range(5)) and len(runs_of(out)) == 5
     crashed = runs[campaign_tasks.CRASHING_RUN]["error"]
     assert crashed == (
-        f"crashed its worker {cluster.ALLOWED_FAILURES + 1} times (Dask KilledWorker; campaign seed 5, "
-        f"run {campaign_tasks.CRASHING_RUN}): not retried again"
+        f"crashed its worker {cluster.ALLOWED_FAILURES + 1} times running alone (Dask KilledWorker; "
+        f"campaign seed 5, run {campaign_tasks.CRASHING_RUN}): not retried again"
     )
     raised = runs[campaign_tasks.RAISING_RUN]["error"]
     trace = out / f"run-{campaign_tasks.RAISING_RUN:05d}" / "error.txt"
@@ -253,9 +259,32 @@ def test_a_run_that_kills_its_worker_every_time_is_an_error_and_the_others_compl
     direct = [json.loads(json.dumps(asdict(run_one(5, k, (2, 3), 1.0).outcome))) for k in fine]
     assert figures([runs[k] for k in fine]) == figures(direct)
     assert len(report.errors) == 2 and not report.violating
-    assert 1 <= report.workers_lost <= cluster.ALLOWED_FAILURES + 1
+    # the crashing run: up to allowed + 1 deaths beside the others, then as many alone
+    assert 1 <= report.workers_lost <= 2 * (cluster.ALLOWED_FAILURES + 1)
     assert "left the cluster" in said.getvalue()
     assert f"run {campaign_tasks.CRASHING_RUN} (campaign seed 5" in said.getvalue()
+
+
+def test_a_run_given_up_beside_a_dying_worker_runs_alone_and_counts_as_any_other(tmp_path, monkeypatch):
+    """Dask counts a worker's death against every task the worker held: a run that only waited
+    beside the one that killed it can be given up (KilledWorker). Planted: run 0 dies with its
+    worker its first allowed + 1 times. Executed once more alone, it completes with the figures
+    of a direct run, and no run is an error."""
+    counter = tmp_path / "executions"
+    counter.mkdir()
+    monkeypatch.setenv(campaign_tasks.COUNTER_DIR, str(counter))
+    assert campaign_tasks.STRUCK_DEATHS == cluster.ALLOWED_FAILURES + 1
+    out, report, said = _planted_campaign(tmp_path, 3, campaign_tasks.struck_then_fine)
+    runs = {r["index"]: r for r in runs_of(out)}
+    assert sorted(runs) == [0, 1, 2] and len(runs_of(out)) == 3
+    direct = [json.loads(json.dumps(asdict(run_one(5, k, (2, 3), 1.0).outcome))) for k in range(3)]
+    assert figures([runs[k] for k in range(3)]) == figures(direct)
+    assert not report.errors
+    assert len(list(counter.iterdir())) == campaign_tasks.STRUCK_DEATHS + 1
+    assert (
+        f"run {campaign_tasks.STRUCK_RUN} (campaign seed 5) was on a worker that died "
+        f"{cluster.ALLOWED_FAILURES + 1} times: executing it alone" in said.getvalue()
+    )
 
 
 def test_a_bad_scheduler_address_is_exit_2(capsys, monkeypatch):

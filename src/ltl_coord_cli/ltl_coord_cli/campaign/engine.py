@@ -7,10 +7,14 @@ finished run's outputs and its journal line, and makes the report from the journ
 - At most `WINDOW_PER_THREAD` tasks per worker thread (at least `WINDOW_MIN`) are submitted at a
   time, and a finished task's result is released as soon as it is journaled, so a campaign of any
   length holds a bounded number of futures and a lost worker takes no finished result with it.
-- A worker that dies mid-task has its task executed again on another worker by the scheduler, at
-  most `cluster.ALLOWED_FAILURES` times (Dask's `allowed-failures`); then the run is an error
-  outcome naming its (seed, index), not retried again. A task that raises is an error outcome too,
-  its traceback kept in `run-<index>/error.txt`. Lost workers are counted and named.
+- A worker that dies mid-task has its tasks executed again on another worker by the scheduler, at
+  most `cluster.ALLOWED_FAILURES` times (Dask's `allowed-failures`). Dask counts a death against
+  every task the worker held, the one that killed it and any other that ran or waited beside it,
+  so a task given up that way (KilledWorker) may be innocent: it is executed once more alone, with
+  nothing else submitted until it is done (a fresh key: Dask's count starts again). Given up
+  alone too, the run is an error outcome naming its (seed, index), not retried again; completed,
+  it counts as any other run. A task that raises is an error outcome too, its traceback kept in
+  `run-<index>/error.txt`. Lost workers are counted and named.
 - Ctrl-C (or SIGTERM), or the scheduler lost: the tasks still out are cancelled and
   `CampaignStopped` names what the journal holds and the command that resumes the campaign.
 """
@@ -69,6 +73,7 @@ class _Lost(Exception):
 class Task:
     kind: str  # "run" or "ros"
     index: int
+    alone: bool = False  # executed with nothing else on the cluster (after a KilledWorker)
 
 
 @contextmanager
@@ -88,12 +93,17 @@ def _terminate_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
-def _killed_worker_message(exc: BaseException, seed: int, index: int) -> str:
+def _deaths(exc: BaseException) -> str:
+    """How often the workers executing a KilledWorker's task died: "4 times" or "repeatedly"."""
     allowed = getattr(exc, "allowed_failures", None)  # deaths tolerated: it ran allowed + 1 times
-    times = f"{allowed + 1} times" if isinstance(allowed, int) else "repeatedly"
+    return f"{allowed + 1} times" if isinstance(allowed, int) else "repeatedly"
+
+
+def _killed_worker_message(exc: BaseException, seed: int, index: int) -> str:
+    times = _deaths(exc)
     return (
-        f"crashed its worker {times} (Dask KilledWorker; campaign seed {seed}, run {index}): "
-        "not retried again"
+        f"crashed its worker {times} running alone (Dask KilledWorker; campaign seed {seed}, "
+        f"run {index}): not retried again"
     )
 
 
@@ -199,6 +209,7 @@ def run_campaign(
     todo: deque[Task] = deque(Task("run", k) for k in range(options.runs) if k not in side.runs)
     ros_todo: deque[Task] = deque(Task("ros", k) for k in range(options.ros_runs) if side.ros_ready(k))
     pending: dict[Any, Task] = {}
+    suspects: deque[Task] = deque()  # given up by Dask beside a dying worker: to execute alone
     seen_workers: set[str] = set()
     workers_lost = 0
     no_worker_since: float | None = None
@@ -209,7 +220,7 @@ def run_campaign(
 
     def submit(task: Task) -> None:
         seed, agents, duration = args
-        key = f"campaign-{task.kind}-{task.index}-{token}"
+        key = f"campaign-{task.kind}-{task.index}-{token}" + ("-alone" if task.alone else "")
         if task.kind == "run":
             future = client.submit(
                 run_fn, seed, task.index, agents, duration, keep_violating=True, key=key, pure=False
@@ -241,6 +252,14 @@ def run_campaign(
         if future.status != "error":
             return False
         exc = future.exception()
+        if isinstance(exc, KilledWorker) and not task.alone:
+            suspects.append(replace(task, alone=True))
+            name = f"{'ros run' if task.kind == 'ros' else 'run'} {task.index}"
+            progress.say(
+                f"campaign: {name} (campaign seed {options.seed}) was on a worker that died "
+                f"{_deaths(exc)}: executing it alone to tell whether it is the cause"
+            )
+            return True
         if isinstance(exc, KilledWorker):
             message = _killed_worker_message(exc, options.seed, task.index)
             trace = ""
@@ -291,12 +310,16 @@ def run_campaign(
         with _terminate_as_interrupt():
             look_at_cluster()
             progress.tick(force=True)
-            while todo or ros_todo or pending:
-                window = max(WINDOW_MIN, WINDOW_PER_THREAD * sum(threads().values()))
-                while ros_todo and len(pending) < window:
-                    submit(ros_todo.popleft())
-                while todo and len(pending) < window:
-                    submit(todo.popleft())
+            while todo or ros_todo or pending or suspects:
+                if suspects or any(t.alone for t in pending.values()):
+                    if suspects and not pending:  # the others drained: the next suspect alone
+                        submit(suspects.popleft())
+                else:
+                    window = max(WINDOW_MIN, WINDOW_PER_THREAD * sum(threads().values()))
+                    while ros_todo and len(pending) < window:
+                        submit(ros_todo.popleft())
+                    while todo and len(pending) < window:
+                        submit(todo.popleft())
                 try:
                     done, _ = wait(list(pending), timeout=TICK, return_when="FIRST_COMPLETED")
                 except TimeoutError:
