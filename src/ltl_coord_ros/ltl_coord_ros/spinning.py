@@ -5,6 +5,9 @@ needs about a third of the SingleThreadedExecutor's CPU per step. Spun without a
 (`spin()`, `spin_until_future_complete(f)`) rclpy 7's EventsExecutor busy-waits (26-44 % of a
 core per idle node) and ignores SIGINT; spun with a finite timeout in a loop it idles at 0 % and
 SIGINT (rclpy's handler shuts the context down) raises `ExternalShutdownException`.
+
+With ``LTL_COORD_CPU_SPLIT`` set, the node's callbacks and publishes are timed and the process's
+CPU split is reported when spinning ends (`ltl_coord_ros.cpu_split`).
 """
 
 from __future__ import annotations
@@ -15,6 +18,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 
+from ltl_coord_ros import cpu_split, qos
+
 SPIN_SLICE = 0.5  # [s] wall: timeout of one spin call of the loop
 
 
@@ -24,6 +29,9 @@ def spin_until_done(node: Node, done: Future | None = None) -> None:
     Raises `ExternalShutdownException` when the context is shut down (SIGINT, SIGTERM), also when
     the shutdown interrupts a callback that was publishing.
     """
+    split = cpu_split.from_environment((qos.OBSERVATION_TOPIC, qos.CONTROL_TOPIC))
+    if split is not None:
+        cpu_split.instrument(node, split)
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     future = done if done is not None else Future()
@@ -41,3 +49,5 @@ def spin_until_done(node: Node, done: Future | None = None) -> None:
                 raise ExternalShutdownException() from None
     finally:
         executor.shutdown()
+        if split is not None:
+            cpu_split.report_at_exit(split, node.get_fully_qualified_name())

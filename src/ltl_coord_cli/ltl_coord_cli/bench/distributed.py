@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ltl_coord_cli.bench import critical_path, tag_cost
+from ltl_coord_cli.bench import cpu_parts, critical_path, tag_cost, wire_path
 from ltl_coord_cli.bench import processes as procs
 from ltl_coord_cli.bench.measure import record_header, table
 from ltl_coord_cli.bench.messaging import floor_table, measure_floor, write_json
@@ -126,15 +126,22 @@ def measure(
         "floors": [],
     }
     if floors:
+        warmup = 20 if quick else 50
         for executor, traffic, serialization in FLOORS:
-            record["floors"].append(
-                measure_floor(
-                    n, floor_steps, executor, traffic, warmup=20 if quick else 50, serialization=serialization
+            with cpu_parts.reporting() as reports:
+                floor = measure_floor(
+                    n, floor_steps, executor, traffic, warmup=warmup, serialization=serialization
                 )
-            )
+                if floor.get("ok"):
+                    floor["cpu_split"] = cpu_parts.summarize(reports, warmup + floor_steps)
+            record["floors"].append(floor)
     path = critical_path.measure(scenario, 300 if quick else CRITICAL_PATH_STEPS)
     record["critical_path"] = path.as_dict()
-    record["run"] = lockstep_run_with_cpu(scenario, duration, messages, authenticate=auth != "off")
+    record["wire_path"] = wire_path.measure(scenario, 300 if quick else CRITICAL_PATH_STEPS).as_dict()
+    with cpu_parts.reporting() as reports:
+        record["run"] = lockstep_run_with_cpu(scenario, duration, messages, authenticate=auth != "off")
+        if record["run"].get("steps"):
+            record["run"]["cpu_split"] = cpu_parts.summarize(reports, record["run"]["steps"])
     if auth == "both" and tag_pairs > 0:
         pairs, failures = tag_cost.measure_pairs(
             Path(scenario.path).resolve(), tag_duration, tag_pairs, messages
@@ -155,6 +162,7 @@ def measure(
             if f.get("steps_per_second"):
                 f["run_to_floor"] = run_sps / f["steps_per_second"]
     record["cpu_budget"] = cpu_budget(record)
+    record["plumbing_bound"] = plumbing_bound(record)
     record["load_after"] = procs.load()
     return record
 
@@ -288,6 +296,7 @@ def print_record(record: dict) -> None:
             )
         print(f"computation on the critical path (in-process, same sessions, {path['steps']} steps):")
         print(table(("figure", "value"), rows))
+    _print_split(record)
     budget = record.get("cpu_budget")
     if budget:
         cores = record["machine"]["cores"]
@@ -312,3 +321,73 @@ def print_record(record: dict) -> None:
         f"(load average {record['load_before']['load_1min']} before, "
         f"{record['load_after']['load_1min']} after, {record['machine']['cores']} cores)"
     )
+
+
+def _print_split(record: dict) -> None:
+    """The run's CPU per step split by where it goes, beside the floor with the run's traffic
+    (and the minimal serialized floor), from the processes' own instrumentation."""
+    split = record["run"].get("cpu_split")
+    if not split:
+        return
+    columns = [("run: simulator", split["simulator_us"]), ("run: agent (mean)", split["agent_us"])]
+    hot = record.get("wire_path")
+    if hot:
+        for name, value in (("simulator", hot["simulator_us"]), ("agent", hot["agent_us"])):
+            column = {p: None for p in cpu_parts.PER_STEP}
+            column["python"] = value
+            column["total"] = None
+            columns.append((f"hot, one process: {name}", column))
+    for traffic, serialization in (("full", "tagged"), ("minimal", "raw")):
+        floor = _floor(record, traffic, serialization)
+        if floor is not None and floor.get("cpu_split"):
+            name = f"floor {traffic} {serialization}"
+            columns.append((f"{name}: simulator", floor["cpu_split"]["simulator_us"]))
+            columns.append((f"{name}: agent", floor["cpu_split"]["agent_us"]))
+    print("where a step's CPU goes, per process (its own timers: thread CPU of callbacks and publishes):")
+    print(cpu_parts.split_table(columns))
+    counted = record["run"].get("cpu_us_per_step")
+    line = (
+        f"the run: {split['publishes_per_step']:.1f} publishes and {split['callbacks_per_step']:.1f} "
+        f"callbacks per step over all processes; start-up {split['startup_ms']:.0f} ms and shut-down "
+        f"{split['shutdown_ms']:.0f} ms of CPU in all; the timers themselves about "
+        f"{split['timers_us']:.0f} us/step (inside the parts); "
+        f"the parts of every process sum to {split['parts_total_us']:.0f} us/step"
+    )
+    if counted:
+        line += f", the OS counted {counted:.0f} us/step for them ({split['parts_total_us'] / counted:.3f})"
+    print(line)
+    bound = plumbing_bound(record)
+    if bound:
+        print(
+            f"the floor's messaging (its publish, take, executor and Fast DDS parts: "
+            f"{bound['messaging_us']:.0f} us/step) plus the nodes' Python done hot "
+            f"({bound['python_us']:.0f} us/step): {bound['least_us']:.0f} us/step, at most "
+            f"{bound['steps_per_second']:.0f} steps/s on {record['machine']['cores']} cores, "
+            f"{bound['to_minimal_floor']:.2f} of the minimal serialized floor"
+        )
+
+
+def plumbing_bound(record: dict) -> dict | None:
+    """The least CPU per step of a run whose processes spend, per message, the floor's messaging
+    (with the run's traffic and tags) and the nodes' Python at its hot cost (`wire_path`): no
+    cold caches, no observers, no statuses. None without the figures."""
+    full, minimal = _floor(record, "full", "tagged"), _floor(record, "minimal", "raw")
+    hot = record.get("wire_path")
+    if full is None or minimal is None or hot is None or not full.get("cpu_split"):
+        return None
+    n = record["run"].get("agents") or 0
+    sim, agent = full["cpu_split"]["simulator_us"], full["cpu_split"]["agent_us"]
+    parts = [p for p in cpu_parts.PER_STEP if p != "python"]
+    if n < 1 or any(sim[p] is None or agent[p] is None for p in parts):
+        return None
+    messaging = sum(sim[p] for p in parts) + n * sum(agent[p] for p in parts)
+    python = hot["simulator_us"] + n * hot["agent_us"]
+    least = messaging + python
+    cores = record["machine"]["cores"]
+    return {
+        "messaging_us": messaging,
+        "python_us": python,
+        "least_us": least,
+        "steps_per_second": cores * 1e6 / least,
+        "to_minimal_floor": cores * 1e6 / least / minimal["steps_per_second"],
+    }

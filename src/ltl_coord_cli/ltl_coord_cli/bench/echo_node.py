@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from ltl_coord_core.auth import tags
 from ltl_coord_core.auth.keyfile import TeamKey
 from ltl_coord_core.auth.tags import MessageAuth
+from ltl_coord_ros import cpu_split
 
 STOP_STEP = 2**63
 MARK = 0x0123456789ABCDEF  # step value that locates the step field in a serialized template
@@ -100,6 +101,17 @@ def _per_step_qos(depth: int | None):
 def _cpu() -> float:
     t = os.times()
     return t.user + t.system
+
+
+def _split(node) -> cpu_split.CpuSplit | None:
+    """With LTL_COORD_CPU_SPLIT set, the node's callbacks and publishes timed as a team node's
+    are (`ltl_coord_ros.cpu_split`), the same split reported for the floor."""
+    from ltl_coord_ros import qos
+
+    split = cpu_split.from_environment((qos.OBSERVATION_TOPIC, qos.CONTROL_TOPIC))
+    if split is not None:
+        cpu_split.instrument(node, split)
+    return split
 
 
 def _auth(a: argparse.Namespace) -> MessageAuth:
@@ -240,9 +252,12 @@ def run_sim(a: argparse.Namespace) -> int:
             publish(box.k)
 
     node.create_timer(0.02, tick)
+    split = _split(node)
     executor = _executor(a.executor)
     executor.add_node(node)
     executor.spin_until_future_complete(done, timeout_sec=a.timeout)
+    if split is not None:
+        cpu_split.report_at_exit(split, node.get_fully_qualified_name())
     ok = done.done()
     stop = Observation(step=STOP_STEP)
     # serialized and signed like every observation: a tag-checking agent refuses an unsigned stop
@@ -351,12 +366,15 @@ def run_agent(a: argparse.Namespace) -> int:
         obs_qos,
         raw=a.raw,
     )
+    split = _split(node)
     executor = _executor(a.executor)
     executor.add_node(node)
     try:
         executor.spin_until_future_complete(stop, timeout_sec=a.timeout)
     except KeyboardInterrupt:
         pass
+    if split is not None:
+        cpu_split.report_at_exit(split, node.get_fully_qualified_name())
     cpu = _cpu() - seen.cpu0 if seen.cpu0 is not None else 0.0
     print(
         json.dumps(
