@@ -1,13 +1,19 @@
 """A recorder, or a burst publisher, in a process of its own (so a test can stop it with SIGSTOP).
 
-python recorder_child.py record OUT.mcap TOPIC   # prints `ready`, records until it has
+python recorder_child.py record OUT.mcap TOPIC   # prints `ready` once it has recorded a
+                                                 # first message, records until it has
                                                  # recorded or lost the number of messages
                                                  # read from stdin (at most 60 s), then prints
                                                  # `counts {..}`, `lost {..}`, `report ..`
-python recorder_child.py publish TOPIC N DEPTH   # prints `ready`, publishes N std_msgs/String
-                                                 # on a reliable KEEP_LAST DEPTH writer once a
+python recorder_child.py publish TOPIC N DEPTH   # on a reliable KEEP_LAST DEPTH writer: once a
                                                  # subscriber matched and a line came on stdin,
-                                                 # prints `sent N`, exits when stdin closes
+                                                 # one first message (`primed`); at the next
+                                                 # line N std_msgs/String (`sent N`); exits
+                                                 # when stdin closes
+
+The first message matters: a volatile reader takes the sequence number of the first data or
+heartbeat it receives from a writer as its start, so a reader stopped before either would count
+nothing it missed as lost.
 """
 
 from __future__ import annotations
@@ -24,7 +30,12 @@ def record(out: str, topic: str) -> None:
     recorder = Recorder(out, domain=int(os.environ["ROS_DOMAIN_ID"]), topics=[topic])
     recorder.start()
     ok = recorder.wait_for_topics([topic], timeout=30)
-    print("ready" if ok else "no publisher", flush=True)
+    deadline = time.monotonic() + 30.0
+    while ok and recorder.counts.get(topic, 0) == 0:
+        if time.monotonic() > deadline:
+            ok = False
+        time.sleep(0.01)
+    print("ready" if ok else "no first message", flush=True)
     # the number of messages the publisher sent: wait (bounded) until each is recorded or lost
     expected = int(sys.stdin.readline())
     deadline = time.monotonic() + 60.0
@@ -52,10 +63,12 @@ def publish(topic: str, count: int, depth: int) -> None:
         durability=DurabilityPolicy.VOLATILE,
     )
     pub = node.create_publisher(String, topic, profile)
-    print("ready", flush=True)
     sys.stdin.readline()
     while pub.get_subscription_count() == 0:
         time.sleep(0.01)
+    pub.publish(String(data="first"))
+    print("primed", flush=True)
+    sys.stdin.readline()
     payload = "x" * 200
     for i in range(count):
         pub.publish(String(data=f"{i} {payload}"))

@@ -186,7 +186,10 @@ def test_messages_lost_to_a_stopped_recorder_are_counted_and_reported(tmp_path):
     """The recorder's process is stopped (SIGSTOP) while a reliable KEEP_LAST 5 writer publishes
     20,000 messages: what the writer's history replaced before the recorder took it can never be
     resent. Every message is either in the bag or counted lost (the DDS layer's `message_lost`),
-    some are lost, the bag's metadata names them, and the report is one line saying so."""
+    some are lost, the bag's metadata names them, and the report is one line saying so. The
+    recorder is stopped only once it holds the writer's first message: a volatile reader starts
+    counting at the first sequence number it hears of, so without it the burst's lost messages
+    would be before its start (5 recorded and 0 lost, seen once)."""
     import signal
 
     from mcap.reader import make_reader
@@ -209,8 +212,11 @@ def test_messages_lost_to_a_stopped_recorder_are_counted_and_reported(tmp_path):
     pub = start("publish", topic, str(BURST), str(BURST_DEPTH))
     rec = None
     try:
-        assert pub.stdout.readline().strip() == "ready", pub.stderr.read()
         rec = start("record", str(out), topic)
+        pub.stdin.write("first\n")
+        pub.stdin.flush()
+        assert pub.stdout.readline().strip() == "primed", pub.stderr.read()
+        # the recorder has the writer's first message, so the burst's sequence numbers follow on
         assert rec.stdout.readline().strip() == "ready", rec.stderr.read()
         os.kill(rec.pid, signal.SIGSTOP)
         try:
@@ -221,7 +227,7 @@ def test_messages_lost_to_a_stopped_recorder_are_counted_and_reported(tmp_path):
             os.kill(rec.pid, signal.SIGCONT)
         # the recorder catches up (what the writer still holds, then the gap for the rest) and
         # stops once each message sent is recorded or counted lost
-        rec.stdin.write(f"{BURST}\n")
+        rec.stdin.write(f"{BURST + 1}\n")
         rec.stdin.close()
         lines = dict(line.split(" ", 1) for line in rec.stdout.read().splitlines())
         assert rec.wait(timeout=60) == 0, rec.stderr.read()
@@ -233,9 +239,9 @@ def test_messages_lost_to_a_stopped_recorder_are_counted_and_reported(tmp_path):
     counts = json.loads(lines["counts"])
     lost = json.loads(lines["lost"])
     report = json.loads(lines["report"])
-    print(f"recorded {counts[topic]}, lost {lost.get(topic, 0)} of {BURST}")
+    print(f"recorded {counts[topic]}, lost {lost.get(topic, 0)} of {BURST + 1}")
     assert lost.get(topic, 0) > 0, (counts, lost)
-    assert counts[topic] + lost[topic] == BURST, (counts, lost)
+    assert counts[topic] + lost[topic] == BURST + 1, (counts, lost)
     assert bag_counts(out).get(topic, 0) == counts[topic]
     with open(out, "rb") as stream:
         metadata = {m.name: m.metadata for m in make_reader(stream).iter_metadata()}
