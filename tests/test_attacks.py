@@ -70,28 +70,67 @@ def _run_with(outsider: Outsider, options: RunOptions, on_started=None):
         outsider.join(30.0)
 
 
-def _hold_for(outsider: Outsider):
-    """An `on_started` hook: the lockstep team is held (agent 1 stopped with SIGSTOP: every step
+def _refused_events(out: Path, name: str) -> bool:
+    """The process `name` logged its first refusal on /events: its reader matched the outsider's
+    writer, whose transient-local history (the forged events of before the run) it was then sent."""
+    log = out / f"{name}.log"
+    return log.exists() and "refused a message on /events" in log.read_text()
+
+
+def _hold_for(outsider: Outsider, out: Path):
+    """An `on_started` hook: the lockstep team is held (one agent stopped with SIGSTOP: every step
     waits for it; only a delay, the record is unchanged) while the outsider needs it: once its
     per-step endpoints exist, until the simulator matched its forging publisher and it has seen
-    two of the target's commands (the team let go meanwhile if need be), and until it has replayed
-    an older one of them and sent its forgeries. Conditions, not a length of the run: a short or
-    fast run cannot end before."""
+    two of the target's commands (the team let go meanwhile if need be), until it has replayed
+    an older one of them and sent its forgeries, and until every agent has refused the outsider's
+    events (discovery between two participants can take longer than a short run: one agent of
+    three once ran a whole run without matching the outsider). Agent 1 is the one stopped, and
+    another while agent 1's own refusal is waited for. Conditions, not a length of the run: a
+    short or fast run cannot end before."""
 
     def hook(children) -> None:
-        pid = next(c for c in children if c.name == "agent_1").popen.pid
+        pids = {c.name: c.popen.pid for c in children if c.name.startswith("agent_")}
+        first, others = "agent_1", sorted(set(pids) - {"agent_1"})
         sent = outsider.sent
         _until(lambda: outsider.attached, "the outsider to see the run's clock")
-        os.killpg(pid, signal.SIGSTOP)
+        os.killpg(pids[first], signal.SIGSTOP)
         try:
             _until(lambda: outsider.control_matched, "the simulator to match the outsider's publisher")
             if len(outsider.recorded.control) < 2:
-                os.killpg(pid, signal.SIGCONT)
+                os.killpg(pids[first], signal.SIGCONT)
                 _until(lambda: len(outsider.recorded.control) >= 2, "two of the target's commands")
-                os.killpg(pid, signal.SIGSTOP)
+                os.killpg(pids[first], signal.SIGSTOP)
             _until(
                 lambda: min(sent.replayed_own, sent.forged_commands, sent.replayed_earlier) >= 3,
                 "the outsider's replays and forgeries",
+            )
+            _until(
+                lambda: all(_refused_events(out, name) for name in others),
+                f"{', '.join(others)} to refuse the outsider's events",
+            )
+        finally:
+            os.killpg(pids[first], signal.SIGCONT)
+        os.killpg(pids[others[-1]], signal.SIGSTOP)
+        try:
+            _until(lambda: _refused_events(out, first), f"{first} to refuse the outsider's events")
+        finally:
+            os.killpg(pids[others[-1]], signal.SIGCONT)
+
+    return hook
+
+
+def _hold_for_recording(recorder: Outsider):
+    """An `on_started` hook for the run the outsider records: the team is held (agent 1 stopped)
+    until the outsider's readers matched the target's command writer and an agent's event writer
+    (beside its own), so that the run, however short, gives it commands and events to replay."""
+
+    def hook(children) -> None:
+        pid = next(c for c in children if c.name == "agent_1").popen.pid
+        os.killpg(pid, signal.SIGSTOP)
+        try:
+            _until(
+                lambda: recorder.control_writers >= 1 and recorder.event_writers >= 2,
+                "the outsider's readers to match the team's command and event writers",
             )
         finally:
             os.killpg(pid, signal.SIGCONT)
@@ -105,15 +144,19 @@ def attacked(tmp_path_factory):
     reference = base / "inprocess"
     run_inprocess(load_scenario(FAST), duration=DURATION, out_dir=reference)
     recorder = Outsider(TARGET, attack=False)
-    # long enough for the outsider, made before the team, to be discovered and matched by it
-    earlier = _run_with(recorder, _options(base / "earlier", EARLIER_DURATION))
+    earlier = _run_with(
+        recorder,
+        _options(base / "earlier", EARLIER_DURATION, step_timeout=120.0),
+        _hold_for_recording(recorder),
+    )
     assert earlier.exit_code == 0 and not earlier.cause, earlier
     assert recorder.recorded.control and recorder.recorded.events, "nothing recorded in the earlier run"
     outsider = Outsider(TARGET, attack=True, earlier=recorder.recorded)
+    out = base / "attacked"
     outcome = _run_with(
-        outsider, _options(base / "attacked", DURATION, record=True, step_timeout=120.0), _hold_for(outsider)
+        outsider, _options(out, DURATION, record=True, step_timeout=120.0), _hold_for(outsider, out)
     )
-    return reference, base / "attacked", outcome, outsider
+    return reference, out, outcome, outsider
 
 
 def test_the_attacked_lockstep_run_equals_the_attack_free_run(attacked):
