@@ -50,10 +50,11 @@ class Outsider(NodeThread):
         # (what it sends from then on is delivered: the topic is reliable); the newest step seen
         self.control_matched = False
         self.attached = False  # the per-step endpoints exist (the run's /clock was seen)
-        # writers matched by its readers of the target's control topic and of /events (the latter
-        # counts this node's own events writer too), looked at every FORGE_PERIOD
+        # writers matched by its readers of the target's control topic, of /events (which counts
+        # this node's own events writer too) and of /clock, looked at every FORGE_PERIOD
         self.control_writers = 0
         self.event_writers = 0
+        self.clock_writers = 0
 
     def build(self, node) -> None:
         from rosgraph_msgs.msg import Clock
@@ -160,14 +161,15 @@ class Outsider(NodeThread):
         # publishers, not its readers): a short run is over before a reader made at its start matches
         control_sub = node.create_subscription(ControlInput, control_topic, on_control, qos.COMMAND, raw=True)
         events_sub = node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event, qos.EVENTS, raw=True)
+        node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event_typed, qos.EVENTS)
+        clock_sub = node.create_subscription(Clock, qos.CLOCK_TOPIC, on_clock, qos.CLOCK)
 
         def look() -> None:
             self.control_writers = control_sub.get_publisher_count()
             self.event_writers = events_sub.get_publisher_count()
+            self.clock_writers = clock_sub.get_publisher_count()
 
         node.create_timer(FORGE_PERIOD, look)
-        node.create_subscription(GoalReached, qos.EVENTS_TOPIC, on_event_typed, qos.EVENTS)
-        node.create_subscription(Clock, qos.CLOCK_TOPIC, on_clock, qos.CLOCK)
 
     def _event(self, msg_type, turn: int):
         m = msg_type(agent_id=1, turn=turn, step=1, plan_index=0, point="a1", services=["p1"])

@@ -79,19 +79,27 @@ def _refused_events(out: Path, name: str) -> bool:
 
 def _hold_for(outsider: Outsider, out: Path):
     """An `on_started` hook: the lockstep team is held (one agent stopped with SIGSTOP: every step
-    waits for it; only a delay, the record is unchanged) while the outsider needs it: once its
-    per-step endpoints exist, until the simulator matched its forging publisher and it has seen
-    two of the target's commands (the team let go meanwhile if need be), until it has replayed
-    an older one of them and sent its forgeries, and until every agent has refused the outsider's
-    events (discovery between two participants can take longer than a short run: one agent of
-    three once ran a whole run without matching the outsider). Agent 1 is the one stopped, and
-    another while agent 1's own refusal is waited for. Conditions, not a length of the run: a
-    short or fast run cannot end before."""
+    waits for it; only a delay, the record is unchanged) while the outsider needs it: until its
+    reader of the run's clock matched, then (let go) once its per-step endpoints exist, until the
+    simulator matched its forging publisher and it has seen two of the target's commands (the
+    team let go meanwhile if need be), until it has replayed an older one of them and sent its
+    forgeries, and until every agent has refused the outsider's events (discovery between two
+    participants can take longer than a short run: one agent of three once ran a whole run
+    without matching the outsider). Agent 1 is the one stopped, and another while agent 1's own
+    refusal is waited for. Conditions, not a length of the run: a short or fast run cannot end
+    before."""
 
     def hook(children) -> None:
         pids = {c.name: c.popen.pid for c in children if c.name.startswith("agent_")}
         first, others = "agent_1", sorted(set(pids) - {"agent_1"})
         sent = outsider.sent
+        # the run's clock comes every tenth step: first its writer matched, the team held, then
+        # the team let go until the outsider sees it
+        os.killpg(pids[first], signal.SIGSTOP)
+        try:
+            _until(lambda: outsider.clock_writers >= 1, "the outsider to match the run's clock")
+        finally:
+            os.killpg(pids[first], signal.SIGCONT)
         _until(lambda: outsider.attached, "the outsider to see the run's clock")
         os.killpg(pids[first], signal.SIGSTOP)
         try:
