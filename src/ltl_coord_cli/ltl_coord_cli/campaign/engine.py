@@ -304,7 +304,10 @@ def run_campaign(
             except Exception:  # the scheduler may be gone: nothing left to cancel there
                 pass
             pending.clear()
-        return CampaignStopped(reason, code, len(side.runs), options.runs)
+        # counted from the file once closed (what an interrupt left in its buffer is written then),
+        # not from the table: an interrupt can fall between a run's line and its table entry
+        journal.close()
+        return CampaignStopped(reason, code, journal_file.held_runs(journal.path), options.runs)
 
     try:
         with _terminate_as_interrupt():

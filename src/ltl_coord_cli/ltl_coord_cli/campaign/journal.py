@@ -135,6 +135,12 @@ def read(path: Path) -> Contents:
     return contents
 
 
+def held_runs(path: Path) -> int:
+    """The runs the journal at `path` holds on disk (what a stopped campaign kept: a run is kept
+    once its line is written, whatever the process did after)."""
+    return len(read(path).runs)
+
+
 def _fsync_dir(directory: Path) -> None:
     fd = os.open(directory, os.O_RDONLY)
     try:
@@ -186,4 +192,5 @@ class Journal:
         self._write({"ros": asdict(check)})
 
     def close(self) -> None:
+        """Idempotent: a stopped campaign closes it before counting what it holds."""
         self._fh.close()

@@ -116,6 +116,7 @@ def _check_arguments(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ltl_coord_cli.campaign import cluster, directory, engine, report
+    from ltl_coord_cli.campaign import journal as journal_file
     from ltl_coord_cli.campaign.progress import Progress
 
     _check_arguments(args)
@@ -177,9 +178,10 @@ def run(args: argparse.Namespace) -> int:
             code=stop.code,
         ) from None
     except KeyboardInterrupt:
+        journal.close()  # what the interrupt left in its buffer is on disk before it is counted
+        kept = journal_file.held_runs(journal.path)
         raise CliError(
-            f"interrupted; {len(contents.runs)} of {options.runs} runs kept in {journal.path}; "
-            f"resume with: {resume}",
+            f"interrupted; {kept} of {options.runs} runs kept in {journal.path}; resume with: {resume}",
             code=130,
         ) from None
     finally:
