@@ -10,6 +10,8 @@ python recorder_child.py publish TOPIC N DEPTH   # on a reliable KEEP_LAST DEPTH
                                                  # one first message (`primed`); at the next
                                                  # line N std_msgs/String (`sent N`); exits
                                                  # when stdin closes
+python recorder_child.py flood TOPIC             # std_msgs/String as fast as it can until
+                                                 # stdin closes (prints `sending` first)
 
 The first message matters: a volatile reader takes the sequence number of the first data or
 heartbeat it receives from a writer as its start, so a reader stopped before either would count
@@ -78,8 +80,33 @@ def publish(topic: str, count: int, depth: int) -> None:
     rclpy.try_shutdown()
 
 
+def flood(topic: str) -> None:
+    import selectors
+
+    import rclpy
+    from std_msgs.msg import String
+
+    rclpy.init()
+    node = rclpy.create_node("flood")
+    pub = node.create_publisher(String, topic, 10)
+    watch = selectors.DefaultSelector()
+    watch.register(sys.stdin, selectors.EVENT_READ)
+    print("sending", flush=True)
+    sent = 0
+    while True:
+        pub.publish(String(data=f"{sent}"))
+        sent += 1
+        # stdin is readable once it is closed
+        if sent % 50 == 0 and watch.select(timeout=0):
+            break
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "record":
         record(sys.argv[2], sys.argv[3])
+    elif sys.argv[1] == "flood":
+        flood(sys.argv[2])
     else:
         publish(sys.argv[2], int(sys.argv[3]), int(sys.argv[4]))

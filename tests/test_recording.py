@@ -251,3 +251,76 @@ def test_messages_lost_to_a_stopped_recorder_are_counted_and_reported(tmp_path):
     assert f"Lost by the recorder: {lost[topic]} ({topic} {lost[topic]})" in format_bag_info(info)
     assert report is not None and "\n" not in report
     assert f"lost {lost[topic]} messages ({topic} {lost[topic]})" in report and str(out) in report
+
+
+def test_a_recorder_stopped_while_a_publisher_outpaces_it_has_finished_its_file(tmp_path):
+    """A publisher faster than the recorder takes messages (a live team of many topics, an
+    outsider) keeps sending while the recorder stops: `stop()` returns only once the file is
+    finished, so it reads whole at once, with its summary, and holds what `stop()` counted (the
+    drain's bound itself, with messages always queued, is the next test's)."""
+    import time
+
+    from mcap.reader import make_reader
+
+    from ltl_coord_cli.launch.recording import Recorder
+
+    topic = "/flood"
+    out = tmp_path / "flood.mcap"
+    pub = subprocess.Popen(
+        [sys.executable, str(ROOT / "tests" / "recorder_child.py"), "flood", topic],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    recorder = Recorder(out, domain=int(os.environ["ROS_DOMAIN_ID"]), topics=[topic])
+    try:
+        assert pub.stdout.readline().strip() == "sending", pub.stderr.read()
+        recorder.start()
+        assert recorder.wait_for_topics([topic], timeout=30)
+        while recorder.counts.get(topic, 0) < 100:  # the publisher is heard
+            assert pub.poll() is None, pub.stderr.read()
+            time.sleep(0.05)
+        counts = recorder.stop()
+        assert pub.poll() is None, "the publisher stopped before the recorder did"
+    finally:
+        pub.stdin.close()
+        pub.wait(timeout=30)
+    assert recorder._thread is not None and not recorder._thread.is_alive()
+    with open(out, "rb") as stream:
+        reader = make_reader(stream)
+        assert reader.get_summary() is not None
+        assert sum(1 for _ in reader.iter_messages()) == counts[topic] >= 100
+
+
+SPIN = 2.0**-8  # [s] of the fake clock per spin
+
+
+class _Flooded:
+    """A recording observer whose every spin delivers one more message and takes 2**-8 s of a
+    fake clock (exact in binary): the recorder always has something queued (a publisher faster
+    than it)."""
+
+    def __init__(self, recorder, clock: list[float]):
+        self.recorder, self.clock, self.spins = recorder, clock, 0
+        self.executor = self
+
+    def spin_once(self, timeout_sec: float) -> None:
+        self.spins += 1
+        if self.spins > 100_000:
+            raise AssertionError("the drain does not end while messages keep coming")
+        self.clock[0] += SPIN  # [s]
+        self.recorder.counts["/flood"] += 1
+
+
+def test_the_drain_ends_at_its_deadline_while_messages_keep_coming(monkeypatch):
+    from ltl_coord_cli.launch import recording
+
+    clock = [100.0]
+    monkeypatch.setattr(recording.time, "monotonic", lambda: clock[0])
+    recorder = recording.Recorder("unused.mcap")
+    recorder.counts["/flood"] = 0
+    obs = _Flooded(recorder, clock)
+    recorder._drain(obs)
+    # one spin per SPIN until DRAIN_MAX has passed
+    assert obs.spins == recording.DRAIN_MAX / SPIN

@@ -8,11 +8,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
 
 from ltl_coord_cli.errors import CliError
+from ltl_coord_core.exit_codes import ExitCode
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -45,7 +47,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_record(args: argparse.Namespace) -> int:
-    from ltl_coord_cli.launch.recording import Recorder
+    from ltl_coord_cli.launch.recording import Recorder, RecorderStuck
     from ltl_coord_cli.launch.ros_graph import domain_id
 
     def interrupt(signum, frame):
@@ -63,8 +65,12 @@ def run_record(args: argparse.Namespace) -> int:
             time.sleep(0.1)
     except KeyboardInterrupt:
         pass
-    finally:
+    try:
         counts = recorder.stop()
+    except RecorderStuck as exc:
+        print(f"ltl-coord bag record: error: {exc}", file=sys.stderr, flush=True)
+        # the recording thread is still inside DDS: the interpreter's teardown would abort on it
+        os._exit(ExitCode.FAULT)
     print(f"recorded {sum(counts.values())} messages on {len(counts)} topics into {args.out}")
     for topic, why in sorted(recorder.skipped.items()):
         print(f"  not recorded: {topic} ({why})")

@@ -448,7 +448,7 @@ def run_distributed(
                 if not why and options.record:
                     with process_environment(dds), network.observer_host():
                         recorder = _start_recording(out_dir, domain_id, options)
-                    resources.callback(_stop_recording, recorder, stream)
+                    resources.callback(_stop_recording, recorder, stream, outcome)
                 why = why or call_start(observer, team, expected, deadline, spin)
                 if why:
                     raise StartFailed(f"the run did not start within {options.startup_timeout:g} s ({why})")
@@ -508,9 +508,19 @@ def _announce(
     stream.flush()
 
 
-def _stop_recording(recorder: Recorder, stream: IO[str]) -> None:
-    """The recorder's teardown: the file closed, and a warning when it lost messages."""
-    recorder.stop()
+def _stop_recording(recorder: Recorder, stream: IO[str], outcome: RunOutcome) -> None:
+    """The recorder's teardown: the file closed, and a warning when it lost messages; a file
+    left unfinished is the run's fault (exit 3)."""
+    from ltl_coord_cli.launch.recording import RecorderStuck
+
+    try:
+        recorder.stop()
+    except RecorderStuck as exc:
+        stream.write(f"run: error: {exc}\n")
+        stream.flush()
+        outcome.exit_code = ExitCode.FAULT
+        outcome.cause = outcome.cause or str(exc)
+        return
     report = recorder.lost_report()
     if report:
         stream.write(f"run: warning: {report}\n")

@@ -43,7 +43,14 @@ DRAIN_QUIET = 0.3  # [s] without a message before a stopping recorder closes its
 # [s] at most that long draining: a live team never falls quiet (a recording stopped by hand
 # takes this long more), a finished run's backlog on a loaded host takes a fraction of it
 DRAIN_MAX = 2.0
+# [s] a stopping recorder has to finish its file: the drain, the file's summary and the node's
+# teardown took 0.6-2.2 s with the paper team live and both cores busy
+STOP_TIMEOUT = 60.0
 READER_DEPTH = 20000  # samples queued per topic while the recorder catches up (bursts, load)
+
+
+class RecorderStuck(RuntimeError):
+    """The recording thread did not end after `Recorder.stop`: its file is incomplete."""
 
 
 def _rmw_time(duration) -> dict[str, int]:
@@ -113,15 +120,23 @@ class Recorder:
     def start(self) -> None:
         self._thread = threading.Thread(target=self._main, name="ltl-coord-recorder", daemon=True)
         self._thread.start()
-        self._ready.wait(30.0)
+        if not self._ready.wait(STOP_TIMEOUT):
+            raise RecorderStuck(f"recorder: {self.out_path} was not opened within {STOP_TIMEOUT:g} s")
         if self._error is not None:
             raise self._error
 
     def stop(self) -> dict[str, int]:
-        """Drain, close the file; the message count per topic."""
+        """Drain, close the file; the message count per topic. Returns once the file is finished
+        (the drain is bounded by `DRAIN_MAX`); RecorderStuck when the recording thread has not
+        ended within `STOP_TIMEOUT` [s] (the file is then incomplete)."""
         self._stop.set()
         if self._thread is not None:
-            self._thread.join(30.0)
+            self._thread.join(STOP_TIMEOUT)
+            if self._thread.is_alive():
+                raise RecorderStuck(
+                    f"recorder: {self.out_path} was not finished within {STOP_TIMEOUT:g} s of the "
+                    "stop; the file is incomplete"
+                )
         if self._error is not None:
             raise self._error
         return dict(self.counts)
@@ -188,7 +203,8 @@ class Recorder:
             seen = sum(self.counts.values()) + sum(self.lost.values())
             if seen != last:
                 last, quiet_since = seen, now
-            elif now - quiet_since >= DRAIN_QUIET or now >= deadline:
+            # the deadline holds also while messages keep coming (a live team, another publisher)
+            if now - quiet_since >= DRAIN_QUIET or now >= deadline:
                 return
 
     def _discover(self, obs, writer) -> None:
