@@ -51,6 +51,7 @@ from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.planner import NoPlanError
 from ltl_coord_core.planning import agent_spec, plan_agent
 from ltl_coord_core.scenario import load_scenario
+from ltl_coord_core.stuck_discovery import Patience
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Observation, Plan, ResumeRequest
 from ltl_coord_msgs.msg import Restore as RestoreMsg
 from ltl_coord_ros import cdr_wire, conversions, qos
@@ -61,6 +62,13 @@ WARN_THROTTLE = 5.0  # [s] of wall time between two warnings of the same kind
 # [s] wall between two resume requests before the first answer: the simulator starts time on the
 # team's first requests, so this is part of every run's start-up
 RESUME_REQUEST_PERIOD = 0.1
+# [s] wall without the simulator's endpoints matched before the log names those missing (and
+# again every this long)
+UNMATCHED_NOTE = 5.0
+# [s] wall with only part of the simulator's endpoints matched before this process joins again
+# with a new participant (`stuck_discovery`); twice as long after each renewal
+RENEW_AFTER = 10.0
+ENDPOINTS = 4  # the simulator's endpoints an agent matches before its first request (`_unmatched`)
 WATCHDOG_PERIOD = 0.1  # [s] wall between two watchdog checks: detection within state_timeout + this
 ZERO_COMMAND_ACK = 0.5  # [s] wall the watchdog's zero command may take to be acknowledged before exit
 
@@ -71,7 +79,7 @@ def _plan_word(steps: Any) -> str:
 
 
 class AgentNode(Node):
-    def __init__(self) -> None:
+    def __init__(self, patience: Patience | None = None) -> None:
         # No parameter services: the parameters are read-only and read once at start; without
         # the 6 services every executor wake-up (3 per control step) has less to look at.
         super().__init__("agent", start_parameter_services=False)
@@ -99,6 +107,9 @@ class AgentNode(Node):
         self.status = AgentStatus(agent_id=p.agent_id, priority=spec.priority)  # reused
         self.team = TeamAuth(self, p.team_key)
         self.request_id = secrets.randbits(64)  # this process's resume requests; echoed by the restore
+        self.started_at = time.monotonic()  # [s]
+        self.patience = patience if patience is not None else Patience(RENEW_AFTER)
+        self.renew = False  # set with `done`: main() joins again with a new participant
         ns = self.get_namespace()
         self.observation_topic, self.restore_topic = (
             f"{ns}/{qos.OBSERVATION_TOPIC}",
@@ -205,24 +216,45 @@ class AgentNode(Node):
         self._publish(self.session.offer_restore(conversions.restore_of_msg(m)))
 
     def _request_resume(self) -> None:
-        if self.session.wants_resume and self._matched():
+        if not self.session.wants_resume:
+            return
+        unmatched = self._unmatched()
+        if not unmatched:
             request = ResumeRequest(agent_id=self.params.agent_id, request_id=self.request_id)
             self.team.publish(tags.RESUME, self.resume_pub, request)
-
-    def _matched(self) -> bool:
-        """Every per-step endpoint is matched from this side. Only then is a request sent: the
-        answer it brings (restore, the step again) is answered at once, and a reliable command
-        published before this process knows the simulator's reader would be lost, leaving the
-        step unanswered with no further request to bring it again."""
-        return (
-            min(
-                self.resume_pub.get_subscription_count(),
-                self.control_pub.get_subscription_count(),
-                self.restore_sub.get_publisher_count(),
-                self.observation_sub.get_publisher_count(),
+            return
+        now = time.monotonic()
+        if now - self.started_at >= UNMATCHED_NOTE:
+            self.get_logger().warn(
+                f"not matched yet from this side: {', '.join(unmatched)}",
+                throttle_duration_sec=UNMATCHED_NOTE,
             )
-            > 0
-        )
+        # part of the simulator's endpoints matched and the rest not: this participant's discovery
+        # is stuck (none matched: the simulator is not up yet)
+        waited = self.patience.wait
+        if self.patience.due(now, len(unmatched) < ENDPOINTS) and not self.done.done():
+            self.get_logger().warn(
+                f"{', '.join(unmatched)} still not matched after {waited:g} s: "
+                f"joining again with a new participant (renewal {self.patience.renewals})"
+            )
+            self.renew = True
+            self.done.set_result(ExitCode.OK)
+
+    def _unmatched(self) -> list[str]:
+        """The per-step endpoints not matched from this side. A request is sent only once there is
+        none: the answer it brings (restore, the step again) is answered at once, and a reliable
+        command published before this process knows the simulator's reader would be lost, leaving
+        the step unanswered with no further request to bring it again."""
+        return [
+            name
+            for name, count in (
+                ("resume reader", self.resume_pub.get_subscription_count()),
+                ("control reader", self.control_pub.get_subscription_count()),
+                ("restore writer", self.restore_sub.get_publisher_count()),
+                ("observation writer", self.observation_sub.get_publisher_count()),
+            )
+            if count < 1
+        ]
 
     def _check_watchdog(self) -> None:
         cmd = self.session.check_watchdog() if not self.done.done() else None
@@ -300,6 +332,14 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = AgentNode()
         spin_until_done(node, node.done)
+        while node.renew:  # the same process, a new participant: nothing was answered yet
+            patience = node.patience
+            node.destroy_node()
+            node = None
+            rclpy.try_shutdown()
+            rclpy.init(args=args)
+            node = AgentNode(patience)
+            spin_until_done(node, node.done)
         code = node.exit_code
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

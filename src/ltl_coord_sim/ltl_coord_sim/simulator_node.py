@@ -150,23 +150,28 @@ class SimulatorNode(Node):
 
     # -- start -------------------------------------------------------------------------------
 
-    def unmatched_agents(self) -> list[int]:
-        """Agents not ready for step 0: their observation, control or status topic is not matched
-        yet from this side, or their process has not said it is matched from its own side (its
-        first resume request, `TeamSession.unready`)."""
+    def unmatched_agents(self) -> dict[int, list[str]]:
+        """Agents not ready for step 0, each with what it lacks: its observation, control or status
+        topic not matched yet from this side, or its process has not said it is matched from its
+        own side (`ready`: its first resume request, `TeamSession.unready`)."""
         out = self.out
         unready = set(self.session.unready())
-        return [
-            a
-            for r, a in enumerate(self.sim.ids)
-            if a in unready
-            or min(
-                out.observation[r].get_subscription_count(),
-                self.control_subs[r].get_publisher_count(),
-                self.status_subs[r].get_publisher_count(),
-            )
-            < 1
-        ]
+        missing: dict[int, list[str]] = {}
+        for r, a in enumerate(self.sim.ids):
+            lacks = [
+                name
+                for name, count in (
+                    ("observation", out.observation[r].get_subscription_count()),
+                    ("control", self.control_subs[r].get_publisher_count()),
+                    ("status", self.status_subs[r].get_publisher_count()),
+                )
+                if count < 1
+            ]
+            if a in unready:
+                lacks.append("ready")
+            if lacks:
+                missing[a] = lacks
+        return missing
 
     def _on_start(self, request: Start.Request, response: Start.Response) -> Start.Response:
         """Time starts once every agent is matched; the reply is signed (`tags.STARTED`)."""
@@ -174,10 +179,10 @@ class SimulatorNode(Node):
             response.success = False
             response.message = "refused: the request does not carry the team's tag"
             return signed_message(self.team.auth, tags.STARTED, response)
-        missing = [] if self.session.started else self.unmatched_agents()
+        missing = {} if self.session.started else self.unmatched_agents()
         response.success = not missing
         response.message = (
-            f"waiting for agents {', '.join(map(str, missing))}"
+            "waiting for agents " + ", ".join(f"{a} ({' '.join(lacks)})" for a, lacks in missing.items())
             if missing
             else "already running"
             if self.session.started

@@ -21,37 +21,56 @@ def another_simulator(domain_id: int) -> str:
     return f"another simulator answers /simulator/start on ROS_DOMAIN_ID={domain_id}"
 
 
+SERVICE_UNAVAILABLE = "start service not available yet"
+
+
 class RunObserver:
     """A small rclpy node in its own context: graph discovery, the start call, progress."""
 
     def __init__(self, domain_id: int, key: TeamKey | None) -> None:
         import rclpy
+
+        from ltl_coord_msgs.srv import Start
+        from ltl_coord_ros.team_auth import signed_message
+
+        self.rclpy = rclpy
+        self.domain_id = domain_id
+        self.sim_time = 0.0
+        self.events: dict[int, GoalReached] = {}
+        self.monitor: MonitorStatus | None = None  # the latest: realtime late/missing shares, rate
+        self.auth = MessageAuth(key)
+        # the request is the same at every call: signed once (the simulator refuses an unsigned one)
+        self.start_request = signed_message(self.auth, tags.START, Start.Request())
+        self.refused_replies = 0  # start replies without the team's tag (another simulator's)
+        self._open()
+
+    def _open(self) -> None:
+        """A new context, participant and node (the process environment is read here)."""
+        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from rosgraph_msgs.msg import Clock
 
         from ltl_coord_msgs.msg import GoalReached, MonitorStatus
         from ltl_coord_msgs.srv import Start
         from ltl_coord_ros import qos
-        from ltl_coord_ros.team_auth import signed_message
 
-        self.rclpy = rclpy
-        self.domain_id = domain_id
+        rclpy = self.rclpy
         self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            context=self.context, domain_id=self.domain_id, signal_handler_options=SignalHandlerOptions.NO
+        )
         self.node = rclpy.create_node("ltl_coord_run", context=self.context)
-        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.sim_time = 0.0
-        self.events: dict[int, GoalReached] = {}
         self.node.create_subscription(Clock, qos.CLOCK_TOPIC, self._on_clock, qos.CLOCK)
         self.node.create_subscription(GoalReached, qos.EVENTS_TOPIC, self._on_event, qos.EVENTS)
-        self.monitor: MonitorStatus | None = None  # the latest: realtime late/missing shares, rate
         self.node.create_subscription(MonitorStatus, qos.MONITOR_TOPIC, self._on_monitor, qos.OBSERVER)
         self.start_client = self.node.create_client(Start, qos.START_SERVICE)
-        self.auth = MessageAuth(key)
-        # the request is the same at every call: signed once (the simulator refuses an unsigned one)
-        self.start_request = signed_message(self.auth, tags.START, Start.Request())
-        self.refused_replies = 0  # start replies without the team's tag (another simulator's)
+
+    def renew(self) -> None:
+        """Join again with a new participant (`stuck_discovery`); what was received is kept."""
+        self.close()
+        self._open()
 
     def _on_event(self, m: GoalReached) -> None:
         self.events.setdefault(m.turn, m)  # the first copy of each turn
@@ -71,7 +90,7 @@ class RunObserver:
     def request_start(self, timeout: float):
         """(started, message) of one call of the simulator's start service."""
         if not self.start_client.service_is_ready():
-            return False, "start service not available yet"
+            return False, SERVICE_UNAVAILABLE
         future = self.start_client.call_async(self.start_request)
         deadline = time.monotonic() + timeout
         while not future.done() and time.monotonic() < deadline:

@@ -57,7 +57,7 @@ from ltl_coord_cli.launch.node_commands import (
     bridge_command,
     simulator_command,
 )
-from ltl_coord_cli.launch.observer import RunObserver, another_simulator
+from ltl_coord_cli.launch.observer import SERVICE_UNAVAILABLE, RunObserver, another_simulator
 from ltl_coord_cli.launch.options import RunOptions
 from ltl_coord_cli.launch.processes import Child, TeamProcesses, describe_exit
 from ltl_coord_cli.launch.progress import Progress
@@ -65,6 +65,7 @@ from ltl_coord_cli.launch.sros2 import enclave_of
 from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, TeamKey, read_key_file, write_key_file
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.scenario import load_scenario
+from ltl_coord_core.stuck_discovery import Patience
 
 if TYPE_CHECKING:
     from ltl_coord_cli.launch.recording import Recorder
@@ -74,6 +75,9 @@ BRIDGE_NODE = ("foxglove_bridge", "/")
 # [s] wall between two looks at the graph / two start calls before the start: what the start
 # waits beyond the last match at most (graph changes wake no callback, so this is polled)
 STARTUP_POLL = 0.05
+# [s] wall every node in the graph but the start service unmatched before the observer joins again
+# with a new participant (`stuck_discovery`)
+RENEW_AFTER = 5.0
 
 __all__ = ["Child", "RunOptions", "RunOutcome", "run_distributed"]
 
@@ -273,10 +277,14 @@ def call_start(
     expected: set[tuple[str, str]],
     deadline: float,
     spin: Callable[[float], None],
+    renew: Callable[[], None],
 ) -> str:
     """Stage 8: the start call until the simulator accepts it (''), at least once, or until
     `deadline` has passed (then its last answer); a node that left the graph meanwhile is waited
-    for again."""
+    for again. Every node in the graph but the start service not matched for RENEW_AFTER [s]
+    (twice as long after each time): `renew` gives the observer a new participant
+    (`stuck_discovery`)."""
+    patience = Patience(RENEW_AFTER)
     while True:
         missing = wait_for_nodes(observer, team, expected, deadline, spin)
         if missing:
@@ -286,6 +294,8 @@ def call_start(
             return ""
         if time.monotonic() >= deadline:
             return message
+        if patience.due(time.monotonic(), message == SERVICE_UNAVAILABLE):
+            renew()
         spin(STARTUP_POLL)
 
 
@@ -449,7 +459,17 @@ def run_distributed(
                     with process_environment(dds), network.observer_host():
                         recorder = _start_recording(out_dir, domain_id, options)
                     resources.callback(_stop_recording, recorder, stream, outcome)
-                why = why or call_start(observer, team, expected, deadline, spin)
+
+                def renew_observer() -> None:
+                    with process_environment(observer_env), network.observer_host():
+                        observer.renew()
+                    stream.write(
+                        "run: warning: every node is up but the start service is still not matched: "
+                        "the observer joined again with a new participant\n"
+                    )
+                    stream.flush()
+
+                why = why or call_start(observer, team, expected, deadline, spin, renew_observer)
                 if why:
                     raise StartFailed(f"the run did not start within {options.startup_timeout:g} s ({why})")
                 if observer.refused_replies:
