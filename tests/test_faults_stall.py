@@ -106,7 +106,11 @@ def test_realtime_stall_longer_than_the_step_timeout_stops_the_run_naming_the_ag
     outcome = _run(scenario, out, "realtime", 30.0, ["stall-agents:2,5@2+8"], step_timeout=2.0)
     assert outcome.exit_code == 3, outcome.cause
     summary = rundir.read_summary(out)
-    assert sorted(summary["timed_out_agents"]) == [2, 5], summary["stop_reason"]
+    # the two stopped together: the one whose last command came first times out, the other is
+    # named with it (its last command a step later, its held command expired by then)
+    timed_out, silent = summary["timed_out_agents"], summary["silent_agents"]
+    assert timed_out and sorted(timed_out + silent) == [2, 5], summary["stop_reason"]
     assert "sent no command for 2 s" in summary["stop_reason"]
+    assert all(f"agent_{a} silent too for" in summary["stop_reason"] for a in silent), summary["stop_reason"]
     _no_violation(summary)  # they braked and held until the timeout named them
     assert any("the run ended" in line or "SIGCONT" in line for line in outcome.faults), outcome.faults

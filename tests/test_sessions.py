@@ -220,6 +220,41 @@ def test_realtime_silent_agent_stops_the_run(scenario):
     assert session.timed_out == [session.sim.ids[0]] and session.exit_code == ExitCode.FAULT
 
 
+def test_realtime_timeout_names_the_agent_stopped_a_step_later_with_it(scenario):
+    """Two agents stop at nearly the same time, one of them a few steps after the other: when the
+    first one's silence passes the timeout, the second (silent a few steps less, its held command
+    long expired) is named with it; the agents still answering are not. A timeout of 0.3 s: the
+    robots braking on their held commands' laws keep every invariant that long."""
+    timeout = 0.3  # [s] of the manual clock
+    clock = ManualClock(100.0)
+    config = SessionConfig("inprocess", "realtime", timeout, rate=1.0)
+    session = TeamSession(TeamStepper(scenario, duration=1.0), config, clock)
+    session.start()
+    sim = session.sim
+    first, second = 1, 3  # rows: their last commands answer steps 0 and LAST
+    last = 5
+    answering = [r for r in range(sim.n) if r not in (first, second)]
+    for r in range(sim.n):
+        session.offer_command(r, _command(sim.ids[r], 0, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+    while session.exit_code == ExitCode.OK:
+        clock.advance(sim.period)
+        session.tick_realtime()
+        for r in answering + ([second] if sim.k <= last else []):
+            session.offer_command(r, _command(sim.ids[r], sim.k, MODE_ACTIVE if r == 0 else MODE_PASSIVE))
+        if sim.k == last:
+            second_answered = clock.now()
+        session.housekeeping()
+        assert clock.now() < 100.0 + 2 * timeout, "no timeout"
+    assert session.timed_out == [sim.ids[first]] and session.silent_too == [sim.ids[second]]
+    assert sim.stop_reason == (
+        f"agent_{sim.ids[first]} sent no command for {timeout:g} s; agent_{sim.ids[second]} silent too "
+        f"for {clock.now() - second_answered:.2f} s, its held command expired (last: step {last})"
+    )
+    summary, code = session.finish({})
+    assert code == ExitCode.FAULT
+    assert (summary["timed_out_agents"], summary["silent_agents"]) == ([sim.ids[first]], [sim.ids[second]])
+
+
 def test_conflict_report_is_a_hybrid_violation_once(scenario):
     session, _ = _session(scenario)
     session.start()

@@ -203,6 +203,8 @@ class Summary(TypedDict):
     handover_overlap_steps: NotRequired[int]
     longest_handover_overlap: NotRequired[float]
     timed_out_agents: NotRequired[list[int]]
+    # realtime, at a step-timeout stop: other agents whose held command had expired then
+    silent_agents: NotRequired[list[int]]
     dropped_messages: NotRequired[dict[str, int]]
     real_time_factor: NotRequired[float | None]
     # the realtime overload rules (`sim.overload.OVERLOAD_KEYS`); every summary the session writes

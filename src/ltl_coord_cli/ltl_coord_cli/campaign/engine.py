@@ -77,8 +77,10 @@ class Task:
 
 
 @contextmanager
-def _terminate_as_interrupt() -> Iterator[None]:
-    """SIGTERM (a batch system ending the job) handled like Ctrl-C while the block runs."""
+def _signals_as_interrupt() -> Iterator[None]:
+    """Ctrl-C (SIGINT) and SIGTERM (a batch system ending the job) raise KeyboardInterrupt while
+    the block runs. SIGINT too is set here: a process started in the background of a script
+    inherits it ignored, and Python then raises nothing for it (`ltl-coord run` does the same)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -86,11 +88,12 @@ def _terminate_as_interrupt() -> Iterator[None]:
     def _raise(signum: int, frame: object) -> None:
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, _raise)
+    previous = {sig: signal.signal(sig, _raise) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _deaths(exc: BaseException) -> str:
@@ -310,7 +313,7 @@ def run_campaign(
         return CampaignStopped(reason, code, journal_file.held_runs(journal.path), options.runs)
 
     try:
-        with _terminate_as_interrupt():
+        with _signals_as_interrupt():
             look_at_cluster()
             progress.tick(force=True)
             while todo or ros_todo or pending or suspects:

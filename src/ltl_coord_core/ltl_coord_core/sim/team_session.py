@@ -116,6 +116,7 @@ SESSION_KEYS = (
     "handover_overlap_steps",
     "longest_handover_overlap",
     "timed_out_agents",
+    "silent_agents",
     "dropped_messages",
     "event_conflicts",
     "real_time_factor",
@@ -206,6 +207,10 @@ class CommandPolicy(Protocol):
         """(N,) the rows whose held command `applied` replaces over the hold from `t_ns` [ns]."""
         ...
 
+    def expired(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
+        """(N,) the rows whose held command is too old to apply at `t_ns` [ns] (none if no bound)."""
+        ...
+
 
 class HoldLatest:
     """Each agent's newest command, however old (zero force, passive, before the first)."""
@@ -215,6 +220,9 @@ class HoldLatest:
 
     def replaced(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
         return held.brake.copy()
+
+    def expired(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
+        return np.zeros_like(held.brake)
 
 
 class BoundedHold:
@@ -241,7 +249,10 @@ class BoundedHold:
         return u, modes, held.brakes(expired)
 
     def replaced(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
-        return self.guard.bound.expired_at(self._answered(held), t_ns, self.period_ns) | held.brake
+        return self.expired(held, t_ns) | held.brake
+
+    def expired(self, held: HeldCommands, t_ns: int) -> NDArray[np.bool_]:
+        return self.guard.bound.expired_at(self._answered(held), t_ns, self.period_ns)
 
     def _answered(self, held: HeldCommands) -> NDArray[np.int64]:
         """(N,) t of the observation each held command answers [ns]; -T before the first."""
@@ -310,6 +321,9 @@ class TeamSession:
         self.conflicts_by_agent = [0] * n
         self.event_conflicts = 0
         self.timed_out: list[int] = []
+        # realtime, at a step-timeout stop: the other agents already silent for longer than their
+        # held commands last (stopped at the same moment, they would time out a step or two later)
+        self.silent_too: list[int] = []
         # before time starts: the rows whose process asked to resume, which it does once every
         # per-step endpoint is matched from its side (the simulator's side is its own to check)
         self.ready = [False] * n
@@ -754,18 +768,25 @@ class TeamSession:
             )
             self._stop_fault(f"{who} did not answer step {sim.k} within {timeout:g} s")
         elif not self.lockstep and bool(np.any(now - self.held.wall > timeout)):
-            silent = np.flatnonzero(now - self.held.wall > timeout)
+            held = self.held
+            timed_out = now - held.wall > timeout
+            silent = np.flatnonzero(timed_out)
+            too = np.flatnonzero(self.policy.expired(held, sim.t_ns) & ~timed_out)
             self.timed_out = [int(sim.ids[r]) for r in silent]
+            self.silent_too = [int(sim.ids[r]) for r in too]
             who = ", ".join(f"agent_{a}" for a in self.timed_out)
-            last = ", ".join(
-                f"step {self.held.step[r]}" if self.held.step[r] >= 0 else "none" for r in silent
+            last = ", ".join(f"step {held.step[r]}" if held.step[r] >= 0 else "none" for r in silent)
+            also = "".join(
+                f"; agent_{sim.ids[r]} silent too for {now - held.wall[r]:.2f} s, its held command "
+                f"expired (last: step {held.step[r]})"
+                for r in too
             )
             self._note(
                 "error",
                 f"{who} sent no command for {timeout:g} s (last: {last}; "
-                f"t = {sim.time:.2f} s): stopping the run",
+                f"t = {sim.time:.2f} s){also}: stopping the run",
             )
-            self._stop_fault(f"{who} sent no command for {timeout:g} s")
+            self._stop_fault(f"{who} sent no command for {timeout:g} s{also}")
         return False
 
     def _stop_fault(self, reason: str) -> None:
@@ -823,6 +844,7 @@ class TeamSession:
             "handover_overlap_steps": sim.overlap_steps,
             "longest_handover_overlap": sim.longest_overlap,
             "timed_out_agents": self.timed_out,
+            "silent_agents": self.silent_too,
             "dropped_messages": {str(a): c for a, c in sorted(self.dropped_by_agent.items())},
             "event_conflicts": self.event_conflicts,
             "real_time_factor": sim.time / wall if wall > 0 else None,
