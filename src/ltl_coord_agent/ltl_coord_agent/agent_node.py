@@ -65,9 +65,12 @@ RESUME_REQUEST_PERIOD = 0.1
 # [s] wall without the simulator's endpoints matched before the log names those missing (and
 # again every this long)
 UNMATCHED_NOTE = 5.0
-# [s] wall with only part of the simulator's endpoints matched before this process joins again
-# with a new participant (`stuck_discovery`); twice as long after each renewal
+# [s] wall with part of the simulator's endpoints matched and no further one for that long before
+# this process joins again with a new participant (`stuck_discovery`; twice as long after each
+# renewal): RENEW_AFTER, or RENEW_PER_PARTICIPANT per participant of the team if more (a large
+# team's discovery is slow, not stuck: 50 agents renewing at 10 s under load never started)
 RENEW_AFTER = 10.0
+RENEW_PER_PARTICIPANT = 0.5
 ENDPOINTS = 4  # the simulator's endpoints an agent matches before its first request (`_unmatched`)
 WATCHDOG_PERIOD = 0.1  # [s] wall between two watchdog checks: detection within state_timeout + this
 ZERO_COMMAND_ACK = 0.5  # [s] wall the watchdog's zero command may take to be acknowledged before exit
@@ -108,7 +111,10 @@ class AgentNode(Node):
         self.team = TeamAuth(self, p.team_key)
         self.request_id = secrets.randbits(64)  # this process's resume requests; echoed by the restore
         self.started_at = time.monotonic()  # [s]
-        self.patience = patience if patience is not None else Patience(RENEW_AFTER)
+        participants = len(scenario.agents) + 2  # the agents, the simulator, the run's observer
+        first = max(RENEW_AFTER, RENEW_PER_PARTICIPANT * participants)
+        self.patience = patience if patience is not None else Patience(first)
+        self.last_unmatched: list[str] = []
         self.renew = False  # set with `done`: main() joins again with a new participant
         ns = self.get_namespace()
         self.observation_topic, self.restore_topic = (
@@ -229,12 +235,14 @@ class AgentNode(Node):
                 f"not matched yet from this side: {', '.join(unmatched)}",
                 throttle_duration_sec=UNMATCHED_NOTE,
             )
-        # part of the simulator's endpoints matched and the rest not: this participant's discovery
-        # is stuck (none matched: the simulator is not up yet)
+        # part of the simulator's endpoints matched, the rest not and none more since the last look:
+        # this participant's discovery is stuck (none matched: the simulator is not up yet)
+        stuck = len(unmatched) < ENDPOINTS and unmatched == self.last_unmatched
+        self.last_unmatched = unmatched
         waited = self.patience.wait
-        if self.patience.due(now, len(unmatched) < ENDPOINTS) and not self.done.done():
+        if self.patience.due(now, stuck) and not self.done.done():
             self.get_logger().warn(
-                f"{', '.join(unmatched)} still not matched after {waited:g} s: "
+                f"{', '.join(unmatched)} still not matched, and nothing more for {waited:g} s: "
                 f"joining again with a new participant (renewal {self.patience.renewals})"
             )
             self.renew = True

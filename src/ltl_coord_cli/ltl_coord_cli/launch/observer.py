@@ -87,9 +87,12 @@ class RunObserver:
     def missing_nodes(self, expected: set[tuple[str, str]]) -> set[tuple[str, str]]:
         return expected - set(self.node.get_node_names_and_namespaces())
 
+    def start_service_ready(self) -> bool:
+        return bool(self.start_client.service_is_ready())
+
     def request_start(self, timeout: float):
         """(started, message) of one call of the simulator's start service."""
-        if not self.start_client.service_is_ready():
+        if not self.start_service_ready():
             return False, SERVICE_UNAVAILABLE
         future = self.start_client.call_async(self.start_request)
         deadline = time.monotonic() + timeout

@@ -78,6 +78,11 @@ STARTUP_POLL = 0.05
 # [s] wall every node in the graph but the start service unmatched before the observer joins again
 # with a new participant (`stuck_discovery`)
 RENEW_AFTER = 5.0
+# [s] wall with nodes missing from the observer's graph and none added before it joins again:
+# GRAPH_RENEW_AFTER, or GRAPH_RENEW_PER_PARTICIPANT per participant of the team if more (50
+# agents still planning under load add none for a while)
+GRAPH_RENEW_AFTER = 10.0
+GRAPH_RENEW_PER_PARTICIPANT = 0.5
 
 __all__ = ["Child", "RunOptions", "RunOutcome", "run_distributed"]
 
@@ -90,6 +95,30 @@ class RunOutcome:
     children: list[Child] = field(default_factory=list)
     sim_code: int | None = None
     faults: list[str] = field(default_factory=list)  # what the fault injector did, one line each
+
+
+@dataclass
+class ObserverRenewal:
+    """What the observer does when its discovery looks stuck (`stuck_discovery`). Its graph stopped
+    growing with nodes still missing (`graph`): with the start service matched, the start is asked
+    for anyway (the simulator checks every agent's topics itself; measured: 2 agents of 50 missing
+    from the graph of a new observer too, while they had matched the simulator), else the observer
+    joins again with a new participant. Every node up but the start service not matched
+    (`service`): it joins again. `renew(why)` and `note(why)` write one warning line each."""
+
+    renew: Callable[[str], None]
+    note: Callable[[str], None]
+    graph: Patience
+    service: Patience = field(default_factory=lambda: Patience(RENEW_AFTER))
+    graph_given_up: bool = False  # the start is asked for without the whole graph
+
+    @classmethod
+    def for_team(
+        cls, renew: Callable[[str], None], note: Callable[[str], None], agents: int
+    ) -> ObserverRenewal:
+        participants = agents + 2  # the agents, the simulator, the observer
+        wait = max(GRAPH_RENEW_AFTER, GRAPH_RENEW_PER_PARTICIPANT * participants)
+        return cls(renew, note, Patience(wait))
 
 
 class StartFailed(Exception):
@@ -254,20 +283,39 @@ def wait_for_nodes(
     expected: set[tuple[str, str]],
     deadline: float,
     spin: Callable[[float], None],
+    renewal: ObserverRenewal | None = None,
 ) -> str:
     """Stages 6 and 8 wait here: '' once every node of `expected` is in the graph; raises
-    StartFailed when a process dies first; the missing nodes when `deadline` passed."""
+    StartFailed when a process dies first; the missing nodes when `deadline` passed. With
+    `renewal`, a graph that stopped growing before it was whole renews the observer."""
+    last: set[tuple[str, str]] = set()
     while True:
         dead = team.first_dead()
         if dead is not None:
             raise StartFailed("before the start: " + describe_exit(dead))
         missing = observer.missing_nodes(expected)
-        if not missing:
+        if not missing or (renewal is not None and renewal.graph_given_up and observer.start_service_ready()):
             return ""
         if time.monotonic() >= deadline:
             return "nodes not discovered: " + ", ".join(
                 f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1])
             )
+        if renewal is not None:
+            waited = renewal.graph.wait
+            if renewal.graph.due(time.monotonic(), missing == last):
+                names = ", ".join(
+                    f"{ns.rstrip('/')}/{name}" for name, ns in sorted(missing, key=lambda m: m[1])
+                )
+                if observer.start_service_ready():
+                    renewal.graph_given_up = True
+                    renewal.note(
+                        f"{names} not in the observer's graph and no node more for {waited:g} s: "
+                        "asking the simulator to start, which checks every agent's topics itself"
+                    )
+                    return ""
+                renewal.renew(f"{names} not in its graph and no node more for {waited:g} s")
+                missing = set()  # a new graph: counted from now
+        last = missing
         spin(STARTUP_POLL)
 
 
@@ -277,16 +325,14 @@ def call_start(
     expected: set[tuple[str, str]],
     deadline: float,
     spin: Callable[[float], None],
-    renew: Callable[[], None],
+    renewal: ObserverRenewal,
 ) -> str:
     """Stage 8: the start call until the simulator accepts it (''), at least once, or until
     `deadline` has passed (then its last answer); a node that left the graph meanwhile is waited
     for again. Every node in the graph but the start service not matched for RENEW_AFTER [s]
-    (twice as long after each time): `renew` gives the observer a new participant
-    (`stuck_discovery`)."""
-    patience = Patience(RENEW_AFTER)
+    (twice as long after each time) renews the observer (`renewal`)."""
     while True:
-        missing = wait_for_nodes(observer, team, expected, deadline, spin)
+        missing = wait_for_nodes(observer, team, expected, deadline, spin, renewal)
         if missing:
             return missing
         started, message = observer.request_start(timeout=5.0)
@@ -294,8 +340,8 @@ def call_start(
             return ""
         if time.monotonic() >= deadline:
             return message
-        if patience.due(time.monotonic(), message == SERVICE_UNAVAILABLE):
-            renew()
+        if renewal.service.due(time.monotonic(), message == SERVICE_UNAVAILABLE):
+            renewal.renew("every node is up but the start service is still not matched")
         spin(STARTUP_POLL)
 
 
@@ -452,24 +498,24 @@ def run_distributed(
                     observer.spin(seconds)
                     interrupt.check()
 
+                def renew_observer(why: str) -> None:
+                    with process_environment(observer_env), network.observer_host():
+                        observer.renew()
+                    note_startup(f"{why}: the observer joined again with a new participant")
+
+                def note_startup(text: str) -> None:
+                    stream.write(f"run: warning: {text}\n")
+                    stream.flush()
+
+                renewal = ObserverRenewal.for_team(renew_observer, note_startup, len(options.agent_ids))
                 expected = expected_nodes(options.agent_ids, bridge)
                 deadline = time.monotonic() + options.startup_timeout
-                why = wait_for_nodes(observer, team, expected, deadline, spin)
+                why = wait_for_nodes(observer, team, expected, deadline, spin, renewal)
                 if not why and options.record:
                     with process_environment(dds), network.observer_host():
                         recorder = _start_recording(out_dir, domain_id, options)
                     resources.callback(_stop_recording, recorder, stream, outcome)
-
-                def renew_observer() -> None:
-                    with process_environment(observer_env), network.observer_host():
-                        observer.renew()
-                    stream.write(
-                        "run: warning: every node is up but the start service is still not matched: "
-                        "the observer joined again with a new participant\n"
-                    )
-                    stream.flush()
-
-                why = why or call_start(observer, team, expected, deadline, spin, renew_observer)
+                why = why or call_start(observer, team, expected, deadline, spin, renewal)
                 if why:
                     raise StartFailed(f"the run did not start within {options.startup_timeout:g} s ({why})")
                 if observer.refused_replies:
