@@ -14,6 +14,7 @@ import pytest
 
 from ltl_coord_cli.launch import orchestrate
 from ltl_coord_cli.launch.orchestrate import ObserverRenewal, wait_for_nodes
+from ltl_coord_core import stuck_discovery
 
 POLL = orchestrate.STARTUP_POLL  # [s] each spin advances the scripted clock by this
 
@@ -79,10 +80,10 @@ def test_a_graph_that_stopped_growing_asks_for_the_start_once_the_service_is_mat
     graph = Graph(clock, [(t0, {("agent", "/agent_3"), ("agent", "/agent_5")})], service_ready=True)
     why, said, renewal = _wait(monkeypatch, graph, deadline=100.0)
     assert why == "" and not said.renewed and renewal.graph_given_up
-    # the missing set is the same from the first look: the wait is GRAPH_RENEW_AFTER from the second
+    # the missing set is the same from the first look: the wait is FIRST_WAIT from the second
     assert len(said.noted) == 1
     at, text = said.noted[0]
-    assert orchestrate.GRAPH_RENEW_AFTER <= at - t0 <= orchestrate.GRAPH_RENEW_AFTER + 3 * POLL
+    assert stuck_discovery.FIRST_WAIT <= at - t0 <= stuck_discovery.FIRST_WAIT + 3 * POLL
     assert text.startswith("/agent_3/agent, /agent_5/agent not in the observer's graph")
     # given up once: the next wait (stage 8's) returns at once while the service is matched
     again = wait_for_nodes(graph, Team(), {("agent", "/agent_3")}, clock.now + 1.0, lambda s: None, renewal)  # type: ignore[arg-type]
@@ -97,7 +98,7 @@ def test_a_graph_that_stopped_growing_without_the_service_renews_the_observer_tw
     graph = Graph(clock, [(t0, {("agent", "/agent_3")})], service_ready=False)
     why, said, _ = _wait(monkeypatch, graph, deadline=100.0)
     assert why == "nodes not discovered: /agent_3/agent" and not said.noted
-    first = orchestrate.GRAPH_RENEW_AFTER
+    first = stuck_discovery.FIRST_WAIT
     # renewals after first, then 2 first and 4 first more (each counted from a look after the
     # last; a few polls of the scripted clock later at most): 10, 30, 70 s of the 100
     times = [t0] + [at for at, _ in said.renewed]
@@ -122,6 +123,6 @@ def test_a_graph_still_growing_is_waited_for(monkeypatch):
 
 def test_the_graph_wait_grows_with_the_team():
     renewal = ObserverRenewal.for_team(lambda why: None, lambda why: None, 50)
-    assert renewal.graph.wait == pytest.approx(orchestrate.GRAPH_RENEW_PER_PARTICIPANT * 52)
+    assert renewal.graph.wait == pytest.approx(stuck_discovery.PER_PARTICIPANT * 52)
     small = ObserverRenewal.for_team(lambda why: None, lambda why: None, 5)
-    assert small.graph.wait == orchestrate.GRAPH_RENEW_AFTER
+    assert small.graph.wait == stuck_discovery.FIRST_WAIT

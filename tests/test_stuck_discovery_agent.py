@@ -3,7 +3,7 @@ participant, and goes on once everything is matched.
 
 A stand-in simulator offers the observation and restore writers and the resume reader but no
 control reader (what a stuck discovery looked like under the discovery server: the agent never
-matched the simulator's control reader). The agent renews its participant after `RENEW_AFTER`;
+matched the simulator's control reader). The agent renews its participant after `stuck_discovery.team_wait`;
 once the stand-in adds the control reader, the renewed agent sends its resume request."""
 
 from __future__ import annotations

@@ -51,7 +51,7 @@ from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.ltl.planner import NoPlanError
 from ltl_coord_core.planning import agent_spec, plan_agent
 from ltl_coord_core.scenario import load_scenario
-from ltl_coord_core.stuck_discovery import Patience
+from ltl_coord_core.stuck_discovery import Patience, team_wait
 from ltl_coord_msgs.msg import AgentStatus, ControlInput, GoalReached, Observation, Plan, ResumeRequest
 from ltl_coord_msgs.msg import Restore as RestoreMsg
 from ltl_coord_ros import cdr_wire, conversions, qos
@@ -65,12 +65,6 @@ RESUME_REQUEST_PERIOD = 0.1
 # [s] wall without the simulator's endpoints matched before the log names those missing (and
 # again every this long)
 UNMATCHED_NOTE = 5.0
-# [s] wall with part of the simulator's endpoints matched and no further one for that long before
-# this process joins again with a new participant (`stuck_discovery`; twice as long after each
-# renewal): RENEW_AFTER, or RENEW_PER_PARTICIPANT per participant of the team if more (a large
-# team's discovery is slow, not stuck: 50 agents renewing at 10 s under load never started)
-RENEW_AFTER = 10.0
-RENEW_PER_PARTICIPANT = 0.5
 ENDPOINTS = 4  # the simulator's endpoints an agent matches before its first request (`_unmatched`)
 WATCHDOG_PERIOD = 0.1  # [s] wall between two watchdog checks: detection within state_timeout + this
 ZERO_COMMAND_ACK = 0.5  # [s] wall the watchdog's zero command may take to be acknowledged before exit
@@ -111,9 +105,9 @@ class AgentNode(Node):
         self.team = TeamAuth(self, p.team_key)
         self.request_id = secrets.randbits(64)  # this process's resume requests; echoed by the restore
         self.started_at = time.monotonic()  # [s]
-        participants = len(scenario.agents) + 2  # the agents, the simulator, the run's observer
-        first = max(RENEW_AFTER, RENEW_PER_PARTICIPANT * participants)
-        self.patience = patience if patience is not None else Patience(first)
+        # part of the simulator's endpoints matched and no further one for `team_wait` [s]: this
+        # process joins again with a new participant (the agents, the simulator, the observer)
+        self.patience = patience if patience is not None else Patience(team_wait(len(scenario.agents) + 2))
         self.last_unmatched: list[str] = []
         self.renew = False  # set with `done`: main() joins again with a new participant
         ns = self.get_namespace()

@@ -16,6 +16,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# [s] the first wait in a team (`team_wait`): at least FIRST_WAIT, PER_PARTICIPANT per participant
+# in a larger team, whose discovery is slow rather than stuck (50 agents renewing at 10 s under
+# load never started)
+FIRST_WAIT = 10.0
+PER_PARTICIPANT = 0.5
+
+
+def team_wait(participants: int) -> float:
+    """[s] how long a stuck-looking discovery lasts before the first renewal in a team of
+    `participants` DDS participants."""
+    return max(FIRST_WAIT, PER_PARTICIPANT * participants)
+
 
 @dataclass
 class Patience:

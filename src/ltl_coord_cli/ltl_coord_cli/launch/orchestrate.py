@@ -65,7 +65,7 @@ from ltl_coord_cli.launch.sros2 import enclave_of
 from ltl_coord_core.auth.keyfile import TEAM_KEY_FILE, TeamKey, read_key_file, write_key_file
 from ltl_coord_core.exit_codes import ExitCode
 from ltl_coord_core.scenario import load_scenario
-from ltl_coord_core.stuck_discovery import Patience
+from ltl_coord_core.stuck_discovery import Patience, team_wait
 
 if TYPE_CHECKING:
     from ltl_coord_cli.launch.recording import Recorder
@@ -78,11 +78,6 @@ STARTUP_POLL = 0.05
 # [s] wall every node in the graph but the start service unmatched before the observer joins again
 # with a new participant (`stuck_discovery`)
 RENEW_AFTER = 5.0
-# [s] wall with nodes missing from the observer's graph and none added before it joins again:
-# GRAPH_RENEW_AFTER, or GRAPH_RENEW_PER_PARTICIPANT per participant of the team if more (50
-# agents still planning under load add none for a while)
-GRAPH_RENEW_AFTER = 10.0
-GRAPH_RENEW_PER_PARTICIPANT = 0.5
 
 __all__ = ["Child", "RunOptions", "RunOutcome", "run_distributed"]
 
@@ -116,9 +111,9 @@ class ObserverRenewal:
     def for_team(
         cls, renew: Callable[[str], None], note: Callable[[str], None], agents: int
     ) -> ObserverRenewal:
-        participants = agents + 2  # the agents, the simulator, the observer
-        wait = max(GRAPH_RENEW_AFTER, GRAPH_RENEW_PER_PARTICIPANT * participants)
-        return cls(renew, note, Patience(wait))
+        # nodes missing from the graph and none added for `team_wait` [s] (the agents, the
+        # simulator, the observer)
+        return cls(renew, note, Patience(team_wait(agents + 2)))
 
 
 class StartFailed(Exception):

@@ -43,9 +43,10 @@ DRAIN_QUIET = 0.3  # [s] without a message before a stopping recorder closes its
 # [s] at most that long draining: a live team never falls quiet (a recording stopped by hand
 # takes this long more), a finished run's backlog on a loaded host takes a fraction of it
 DRAIN_MAX = 2.0
-# [s] a stopping recorder has to finish its file: the drain, the file's summary and the node's
-# teardown took 0.6-2.2 s with the paper team live and both cores busy
-STOP_TIMEOUT = 60.0
+# [s] the recording thread has to open its file after `start`, and to finish it after `stop` (the
+# drain, the file's summary and the node's teardown took 0.6-2.2 s with the paper team live and
+# both cores busy)
+THREAD_TIMEOUT = 60.0
 READER_DEPTH = 20000  # samples queued per topic while the recorder catches up (bursts, load)
 
 
@@ -120,21 +121,21 @@ class Recorder:
     def start(self) -> None:
         self._thread = threading.Thread(target=self._main, name="ltl-coord-recorder", daemon=True)
         self._thread.start()
-        if not self._ready.wait(STOP_TIMEOUT):
-            raise RecorderStuck(f"recorder: {self.out_path} was not opened within {STOP_TIMEOUT:g} s")
+        if not self._ready.wait(THREAD_TIMEOUT):
+            raise RecorderStuck(f"recorder: {self.out_path} was not opened within {THREAD_TIMEOUT:g} s")
         if self._error is not None:
             raise self._error
 
     def stop(self) -> dict[str, int]:
         """Drain, close the file; the message count per topic. Returns once the file is finished
         (the drain is bounded by `DRAIN_MAX`); RecorderStuck when the recording thread has not
-        ended within `STOP_TIMEOUT` [s] (the file is then incomplete)."""
+        ended within `THREAD_TIMEOUT` [s] (the file is then incomplete)."""
         self._stop.set()
         if self._thread is not None:
-            self._thread.join(STOP_TIMEOUT)
+            self._thread.join(THREAD_TIMEOUT)
             if self._thread.is_alive():
                 raise RecorderStuck(
-                    f"recorder: {self.out_path} was not finished within {STOP_TIMEOUT:g} s of the "
+                    f"recorder: {self.out_path} was not finished within {THREAD_TIMEOUT:g} s of the "
                     "stop; the file is incomplete"
                 )
         if self._error is not None:
